@@ -1,0 +1,79 @@
+# SUPER-AD lab. `make help` lists the targets; every job target sets up the venv first.
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+
+VENV       ?= .venv
+PY         := $(VENV)/bin/python
+PIP        := $(PY) -m pip
+TORCH_SPEC ?= torch==2.13.0
+PROFILE    ?= cpu
+WORKERS    ?= 1
+PYTEST_WORKERS ?= 2
+STAMP      := $(VENV)/.superad-installed
+PYPROJECTS := pyproject.toml $(wildcard packages/*/pyproject.toml)
+LOCAL_PKGS := -e . -e ./packages/eval -e ./packages/scenes -e ./packages/losses \
+              -e ./packages/perception -e ./packages/planning
+
+.PHONY: help setup test test-slow lint format bench scenes train evaluate ablation-unc \
+        ablation-lane sweep-lambda mlflow-ui dashboard clean
+
+help: ## List the targets with one line each
+	@echo "SUPER-AD lab. Usage: make <target> [PROFILE=smoke|cpu|full] [WORKERS=N]"
+	@grep -E '^[a-zA-Z_-]+:.*?## ' $(MAKEFILE_LIST) | \
+	  awk 'BEGIN {FS = ":.*?## "}; {printf "  %-14s %s\n", $$1, $$2}'
+
+setup: $(STAMP) ## Create .venv and install every local package editable, with test extras (idempotent)
+
+$(STAMP): $(PYPROJECTS)
+	@test -x $(PY) || python3 -m venv $(VENV)
+	@$(PY) -c "import torch" 2>/dev/null || $(PIP) install "$(TORCH_SPEC)"
+	$(PIP) install $(LOCAL_PKGS) -e '.[test,dev]'
+	@touch $(STAMP)
+
+test: setup ## Run the default test suite (everything not marked slow)
+	OMP_NUM_THREADS=1 $(PY) -m pytest -m "not slow" -n $(PYTEST_WORKERS) --dist loadgroup
+
+test-slow: setup ## Run the slow tests (fresh-venv installs, DDP, long training)
+	$(PY) -m pytest -m slow
+
+lint: setup ## Lint with ruff
+	$(VENV)/bin/ruff check . && $(VENV)/bin/ruff format --check .
+
+format: setup ## Format and auto-fix with ruff
+	$(VENV)/bin/ruff format . && $(VENV)/bin/ruff check --fix .
+
+bench: setup ## Run every benchmarks/bench_*.py; results land in bench-results/
+	@mkdir -p bench-results
+	@set -e; for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f --out bench-results; done
+
+define missing
+	@echo "make $@: not built yet ($(1)); see the open issue" >&2; exit 1
+endef
+
+scenes: setup ## Build the scene caches for PROFILE under data/
+	$(call missing,superad-scenes build CLI)
+
+train: setup ## Train VARIANT (default full) at PROFILE
+	$(call missing,superad train CLI)
+
+evaluate: setup ## Evaluate CHECKPOINT on SPLIT with the NAVSIM protocol
+	$(call missing,superad evaluate CLI)
+
+ablation-unc: setup ## Main job: Table 3 (uncertainty ablation) at PROFILE, logged to MLflow
+	$(call missing,superad sweep runner)
+
+ablation-lane: setup ## Table 4 (lane-regularization ablation) at PROFILE
+	$(call missing,superad sweep runner)
+
+sweep-lambda: setup ## TPE search over the loss weights at PROFILE
+	$(call missing,superad sweep runner)
+
+mlflow-ui: setup ## Serve the MLflow runs on 127.0.0.1:5000
+	$(call missing,MLflow UI wiring)
+
+dashboard: setup ## Start optuna-dashboard on the study storage
+	$(call missing,optuna-dashboard wiring)
+
+clean: ## Remove caches and build outputs (keeps .venv, runs/ and data/)
+	rm -rf .pytest_cache .ruff_cache bench-results build dist
+	find . -name __pycache__ -not -path './.venv/*' -prune -exec rm -rf {} +
