@@ -1,0 +1,6 @@
+# "Ours": segmentation uncertainty (S_safe scoring) + lane-following regularization.
+variant:
+  seg_uncertainty: true
+  vector_map: false
+  lane_regularization: true
+  scoring: seg_unc
