@@ -1,0 +1,191 @@
+"""`PerceptionConfig`: every size and switch of the BEV perception model, with named profiles."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from superad_perception.grid import BEVGrid
+
+BEV_CLASSES: tuple[str, ...] = (
+    "background",
+    "road",
+    "walkway",
+    "centerline",
+    "static_object",
+    "vehicle",
+    "pedestrian",
+)
+"""TransFuser's 7 BEV classes; index = value in the raster (docs/contracts.md)."""
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """Sizes of the camera-only BEV perception model (`BEVPerception`); `profile()` gives the presets."""
+
+    grid: BEVGrid = field(default_factory=BEVGrid)
+    """BEV output grid (seg maps and bev_features live on it); contracts.md defaults."""
+    num_classes: int = 7
+    """K: BEV semantic classes (contracts.md); seg_mu / seg_sigma have K channels."""
+    drivable_classes: tuple[int, ...] = (1, 3)
+    """Class indices summed into p_pos (default road and centerline)."""
+    backbone_depth: int = 18
+    """ResNet depth of the image trunk: 18 or 34 (BasicBlock layouts [2,2,2,2] / [3,4,6,3])."""
+    width_multiplier: float = 0.25
+    """Scales the ResNet stage widths (64, 128, 256, 512) so small profiles run on CPU cores."""
+    feature_levels: tuple[int, ...] = (1, 2)
+    """ResNet stages fed to the BEV encoder: 0..3 = strides 4, 8, 16, 32 (multi-scale sampling)."""
+    embed_dim: int = 64
+    """C: channels of image features after the neck, BEV queries, bev_features and agent_queries."""
+    bev_query_stride: int = 2
+    """BEV queries live on the output grid coarsened by this factor; features are upsampled back."""
+    pillar_heights: tuple[float, ...] = (0.0, 0.6, 1.2, 1.8)
+    """Ego-frame z (metres above the ground) of the reference points lifted from every BEV query."""
+    points_per_anchor: int = 2
+    """Learned (deformable) sampling offsets per reference point, per head and feature level."""
+    num_heads: int = 4
+    """Attention heads of the spatial cross-attention and the query decoders; must divide embed_dim."""
+    num_encoder_layers: int = 2
+    """BEV encoder layers (spatial cross-attention + BEV mixing + FFN each)."""
+    bev_mixer: str = "conv"
+    """BEV mixing after each cross-attention: "conv" (depthwise 3x3 + pointwise) or "attention"."""
+    ffn_ratio: int = 2
+    """Hidden width of the feed-forward blocks as a multiple of embed_dim."""
+    dropout: float = 0.0
+    """Dropout in the attention and FFN blocks."""
+    min_depth: float = 0.5
+    """Reference points closer than this camera depth (metres) count as not visible."""
+    mc_samples: int = 10
+    """T: Monte Carlo logit samples for L_perc and the S_safe read-out (Eq. 1-2)."""
+    sigma_init: float = 0.05
+    """Initial logit std of the segmentation sigma head, so early training matches plain CE."""
+    sigma_min: float = 1e-4
+    """Floor added to softplus(sigma) so the logit std is strictly positive."""
+    num_det_queries: int = 30
+    """Detection queries (contracts.md: 30 agents)."""
+    num_map_elements: int = 40
+    """E: predicted vector-map polylines."""
+    num_map_points: int = 20
+    """P: points per predicted polyline (must equal the targets' P)."""
+    num_map_classes: int = 2
+    """Vector-map element classes (0 road boundary, 1 lane divider)."""
+    map_scale_min: float = 1e-3
+    """Lower clamp of the per-point Laplace scale b (metres)."""
+    map_scale_max: float = 10.0
+    """Upper clamp of the per-point Laplace scale b (metres), as UncAD."""
+    num_decoder_layers: int = 1
+    """Transformer decoder layers of the detection and map heads."""
+    decoder_memory_size: int = 8
+    """The decoders attend to BEV features pooled to this many cells per side (cheap memory)."""
+
+    def __post_init__(self) -> None:
+        if self.backbone_depth not in (18, 34):
+            raise ValueError(f"PerceptionConfig.backbone_depth must be 18 or 34, got {self.backbone_depth}")
+        if not self.width_multiplier > 0:
+            raise ValueError(f"PerceptionConfig.width_multiplier must be > 0, got {self.width_multiplier}")
+        if not self.feature_levels or any(lv not in (0, 1, 2, 3) for lv in self.feature_levels):
+            raise ValueError(
+                f"PerceptionConfig.feature_levels must be a non-empty subset of 0..3, got "
+                f"{self.feature_levels}"
+            )
+        if self.embed_dim % self.num_heads:
+            raise ValueError(
+                f"PerceptionConfig.num_heads ({self.num_heads}) must divide embed_dim ({self.embed_dim})"
+            )
+        if self.bev_mixer not in ("conv", "attention"):
+            raise ValueError(
+                f"PerceptionConfig.bev_mixer must be 'conv' or 'attention', got {self.bev_mixer!r}"
+            )
+        if not self.pillar_heights:
+            raise ValueError("PerceptionConfig.pillar_heights must hold at least one height")
+        if any(c < 0 or c >= self.num_classes for c in self.drivable_classes) or not self.drivable_classes:
+            raise ValueError(
+                f"PerceptionConfig.drivable_classes {self.drivable_classes} must be non-empty indices "
+                f"below {self.num_classes}"
+            )
+        if self.mc_samples < 1:
+            raise ValueError(f"PerceptionConfig.mc_samples must be >= 1, got {self.mc_samples}")
+        if not 0 < self.sigma_min < self.sigma_init:
+            raise ValueError(
+                f"PerceptionConfig needs 0 < sigma_min < sigma_init, got {self.sigma_min}, {self.sigma_init}"
+            )
+        if not 0 < self.map_scale_min < self.map_scale_max:
+            raise ValueError("PerceptionConfig needs 0 < map_scale_min < map_scale_max")
+        for name in (
+            "num_det_queries",
+            "num_map_elements",
+            "num_map_classes",
+            "num_encoder_layers",
+            "ffn_ratio",
+        ):
+            if getattr(self, name) < 1:
+                raise ValueError(f"PerceptionConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.num_map_points < 2:
+            raise ValueError(f"PerceptionConfig.num_map_points must be >= 2, got {self.num_map_points}")
+        if self.decoder_memory_size < 1 or self.num_decoder_layers < 1:
+            raise ValueError("PerceptionConfig.decoder_memory_size and num_decoder_layers must be >= 1")
+        self.grid.coarsened(self.bev_query_stride)  # raises if the stride does not divide the grid
+
+    @property
+    def query_grid(self) -> BEVGrid:
+        """The grid of the BEV queries (the output grid coarsened by bev_query_stride)."""
+        return self.grid.coarsened(self.bev_query_stride)
+
+    def to_dict(self) -> dict:
+        """Plain nested dict (for logging / checkpoints); inverse of `from_dict`."""
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> PerceptionConfig:
+        """Build from a (possibly partial) dict; unknown keys raise ValueError naming them."""
+        known = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - known
+        if unknown:
+            raise ValueError(f"PerceptionConfig: unknown keys {sorted(unknown)}")
+        data = dict(data)
+        if isinstance(data.get("grid"), dict):
+            data["grid"] = BEVGrid(**data["grid"])
+        for key in ("drivable_classes", "feature_levels", "pillar_heights"):
+            if key in data:
+                data[key] = tuple(data[key])
+        return cls(**data)
+
+
+def profile(name: str) -> PerceptionConfig:
+    """Named presets matching the scene profiles: "smoke" (tests, 2 m/px), "cpu" (default, 1 m/px), "full"."""
+    if name == "smoke":
+        return PerceptionConfig(
+            grid=BEVGrid(-16.0, 48.0, -32.0, 32.0, 2.0),
+            width_multiplier=0.125,
+            embed_dim=32,
+            num_heads=2,
+            num_encoder_layers=1,
+            bev_query_stride=2,
+            pillar_heights=(0.0, 0.9, 1.8),
+            points_per_anchor=1,
+            mc_samples=4,
+            num_map_elements=24,
+            num_map_points=10,
+            decoder_memory_size=4,
+        )
+    if name == "cpu":
+        return PerceptionConfig()
+    if name == "full":
+        return PerceptionConfig(
+            grid=BEVGrid(-16.0, 48.0, -32.0, 32.0, 0.25),
+            width_multiplier=1.0,
+            feature_levels=(1, 2, 3),
+            embed_dim=256,
+            num_heads=8,
+            num_encoder_layers=3,
+            bev_query_stride=4,
+            points_per_anchor=4,
+            mc_samples=20,
+            num_map_elements=60,
+            num_map_points=20,
+            num_decoder_layers=3,
+        )
+    raise ValueError(f"unknown perception profile {name!r}; choose smoke, cpu or full")
+
+
+PROFILES: tuple[str, ...] = ("smoke", "cpu", "full")
