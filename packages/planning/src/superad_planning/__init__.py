@@ -1,3 +1,37 @@
 """SUPER-AD planner: anchors, truncated diffusion decoder, uncertainty-aware candidate scoring."""
 
+from superad_planning.anchors import anchors_hash, fit_anchors, load_anchors, read_trajectories, save_anchors
+from superad_planning.config import PlannerConfig, ScoringConfig
+from superad_planning.decoder import LayerPrediction
+from superad_planning.grid import BevGrid, sample_bev, to_grid_coords
+from superad_planning.model import DiffusionPlanner, PlannerInputs, PlannerOutput
+from superad_planning.scheduler import TrajectoryNormalizer, TruncatedDDIM
+from superad_planning.scoring import CandidateScores, map_score_fn, path_min_scores, score_candidates
+from superad_planning.vector_scoring import VectorMap, vector_violations
+
 __version__ = "0.1.0"
+
+__all__ = [
+    "BevGrid",
+    "CandidateScores",
+    "DiffusionPlanner",
+    "LayerPrediction",
+    "PlannerConfig",
+    "PlannerInputs",
+    "PlannerOutput",
+    "ScoringConfig",
+    "TrajectoryNormalizer",
+    "TruncatedDDIM",
+    "VectorMap",
+    "anchors_hash",
+    "fit_anchors",
+    "load_anchors",
+    "map_score_fn",
+    "path_min_scores",
+    "read_trajectories",
+    "sample_bev",
+    "save_anchors",
+    "score_candidates",
+    "to_grid_coords",
+    "vector_violations",
+]

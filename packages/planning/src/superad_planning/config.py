@@ -1,0 +1,172 @@
+"""Typed configuration of the planner (decoder + truncated diffusion) and of candidate scoring."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+ScoringMode = Literal["none", "seg", "seg_unc", "vector_unc"]
+Combination = Literal["product", "log_weighted"]
+Fallback = Literal["best_path", "confidence"]
+
+SCORING_MODES: tuple[str, ...] = ("none", "seg", "seg_unc", "vector_unc")
+
+
+@dataclass(frozen=True)
+class ScoringConfig:
+    """How candidates are scored and one is selected (planner-agnostic; see scoring.py)."""
+
+    mode: ScoringMode = "seg_unc"
+    """`none`: argmax confidence; `seg`: deterministic drivable probability; `seg_unc`: S_safe;
+    `vector_unc`: UncAD-style test against predicted road boundaries with Laplace scales."""
+    path_step_m: float = 0.25
+    """Maximum spacing (metres) of the samples taken along each candidate's path, origin included; a quarter
+    of the 1 m cpu pixel so that a one-pixel strip is always hit."""
+    max_samples_per_segment: int = 64
+    """Upper bound on samples per waypoint segment, so a wild candidate cannot blow up memory."""
+    footprint: bool = False
+    """Also sample the ego rectangle's outline (corners and edge midpoints) at every path sample."""
+    footprint_length: float = 5.176
+    """Ego length (metres), nuPlan Pacifica."""
+    footprint_width: float = 2.297
+    """Ego width (metres), nuPlan Pacifica."""
+    rear_axle_to_center: float = 1.461
+    """Distance (metres) from the rear axle (ego origin) forward to the box centre."""
+    seg_discard_below: float = 0.5
+    """`seg`: a candidate is discarded if any path sample has drivable probability below this (the
+    deterministic map calls that pixel non-drivable)."""
+    seg_unc_discard_below: float = 0.2
+    """`seg_unc`: a candidate is discarded if any path sample has S_safe below this. S_safe < 0.2 needs
+    p_pos < ~0.055 with low entropy, i.e. confidently non-drivable; uncertain pixels sit near 0.5."""
+    combination: Combination = "product"
+    """How confidence sigmoid(c) and path score s (min along the path) combine: `product` gives
+    sigmoid(c) * s**safety_weight; `log_weighted` gives log sigmoid(c) + safety_weight * log s (same order
+    as product; reported in log space)."""
+    safety_weight: float = 1.0
+    """Exponent / log weight of the path score in the combination."""
+    fallback: Fallback = "best_path"
+    """When every candidate is discarded: `best_path` picks the highest path score (least unsafe),
+    `confidence` picks the highest confidence."""
+    outside_score: float = 0.5
+    """Score of path samples outside the BEV grid in `map_score_fn` (unknown, not non-drivable)."""
+    vector_boundary_class: int = 0
+    """`vector_unc`: the map class index of road boundaries (contracts.md: 0)."""
+    vector_score_threshold: float = 0.5
+    """`vector_unc`: boundaries with sigmoid(logit) below this are ignored (UncAD SparseDrive: 0.5)."""
+    vector_nll_threshold: float = 2.5
+    """`vector_unc`: a candidate has an uncertain map collision if a path sample inside a boundary
+    point's Laplace ellipse has NLL below this (UncAD: 2.5)."""
+    vector_crossing_distance: float = 1.4
+    """`vector_unc`: a path passing a boundary polyline closer than this (metres) counts as crossing it."""
+    min_laplace_scale: float = 1e-3
+    """`vector_unc`: Laplace scales are clamped to at least this (metres) before division."""
+
+    def __post_init__(self) -> None:
+        if self.mode not in SCORING_MODES:
+            raise ValueError(f"ScoringConfig.mode must be one of {SCORING_MODES}, got {self.mode!r}")
+        if self.combination not in ("product", "log_weighted"):
+            raise ValueError(
+                f"ScoringConfig.combination must be 'product' or 'log_weighted', got {self.combination!r}"
+            )
+        if self.fallback not in ("best_path", "confidence"):
+            raise ValueError(
+                f"ScoringConfig.fallback must be 'best_path' or 'confidence', got {self.fallback!r}"
+            )
+        if not self.path_step_m > 0:
+            raise ValueError(f"ScoringConfig.path_step_m must be > 0, got {self.path_step_m}")
+        if self.max_samples_per_segment < 1:
+            raise ValueError(
+                f"ScoringConfig.max_samples_per_segment must be >= 1, got {self.max_samples_per_segment}"
+            )
+        if self.safety_weight < 0:
+            raise ValueError(f"ScoringConfig.safety_weight must be >= 0, got {self.safety_weight}")
+        for name in ("seg_discard_below", "seg_unc_discard_below", "outside_score", "vector_score_threshold"):
+            value = getattr(self, name)
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"ScoringConfig.{name} must lie in [0, 1], got {value}")
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """The truncated-diffusion planner (DiffusionDrive decoder, planner-spec 1); small CPU defaults."""
+
+    num_anchors: int = 20
+    """K, the number of k-means anchors = candidates per sample."""
+    num_poses: int = 8
+    """Poses per trajectory (0.5 s apart, contracts.md)."""
+    anchor_path: str | None = None
+    """npz written by `save_anchors`; used when the model is built without an anchors array."""
+    feature_channels: int = 64
+    """C of the perception tensors: bev_features (B, C, H, W) and agent_queries (B, 30, C)."""
+    ego_status_dim: int = 8
+    """Length of the ego status vector (command one-hot 4, velocity 2, acceleration 2)."""
+    d_model: int = 64
+    """Width of the candidate queries inside the decoder (DiffusionDrive: 256)."""
+    num_heads: int = 4
+    """Attention heads of the agent and ego cross-attention (DiffusionDrive: 8)."""
+    ffn_dim: int = 256
+    """Hidden width of the decoder feed-forward (DiffusionDrive: 1024)."""
+    num_layers: int = 2
+    """Cascade decoder layers; each refines the previous layer's waypoints."""
+    point_embed_dim: int = 64
+    """Sine embedding width per waypoint (half for x, half for y)."""
+    dropout: float = 0.1
+    """Dropout on the attention outputs (training only)."""
+    num_train_timesteps: int = 1000
+    """Length of the full DDPM schedule the truncation lives in."""
+    beta_start: float = 1e-4
+    """First beta of the scaled-linear schedule."""
+    beta_end: float = 0.02
+    """Last beta of the scaled-linear schedule (betas = linspace(sqrt(start), sqrt(end))**2)."""
+    train_max_t: int = 50
+    """Training noises the anchors at t ~ UniformInt[0, train_max_t)."""
+    inference_start_t: int = 8
+    """Inference starts from the anchors noised at this timestep."""
+    inference_steps: int = 2
+    """Denoising steps at inference (2 truncated; the benchmark compares 20)."""
+    inference_horizon: int = 20
+    """Inference timesteps are round(arange(steps) * horizon / steps) reversed: [10, 0] for 2 steps."""
+    clip_sample: bool = True
+    """Clamp normalised samples and clean-sample predictions to [-1, 1] (diffusers' clip_sample)."""
+    norm_x_range: tuple[float, float] = (-1.2, 55.7)
+    """Ego x range (metres) mapped linearly to [-1, 1] before noising (DiffusionDrive's constants)."""
+    norm_y_range: tuple[float, float] = (-20.0, 26.0)
+    """Ego y range (metres) mapped linearly to [-1, 1] before noising (DiffusionDrive's constants)."""
+    cls_prior: float = 0.01
+    """Initial sigmoid of the confidence head (bias -log((1 - p) / p)), as in DiffusionDrive."""
+    scoring: ScoringConfig = field(default_factory=ScoringConfig)
+    """Candidate scoring and selection used by `DiffusionPlanner.plan`."""
+
+    def __post_init__(self) -> None:
+        positive = ("num_anchors", "num_poses", "feature_channels", "ego_status_dim", "d_model", "num_heads")
+        for name in (*positive, "ffn_dim", "num_layers", "point_embed_dim", "inference_steps", "train_max_t"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"PlannerConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.d_model % self.num_heads:
+            raise ValueError(
+                f"PlannerConfig.d_model ({self.d_model}) must be divisible by num_heads ({self.num_heads})"
+            )
+        if self.point_embed_dim % 4:
+            raise ValueError(
+                f"PlannerConfig.point_embed_dim must be a multiple of 4, got {self.point_embed_dim}"
+            )
+        if not 0 < self.train_max_t <= self.num_train_timesteps:
+            raise ValueError(
+                f"PlannerConfig.train_max_t must lie in (0, {self.num_train_timesteps}], "
+                f"got {self.train_max_t}"
+            )
+        if not 0 <= self.inference_start_t < self.num_train_timesteps:
+            raise ValueError(f"PlannerConfig.inference_start_t out of range: {self.inference_start_t}")
+        if self.inference_horizon < self.inference_steps:
+            raise ValueError(
+                f"PlannerConfig.inference_horizon ({self.inference_horizon}) must be >= inference_steps "
+                f"({self.inference_steps})"
+            )
+        for name in ("norm_x_range", "norm_y_range"):
+            lo, hi = getattr(self, name)
+            if not hi > lo:
+                raise ValueError(f"PlannerConfig.{name} must be (low, high) with high > low, got {(lo, hi)}")
+        if not 0.0 < self.cls_prior < 1.0:
+            raise ValueError(f"PlannerConfig.cls_prior must lie in (0, 1), got {self.cls_prior}")
+        if not 0.0 <= self.dropout < 1.0:
+            raise ValueError(f"PlannerConfig.dropout must lie in [0, 1), got {self.dropout}")

@@ -1,0 +1,226 @@
+"""DiffusionPlanner: truncated-diffusion candidate generation from k-means anchors (DiffusionDrive-style).
+
+Training noises the (normalised) anchors at t < train_max_t and decodes them once (the losses pull the
+candidate of the anchor nearest the expert onto the expert). Inference noises the anchors at
+inference_start_t and runs `inference_steps` DDIM steps, each calling the cascade decoder; the last
+decoder output is returned (its clean-sample prediction), as DiffusionDrive.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from superad_planning.anchors import anchors_hash, load_anchors
+from superad_planning.config import PlannerConfig, ScoringConfig
+from superad_planning.decoder import CascadeLayer, LayerPrediction
+from superad_planning.embeddings import TimeEmbedding, TrajectoryEmbedding
+from superad_planning.grid import BevGrid
+from superad_planning.scheduler import TruncatedDDIM
+from superad_planning.scoring import CandidateScores, VectorMap, score_candidates
+
+
+@dataclass
+class PlannerInputs:
+    """Perception tensors the planner reads (contracts.md, perception -> planning); batch B."""
+
+    bev_features: torch.Tensor
+    """(B, C, H, W) BEV feature map on the planner's grid."""
+    agent_queries: torch.Tensor
+    """(B, A, C) detection query features (A = 30)."""
+    ego_status: torch.Tensor
+    """(B, 8) command one-hot (4), velocity (2), acceleration (2), ego frame."""
+    agent_mask: torch.Tensor | None = None
+    """Optional (B, A) bool, True where an agent query is real; None attends to all of them."""
+
+
+@dataclass
+class PlannerOutput:
+    """Candidates of the last decoder call, plus every layer's predictions for deep supervision."""
+
+    trajectories: torch.Tensor
+    """(B, K, T, 3) candidate poses, ego frame (x, y metres; heading radians), last layer."""
+    confidence_logits: torch.Tensor
+    """(B, K) candidate confidence logits, last layer."""
+    intent_logits: torch.Tensor
+    """(B, K, T) lane-following intent logits M_pred, last layer."""
+    layers: list[LayerPrediction]
+    """Per decoder layer predictions of the last decoder call (training supervises all of them)."""
+    start_points: torch.Tensor
+    """(B, K, T, 2) noised anchor waypoints (metres) the last decoder call started from."""
+    timesteps: torch.Tensor
+    """(B,) training timestep per sample, or (steps,) the inference timesteps in order."""
+
+
+class DiffusionPlanner(nn.Module):
+    """Truncated-diffusion planner over K anchors with a cascade decoder; see the module docstring."""
+
+    def __init__(
+        self, config: PlannerConfig, grid: BevGrid, anchors: np.ndarray | torch.Tensor | None = None
+    ) -> None:
+        super().__init__()
+        if anchors is None:
+            if config.anchor_path is None:
+                raise ValueError("DiffusionPlanner: pass anchors or set PlannerConfig.anchor_path")
+            anchors, self.anchor_hash = load_anchors(config.anchor_path)
+        else:
+            anchors = (
+                anchors.detach().cpu().numpy() if isinstance(anchors, torch.Tensor) else np.asarray(anchors)
+            )
+            self.anchor_hash = anchors_hash(anchors)
+        expected = (config.num_anchors, config.num_poses, 3)
+        if tuple(anchors.shape) != expected:
+            raise ValueError(
+                f"DiffusionPlanner: anchors have shape {tuple(anchors.shape)}, config expects {expected}"
+            )
+        self.config = config
+        self.grid = grid
+        self.scheduler = TruncatedDDIM(config)
+        d = config.d_model
+        self.register_buffer("anchors", torch.as_tensor(np.asarray(anchors, dtype=np.float32)))
+        self.bev_proj = nn.Conv2d(config.feature_channels, d, 1)
+        self.agent_proj = nn.Linear(config.feature_channels, d)
+        # A learned always-present key, so a sample with no real agent still has a defined attention.
+        self.null_agent = nn.Parameter(torch.zeros(1, 1, d))
+        self.ego_proj = nn.Sequential(nn.Linear(config.ego_status_dim, d), nn.ReLU(), nn.Linear(d, d))
+        self.traj_embed = TrajectoryEmbedding(config.num_poses, config.point_embed_dim, d)
+        self.time_embed = TimeEmbedding(d)
+        self.layers = nn.ModuleList(CascadeLayer(config) for _ in range(config.num_layers))
+
+    def _check_inputs(self, inputs: PlannerInputs) -> None:
+        c, g = self.config, self.grid
+        bev, agents, ego = inputs.bev_features, inputs.agent_queries, inputs.ego_status
+        if bev.dim() != 4 or tuple(bev.shape[1:]) != (c.feature_channels, g.height, g.width):
+            raise ValueError(
+                f"PlannerInputs.bev_features: expected (B, {c.feature_channels}, {g.height}, {g.width}), "
+                f"got {tuple(bev.shape)}"
+            )
+        b = bev.shape[0]
+        if agents.dim() != 3 or agents.shape[0] != b or agents.shape[2] != c.feature_channels:
+            raise ValueError(
+                f"PlannerInputs.agent_queries: expected ({b}, A, {c.feature_channels}), "
+                f"got {tuple(agents.shape)}"
+            )
+        if tuple(ego.shape) != (b, c.ego_status_dim):
+            raise ValueError(
+                f"PlannerInputs.ego_status: expected ({b}, {c.ego_status_dim}), got {tuple(ego.shape)}"
+            )
+        if inputs.agent_mask is not None:
+            if (
+                tuple(inputs.agent_mask.shape) != tuple(agents.shape[:2])
+                or inputs.agent_mask.dtype != torch.bool
+            ):
+                raise ValueError(
+                    f"PlannerInputs.agent_mask: expected bool {tuple(agents.shape[:2])}, got "
+                    f"{inputs.agent_mask.dtype} {tuple(inputs.agent_mask.shape)}"
+                )
+
+    def _context(
+        self, inputs: PlannerInputs
+    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor]:
+        """Projected BEV (B, d, H, W), agent keys (B, A+1, d), their padding mask, ego query (B, 1, d)."""
+        self._check_inputs(inputs)
+        bev = self.bev_proj(inputs.bev_features)
+        agents = self.agent_proj(inputs.agent_queries)
+        b = agents.shape[0]
+        agents = torch.cat([agents, self.null_agent.expand(b, 1, -1)], dim=1)
+        pad = None
+        if inputs.agent_mask is not None:
+            real = torch.cat([inputs.agent_mask, inputs.agent_mask.new_ones(b, 1)], dim=1)
+            pad = ~real
+        ego = self.ego_proj(inputs.ego_status).unsqueeze(1)
+        return bev, agents, pad, ego
+
+    def decode(self, points_xy: torch.Tensor, t: torch.Tensor, context: tuple) -> list[LayerPrediction]:
+        """Run the cascade on candidate waypoints (B, K, T, 2) metres at timesteps t (B,)."""
+        bev, agents, pad, ego = context
+        q = self.traj_embed(points_xy)
+        time_emb = self.time_embed(t)
+        preds: list[LayerPrediction] = []
+        for layer in self.layers:
+            q, pred = layer(q, points_xy, bev, self.grid, agents, pad, ego, time_emb)
+            preds.append(pred)
+            # Later layers sample the BEV where the previous layer put the waypoints, without
+            # back-propagating through that choice (as DiffusionDrive).
+            points_xy = pred.trajectories[..., :2].detach()
+        return preds
+
+    def _anchor_batch(self, b: int) -> torch.Tensor:
+        norm = self.scheduler.normalizer.normalize(self.anchors[..., :2])
+        return norm.unsqueeze(0).expand(b, -1, -1, -1)
+
+    def forward_train(self, inputs: PlannerInputs, generator: torch.Generator | None = None) -> PlannerOutput:
+        """One decoder call on anchors noised at t ~ UniformInt[0, train_max_t) per sample."""
+        context = self._context(inputs)
+        b = inputs.bev_features.shape[0]
+        device = inputs.bev_features.device
+        x0 = self._anchor_batch(b)
+        noise = torch.randn(x0.shape, generator=generator).to(x0)
+        t = self.scheduler.sample_train_timesteps(b, generator, device)
+        x_t = self.scheduler.add_noise(x0, noise, t)
+        if self.config.clip_sample:
+            x_t = x_t.clamp(-1.0, 1.0)
+        points = self.scheduler.normalizer.denormalize(x_t)
+        preds = self.decode(points, t, context)
+        return _output(preds, points, t)
+
+    def forward_infer(
+        self, inputs: PlannerInputs, generator: torch.Generator | None = None, steps: int | None = None
+    ) -> PlannerOutput:
+        """Truncated DDIM from the anchors noised at inference_start_t; `steps` overrides the config."""
+        context = self._context(inputs)
+        b = inputs.bev_features.shape[0]
+        x0 = self._anchor_batch(b)
+        noise = torch.randn(x0.shape, generator=generator).to(x0)
+        x = self.scheduler.truncated_start(x0, noise)
+        timesteps = self.scheduler.inference_timesteps(steps)
+        preds: list[LayerPrediction] = []
+        points = x
+        for i, k in enumerate(timesteps):
+            sample = x.clamp(-1.0, 1.0) if self.config.clip_sample else x
+            points = self.scheduler.normalizer.denormalize(sample)
+            t = torch.full((b,), k, dtype=torch.long, device=x.device)
+            preds = self.decode(points, t, context)
+            x0_pred = self.scheduler.normalizer.normalize(preds[-1].trajectories[..., :2])
+            t_prev = timesteps[i + 1] if i + 1 < len(timesteps) else -1
+            x = self.scheduler.step(x0_pred, k, x, t_prev)
+        return _output(preds, points, torch.tensor(timesteps))
+
+    def forward(self, inputs: PlannerInputs, generator: torch.Generator | None = None) -> PlannerOutput:
+        """forward_train in training mode, forward_infer in eval mode."""
+        return (
+            self.forward_train(inputs, generator) if self.training else self.forward_infer(inputs, generator)
+        )
+
+    @torch.no_grad()
+    def plan(
+        self,
+        inputs: PlannerInputs,
+        score_fn: Callable[[torch.Tensor], torch.Tensor] | None = None,
+        vector_map: VectorMap | None = None,
+        scoring: ScoringConfig | None = None,
+        generator: torch.Generator | None = None,
+        steps: int | None = None,
+    ) -> tuple[PlannerOutput, CandidateScores]:
+        """Inference plus candidate selection (config.scoring unless `scoring` is given)."""
+        out = self.forward_infer(inputs, generator, steps)
+        scores = score_candidates(
+            out.trajectories, out.confidence_logits, scoring or self.config.scoring, score_fn, vector_map
+        )
+        return out, scores
+
+
+def _output(preds: list[LayerPrediction], points: torch.Tensor, timesteps: torch.Tensor) -> PlannerOutput:
+    last = preds[-1]
+    return PlannerOutput(
+        trajectories=last.trajectories,
+        confidence_logits=last.confidence_logits,
+        intent_logits=last.intent_logits,
+        layers=preds,
+        start_points=points,
+        timesteps=timesteps,
+    )

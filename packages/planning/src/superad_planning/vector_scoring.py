@@ -1,0 +1,107 @@
+"""UncAD-style candidate test against predicted road boundaries with Laplace scales (planner-spec 3.2).
+
+Per candidate, violations = (number of confident boundary polylines the path crosses or passes closer
+than `vector_crossing_distance`) + 1 if it has an uncertain map collision: some path sample w lies inside
+a boundary point's Laplace ellipse ((w - mu)^2 / b^2 summed over x, y <= 1) with
+NLL = sum_j log(2 b_j) + |w_j - mu_j| / b_j below `vector_nll_threshold`. Agent collisions (UncAD's third
+term) need predicted agent futures, which this planner does not have, so they are left out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from superad_planning.config import ScoringConfig
+from superad_planning.path_sampling import densify_paths
+
+
+@dataclass
+class VectorMap:
+    """Predicted vector map (contracts.md, perception -> planning), batch B, E elements of P points."""
+
+    map_points: torch.Tensor
+    """(B, E, P, 2) polyline points, ego frame metres."""
+    map_scale: torch.Tensor
+    """(B, E, P, 2) per-axis Laplace scales b (metres, > 0)."""
+    map_logits: torch.Tensor
+    """(B, E, n_cls) class logits (sigmoid scores; class 0 = road boundary)."""
+
+    def check(self, batch: int) -> None:
+        """Raise ValueError unless the shapes agree with each other and with the batch size."""
+        pts, scale, logits = self.map_points, self.map_scale, self.map_logits
+        if pts.dim() != 4 or pts.shape[-1] != 2 or pts.shape[0] != batch:
+            raise ValueError(f"VectorMap.map_points: expected ({batch}, E, P, 2), got {tuple(pts.shape)}")
+        if scale.shape != pts.shape:
+            raise ValueError(f"VectorMap.map_scale: expected {tuple(pts.shape)}, got {tuple(scale.shape)}")
+        if logits.dim() != 3 or tuple(logits.shape[:2]) != tuple(pts.shape[:2]):
+            raise ValueError(
+                f"VectorMap.map_logits: expected {tuple(pts.shape[:2])} + (n_cls,), got {tuple(logits.shape)}"
+            )
+
+
+def _segments_intersect(
+    p1: torch.Tensor, p2: torch.Tensor, q1: torch.Tensor, q2: torch.Tensor
+) -> torch.Tensor:
+    """Proper intersection of segments p1p2 and q1q2 (broadcast over leading dims, last dim 2)."""
+
+    def cross(o: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+        return (a[..., 0] - o[..., 0]) * (b[..., 1] - o[..., 1]) - (a[..., 1] - o[..., 1]) * (
+            b[..., 0] - o[..., 0]
+        )
+
+    d1, d2 = cross(q1, q2, p1), cross(q1, q2, p2)
+    d3, d4 = cross(p1, p2, q1), cross(p1, p2, q2)
+    return (d1 * d2 < 0) & (d3 * d4 < 0)
+
+
+def _point_segment_distance(w: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Distance from points w to segments ab (broadcast; last dim 2)."""
+    ab = b - a
+    t = ((w - a) * ab).sum(-1) / (ab * ab).sum(-1).clamp_min(1e-12)
+    closest = a + t.clamp(0.0, 1.0)[..., None] * ab
+    return (w - closest).norm(dim=-1)
+
+
+def vector_violations(
+    trajectories: torch.Tensor, vector_map: VectorMap, config: ScoringConfig
+) -> torch.Tensor:
+    """(B, K) float violation count of candidates (B, K, T, 3) against the confident road boundaries."""
+    b = trajectories.shape[0]
+    vector_map.check(b)
+    n_cls = vector_map.map_logits.shape[-1]
+    if not 0 <= config.vector_boundary_class < n_cls:
+        raise ValueError(
+            f"ScoringConfig.vector_boundary_class {config.vector_boundary_class} not in [0, {n_cls})"
+        )
+    keep = (
+        torch.sigmoid(vector_map.map_logits[..., config.vector_boundary_class])
+        >= config.vector_score_threshold
+    )
+    mu = vector_map.map_points.to(trajectories)
+    scale = vector_map.map_scale.to(trajectories).clamp_min(config.min_laplace_scale)
+    samples, _ = densify_paths(
+        trajectories, config.path_step_m, config.max_samples_per_segment
+    )  # (B, K, M, 2)
+
+    # Uncertain map collision: (B, K, M, E, P) ellipse membership and NLL.
+    z = (samples[:, :, :, None, None, :] - mu[:, None, None]) / scale[:, None, None]
+    inside = (z**2).sum(-1) <= 1.0
+    nll = (torch.log(2 * scale)[:, None, None] + z.abs()).sum(-1)
+    usable = inside & keep[:, None, None, :, None]
+    min_nll = torch.where(usable, nll, torch.full_like(nll, torch.inf)).flatten(2).amin(dim=-1)
+    collision = (min_nll < config.vector_nll_threshold).to(trajectories.dtype)
+
+    # Deterministic crossings per boundary element: segment intersection or a near pass.
+    a, c = mu[:, :, :-1], mu[:, :, 1:]  # (B, E, P-1, 2) boundary segments
+    origin = trajectories.new_zeros(b, trajectories.shape[1], 1, 2)
+    way = torch.cat([origin, trajectories[..., :2]], dim=2)
+    p1, p2 = way[:, :, :-1], way[:, :, 1:]  # (B, K, T, 2) path segments
+    crosses = _segments_intersect(
+        p1[:, :, :, None, None], p2[:, :, :, None, None], a[:, None, None], c[:, None, None]
+    ).any(dim=(2, 4))  # (B, K, E)
+    dist = _point_segment_distance(samples[:, :, :, None, None], a[:, None, None], c[:, None, None])
+    near = dist.amin(dim=(2, 4)) < config.vector_crossing_distance  # (B, K, E)
+    crossed = (crosses | near) & keep[:, None, :]
+    return crossed.sum(dim=-1).to(trajectories.dtype) + collision
