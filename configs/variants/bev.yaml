@@ -3,4 +3,6 @@ variant:
   seg_uncertainty: false
   vector_map: false
   lane_regularization: false
-  scoring: none
+planner:
+  scoring:
+    mode: none

@@ -3,4 +3,6 @@ variant:
   seg_uncertainty: false
   vector_map: false
   lane_regularization: false
-  scoring: seg
+planner:
+  scoring:
+    mode: seg

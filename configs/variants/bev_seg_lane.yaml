@@ -3,4 +3,6 @@ variant:
   seg_uncertainty: false
   vector_map: false
   lane_regularization: true
-  scoring: seg
+planner:
+  scoring:
+    mode: seg

@@ -3,4 +3,6 @@ variant:
   seg_uncertainty: true
   vector_map: false
   lane_regularization: false
-  scoring: seg_unc
+planner:
+  scoring:
+    mode: seg_unc

@@ -3,4 +3,6 @@ variant:
   seg_uncertainty: false
   vector_map: true
   lane_regularization: false
-  scoring: vector_unc
+planner:
+  scoring:
+    mode: vector_unc

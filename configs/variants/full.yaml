@@ -3,4 +3,6 @@ variant:
   seg_uncertainty: true
   vector_map: false
   lane_regularization: true
-  scoring: seg_unc
+planner:
+  scoring:
+    mode: seg_unc

@@ -10,12 +10,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from superad_perception.config import PerceptionConfig
+from superad_planning.config import PlannerConfig
+from superad_scenes import SceneConfig
+
 SPLITS = ("navtrain", "navval", "navtest", "navhard", "navsafe")
 EVAL_SPLITS = ("navval", "navtest", "navhard", "navsafe")
-SCORING_MODES = ("none", "seg", "seg_unc", "vector_unc")
 BASELINES = ("constant_velocity", "pdm_closed")
-
-ScoringMode = Literal["none", "seg", "seg_unc", "vector_unc"]
 
 
 def _positive(name: str, value: float) -> None:
@@ -30,11 +31,11 @@ def _non_negative(name: str, value: float) -> None:
 
 @dataclass
 class VariantConfig:
-    """Which ablation row (paper Tables 3-4) this run is: the heads and losses on, and the scoring mode.
+    """Which ablation row (paper Tables 3-4) this run is: which heads are trained and which losses are on.
 
-    The segmentation head and the detection head are always on (the BEV encoder of every row); the
-    switches below add the uncertainty head, the vector-map head, the lane losses, and pick how the
-    planner weights its candidates.
+    The segmentation and detection heads are always trained (the BEV encoder of every row); the switches
+    add the uncertainty (sigma) head, the vector-map head and the lane losses. The planner's scoring mode
+    lives in ``planner.scoring.mode``; ``SuperADConfig`` checks that it agrees with these switches.
     """
 
     name: str = "full"
@@ -45,14 +46,6 @@ class VariantConfig:
     """Add the vectorised-map head with Laplace scales (UncAD-style), trained with the Laplace NLL."""
     lane_regularization: bool = True
     """Train the lane-following intent head and add L_intent and L_center."""
-    scoring: ScoringMode = "seg_unc"
-    """Candidate weighting: none, seg (drivable probability), seg_unc (S_safe) or vector_unc (map scales)."""
-
-    def __post_init__(self) -> None:
-        if self.scoring == "seg_unc" and not self.seg_uncertainty:
-            raise ValueError("scoring 'seg_unc' needs seg_uncertainty: true (S_safe is built from sigma)")
-        if self.scoring == "vector_unc" and not self.vector_map:
-            raise ValueError("scoring 'vector_unc' needs vector_map: true")
 
 
 @dataclass
@@ -124,13 +117,10 @@ class LossConfig:
     """lambda_intent: lane-following intent loss L_intent (only with ``lane_regularization``)."""
     center: float = 0.1
     """lambda_center: centerline-distance loss L_center (only with ``lane_regularization``)."""
-    perc_samples: int = 8
-    """T, the Monte-Carlo logit samples in L_perc."""
 
     def __post_init__(self) -> None:
         for name in ("perc", "focal", "dice", "det", "vector", "cls", "traj", "rank", "intent", "center"):
             _non_negative(name, getattr(self, name))
-        _positive("perc_samples", self.perc_samples)
 
 
 @dataclass
@@ -261,7 +251,13 @@ class SuperADConfig:
     seed: int = 0
     """Seed of the run's randomness (weights, batches, diffusion noise); scenes have their own seed."""
     variant: VariantConfig = field(default_factory=VariantConfig)
-    """Ablation switches (heads, losses, scoring)."""
+    """Ablation switches (heads and losses; the scoring mode is ``planner.scoring.mode``)."""
+    scenes: SceneConfig = field(default_factory=SceneConfig)
+    """The scene generator (superad_scenes): cameras, image size, BEV grid, map sizes."""
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    """The BEV perception model (superad_perception); its grid must equal ``scenes.bev``."""
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    """The diffusion planner and candidate scoring (superad_planning)."""
     data: DataConfig = field(default_factory=DataConfig)
     """Scene cache and loaders."""
     loss: LossConfig = field(default_factory=LossConfig)
@@ -274,3 +270,33 @@ class SuperADConfig:
     """Evaluation protocol."""
     logging: LoggingConfig = field(default_factory=LoggingConfig)
     """MLflow tracking."""
+
+    def __post_init__(self) -> None:
+        check_consistent(self)
+
+
+def _grid_tuple(grid: object) -> tuple[float, ...]:
+    return tuple(float(getattr(grid, k)) for k in ("x_min", "x_max", "y_min", "y_max", "resolution"))
+
+
+def check_consistent(cfg: SuperADConfig) -> None:
+    """Raise ValueError naming the fields where the packages' configs or the variant disagree."""
+    grid, bev = _grid_tuple(cfg.perception.grid), _grid_tuple(cfg.scenes.bev)
+    if grid != bev:
+        raise ValueError(f"perception.grid {grid} must equal scenes.bev {bev}")
+    p, s = cfg.perception, cfg.scenes
+    pairs = (
+        ("planner.feature_channels", cfg.planner.feature_channels, "perception.embed_dim", p.embed_dim),
+        ("perception.num_map_elements", p.num_map_elements, "scenes.map_elements", s.map_elements),
+        ("perception.num_map_points", p.num_map_points, "scenes.map_points", s.map_points),
+        ("perception.num_det_queries", p.num_det_queries, "scenes.max_agents", s.max_agents),
+        ("planner.num_poses", cfg.planner.num_poses, "the contract's 8 poses", 8),
+    )
+    for name_a, a, name_b, b in pairs:
+        if a != b:
+            raise ValueError(f"{name_a} ({a}) must equal {name_b} ({b})")
+    mode = cfg.planner.scoring.mode
+    if mode == "seg_unc" and not cfg.variant.seg_uncertainty:
+        raise ValueError("planner.scoring.mode 'seg_unc' needs variant.seg_uncertainty: true")
+    if mode == "vector_unc" and not cfg.variant.vector_map:
+        raise ValueError("planner.scoring.mode 'vector_unc' needs variant.vector_map: true")
