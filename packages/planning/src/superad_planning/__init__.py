@@ -1,6 +1,7 @@
 """SUPER-AD planner: anchors, truncated diffusion decoder, uncertainty-aware candidate scoring."""
 
 from superad_planning.anchors import anchors_hash, fit_anchors, load_anchors, read_trajectories, save_anchors
+from superad_planning.centerline import CENTERLINE_CLASS, centerline_distance_map
 from superad_planning.config import PlannerConfig, ScoringConfig
 from superad_planning.decoder import LayerPrediction
 from superad_planning.grid import BevGrid, sample_bev, to_grid_coords
@@ -12,6 +13,7 @@ from superad_planning.vector_scoring import VectorMap, vector_violations
 __version__ = "0.1.0"
 
 __all__ = [
+    "CENTERLINE_CLASS",
     "BevGrid",
     "CandidateScores",
     "DiffusionPlanner",
@@ -24,6 +26,7 @@ __all__ = [
     "TruncatedDDIM",
     "VectorMap",
     "anchors_hash",
+    "centerline_distance_map",
     "fit_anchors",
     "load_anchors",
     "map_score_fn",
