@@ -14,6 +14,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from superad_losses.checks import check_class_target
 from superad_losses.reduction import Reduction, masked_reduce
 
 
@@ -95,19 +96,6 @@ def softmax_focal_loss(
 
 
 def _target_log_prob(logits: torch.Tensor, target: torch.Tensor, who: str) -> torch.Tensor:
-    """log softmax(logits)[target] along the class axis 1, with shape checks; returns (B, ...)."""
-    if logits.dim() < 2:
-        raise ValueError(f"{who}: logits need a class axis 1, got shape {tuple(logits.shape)}")
-    if target.shape != logits.shape[:1] + logits.shape[2:]:
-        raise ValueError(
-            f"{who}: target shape {tuple(target.shape)} does not match logits {tuple(logits.shape)} "
-            "without its class axis"
-        )
-    if target.dtype not in (torch.int64, torch.int32, torch.uint8):
-        raise TypeError(f"{who}: target must be an integer class tensor, got {target.dtype}")
-    target = target.long()
-    k = logits.shape[1]
-    if target.numel() and (int(target.min()) < 0 or int(target.max()) >= k):
-        lo, hi = int(target.min()), int(target.max())
-        raise ValueError(f"{who}: target classes must lie in [0, {k}), got [{lo}, {hi}]")
+    """log softmax(logits)[target] along the class axis 1; returns (B, ...)."""
+    target = check_class_target(logits, target, who)
     return F.log_softmax(logits, dim=1).gather(1, target.unsqueeze(1)).squeeze(1)

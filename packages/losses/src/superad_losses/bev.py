@@ -1,0 +1,108 @@
+"""L_BEV (paper Sec. 3.3) = l_perc L_perc + l_focal L_focal + l_dice L_dice + l_det L_det (l = lambda).
+
+Takes plain tensors (the contracts.md names), so the training code can pass a `PerceptionOutput`'s
+fields and a batch of scene targets without this package importing perception. The vector-map NLL
+(the "Vector Unc" baseline) joins when its weight is positive and its targets are given.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from superad_losses.detection import detection_loss
+from superad_losses.dice import dice_loss
+from superad_losses.focal import softmax_focal_loss
+from superad_losses.heteroscedastic import mc_perception_loss
+from superad_losses.vector_map import vector_map_loss
+
+
+@dataclass(frozen=True)
+class BEVLossWeights:
+    """Weights of the L_BEV terms; a zero weight skips computing that term."""
+
+    perc: float = 1.0
+    """lambda_perc on L_perc (Eq. 1); 0 with `deterministic` callers trains mu by focal/dice only."""
+    focal: float = 1.0
+    """lambda_focal on the softmax focal loss of seg_mu."""
+    dice: float = 1.0
+    """lambda_dice on the soft Dice loss of softmax(seg_mu)."""
+    det: float = 1.0
+    """lambda_det on the Hungarian detection loss."""
+    map: float = 0.0
+    """Weight of the vector-map Laplace NLL + class loss (the Vector Unc baseline); 0 = off."""
+    focal_gamma: float = 2.0
+    """Focusing exponent of the segmentation focal loss."""
+    det_box: float = 1.0
+    """Weight of the L1 box term inside L_det (the existence BCE has weight 1)."""
+
+
+def bev_loss(
+    seg_mu: torch.Tensor,
+    seg_sigma: torch.Tensor | None,
+    bev_semantic: torch.Tensor,
+    det_boxes: torch.Tensor,
+    det_logits: torch.Tensor,
+    agent_boxes: torch.Tensor,
+    agent_mask: torch.Tensor,
+    *,
+    weights: BEVLossWeights | None = None,
+    samples: int = 10,
+    generator: torch.Generator | None = None,
+    valid: torch.Tensor | None = None,
+    map_points: torch.Tensor | None = None,
+    map_scale: torch.Tensor | None = None,
+    map_logits: torch.Tensor | None = None,
+    map_polylines: torch.Tensor | None = None,
+    map_labels: torch.Tensor | None = None,
+    map_mask: torch.Tensor | None = None,
+) -> dict[str, torch.Tensor]:
+    """All BEV loss terms and their weighted sum under "total" (each a scalar tensor).
+
+    Args:
+        seg_mu, seg_sigma: (B, 7, H, W); seg_sigma=None (deterministic ablation) makes L_perc plain CE.
+        bev_semantic: (B, H, W) int64 targets; valid: optional (B, H, W) ignore mask.
+        det_boxes (B, Q, 5), det_logits (B, Q); agent_boxes (B, G, 5), agent_mask (B, G) bool.
+        map_*: the vector-map predictions and targets, needed when weights.map > 0.
+    """
+    w = weights if weights is not None else BEVLossWeights()
+    terms: dict[str, torch.Tensor] = {}
+    zero = seg_mu.sum() * 0.0
+    if w.perc:
+        sigma = seg_sigma if seg_sigma is not None else torch.zeros_like(seg_mu)
+        terms["perc"] = mc_perception_loss(
+            seg_mu,
+            sigma,
+            bev_semantic,
+            samples=samples if seg_sigma is not None else 1,
+            generator=generator,
+            valid=valid,
+        )
+    if w.focal:
+        terms["focal"] = softmax_focal_loss(seg_mu, bev_semantic, gamma=w.focal_gamma, valid=valid)
+    if w.dice:
+        terms["dice"] = dice_loss(seg_mu, bev_semantic, valid=valid)
+    if w.det:
+        det = detection_loss(det_boxes, det_logits, agent_boxes, agent_mask, box_weight=w.det_box)
+        terms["det"], terms["det_cls"], terms["det_box"] = det.total, det.cls, det.box
+    if w.map:
+        needed = (map_points, map_scale, map_logits, map_polylines, map_labels, map_mask)
+        if any(t is None for t in needed):
+            raise ValueError(
+                "bev_loss: weights.map > 0 needs map_points, map_scale, map_logits and the map targets"
+            )
+        vm = vector_map_loss(map_points, map_scale, map_logits, map_polylines, map_labels, map_mask)
+        terms["map"], terms["map_nll"], terms["map_cls"] = vm.total, vm.nll, vm.cls
+    total = zero
+    for name, weight in (
+        ("perc", w.perc),
+        ("focal", w.focal),
+        ("dice", w.dice),
+        ("det", w.det),
+        ("map", w.map),
+    ):
+        if name in terms:
+            total = total + weight * terms[name]
+    terms["total"] = total
+    return terms
