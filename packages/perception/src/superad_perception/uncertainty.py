@@ -26,8 +26,6 @@ from superad_perception.grid import BEVGrid
 
 #: Default drivable set (road, centerline), as contracts.md.
 DEFAULT_DRIVABLE: tuple[int, ...] = (1, 3)
-#: Probabilities are clamped this far from 0 and 1 before log2, so H is finite and exactly 0 at p in {0, 1}.
-_EPS = 1e-12
 
 
 def draw_noise(
@@ -80,8 +78,12 @@ def positive_prob(
 
 def group_entropy(p_pos: torch.Tensor) -> torch.Tensor:
     """H_group in bits: binary entropy of p_pos, 0 at p_pos in {0, 1}, 1 at 0.5."""
-    p = p_pos.clamp(_EPS, 1 - _EPS)
-    h = -(p * torch.log2(p) + (1 - p) * torch.log2(1 - p))
+    p = p_pos.clamp(0.0, 1.0)
+    q = 1 - p
+    # Clamping only inside the logs keeps 0 * log 0 = 0 exact (1 - 1e-12 rounds to 1 in float32) and
+    # the gradient finite at the end points.
+    tiny = torch.finfo(p.dtype).tiny
+    h = -(p * torch.log2(p.clamp_min(tiny)) + q * torch.log2(q.clamp_min(tiny)))
     return h.clamp(0.0, 1.0)
 
 
