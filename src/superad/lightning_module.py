@@ -1,0 +1,108 @@
+"""The thin LightningModule: one shared step over ``DrivingModel`` and ``Objective``, optimiser from config.
+
+Hyperparameters are stored as plain dicts (the resolved config tree and the anchors as nested lists), so
+``load_from_checkpoint`` works under torch's ``weights_only`` default and a checkpoint alone rebuilds the
+run's model.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import lightning.pytorch as pl
+import numpy as np
+import torch
+
+from superad.config import SuperADConfig, config_from_dict, config_to_dict
+from superad.scene_data.batch import Batch
+from superad.modeling.driving_model import DrivingModel, DrivingOutput
+from superad.modeling.nan_guard import NonFiniteLossError, check_finite, first_non_finite
+from superad.modeling.objective import Objective
+from superad.modeling.schedule import warmup_cosine_factor
+
+
+def inference_generator(seed: int, batch_index: int) -> torch.Generator:
+    """The CPU generator of the planner's inference noise for one batch: a pure function of (seed, index)."""
+    return torch.Generator().manual_seed(seed * 1_000_003 + batch_index)
+
+
+class SuperADModule(pl.LightningModule):
+    """Trains ``DrivingModel`` on the SUPER-AD objective; validation returns the chosen trajectories."""
+
+    def __init__(self, config: dict[str, Any], anchors: list) -> None:
+        super().__init__()
+        self.save_hyperparameters({"config": config, "anchors": anchors})
+        self.cfg: SuperADConfig = config_from_dict(config)
+        self.model = DrivingModel(self.cfg, np.asarray(anchors, dtype=np.float32))
+        self.objective = Objective(self.cfg)
+
+    @classmethod
+    def from_config(cls, cfg: SuperADConfig, anchors: np.ndarray) -> SuperADModule:
+        """A fresh module for ``cfg`` with k-means ``anchors`` (K, 8, 3)."""
+        return cls(config_to_dict(cfg), np.asarray(anchors, dtype=np.float32).tolist())
+
+    def forward(self, batch: Batch) -> DrivingOutput:
+        """Inference on a batch (perception, diffusion, selection)."""
+        return self.model.plan(batch)
+
+    def _step(self, batch: Batch, stage: str) -> tuple[torch.Tensor, DrivingOutput]:
+        output = self.model(batch)
+        terms = self.objective(output, batch, self.model)
+        bad = first_non_finite(terms)
+        # Every rank must agree to stop, else the healthy ranks wait forever in the next all-reduce.
+        if self.trainer.strategy.reduce_boolean_decision(bad is not None, all=False):
+            if bad is None:
+                raise NonFiniteLossError(
+                    f"a loss term became non-finite on another rank at step {self.global_step}"
+                )
+            check_finite(terms, step=self.global_step)
+        total = self.objective.total(terms)
+        size = len(batch["token"])
+        train = stage == "train"
+        for name, value in {**terms, "loss": total}.items():
+            self.log(
+                f"{stage}/{name}",
+                value.detach(),
+                on_step=train,
+                on_epoch=True,
+                prog_bar=name == "loss",
+                batch_size=size,
+                sync_dist=not train,
+            )
+        return total, output
+
+    def training_step(self, batch: Batch, batch_idx: int) -> torch.Tensor:
+        """Weighted total loss; every term logged as ``train/<term>``."""
+        loss, _ = self._step(batch, "train")
+        self.log("train/lr", self.trainer.optimizers[0].param_groups[0]["lr"], on_step=True, on_epoch=False)
+        return loss
+
+    def validation_step(self, batch: Batch, batch_idx: int) -> dict[str, Any]:
+        """Validation losses, plus the chosen trajectories for the EPDMS callback."""
+        _, output = self._step(batch, "val")
+        _, selection = self.model.select(
+            batch, output.perception, inference_generator(self.cfg.seed, batch_idx)
+        )
+        return {"token": list(batch["token"]), "trajectory": selection.chosen.detach().cpu()}
+
+    def configure_optimizers(self) -> dict[str, Any]:
+        """AdamW with per-step linear warmup then cosine decay to ``optim.min_lr``."""
+        o = self.cfg.optim
+        decay, no_decay = [], []
+        for name, param in self.named_parameters():
+            if param.requires_grad:
+                (no_decay if param.ndim <= 1 or name.endswith(".bias") else decay).append(param)
+        optimizer = torch.optim.AdamW(
+            [{"params": decay, "weight_decay": o.weight_decay}, {"params": no_decay, "weight_decay": 0.0}],
+            lr=o.lr,
+            betas=o.betas,
+        )
+        total = max(1, int(self.trainer.estimated_stepping_batches))
+        warmup = min(o.warmup_steps, max(0, total - 1))
+        ratio = o.min_lr / o.lr
+
+        def factor(step: int) -> float:
+            return warmup_cosine_factor(step, warmup_steps=warmup, total_steps=total, min_ratio=ratio)
+
+        scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
+        return {"optimizer": optimizer, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}

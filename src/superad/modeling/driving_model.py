@@ -1,0 +1,117 @@
+"""The end-to-end driving model: ``BEVPerception`` feeding ``DiffusionPlanner``, scored per the variant.
+
+The models live in the packages; this module only wires them: the perception tensors become planner
+inputs (contracts.md, perception -> planning), and at inference the variant's scoring mode picks the
+candidate through a score function built from the segmentation read-out (``seg``: deterministic drivable
+probability; ``seg_unc``: S_safe) or the predicted vector map (``vector_unc``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import nn
+
+from superad.config import SuperADConfig
+from superad.scene_data.batch import Batch, images_to_float
+from superad_perception import BEVPerception, PerceptionOutput
+from superad_perception.uncertainty import make_score_fn
+from superad_planning.grid import BevGrid
+from superad_planning.model import DiffusionPlanner, PlannerInputs, PlannerOutput
+from superad_planning.scoring import CandidateScores
+from superad_planning.vector_scoring import VectorMap
+
+
+@dataclass
+class DrivingOutput:
+    """Everything one forward pass produces, batch B (ego frame)."""
+
+    perception: PerceptionOutput
+    """Perception tensors (BEV features, seg mu/sigma, detections, vector map)."""
+    planner: PlannerOutput
+    """Candidates (B, K, 8, 3), confidence logits (B, K), intent logits (B, K, 8), per-layer outputs."""
+    selection: CandidateScores | None = None
+    """Inference only: the chosen trajectory (B, 8, 3) and the per-candidate scores behind it."""
+
+
+def planner_grid(cfg: SuperADConfig) -> BevGrid:
+    """The planner's copy of the BEV grid (the same values as ``perception.grid`` and ``scenes.bev``)."""
+    return BevGrid(**dataclasses.asdict(cfg.perception.grid))
+
+
+class DrivingModel(nn.Module):
+    """Camera images -> BEV perception -> truncated-diffusion candidates -> variant-specific selection."""
+
+    def __init__(self, cfg: SuperADConfig, anchors: np.ndarray) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.perception = BEVPerception(cfg.perception)
+        self.planner = DiffusionPlanner(cfg.planner, planner_grid(cfg), anchors)
+
+    def perceive(self, batch: Batch) -> PerceptionOutput:
+        """Perception on the batch's uint8 images, intrinsics and extrinsics."""
+        images = images_to_float(batch["images"])
+        return self.perception(images, batch["intrinsics"], batch["cam_to_ego"])
+
+    def planner_inputs(self, batch: Batch, perception: PerceptionOutput) -> PlannerInputs:
+        """The contracts.md perception -> planning tensors plus the ego status."""
+        return PlannerInputs(
+            bev_features=perception.bev_features,
+            agent_queries=perception.agent_queries,
+            ego_status=batch["ego_status"],
+        )
+
+    def forward(self, batch: Batch, generator: torch.Generator | None = None) -> DrivingOutput:
+        """Training pass: perception, then one planner decoder call on noised anchors."""
+        perception = self.perceive(batch)
+        planner = self.planner.forward_train(self.planner_inputs(batch, perception), generator)
+        return DrivingOutput(perception, planner)
+
+    def score_fn(self, perception: PerceptionOutput) -> Callable[[torch.Tensor], torch.Tensor] | None:
+        """The variant's map score ``(B, M, 2) -> (B, M)`` in [0, 1], or None for ``none``/``vector_unc``."""
+        mode = self.cfg.planner.scoring.mode
+        outside = self.cfg.planner.scoring.outside_score
+        drivable = self.cfg.perception.drivable_classes
+        grid = self.cfg.perception.grid
+        if mode == "seg":
+            return make_score_fn(
+                perception.seg_mu, None, grid, mode="drivable", drivable=drivable, outside=outside
+            )
+        if mode == "seg_unc":
+            return make_score_fn(
+                perception.seg_mu,
+                perception.seg_sigma,
+                grid,
+                mode="safe",
+                samples=self.cfg.perception.mc_samples,
+                seed=self.cfg.seed,
+                drivable=drivable,
+                outside=outside,
+            )
+        return None
+
+    @torch.no_grad()
+    def select(
+        self, batch: Batch, perception: PerceptionOutput, generator: torch.Generator | None = None
+    ) -> tuple[PlannerOutput, CandidateScores]:
+        """Truncated DDIM from the anchors and candidate selection by the variant's scoring mode."""
+        vector_map = None
+        if self.cfg.planner.scoring.mode == "vector_unc":
+            vector_map = VectorMap(perception.map_points, perception.map_scale, perception.map_logits)
+        return self.planner.plan(
+            self.planner_inputs(batch, perception),
+            score_fn=self.score_fn(perception),
+            vector_map=vector_map,
+            generator=generator,
+        )
+
+    @torch.no_grad()
+    def plan(self, batch: Batch, generator: torch.Generator | None = None) -> DrivingOutput:
+        """Inference: perception, then ``select``; ``selection.chosen`` is the driven trajectory (B, 8, 3)."""
+        perception = self.perceive(batch)
+        planner, selection = self.select(batch, perception, generator)
+        return DrivingOutput(perception, planner, selection)

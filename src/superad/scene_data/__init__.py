@@ -1,0 +1,1 @@
+"""Scene caches as torch data: building a missing cache, the Dataset and the Lightning DataModule."""

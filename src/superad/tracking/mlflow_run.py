@@ -1,0 +1,168 @@
+"""The MLflow run of one training: store, experiment, run creation or reuse, params, tags, tables.
+
+We create the run ourselves (``MlflowClient.create_run``) and hand its id to Lightning's logger, so the
+same code path serves fresh runs, nested child runs of a sweep (tag ``mlflow.parentRunId``), resumed runs
+(the same run id again) and DDP ranks (which must not create runs of their own).
+"""
+
+from __future__ import annotations
+
+import importlib.metadata
+import subprocess
+from collections.abc import Mapping
+from pathlib import Path
+
+import mlflow
+import pandas as pd
+from lightning.pytorch.loggers import MLFlowLogger
+from mlflow.tracking import MlflowClient
+
+from superad.config import SuperADConfig, config_fingerprint, config_to_yaml, flat_params
+from superad.paths import REPO_ROOT, default_tracking_uri, runs_dir
+
+#: Distributions whose versions are recorded as run tags.
+VERSIONED_DISTRIBUTIONS = (
+    "superad",
+    "superad-eval",
+    "superad-scenes",
+    "superad-losses",
+    "superad-perception",
+    "superad-planning",
+    "torch",
+    "lightning",
+    "mlflow",
+    "numpy",
+)
+
+
+def tracking_uri(cfg: SuperADConfig) -> str:
+    """The config's tracking URI, else ``$MLFLOW_TRACKING_URI``, else ``sqlite:///<runs>/mlflow.db``."""
+    uri = cfg.logging.tracking_uri or default_tracking_uri()
+    if uri.startswith("sqlite:///"):
+        Path(uri[len("sqlite:///") :]).parent.mkdir(parents=True, exist_ok=True)
+    return uri
+
+
+def artifact_location(cfg: SuperADConfig) -> str:
+    """Artifact root for a new experiment: the config's, else ``<runs>/artifacts/<experiment>``."""
+    if cfg.logging.artifact_location:
+        return cfg.logging.artifact_location
+    return (runs_dir() / "artifacts" / cfg.logging.experiment).resolve().as_uri()
+
+
+def ensure_experiment(client: MlflowClient, cfg: SuperADConfig) -> str:
+    """The id of the config's experiment, created (with our artifact root) when missing."""
+    found = client.get_experiment_by_name(cfg.logging.experiment)
+    if found is not None:
+        if found.lifecycle_stage == "deleted":
+            client.restore_experiment(found.experiment_id)
+        return found.experiment_id
+    try:
+        return client.create_experiment(cfg.logging.experiment, artifact_location=artifact_location(cfg))
+    except mlflow.exceptions.MlflowException:
+        # Another sweep worker created it between our lookup and our create.
+        found = client.get_experiment_by_name(cfg.logging.experiment)
+        if found is None:
+            raise
+        return found.experiment_id
+
+
+def git_commit() -> tuple[str, bool]:
+    """(commit hash, whether the tree has uncommitted changes); ("unknown", False) outside a checkout."""
+    try:
+        sha = subprocess.run(
+            ["git", "-C", str(REPO_ROOT), "rev-parse", "HEAD"], capture_output=True, text=True, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "-C", str(REPO_ROOT), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown", False
+    return sha, bool(dirty)
+
+
+def run_tags(cfg: SuperADConfig) -> dict[str, str]:
+    """Versions, git commit, profile, variant and config fingerprint of a run."""
+    sha, dirty = git_commit()
+    tags = {
+        "mlflow.source.git.commit": sha,
+        "superad.git_commit": sha,
+        "superad.git_dirty": str(dirty).lower(),
+        "superad.profile": cfg.profile,
+        "superad.variant": cfg.variant.name,
+        "superad.fingerprint": config_fingerprint(cfg),
+    }
+    for dist in VERSIONED_DISTRIBUTIONS:
+        try:
+            tags[f"version.{dist}"] = importlib.metadata.version(dist)
+        except importlib.metadata.PackageNotFoundError:
+            tags[f"version.{dist}"] = "not installed"
+    return tags
+
+
+def create_run(
+    cfg: SuperADConfig,
+    *,
+    parent_run_id: str | None = None,
+    run_name: str | None = None,
+    tags: Mapping[str, str] | None = None,
+) -> str:
+    """A new RUNNING run with the resolved config as params and YAML artifact; returns its id."""
+    client = MlflowClient(tracking_uri(cfg))
+    experiment_id = ensure_experiment(client, cfg)
+    all_tags = run_tags(cfg)
+    if parent_run_id:
+        all_tags["mlflow.parentRunId"] = parent_run_id
+    all_tags.update({str(k): str(v) for k, v in (tags or {}).items()})
+    name = run_name or f"{cfg.profile}-{cfg.variant.name}"
+    run = client.create_run(experiment_id, run_name=name, tags=all_tags)
+    run_id = run.info.run_id
+    params = flat_params(cfg)
+    items = sorted(params.items())
+    for start in range(0, len(items), 100):
+        chunk = items[start : start + 100]
+        client.log_batch(run_id, params=[mlflow.entities.Param(k, v[:6000]) for k, v in chunk])
+    client.log_text(run_id, config_to_yaml(cfg), "config.yaml")
+    return run_id
+
+
+def reopen_run(cfg: SuperADConfig, run_id: str) -> None:
+    """Mark an existing run RUNNING again (a resumed training); errors if it does not exist."""
+    client = MlflowClient(tracking_uri(cfg))
+    client.get_run(run_id)  # raises MlflowException naming the id when missing
+    client.update_run(run_id, status="RUNNING")
+
+
+def finish_run(cfg: SuperADConfig, run_id: str, status: str) -> None:
+    """Terminate the run with ``FINISHED``, ``FAILED`` or ``KILLED``."""
+    MlflowClient(tracking_uri(cfg)).set_terminated(run_id, status)
+
+
+def log_results_table(cfg: SuperADConfig, run_id: str, table: pd.DataFrame, name: str) -> None:
+    """Log ``table`` as an MLflow table (``tables/<name>.json``) and as CSV (``tables/<name>.csv``)."""
+    client = MlflowClient(tracking_uri(cfg))
+    client.log_table(run_id, data=table, artifact_file=f"tables/{name}.json")
+    client.log_text(run_id, table.to_csv(index=False), f"tables/{name}.csv")
+
+
+class RunLogger(MLFlowLogger):
+    """Lightning's MLflow logger bound to a run we created, which it must not terminate.
+
+    Lightning's ``finalize`` marks the run FINISHED at the end of ``fit``; the test evaluation and the
+    artifacts come after that, so the run is closed by ``finish_run`` instead.
+    """
+
+    def __init__(self, cfg: SuperADConfig, run_id: str) -> None:
+        super().__init__(
+            experiment_name=cfg.logging.experiment,
+            tracking_uri=tracking_uri(cfg),
+            run_id=run_id,
+            log_model=False,
+        )
+
+    def finalize(self, status: str = "success") -> None:
+        """Leave the run open (see the class docstring)."""
+        return None
