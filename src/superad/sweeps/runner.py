@@ -1,0 +1,296 @@
+"""``run_sweep``: prepare a study, run its workers, and publish the results table when it is complete.
+
+One invocation: (1) under the study lock, create or load the Optuna study, create or reuse its MLflow
+parent run and queue every unfinished cell; (2) run ``options.workers`` workers (in this process when 1,
+else spawned processes) while a progress bar follows the storage; (3) when every cell is done, build the
+table from the trials, write CSV / Markdown / PNG under ``<runs>/sweeps/<study>/`` and log them on the
+parent run. Other invocations (shells, machines) may work on the same storage at the same time.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import multiprocessing as mp
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import optuna
+import pandas as pd
+from tqdm import tqdm
+
+from superad.paths import runs_dir
+from superad.sweeps.chart import ablation_chart, search_chart
+from superad.sweeps.objective import Objective, train_and_evaluate
+from superad.sweeps.plan import SweepOptions, SweepPlan, build_plan
+from superad.sweeps.results import CellResult, ablation_table, render_table, search_table, std_column
+from superad.sweeps.scheduler import (
+    CELL_ATTR,
+    METRICS_ATTR,
+    RUN_ATTR,
+    QueueSummary,
+    cell_states,
+    open_study,
+    summarize,
+    update_queue,
+)
+from superad.sweeps.spec import StudySpec
+from superad.sweeps.storage import StudyLock, default_storage_url, make_storage
+from superad.sweeps.tracking import ensure_parent_run, finish_parent, publish_table
+from superad.sweeps.worker import LOG, SweepWorker, configure_logging, worker_main
+
+
+@dataclass
+class SweepResult:
+    """What ``run_sweep`` did and produced."""
+
+    study_name: str
+    """Optuna study name."""
+    parent_run_id: str
+    """MLflow parent run."""
+    complete: bool
+    """Every cell is done and the table was published."""
+    summary: QueueSummary
+    """Cell counts at the end."""
+    table: pd.DataFrame | None = None
+    """The results table (complete studies only)."""
+    table_text: str = ""
+    """The table as Markdown (what the CLI prints)."""
+    artifacts: dict[str, Path] = field(default_factory=dict)
+    """Local copies of the published files: csv, md, png."""
+    problems: list[str] = field(default_factory=list)
+    """Why the study is not complete (failed cells, cells still running elsewhere)."""
+    wall_s: float = 0.0
+    """Wall time of this invocation in seconds."""
+
+
+def output_dir(plan: SweepPlan) -> Path:
+    """Local folder of a study's published files: ``<runs>/sweeps/<study name>``."""
+    return runs_dir() / "sweeps" / plan.study_name
+
+
+def prepare(plan: SweepPlan, started_at: dt.datetime) -> tuple[optuna.Study, str]:
+    """Create or load the study, its parent run, and queue every unfinished cell (under the lock)."""
+    opts = plan.options
+    storage = make_storage(
+        plan.storage_url, heartbeat_interval=opts.heartbeat_interval, grace_period=opts.grace_period
+    )
+    lock = StudyLock(plan.storage_url, plan.study_name)
+    try:
+        with lock:
+            study = open_study(plan, storage, create=True)
+            parent = ensure_parent_run(plan, study)
+            update_queue(study, plan, resume=True, started_at=started_at)
+    finally:
+        lock.dispose()
+    return study, parent
+
+
+def grid_results(study: optuna.Study, plan: SweepPlan) -> list[CellResult]:
+    """Final metrics of every finished planned cell (its first COMPLETE trial)."""
+    results = []
+    states = cell_states(study)
+    for cell in plan.cells:
+        state = states.get(cell.key)
+        trial = state.finished("grid") if state else None
+        if trial is not None:
+            metrics = trial.user_attrs[METRICS_ATTR]
+            results.append(
+                CellResult(
+                    cell.params["row"], cell.params["seed"], metrics, trial.user_attrs.get(RUN_ATTR, "")
+                )
+            )
+    return results
+
+
+def search_trials(study: optuna.Study) -> list[dict[str, object]]:
+    """Finished trials of a search (one per cell: the one that finished it) as plain dicts."""
+    trials = []
+    for state in cell_states(study).values():
+        trial = state.finished("tpe")
+        if trial is not None:
+            trials.append(
+                {
+                    "number": trial.number,
+                    "state": trial.state.name,
+                    "value": trial.value,
+                    "params": dict(trial.params),
+                    "run_id": trial.user_attrs.get(RUN_ATTR, ""),
+                }
+            )
+    return trials
+
+
+def build_table(study: optuna.Study, plan: SweepPlan) -> pd.DataFrame:
+    """The study's results table from its trials."""
+    if plan.spec.kind == "grid":
+        return ablation_table(plan.spec, grid_results(study, plan))
+    return search_table(plan.spec, search_trials(study))
+
+
+def summary_metrics(spec: StudySpec, table: pd.DataFrame) -> dict[str, float]:
+    """Parent-run metrics: ``<row>/<split>/<METRIC>`` means and ``..._std`` (grid), or the best value."""
+    metrics: dict[str, float] = {}
+    if spec.kind == "grid":
+        for line in table[table["source"] == "ours"].to_dict("records"):
+            for metric in spec.table.columns:
+                metrics[f"{line['row']}/{line['split']}/{metric}"] = float(line[metric])
+                if pd.notna(line[std_column(metric)]):
+                    metrics[f"{line['row']}/{line['split']}/{metric}_std"] = float(line[std_column(metric)])
+    else:
+        assert spec.search is not None
+        complete = table[table["state"] == "COMPLETE"]
+        if len(complete):
+            metrics[f"best/{spec.search.metric}"] = float(complete[spec.search.metric].iloc[0])
+    return metrics
+
+
+def publish(
+    study: optuna.Study, plan: SweepPlan, parent_run_id: str
+) -> tuple[pd.DataFrame, str, dict[str, Path]]:
+    """Build the table, write CSV / Markdown / PNG locally and log them on the parent run."""
+    table = build_table(study, plan)
+    text = render_table(plan.spec, table)
+    out = output_dir(plan)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = {"csv": out / "results.csv", "md": out / "results.md", "png": out / "results.png"}
+    table.to_csv(paths["csv"], index=False)
+    paths["md"].write_text(text + "\n", encoding="utf-8")
+    if plan.spec.kind == "grid":
+        ablation_chart(plan.spec, table, paths["png"])
+    else:
+        search_chart(plan.spec, table, paths["png"])
+    publish_table(plan, parent_run_id, table, text, paths["png"], summary_metrics(plan.spec, table))
+    return table, text, paths
+
+
+class _Progress:
+    """A tqdm bar over the study's cells, fed from the storage (so it counts every worker's cells)."""
+
+    def __init__(self, plan: SweepPlan, study: optuna.Study) -> None:
+        self.plan = plan
+        self.study = study
+        first = summarize(study, plan)
+        self.bar = tqdm(
+            total=first.total,
+            initial=first.done,
+            desc=plan.study_name,
+            unit="cell",
+            disable=not plan.options.progress,
+            dynamic_ncols=True,
+        )
+        self._update(first)
+
+    def _update(self, summary: QueueSummary) -> None:
+        self.bar.n = summary.done
+        self.bar.set_postfix(running=summary.running, queued=summary.queued, failed=len(summary.failed))
+        self.bar.refresh()
+
+    def poll(self) -> QueueSummary:
+        summary = summarize(self.study, self.plan)
+        self._update(summary)
+        return summary
+
+    def close(self) -> None:
+        self.poll()
+        self.bar.close()
+
+
+def _run_processes(
+    plan: SweepPlan, objective: Objective, parent: str, started_at: dt.datetime, progress: _Progress
+) -> list[int]:
+    ctx = mp.get_context("spawn")  # fork would copy torch/MLflow/SQLAlchemy state into the workers
+    stop = ctx.Event()
+    procs = [
+        ctx.Process(
+            target=worker_main, args=(plan, objective, parent, started_at, stop), name=f"sweep-worker-{i}"
+        )
+        for i in range(plan.options.workers)
+    ]
+    for proc in procs:
+        proc.start()
+    try:
+        while any(p.is_alive() for p in procs):
+            for proc in procs:
+                proc.join(timeout=plan.options.poll_interval / len(procs))
+            progress.poll()
+    except KeyboardInterrupt:
+        # Ctrl-C reached the workers too (same process group); they fail their trials and exit.
+        stop.set()
+        for proc in procs:
+            proc.join()
+        raise
+    return [p.exitcode if p.exitcode is not None else -1 for p in procs]
+
+
+def run_sweep(
+    spec: StudySpec, options: SweepOptions | None = None, *, objective: Objective = train_and_evaluate
+) -> SweepResult:
+    """Run or resume a study until no cell is left for this invocation; publish the table when complete.
+
+    ``objective`` trains and evaluates one trial (default: ``run_training``); with several workers it must
+    be importable by reference (a module-level function), since workers are spawned processes.
+    """
+    options = options or SweepOptions()
+    configure_logging()
+    t0 = time.monotonic()
+    plan = build_plan(spec, options, storage_url=options.storage or default_storage_url())
+    started_at = dt.datetime.now()
+    study, parent = prepare(plan, started_at)
+    progress = _Progress(plan, study)
+    LOG.info(
+        "[%s] %d cells, %d done; storage %s; %d worker(s)",
+        plan.study_name, progress.bar.total, progress.bar.n, plan.storage_url, options.workers,
+    )  # fmt: skip
+    exit_codes: list[int] = []
+    try:
+        if options.workers == 1:
+            worker = SweepWorker(
+                plan, objective, parent_run_id=parent, started_at=started_at, after_trial=progress.poll
+            )
+            report = worker.run()
+            exit_codes = [1 if report.errors else 0]
+        else:
+            exit_codes = _run_processes(plan, objective, parent, started_at, progress)
+    except KeyboardInterrupt:
+        finish_parent(plan, parent, "KILLED")
+        progress.close()
+        raise
+    progress.close()
+    summary = summarize(study, plan)
+    result = SweepResult(
+        plan.study_name, parent, complete=False, summary=summary, wall_s=time.monotonic() - t0
+    )
+    if summary.done == summary.total and not summary.failed:
+        result.table, result.table_text, result.artifacts = publish(study, plan, parent)
+        result.complete = True
+        finish_parent(plan, parent, "FINISHED")
+    else:
+        result.problems = _problems(summary, exit_codes)
+        finish_parent(plan, parent, "FAILED" if summary.failed else "KILLED")
+    result.wall_s = time.monotonic() - t0
+    LOG.info(
+        "[%s] %s in %.0f s", plan.study_name, "complete" if result.complete else "incomplete", result.wall_s
+    )
+    return result
+
+
+def _problems(summary: QueueSummary, exit_codes: list[int]) -> list[str]:
+    lines = [f"cell {key} failed: {error}" for key, error in sorted(summary.failed.items())]
+    if summary.running or summary.queued:
+        lines.append(f"{summary.running} cell(s) still running and {summary.queued} queued on other workers")
+    bad = [c for c in exit_codes if c not in (0, 1)]
+    if bad:
+        lines.append(f"worker process(es) ended abnormally with exit codes {bad}")
+    lines.append(f"{summary.done}/{summary.total} cells done; run the same command again to resume")
+    return lines
+
+
+def cell_trial_numbers(study: optuna.Study) -> dict[str, list[tuple[int, str]]]:
+    """Cell key -> [(trial number, state name)], for diagnostics and tests."""
+    out: dict[str, list[tuple[int, str]]] = {}
+    for trial in study.get_trials(deepcopy=False):
+        key = trial.user_attrs.get(CELL_ATTR)
+        if key is not None:
+            out.setdefault(key, []).append((trial.number, trial.state.name))
+    return out

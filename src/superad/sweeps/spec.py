@@ -1,0 +1,286 @@
+"""Study definitions (``sweeps/*.yaml``): a typed, validated description of one Optuna study.
+
+A study is either an ablation *grid* (every table row at every seed: the paper's Tables 3 and 4) or a
+*tpe* search over config values (the lambda weights). The YAML names everything a run needs besides the
+code: profile, seeds, evaluation splits, the table's rows and columns and the paper's numbers beside them.
+``load_study_spec`` rejects unknown keys and bad values with the file and the dotted key in the message.
+"""
+
+from __future__ import annotations
+
+import itertools
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from superad.config import ConfigError, known_profiles, known_variants
+from superad.config.dataclass_tree import from_tree
+from superad.config.loading import read_yaml_mapping
+from superad.config.schema import EVAL_SPLITS
+
+#: Metric names the NAVSIM protocol reports per split (``<split>/<METRIC>`` in a training result).
+KNOWN_METRICS = ("NC", "DAC", "DDC", "TLC", "EP", "TTC", "LK", "HC", "EC", "C", "PDMS", "EPDMS")
+
+_STUDY_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]*$")
+
+
+class SweepSpecError(ValueError):
+    """A study YAML that does not fit the schema; the message names the file and the dotted key."""
+
+
+@dataclass
+class RowSpec:
+    """One table row of an ablation grid: a config variant, trained at every seed of the study."""
+
+    name: str
+    """Row key, unique within the study (Optuna parameter value and MLflow tag ``superad.row``)."""
+    label: str
+    """The method's name as the paper's table prints it, e.g. ``Our BEV Enc (Seg Unc)``."""
+    variant: str | None = None
+    """Config variant (``configs/variants/<variant>.yaml``) trained for this row; None means ``name``."""
+    paper: dict[str, float] = field(default_factory=dict)
+    """The paper's numbers for this row (NAVSIM, percent), keyed by metric; shown beside ours, labelled."""
+    overrides: tuple[str, ...] = ()
+    """Dotted config overrides for this row only, applied after the study's ``overrides``."""
+
+    @property
+    def config_variant(self) -> str:
+        """The variant name passed to ``load_config``."""
+        return self.variant or self.name
+
+
+@dataclass
+class TableSpec:
+    """The results table: which metrics are its columns and how our numbers are shown beside the paper's."""
+
+    title: str
+    """Heading of the table (Markdown, MLflow artifact and terminal report)."""
+    columns: tuple[str, ...]
+    """Metric names, in the paper's column order; each is read as ``<split>/<METRIC>`` from a trial."""
+    labels: dict[str, str] = field(default_factory=dict)
+    """Column header per metric where it differs from the metric name, e.g. ``{HC: "C (HC)"}``."""
+    percent: bool = True
+    """Our metrics are fractions in [0, 1]; show them times 100 to match the paper's percentages."""
+    paper_source: str = ""
+    """Where the paper's numbers come from (printed under the table, e.g. 'SUPER-AD Table 3, NAVSIM')."""
+    chart: tuple[str, ...] = ("EPDMS", "DAC")
+    """Metrics drawn in the bar-chart PNG, one panel each (rows on the x axis, one bar per split)."""
+    digits: int = 2
+    """Decimals printed for means, standard deviations and the paper's values."""
+
+    def header(self, metric: str) -> str:
+        """The column header of ``metric``."""
+        return self.labels.get(metric, metric)
+
+
+@dataclass
+class ParamSpec:
+    """One searched config value of a TPE study."""
+
+    key: str
+    """Dotted config key the sampled value is written to, e.g. ``loss.focal``."""
+    low: float
+    """Lower bound of the range (> 0 when ``log`` is true)."""
+    high: float
+    """Upper bound of the range (> low)."""
+    log: bool = True
+    """Sample log-uniformly (the loss weights span orders of magnitude)."""
+
+
+@dataclass
+class PrunerSpec:
+    """Median pruning of TPE trials from their intermediate validation scores (``val/EPDMS`` per epoch)."""
+
+    startup_trials: int = 3
+    """Trials that always run to the end before any trial is pruned."""
+    warmup_epochs: int = 1
+    """Validation epochs a trial always gets before it can be pruned."""
+
+
+@dataclass
+class SearchSpec:
+    """A TPE search: the variant trained, the budget, the objective and the searched ranges."""
+
+    n_trials: int
+    """Trials to finish (complete or pruned) in total, over all workers and resumes."""
+    params: dict[str, ParamSpec]
+    """Searched values: Optuna parameter name -> range and the config key it sets."""
+    variant: str = "full"
+    """Config variant every trial trains."""
+    metric: str = "navval/EPDMS"
+    """The objective: a key of the training result's metrics (``<split>/<METRIC>``)."""
+    direction: Literal["maximize", "minimize"] = "maximize"
+    """Optimisation direction of ``metric``."""
+    prune_metric: str | None = "val/EPDMS"
+    """Metric logged each validation epoch that the pruning callback watches; None turns pruning off."""
+    pruner: PrunerSpec = field(default_factory=PrunerSpec)
+    """Median-pruner settings."""
+    sampler_seed: int = 0
+    """Seed of the TPE sampler (the sequence of proposals is a function of it and the finished trials)."""
+
+
+@dataclass
+class StudySpec:
+    """One study: an ablation grid (rows x seeds) or a TPE search, with its evaluation and its table."""
+
+    study: str
+    """Optuna study name and MLflow parent-run name, e.g. ``ablation-unc`` (lowercase, digits, - and _)."""
+    kind: Literal["grid", "tpe"]
+    """``grid``: every row at every seed (GridSampler); ``tpe``: a search over ``search.params``."""
+    profile: str
+    """Default config profile (``configs/<profile>.yaml``); ``superad sweep --profile`` overrides it."""
+    seeds: tuple[int, ...]
+    """Training seeds. A grid runs every row at each (2+ for mean and std); a search uses exactly one."""
+    splits: tuple[str, ...]
+    """Splits evaluated after training (``eval.splits``); the table shows each of them."""
+    table: TableSpec
+    """The results table."""
+    description: str = ""
+    """What the study reproduces (shown in MLflow as the parent run's description)."""
+    overrides: tuple[str, ...] = ()
+    """Dotted config overrides for every trial, e.g. ``trainer.threads=1``."""
+    rows: tuple[RowSpec, ...] = ()
+    """Grid rows in table order (grid studies only)."""
+    search: SearchSpec | None = None
+    """The search (tpe studies only)."""
+    source: Path | None = None
+    """The YAML file this spec was read from (set by the loader)."""
+
+    def row(self, name: str) -> RowSpec:
+        """The row called ``name``."""
+        for row in self.rows:
+            if row.name == name:
+                return row
+        raise KeyError(f"study {self.study!r} has no row {name!r} (rows: {[r.name for r in self.rows]})")
+
+    def grid(self) -> dict[str, list[Any]]:
+        """The Optuna grid of a grid study: ``{"row": [...], "seed": [...]}``."""
+        if self.kind != "grid":
+            raise ValueError(f"study {self.study!r} is a {self.kind} study, it has no grid")
+        return {"row": [r.name for r in self.rows], "seed": list(self.seeds)}
+
+    def cells(self) -> list[dict[str, Any]]:
+        """Every grid cell as Optuna parameters, rows in table order, seeds inner."""
+        grid = self.grid()
+        return [{"row": r, "seed": s} for r, s in itertools.product(grid["row"], grid["seed"])]
+
+
+def _check(condition: bool, key: str, message: str) -> None:
+    if not condition:
+        raise SweepSpecError(f"'{key}': {message}")
+
+
+def _check_metric(key: str, metric: str) -> None:
+    _check(metric in KNOWN_METRICS, key, f"unknown metric {metric!r} (known: {', '.join(KNOWN_METRICS)})")
+
+
+def _check_split_metric(key: str, value: str) -> None:
+    split, sep, metric = value.partition("/")
+    _check(bool(sep), key, f"{value!r} is not of the form <split>/<METRIC>, e.g. navval/EPDMS")
+    _check(split in EVAL_SPLITS + ("val",), key, f"unknown split {split!r} in {value!r}")
+    _check_metric(key, metric)
+
+
+def validate_spec(spec: StudySpec) -> None:
+    """Cross-field checks of a parsed spec; raises ``SweepSpecError`` naming the dotted key."""
+    _check(
+        bool(_STUDY_NAME.match(spec.study)),
+        "study",
+        f"{spec.study!r} must be lowercase letters, digits, - or _",
+    )
+    _check(
+        spec.profile in known_profiles(), "profile", f"unknown profile {spec.profile!r} ({known_profiles()})"
+    )
+    _check(len(spec.splits) > 0, "splits", "name at least one split")
+    for i, split in enumerate(spec.splits):
+        _check(split in EVAL_SPLITS, f"splits.{i}", f"unknown split {split!r} (known: {list(EVAL_SPLITS)})")
+    _check(len(set(spec.splits)) == len(spec.splits), "splits", f"repeated split in {list(spec.splits)}")
+    _check(len(set(spec.seeds)) == len(spec.seeds), "seeds", f"repeated seed in {list(spec.seeds)}")
+    for i, metric in enumerate(spec.table.columns):
+        _check_metric(f"table.columns.{i}", metric)
+    _check(len(spec.table.columns) > 0, "table.columns", "name at least one metric")
+    for i, metric in enumerate(spec.table.chart):
+        _check_metric(f"table.chart.{i}", metric)
+    for metric in spec.table.labels:
+        _check(metric in spec.table.columns, f"table.labels.{metric}", "labels a metric that is not a column")
+    _check(0 <= spec.table.digits <= 6, "table.digits", f"must lie in 0..6, got {spec.table.digits}")
+    if spec.kind == "grid":
+        _validate_grid(spec)
+    else:
+        _validate_search(spec)
+
+
+def _validate_grid(spec: StudySpec) -> None:
+    _check(spec.search is None, "search", "only tpe studies have a search section")
+    _check(len(spec.rows) > 0, "rows", "a grid study needs at least one row")
+    _check(len(spec.seeds) >= 2, "seeds", f"an ablation runs every row at 2+ seeds, got {list(spec.seeds)}")
+    names = [r.name for r in spec.rows]
+    _check(len(set(names)) == len(names), "rows", f"repeated row name in {names}")
+    variants = known_variants()
+    for i, row in enumerate(spec.rows):
+        _check(
+            bool(_STUDY_NAME.match(row.name)),
+            f"rows.{i}.name",
+            f"{row.name!r} must be lowercase, digits, - or _",
+        )
+        _check(
+            row.config_variant in variants,
+            f"rows.{i}.variant",
+            f"unknown variant {row.config_variant!r} ({variants})",
+        )
+        for metric in row.paper:
+            _check(metric in spec.table.columns, f"rows.{i}.paper.{metric}", "is not one of table.columns")
+
+
+def _validate_search(spec: StudySpec) -> None:
+    search = spec.search
+    _check(search is not None, "search", "a tpe study needs a search section")
+    assert search is not None
+    _check(not spec.rows, "rows", "only grid studies have rows")
+    _check(len(spec.seeds) == 1, "seeds", f"a search trains one seed per trial, got {list(spec.seeds)}")
+    _check(search.n_trials > 0, "search.n_trials", f"must be > 0, got {search.n_trials}")
+    _check(len(search.params) > 0, "search.params", "name at least one searched value")
+    _check(search.variant in known_variants(), "search.variant", f"unknown variant {search.variant!r}")
+    _check_split_metric("search.metric", search.metric)
+    split = search.metric.partition("/")[0]
+    _check(split in spec.splits, "search.metric", f"its split {split!r} is not in splits {list(spec.splits)}")
+    if search.prune_metric is not None:
+        _check_split_metric("search.prune_metric", search.prune_metric)
+    _check(search.pruner.startup_trials >= 0, "search.pruner.startup_trials", "must be >= 0")
+    _check(search.pruner.warmup_epochs >= 0, "search.pruner.warmup_epochs", "must be >= 0")
+    for name, param in search.params.items():
+        where = f"search.params.{name}"
+        _check(bool(_STUDY_NAME.match(name)), where, "parameter names are lowercase letters, digits, - or _")
+        _check(param.high > param.low, f"{where}.high", f"must exceed low ({param.low}), got {param.high}")
+        _check(not param.log or param.low > 0, f"{where}.low", f"a log range needs low > 0, got {param.low}")
+        _check(bool(param.key) and "=" not in param.key, f"{where}.key", f"{param.key!r} is not a dotted key")
+
+
+def spec_from_mapping(tree: dict[str, Any], *, source: str = "<mapping>") -> StudySpec:
+    """A validated spec from a YAML-shaped mapping; errors are ``SweepSpecError`` naming ``source``."""
+    if "source" in tree:
+        raise SweepSpecError(f"{source}: 'source': unknown key (it is set by the loader)")
+    try:
+        spec = from_tree(StudySpec, tree)
+        validate_spec(spec)
+    except (ConfigError, SweepSpecError) as err:
+        raise SweepSpecError(f"{source}: {err}") from err
+    except TypeError as err:
+        # A missing required field surfaces as the dataclass constructor's TypeError.
+        raise SweepSpecError(f"{source}: {err}") from err
+    return spec
+
+
+def load_study_spec(path: str | Path) -> StudySpec:
+    """Read and validate a study YAML (``sweeps/ablation_unc.yaml``); errors name the file and the key."""
+    path = Path(path)
+    if not path.is_file():
+        raise SweepSpecError(f"study file {str(path)!r} does not exist")
+    try:
+        tree = read_yaml_mapping(path)
+    except ConfigError as err:
+        raise SweepSpecError(str(err)) from err
+    spec = spec_from_mapping(tree, source=str(path))
+    spec.source = path.resolve()
+    return spec

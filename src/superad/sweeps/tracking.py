@@ -1,0 +1,153 @@
+"""The study's MLflow parent run: created once per study, reused on resume, and given the final table.
+
+Trials' training runs are nested under it (``mlflow.parentRunId``), so the MLflow UI shows the study as
+one expandable run. Its id is stored as a study user attr, which ties the Optuna study to its MLflow
+tree: resuming with another tracking store is refused rather than silently splitting the study.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.metadata
+import json
+import tempfile
+from pathlib import Path
+
+import mlflow
+import optuna
+import pandas as pd
+from mlflow.tracking import MlflowClient
+from sqlalchemy.engine import make_url
+
+from superad.config import SuperADConfig, load_config
+from superad.sweeps.plan import SweepPlan
+from superad.sweeps.scheduler import PARENT_ATTR, SweepStateError
+from superad.tracking.mlflow_run import ensure_experiment, git_commit, tracking_uri
+
+PARENT_TAG = "superad.sweep"
+"""Tag marking a study's parent run (value ``parent``); the report searches for it."""
+TABLE_TAG = "superad.table_artifact"
+"""Tag naming the parent run's MLflow table artifact (set when the table is logged)."""
+TABLE_HASH_TAG = "superad.table_hash"
+"""Tag holding a hash of the logged table, so a re-finalised unchanged study does not log it again."""
+SPEC_ARTIFACT = "study.yaml"
+"""The study definition as run, logged on the parent run (the report renders with it)."""
+
+
+def experiment_config(plan: SweepPlan) -> SuperADConfig:
+    """A config of the study (its first cell) for the MLflow store and experiment the trials log to."""
+    if plan.cells:
+        cell = plan.cells[0]
+        return load_config(plan.profile, variant=cell.variant, overrides=cell.overrides)
+    assert plan.spec.search is not None
+    return load_config(
+        plan.profile, variant=plan.spec.search.variant, overrides=(*plan.spec.overrides, *plan.base_overrides)
+    )
+
+
+def safe_url(url: str) -> str:
+    """A storage URL with any password masked (it goes into tags and logs)."""
+    try:
+        return make_url(url).render_as_string(hide_password=True)
+    except Exception:
+        return "<unparsable storage URL>"
+
+
+def ensure_parent_run(plan: SweepPlan, study: optuna.Study) -> str:
+    """The study's parent run id: the stored one (marked RUNNING again) or a new one. Hold the study lock."""
+    cfg = experiment_config(plan)
+    uri = tracking_uri(cfg)
+    client = MlflowClient(uri)
+    stored = study.user_attrs.get(PARENT_ATTR)
+    if stored:
+        try:
+            client.get_run(stored)
+        except mlflow.exceptions.MlflowException as err:
+            raise SweepStateError(
+                f"study {plan.study_name!r}: its MLflow parent run {stored} "
+                f"is not in the tracking store {uri} "
+                "(set MLFLOW_TRACKING_URI to the store it was started with, or pass --study-name)"
+            ) from err
+        client.update_run(stored, status="RUNNING")
+        return stored
+    experiment_id = ensure_experiment(client, cfg)
+    sha, dirty = git_commit()
+    spec = plan.spec
+    tags = {
+        PARENT_TAG: "parent",
+        "superad.study": spec.study,
+        "superad.optuna_study": plan.study_name,
+        "superad.storage": safe_url(plan.storage_url),
+        "superad.profile": plan.profile,
+        "superad.kind": spec.kind,
+        "superad.git_commit": sha,
+        "superad.git_dirty": str(dirty).lower(),
+        "mlflow.source.git.commit": sha,
+        "mlflow.note.content": spec.description,
+        "version.optuna": importlib.metadata.version("optuna"),
+    }
+    run = client.create_run(experiment_id, run_name=plan.study_name, tags=tags)
+    run_id = run.info.run_id
+    params = {
+        "study_file": str(spec.source or ""),
+        "kind": spec.kind,
+        "profile": plan.profile,
+        "seeds": json.dumps(list(spec.seeds)),
+        "splits": json.dumps(list(spec.splits)),
+        "n_trials": str(plan.n_trials),
+        "overrides": json.dumps([*spec.overrides, *plan.base_overrides])[:6000],
+    }
+    if spec.kind == "grid":
+        params["rows"] = json.dumps([r.name for r in spec.rows])
+    for key, value in params.items():
+        client.log_param(run_id, key, value)
+    if spec.source is not None:
+        client.log_text(run_id, Path(spec.source).read_text(encoding="utf-8"), SPEC_ARTIFACT)
+    study.set_user_attr(PARENT_ATTR, run_id)
+    return run_id
+
+
+def table_hash(table: pd.DataFrame) -> str:
+    """Stable short hash of a table's content."""
+    return hashlib.sha256(table.to_csv(index=False).encode()).hexdigest()[:12]
+
+
+def publish_table(
+    plan: SweepPlan,
+    parent_run_id: str,
+    table: pd.DataFrame,
+    markdown: str,
+    chart_png: Path,
+    summary_metrics: dict[str, float],
+) -> str:
+    """Log the table (MLflow table + CSV + Markdown), the chart and summary metrics on the parent run.
+
+    Returns the MLflow table's artifact path. ``log_table`` appends to an existing file, so an unchanged
+    table is not logged twice and a changed one (the study grew) gets a file of its own.
+    """
+    client = MlflowClient(tracking_uri(experiment_config(plan)))
+    digest = table_hash(table)
+    tags = client.get_run(parent_run_id).data.tags
+    if tags.get(TABLE_HASH_TAG) == digest and tags.get(TABLE_TAG):
+        return tags[TABLE_TAG]
+    artifact = "tables/results.json" if not tags.get(TABLE_TAG) else f"tables/results-{digest}.json"
+    client.log_table(parent_run_id, data=table, artifact_file=artifact)
+    client.log_text(parent_run_id, table.to_csv(index=False), "tables/results.csv")
+    client.log_text(parent_run_id, markdown + "\n", "tables/results.md")
+    client.log_artifact(parent_run_id, str(chart_png), "charts")
+    for key, value in summary_metrics.items():
+        client.log_metric(parent_run_id, key, value)
+    client.set_tag(parent_run_id, TABLE_TAG, artifact)
+    client.set_tag(parent_run_id, TABLE_HASH_TAG, digest)
+    return artifact
+
+
+def finish_parent(plan: SweepPlan, parent_run_id: str, status: str) -> None:
+    """Mark the parent run FINISHED (study complete), FAILED or KILLED."""
+    MlflowClient(tracking_uri(experiment_config(plan))).set_terminated(parent_run_id, status)
+
+
+def download_artifact(client: MlflowClient, run_id: str, path: str) -> Path:
+    """Download one artifact of a run into a temporary folder; returns the local file."""
+    folder = tempfile.mkdtemp(prefix="superad-report-")
+    return Path(client.download_artifacts(run_id, path, folder))

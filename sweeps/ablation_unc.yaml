@@ -1,0 +1,31 @@
+# Paper Table 3 (uncertainty ablation): which map uncertainty helps the planner in safety-critical scenes.
+# Every row is trained at every seed; the table shows our mean +/- std per split beside the paper's numbers.
+study: ablation-unc
+kind: grid
+description: >-
+  SUPER-AD Table 3 analogue: BEV encoder without a score map, with vector-map uncertainty, with
+  segmentation uncertainty (S_safe), and the full model, scored with EPDMS on navhard and navsafe.
+profile: cpu
+seeds: [0, 1]
+splits: [navhard, navsafe]
+rows:
+  - name: bev
+    label: Our BEV Enc
+    paper: {NC: 95.60, DAC: 73.43, DDC: 96.14, TLC: 99.64, EPDMS: 59.70}
+  - name: bev_vector_unc
+    label: Our BEV Enc (Vector Unc)
+    paper: {NC: 96.41, DAC: 73.07, DDC: 97.94, TLC: 99.82, EPDMS: 59.02}
+  - name: bev_seg_unc
+    label: Our BEV Enc (Seg Unc)
+    paper: {NC: 95.78, DAC: 84.56, DDC: 97.67, TLC: 99.64, EPDMS: 69.19}
+  - name: full
+    label: Ours
+    paper: {NC: 97.44, DAC: 83.75, DDC: 97.44, TLC: 99.64, EPDMS: 69.74}
+table:
+  title: "Table 3 analogue: uncertainty ablation (EPDMS safety components)"
+  columns: [NC, DAC, DDC, TLC, EPDMS]
+  percent: true
+  paper_source: >-
+    SUPER-AD paper, Table 3: NAVSIM NAVHARD & NAVSAFE, camera-only, one number per row (not per split,
+    no std); our numbers are on our procedural world, so compare trends, not values.
+  chart: [EPDMS, DAC]
