@@ -1,0 +1,43 @@
+"""L_BEV: the total is the weighted sum of the terms; zero weights skip terms; deterministic mode is CE."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+import torch.nn.functional as F
+
+from superad_losses.bev import BEVLossWeights, bev_loss
+
+
+def _batch(gen: torch.Generator):
+    mu = torch.randn(2, 7, 6, 6, generator=gen)
+    sigma = torch.rand(2, 7, 6, 6, generator=gen)
+    sem = torch.randint(0, 7, (2, 6, 6), generator=gen)
+    boxes = torch.randn(2, 30, 5, generator=gen)
+    logits = torch.randn(2, 30, generator=gen)
+    gt = torch.randn(2, 30, 5, generator=gen)
+    mask = torch.zeros(2, 30, dtype=torch.bool)
+    mask[:, :3] = True
+    return mu, sigma, sem, boxes, logits, gt, mask
+
+
+def test_total_is_the_weighted_sum() -> None:
+    args = _batch(torch.Generator().manual_seed(0))
+    w = BEVLossWeights(perc=0.5, focal=2.0, dice=3.0, det=0.25)
+    terms = bev_loss(*args, weights=w, generator=torch.Generator().manual_seed(1))
+    expected = 0.5 * terms["perc"] + 2.0 * terms["focal"] + 3.0 * terms["dice"] + 0.25 * terms["det"]
+    torch.testing.assert_close(terms["total"], expected)
+    assert all(torch.isfinite(v) for v in terms.values())
+
+
+def test_zero_weights_skip_terms_and_deterministic_mode_is_cross_entropy() -> None:
+    mu, _, sem, boxes, logits, gt, mask = _batch(torch.Generator().manual_seed(0))
+    terms = bev_loss(mu, None, sem, boxes, logits, gt, mask, weights=BEVLossWeights(focal=0, dice=0, det=0))
+    assert set(terms) == {"perc", "total"}
+    torch.testing.assert_close(terms["perc"], F.cross_entropy(mu, sem))
+
+
+def test_map_term_needs_its_targets() -> None:
+    args = _batch(torch.Generator().manual_seed(0))
+    with pytest.raises(ValueError, match="map"):
+        bev_loss(*args, weights=BEVLossWeights(map=1.0))
