@@ -1,0 +1,131 @@
+"""Comfort metrics: v2 history comfort (HC), v1 comfort (C) and v2 two-frame extended comfort (EC).
+
+All use `scipy.signal.savgol_filter` with NAVSIM's exact windows (including the even window 8 and the
+yaw window 5 that ignores the configured 15), `mode='interp'`, and round every extracted signal to
+8 decimals before comparing (spec §5.8, §5.9). States are (P, n, 11) arrays, columns STATE_FIELDS.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import savgol_filter
+
+from superad_eval.simulation import AX, AY, HEADING, OMEGA, OMEGA_DOT
+
+DECIMALS = 8
+
+#: Strict open bounds of the comfort checks (nuPlan / NAVSIM `pdm_comfort_metrics`).
+LON_ACCEL = (-4.05, 2.40)
+LAT_ACCEL = 4.89
+JERK_MAGNITUDE = 8.37
+LON_JERK = 4.13
+YAW_ACCEL = 1.93
+YAW_RATE = 0.95
+
+
+@dataclass(frozen=True)
+class ExtendedComfortThresholds:
+    """EC limits on the RMS difference between two consecutive frames' overlapping plans."""
+
+    acceleration: float = 0.7
+    """RMS of |a| differences, m/s^2."""
+    jerk: float = 0.5
+    """RMS of jerk differences, m/s^3."""
+    yaw_rate: float = 0.1
+    """RMS of yaw-rate differences, rad/s."""
+    yaw_accel: float = 0.1
+    """RMS of yaw-acceleration differences, rad/s^2."""
+
+
+def _sg(x: np.ndarray, window: int, poly: int, deriv: int = 0, delta: float = 1.0) -> np.ndarray:
+    w = min(window, x.shape[-1])
+    return np.round(
+        savgol_filter(x, window_length=w, polyorder=poly, deriv=deriv, delta=delta, axis=-1), DECIMALS
+    )
+
+
+def _within(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    return ((x > lo) & (x < hi)).all(axis=-1)
+
+
+def _center_ax(states: np.ndarray, rear_axle_to_center: float) -> np.ndarray:
+    # NAVSIM's rear-axle -> centre conversion adds d (omega^2 + omega_dot) to the x component only.
+    return states[..., AX] + rear_axle_to_center * (states[..., OMEGA] ** 2 + states[..., OMEGA_DOT])
+
+
+def history_comfort(states: np.ndarray, dt: float, rear_axle_to_center: float) -> np.ndarray:
+    """HC (P,) in {0, 1} of padded states (P, n, 11): history then simulation, uniform time axis dt."""
+    ax_c = _center_ax(states, rear_axle_to_center)
+    ay = states[..., AY]
+    lon_acc = _sg(ax_c, 8, 2)
+    lat_acc = _sg(ay, 8, 2)
+    mag = _sg(np.hypot(states[..., AX], ay), 8, 2)
+    jerk_mag = _sg(mag, 15, 2, deriv=1, delta=dt)
+    lon_jerk = _sg(lon_acc, 15, 2, deriv=1, delta=dt)
+    yaw = np.unwrap(states[..., HEADING], axis=-1)
+    yaw_acc = _sg(yaw, 5, 3, deriv=2, delta=dt)
+    yaw_rate = _sg(yaw, 5, 2, deriv=1, delta=dt)
+    ok = (
+        _within(lon_acc, *LON_ACCEL)
+        & _within(lat_acc, -LAT_ACCEL, LAT_ACCEL)
+        & _within(jerk_mag, -JERK_MAGNITUDE, JERK_MAGNITUDE)
+        & _within(lon_jerk, -LON_JERK, LON_JERK)
+        & _within(yaw_acc, -YAW_ACCEL, YAW_ACCEL)
+        & _within(yaw_rate, -YAW_RATE, YAW_RATE)
+    )
+    return ok.astype(np.float64)
+
+
+def comfort_v1(states: np.ndarray, dt: float) -> np.ndarray:
+    """v1 C (P,) in {0, 1} on the simulated states (P, n, 11), rear-axle accelerations, v1 windows."""
+    n = states.shape[1]
+    ax, ay = states[..., AX], states[..., AY]
+    lon_acc = _sg(ax, n, 2)
+    lat_acc = _sg(ay, n, 2)
+    jerk_mag = _sg(_sg(np.hypot(ax, ay), 8, 2), n, 2, deriv=1, delta=dt)
+    lon_jerk = _sg(_sg(ax, 8, 2), n, 2, deriv=1, delta=dt)
+    yaw = np.unwrap(states[..., HEADING], axis=-1)
+    yaw_acc = _sg(yaw, 5, 3, deriv=2, delta=dt)
+    yaw_rate = _sg(yaw, 5, 2, deriv=1, delta=dt)
+    ok = (
+        _within(lon_acc, *LON_ACCEL)
+        & _within(lat_acc, -LAT_ACCEL, LAT_ACCEL)
+        & _within(jerk_mag, -JERK_MAGNITUDE, JERK_MAGNITUDE)
+        & _within(lon_jerk, -LON_JERK, LON_JERK)
+        & _within(yaw_acc, -YAW_ACCEL, YAW_ACCEL)
+        & _within(yaw_rate, -YAW_RATE, YAW_RATE)
+    )
+    return ok.astype(np.float64)
+
+
+def _ec_features(states: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:
+    acc = _sg(np.hypot(states[..., AX], states[..., AY]), 8, 2)
+    jerk = _sg(acc, 15, 2, deriv=1, delta=dt)
+    yaw = np.unwrap(states[..., HEADING], axis=-1)
+    return acc, jerk, _sg(yaw, 5, 2, deriv=1, delta=dt), _sg(yaw, 5, 2, deriv=2, delta=dt)
+
+
+def extended_comfort(
+    current: np.ndarray,
+    previous: np.ndarray,
+    time_gap: float,
+    dt: float = 0.1,
+    thresholds: ExtendedComfortThresholds | None = None,
+) -> float:
+    """EC in {0, 1} between this frame's simulated states (n, 11) and the previous frame's (n, 11).
+
+    The previous plan started `time_gap` s earlier (0 < gap < 0.55); the overlap is current[: n - s]
+    against previous[s:], s = round(gap / dt) (36 samples for the usual 0.5 s).
+    """
+    th = thresholds or ExtendedComfortThresholds()
+    if not 0.0 < time_gap < 0.55:
+        raise ValueError(f"extended_comfort: time gap {time_gap} s between frames is outside (0, 0.55)")
+    s = int(round(time_gap / dt))
+    n = current.shape[0]
+    cur = _ec_features(current[: n - s], dt)
+    prev = _ec_features(previous[s:], dt)
+    rms = [float(np.sqrt(np.mean((a - b) ** 2))) for a, b in zip(cur, prev)]
+    ok = rms[0] <= th.acceleration and rms[1] <= th.jerk and rms[2] <= th.yaw_rate and rms[3] <= th.yaw_accel
+    return 1.0 if ok else 0.0

@@ -1,0 +1,169 @@
+"""NAVSIM scorer, simulator and vehicle constants as typed configs (epdms-spec.md §4, §9, §12)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from enum import StrEnum
+
+
+class Protocol(StrEnum):
+    """Which NAVSIM score to compute."""
+
+    EPDMS = "epdms"
+    """v2 (NAVSIM main): NC DAC DDC TLC multipliers; EP TTC LK HC EC weighted 5 5 2 2 2."""
+    PDMS = "pdms"
+    """v1 (branch v1.1): NC DAC multipliers; EP TTC C weighted 5 5 2 (DDC reported, weight 0)."""
+
+
+@dataclass(frozen=True)
+class VehicleParameters:
+    """Ego vehicle geometry (nuPlan `get_pacifica_parameters`)."""
+
+    half_width: float = 1.1485
+    """Half the body width, m."""
+    front_length: float = 4.049
+    """Rear axle to front bumper, m."""
+    rear_length: float = 1.127
+    """Rear axle to rear bumper, m."""
+    wheel_base: float = 3.089
+    """Rear axle to front axle, m."""
+
+    @property
+    def half_length(self) -> float:
+        """Half the body length, m (2.588)."""
+        return (self.front_length + self.rear_length) / 2.0
+
+    @property
+    def rear_axle_to_center(self) -> float:
+        """Rear axle to box centre along the heading, m (1.461)."""
+        return self.half_length - self.rear_length
+
+
+@dataclass(frozen=True)
+class SimulatorConfig:
+    """LQR tracker and kinematic bicycle constants (nuPlan BatchLQRTracker / BatchKinematicBicycleModel)."""
+
+    dt: float = 0.1
+    """Simulation step, s (NAVSIM overwrites the tracker's discretisation with the proposal interval)."""
+    num_steps: int = 40
+    """Steps simulated; states = num_steps + 1 (t = 0 .. 4 s)."""
+    tracking_horizon: int = 10
+    """LQR look-ahead in steps."""
+    jerk_penalty: float = 1e-4
+    """Velocity-profile fit: penalty on first differences of the acceleration."""
+    curvature_rate_penalty: float = 1e-2
+    """Curvature-profile fit: ridge penalty on the curvature rate."""
+    initial_curvature_penalty: float = 1e-10
+    """Curvature-profile fit: ridge penalty on the initial curvature."""
+    q_longitudinal: float = 10.0
+    """Longitudinal LQR state weight."""
+    r_longitudinal: float = 1.0
+    """Longitudinal LQR input weight."""
+    q_lateral: tuple[float, float, float] = (1.0, 10.0, 0.0)
+    """Lateral LQR weights on (lateral error, heading error, steering angle)."""
+    r_lateral: float = 1.0
+    """Lateral LQR input (steering rate) weight."""
+    stopping_velocity: float = 0.2
+    """Below this reference and current speed (m/s) the proportional stopping controller takes over."""
+    stopping_gain: float = 0.5
+    """Proportional gain of the stopping controller, 1/s."""
+    accel_time_constant: float = 0.2
+    """First-order lag of the acceleration command, s."""
+    steering_time_constant: float = 0.05
+    """First-order lag of the steering command, s."""
+    max_steering_angle: float = 1.0471975511965976
+    """Steering angle limit, rad (pi / 3)."""
+
+
+@dataclass(frozen=True)
+class ScorerConfig:
+    """`PDMScorerConfig` defaults plus the hard-coded thresholds of NAVSIM's scorer."""
+
+    progress_weight: float = 5.0
+    """EP weight."""
+    ttc_weight: float = 5.0
+    """TTC weight."""
+    lane_keeping_weight: float = 2.0
+    """LK weight (v2)."""
+    history_comfort_weight: float = 2.0
+    """HC weight (v2)."""
+    two_frame_extended_comfort_weight: float = 2.0
+    """EC weight (v2)."""
+    comfort_weight: float = 2.0
+    """C weight (v1)."""
+    driving_direction_weight_v1: float = 0.0
+    """DDC weight in v1 (reported only)."""
+    driving_direction_horizon: float = 1.0
+    """DDC window, s (divided by dt: 10 steps, summing 11 entries)."""
+    driving_direction_compliance_threshold: float = 2.0
+    """DDC: oncoming distance below this (m) gives 1."""
+    driving_direction_violation_threshold: float = 6.0
+    """DDC: below this (m) gives 0.5, else 0."""
+    stopped_speed_threshold: float = 5e-3
+    """TTC: no violation while the ego is slower than this, m/s."""
+    future_collision_horizon_window: float = 1.0
+    """TTC projection window, s (times a hard-coded 10: offsets 0, 3, 6, 9 steps)."""
+    ttc_step_stride: int = 3
+    """TTC projection stride in steps."""
+    progress_distance_threshold: float = 5.0
+    """EP: normalise only if the best masked progress exceeds this, m."""
+    lane_keeping_deviation_limit: float = 0.5
+    """LK lateral limit, m."""
+    lane_keeping_horizon_window: float = 2.0
+    """LK: this many seconds (20 steps) consecutively beyond the limit give LK 0."""
+    collision_stopped_speed: float = 0.05
+    """NC: ego / track speed at or below which it counts as stopped, m/s."""
+    ahead_angle_deg: float = 30.0
+    """`is_agent_ahead`: relative angle below this, degrees."""
+    behind_angle_deg: float = 150.0
+    """`is_agent_behind`: relative angle above this, degrees."""
+    map_radius: float = 100.0
+    """Map polygons farther than this from the ego (m) are dropped, as PDMDrivableMap does."""
+    ec_sigma_squared: float = 0.1
+    """Two-stage Gaussian stage-2 weight variance, m^2."""
+    vehicle: VehicleParameters = field(default_factory=VehicleParameters)
+    """Ego geometry."""
+    simulator: SimulatorConfig = field(default_factory=SimulatorConfig)
+    """Tracker and motion model."""
+
+    @property
+    def ddc_window_steps(self) -> int:
+        """DDC window length in steps (10)."""
+        return int(self.driving_direction_horizon / self.simulator.dt)
+
+    @property
+    def lk_steps(self) -> int:
+        """LK consecutive steps (20): ceil(2.0 / 0.1) evaluates to 20 in floating point."""
+        return math.ceil(self.lane_keeping_horizon_window / self.simulator.dt)
+
+    @property
+    def ttc_offsets(self) -> tuple[int, ...]:
+        """TTC projection offsets in steps ({0, 3, 6, 9}); the factor 10 is hard-coded in NAVSIM."""
+        return tuple(range(0, int(self.future_collision_horizon_window * 10), self.ttc_step_stride))
+
+
+@dataclass(frozen=True)
+class PDMClosedConfig:
+    """PDM-Closed planner constants (NAVSIM metric caching, §10 of the spec)."""
+
+    lateral_offsets: tuple[float, ...] = (-1.0, 0.0, 1.0)
+    """Lateral offsets of the centerline paths, m (left positive)."""
+    speed_limit_fractions: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
+    """IDM target speeds as fractions of the lane speed limit."""
+    fallback_speed_limit: float = 15.0
+    """Speed limit when the starting lane has none, m/s."""
+    min_gap: float = 1.0
+    """IDM minimum gap, m."""
+    headway_time: float = 1.5
+    """IDM desired time headway, s."""
+    accel_max: float = 1.5
+    """IDM maximum acceleration, m/s^2."""
+    decel_max: float = 3.0
+    """IDM comfortable deceleration, m/s^2."""
+    idm_exponent: float = 10.0
+    """IDM acceleration exponent."""
+    num_poses: int = 50
+    """Trajectory length at 0.1 s (5 s); the first 41 poses are scored."""
+    lookahead: float = 150.0
+    """How far along the path the leading object is searched, m."""

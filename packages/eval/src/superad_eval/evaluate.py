@@ -1,0 +1,451 @@
+"""The evaluation API: score predictions (or a baseline agent) on many scenes, then aggregate.
+
+`score_scenes` evaluates every predicted token (in worker processes if asked), pairs frames for EC
+and aggregates one-stage (navtest: mean over tokens, EC dropped from a token's weights when it has no
+previous frame) or two-stage (navhard / navsafe: Gaussian stage-2 weights, G = (S1 S2 + S1' S2') / 2).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import defaultdict
+from collections.abc import Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from superad_eval.agents import AGENTS, agent_trajectory
+from superad_eval.comfort import extended_comfort
+from superad_eval.config import PDMClosedConfig, Protocol, ScorerConfig
+from superad_eval.results import V1_COLUMNS, V2_COLUMNS, ResultsTable, stack_rows
+from superad_eval.scene_evaluator import SceneEvaluator, SceneScore
+from superad_eval.scorer import weighted_v2
+from superad_eval.types import ScoringScene, Trajectory
+
+#: Splits scored with the two-stage pseudo-closed-loop aggregation.
+TWO_STAGE_SPLITS = frozenset(
+    {"navhard", "navhard_two_stage", "navsafe", "navsafe_two_stage", "warmup_two_stage"}
+)
+#: Largest frame gap NAVSIM pairs for one-stage EC, s.
+EC_MAX_GAP = 0.55
+
+
+@dataclass(frozen=True)
+class EvaluationSettings:
+    """How to score: protocol, filter and the scorer / planner constants."""
+
+    protocol: Protocol = Protocol.EPDMS
+    """EPDMS (v2) or PDMS (v1)."""
+    human_filter: bool = True
+    """Apply NAVSIM's v2 human filter on stage-1 scenes."""
+    scorer: ScorerConfig = field(default_factory=ScorerConfig)
+    """Scorer, simulator and vehicle constants."""
+    pdm_closed: PDMClosedConfig = field(default_factory=PDMClosedConfig)
+    """EP reference planner constants."""
+
+
+@dataclass(frozen=True)
+class TokenResult:
+    """Final per-token row: sub-metrics, EC and the score."""
+
+    token: str
+    """Scene token."""
+    log_name: str
+    """Log of the scene."""
+    scenario_type: str
+    """Scenario tag."""
+    stage: int
+    """1 or 2."""
+    metrics: dict[str, float]
+    """Sub-metrics (after the human filter); v2 includes 'ec' (NaN when unpaired)."""
+    score: float
+    """EPDMS (v2) or PDMS (v1) of the token."""
+    raw: SceneScore = field(repr=False)
+    """The per-scene outcome (simulated states, endpoint, unfiltered metrics)."""
+
+
+@dataclass(frozen=True)
+class EvaluationResult:
+    """Per-token rows and aggregates of one evaluation."""
+
+    protocol: Protocol
+    """Protocol scored."""
+    tokens: dict[str, TokenResult]
+    """Per-token results, in scoring order."""
+    aggregate: dict[str, float]
+    """Headline figures: each paper column (lower-case keys) and 'score'."""
+    by_scenario: dict[str, dict[str, float]]
+    """The same aggregate per scenario type (one-stage: over tokens; two-stage: over groups)."""
+    two_stage: dict[str, dict[str, float]] | None = None
+    """Two-stage only: 'stage_one', 'stage_two' and 'combined' rows."""
+
+    @property
+    def score(self) -> float:
+        """The headline EPDMS / PDMS."""
+        return self.aggregate["score"]
+
+    def columns(self) -> tuple[str, ...]:
+        """The paper's columns for this protocol."""
+        return V1_COLUMNS if self.protocol == Protocol.PDMS else V2_COLUMNS
+
+    def _keys(self) -> list[str]:
+        return [c.lower() for c in self.columns()[:-1]]
+
+    def per_scene_table(self) -> ResultsTable:
+        """One row per token: token, log, scenario, stage, every sub-metric and the score."""
+        cols = ("token", "log_name", "scenario_type", "stage") + self.columns()
+        keys = self._keys()
+        rows = []
+        for r in self.tokens.values():
+            row: dict[str, object] = {
+                "token": r.token,
+                "log_name": r.log_name,
+                "scenario_type": r.scenario_type,
+                "stage": r.stage,
+            }
+            row.update({c.upper(): r.metrics.get(c, math.nan) for c in keys})
+            row[self.columns()[-1]] = r.score
+            rows.append(row)
+        return stack_rows(cols, rows)  # type: ignore[arg-type]
+
+    def summary_table(self) -> ResultsTable:
+        """Aggregate rows: 'all', two-stage rows if any, then one per scenario type."""
+        cols = ("subset", "scenes") + self.columns()
+        keys = self._keys()
+
+        def row(name: str, agg: Mapping[str, float]) -> dict[str, object]:
+            d: dict[str, object] = {"subset": name, "scenes": int(agg.get("count", math.nan))}
+            d.update({c.upper(): agg.get(c, math.nan) for c in keys})
+            d[self.columns()[-1]] = agg["score"]
+            return d
+
+        rows = [row("all", self.aggregate)]
+        if self.two_stage:
+            rows += [row(k, v) for k, v in self.two_stage.items()]
+        rows += [row(f"scenario:{k}", v) for k, v in sorted(self.by_scenario.items())]
+        return stack_rows(cols, rows)  # type: ignore[arg-type]
+
+
+# ----------------------------------------------------------------------------------------------------
+# Per-scene work (runs in workers)
+
+
+def _score_job(
+    args: tuple[list[tuple[ScoringScene, Trajectory | None]], str | None, EvaluationSettings],
+) -> list[SceneScore]:
+    jobs, agent, settings = args
+    out = []
+    for scene, traj in jobs:
+        ev = SceneEvaluator(
+            scene, settings.protocol, settings.human_filter, settings.scorer, settings.pdm_closed
+        )
+        if traj is None:
+            traj = agent_trajectory(agent or "", ev)
+        out.append(ev.evaluate(traj))
+    return out
+
+
+class _Progress:
+    """A one-line stderr progress report (tqdm is not a dependency of superad-eval)."""
+
+    def __init__(self, total: int, enabled: bool) -> None:
+        self.total, self.enabled, self.done, self.start, self.last = (
+            total,
+            enabled,
+            0,
+            time.perf_counter(),
+            0.0,
+        )
+
+    def update(self, n: int) -> None:
+        self.done += n
+        now = time.perf_counter()
+        if self.enabled and (now - self.last > 0.5 or self.done == self.total):
+            rate = self.done / max(now - self.start, 1e-9)
+            sys.stderr.write(f"\rsuperad-eval: scored {self.done}/{self.total} scenes ({rate:.1f}/s)")
+            if self.done == self.total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+            self.last = now
+
+
+def _run_jobs(
+    jobs: list[tuple[ScoringScene, Trajectory | None]],
+    agent: str | None,
+    settings: EvaluationSettings,
+    workers: int,
+    progress: bool,
+) -> list[SceneScore]:
+    if workers < 1:
+        raise ValueError(f"workers must be >= 1, got {workers}")
+    bar = _Progress(len(jobs), progress)
+    if workers == 1 or len(jobs) <= 1:
+        out = []
+        for j in jobs:
+            out.extend(_score_job(([j], agent, settings)))
+            bar.update(1)
+        return out
+    chunk = max(1, min(32, len(jobs) // (4 * workers) or 1))
+    chunks = [jobs[i : i + chunk] for i in range(0, len(jobs), chunk)]
+    out = []
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        for res in pool.map(_score_job, [(c, agent, settings) for c in chunks]):
+            out.extend(res)
+            bar.update(len(res))
+    return out
+
+
+# ----------------------------------------------------------------------------------------------------
+# Aggregation
+
+
+def _token_score(metrics: Mapping[str, float], ec: float, settings: EvaluationSettings) -> float:
+    cfg = settings.scorer
+    if settings.protocol == Protocol.PDMS:
+        w = cfg.progress_weight + cfg.ttc_weight + cfg.comfort_weight + cfg.driving_direction_weight_v1
+        weighted = (
+            cfg.progress_weight * metrics["ep"]
+            + cfg.ttc_weight * metrics["ttc"]
+            + cfg.comfort_weight * metrics["c"]
+            + cfg.driving_direction_weight_v1 * metrics["ddc"]
+        )
+        return float(metrics["nc"] * metrics["dac"] * weighted / w)
+    mult = metrics["nc"] * metrics["dac"] * metrics["ddc"] * metrics["tlc"]
+    return float(mult * weighted_v2(metrics, cfg, ec))
+
+
+def _ec(now: SceneScore, prev: SceneScore, gap: float, settings: EvaluationSettings) -> float:
+    return extended_comfort(now.states, prev.states, gap, settings.scorer.simulator.dt)
+
+
+def _mean_rows(rows: Sequence[Mapping[str, float]], keys: Sequence[str]) -> dict[str, float]:
+    out: dict[str, float] = {"count": float(len(rows))}
+    for k in keys:
+        vals = np.array([r.get(k, math.nan) for r in rows], dtype=float)
+        vals = vals[~np.isnan(vals)]
+        out[k] = float(vals.mean()) if len(vals) else math.nan
+    return out
+
+
+def stage_two_weights(endpoint: np.ndarray, starts: np.ndarray, sigma_squared: float = 0.1) -> np.ndarray:
+    """NAVSIM's Gaussian weights (K,) of stage-2 scenes starting at `starts` (K, 2) given the stage-1 plan
+    endpoint (2,): exp(-d^2 / (2 sigma^2)) normalised; uniform if their sum is ~0 or NaN."""
+    d2 = np.sum((np.asarray(starts) - np.asarray(endpoint)[None]) ** 2, axis=1)
+    w = np.exp(-d2 / (2.0 * sigma_squared))
+    total = w.sum()
+    if np.isnan(total) or np.isclose(total, 0.0, atol=1e-8):
+        return np.full(len(w), 1.0 / len(w))
+    return w / total
+
+
+def _one_stage(
+    scenes: Mapping[str, ScoringScene], scores: list[SceneScore], settings: EvaluationSettings
+) -> dict[str, TokenResult]:
+    by_token = {s.token: s for s in scores}
+    ec: dict[str, float] = {t: math.nan for t in by_token}
+    if settings.protocol == Protocol.EPDMS:
+        logs: dict[str, list[str]] = defaultdict(list)
+        for t in by_token:
+            if scenes[t].stage == 1:
+                logs[scenes[t].log_name].append(t)
+        for toks in logs.values():
+            toks.sort(key=lambda t: scenes[t].timestamp_s)
+            for prev, now in zip(toks, toks[1:]):
+                gap = scenes[now].timestamp_s - scenes[prev].timestamp_s
+                if 0.0 < gap <= EC_MAX_GAP and gap < EC_MAX_GAP:
+                    ec[now] = _ec(by_token[now], by_token[prev], gap, settings)
+    return _finalise(scenes, by_token, ec, settings)
+
+
+def _finalise(
+    scenes: Mapping[str, ScoringScene],
+    by_token: Mapping[str, SceneScore],
+    ec: Mapping[str, float],
+    settings: EvaluationSettings,
+) -> dict[str, TokenResult]:
+    out = {}
+    for t, s in by_token.items():
+        m = dict(s.metrics)
+        if settings.protocol == Protocol.EPDMS:
+            m["ec"] = ec[t]
+        sc = scenes[t]
+        out[t] = TokenResult(
+            t, sc.log_name, sc.scenario_type, sc.stage, m, _token_score(m, ec[t], settings), s
+        )
+    return out
+
+
+@dataclass(frozen=True)
+class TwoStageGroup:
+    """One navhard group: stage-1 (orig, prev) and the stage-2 (now, prev) pairs that follow them."""
+
+    orig: str
+    """Stage-1 token at t = 0."""
+    prev: str
+    """Stage-1 token 0.5 s earlier."""
+    pairs: tuple[tuple[str, str], ...]
+    """(stage-2 token following orig, stage-2 token following prev) pairs."""
+
+
+def two_stage_groups(scenes: Mapping[str, ScoringScene], tokens: Sequence[str]) -> list[TwoStageGroup]:
+    """Groups rebuilt from scene links: a stage-2 scene S (parent orig) whose `previous_token` S'
+    (parent prev) is also scored forms the pair (S, S'); orig.previous_token must be prev."""
+    scored = set(tokens)
+    pairs: dict[tuple[str, str], list[tuple[str, str]]] = defaultdict(list)
+    for t in tokens:
+        s = scenes[t]
+        if s.stage != 2 or not s.previous_token or s.previous_token not in scored:
+            continue
+        sp = scenes[s.previous_token]
+        if sp.stage != 2:
+            raise ValueError(f"scene {t!r}: previous_token {sp.token!r} of a stage-2 scene is not stage 2")
+        orig, prev = s.parent_token, sp.parent_token
+        if orig in scenes and scenes[orig].previous_token != prev:
+            raise ValueError(
+                f"scene {t!r}: its parent {orig!r} has previous_token {scenes[orig].previous_token!r}, "
+                f"but the paired stage-2 scene {sp.token!r} follows {prev!r}"
+            )
+        pairs[(orig, prev)].append((t, sp.token))
+    return [TwoStageGroup(o, p, tuple(v)) for (o, p), v in pairs.items() if o in scored and p in scored]
+
+
+def _two_stage(
+    scenes: Mapping[str, ScoringScene], scores: list[SceneScore], settings: EvaluationSettings
+) -> tuple[dict[str, TokenResult], dict[str, dict[str, float]], dict[str, dict[str, float]]]:
+    by_token = {s.token: s for s in scores}
+    groups = two_stage_groups(scenes, list(by_token))
+    if not groups:
+        raise ValueError(
+            "two-stage aggregation: no complete group (orig, prev, stage-2 pairs) among the scored tokens"
+        )
+    ec: dict[str, float] = {t: math.nan for t in by_token}
+    v2 = settings.protocol == Protocol.EPDMS
+
+    def pair_ec(now: str, prev: str) -> None:
+        gap = scenes[now].timestamp_s - scenes[prev].timestamp_s
+        if not 0.0 < gap < EC_MAX_GAP:
+            raise ValueError(
+                f"two-stage EC: tokens {now!r} and {prev!r} are {gap:.3f} s apart, not in (0, 0.55)"
+            )
+        ec[now] = ec[prev] = _ec(by_token[now], by_token[prev], gap, settings) if v2 else math.nan
+
+    for g in groups:
+        pair_ec(g.orig, g.prev)
+        for now, prev in g.pairs:
+            pair_ec(now, prev)
+    tokens = _finalise(scenes, by_token, ec, settings)
+    keys = [c.lower() for c in (V2_COLUMNS if v2 else V1_COLUMNS)[:-1]] + ["score"]
+
+    def vec(t: str) -> dict[str, float]:
+        return {**tokens[t].metrics, "score": tokens[t].score}
+
+    sigma2 = settings.scorer.ec_sigma_squared
+    s1_rows, s2_rows, combined = [], [], []
+    by_type: dict[str, list[dict[str, float]]] = defaultdict(list)
+    for g in groups:
+        sides = []
+        for head, idx in ((g.orig, 0), (g.prev, 1)):
+            members = [p[idx] for p in g.pairs]
+            starts = np.array([scenes[m].ego_state[:2] for m in members])
+            w = stage_two_weights(by_token[head].endpoint, starts, sigma2)
+            s1 = vec(head)
+            s2 = {k: float(sum(wi * vec(m)[k] for wi, m in zip(w, members))) for k in keys}
+            sides.append((s1, s2))
+            s1_rows.append(s1)
+            s2_rows.append(s2)
+        row = {k: 0.5 * (sides[0][0][k] * sides[0][1][k] + sides[1][0][k] * sides[1][1][k]) for k in keys}
+        combined.append(row)
+        by_type[scenes[g.orig].scenario_type].append(row)
+    summary = {
+        "stage_one": _mean_rows(s1_rows, keys),
+        "stage_two": _mean_rows(s2_rows, keys),
+        "combined": _mean_rows(combined, keys),
+    }
+    return tokens, summary, {k: _mean_rows(v, keys) for k, v in by_type.items()}
+
+
+def _aggregate(
+    scenes: Mapping[str, ScoringScene],
+    scores: list[SceneScore],
+    settings: EvaluationSettings,
+    two_stage: bool,
+) -> EvaluationResult:
+    v2 = settings.protocol == Protocol.EPDMS
+    keys = [c.lower() for c in (V2_COLUMNS if v2 else V1_COLUMNS)[:-1]] + ["score"]
+    if two_stage:
+        tokens, summary, by_type = _two_stage(scenes, scores, settings)
+        return EvaluationResult(settings.protocol, tokens, summary["combined"], by_type, summary)
+    tokens = _one_stage(scenes, scores, settings)
+    rows = [{**r.metrics, "score": r.score} for r in tokens.values()]
+    by_type: dict[str, list[dict[str, float]]] = defaultdict(list)
+    for r in tokens.values():
+        by_type[r.scenario_type].append({**r.metrics, "score": r.score})
+    return EvaluationResult(
+        settings.protocol,
+        tokens,
+        _mean_rows(rows, keys),
+        {k: _mean_rows(v, keys) for k, v in by_type.items()},
+    )
+
+
+def _is_two_stage(split: str | None, scenes: Mapping[str, ScoringScene], tokens: Sequence[str]) -> bool:
+    if split is None:
+        return any(scenes[t].stage == 2 for t in tokens)
+    return split in TWO_STAGE_SPLITS
+
+
+def score_scenes(
+    scenes: Mapping[str, ScoringScene],
+    predictions: Mapping[str, Trajectory | np.ndarray],
+    *,
+    protocol: Protocol | str = Protocol.EPDMS,
+    workers: int = 1,
+    human_filter: bool = True,
+    split: str | None = None,
+    config: ScorerConfig | None = None,
+    progress: bool = False,
+) -> EvaluationResult:
+    """Score predicted trajectories (token -> 8 ego-frame poses) on their scenes.
+
+    Every prediction token must be a scene token (ValueError naming the unknown ones); scenes without
+    a prediction are not scored. `split` picks the aggregation (navhard / navsafe: two-stage; None:
+    two-stage iff a stage-2 scene is scored). `workers` > 1 scores in that many processes.
+    """
+    unknown = [t for t in predictions if t not in scenes]
+    if unknown:
+        raise ValueError(
+            f"predictions for unknown scene tokens: {unknown[:10]}{' ...' if len(unknown) > 10 else ''}"
+        )
+    trajs: dict[str, Trajectory] = {}
+    for t, p in predictions.items():
+        try:
+            trajs[t] = p if isinstance(p, Trajectory) else Trajectory.from_array(p)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"prediction for token {t!r}: {exc}") from exc
+    settings = EvaluationSettings(Protocol(protocol), human_filter, config or ScorerConfig())
+    jobs = [(scenes[t], trajs[t]) for t in trajs]
+    scores = _run_jobs(jobs, None, settings, workers, progress)
+    return _aggregate(scenes, scores, settings, _is_two_stage(split, scenes, list(trajs)))
+
+
+def run_baseline(
+    agent: str,
+    scenes: Mapping[str, ScoringScene],
+    *,
+    protocol: Protocol | str = Protocol.EPDMS,
+    workers: int = 1,
+    human_filter: bool = True,
+    split: str | None = None,
+    config: ScorerConfig | None = None,
+    progress: bool = False,
+) -> EvaluationResult:
+    """Score a baseline agent ('constant-velocity', 'human', 'pdm-closed') on every scene."""
+    if agent not in AGENTS:
+        raise ValueError(f"unknown agent {agent!r}; choose one of {list(AGENTS)}")
+    settings = EvaluationSettings(Protocol(protocol), human_filter, config or ScorerConfig())
+    jobs: list[tuple[ScoringScene, Trajectory | None]] = [(s, None) for s in scenes.values()]
+    scores = _run_jobs(jobs, agent, settings, workers, progress)
+    return _aggregate(scenes, scores, settings, _is_two_stage(split, scenes, list(scenes)))

@@ -1,0 +1,130 @@
+"""Resampling to the 10 Hz scoring grid: planned poses, logged objects and the ego history."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from superad_eval.geometry import relative_to_global
+from superad_eval.types import FRAME_INTERVAL_S, TRAJECTORY_INTERVAL_S, ScoringScene, Trajectory
+
+
+def interpolate_poses(times: np.ndarray, poses: np.ndarray, query: np.ndarray) -> np.ndarray:
+    """Linear interpolation of poses (K, 3) at `times` (K,) to `query` (Q,), headings unwrapped first.
+
+    Query times are clipped to [times[0], times[-1]] as nuPlan's InterpolatedTrajectory does.
+    """
+    q = np.clip(query, times[0], times[-1])
+    heading = np.unwrap(poses[:, 2])
+    return np.stack(
+        [np.interp(q, times, poses[:, 0]), np.interp(q, times, poses[:, 1]), np.interp(q, times, heading)],
+        axis=-1,
+    )
+
+
+def scoring_times(num_steps: int, dt: float) -> np.ndarray:
+    """The num_steps + 1 scoring times 0, dt, ..., num_steps * dt (s, relative to t = 0)."""
+    return np.arange(num_steps + 1) * dt
+
+
+def reference_from_trajectory(
+    scene: ScoringScene, trajectory: Trajectory, num_steps: int = 40, dt: float = 0.1
+) -> np.ndarray:
+    """Global rear-axle poses (num_steps + 1, 3) of a planned trajectory on the scoring grid.
+
+    The t = 0 ego pose is prepended to the 8 planned poses (which become global via the t = 0 rear
+    axle) and the sequence is interpolated linearly, heading on the unwrapped angle (NAVSIM §8).
+    """
+    ego = scene.ego_state
+    poses = np.concatenate([ego[None, :3], relative_to_global(ego[:3], trajectory.poses)], axis=0)
+    times = np.arange(len(poses)) * TRAJECTORY_INTERVAL_S
+    return interpolate_poses(times, poses, scoring_times(num_steps, dt))
+
+
+@dataclass(frozen=True)
+class Observation:
+    """Objects on the 10 Hz grid (NAVSIM's interpolated GT observation), N objects, T frames."""
+
+    boxes: np.ndarray
+    """float64 (T, N, 5): (x, y, heading, length, width), global frame; undefined where absent."""
+    velocities: np.ndarray
+    """float64 (T, N, 2): global (vx, vy), m/s."""
+    present: np.ndarray
+    """bool (T, N): whether the object exists in that frame."""
+    first_velocity: np.ndarray
+    """float64 (N, 2): velocity at the object's first present frame (NAVSIM types collisions with it)."""
+    is_agent: np.ndarray
+    """bool (N,): vehicle / pedestrian / bicycle (these cost NC 0; static objects 0.5)."""
+    ids: tuple[str, ...]
+    """(N,) track tokens."""
+
+
+def interpolate_objects(scene: ScoringScene, num_steps: int = 40, dt: float = 0.1) -> Observation:
+    """Objects linearly interpolated from the 2 Hz frames to num_steps + 1 frames at dt.
+
+    Replicates `_interpolate_gt_observation`: (x, y, unwrapped heading, vx, vy) are interpolated over
+    the frames in which the object exists; outside [first, last] seen it is absent; an object seen in
+    exactly one frame is kept unchanged in every frame; length and width come from the first sighting.
+    """
+    q = scoring_times(num_steps, dt)
+    f_avail = scene.object_present.shape[0]
+    needed = int(np.ceil(q[-1] / FRAME_INTERVAL_S - 1e-9)) + 1
+    if f_avail < needed:
+        raise ValueError(
+            f"ScoringScene {scene.token!r}: {num_steps * dt:.1f} s of scoring needs {needed} object frames, "
+            f"the scene has {f_avail} (field 'object_present')"
+        )
+    frames_t = np.arange(needed) * FRAME_INTERVAL_S
+    present2 = scene.object_present[:needed]
+    boxes2 = scene.object_boxes[:needed]
+    vel2 = scene.object_velocities[:needed]
+    n = scene.num_objects
+    t_count = len(q)
+    boxes = np.zeros((t_count, n, 5))
+    vel = np.zeros((t_count, n, 2))
+    present = np.zeros((t_count, n), dtype=bool)
+    first_vel = np.zeros((n, 2))
+    for j in range(n):
+        idx = np.flatnonzero(present2[:, j])
+        if len(idx) == 0:
+            continue
+        first = idx[0]
+        boxes[:, j, 3:5] = boxes2[first, j, 3:5]
+        if len(idx) == 1:
+            boxes[:, j, :3] = boxes2[first, j, :3]
+            vel[:, j] = vel2[first, j]
+            present[:, j] = True
+            first_vel[j] = vel2[first, j]
+            continue
+        ft = frames_t[idx]
+        inside = (q >= ft[0] - 1e-9) & (q <= ft[-1] + 1e-9)
+        qq = q[inside]
+        boxes[inside, j, 0] = np.interp(qq, ft, boxes2[idx, j, 0])
+        boxes[inside, j, 1] = np.interp(qq, ft, boxes2[idx, j, 1])
+        boxes[inside, j, 2] = np.interp(qq, ft, np.unwrap(boxes2[idx, j, 2]))
+        vel[inside, j, 0] = np.interp(qq, ft, vel2[idx, j, 0])
+        vel[inside, j, 1] = np.interp(qq, ft, vel2[idx, j, 1])
+        present[inside, j] = True
+        first_vel[j] = vel[np.flatnonzero(inside)[0], j]
+    is_agent = np.array([t in ("vehicle", "pedestrian", "bicycle") for t in scene.object_types], dtype=bool)
+    return Observation(boxes, vel, present, first_vel, is_agent, scene.object_ids)
+
+
+def interpolate_history(scene: ScoringScene, dt: float = 0.1) -> np.ndarray:
+    """Past ego states resampled to dt over [t_first, t_last) with the last sample dropped: (H, 7).
+
+    This is NAVSIM's HC history: the interpolated states up to (not including) the final past state,
+    i.e. t = -1.5 .. -0.2 s for the usual 4 states at -1.5 .. 0.0 s. Columns as EGO_STATE_FIELDS.
+    """
+    t = scene.past_times_s
+    states = scene.past_ego_states
+    if len(t) < 2:
+        return np.zeros((0, 7))
+    q = np.arange(t[0], t[-1], dt)
+    q = q[q < t[-1] - 1e-9]
+    out = np.empty((len(q), 7))
+    for k in (0, 1, 3, 4, 5, 6):
+        out[:, k] = np.interp(q, t, states[:, k])
+    out[:, 2] = np.interp(q, t, np.unwrap(states[:, 2]))
+    return out[:-1] if len(out) else out

@@ -1,0 +1,124 @@
+"""What the ego is scored against: object boxes per 10 Hz frame plus red-light lane connectors."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from superad_eval.config import VehicleParameters
+from superad_eval.geometry import box_corners, ego_corners, rectangles_intersect
+from superad_eval.interpolation import Observation, interpolate_objects
+from superad_eval.scene_map import SceneMap
+from superad_eval.types import FRAME_INTERVAL_S, ScoringScene
+
+
+@dataclass(frozen=True)
+class ScoringObservation:
+    """Objects and red lights over T frames at dt (T = 41 for EPDMS), global frame."""
+
+    corners: np.ndarray
+    """float64 (T, N, 4, 2): object box corners (FL, RL, RR, FR)."""
+    centers: np.ndarray
+    """float64 (T, N, 2): object box centres (= polygon centroids)."""
+    present: np.ndarray
+    """bool (T, N): object exists in that frame."""
+    velocities: np.ndarray
+    """float64 (T, N, 2): global (vx, vy), m/s."""
+    first_speed: np.ndarray
+    """float64 (N,): speed at the object's first present frame (NAVSIM's collision typing uses it)."""
+    is_agent: np.ndarray
+    """bool (N,): vehicle / pedestrian / bicycle."""
+    ids: tuple[str, ...]
+    """(N,) track tokens."""
+    red_geoms: np.ndarray
+    """(R,) shapely polygons of on-route lane connectors that are red in some frame."""
+    red_active: np.ndarray
+    """bool (T, R): whether red light r is red in frame t."""
+
+
+def _red_lights(
+    scene: ScoringScene, scene_map: SceneMap, frame_of_step: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    route = set(scene.route_lane_ids if scene.tl_route_lane_ids is None else scene.tl_route_lane_ids)
+    cols = [k for k, lid in enumerate(scene.traffic_light_lane_ids) if lid in route]
+    red = scene.traffic_light_red
+    frames = np.minimum(frame_of_step, red.shape[0] - 1)
+    active = red[frames][:, cols] if cols else np.zeros((len(frame_of_step), 0), dtype=bool)
+    used = active.any(axis=0)
+    geoms = np.array(
+        [scene_map.polygon_of(scene.traffic_light_lane_ids[c]) for c, u in zip(cols, used) if u], dtype=object
+    )
+    return geoms, active[:, used]
+
+
+def _from_observation(obs: Observation, red: tuple[np.ndarray, np.ndarray]) -> ScoringObservation:
+    b = obs.boxes
+    corners = box_corners(b[..., 0], b[..., 1], b[..., 2], b[..., 3] / 2, b[..., 4] / 2)
+    return ScoringObservation(
+        corners=corners,
+        centers=b[..., :2].copy(),
+        present=obs.present,
+        velocities=obs.velocities,
+        first_speed=np.hypot(obs.first_velocity[:, 0], obs.first_velocity[:, 1]),
+        is_agent=obs.is_agent,
+        ids=obs.ids,
+        red_geoms=red[0],
+        red_active=red[1],
+    )
+
+
+def log_replay_observation(
+    scene: ScoringScene,
+    scene_map: SceneMap,
+    vehicle: VehicleParameters,
+    num_steps: int = 40,
+    dt: float = 0.1,
+) -> ScoringObservation:
+    """NAVSIM's non-reactive policy: interpolated GT objects, minus any that overlap the ego at t = 0.
+
+    Red lights on route lane connectors are held zero-order from the 2 Hz frames (step k uses frame
+    floor(k dt / 0.5)).
+    """
+    obs = interpolate_objects(scene, num_steps, dt)
+    steps = np.arange(num_steps + 1)
+    frame_of_step = np.floor(steps * dt / FRAME_INTERVAL_S + 1e-9).astype(np.int64)
+    so = _from_observation(obs, _red_lights(scene, scene_map, frame_of_step))
+    ego0 = ego_corners(scene.ego_state[None, :3], vehicle)[0]
+    overlap0 = so.present[0] & rectangles_intersect(so.corners[0], ego0[None])
+    if overlap0.any():
+        present = so.present & ~overlap0[None]
+        so = ScoringObservation(**{**so.__dict__, "present": present})
+    return so
+
+
+def constant_velocity_observation(
+    scene: ScoringScene, scene_map: SceneMap, num_steps: int = 40, dt: float = 0.1
+) -> ScoringObservation:
+    """PDM-Closed's forecast: t = 0 objects moved at their t = 0 velocity, t = 0 lights held for all steps."""
+    present0 = scene.object_present[0]
+    boxes0 = scene.object_boxes[0]
+    vel0 = scene.object_velocities[0]
+    t = np.arange(num_steps + 1) * dt
+    boxes = np.repeat(boxes0[None], len(t), axis=0)
+    boxes[..., 0] += vel0[None, :, 0] * t[:, None]
+    boxes[..., 1] += vel0[None, :, 1] * t[:, None]
+    present = np.repeat(present0[None], len(t), axis=0)
+    is_agent = np.array([x in ("vehicle", "pedestrian", "bicycle") for x in scene.object_types], dtype=bool)
+    obs = Observation(
+        boxes, np.repeat(vel0[None], len(t), axis=0), present, vel0.copy(), is_agent, scene.object_ids
+    )
+    red = _red_lights(scene, scene_map, np.zeros(len(t), dtype=np.int64))
+    return _from_observation(obs, red)
+
+
+def red_light_hits(obs: ScoringObservation, ego_polys: np.ndarray) -> np.ndarray:
+    """bool (P, T): the ego polygon (P, T) intersects a red lane connector that is red at t."""
+    p, t = ego_polys.shape
+    hits = np.zeros((p, t), dtype=bool)
+    for r, geom in enumerate(obs.red_geoms):
+        steps = np.flatnonzero(obs.red_active[:, r])
+        if len(steps):
+            hits[:, steps] |= shapely.intersects(ego_polys[:, steps], geom)
+    return hits

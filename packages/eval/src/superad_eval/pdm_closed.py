@@ -1,0 +1,161 @@
+"""PDM-Closed (Dauner et al.): IDM along offset centerlines, proposals scored by the same scorer.
+
+It is the EP reference of every scene and a baseline agent. For each lateral offset path (-1, 0, +1 m
+around the route centerline) and each speed-limit fraction (0.2 .. 1.0) an IDM rolls the ego along the
+path for 5 s at 0.1 s, braking for the nearest object of a constant-velocity forecast of the t = 0
+detections (and for red on-route lane connectors) that overlaps the path corridor. The 15 proposals
+are simulated with the LQR + bicycle model and scored against that forecast; the best score wins and
+its (unsimulated) IDM poses are the reference trajectory.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+
+from superad_eval.config import PDMClosedConfig, Protocol, ScorerConfig
+from superad_eval.observation import ScoringObservation, constant_velocity_observation
+from superad_eval.polyline import Polyline
+from superad_eval.scene_map import SceneMap
+from superad_eval.scorer import score_proposals
+from superad_eval.simulation import simulate
+from superad_eval.types import LANE_LAYERS, ScoringScene
+
+
+def starting_speed_limit(scene: ScoringScene, scene_map: SceneMap, fallback: float) -> float:
+    """Speed limit (m/s) of the on-route lane holding the ego rear axle with the least heading error.
+
+    Falls back to any lane holding the rear axle, then to `fallback` when none has a limit.
+    """
+    x, y, h = scene.ego_state[:3]
+    pt = shapely.points(x, y)
+    best: tuple[float, float] | None = None
+    route = set(scene.route_lane_ids)
+    for p in scene.map_polygons:
+        if p.layer not in LANE_LAYERS or np.isnan(p.speed_limit):
+            continue
+        if not shapely.contains(scene_map.polygon_of(p.id), pt):
+            continue
+        err = np.pi
+        if p.centerline is not None:
+            line = Polyline(p.centerline)
+            lane_h = line.interpolate(line.project(np.array([x, y])))[2]
+            err = abs(float(np.angle(np.exp(1j * (h - lane_h)))))
+        key = (0.0 if p.id in route else 1.0) * 10 + err
+        if best is None or key < best[0]:
+            best = (key, p.speed_limit)
+    return best[1] if best is not None else fallback
+
+
+def _lead_candidates(
+    path: Polyline, obs: ScoringObservation, half_width: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per frame and object: the arc length where it starts on the path (inf if off the corridor) and its
+    speed along the path. Objects then red lights (speed 0); arrays (T, N + R)."""
+    line = shapely.linestrings(path.points)
+    t, n = obs.present.shape
+    start = np.full((t, n), np.inf)
+    speed = np.zeros((t, n))
+    if n:
+        polys = shapely.polygons(obs.corners)  # (T, N)
+        on = obs.present & (shapely.distance(line, polys) <= half_width)
+        if on.any():
+            s_corners = path.project(obs.corners[on])  # (M, 4)
+            start[on] = s_corners.min(axis=-1)
+            h = path.interpolate(start[on])[:, 2]
+            vel = obs.velocities[on]
+            speed[on] = vel[:, 0] * np.cos(h) + vel[:, 1] * np.sin(h)
+    r = len(obs.red_geoms)
+    red_start = np.full((t, r), np.inf)
+    for k, g in enumerate(obs.red_geoms):
+        if shapely.distance(line, g) <= half_width:
+            ring = shapely.get_coordinates(g)
+            red_start[obs.red_active[:, k], k] = path.project(ring).min()
+    return np.concatenate([start, red_start], axis=1), np.concatenate([speed, np.zeros((t, r))], axis=1)
+
+
+def idm_rollouts(
+    scene: ScoringScene,
+    scene_map: SceneMap,
+    obs: ScoringObservation,
+    cfg: PDMClosedConfig,
+    scorer_cfg: ScorerConfig,
+) -> np.ndarray:
+    """Global rear-axle poses (len(offsets) * len(fractions), num_poses + 1, 3) of the IDM proposals."""
+    dt = scorer_cfg.simulator.dt
+    veh = scorer_cfg.vehicle
+    center = Polyline(scene.centerline)
+    limit = starting_speed_limit(scene, scene_map, cfg.fallback_speed_limit)
+    ego = scene.ego_state
+    v_init = max(0.0, float(ego[3]))
+    steps = cfg.num_poses
+    out = []
+    t_obs = obs.present.shape[0]
+    for lateral in cfg.lateral_offsets:
+        path = center.offset(lateral)
+        lead_s, lead_v = _lead_candidates(path, obs, veh.half_width)
+        fr = np.array(cfg.speed_limit_fractions)
+        target = fr * limit
+        s = np.full(len(fr), path.project(ego[:2]))
+        v = np.full(len(fr), v_init)
+        prog = np.zeros((len(fr), steps + 1))
+        prog[:, 0] = s
+        for i in range(steps):
+            fi = min(i, t_obs - 1)
+            cand_s, cand_v = lead_s[fi], lead_v[fi]
+            gap = cand_s[None, :] - (s[:, None] + veh.front_length)
+            ahead = cand_s[None, :] > s[:, None]
+            gap = np.where(ahead, gap, np.inf)
+            j = np.argmin(gap, axis=1)
+            g = gap[np.arange(len(fr)), j]
+            vl = cand_v[j] if len(cand_v) else np.zeros(len(fr))
+            # The path end acts as a standstill obstacle so the ego never runs off the centerline.
+            end_gap = path.length - (s + veh.front_length)
+            use_end = end_gap < g
+            g = np.where(use_end, end_gap, g)
+            vl = np.where(use_end, 0.0, vl)
+            free = 1.0 - (v / np.maximum(target, 1e-6)) ** cfg.idm_exponent
+            s_star = (
+                cfg.min_gap
+                + v * cfg.headway_time
+                + v * (v - vl) / (2.0 * np.sqrt(cfg.accel_max * cfg.decel_max))
+            )
+            inter = np.where(np.isfinite(g), (s_star / np.maximum(g, cfg.min_gap)) ** 2, 0.0)
+            acc = np.clip(cfg.accel_max * (free - inter), -cfg.decel_max, cfg.accel_max)
+            v_new = np.maximum(0.0, v + acc * dt)
+            s = np.minimum(s + 0.5 * (v + v_new) * dt, path.length)
+            v = v_new
+            prog[:, i + 1] = s
+        poses = path.interpolate(prog)
+        poses[:, 0] = ego[:3]  # the proposal starts at the ego pose, not its projection
+        poses[..., 2] = np.unwrap(poses[..., 2], axis=1)
+        out.append(poses)
+    return np.concatenate(out, axis=0)
+
+
+def pdm_closed_reference(
+    scene: ScoringScene,
+    scene_map: SceneMap,
+    scorer_cfg: ScorerConfig,
+    protocol: Protocol = Protocol.EPDMS,
+    cfg: PDMClosedConfig | None = None,
+) -> np.ndarray:
+    """PDM-Closed's chosen trajectory: global rear-axle poses (num_poses + 1, 3) at 0.1 s from t = 0."""
+    cfg = cfg or PDMClosedConfig()
+    sim_cfg = scorer_cfg.simulator
+    obs = constant_velocity_observation(scene, scene_map, num_steps=cfg.num_poses, dt=sim_cfg.dt)
+    proposals = idm_rollouts(scene, scene_map, obs, cfg, scorer_cfg)
+    n = sim_cfg.num_steps
+    states = simulate(proposals[:, : n + 1], scene.ego_state, sim_cfg, scorer_cfg.vehicle)
+    short = ScoringObservation(
+        **{
+            **obs.__dict__,
+            "corners": obs.corners[: n + 1],
+            "centers": obs.centers[: n + 1],
+            "present": obs.present[: n + 1],
+            "velocities": obs.velocities[: n + 1],
+            "red_active": obs.red_active[: n + 1],
+        }
+    )
+    scores = score_proposals(states, scene_map, short, scorer_cfg, protocol)["pdm_score"]
+    return proposals[int(np.argmax(scores))]

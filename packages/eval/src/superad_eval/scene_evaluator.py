@@ -1,0 +1,137 @@
+"""Scoring one scene: PDM-Closed reference, simulation, sub-metrics, human filter (NAVSIM §8).
+
+A `SceneEvaluator` holds everything of a scene that does not depend on the prediction (map index,
+log-replay observation, ego history, PDM-Closed reference, the human's own metrics), so several
+trajectories for the same scene reuse it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from superad_eval.config import PDMClosedConfig, Protocol, ScorerConfig
+from superad_eval.geometry import global_to_relative, relative_to_global
+from superad_eval.interpolation import interpolate_history, reference_from_trajectory
+from superad_eval.observation import ScoringObservation, log_replay_observation
+from superad_eval.pdm_closed import pdm_closed_reference
+from superad_eval.scene_map import SceneMap
+from superad_eval.scorer import V1_METRICS, V2_METRICS, apply_human_filter, score_proposals
+from superad_eval.simulation import simulate
+from superad_eval.types import TRAJECTORY_POSES, ScoringScene, Trajectory
+
+
+@dataclass(frozen=True)
+class SceneScore:
+    """The per-token outcome before EC pairing."""
+
+    token: str
+    """Scene token."""
+    metrics: dict[str, float]
+    """Sub-metrics after the human filter (v2: nc dac ddc tlc ep ttc lk hc; v1: nc dac ep ttc c ddc)."""
+    raw_metrics: dict[str, float]
+    """The same before the human filter."""
+    human_metrics: dict[str, float] | None
+    """The human trajectory's own sub-metrics when the filter ran, else None."""
+    states: np.ndarray = field(repr=False)
+    """float64 (41, 11): the prediction's simulated states (kept for EC)."""
+    endpoint: np.ndarray = field(repr=False)
+    """float64 (2,): global position of the planned (not simulated) last pose."""
+    progress: float = 0.0
+    """Raw progress of the prediction along the centerline, m."""
+
+
+class SceneEvaluator:
+    """Scores trajectories on one scene under one protocol."""
+
+    def __init__(
+        self,
+        scene: ScoringScene,
+        protocol: Protocol | str = Protocol.EPDMS,
+        human_filter: bool = True,
+        config: ScorerConfig | None = None,
+        pdm_config: PDMClosedConfig | None = None,
+    ) -> None:
+        self.scene = scene
+        self.protocol = Protocol(protocol)
+        self.human_filter = human_filter
+        self.cfg = config or ScorerConfig()
+        self.pdm_cfg = pdm_config or PDMClosedConfig()
+
+    @cached_property
+    def scene_map(self) -> SceneMap:
+        """Map index of the scene."""
+        return SceneMap(self.scene, self.cfg.map_radius)
+
+    @cached_property
+    def observation(self) -> ScoringObservation:
+        """Log-replay objects: 41 frames for EPDMS, 51 for v1 (its TTC looks 1 s past the horizon)."""
+        sim = self.cfg.simulator
+        steps = sim.num_steps + (10 if self.protocol == Protocol.PDMS else 0)
+        return log_replay_observation(self.scene, self.scene_map, self.cfg.vehicle, steps, sim.dt)
+
+    @cached_property
+    def history(self) -> np.ndarray:
+        """The HC history: past ego states on the 0.1 s grid, last sample dropped, as (H, 11) states."""
+        h = interpolate_history(self.scene, self.cfg.simulator.dt)
+        out = np.zeros((len(h), 11))
+        out[:, :7] = h
+        return out
+
+    @cached_property
+    def pdm_closed_poses(self) -> np.ndarray:
+        """PDM-Closed's trajectory: global rear-axle poses (51, 3) at 0.1 s from t = 0."""
+        return pdm_closed_reference(self.scene, self.scene_map, self.cfg, self.protocol, self.pdm_cfg)
+
+    def pdm_closed_trajectory(self) -> Trajectory:
+        """PDM-Closed's plan as a submitted 8-pose trajectory (poses at 0.5 .. 4.0 s, ego frame)."""
+        stride = round(0.5 / self.cfg.simulator.dt)
+        idx = stride * np.arange(1, TRAJECTORY_POSES + 1)
+        return Trajectory(global_to_relative(self.scene.ego_state[:3], self.pdm_closed_poses[idx]))
+
+    def _simulate(self, references: np.ndarray) -> np.ndarray:
+        return simulate(references, self.scene.ego_state, self.cfg.simulator, self.cfg.vehicle)
+
+    @cached_property
+    def human_metrics(self) -> dict[str, float]:
+        """The human trajectory scored alone (single proposal, no history), as the filter needs."""
+        if self.scene.human_trajectory is None:
+            raise ValueError(f"ScoringScene {self.scene.token!r}: the human filter needs 'human_trajectory'")
+        ref = reference_from_trajectory(self.scene, self.scene.human_trajectory, self.cfg.simulator.num_steps)
+        states = self._simulate(ref[None])
+        m = score_proposals(states, self.scene_map, self.observation, self.cfg, self.protocol)
+        names = V1_METRICS if self.protocol == Protocol.PDMS else V2_METRICS[:-1]
+        return {k: float(m[k][0]) for k in names}
+
+    def evaluate(self, trajectory: Trajectory) -> SceneScore:
+        """Sub-metrics of `trajectory` against PDM-Closed (proposal 0) and, for stage-1 v2 scenes, the
+        human filter. EC is not included (it needs the neighbouring frame)."""
+        if not isinstance(trajectory, Trajectory):
+            raise TypeError(
+                f"scene {self.scene.token!r}: expected a Trajectory, got {type(trajectory).__name__}"
+            )
+        n = self.cfg.simulator.num_steps
+        pred_ref = reference_from_trajectory(self.scene, trajectory, n, self.cfg.simulator.dt)
+        refs = np.stack([self.pdm_closed_poses[: n + 1], pred_ref])
+        states = self._simulate(refs)
+        m = score_proposals(states, self.scene_map, self.observation, self.cfg, self.protocol, self.history)
+        v1 = self.protocol == Protocol.PDMS
+        names = V1_METRICS if v1 else V2_METRICS[:-1]
+        raw = {k: float(m[k][1]) for k in names}
+        human = None
+        metrics = raw
+        if self.human_filter and not v1 and not self.scene.synthetic:
+            human = self.human_metrics
+            metrics = apply_human_filter(raw, human)
+        endpoint = relative_to_global(self.scene.ego_state[:3], trajectory.poses[-1])[:2]
+        return SceneScore(
+            token=self.scene.token,
+            metrics=metrics,
+            raw_metrics=raw,
+            human_metrics=human,
+            states=states[1],
+            endpoint=endpoint,
+            progress=float(m["progress"][1]),
+        )

@@ -1,0 +1,203 @@
+"""Closed-loop ego simulation: NAVSIM's LQR tracker driving a kinematic bicycle, batched over proposals.
+
+A reference is a batch of global rear-axle poses (P, num_steps + 1, 3) at dt; the result is the batch
+of simulated states (P, num_steps + 1, 11) with columns STATE_FIELDS. Only the reference poses drive
+the tracker (planner velocities are ignored), as in nuPlan's BatchLQRTracker.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from superad_eval.config import SimulatorConfig, VehicleParameters
+from superad_eval.geometry import wrap_angle
+
+#: Columns of a simulated state (nuPlan StateIndex); pose, velocity and acceleration at the rear axle,
+#: velocity and acceleration in the ego frame.
+STATE_FIELDS = (
+    "x",
+    "y",
+    "heading",
+    "vx",
+    "vy",
+    "ax",
+    "ay",
+    "steering_angle",
+    "steering_rate",
+    "angular_velocity",
+    "angular_acceleration",
+)
+X, Y, HEADING, VX, VY, AX, AY, STEER, STEER_RATE, OMEGA, OMEGA_DOT = range(11)
+
+
+def initial_state(ego_state: np.ndarray) -> np.ndarray:
+    """The 11-column state of a (7,) ego state: steering, steering rate, yaw rate and its rate all zero."""
+    s = np.zeros(11)
+    s[:7] = ego_state
+    return s
+
+
+@lru_cache(maxsize=8)
+def _structure(n: int, dt: float) -> np.ndarray:
+    """Rows r_k (n, n) mapping [x0, d_0 .. d_{n-2}] to x0 + sum_{j<k} d_j dt (the profile at step k)."""
+    r = np.zeros((n, n))
+    r[:, 0] = 1.0
+    for k in range(n):
+        r[k, 1 : k + 1] = dt
+    return r
+
+
+@lru_cache(maxsize=8)
+def _velocity_solver(n: int, dt: float, jerk_penalty: float) -> np.ndarray:
+    """Matrix (n, n) mapping A^T y to [v0, a_0 .. a_{n-2}] for the regularised velocity fit.
+
+    With rows dt * r_k * (cos, sin) the normal matrix A^T A = dt^2 sum r_k r_k^T does not depend on
+    the headings, so the pseudo-inverse is shared by every proposal and scene.
+    """
+    r = _structure(n, dt)
+    ata = dt * dt * r.T @ r
+    d = np.zeros((n - 2, n - 1))
+    idx = np.arange(n - 2)
+    d[idx, idx] = -1.0
+    d[idx, idx + 1] = 1.0
+    reg = np.zeros((n - 2, n))
+    reg[:, 1:] = d
+    return np.linalg.pinv(ata + jerk_penalty * reg.T @ reg)
+
+
+def fit_profiles(poses: np.ndarray, cfg: SimulatorConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity and curvature profiles (P, N) fitted to reference poses (P, N + 1, 3).
+
+    Regularised least squares of nuPlan's `get_velocity_curvature_profiles_with_derivatives_from_poses`:
+    displacements are explained by a speed v_k = v0 + sum a_j dt along the start heading of each step
+    (jerk penalty on first differences of a), heading increments by v_k dt kappa_k with kappa_k =
+    kappa0 + sum kappa_dot_j dt (ridge penalties on kappa_dot and kappa0).
+    """
+    dt = cfg.dt
+    n = poses.shape[1] - 1
+    r = _structure(n, dt)
+    dxy = np.diff(poses[:, :, :2], axis=1)  # (P, N, 2)
+    h = poses[:, :-1, 2]
+    along = dxy[..., 0] * np.cos(h) + dxy[..., 1] * np.sin(h)  # (P, N)
+    aty = dt * along @ r  # (P, N)
+    sol = aty @ _velocity_solver(n, dt, cfg.jerk_penalty).T
+    velocity = sol @ r.T  # (P, N): v_k = v0 + sum_{j<k} a_j dt
+
+    dtheta = wrap_angle(np.diff(poses[:, :, 2], axis=1))  # (P, N)
+    a = (velocity * dt)[:, :, None] * r[None]  # (P, N, N)
+    ata = np.einsum("pki,pkj->pij", a, a)
+    reg = np.full(n, cfg.curvature_rate_penalty)
+    reg[0] = cfg.initial_curvature_penalty
+    ata = ata + np.diag(reg)[None]
+    aty_k = np.einsum("pki,pk->pi", a, dtheta)
+    sol_k = np.einsum("pij,pj->pi", np.linalg.pinv(ata), aty_k)
+    curvature = sol_k @ r.T
+    return velocity, curvature
+
+
+def _lateral_command(
+    e0: np.ndarray,
+    psi0: np.ndarray,
+    delta0: np.ndarray,
+    v: np.ndarray,
+    accel: np.ndarray,
+    kappa: np.ndarray,
+    cfg: SimulatorConfig,
+    wheel_base: float,
+) -> np.ndarray:
+    """Steering-rate command (P,) of the one-step lateral LQR over the tracking horizon.
+
+    The 10 linearised steps e' = e + v dt psi, psi' = psi + v dt delta / L - v kappa dt,
+    delta' = delta + dt u (u held constant) compose into x_H = A x_0 + B u + g; written here in closed
+    form with cumulative sums instead of a product of matrices (same linear map).
+    """
+    dt = cfg.dt
+    hzn = cfg.tracking_horizon
+    k = np.arange(hzn)
+    vk = v[:, None] + accel[:, None] * dt * k  # (P, H)
+    # Heading increments per step: from delta0, from u (delta_k = delta0 + k dt u) and from curvature.
+    inc_d = vk * dt / wheel_base  # coefficient of delta0
+    inc_u = vk * dt / wheel_base * k * dt  # coefficient of u
+    inc_g = -vk * kappa * dt
+    # psi_k for k = 0..H-1 (before step k) as affine in (psi0, delta0, u).
+    cum = lambda x: np.concatenate([np.zeros((x.shape[0], 1)), np.cumsum(x, axis=1)[:, :-1]], axis=1)  # noqa: E731
+    psi_d, psi_u, psi_g = cum(inc_d), cum(inc_u), cum(inc_g)
+    w = vk * dt
+    # x_H components as zero-input part and u coefficient.
+    e_zero = e0 + np.sum(w, axis=1) * psi0 + np.sum(w * psi_d, axis=1) * delta0 + np.sum(w * psi_g, axis=1)
+    e_b = np.sum(w * psi_u, axis=1)
+    psi_zero = psi0 + np.sum(inc_d, axis=1) * delta0 + np.sum(inc_g, axis=1)
+    psi_b = np.sum(inc_u, axis=1)
+    delta_zero = delta0
+    delta_b = np.full_like(delta0, hzn * dt)
+    psi_zero = wrap_angle(psi_zero)
+    delta_zero = wrap_angle(delta_zero)
+    q_e, q_psi, q_d = cfg.q_lateral
+    num = q_e * e_b * e_zero + q_psi * psi_b * psi_zero + q_d * delta_b * delta_zero
+    den = q_e * e_b**2 + q_psi * psi_b**2 + q_d * delta_b**2 + cfg.r_lateral
+    return -num / den
+
+
+def simulate(
+    reference: np.ndarray,
+    ego_state: np.ndarray,
+    cfg: SimulatorConfig | None = None,
+    vehicle: VehicleParameters | None = None,
+) -> np.ndarray:
+    """Simulated states (P, N + 1, 11) tracking reference poses (P, N + 1, 3) from one (7,) ego state.
+
+    State 0 is the initial ego state; each step runs the LQR tracker (stopping controller below
+    0.2 m/s) and propagates the kinematic bicycle with first-order actuator lags (spec §9).
+    """
+    cfg = cfg or SimulatorConfig()
+    vehicle = vehicle or VehicleParameters()
+    if reference.ndim != 3 or reference.shape[2] != 3:
+        raise ValueError(f"simulate: reference must have shape (P, N + 1, 3), got {reference.shape}")
+    p, n1, _ = reference.shape
+    n = n1 - 1
+    dt = cfg.dt
+    L = vehicle.wheel_base
+    velocity, curvature = fit_profiles(reference, cfg)
+    states = np.zeros((p, n1, 11))
+    states[:, 0] = initial_state(ego_state)
+    b_lon = cfg.tracking_horizon * dt
+    gain_lon = b_lon * cfg.q_longitudinal / (b_lon * b_lon * cfg.q_longitudinal + cfg.r_longitudinal)
+    hzn = cfg.tracking_horizon
+    for i in range(n):
+        s = states[:, i]
+        ref_idx = min(i + hzn, n - 1)
+        v_ref = velocity[:, ref_idx]
+        kappa = np.empty((p, hzn))
+        m = ref_idx - i
+        kappa[:, :m] = curvature[:, i:ref_idx]
+        kappa[:, m:] = curvature[:, ref_idx, None]
+        ref_pose = reference[:, i]
+        dx, dy = s[:, X] - ref_pose[:, 0], s[:, Y] - ref_pose[:, 1]
+        e = -dx * np.sin(ref_pose[:, 2]) + dy * np.cos(ref_pose[:, 2])
+        psi = wrap_angle(s[:, HEADING] - ref_pose[:, 2])
+        v = s[:, VX]
+        stop = (v_ref <= cfg.stopping_velocity) & (v <= cfg.stopping_velocity)
+        accel_cmd = np.where(stop, -cfg.stopping_gain * (v - v_ref), -gain_lon * (v - v_ref))
+        steer_rate_cmd = _lateral_command(e, psi, s[:, STEER], v, accel_cmd, kappa, cfg, L)
+        steer_rate_cmd = np.where(stop, 0.0, steer_rate_cmd)
+
+        a_new = s[:, AX] + dt / (dt + cfg.accel_time_constant) * (accel_cmd - s[:, AX])
+        delta = s[:, STEER]
+        ideal = delta + dt * steer_rate_cmd
+        delta_tmp = delta + dt / (dt + cfg.steering_time_constant) * (ideal - delta)
+        rate_new = (delta_tmp - delta) / dt
+        nxt = states[:, i + 1]
+        nxt[:, X] = s[:, X] + dt * v * np.cos(s[:, HEADING])
+        nxt[:, Y] = s[:, Y] + dt * v * np.sin(s[:, HEADING])
+        nxt[:, HEADING] = wrap_angle(s[:, HEADING] + dt * v * np.tan(delta) / L)
+        nxt[:, VX] = v + dt * a_new
+        nxt[:, VY] = 0.0
+        nxt[:, AX] = a_new
+        nxt[:, AY] = 0.0
+        nxt[:, STEER] = np.clip(delta + dt * rate_new, -cfg.max_steering_angle, cfg.max_steering_angle)
+        nxt[:, STEER_RATE] = rate_new
+        nxt[:, OMEGA] = nxt[:, VX] * np.tan(nxt[:, STEER]) / L
+        nxt[:, OMEGA_DOT] = (nxt[:, OMEGA] - s[:, OMEGA]) / dt
+    return states
