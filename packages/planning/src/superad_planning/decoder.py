@@ -1,9 +1,10 @@
 """One cascade decoder layer of the diffusion planner and its prediction heads.
 
 Per layer: BEV features sampled at the candidate's waypoints (weighted over waypoints), cross-attention to
-the agent queries, cross-attention to the ego/status query, feed-forward, then a time-conditioned
-scale and shift (FiLM). Differences from DiffusionDrive (planner-spec 1.7): the FFN has a residual and the
-query feature is passed on to the next layer (DiffusionDrive restarts each layer from the same embedding).
+the agent queries, cross-attention to the ego/status query, feed-forward, then a time-conditioned scale
+and shift (FiLM). Differences from DiffusionDrive (planner-spec 1.7): the FFN has a residual, the query
+feature is passed on to the next layer (DiffusionDrive restarts each layer from the same embedding), and
+a zero-initialised linear skip from the input waypoints joins the pose residual (see CascadeLayer).
 """
 
 from __future__ import annotations
@@ -16,6 +17,9 @@ from torch import nn
 
 from superad_planning.config import PlannerConfig
 from superad_planning.grid import BevGrid, to_grid_coords
+
+_POINT_SCALE = 32.0
+"""Metres per unit of the waypoint skip path, so its weights live near unit scale."""
 
 
 @dataclass
@@ -85,6 +89,12 @@ class CascadeLayer(nn.Module):
             nn.Linear(d, d), nn.ReLU(), nn.Linear(d, d), nn.ReLU(), nn.Linear(d, t * 3)
         )
         self.intent_head = nn.Sequential(nn.Linear(d, d), nn.ReLU(), nn.Linear(d, t))
+        # Zero-initialised linear map of the input waypoints added to the residual: the layer starts exactly
+        # as DiffusionDrive (poses = MLP(q) + input points) but can learn to cancel the input noise, which the
+        # MLP alone cannot reproduce precisely through the sine embedding and LayerNorms.
+        self.point_skip = nn.Linear(2 * t, 2 * t)
+        nn.init.zeros_(self.point_skip.weight)
+        nn.init.zeros_(self.point_skip.bias)
 
     def forward(
         self,
@@ -107,7 +117,10 @@ class CascadeLayer(nn.Module):
         q = q * (1 + scale) + shift
         b, k, _ = q.shape
         reg = self.reg_head(q).view(b, k, self.num_poses, 3)
-        xy = reg[..., :2] + points_xy
+        skip = (
+            self.point_skip(points_xy.flatten(-2) / _POINT_SCALE).view(b, k, self.num_poses, 2) * _POINT_SCALE
+        )
+        xy = reg[..., :2] + points_xy + skip
         heading = torch.tanh(reg[..., 2:]) * math.pi
         pred = LayerPrediction(
             trajectories=torch.cat([xy, heading], dim=-1),

@@ -43,17 +43,26 @@ class TimeEmbedding(nn.Module):
 
 
 class TrajectoryEmbedding(nn.Module):
-    """Candidate waypoints (B, K, T, 2) metres -> candidate queries (B, K, d)."""
+    """Candidate waypoints (B, K, T, 2) metres -> candidate queries (B, K, d).
 
-    def __init__(self, num_poses: int, point_dim: int, d_model: int) -> None:
+    Besides the sine code (DiffusionDrive), each point's coordinates divided by `coord_scale` metres enter
+    directly: the heads regress poses as a residual on these points, and a linear path to the positions
+    makes that residual far easier to learn than through aliased high-frequency sines alone.
+    """
+
+    def __init__(self, num_poses: int, point_dim: int, d_model: int, coord_scale: float = 32.0) -> None:
         super().__init__()
         self.point_dim = point_dim
+        self.coord_scale = coord_scale
         self.mlp = nn.Sequential(
-            nn.Linear(num_poses * point_dim, d_model),
+            nn.Linear(num_poses * (point_dim + 2), d_model),
             nn.ReLU(),
             nn.LayerNorm(d_model),
             nn.Linear(d_model, d_model),
         )
 
     def forward(self, points_xy: torch.Tensor) -> torch.Tensor:
-        return self.mlp(sine_point_embedding(points_xy, self.point_dim).flatten(-2))
+        code = torch.cat(
+            [sine_point_embedding(points_xy, self.point_dim), points_xy / self.coord_scale], dim=-1
+        )
+        return self.mlp(code.flatten(-2))

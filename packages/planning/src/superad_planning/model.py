@@ -3,7 +3,9 @@
 Training noises the (normalised) anchors at t < train_max_t and decodes them once (the losses pull the
 candidate of the anchor nearest the expert onto the expert). Inference noises the anchors at
 inference_start_t and runs `inference_steps` DDIM steps, each calling the cascade decoder; the last
-decoder output is returned (its clean-sample prediction), as DiffusionDrive.
+decoder output is returned (its clean-sample prediction), as DiffusionDrive. Note DiffusionDrive's quirks,
+kept on purpose: the start is noised at t = 8 but decoded with the time embedding of 10, and each DDIM step
+goes from t to t - 1 (planner-spec 1.4).
 """
 
 from __future__ import annotations
@@ -180,14 +182,15 @@ class DiffusionPlanner(nn.Module):
         timesteps = self.scheduler.inference_timesteps(steps)
         preds: list[LayerPrediction] = []
         points = x
-        for i, k in enumerate(timesteps):
+        for k in timesteps:
             sample = x.clamp(-1.0, 1.0) if self.config.clip_sample else x
             points = self.scheduler.normalizer.denormalize(sample)
             t = torch.full((b,), k, dtype=torch.long, device=x.device)
             preds = self.decode(points, t, context)
             x0_pred = self.scheduler.normalizer.normalize(preds[-1].trajectories[..., :2])
-            t_prev = timesteps[i + 1] if i + 1 < len(timesteps) else -1
-            x = self.scheduler.step(x0_pred, k, x, t_prev)
+            # DiffusionDrive's diffusers setup (set_timesteps(1000)) steps each t to t - 1, not to the next
+            # listed timestep: the next call then sees a sample still near the noised anchors, as in training.
+            x = self.scheduler.step(x0_pred, k, x, k - 1)
         return _output(preds, points, torch.tensor(timesteps))
 
     def forward(self, inputs: PlannerInputs, generator: torch.Generator | None = None) -> PlannerOutput:

@@ -1,0 +1,144 @@
+"""DiffusionPlanner: shapes, seeded determinism, anchor loading, input checks, and a CPU overfit."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from superad_planning import DiffusionPlanner, PlannerConfig, ScoringConfig, save_anchors
+
+
+def test_training_forward_shapes_and_noise_level(planner, inputs, tiny_config) -> None:
+    planner.train()
+    out = planner.forward_train(inputs, torch.Generator().manual_seed(0))
+    b, k = 2, tiny_config.num_anchors
+    assert out.trajectories.shape == (b, k, 8, 3)
+    assert out.confidence_logits.shape == (b, k)
+    assert out.intent_logits.shape == (b, k, 8)
+    assert len(out.layers) == tiny_config.num_layers
+    assert out.timesteps.shape == (b,) and int(out.timesteps.max()) < tiny_config.train_max_t
+    # The decoder starts from anchors noised by at most a few metres (sigma_49 ~ 2.7 m along x).
+    assert float((out.start_points - planner.anchors[None, ..., :2]).abs().max()) < 12.0
+    assert float(out.trajectories[..., 2].detach().abs().max()) <= np.pi
+
+
+def test_inference_is_deterministic_given_a_seed(planner, inputs) -> None:
+    planner.eval()
+    a = planner.forward_infer(inputs, torch.Generator().manual_seed(7))
+    b = planner.forward_infer(inputs, torch.Generator().manual_seed(7))
+    c = planner.forward_infer(inputs, torch.Generator().manual_seed(8))
+    torch.testing.assert_close(a.trajectories, b.trajectories, atol=0, rtol=0)
+    torch.testing.assert_close(a.confidence_logits, b.confidence_logits, atol=0, rtol=0)
+    assert not torch.allclose(a.trajectories, c.trajectories)
+    assert a.timesteps.tolist() == [10, 0]
+    assert planner.forward_infer(inputs, torch.Generator().manual_seed(7), steps=20).timesteps.numel() == 20
+
+
+def test_plan_selects_argmax_confidence_without_scoring(planner, inputs) -> None:
+    planner.eval()
+    out, scores = planner.plan(
+        inputs, scoring=ScoringConfig(mode="none"), generator=torch.Generator().manual_seed(0)
+    )
+    idx = out.confidence_logits.argmax(1)
+    torch.testing.assert_close(scores.chosen, out.trajectories[torch.arange(2), idx])
+
+
+def test_anchors_load_from_config_path(tmp_path: Path, tiny_config, grid, anchors) -> None:
+    path = tmp_path / "anchors.npz"
+    digest = save_anchors(path, anchors)
+    model = DiffusionPlanner(replace(tiny_config, anchor_path=str(path)), grid)
+    assert model.anchor_hash == digest
+    np.testing.assert_array_equal(model.anchors.numpy(), anchors)
+    assert "anchors" in model.state_dict()
+    with pytest.raises(ValueError, match="anchor_path"):
+        DiffusionPlanner(tiny_config, grid)
+    with pytest.raises(ValueError, match="anchors have shape"):
+        DiffusionPlanner(tiny_config, grid, anchors[:3])
+
+
+def test_bad_inputs_name_the_field(planner, inputs) -> None:
+    with pytest.raises(ValueError, match="bev_features"):
+        planner.forward_infer(replace(inputs, bev_features=inputs.bev_features[:, :, :5]))
+    with pytest.raises(ValueError, match="agent_queries"):
+        planner.forward_infer(replace(inputs, agent_queries=inputs.agent_queries[..., :3]))
+    with pytest.raises(ValueError, match="ego_status"):
+        planner.forward_infer(replace(inputs, ego_status=inputs.ego_status[:, :4]))
+    with pytest.raises(ValueError, match="agent_mask"):
+        planner.forward_infer(replace(inputs, agent_mask=torch.ones(2, 30)))
+
+
+def test_agent_mask_hides_agents_and_tolerates_no_agents(planner, inputs) -> None:
+    planner.eval()
+    gen = lambda: torch.Generator().manual_seed(0)  # noqa: E731
+    none_real = replace(inputs, agent_mask=torch.zeros(2, 30, dtype=torch.bool))
+    out = planner.forward_infer(none_real, gen())
+    assert torch.isfinite(out.trajectories).all()
+    # With every agent masked, the agent features must not matter.
+    shuffled = replace(none_real, agent_queries=torch.randn_like(inputs.agent_queries))
+    torch.testing.assert_close(planner.forward_infer(shuffled, gen()).trajectories, out.trajectories)
+    assert not torch.allclose(planner.forward_infer(inputs, gen()).trajectories, out.trajectories)
+
+
+def test_config_rejects_bad_values() -> None:
+    with pytest.raises(ValueError, match="divisible"):
+        PlannerConfig(d_model=30, num_heads=4)
+    with pytest.raises(ValueError, match="train_max_t"):
+        PlannerConfig(train_max_t=2000)
+    with pytest.raises(ValueError, match="mode"):
+        ScoringConfig(mode="bogus")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="seg_unc_discard_below"):
+        ScoringConfig(seg_unc_discard_below=1.5)
+
+
+def test_tiny_planner_overfits_a_handful_of_experts(grid, trajectories_factory, inputs_factory) -> None:
+    """Four fixed scenes, 200 Adam steps: the selected candidate must become the positive one and its
+    2-step inference must land near the expert (the floor is the t = 8 start noise, ~1 m, which this
+    tiny decoder only partly learns to cancel)."""
+    from superad_losses.planning import cls_loss, positive_candidate_index, traj_loss
+    from superad_planning import fit_anchors
+
+    torch.manual_seed(0)
+    config = PlannerConfig(
+        num_anchors=8,
+        feature_channels=8,
+        d_model=32,
+        num_heads=2,
+        ffn_dim=64,
+        point_embed_dim=16,
+        dropout=0.0,
+    )
+    experts = torch.from_numpy(trajectories_factory(4, seed=3))
+    model = DiffusionPlanner(config, grid, fit_anchors(trajectories_factory(100, seed=4), 8))
+    inputs = inputs_factory(config, grid, batch=4, seed=1)
+    positive = positive_candidate_index(model.anchors, experts)
+    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    gen = torch.Generator().manual_seed(0)
+
+    def evaluate() -> tuple[float, list[int]]:
+        model.eval()
+        _, scores = model.plan(
+            inputs, scoring=ScoringConfig(mode="none"), generator=torch.Generator().manual_seed(1)
+        )
+        return float(
+            (scores.chosen[..., :2] - experts[..., :2]).norm(dim=-1).mean()
+        ), scores.chosen_index.tolist()
+
+    before, _ = evaluate()
+    for _ in range(200):
+        model.train()
+        out = model.forward_train(inputs, gen)
+        loss = sum(
+            10 * cls_loss(p.confidence_logits, positive) + 8 * traj_loss(p.trajectories, experts, positive)
+            for p in out.layers
+        )
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    after, chosen = evaluate()
+    assert chosen == positive.tolist()
+    assert after < 1.6, (before, after)
+    assert after < 0.3 * before, (before, after)
