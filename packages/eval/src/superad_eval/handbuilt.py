@@ -103,16 +103,18 @@ def straight_road_scene(
     timestamp_s: float = 100.0,
     previous_token: str = "",
     human_trajectory: Trajectory | None = None,
+    num_frames: int = NUM_FRAMES,
     **overrides: object,
 ) -> ScoringScene:
     """A scene on the straight road with the ego at the origin heading east at `ego_speed`.
 
     `red_light_frames` are the 2 Hz frames (0..8) in which the intersection's lane connector (which
-    needs `intersection_x`) shows red. `overrides` replace any other ScoringScene field.
+    needs `intersection_x`) shows red; `num_frames` 2 Hz object frames are generated (11 for v1 PDMS).
+    `overrides` replace any other ScoringScene field.
     """
     polys = list(straight_road_map(intersection_x))
     tl_ids: tuple[str, ...] = ()
-    red = np.zeros((NUM_FRAMES, 0), dtype=bool)
+    red = np.zeros((num_frames, 0), dtype=bool)
     route = ["lane_east"]
     if intersection_x is not None:
         x0, x1 = intersection_x
@@ -129,15 +131,15 @@ def straight_road_scene(
         )
         route.append("lc_east")
         tl_ids = ("lc_east",)
-        red = np.zeros((NUM_FRAMES, 1), dtype=bool)
+        red = np.zeros((num_frames, 1), dtype=bool)
         red[list(red_light_frames), 0] = True
     elif red_light_frames:
         raise ValueError("straight_road_scene: red_light_frames needs intersection_x")
     past_t = np.array([-1.5, -1.0, -0.5, 0.0])
-    frames_t = np.arange(NUM_FRAMES) * 0.5
+    frames_t = np.arange(num_frames) * 0.5
     n = len(objects)
-    boxes = np.zeros((NUM_FRAMES, n, 5))
-    vel = np.zeros((NUM_FRAMES, n, 2))
+    boxes = np.zeros((num_frames, n, 5))
+    vel = np.zeros((num_frames, n, 2))
     for j, o in enumerate(objects):
         boxes[:, j, 0] = o.x + o.vx * frames_t
         boxes[:, j, 1] = o.y + o.vy * frames_t
@@ -160,7 +162,7 @@ def straight_road_scene(
         object_types=tuple(o.type for o in objects),
         object_boxes=boxes,
         object_velocities=vel,
-        object_present=np.ones((NUM_FRAMES, n), dtype=bool),
+        object_present=np.ones((num_frames, n), dtype=bool),
         traffic_light_lane_ids=tl_ids,
         traffic_light_red=red,
         previous_token=previous_token,
@@ -207,3 +209,27 @@ def transform_scene(scene: ScoringScene, angle: float, offset: tuple[float, floa
         object_boxes=boxes,
         object_velocities=scene.object_velocities @ rot.T,
     )
+
+
+def states_from_poses(poses: np.ndarray, dt: float = 0.1, accel: np.ndarray | None = None) -> np.ndarray:
+    """Hand-made simulator states (1, T, 11) for rear-axle poses (T, 3): vx from forward differences
+    (the last repeated), ax from `accel` (T,) if given else zero; everything else zero."""
+    poses = np.asarray(poses, dtype=np.float64)
+    t = len(poses)
+    states = np.zeros((1, t, 11))
+    states[0, :, :3] = poses
+    step = np.linalg.norm(np.diff(poses[:, :2], axis=0), axis=1) / dt
+    states[0, :-1, 3] = step
+    states[0, -1, 3] = step[-1] if len(step) else 0.0
+    if accel is not None:
+        states[0, :, 5] = accel
+    return states
+
+
+def straight_poses(
+    speed: float, lateral: np.ndarray | float = 0.0, steps: int = 41, dt: float = 0.1
+) -> np.ndarray:
+    """Rear-axle poses (steps, 3) along +x from the origin at `speed`, at lateral offset(s) y, heading 0."""
+    x = speed * dt * np.arange(steps)
+    y = np.broadcast_to(np.asarray(lateral, dtype=np.float64), (steps,))
+    return np.stack([x, y, np.zeros(steps)], axis=1)

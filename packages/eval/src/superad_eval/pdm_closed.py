@@ -94,6 +94,9 @@ def idm_rollouts(
     for lateral in cfg.lateral_offsets:
         path = center.offset(lateral)
         lead_s, lead_v = _lead_candidates(path, obs, veh.half_width)
+        # A sentinel column "nothing ahead" keeps argmin defined when the scene has no objects.
+        lead_s = np.concatenate([lead_s, np.full((len(lead_s), 1), np.inf)], axis=1)
+        lead_v = np.concatenate([lead_v, np.zeros((len(lead_v), 1))], axis=1)
         fr = np.array(cfg.speed_limit_fractions)
         target = fr * limit
         s = np.full(len(fr), path.project(ego[:2]))
@@ -108,7 +111,7 @@ def idm_rollouts(
             gap = np.where(ahead, gap, np.inf)
             j = np.argmin(gap, axis=1)
             g = gap[np.arange(len(fr)), j]
-            vl = cand_v[j] if len(cand_v) else np.zeros(len(fr))
+            vl = cand_v[j]
             # The path end acts as a standstill obstacle so the ego never runs off the centerline.
             end_gap = path.length - (s + veh.front_length)
             use_end = end_gap < g
