@@ -75,11 +75,8 @@ def expected_calibration_error(
         raise ValueError(f"p_pos shape {tuple(p_pos.shape)} != drivable_gt shape {tuple(drivable_gt.shape)}")
     if n_bins < 1:
         raise ValueError(f"n_bins must be >= 1, got {n_bins}")
-    p = p_pos.detach().reshape(-1).double().cpu()
-    y = drivable_gt.detach().reshape(-1).double().cpu()
-    if valid is not None:
-        keep = valid.reshape(-1).bool().cpu()
-        p, y = p[keep], y[keep]
+    p, y = _flat_valid(p_pos, drivable_gt, valid)
+    y = y.double()
     if p.numel() and (p.min() < 0 or p.max() > 1):
         raise ValueError("p_pos must lie in [0, 1]")
     edges = torch.linspace(0, 1, n_bins + 1, dtype=torch.float64)
@@ -109,11 +106,8 @@ def auroc(scores: torch.Tensor, labels: torch.Tensor, valid: torch.Tensor | None
     """
     if scores.shape != labels.shape:
         raise ValueError(f"scores shape {tuple(scores.shape)} != labels shape {tuple(labels.shape)}")
-    s = scores.detach().reshape(-1).double().cpu()
-    y = labels.detach().reshape(-1).bool().cpu()
-    if valid is not None:
-        keep = valid.reshape(-1).bool().cpu()
-        s, y = s[keep], y[keep]
+    s, y = _flat_valid(scores, labels, valid)
+    y = y.bool()
     n_pos = int(y.sum())
     n_neg = y.numel() - n_pos
     if n_pos == 0 or n_neg == 0:
@@ -121,6 +115,18 @@ def auroc(scores: torch.Tensor, labels: torch.Tensor, valid: torch.Tensor | None
     ranks = _average_ranks(s)
     u = ranks[y].sum() - n_pos * (n_pos + 1) / 2
     return float(u / (n_pos * n_neg))
+
+
+def _flat_valid(
+    values: torch.Tensor, labels: torch.Tensor, valid: torch.Tensor | None
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Flattened float64 values and labels on the CPU, restricted to the valid elements."""
+    v = values.detach().reshape(-1).double().cpu()
+    y = labels.detach().reshape(-1).cpu()
+    if valid is not None:
+        keep = valid.detach().reshape(-1).bool().cpu()
+        v, y = v[keep], y[keep]
+    return v, y
 
 
 def _average_ranks(x: torch.Tensor) -> torch.Tensor:
