@@ -1,0 +1,175 @@
+"""``generate_sample``: one scene token as a pure function of (split, index, seed, config)."""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from superad_eval.types import ScoringScene
+from superad_scenes.camera import camera_rig
+from superad_scenes.config import SPLITS, SceneConfig
+from superad_scenes.degrade import degrade
+from superad_scenes.frames import FRAME_DT, Frames, extract_frames
+from superad_scenes.geometry import poses_to_local
+from superad_scenes.render import render_cameras
+from superad_scenes.sample import SceneSample
+from superad_scenes.scenarios import Episode, branch, build_episode, run_episode
+from superad_scenes.scoring import build_scoring_scene
+
+_SPLIT_IDS = {s: i for i, s in enumerate(SPLITS)}
+
+
+@dataclass(frozen=True)
+class SlotInfo:
+    """Where a split index lands: its world group and role within a navhard two-stage group."""
+
+    group: int
+    """World index (one simulated world per group)."""
+    role: str
+    """'original', or for navhard: 'previous' (0.5 s earlier), 'stage1', 'stage2'."""
+    member: int
+    """navhard stage-2 follow-up number (0-based); 0 otherwise."""
+
+
+def slot(split: str, index: int, cfg: SceneConfig) -> SlotInfo:
+    """Map a split index to its world and role."""
+    if split not in _SPLIT_IDS:
+        raise ValueError(f"unknown split {split!r}; choose one of {SPLITS}")
+    if not isinstance(index, int | np.integer) or index < 0:
+        raise ValueError(f"scene index must be a non-negative integer, got {index!r}")
+    if split != "navhard":
+        return SlotInfo(int(index), "original", 0)
+    size = 2 + cfg.stage2_per_scene
+    group, m = divmod(int(index), size)
+    if m == 0:
+        return SlotInfo(group, "previous", 0)
+    if m == 1:
+        return SlotInfo(group, "stage1", 0)
+    return SlotInfo(group, "stage2", m - 2)
+
+
+def scene_token(split: str, seed: int, group: int, role: str, member: int) -> str:
+    """Hex token: 16 characters for original scenes, 17 for synthetic stage-2 scenes (NAVSIM's rule)."""
+    digest = hashlib.sha256(f"{split}/{seed}/{group}/{role}/{member}".encode()).hexdigest()
+    return digest[:17] if role == "stage2" else digest[:16]
+
+
+def _rngs(split: str, seed: int, group: int) -> tuple[np.random.Generator, np.random.Generator]:
+    ss = np.random.SeedSequence([int(seed) & 0xFFFFFFFF, _SPLIT_IDS[split], int(group)])
+    world, render = ss.spawn(2)
+    return np.random.default_rng(world), np.random.default_rng(render)
+
+
+def _objects_at(frames: Frames, k: int) -> list[tuple[str, str, np.ndarray, float, float, float]]:
+    return [
+        (frames.ids[i], frames.types[i], frames.boxes[k, i, :3], frames.boxes[k, i, 3], frames.boxes[k, i, 4],
+         float(frames.heights[i]))
+        for i in range(len(frames.ids))
+    ]  # fmt: skip
+
+
+def generate_scene(
+    split: str, index: int, seed: int, config: SceneConfig
+) -> tuple[SceneSample, ScoringScene]:
+    """The model sample and the scoring inputs of one scene token (pure: same inputs, same bytes)."""
+    cfg = config
+    info = slot(split, index, cfg)
+    world_rng, render_rng = _rngs(split, seed, info.group)
+    ep: Episode = build_episode(split, world_rng, cfg)
+    num_future = cfg.num_future_safe if split == "navsafe" else cfg.num_future
+    if split == "navhard":
+        num_future = 8
+    t0 = -0.5 if info.role == "previous" else 0.0
+    horizon = t0 + num_future * FRAME_DT
+    sim = run_episode(ep, world_rng, until=4.0 if info.role == "stage2" else horizon)
+    vehicles = sim.vehicles
+    if info.role == "stage2":
+        # Follow-ups start near plausible 4 s endpoints: pushed sideways and faster/slower.
+        brng = np.random.default_rng(
+            np.random.SeedSequence([int(seed) & 0xFFFFFFFF, 99, info.group, info.member])
+        )
+        lateral = float(brng.uniform(0.4, 1.4)) * (1.0 if brng.random() < 0.5 else -1.0)
+        speed_scale = float(brng.uniform(0.8, 1.2))
+        t0 = 4.0
+        horizon = t0 + num_future * FRAME_DT
+        sim = branch(sim, t0 - 1.5, lateral, speed_scale, horizon)
+        vehicles = sim.vehicles
+    times = t0 + FRAME_DT * np.arange(-3, num_future + 1)
+    frames = extract_frames(ep.map, vehicles, ep.pedestrians, times)
+    k0 = 3
+    pose = frames.ego[k0, :3]
+
+    group_token = {r: scene_token(split, seed, info.group, r, 0) for r in ("previous", "stage1")}
+    token = scene_token(split, seed, info.group, info.role, info.member)
+    log_name = f"{split}-log-{info.group:06d}"
+    timestamp = 1.0e6 + 1000.0 * info.group + t0
+    parent = group_token["stage1"] if info.role == "stage2" else ""
+    previous = group_token["previous"] if info.role == "stage1" else ""
+
+    # Sensors.
+    objects = _objects_at(frames, k0)
+    clean, depth, _ = render_cameras(cfg, ep.map, pose, objects, render_rng)
+    images = degrade(clean, depth, ep.weather, ep.severity, float(frames.ego[k0, 3]), render_rng)
+    cams = camera_rig(cfg)
+
+    # Targets.
+    from superad_scenes.targets import agent_targets, bev_semantic, map_elements
+
+    boxes_ego = np.zeros((len(frames.ids), 5))
+    if frames.ids:
+        boxes_ego[:, :3] = poses_to_local(frames.boxes[k0, :, :3], pose)
+        boxes_ego[:, 3:] = frames.boxes[k0, :, 3:]
+    bev = bev_semantic(ep.map, pose, cfg.bev, boxes_ego, frames.types)
+    a_boxes, a_mask, a_labels = agent_targets(boxes_ego, frames.types, cfg.bev, cfg.max_agents)
+    polylines, m_labels, m_mask = map_elements(ep.map, pose, cfg.map_range, cfg.map_elements, cfg.map_points)
+    future = frames.ego[k0 + 1 : k0 + 9]
+    command = np.zeros(4, np.float32)
+    command[int(frames.ego_command[k0])] = 1.0
+    status = np.concatenate([command, frames.ego[k0, 3:5], frames.ego[k0, 5:7]]).astype(np.float32)
+    stage = {"stage1": 1, "stage2": 2}.get(info.role, 0)
+    metadata = {
+        "scenario_type": ep.scenario,
+        "weather": ep.weather,
+        "severity": round(float(ep.severity), 4),
+        "log_name": log_name,
+        "timestamp": timestamp,
+        "stage": stage,
+        "parent_token": parent,
+        "previous_token": previous,
+        "role": info.role,
+        "index": int(index),
+        "seed": int(seed),
+        "cameras": [c.name for c in cfg.cameras],
+        **{k: v if not isinstance(v, np.generic) else v.item() for k, v in ep.info.items()},
+    }
+    sample = SceneSample(
+        token=token,
+        split=split,
+        images=images,
+        intrinsics=np.stack([c.K for c in cams]).astype(np.float32),
+        cam_to_ego=np.stack([c.cam_to_ego for c in cams]).astype(np.float32),
+        bev_semantic=bev,
+        agent_boxes=a_boxes,
+        agent_mask=a_mask,
+        agent_labels=a_labels,
+        map_polylines=polylines,
+        map_labels=m_labels,
+        map_mask=m_mask,
+        trajectory=poses_to_local(future[:, :3], pose).astype(np.float32),
+        lane_follow=frames.ego_follow[k0 + 1 : k0 + 9].copy(),
+        ego_status=status,
+        metadata=metadata,
+    ).validate(cfg.max_agents)
+    scoring = build_scoring_scene(
+        token=token, log_name=log_name, timestamp_s=timestamp, rmap=ep.map, frames=frames, t0_index=k0,
+        num_future=num_future, stage=2 if info.role == "stage2" else 1, parent_token=parent,
+        previous_token=previous, scenario_type=ep.scenario,
+    )  # fmt: skip
+    return sample, scoring
+
+
+def generate_sample(split: str, index: int, seed: int, config: SceneConfig) -> SceneSample:
+    """One scene's SceneSample (see ``generate_scene`` for the scoring inputs as well)."""
+    return generate_scene(split, index, seed, config)[0]

@@ -1,0 +1,182 @@
+"""Polyline helpers shared by the world, traffic and targets: arc length, offsets, resampling, paths."""
+
+from __future__ import annotations
+
+import bisect
+import math
+
+import numpy as np
+
+
+def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
+    """Angle(s) wrapped to [-pi, pi)."""
+    return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
+
+
+def arc_lengths(points: np.ndarray) -> np.ndarray:
+    """Cumulative arc length ``(n,)`` of a polyline ``(n, 2)``, starting at 0."""
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(seg)])
+
+
+def vertex_headings(points: np.ndarray) -> np.ndarray:
+    """Heading at each vertex ``(n,)``: the mean direction of its adjacent segments (radians)."""
+    d = np.empty_like(points, dtype=np.float64)
+    d[1:-1] = points[2:] - points[:-2]
+    d[0] = points[1] - points[0]
+    d[-1] = points[-1] - points[-2]
+    return np.arctan2(d[:, 1], d[:, 0])
+
+
+def offset_polyline(points: np.ndarray, offset: np.ndarray | float) -> np.ndarray:
+    """Shift a polyline sideways by ``offset`` (metres, positive = left of travel), per vertex or constant."""
+    h = vertex_headings(points)
+    normal = np.stack([-np.sin(h), np.cos(h)], axis=1)
+    return points + normal * np.broadcast_to(np.asarray(offset, dtype=np.float64), h.shape)[:, None]
+
+
+def resample(points: np.ndarray, num: int) -> np.ndarray:
+    """``num`` points evenly spaced by arc length along a polyline ``(n, 2)``."""
+    s = arc_lengths(points)
+    if s[-1] <= 0:
+        return np.repeat(points[:1], num, axis=0)
+    t = np.linspace(0.0, s[-1], num)
+    return np.stack([np.interp(t, s, points[:, 0]), np.interp(t, s, points[:, 1])], axis=1)
+
+
+def resample_step(points: np.ndarray, step: float) -> np.ndarray:
+    """A polyline resampled to spacing <= ``step`` metres (both ends kept)."""
+    length = arc_lengths(points)[-1]
+    return resample(points, max(2, int(np.ceil(length / step)) + 1))
+
+
+def to_local(xy: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Global points ``(..., 2)`` into the frame of ``pose = (x, y, heading)``."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    d = np.asarray(xy, dtype=np.float64) - pose[:2]
+    return np.stack([c * d[..., 0] + s * d[..., 1], -s * d[..., 0] + c * d[..., 1]], axis=-1)
+
+
+def to_global(xy: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Points ``(..., 2)`` in the frame of ``pose`` into the global frame."""
+    c, s = np.cos(pose[2]), np.sin(pose[2])
+    xy = np.asarray(xy, dtype=np.float64)
+    return np.stack([c * xy[..., 0] - s * xy[..., 1], s * xy[..., 0] + c * xy[..., 1]], axis=-1) + pose[:2]
+
+
+def poses_to_local(poses: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Global poses ``(..., 3)`` into the frame of ``pose``; headings wrapped."""
+    xy = to_local(poses[..., :2], pose)
+    return np.concatenate([xy, wrap_angle(poses[..., 2:3] - pose[2])], axis=-1)
+
+
+def box_corners(x, y, heading, length, width) -> np.ndarray:
+    """Corners ``(..., 4, 2)`` of oriented boxes centred at (x, y): FL, RL, RR, FR (NAVSIM's order)."""
+    x, y, heading, length, width = np.broadcast_arrays(
+        *(np.asarray(v, np.float64) for v in (x, y, heading, length, width))
+    )
+    c, s = np.cos(heading), np.sin(heading)
+    lon = np.array([1.0, -1.0, -1.0, 1.0]) * 0.5
+    lat = np.array([1.0, 1.0, -1.0, -1.0]) * 0.5
+    dx = lon * length[..., None]
+    dy = lat * width[..., None]
+    cx = x[..., None] + c[..., None] * dx - s[..., None] * dy
+    cy = y[..., None] + s[..., None] * dx + c[..., None] * dy
+    return np.stack([cx, cy], axis=-1)
+
+
+class Path:
+    """A polyline parameterised by arc length, for fast vectorised pose lookup along lanes and routes."""
+
+    def __init__(self, points: np.ndarray) -> None:
+        pts = np.asarray(points, dtype=np.float64)
+        keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-6])
+        self.points = pts[keep]
+        """Vertices ``(n, 2)`` in the global frame."""
+        if len(self.points) < 2:
+            raise ValueError("Path needs at least two distinct points")
+        self.s = arc_lengths(self.points)
+        """Cumulative arc length ``(n,)``."""
+        d = np.diff(self.points, axis=0)
+        self.seg_heading = np.arctan2(d[:, 1], d[:, 0])
+        """Heading of each segment ``(n-1,)``."""
+        self.vertex_heading = np.unwrap(vertex_headings(self.points))
+        """Smoothed, unwrapped heading at each vertex ``(n,)``."""
+
+    @property
+    def length(self) -> float:
+        """Total arc length (metres)."""
+        return float(self.s[-1])
+
+    def pose(self, s: np.ndarray | float, lateral: np.ndarray | float = 0.0) -> np.ndarray:
+        """Poses ``(..., 3)`` at arc length ``s`` (extrapolated linearly past the ends) and left offset."""
+        s = np.asarray(s, dtype=np.float64)
+        x = np.interp(s, self.s, self.points[:, 0])
+        y = np.interp(s, self.s, self.points[:, 1])
+        h = np.interp(s, self.s, self.vertex_heading)
+        # Extrapolate straight past both ends so agents leaving the map keep moving smoothly.
+        before, after = s < 0, s > self.s[-1]
+        h0, h1 = self.vertex_heading[0], self.vertex_heading[-1]
+        x = np.where(before, self.points[0, 0] + s * np.cos(h0), x)
+        y = np.where(before, self.points[0, 1] + s * np.sin(h0), y)
+        over = s - self.s[-1]
+        x = np.where(after, self.points[-1, 0] + over * np.cos(h1), x)
+        y = np.where(after, self.points[-1, 1] + over * np.sin(h1), y)
+        lateral = np.asarray(lateral, dtype=np.float64)
+        x = x - np.sin(h) * lateral
+        y = y + np.cos(h) * lateral
+        return np.stack(np.broadcast_arrays(x, y, h), axis=-1)
+
+    def curvature(self, s: np.ndarray | float) -> np.ndarray:
+        """Signed curvature (1/m) at arc length ``s``, from the vertex headings."""
+        kappa = np.gradient(self.vertex_heading, self.s)
+        return np.interp(np.asarray(s, dtype=np.float64), self.s, kappa)
+
+    def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Arc length and signed lateral offset (left positive) of points ``(m, 2)`` nearest on the path."""
+        xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
+        a = self.points[:-1]
+        d = np.diff(self.points, axis=0)
+        seg_len2 = np.maximum((d**2).sum(1), 1e-12)
+        rel = xy[:, None, :] - a[None]
+        t = np.clip((rel * d[None]).sum(-1) / seg_len2, 0.0, 1.0)
+        foot = a[None] + t[..., None] * d[None]
+        dist2 = ((xy[:, None, :] - foot) ** 2).sum(-1)
+        k = np.argmin(dist2, axis=1)
+        idx = np.arange(len(xy))
+        s = self.s[k] + t[idx, k] * np.sqrt(seg_len2[k])
+        cross = d[k, 0] * rel[idx, k, 1] - d[k, 1] * rel[idx, k, 0]
+        lat = np.sign(cross) * np.sqrt(dist2[idx, k])
+        return s, lat
+
+
+class FastPath(Path):
+    """A Path with a pure-Python scalar lookup (numpy call overhead dominates single-point queries)."""
+
+    def __init__(self, points: np.ndarray) -> None:
+        super().__init__(points)
+        self._s = self.s.tolist()
+        self._x = self.points[:, 0].tolist()
+        self._y = self.points[:, 1].tolist()
+        self._h = self.vertex_heading.tolist()
+
+    def pose1(self, s: float, lateral: float = 0.0) -> tuple[float, float, float]:
+        """(x, y, heading) at one arc length (linear extrapolation past the ends) and left offset."""
+        ss = self._s
+        if s <= 0.0:
+            h = self._h[0]
+            x, y = self._x[0] + s * math.cos(h), self._y[0] + s * math.sin(h)
+        elif s >= ss[-1]:
+            h = self._h[-1]
+            over = s - ss[-1]
+            x, y = self._x[-1] + over * math.cos(h), self._y[-1] + over * math.sin(h)
+        else:
+            k = bisect.bisect_right(ss, s) - 1
+            u = (s - ss[k]) / (ss[k + 1] - ss[k])
+            x = self._x[k] + u * (self._x[k + 1] - self._x[k])
+            y = self._y[k] + u * (self._y[k + 1] - self._y[k])
+            h = self._h[k] + u * (self._h[k + 1] - self._h[k])
+        if lateral:
+            x -= math.sin(h) * lateral
+            y += math.cos(h) * lateral
+        return x, y, h

@@ -1,0 +1,348 @@
+"""OpenCV camera rendering: a textured top-down ground (road, walkways, markings) sampled per camera
+through the precomputed ray-ground grids, sky and horizon, and shaded 3D boxes in painter's order.
+
+Returns linear-ish RGB float images plus per-pixel depth, which the degradations need.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+from superad_scenes.camera import CameraModel, camera_rig
+from superad_scenes.config import SceneConfig
+from superad_scenes.geometry import resample_step, to_local
+from superad_scenes.roadmap import RoadMap
+
+
+@dataclass(frozen=True)
+class TextureGrid:
+    """Top-down raster in the ego frame that the cameras sample (rows along x, columns along y)."""
+
+    x_min: float
+    """Rear edge (m)."""
+    y_min: float
+    """Right edge (m)."""
+    resolution: float
+    """Metres per texel."""
+    rows: int
+    """Texels along x."""
+    cols: int
+    """Texels along y."""
+
+    def to_cv(self, xy: np.ndarray) -> np.ndarray:
+        """cv2 (col, row) coordinates of ego points."""
+        return np.stack(
+            [
+                (xy[..., 1] - self.y_min) / self.resolution - 0.5,
+                (xy[..., 0] - self.x_min) / self.resolution - 0.5,
+            ],
+            axis=-1,
+        )
+
+
+@dataclass(frozen=True)
+class RigLookup:
+    """Per-camera cv2.remap grids into the texture, with depth and ground masks (cached per config)."""
+
+    grid: TextureGrid
+    """The texture raster the grids index."""
+    maps: tuple[tuple[np.ndarray, np.ndarray], ...]
+    """(map_x, map_y) float32 ``(H, W)`` per camera."""
+    cameras: tuple[CameraModel, ...]
+    """The camera models."""
+
+
+@lru_cache(maxsize=4)
+def _lookup(cfg: SceneConfig) -> RigLookup:
+    cams = camera_rig(cfg)
+    xy = np.concatenate([c.ground_xy[c.ground] for c in cams])
+    res = cfg.texture_resolution
+    x_min, x_max = float(np.floor(xy[:, 0].min())) - 1, float(np.ceil(xy[:, 0].max())) + 1
+    y_min, y_max = float(np.floor(xy[:, 1].min())) - 1, float(np.ceil(xy[:, 1].max())) + 1
+    grid = TextureGrid(x_min, y_min, res, int((x_max - x_min) / res), int((y_max - y_min) / res))
+    maps = []
+    for c in cams:
+        g = np.where(c.ground[..., None], c.ground_xy, -1e6)
+        cv = grid.to_cv(g.astype(np.float64)).astype(np.float32)
+        maps.append((np.ascontiguousarray(cv[..., 0]), np.ascontiguousarray(cv[..., 1])))
+    return RigLookup(grid, tuple(maps), cams)
+
+
+def rig_lookup(cfg: SceneConfig) -> RigLookup:
+    """The cached remap grids of a config."""
+    return _lookup(cfg)
+
+
+@lru_cache(maxsize=4)
+def _noise_tile(size: int) -> np.ndarray:
+    """Fixed multi-scale value noise in [-1, 1] ``(size, size)``; seeded, as it is part of the renderer."""
+    rng = np.random.default_rng(12345)
+    out = np.zeros((size, size), np.float32)
+    for cells, weight in ((8, 0.5), (32, 0.3), (size // 2, 0.2)):
+        small = rng.uniform(-1, 1, (cells, cells)).astype(np.float32)
+        out += weight * cv2.resize(small, (size, size), interpolation=cv2.INTER_CUBIC)
+    return np.clip(out, -1, 1)
+
+
+def _poly(img: np.ndarray, rings: list[np.ndarray], grid: TextureGrid, color) -> None:
+    pts = [np.round(grid.to_cv(r) * 8).astype(np.int32) for r in rings if len(r) >= 3]
+    if pts:
+        cv2.fillPoly(img, pts, color, lineType=cv2.LINE_8, shift=3)
+
+
+def _line(
+    img: np.ndarray, line: np.ndarray, grid: TextureGrid, color, width_m: float, dash: float = 0.0
+) -> None:
+    thick = max(1, int(round(width_m / grid.resolution)))
+    if dash > 0:
+        pts = resample_step(line, 0.5)
+        seg = np.arange(len(pts) - 1)
+        on = ((seg * 0.5) % (2 * dash)) < dash
+        for k in np.flatnonzero(on):
+            p = np.round(grid.to_cv(pts[k : k + 2]) * 8).astype(np.int32)
+            cv2.line(img, tuple(p[0]), tuple(p[1]), color, thick, cv2.LINE_8, shift=3)
+        return
+    p = np.round(grid.to_cv(line) * 8).astype(np.int32)
+    cv2.polylines(img, [p], False, color, thick, cv2.LINE_8, shift=3)
+
+
+@dataclass(frozen=True)
+class Palette:
+    """Per-scene surface colours (RGB 0..255), drawn so classes overlap in colour."""
+
+    road: tuple[float, float, float]
+    """Asphalt base colour."""
+    walkway: tuple[float, float, float]
+    """Pavement base colour."""
+    terrain: tuple[float, float, float]
+    """Off-road ground colour."""
+    marking: tuple[float, float, float]
+    """White paint (worn)."""
+    yellow: tuple[float, float, float]
+    """Yellow centre-line paint."""
+    sky_top: tuple[float, float, float]
+    """Sky colour at the top of the image."""
+    sky_horizon: tuple[float, float, float]
+    """Sky colour at the horizon."""
+    noise: float
+    """Texture noise amplitude (grey levels)."""
+
+
+def draw_palette(rng: np.random.Generator) -> Palette:
+    """Random surface colours; road and walkway greys overlap on purpose."""
+    g_road = rng.uniform(65, 135)
+    g_walk = rng.uniform(85, 160)
+    tint = rng.uniform(-8, 8, 3)
+    ter = np.array([rng.uniform(60, 120), rng.uniform(80, 130), rng.uniform(45, 90)])
+    paint = rng.uniform(170, 235)
+    sky = np.array([rng.uniform(90, 150), rng.uniform(140, 190), rng.uniform(190, 240)])
+    return Palette(
+        tuple(np.clip(g_road + tint * 0.5, 0, 255)),
+        tuple(np.clip(g_walk + tint + np.array([6, 2, -4]), 0, 255)),
+        tuple(ter),
+        (paint, paint, paint * 0.97),
+        (paint * 0.95, paint * 0.8, 40.0),
+        tuple(sky),
+        tuple(np.clip(sky * 0.5 + 110, 0, 255)),
+        float(rng.uniform(10, 26)),
+    )
+
+
+def ground_texture(
+    rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Palette, rng: np.random.Generator
+) -> np.ndarray:
+    """The ground as seen from above in the ego frame of ``pose``: float32 RGB ``(rows, cols, 3)``."""
+    img = np.empty((grid.rows, grid.cols, 3), np.float32)
+    img[:] = pal.terrain
+    loc = lambda ring: to_local(ring, pose)  # noqa: E731
+    carparks = [loc(a.outline) for a in rmap.areas if a.kind == "carpark"]
+    _poly(img, [loc(a.outline) for a in rmap.areas if a.kind == "walkway"], grid, pal.walkway)
+    _poly(img, [loc(rb.outline) for rb in rmap.roadblocks.values()] + carparks, grid, pal.road)
+    _poly(img, [loc(a.outline) for a in rmap.areas if a.kind == "intersection"], grid, pal.road)
+    # Paving joints on walkways: a grid of darker lines, so walkways differ in texture, not just colour.
+    for a in rmap.areas:
+        if a.kind == "walkway" and a.axis is not None:
+            axis = loc(a.axis)
+            pts = resample_step(axis, 1.5)
+            d = np.gradient(pts, axis=0)
+            n = np.stack([-d[:, 1], d[:, 0]], 1) / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-6)
+            dark = tuple(c * 0.8 for c in pal.walkway)
+            for p, nn in zip(pts, n):
+                seg = np.stack([p - nn * 1.6, p + nn * 1.6])
+                _line(img, seg, grid, dark, 0.12)
+    for lane in rmap.lanes.values():
+        if lane.is_connector:
+            continue
+        if (
+            lane.left_marking == "dashed"
+            and lane.direction == "forward"
+            or (lane.left_marking == "dashed" and lane.direction == "backward")
+        ):
+            _line(img, loc(lane.left_boundary), grid, pal.marking, 0.15, dash=3.0)
+        elif lane.left_marking == "double" and lane.direction == "forward":
+            for off in (-0.12, 0.12):
+                from superad_scenes.geometry import offset_polyline
+
+                _line(img, loc(offset_polyline(lane.left_boundary, off)), grid, pal.yellow, 0.12)
+        elif lane.left_marking == "solid":
+            _line(img, loc(lane.left_boundary), grid, pal.marking, 0.15)
+        if lane.right_marking == "solid":
+            _line(img, loc(lane.right_boundary), grid, pal.marking, 0.15)
+        if any(s in rmap.lights for s in lane.successors):
+            # Stop line across the lane before the crosswalk.
+            from superad_scenes.traffic import STOP_LINE_BACK
+
+            p = lane.path.pose1(lane.length - STOP_LINE_BACK + 0.6)
+            n = np.array([-math.sin(p[2]), math.cos(p[2])]) * lane.width / 2
+            _line(img, loc(np.stack([np.array(p[:2]) + n, np.array(p[:2]) - n])), grid, pal.marking, 0.4)
+    for a in rmap.areas:
+        if a.kind == "crosswalk" and a.axis is not None:
+            axis = loc(a.axis)
+            pts = resample_step(axis, 0.5)
+            d = axis[-1] - axis[0]
+            d = d / max(np.linalg.norm(d), 1e-6)
+            across = np.array([-d[1], d[0]]) * 1.8
+            for k in range(0, len(pts) - 1, 2):
+                stripe = np.stack(
+                    [pts[k] - across, pts[k] + across, pts[k + 1] + across, pts[k + 1] - across]
+                )
+                _poly(img, [stripe], grid, pal.marking)
+    # Noise from a fixed tile at a random offset and scale (the texture, not the geometry, is random).
+    tile = _noise_tile(256)
+    ox, oy = rng.integers(0, 256, 2)
+    reps = (int(math.ceil((grid.rows + ox) / 256)) + 1, int(math.ceil((grid.cols + oy) / 256)) + 1)
+    noise = np.tile(tile, reps)[ox : ox + grid.rows, oy : oy + grid.cols]
+    img += (noise * pal.noise)[..., None]
+    return img
+
+
+def _box_faces(corners_cam: np.ndarray):
+    """Faces of a box from its 8 camera-frame corners (bottom 0-3, top 4-7), each as 4 corner indices."""
+    return ((0, 1, 2, 3), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7))
+
+
+def _clip_near(poly: np.ndarray, near: float = 0.2) -> np.ndarray:
+    """Clip a camera-frame polygon ``(k, 3)`` to z >= near (Sutherland-Hodgman, one plane)."""
+    out = []
+    n = len(poly)
+    for i in range(n):
+        a, b = poly[i], poly[(i + 1) % n]
+        ina, inb = a[2] >= near, b[2] >= near
+        if ina:
+            out.append(a)
+        if ina != inb:
+            t = (near - a[2]) / (b[2] - a[2])
+            out.append(a + t * (b - a))
+    return np.array(out)
+
+
+OBJECT_COLORS = {
+    "pedestrian": ((60, 40, 40), (40, 50, 90), (120, 40, 40), (30, 30, 30), (150, 120, 90)),
+    "traffic_cone": ((235, 110, 20),),
+    "barrier": ((200, 40, 40), (230, 230, 230)),
+}
+
+
+def object_color(kind: str, token: str) -> tuple[float, float, float]:
+    """Stable colour per object (hash of its token), varied enough that vehicles are not one colour."""
+    h = sum(ord(c) * (i + 7) for i, c in enumerate(token))
+    if kind in OBJECT_COLORS:
+        opts = OBJECT_COLORS[kind]
+        return opts[h % len(opts)]
+    base = (
+        (200, 200, 205),
+        (30, 30, 35),
+        (150, 20, 25),
+        (20, 40, 120),
+        (120, 125, 130),
+        (230, 230, 230),
+        (60, 90, 60),
+        (170, 140, 60),
+    )
+    return base[h % len(base)]
+
+
+def draw_boxes(
+    img: np.ndarray, depth: np.ndarray, cam: CameraModel, boxes: list[tuple[np.ndarray, float, tuple, float]]
+) -> None:
+    """Draw 3D boxes far to near. ``boxes``: (corners ego (8, 3), distance, colour, sun shading gain)."""
+    h, w = depth.shape
+    light = np.array([0.4, 0.3, 0.85])
+    light /= np.linalg.norm(light)
+    for corners, dist, color, _ in sorted(boxes, key=lambda b: -b[1]):
+        pc = corners @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]
+        if np.all(pc[:, 2] < 0.2):
+            continue
+        centre = pc.mean(axis=0)
+        for face in _box_faces(pc):
+            quad = pc[list(face)]
+            normal = np.cross(quad[1] - quad[0], quad[2] - quad[0])
+            fc = quad.mean(axis=0)
+            if np.dot(normal, fc - centre) < 0:
+                normal = -normal
+            if np.dot(normal, fc) >= 0:  # faces pointing away from the camera are hidden
+                continue
+            clipped = _clip_near(quad)
+            if len(clipped) < 3:
+                continue
+            uv = (clipped[:, :2] / clipped[:, 2:3]) * np.array([cam.K[0, 0], cam.K[1, 1]]) + cam.K[:2, 2]
+            if np.all(uv[:, 0] < 0) or np.all(uv[:, 0] > w) or np.all(uv[:, 1] < 0) or np.all(uv[:, 1] > h):
+                continue
+            # Shade by the face normal in ego coordinates against a fixed sun direction.
+            n_ego = cam.cam_to_ego[:3, :3].astype(np.float64) @ (normal / max(np.linalg.norm(normal), 1e-9))
+            shade = 0.55 + 0.45 * max(0.0, float(n_ego @ light))
+            col = tuple(float(c) * shade for c in color)
+            pts = np.round((uv - 0.5) * 8).astype(np.int32)
+            cv2.fillConvexPoly(img, pts, col, cv2.LINE_8, shift=3)
+            cv2.fillConvexPoly(depth, pts, float(dist), cv2.LINE_8, shift=3)
+
+
+def render_cameras(
+    cfg: SceneConfig,
+    rmap: RoadMap,
+    pose: np.ndarray,
+    objects: list[tuple[str, str, np.ndarray, float, float, float]],
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray, Palette]:
+    """Clean images float32 ``(N, H, W, 3)`` in 0..255 and depth ``(N, H, W)`` (inf = sky) for the ego at
+    global rear-axle ``pose``. ``objects``: (token, kind, global (x, y, heading), length, width, height)."""
+    look = rig_lookup(cfg)
+    pal = draw_palette(rng)
+    tex = ground_texture(rmap, pose, look.grid, pal, rng)
+    boxes = []
+    for token, kind, p, length, width, height in objects:
+        c, s = math.cos(p[2] - pose[2]), math.sin(p[2] - pose[2])
+        centre = to_local(np.asarray(p[:2]), pose)
+        dist = float(np.hypot(*centre))
+        if dist > cfg.render_range:
+            continue
+        lon = np.array([1, 1, -1, -1]) * length / 2
+        lat = np.array([1, -1, -1, 1]) * width / 2
+        xy = np.stack([centre[0] + c * lon - s * lat, centre[1] + s * lon + c * lat], 1)
+        corners = np.concatenate(
+            [np.column_stack([xy, np.zeros(4)]), np.column_stack([xy, np.full(4, height)])]
+        )
+        boxes.append((corners, dist, object_color(kind, token), 1.0))
+    n, hh, ww = len(look.cameras), cfg.image_height, cfg.image_width
+    images = np.empty((n, hh, ww, 3), np.float32)
+    depths = np.empty((n, hh, ww), np.float32)
+    rows = (np.arange(hh) + 0.5)[:, None]
+    for i, (cam, (mx, my)) in enumerate(zip(look.cameras, look.maps)):
+        img = images[i]
+        # Sky: vertical gradient towards the horizon row of this camera.
+        horizon = cam.K[1, 2] - cam.K[1, 1] * math.tan(math.radians(cfg.cameras[i].pitch_deg))
+        u = np.clip((horizon - rows) / max(horizon, 1.0), 0.0, 1.0)[..., None]
+        img[:] = (np.array(pal.sky_horizon) * (1 - u) + np.array(pal.sky_top) * u).astype(np.float32)
+        ground = cv2.remap(
+            tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=pal.terrain
+        )
+        img[cam.ground] = ground[cam.ground]
+        d = depths[i]
+        d[:] = cam.depth
+        draw_boxes(img, d, cam, boxes)
+    return images, depths, pal

@@ -1,0 +1,113 @@
+"""Build the superad_eval ScoringScene of a sample from the simulated world (global frame, NAVSIM's metric
+cache semantics: see /work/shared/docs/epdms-spec.md section 3)."""
+
+from __future__ import annotations
+
+import numpy as np
+import shapely
+
+from superad_eval.types import MapLayer, MapPolygon, ScoringScene, Trajectory
+from superad_scenes.frames import Frames, ego_box_center
+from superad_scenes.geometry import poses_to_local
+from superad_scenes.roadmap import RoadMap
+
+MAP_RADIUS = 100.0
+"""NAVSIM keeps map polygons within 100 m of the ego."""
+CENTERLINE_BACK = 30.0
+"""Route centerline kept behind the ego (m)."""
+CENTERLINE_AHEAD = 160.0
+"""Route centerline kept ahead of the ego (m)."""
+
+
+def _map_polygons(rmap: RoadMap, centre: np.ndarray) -> tuple[MapPolygon, ...]:
+    point = shapely.Point(float(centre[0]), float(centre[1]))
+    out: list[MapPolygon] = []
+
+    def near(poly) -> bool:
+        return poly.distance(point) <= MAP_RADIUS
+
+    for rb in rmap.roadblocks.values():
+        if not near(rb.polygon):
+            continue
+        # Roadblock connectors inside intersections are not stored (NAVSIM); a lane-count transition on an
+        # open road is a roadblock connector outside any intersection, which DAC would otherwise treat
+        # as off-road, so it is stored as a roadblock (documented deviation).
+        if not rb.is_connector or rb.intersection_id is None:
+            out.append(MapPolygon(rb.id, MapLayer.ROADBLOCK, rb.outline))
+        for lid in rb.lane_ids:
+            lane = rmap.lanes[lid]
+            layer = MapLayer.LANE_CONNECTOR if lane.is_connector else MapLayer.LANE
+            parent = rb.intersection_id or rb.id
+            out.append(MapPolygon(lid, layer, lane.outline, parent, lane.centerline, lane.speed_limit))
+    for a in rmap.areas:
+        if a.kind in ("intersection", "carpark") and near(a.polygon):
+            layer = MapLayer.INTERSECTION if a.kind == "intersection" else MapLayer.CARPARK
+            out.append(MapPolygon(a.id, layer, a.outline))
+    return tuple(out)
+
+
+def build_scoring_scene(
+    *,
+    token: str,
+    log_name: str,
+    timestamp_s: float,
+    rmap: RoadMap,
+    frames: Frames,
+    t0_index: int,
+    num_future: int,
+    stage: int,
+    parent_token: str,
+    previous_token: str,
+    scenario_type: str,
+) -> ScoringScene:
+    """The ScoringScene of the frame ``t0_index`` of ``frames`` (history 3 frames before it)."""
+    k0 = t0_index
+    ego_now = frames.ego[k0]
+    past = frames.ego[k0 - 3 : k0 + 1]
+    future = frames.ego[k0 + 1 : k0 + 9]
+    human = Trajectory(poses_to_local(future[:, :3], ego_now[:3])) if stage == 1 else None
+    route = frames.ego_route[k0]
+    lane_ids = set()
+    for r in frames.ego_route[k0 : k0 + 9]:
+        for lid in r:
+            rb = rmap.roadblocks[rmap.lanes[lid].roadblock_id]
+            lane_ids.update(rb.lane_ids)
+    # Route centerline: the ego's t = 0 route around its position.
+    from superad_scenes.traffic import make_route
+
+    rt = make_route(rmap, route)
+    s_now, _ = rt.path.project(ego_now[None, :2])
+    s = np.arange(max(0.0, float(s_now[0]) - CENTERLINE_BACK), float(s_now[0]) + CENTERLINE_AHEAD, 1.0)
+    centerline = rt.path.pose(s)[:, :2]
+    f = num_future + 1
+    sl = slice(k0, k0 + f)
+    centre = ego_box_center(ego_now)
+    boxes = frames.boxes[sl]
+    keep = np.flatnonzero(
+        np.min(np.hypot(boxes[..., 0] - centre[0], boxes[..., 1] - centre[1]), axis=0) <= MAP_RADIUS
+    )
+    tl_ids = tuple(sorted(frames.red))
+    red = np.stack([frames.red[c][sl] for c in tl_ids], axis=1) if tl_ids else np.zeros((f, 0), bool)
+    return ScoringScene(
+        token=token,
+        log_name=log_name,
+        timestamp_s=timestamp_s,
+        ego_state=ego_now,
+        past_ego_states=past,
+        past_times_s=np.array([-1.5, -1.0, -0.5, 0.0]),
+        human_trajectory=human,
+        map_polygons=_map_polygons(rmap, centre),
+        route_lane_ids=tuple(sorted(lane_ids)),
+        centerline=centerline,
+        object_ids=tuple(frames.ids[i] for i in keep),
+        object_types=tuple(frames.types[i] for i in keep),
+        object_boxes=boxes[:, keep],
+        object_velocities=frames.velocities[sl][:, keep],
+        object_present=np.ones((f, len(keep)), bool),
+        traffic_light_lane_ids=tl_ids,
+        traffic_light_red=red,
+        previous_token=previous_token,
+        stage=stage,
+        parent_token=parent_token,
+        scenario_type=scenario_type,
+    )

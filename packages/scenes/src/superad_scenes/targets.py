@@ -1,0 +1,140 @@
+"""Learning targets in the t = 0 ego frame: the BEV semantic raster, agent boxes and vector map."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import shapely
+
+from superad_scenes.geometry import poses_to_local, resample, to_local
+from superad_scenes.grid import BEVGrid
+from superad_scenes.roadmap import RoadMap
+
+ROAD, WALKWAY, CENTERLINE, STATIC, VEHICLE, PEDESTRIAN = 1, 2, 3, 4, 5, 6
+
+
+def _fill(raster: np.ndarray, grid: BEVGrid, rings: list[np.ndarray], value: int) -> None:
+    pts = [np.round(grid.ego_to_cv(r) * 16).astype(np.int32) for r in rings if len(r) >= 3]
+    if pts:
+        cv2.fillPoly(raster, pts, int(value), lineType=cv2.LINE_8, shift=4)
+
+
+def _box_rings(boxes: np.ndarray) -> list[np.ndarray]:
+    from superad_scenes.geometry import box_corners
+
+    if len(boxes) == 0:
+        return []
+    c = box_corners(boxes[:, 0], boxes[:, 1], boxes[:, 2], boxes[:, 3], boxes[:, 4])
+    return list(c)
+
+
+def bev_semantic(
+    rmap: RoadMap, pose: np.ndarray, grid: BEVGrid, boxes_ego: np.ndarray, types: list[str]
+) -> np.ndarray:
+    """int64 ``(H, W)`` raster of the 7 classes (later classes paint over earlier) around global ``pose``.
+
+    ``boxes_ego``: ``(N, 5)`` object boxes (x, y, heading, length, width) in the ego frame at t = 0.
+    """
+    r = np.zeros(grid.shape, np.uint8)
+    loc = lambda ring: to_local(ring, pose)  # noqa: E731
+    road = [loc(rb.outline) for rb in rmap.roadblocks.values()]
+    road += [loc(a.outline) for a in rmap.areas if a.kind in ("intersection", "carpark", "crosswalk")]
+    _fill(r, grid, road, ROAD)
+    _fill(r, grid, [loc(a.outline) for a in rmap.areas if a.kind == "walkway"], WALKWAY)
+    thick = max(1, int(round(0.5 / grid.resolution)))
+    lines = [
+        np.round(grid.ego_to_cv(loc(lane.centerline)) * 16).astype(np.int32) for lane in rmap.lanes.values()
+    ]
+    cv2.polylines(r, lines, False, CENTERLINE, thick, cv2.LINE_8, shift=4)
+    types_arr = np.array(types)
+    for cls, kinds in (
+        (STATIC, ("traffic_cone", "barrier")),
+        (VEHICLE, ("vehicle",)),
+        (PEDESTRIAN, ("pedestrian",)),
+    ):
+        m = np.isin(types_arr, kinds) if len(types_arr) else np.zeros(0, bool)
+        _fill(r, grid, _box_rings(boxes_ego[m]), cls)
+    return r.astype(np.int64)
+
+
+def agent_targets(
+    boxes_ego: np.ndarray, types: list[str], grid: BEVGrid, max_agents: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(boxes (A, 5) float32, mask (A,), labels (A,)) of vehicles and pedestrians inside the grid, nearest
+    first (distance of the box centre to the rear axle)."""
+    boxes = np.zeros((max_agents, 5), np.float32)
+    mask = np.zeros(max_agents, bool)
+    labels = np.zeros(max_agents, np.int64)
+    keep = [
+        i for i, t in enumerate(types) if t in ("vehicle", "pedestrian") and grid.contains(boxes_ego[i, :2])
+    ]
+    keep.sort(key=lambda i: (float(np.hypot(*boxes_ego[i, :2])), i))
+    keep = keep[:max_agents]
+    if keep:
+        boxes[: len(keep)] = boxes_ego[keep]
+        mask[: len(keep)] = True
+        labels[: len(keep)] = [0 if types[i] == "vehicle" else 1 for i in keep]
+    return boxes, mask, labels
+
+
+def _clip_lines(lines, box) -> list[np.ndarray]:
+    out = []
+    for line in lines:
+        if len(line) < 2:
+            continue
+        geom = shapely.intersection(shapely.LineString(line), box)
+        parts = getattr(geom, "geoms", [geom])
+        for p in parts:
+            if p.geom_type == "LineString" and p.length > 1.0:
+                out.append(np.asarray(p.coords))
+    return out
+
+
+def map_elements(
+    rmap: RoadMap, pose: np.ndarray, half_range: float, num: int, points: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vectorised map (E, P, 2) float32 in the ego frame, labels (0 boundary, 1 divider) and mask.
+
+    Road boundaries are the outline of the drivable surface (roadblocks, intersections, shoulders);
+    lane dividers are the painted lines between lanes (dashed lane lines and the two-way centre line).
+    Elements are clipped to the ego-centred square of half-size ``half_range`` and sorted nearest first.
+    """
+    polys = [shapely.Polygon(to_local(rb.outline, pose)) for rb in rmap.roadblocks.values()]
+    polys += [
+        shapely.Polygon(to_local(a.outline, pose))
+        for a in rmap.areas
+        if a.kind in ("intersection", "carpark")
+    ]
+    box = shapely.box(-half_range, -half_range, half_range, half_range)
+    near = [p.buffer(0.05) for p in polys if p.intersects(box)]
+    boundaries = []
+    if near:
+        surface = shapely.union_all(near)
+        rings = []
+        for g in getattr(surface, "geoms", [surface]):
+            rings.append(np.asarray(g.exterior.coords))
+            rings += [np.asarray(i.coords) for i in g.interiors]
+        boundaries = _clip_lines(rings, box)
+    dividers = []
+    for lane in rmap.lanes.values():
+        if lane.is_connector:
+            continue
+        if lane.left_marking == "dashed" or (lane.left_marking == "double" and lane.direction == "forward"):
+            dividers.append(to_local(lane.left_boundary, pose))
+    dividers = _clip_lines(dividers, box)
+    elems = [(e, 0) for e in boundaries] + [(e, 1) for e in dividers]
+    elems.sort(key=lambda el: float(np.min(np.hypot(el[0][:, 0], el[0][:, 1]))))
+    elems = elems[:num]
+    pl = np.zeros((num, points, 2), np.float32)
+    labels = np.zeros(num, np.int64)
+    mask = np.zeros(num, bool)
+    for k, (e, lab) in enumerate(elems):
+        pl[k] = resample(e, points)
+        labels[k] = lab
+        mask[k] = True
+    return pl, labels, mask
+
+
+def trajectory_local(ego_future: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """Future rear-axle poses ``(8, 3)`` in the ego frame of ``pose``, float32."""
+    return poses_to_local(ego_future[:, :3], pose).astype(np.float32)

@@ -1,0 +1,619 @@
+"""Traffic and expert simulation: IDM vehicles on lane routes (lights, queues, yielding, lane changes),
+pedestrians on walkways and crosswalks, and the expert ego (same IDM plus a geometric look-ahead that
+brakes for anything entering its corridor, and overtakes or avoids blocked lanes).
+
+Time is global seconds; the simulation steps at ``DT`` and records every step. Vehicle positions are
+kept as arc length along a route (a chain of lanes) plus a lateral offset that decays to zero after a
+lane change, so the expert's lane-following flag (M_gt) is exact.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from superad_scenes.geometry import FastPath, Path
+from superad_scenes.roadmap import GREEN, RED, YELLOW, RoadMap
+
+DT = 0.25
+"""Simulation step (s); the 2 Hz frames are every second step."""
+
+# Ego vehicle: nuPlan's Chrysler Pacifica (the scorer uses the same box).
+EGO_LENGTH = 5.176
+EGO_WIDTH = 2.297
+EGO_HEIGHT = 1.777
+EGO_FRONT = 4.049
+EGO_REAR = 1.127
+EGO_REAR_TO_CENTER = 1.461
+
+STOP_LINE_BACK = 5.5
+"""Distance (m) before a signalised connector's start where vehicles stop (clear of the crosswalk)."""
+LANE_FOLLOW_TOL = 0.3
+"""Lateral offset (m) under which a pose counts as following its lane centerline (M_gt)."""
+
+
+def smoothstep5(u: float) -> float:
+    """Quintic 0 -> 1 ramp with zero first and second derivatives at both ends."""
+    u = min(max(u, 0.0), 1.0)
+    return u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
+
+
+def smoothstep5_rate(u: float) -> float:
+    """d smoothstep5 / du."""
+    if u <= 0.0 or u >= 1.0:
+        return 0.0
+    return 30.0 * u * u * (1.0 - u) * (1.0 - u)
+
+
+@dataclass(eq=False)
+class Route:
+    """A chain of lanes with one concatenated centerline; positions are arc lengths along it."""
+
+    lane_ids: list[str]
+    """Lanes and connectors in driving order."""
+    starts: list[float]
+    """Arc length at which each lane starts."""
+    path: FastPath
+    """The concatenated centerline."""
+    index: dict[str, int] = field(default_factory=dict)
+    """Lane id -> position in ``lane_ids``."""
+
+    def lane_at(self, s: float) -> int:
+        """Index of the lane holding arc length ``s`` (clamped to the first / last)."""
+        return min(max(bisect.bisect_right(self.starts, s) - 1, 0), len(self.lane_ids) - 1)
+
+
+def make_route(rmap: RoadMap, lane_ids: list[str]) -> Route:
+    """Concatenate lane centerlines into a Route (shared joint vertices are dropped)."""
+    pts, starts, total = [], [], 0.0
+    for i, lid in enumerate(lane_ids):
+        lane = rmap.lanes[lid]
+        starts.append(total)
+        total += lane.length
+        pts.append(lane.centerline if i == 0 else lane.centerline[1:])
+    return Route(
+        list(lane_ids), starts, FastPath(np.concatenate(pts)), {lid: i for i, lid in enumerate(lane_ids)}
+    )
+
+
+def extend_lanes(
+    rmap: RoadMap, start: str, rng: np.random.Generator, min_length: float = 260.0, turn: str | None = None
+) -> list[str]:
+    """Lane chain from ``start`` following successors (``turn`` preferred at branches, else random)."""
+    ids, length = [start], rmap.lanes[start].length
+    while length < min_length:
+        succ = rmap.lanes[ids[-1]].successors
+        if not succ:
+            break
+        pick = [s for s in succ if rmap.lanes[s].turn == turn] if turn else []
+        nxt = pick[0] if pick else succ[int(rng.integers(len(succ)))] if len(succ) > 1 else succ[0]
+        ids.append(nxt)
+        length += rmap.lanes[nxt].length
+    return ids
+
+
+def lateral_offset(
+    lat0: float, lat_t0: float, lat_dur: float, drift: tuple[float, float, float] | None, t: float
+) -> tuple[float, float]:
+    """Offset (m, left) and rate (m/s) at time t of a lane change that started at lat_t0 with offset lat0
+    and decays over lat_dur, plus an optional drift bump (t0, duration, peak)."""
+    u = (t - lat_t0) / lat_dur
+    d = lat0 * (1.0 - smoothstep5(u))
+    rate = -lat0 * smoothstep5_rate(u) / lat_dur
+    if drift is not None:
+        t0, dur, peak = drift
+        w = (t - t0) / dur
+        if 0.0 < w < 1.0:
+            d += peak * math.sin(math.pi * w) ** 2
+            rate += peak * math.pi / dur * math.sin(2 * math.pi * w)
+    return d, rate
+
+
+@dataclass(eq=False)
+class Vehicle:
+    """One simulated vehicle (the ego too); ``s`` is its reference point along ``route``."""
+
+    id: str
+    """Track token."""
+    length: float
+    """Box length (m)."""
+    width: float
+    """Box width (m)."""
+    height: float
+    """Box height (m)."""
+    route: Route
+    """Current route."""
+    s: float
+    """Arc length of the box centre (agents) or the rear axle (ego) along the route."""
+    v: float
+    """Speed (m/s)."""
+    v0: float
+    """Desired speed (m/s)."""
+    a: float = 0.0
+    """Current acceleration (m/s^2)."""
+    headway: float = 1.5
+    """IDM time headway T (s)."""
+    min_gap: float = 2.0
+    """IDM jam distance s0 (m)."""
+    a_max: float = 1.5
+    """IDM maximum acceleration (m/s^2)."""
+    b_comf: float = 2.0
+    """IDM comfortable deceleration (m/s^2)."""
+    b_max: float = 6.0
+    """Hard braking limit (m/s^2)."""
+    jerk_max: float = 0.0
+    """Acceleration change limit (m/s^3); 0 = unlimited."""
+    is_ego: bool = False
+    """The expert ego (rear-axle reference, look-ahead braking, lane-change decisions)."""
+    ignore_lights: bool = False
+    """Runs red lights (navsafe crossing scenarios)."""
+    ignore_yield: bool = False
+    """Does not yield on left turns (navsafe left-turn-across-path)."""
+    script_accel: Callable[[float, Vehicle], float | None] | None = None
+    """Optional override of the acceleration at time t (None = use IDM)."""
+    lat0: float = 0.0
+    """Lateral offset (m, left) at the start of the current lateral manoeuvre."""
+    lat_t0: float = -1e9
+    """Start time of that manoeuvre (s)."""
+    lat_dur: float = 1.0
+    """Its duration (s); the offset decays to zero by lat_t0 + lat_dur."""
+    drift: tuple[float, float, float] | None = None
+    """Optional (t0, duration, peak offset): a temporary sideways drift and return (navsafe)."""
+    lane_changes: list[float] = field(default_factory=list)
+    """Agents: times at which to try a lane change to a free neighbour lane."""
+    turn: str | None = None
+    """Preferred turn when the route is re-extended after a lane change."""
+    allow_overtake: bool = False
+    """Ego: may change lanes to pass slow leaders."""
+    cut_in: tuple[float, str] | None = None
+    """Optional (time, lane id): change into that lane at that time without checking the gap (navsafe)."""
+    log: list[tuple[float, Route, float, float, float, float, float, float, float]] = field(
+        default_factory=list
+    )
+    """Per step: (t, route, s, v, a, lat0, lat_t0, lat_dur, front_offset)."""
+
+    @property
+    def front(self) -> float:
+        """Distance from the reference point to the front bumper."""
+        return EGO_FRONT if self.is_ego else self.length / 2
+
+    @property
+    def back(self) -> float:
+        """Distance from the reference point to the rear bumper."""
+        return EGO_REAR if self.is_ego else self.length / 2
+
+    def lateral(self, t: float) -> tuple[float, float]:
+        """Lateral offset (m) and its rate (m/s) at time t."""
+        return lateral_offset(self.lat0, self.lat_t0, self.lat_dur, self.drift, t)
+
+    def pose(self, t: float) -> tuple[float, float, float]:
+        """Reference-point pose (x, y, heading) now."""
+        d, rate = self.lateral(t)
+        x, y, h = self.route.path.pose1(self.s, d)
+        return x, y, h + math.atan2(rate, max(self.v, 1.0))
+
+
+@dataclass(eq=False)
+class Pedestrian:
+    """A pedestrian walking along a polyline at constant speed after an optional wait."""
+
+    id: str
+    """Track token."""
+    path: FastPath
+    """Walking line (global)."""
+    s0: float
+    """Arc length at ``t_start``."""
+    speed: float
+    """Walking speed (m/s)."""
+    t_start: float
+    """Time it starts walking (s); it stands still before."""
+    length: float = 0.6
+    """Box length (m)."""
+    width: float = 0.6
+    """Box width (m)."""
+    height: float = 1.75
+    """Box height (m)."""
+
+    def s_at(self, t: float) -> float:
+        """Arc length at time t (stops at the end of its line)."""
+        return min(self.s0 + self.speed * max(0.0, t - self.t_start), self.path.length)
+
+    def state(self, t: float) -> tuple[float, float, float, float, float]:
+        """(x, y, heading, vx, vy) at time t."""
+        s = self.s_at(t)
+        x, y, h = self.path.pose1(s)
+        moving = t >= self.t_start and s < self.path.length
+        v = self.speed if moving else 0.0
+        return x, y, h, v * math.cos(h), v * math.sin(h)
+
+
+@dataclass(eq=False)
+class MapIndex:
+    """Per-map lookups the simulation needs every step, built once per world."""
+
+    crosswalk_spans: dict[str, list[tuple[float, float, int]]]
+    """Lane id -> (s_start, s_end, crosswalk index) where the lane crosses a crosswalk."""
+    crosswalks: list[np.ndarray]
+    """Crosswalk rings ``(m, 2)``."""
+    conflicts: dict[str, list[tuple[str, float, float]]]
+    """Left-turn connector id -> (conflicting connector id, s on the left turn, s on the other)."""
+
+
+def _segments_cross(a0, a1, b0, b1):
+    """Vectorised segment intersection: (hit mask, t along a, u along b) for broadcast segment arrays."""
+    da, db = a1 - a0, b1 - b0
+    den = da[..., 0] * db[..., 1] - da[..., 1] * db[..., 0]
+    rel = b0 - a0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = (rel[..., 0] * db[..., 1] - rel[..., 1] * db[..., 0]) / den
+        u = (rel[..., 0] * da[..., 1] - rel[..., 1] * da[..., 0]) / den
+    hit = (np.abs(den) > 1e-9) & (t >= 0) & (t <= 1) & (u >= 0) & (u <= 1)
+    return hit, t, u
+
+
+def build_index(rmap: RoadMap) -> MapIndex:
+    """Crosswalk spans per lane and left-turn conflict points (vectorised segment intersections)."""
+    crosswalks = [a for a in rmap.areas if a.kind == "crosswalk"]
+    spans: dict[str, list[tuple[float, float, int]]] = {}
+    for ci, cw in enumerate(crosswalks):
+        ring = cw.outline
+        for lane in rmap.lanes.values():
+            s, lat = lane.path.project(ring)
+            if np.all(np.abs(lat) > lane.width * 3) or s.min() >= lane.length - 1e-6 or s.max() <= 1e-6:
+                continue
+            # The lane crosses the strip if the ring has points on both sides of the lane line.
+            if lat.min() < 0 < lat.max() and (s.max() - s.min()) < 12.0:
+                spans.setdefault(lane.id, []).append((float(s.min()), float(s.max()), ci))
+    conflicts: dict[str, list[tuple[str, float, float]]] = {}
+    conns = [ln for ln in rmap.lanes.values() if ln.is_connector and ln.id in rmap.lights]
+    lefts = [ln for ln in conns if ln.turn == "left"]
+    for lt in lefts:
+        src_arm = lt.roadblock_id.split("_")[1]
+        for other in conns:
+            if other.roadblock_id.split("_")[1] == src_arm or other.turn == "left":
+                continue
+            a, b = lt.centerline, other.centerline
+            hit, t, u = _segments_cross(a[:-1, None], a[1:, None], b[None, :-1], b[None, 1:])
+            if hit.any():
+                i, j = np.argwhere(hit)[0]
+                sa = lt.path.s[i] + t[i, j] * (lt.path.s[i + 1] - lt.path.s[i])
+                sb = other.path.s[j] + u[i, j] * (other.path.s[j + 1] - other.path.s[j])
+                conflicts.setdefault(lt.id, []).append((other.id, float(sa), float(sb)))
+    return MapIndex(spans, [c.outline for c in crosswalks], conflicts)
+
+
+def _inside(ring: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """Even-odd point-in-polygon for many points."""
+    inside = np.zeros(xs.shape, dtype=bool)
+    x0, y0 = ring[:, 0], ring[:, 1]
+    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
+    for a, b, c, d in zip(x0, y0, x1, y1):
+        cond = (b > ys) != (d > ys)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            xint = a + (ys - b) * (c - a) / (d - b)
+        inside ^= cond & (xs < xint)
+    return inside
+
+
+def idm_accel(v: float, v0: float, gap: float, dv: float, veh: Vehicle) -> float:
+    """Intelligent Driver Model acceleration for free speed v0, bumper gap and approach rate dv."""
+    v0 = max(v0, 0.1)
+    free = 1.0 - (v / v0) ** 4
+    if gap == math.inf:
+        return veh.a_max * free
+    s_star = veh.min_gap + max(0.0, v * veh.headway + v * dv / (2.0 * math.sqrt(veh.a_max * veh.b_comf)))
+    return veh.a_max * (free - (s_star / max(gap, 0.1)) ** 2)
+
+
+class Simulation:
+    """Steps every vehicle and pedestrian of one world from ``t`` on; ``run(until)`` records each step."""
+
+    def __init__(
+        self,
+        rmap: RoadMap,
+        vehicles: list[Vehicle],
+        pedestrians: list[Pedestrian],
+        t: float,
+        rng: np.random.Generator,
+        index: MapIndex | None = None,
+    ) -> None:
+        self.map = rmap
+        self.vehicles = vehicles
+        self.pedestrians = pedestrians
+        self.t = t
+        self.rng = rng
+        self.index = index or build_index(rmap)
+        self.statics = [o for o in rmap.static_objects if o.kind == "parked_vehicle"]
+
+    # -- occupancy ------------------------------------------------------------------------------
+    def _occupancy(self) -> dict[str, list[tuple[float, int]]]:
+        occ: dict[str, list[tuple[float, int]]] = {}
+        for i, veh in enumerate(self.vehicles):
+            k = veh.route.lane_at(veh.s)
+            centre = veh.s + (EGO_REAR_TO_CENTER if veh.is_ego else 0.0)
+            occ.setdefault(veh.route.lane_ids[k], []).append((centre - veh.route.starts[k], i))
+        return occ
+
+    def _crosswalk_busy(self) -> list[bool]:
+        if not self.index.crosswalks or not self.pedestrians:
+            return [False] * len(self.index.crosswalks)
+        st = np.array([p.state(self.t)[:2] for p in self.pedestrians])
+        return [bool(_inside(ring, st[:, 0], st[:, 1]).any()) for ring in self.index.crosswalks]
+
+    def _lead(self, i: int, occ, busy, horizon: float = 90.0) -> tuple[float, float]:
+        """(bumper gap, lead speed) to the nearest obstacle on vehicle i's route."""
+        veh = self.vehicles[i]
+        route = veh.route
+        k0 = route.lane_at(veh.s)
+        front = veh.s + veh.front
+        best_gap, best_v = math.inf, 0.0
+        for k in range(k0, len(route.lane_ids)):
+            start = route.starts[k]
+            if start - front > horizon:
+                break
+            lid = route.lane_ids[k]
+            for s_in, j in occ.get(lid, ()):
+                if j == i:
+                    continue
+                other = self.vehicles[j]
+                centre = start + s_in
+                gap = centre - other.length / 2 - front
+                ref_centre = veh.s + (EGO_REAR_TO_CENTER if veh.is_ego else 0.0)
+                if centre > ref_centre and gap < best_gap:
+                    best_gap, best_v = gap, other.v
+            for b0, _b1 in self.map.blockages.get(lid, ()):
+                gap = start + b0 - front
+                if gap > -1.0 and gap < best_gap:
+                    best_gap, best_v = max(gap, 0.0), 0.0
+            for c0, c1, ci in self.index.crosswalk_spans.get(lid, ()):
+                if busy[ci] and start + c1 > front - 0.5:
+                    gap = start + c0 - 1.5 - front
+                    if gap > -2.0 and gap < best_gap:
+                        best_gap, best_v = max(gap, 0.0), 0.0
+            light = self.map.lights.get(lid)
+            if light is not None and not veh.ignore_lights:
+                status = int(light.status(self.t))
+                stop = start - STOP_LINE_BACK
+                gap = stop - front
+                if gap > -0.5 and status != GREEN:
+                    can_stop = gap > veh.v**2 / (2 * 3.0) or status == RED
+                    if (status == RED or (status == YELLOW and can_stop)) and gap < best_gap:
+                        best_gap, best_v = max(gap, 0.0), 0.0
+            if lid in self.index.conflicts and not veh.ignore_yield:
+                gap = self._yield_gap(veh, k, occ)
+                if gap < best_gap:
+                    best_gap, best_v = gap, 0.0
+        return best_gap, best_v
+
+    def _yield_gap(self, veh: Vehicle, k: int, occ) -> float:
+        """Left turn: gap to the conflict point if oncoming traffic will reach it first."""
+        route = veh.route
+        lid = route.lane_ids[k]
+        front = veh.s + veh.front
+        best = math.inf
+        for other_id, s_here, s_other in self.index.conflicts[lid]:
+            wait_at = route.starts[k] + s_here - 4.0
+            if front > wait_at + 2.0:
+                continue
+            # Traffic on the conflicting connector, or approaching it on its incoming lane.
+            threat = False
+            for s_in, _ in occ.get(other_id, ()):
+                if s_in < s_other + 3.0:
+                    threat = True
+            other_lane = self.map.lanes[other_id]
+            for pred in other_lane.predecessors:
+                for s_in, j in occ.get(pred, ()):
+                    o = self.vehicles[j]
+                    dist = self.map.lanes[pred].length - s_in
+                    light = self.map.lights.get(other_id)
+                    green = light is None or int(light.status(self.t)) != RED
+                    if other_id in o.route.index and green and dist < max(12.0, o.v * 5.0) and o.v > 1.0:
+                        threat = True
+            if threat:
+                best = min(best, max(wait_at - front, 0.0))
+        return best
+
+    # -- ego look-ahead ---------------------------------------------------------------------------
+    def _ego_corridor(self, veh: Vehicle) -> tuple[float, float]:
+        """(gap, lead speed) from anything in or entering the ego's corridor within 3 s."""
+        # Other actors' positions now and 1, 2, 3 s ahead, along their own intended paths (the expert
+        # anticipates what it can see them doing: cut-ins, crossings, drifts).
+        taus = (0.0, 1.0, 2.0, 3.0)
+        pts, vels, half = [], [], []
+        for o in self.vehicles:
+            if o is veh:
+                continue
+            row = []
+            for tau in taus:
+                d, _ = o.lateral(self.t + tau)
+                row.append(o.route.path.pose1(o.s + o.v * tau, d)[:2])
+            pts.append(row)
+            h = o.route.path.pose1(o.s)[2]
+            vels.append((o.v * math.cos(h), o.v * math.sin(h)))
+            half.append((o.length / 2, o.width / 2))
+        for p in self.pedestrians:
+            pts.append([p.state(self.t + tau)[:2] for tau in taus])
+            vels.append(p.state(self.t)[3:5])
+            half.append((0.5, 0.5))
+        for o in self.statics:
+            pts.append([(o.pose[0], o.pose[1])] * len(taus))
+            vels.append((0.0, 0.0))
+            half.append((o.length / 2, o.width / 2))
+        if not pts:
+            return math.inf, 0.0
+        q = np.asarray(pts).transpose(1, 0, 2)  # (tau, actor, 2)
+        vel = np.asarray(vels)
+        hl = np.asarray(half)
+        path = veh.route.path
+        lo = bisect.bisect_left(path._s, veh.s - 2.0)
+        hi = bisect.bisect_right(path._s, veh.s + 70.0)
+        lo, hi = max(lo - 1, 0), min(hi + 1, len(path._s))
+        if hi - lo < 2:
+            return math.inf, 0.0
+        window = Path(path.points[lo:hi])
+        taus = np.asarray(taus)
+        s_w, lat = window.project(q.reshape(-1, 2))
+        s_abs = (s_w + path.s[lo]).reshape(len(taus), -1)
+        lat = np.abs(lat).reshape(len(taus), -1)
+        reach = EGO_WIDTH / 2 + 0.35 + np.minimum(hl[:, 1], hl[:, 0])[None]
+        ahead = s_abs > veh.s + 0.5
+        in_now = (lat[0] < reach[0]) & ahead[0]
+        gap = s_abs - veh.s - EGO_FRONT - hl[:, 0][None]
+        arrive = (s_abs - veh.s) / max(veh.v, 2.0)
+        entering = (lat < reach) & ahead & ~in_now[None] & (arrive < taus[:, None] + 2.5)
+        entering[0] = False
+        best_gap, best_v = math.inf, 0.0
+        if in_now.any():
+            j = int(np.argmin(np.where(in_now, gap[0], np.inf)))
+            best_gap = float(gap[0, j])
+            k = min(max(bisect.bisect_right(path._s, float(s_abs[0, j])) - 1, 0), len(path._h) - 1)
+            h = path._h[k]
+            best_v = max(0.0, float(vel[j, 0] * math.cos(h) + vel[j, 1] * math.sin(h)))
+        if entering.any():
+            g = float(np.min(np.where(entering, gap, np.inf)))
+            if g < best_gap:
+                best_gap, best_v = g, 0.0
+        return max(best_gap, 0.0), best_v
+
+    # -- lane changes ---------------------------------------------------------------------------
+    def _try_lane_change(self, veh: Vehicle, occ, side: str | None, duration: float) -> bool:
+        lane = self.map.lanes[veh.route.lane_ids[veh.route.lane_at(veh.s)]]
+        if lane.is_connector:
+            return False
+        options = [side] if side else ["left", "right"]
+        for opt in options:
+            target = lane.left_neighbor if opt == "left" else lane.right_neighbor
+            if target is None:
+                continue
+            tl = self.map.lanes[target]
+            frac_s = (veh.s - veh.route.starts[veh.route.lane_at(veh.s)]) * tl.length / max(lane.length, 1e-6)
+            if any(
+                b0 - 10.0 < frac_s + 60.0 and b1 > frac_s - 5.0
+                for b0, b1 in self.map.blockages.get(target, ())
+            ):
+                continue
+            if tl.length - frac_s < 40.0 and not tl.successors:
+                continue
+            free = True
+            for s_in, j in occ.get(target, ()):
+                o = self.vehicles[j]
+                rel = s_in - frac_s
+                if -(12.0 + max(o.v - veh.v, 0.0) * 3.0) < rel < 12.0 + veh.v * 0.8:
+                    free = False
+            if not free:
+                continue
+            self._force_change(veh, target, duration)
+            return True
+        return False
+
+    def _force_change(self, veh: Vehicle, target: str, duration: float) -> None:
+        """Switch to a route along ``target``, starting from the current position's lateral offset."""
+        ids = extend_lanes(self.map, target, self.rng, turn=veh.turn)
+        route = make_route(self.map, ids)
+        x, y, _ = veh.pose(self.t)
+        s_new, lat = route.path.project(np.array([[x, y]]))
+        veh.route, veh.s = route, float(s_new[0])
+        veh.lat0, veh.lat_t0, veh.lat_dur = float(lat[0]), self.t, duration
+
+    def _maybe_change(self, i: int, occ) -> None:
+        veh = self.vehicles[i]
+        if self.t < veh.lat_t0 + veh.lat_dur + 1.0:
+            return
+        route = veh.route
+        k = route.lane_at(veh.s)
+        lid = route.lane_ids[k]
+        blocked = any(
+            route.starts[k] + b0 - (veh.s + veh.front) < 70.0 and route.starts[k] + b1 > veh.s
+            for b0, b1 in self.map.blockages.get(lid, ())
+        )
+        if blocked:
+            self._try_lane_change(veh, occ, None, 4.0)
+            return
+        if veh.cut_in is not None and self.t >= veh.cut_in[0]:
+            self._force_change(veh, veh.cut_in[1], 2.5)
+            veh.cut_in = None
+            return
+        if veh.lane_changes and self.t >= veh.lane_changes[0]:
+            veh.lane_changes.pop(0)
+            self._try_lane_change(veh, occ, None, 4.0)
+            return
+        if veh.allow_overtake and veh.v > 3.0:
+            gap, v_lead = self._lead(i, occ, [False] * len(self.index.crosswalks), horizon=40.0)
+            if gap < 35.0 and v_lead < 0.6 * veh.v0:
+                self._try_lane_change(veh, occ, "left", 4.5)
+
+    # -- stepping -------------------------------------------------------------------------------
+    def record(self) -> None:
+        for veh in self.vehicles:
+            veh.log.append((self.t, veh.route, veh.s, veh.v, veh.a, veh.lat0, veh.lat_t0, veh.lat_dur, 0.0))
+
+    def step(self) -> None:
+        occ = self._occupancy()
+        busy = self._crosswalk_busy()
+        for i in range(len(self.vehicles)):
+            self._maybe_change(i, occ)
+        accels = []
+        for i, veh in enumerate(self.vehicles):
+            gap, v_lead = self._lead(i, occ, busy)
+            if veh.is_ego:
+                g2, v2 = self._ego_corridor(veh)
+                if g2 < gap:
+                    gap, v_lead = g2, v2
+            curv = abs(veh.route.path.curvature(veh.s + veh.v * 1.5)) if veh.is_ego else 0.0
+            v0 = min(veh.v0, math.sqrt(2.0 / max(curv, 1e-6)))  # lateral acceleration <= 2 m/s^2
+            a = idm_accel(veh.v, v0, gap, veh.v - v_lead, veh)
+            if veh.script_accel is not None:
+                forced = veh.script_accel(self.t, veh)
+                if forced is not None:
+                    a = forced
+            a = min(max(a, -veh.b_max), veh.a_max)
+            if veh.jerk_max > 0:
+                step = veh.jerk_max * DT
+                a = min(max(a, veh.a - step), veh.a + step)
+            accels.append(a)
+        for veh, a in zip(self.vehicles, accels):
+            v_new = veh.v + a * DT
+            if v_new < 0.0:
+                # Stop within the step instead of reversing.
+                veh.s += veh.v**2 / (2.0 * max(-a, 1e-6)) if a < 0 else 0.0
+                veh.v, veh.a = 0.0, (0.0 - veh.v) / DT
+            else:
+                veh.s += veh.v * DT + 0.5 * a * DT * DT
+                veh.v, veh.a = v_new, a
+        self.t = round(self.t + DT, 6)
+
+    def run(self, until: float) -> None:
+        """Advance to time ``until``, recording every step (including the current one)."""
+        self.record()
+        while self.t < until - 1e-9:
+            self.step()
+            self.record()
+
+
+def light_status_name(status: int) -> str:
+    """'green', 'yellow' or 'red'."""
+    return ("green", "yellow", "red")[status]
+
+
+__all__ = [
+    "DT",
+    "EGO_FRONT",
+    "EGO_HEIGHT",
+    "EGO_LENGTH",
+    "EGO_REAR",
+    "EGO_REAR_TO_CENTER",
+    "EGO_WIDTH",
+    "LANE_FOLLOW_TOL",
+    "MapIndex",
+    "Pedestrian",
+    "Route",
+    "Simulation",
+    "Vehicle",
+    "build_index",
+    "extend_lanes",
+    "make_route",
+]
