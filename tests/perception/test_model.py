@@ -156,3 +156,22 @@ def test_cross_attention_reads_features_at_the_projected_point() -> None:
     sampled = torch.nn.functional.grid_sample(feats, ref.view(1, 1, 1, 2), align_corners=False).view(4)
     expected = sca.out(sca.value(sampled))
     torch.testing.assert_close(got.view(4), expected)
+
+
+def test_bev_cells_no_camera_sees_do_not_depend_on_the_images() -> None:
+    # One forward camera at x = 1.5 m: query rows behind it (x < 0) project behind the lens. With one
+    # encoder layer the 3x3 mixer spreads information by one query cell, so rows 0..2 stay image-free.
+    torch.manual_seed(0)
+    cfg = profile("smoke")
+    model = BEVPerception(cfg).eval()
+    k, e = rig(1, 64, 32, yaws=(0.0,))
+    a, b = torch.rand(2, 1, 1, 3, 32, 64, generator=torch.Generator().manual_seed(3))
+    with torch.no_grad():
+        feats_a = model.backbone((a[0] - model.img_mean) / model.img_std)
+        feats_b = model.backbone((b[0] - model.img_mean) / model.img_std)
+        bev_a = model.encoder(feats_a, k, e, (32, 64))
+        bev_b = model.encoder(feats_b, k, e, (32, 64))
+    qx = cfg.query_grid.cell_centers()[:, 0, 0]
+    assert (qx[:3] < -1).all()
+    torch.testing.assert_close(bev_a[:, :, :3], bev_b[:, :, :3])
+    assert (bev_a[:, :, 8:] - bev_b[:, :, 8:]).abs().max() > 1e-3
