@@ -8,6 +8,7 @@ from typing import Literal
 ScoringMode = Literal["none", "seg", "seg_unc", "vector_unc"]
 Combination = Literal["product", "log_weighted"]
 Fallback = Literal["best_path", "confidence"]
+MapSampling = Literal["nearest", "bilinear"]
 
 SCORING_MODES: tuple[str, ...] = ("none", "seg", "seg_unc", "vector_unc")
 
@@ -49,6 +50,9 @@ class ScoringConfig:
     `confidence` picks the highest confidence."""
     outside_score: float = 0.5
     """Score of path samples outside the BEV grid in `map_score_fn` (unknown, not non-drivable)."""
+    map_sampling: MapSampling = "nearest"
+    """How `map_score_fn` reads the score map: `nearest` = the pixel containing the sample (a path
+    entering a bad pixel sees its full value), `bilinear` = blend of the four nearest pixel centres."""
     vector_boundary_class: int = 0
     """`vector_unc`: the map class index of road boundaries (contracts.md: 0)."""
     vector_score_threshold: float = 0.5
@@ -71,6 +75,10 @@ class ScoringConfig:
         if self.fallback not in ("best_path", "confidence"):
             raise ValueError(
                 f"ScoringConfig.fallback must be 'best_path' or 'confidence', got {self.fallback!r}"
+            )
+        if self.map_sampling not in ("nearest", "bilinear"):
+            raise ValueError(
+                f"ScoringConfig.map_sampling must be 'nearest' or 'bilinear', got {self.map_sampling!r}"
             )
         if not self.path_step_m > 0:
             raise ValueError(f"ScoringConfig.path_step_m must be > 0, got {self.path_step_m}")

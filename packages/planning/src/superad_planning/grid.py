@@ -63,9 +63,16 @@ def to_grid_coords(points_xy: torch.Tensor, grid: BevGrid) -> torch.Tensor:
 
 
 def sample_bev(
-    maps: torch.Tensor, points_xy: torch.Tensor, grid: BevGrid, padding_mode: str = "zeros"
+    maps: torch.Tensor,
+    points_xy: torch.Tensor,
+    grid: BevGrid,
+    padding_mode: str = "zeros",
+    mode: str = "bilinear",
 ) -> torch.Tensor:
-    """Bilinearly sample maps (B, C, H, W) at ego points (B, N, 2) -> (B, C, N); differentiable in both."""
+    """Sample maps (B, C, H, W) at ego points (B, N, 2) -> (B, C, N).
+
+    `bilinear` is differentiable in maps and points; `nearest` reads the pixel that contains each point.
+    """
     if maps.dim() != 4 or points_xy.dim() != 3 or maps.shape[0] != points_xy.shape[0]:
         raise ValueError(
             f"sample_bev: expected maps (B, C, H, W) and points (B, N, 2), got {tuple(maps.shape)} and "
@@ -77,11 +84,11 @@ def sample_bev(
             f"({grid.height}, {grid.width})"
         )
     coords = to_grid_coords(points_xy, grid).to(maps.dtype).unsqueeze(1)  # (B, 1, N, 2)
-    out = F.grid_sample(maps, coords, mode="bilinear", padding_mode=padding_mode, align_corners=False)
+    out = F.grid_sample(maps, coords, mode=mode, padding_mode=padding_mode, align_corners=False)
     return out.squeeze(2)
 
 
 def inside_grid(points_xy: torch.Tensor, grid: BevGrid) -> torch.Tensor:
-    """Bool (...,) mask of ego points (..., 2) that lie inside the raster extent."""
+    """Bool (...,) mask of ego points (..., 2) inside some pixel (half-open extent, as pixels are)."""
     x, y = points_xy[..., 0], points_xy[..., 1]
-    return (x >= grid.x_min) & (x <= grid.x_max) & (y >= grid.y_min) & (y <= grid.y_max)
+    return (x >= grid.x_min) & (x < grid.x_max) & (y >= grid.y_min) & (y < grid.y_max)

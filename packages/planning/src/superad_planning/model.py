@@ -23,7 +23,7 @@ from superad_planning.decoder import CascadeLayer, LayerPrediction
 from superad_planning.embeddings import TimeEmbedding, TrajectoryEmbedding
 from superad_planning.grid import BevGrid
 from superad_planning.scheduler import TruncatedDDIM
-from superad_planning.scoring import CandidateScores, VectorMap, score_candidates
+from superad_planning.scoring import CandidateScores, VectorMap, map_score_fn, score_candidates
 
 
 @dataclass
@@ -208,12 +208,18 @@ class DiffusionPlanner(nn.Module):
         scoring: ScoringConfig | None = None,
         generator: torch.Generator | None = None,
         steps: int | None = None,
+        score_map: torch.Tensor | None = None,
     ) -> tuple[PlannerOutput, CandidateScores]:
-        """Inference plus candidate selection (config.scoring unless `scoring` is given)."""
+        """Inference plus candidate selection (config.scoring unless `scoring` is given).
+
+        For `seg` / `seg_unc` pass either `score_fn` or `score_map` (B, H, W) in [0, 1] on the planner's
+        grid (S_safe or the drivable probability), read with the scoring config's sampling rule.
+        """
+        scoring = scoring or self.config.scoring
+        if score_fn is None and score_map is not None:
+            score_fn = map_score_fn(score_map, self.grid, scoring.outside_score, scoring.map_sampling)
         out = self.forward_infer(inputs, generator, steps)
-        scores = score_candidates(
-            out.trajectories, out.confidence_logits, scoring or self.config.scoring, score_fn, vector_map
-        )
+        scores = score_candidates(out.trajectories, out.confidence_logits, scoring, score_fn, vector_map)
         return out, scores
 
 

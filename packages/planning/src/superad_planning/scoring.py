@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from superad_planning.config import ScoringConfig
+from superad_planning.config import MapSampling, ScoringConfig
 from superad_planning.grid import BevGrid, inside_grid, sample_bev
 from superad_planning.path_sampling import densify_paths, footprint_offsets, footprint_points
 from superad_planning.vector_scoring import VectorMap, vector_violations
@@ -48,9 +48,17 @@ class CandidateScores:
     """(B, K) UncAD violation count (`vector_unc`), else None."""
 
 
-def map_score_fn(score_map: torch.Tensor, grid: BevGrid, outside_score: float = 0.5) -> ScoreFn:
-    """A score_fn reading a (B, H, W) map in [0, 1] bilinearly (contracts.md grid); off-grid points score
-    `outside_score` (unknown rather than non-drivable)."""
+def map_score_fn(
+    score_map: torch.Tensor, grid: BevGrid, outside_score: float = 0.5, sampling: MapSampling = "nearest"
+) -> ScoreFn:
+    """A score_fn reading a (B, H, W) map in [0, 1] on the contracts.md grid.
+
+    `nearest` (default) reads the pixel containing each point, so a path that enters a non-drivable pixel
+    sees its full value (the paper discards paths *intersecting* such pixels); `bilinear` blends the four
+    nearest pixel centres. Off-grid points score `outside_score` (unknown rather than non-drivable).
+    """
+    if sampling not in ("nearest", "bilinear"):
+        raise ValueError(f"map_score_fn: sampling must be 'nearest' or 'bilinear', got {sampling!r}")
     if score_map.dim() != 3 or tuple(score_map.shape[1:]) != (grid.height, grid.width):
         raise ValueError(
             f"map_score_fn: expected a (B, {grid.height}, {grid.width}) map, got {tuple(score_map.shape)}"
@@ -58,7 +66,9 @@ def map_score_fn(score_map: torch.Tensor, grid: BevGrid, outside_score: float = 
     maps = score_map.unsqueeze(1)
 
     def score_fn(points_xy: torch.Tensor) -> torch.Tensor:
-        values = sample_bev(maps, points_xy.to(maps.dtype), grid).squeeze(1)
+        values = sample_bev(
+            maps, points_xy.to(maps.dtype), grid, padding_mode="border", mode=sampling
+        ).squeeze(1)
         return torch.where(inside_grid(points_xy, grid), values, torch.full_like(values, outside_score))
 
     return score_fn
