@@ -54,6 +54,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sweep.add_argument(
         "--grace-period", type=int, default=40, help="seconds without heartbeat before a trial is re-queued"
     )
+    sweep.add_argument("--fail-fast", action="store_true", help="stop all workers at the first failed trial")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar (log lines only)")
     sweep.set_defaults(func=_run_sweep)
 
@@ -87,6 +88,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
         heartbeat_interval=args.heartbeat_interval,
         grace_period=args.grace_period,
         progress=not args.no_progress,
+        fail_fast=args.fail_fast,
     )
     result = run_sweep(spec, options)
     if result.table_text:

@@ -60,6 +60,8 @@ class SweepOptions:
     """Seconds between queue checks while the remaining cells run on other workers."""
     progress: bool = True
     """Show a tqdm progress bar over the study's cells."""
+    fail_fast: bool = False
+    """Stop every worker of this invocation at the first failed trial (default: run the other cells)."""
 
     def __post_init__(self) -> None:
         if self.workers < 1:

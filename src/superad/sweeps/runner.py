@@ -18,6 +18,7 @@ from pathlib import Path
 import optuna
 import pandas as pd
 from tqdm import tqdm
+from tqdm.contrib.logging import logging_redirect_tqdm
 
 from superad.paths import runs_dir
 from superad.sweeps.chart import ablation_chart, search_chart
@@ -244,14 +245,15 @@ def run_sweep(
     )  # fmt: skip
     exit_codes: list[int] = []
     try:
-        if options.workers == 1:
-            worker = SweepWorker(
-                plan, objective, parent_run_id=parent, started_at=started_at, after_trial=progress.poll
-            )
-            report = worker.run()
-            exit_codes = [1 if report.errors else 0]
-        else:
-            exit_codes = _run_processes(plan, objective, parent, started_at, progress)
+        with logging_redirect_tqdm(loggers=[LOG]):
+            if options.workers == 1:
+                worker = SweepWorker(
+                    plan, objective, parent_run_id=parent, started_at=started_at, after_trial=progress.poll
+                )
+                report = worker.run()
+                exit_codes = [1 if report.errors else 0]
+            else:
+                exit_codes = _run_processes(plan, objective, parent, started_at, progress)
     except KeyboardInterrupt:
         finish_parent(plan, parent, "KILLED")
         progress.close()

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import datetime as dt
 import enum
+import warnings
 from collections import defaultdict
 from dataclasses import dataclass, field
 from typing import Any
@@ -214,7 +215,9 @@ def update_queue(
 
     ``resume`` (the start of an invocation) re-queues every unfinished cell, failed ones included.
     """
-    optuna.storages.fail_stale_trials(study)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        optuna.storages.fail_stale_trials(study)
     states = cell_states(study)
     max_retries = plan.options.max_retries
     if plan.spec.kind == "grid":
@@ -276,7 +279,10 @@ def claim_next(study: optuna.Study, plan: SweepPlan, *, worker: str, started_at:
             return Claim(ClaimStatus.BLOCKED)
         else:
             return Claim(ClaimStatus.DONE)
-    trial = study.ask()
+    with warnings.catch_warnings():
+        # Optuna warns that heartbeats are meant for Study.optimize; we beat ourselves (worker.Heartbeat).
+        warnings.filterwarnings("ignore", message="Heartbeat of storage is supposed", category=UserWarning)
+        trial = study.ask()
     if not fresh_search and trial.number != waiting[0].number:
         # Under the lock the oldest WAITING trial is ours; anything else means the lock was bypassed.
         raise SweepStateError(f"claimed trial {trial.number}, expected queued trial {waiting[0].number}")

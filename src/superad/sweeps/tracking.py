@@ -10,7 +10,9 @@ from __future__ import annotations
 import hashlib
 import importlib.metadata
 import json
+import os
 import tempfile
+import time
 from pathlib import Path
 
 import mlflow
@@ -135,8 +137,10 @@ def publish_table(
     client.log_text(parent_run_id, table.to_csv(index=False), "tables/results.csv")
     client.log_text(parent_run_id, markdown + "\n", "tables/results.md")
     client.log_artifact(parent_run_id, str(chart_png), "charts")
-    for key, value in summary_metrics.items():
-        client.log_metric(parent_run_id, key, value)
+    stamp = int(time.time() * 1000)
+    batch = [mlflow.entities.Metric(k, v, stamp, 0) for k, v in summary_metrics.items()]
+    for start in range(0, len(batch), 500):
+        client.log_batch(parent_run_id, metrics=batch[start : start + 500])
     client.set_tag(parent_run_id, TABLE_TAG, artifact)
     client.set_tag(parent_run_id, TABLE_HASH_TAG, digest)
     return artifact
@@ -150,4 +154,12 @@ def finish_parent(plan: SweepPlan, parent_run_id: str, status: str) -> None:
 def download_artifact(client: MlflowClient, run_id: str, path: str) -> Path:
     """Download one artifact of a run into a temporary folder; returns the local file."""
     folder = tempfile.mkdtemp(prefix="superad-report-")
-    return Path(client.download_artifacts(run_id, path, folder))
+    previous = os.environ.get("MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR")
+    os.environ["MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR"] = "false"  # one small file: no bar in the report
+    try:
+        return Path(client.download_artifacts(run_id, path, folder))
+    finally:
+        if previous is None:
+            del os.environ["MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR"]
+        else:
+            os.environ["MLFLOW_ENABLE_ARTIFACTS_PROGRESS_BAR"] = previous

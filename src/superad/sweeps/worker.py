@@ -138,7 +138,7 @@ class SweepWorker:
         self.started_at = started_at
         """Start of this invocation (failures before it are from earlier runs)."""
         self.stop = stop
-        """Set by the runner to stop claiming (another worker hit an error, or Ctrl-C)."""
+        """Set by the runner to stop claiming (Ctrl-C, or another worker's error under ``fail_fast``)."""
         self.after_trial = after_trial
         """Called after each trial (the in-process progress bar)."""
         self.identity = worker_identity()
@@ -171,9 +171,10 @@ class SweepWorker:
                     report.completed.append(claim.cell)
                 else:
                     report.errors.append(f"{claim.cell}: {error}")
-                    if self.stop is not None:
-                        self.stop.set()
-                    break
+                    if self.plan.options.fail_fast:
+                        if self.stop is not None:
+                            self.stop.set()
+                        break
         finally:
             self.lock.dispose()
         return report

@@ -1,0 +1,104 @@
+"""Cheap real objectives for the scheduler tests: they load the trial's config and log a nested MLflow run.
+
+Not a test module (no ``test_`` prefix): worker processes import it by name, so the tests put this folder
+on ``sys.path`` (spawned workers inherit it). Behaviour is steered by environment variables, which the
+spawned workers inherit too:
+
+- ``SWEEP_TEST_LOG``: JSON-lines file; every call appends ``start`` and ``done`` events with cell and pid.
+- ``SWEEP_TEST_BARRIER``: the first call of each process waits until this many processes have started
+  a trial (proves the workers really ran concurrently).
+- ``SWEEP_TEST_HANG_CELL``: the call for this cell logs ``hang`` and sleeps (the test kills the process).
+- ``SWEEP_TEST_FAIL_CELL``: the call for this cell raises.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+from mlflow.tracking import MlflowClient
+
+from superad.paths import default_tracking_uri
+from superad.sweeps.objective import TrialOutcome, TrialRequest
+
+ROW_BASE = {
+    "bev": 0.50,
+    "bev_vector_unc": 0.55,
+    "bev_seg_unc": 0.60,
+    "bev_seg": 0.58,
+    "bev_seg_lane": 0.62,
+    "full": 0.70,
+}
+SPLIT_OFFSET = {"navhard": 0.0, "navsafe": 0.05, "navval": 0.02, "navtest": 0.03}
+METRICS = ("NC", "DAC", "DDC", "TLC", "EP", "TTC", "LK", "HC", "EC", "EPDMS")
+
+
+def expected_metric(row: str, seed: int, split: str, metric: str) -> float:
+    """The value ``fake_objective`` reports: a closed form the tests check the table against."""
+    return ROW_BASE[row] + 0.02 * seed + SPLIT_OFFSET[split] + 0.001 * METRICS.index(metric)
+
+
+def _log(event: str, request: TrialRequest) -> None:
+    line = json.dumps(
+        {"event": event, "cell": request.cell, "trial": request.trial_number, "pid": os.getpid()}
+    )
+    with open(os.environ["SWEEP_TEST_LOG"], "a", encoding="utf-8") as fh:
+        fh.write(line + "\n")
+
+
+def read_log(path: Path) -> list[dict]:
+    """The events written so far."""
+    if not path.exists():
+        return []
+    return [json.loads(line) for line in path.read_text(encoding="utf-8").splitlines() if line.strip()]
+
+
+_waited = False
+
+
+def _barrier(count: int, timeout: float = 120.0) -> None:
+    global _waited
+    if _waited:
+        return
+    _waited = True
+    deadline = time.monotonic() + timeout
+    while (
+        len({e["pid"] for e in read_log(Path(os.environ["SWEEP_TEST_LOG"])) if e["event"] == "start"}) < count
+    ):
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"only one worker started a trial within {timeout} s")
+        time.sleep(0.1)
+
+
+def fake_objective(request: TrialRequest) -> TrialOutcome:
+    """Check the trial's config, log a nested MLflow run with closed-form metrics, return them."""
+    _log("start", request)
+    if os.environ.get("SWEEP_TEST_BARRIER"):
+        _barrier(int(os.environ["SWEEP_TEST_BARRIER"]))
+    if os.environ.get("SWEEP_TEST_HANG_CELL") == request.cell:
+        _log("hang", request)
+        time.sleep(600)
+    if os.environ.get("SWEEP_TEST_FAIL_CELL") == request.cell:
+        raise RuntimeError(f"planned failure of {request.cell}")
+    cfg = request.config()
+    if "row" in request.params:
+        row, seed = str(request.params["row"]), int(request.params["seed"])
+        assert cfg.seed == seed, (cfg.seed, seed)
+        assert cfg.variant.name == row, (cfg.variant.name, row)
+    else:
+        row, seed = "full", cfg.seed
+    splits = list(cfg.eval.splits)
+    metrics = {f"{s}/{m}": expected_metric(row, seed, s, m) for s in splits for m in METRICS}
+    if "lr_scale" in request.params:
+        metrics["navval/EPDMS"] = 1.0 - abs(float(request.params["lr_scale"]) - 1.0) * 0.1
+    client = MlflowClient(default_tracking_uri())
+    experiment = client.get_run(request.parent_run_id).info.experiment_id
+    tags = {**request.tags, "mlflow.parentRunId": request.parent_run_id}
+    run = client.create_run(experiment, run_name=request.run_name, tags=tags)
+    for key, value in metrics.items():
+        client.log_metric(run.info.run_id, key, value)
+    client.set_terminated(run.info.run_id, "FINISHED")
+    _log("done", request)
+    return TrialOutcome(run_id=run.info.run_id, metrics=metrics)

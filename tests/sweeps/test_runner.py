@@ -1,0 +1,212 @@
+"""run_sweep end to end with a cheap objective: real Optuna storage, lock, MLflow runs, table, report."""
+
+from __future__ import annotations
+
+import datetime as dt
+import math
+import threading
+from pathlib import Path
+from types import ModuleType
+
+import optuna
+import pytest
+from mlflow.tracking import MlflowClient
+
+from superad.paths import default_tracking_uri
+from superad.sweeps.plan import SweepOptions, build_plan
+from superad.sweeps.report import report_text
+from superad.sweeps.runner import cell_trial_numbers, prepare, run_sweep
+from superad.sweeps.scheduler import ClaimStatus, SweepStateError, claim_next
+from superad.sweeps.spec import load_study_spec
+from superad.sweeps.storage import StudyLock, default_storage_url, make_storage
+from superad.sweeps.worker import SweepWorker
+
+CELLS = ["row=bev,seed=0", "row=bev,seed=1", "row=full,seed=0", "row=full,seed=1"]
+
+
+def _load(study_name: str = "test-grid-smoke", fast: dict | None = None) -> optuna.Study:
+    storage = make_storage(default_storage_url(), heartbeat_interval=1, grace_period=2)
+    return optuna.load_study(study_name=study_name, storage=storage)
+
+
+def _done_cells(objectives: ModuleType, tmp_path: Path) -> list[str]:
+    return sorted(
+        e["cell"] for e in objectives.read_log(tmp_path / "objective-log.jsonl") if e["event"] == "done"
+    )
+
+
+def test_sweep_runs_every_cell_once_and_publishes_the_table(
+    grid_file: Path, objectives: ModuleType, fast_options: dict, tmp_path: Path
+) -> None:
+    spec = load_study_spec(grid_file)
+    result = run_sweep(spec, SweepOptions(**fast_options), objective=objectives.fake_objective)
+
+    assert result.complete, result.problems
+    assert _done_cells(objectives, tmp_path) == CELLS
+    assert {k: [s for _, s in v] for k, v in cell_trial_numbers(_load()).items()} == {
+        c: ["COMPLETE"] for c in CELLS
+    }
+
+    # Our lines are mean and sample std over the seeds of the closed-form metrics, in percent.
+    table = result.table.set_index(["row", "source", "split"])
+    for row in ("bev", "full"):
+        for split in ("navhard", "navsafe"):
+            values = [100 * objectives.expected_metric(row, s, split, "EPDMS") for s in (0, 1)]
+            line = table.loc[(row, "ours", split)]
+            assert line["EPDMS"] == pytest.approx(sum(values) / 2)
+            assert line["EPDMS std"] == pytest.approx(abs(values[0] - values[1]) / math.sqrt(2))
+            assert line["n"] == 2
+    assert table.loc[("full", "paper", "NAVSIM navhard+navsafe")]["DAC"] == pytest.approx(83.75)
+    assert "paper (NAVSIM navhard+navsafe)" in result.table_text
+    assert all(p.is_file() for p in result.artifacts.values())
+
+    # MLflow: one parent run with the table, and one nested run per cell under it.
+    client = MlflowClient(default_tracking_uri())
+    parent = client.get_run(result.parent_run_id)
+    assert parent.info.status == "FINISHED"
+    assert parent.data.tags["superad.table_artifact"] == "tables/results.json"
+    assert parent.data.metrics["full/navsafe/EPDMS"] == pytest.approx(
+        table.loc[("full", "ours", "navsafe")]["EPDMS"]
+    )
+    children = client.search_runs(
+        [parent.info.experiment_id], filter_string=f"tags.`mlflow.parentRunId` = '{result.parent_run_id}'"
+    )
+    assert sorted(c.data.tags["superad.cell"] for c in children) == CELLS
+    artifacts = {a.path for a in client.list_artifacts(result.parent_run_id, "tables")}
+    assert {"tables/results.json", "tables/results.csv", "tables/results.md"} <= artifacts
+
+    # The report reads the same table back from MLflow.
+    text = report_text("test-grid")
+    assert result.table_text in text
+    assert result.parent_run_id in text
+
+
+def test_rerunning_a_complete_study_runs_nothing(
+    grid_file: Path, objectives: ModuleType, fast_options: dict, tmp_path: Path
+) -> None:
+    spec = load_study_spec(grid_file)
+    first = run_sweep(spec, SweepOptions(**fast_options), objective=objectives.fake_objective)
+    second = run_sweep(spec, SweepOptions(**fast_options), objective=objectives.fake_objective)
+    assert second.complete and second.parent_run_id == first.parent_run_id
+    assert _done_cells(objectives, tmp_path) == CELLS  # no cell ran twice
+    assert second.table.equals(first.table)
+    client = MlflowClient(default_tracking_uri())
+    path = client.download_artifacts(first.parent_run_id, "tables/results.json", str(tmp_path / "dl"))
+    assert Path(path).read_text().count('"ours"') == 4  # logged once, not appended again
+
+
+def test_dead_worker_trial_is_detected_and_rerun_without_duplicates(
+    grid_file: Path, objectives: ModuleType, fast_options: dict, tmp_path: Path
+) -> None:
+    """A worker claims a cell and dies (no heartbeat, no tell): the sweep re-runs that cell once."""
+    spec = load_study_spec(grid_file)
+    options = SweepOptions(**fast_options)
+    plan = build_plan(spec, options, storage_url=default_storage_url())
+    study, _ = prepare(plan, dt.datetime.now())
+    lock = StudyLock(plan.storage_url, plan.study_name)
+    with lock:
+        ghost = claim_next(study, plan, worker="ghost:1:dead", started_at=dt.datetime.now())
+    assert ghost.status is ClaimStatus.CLAIMED and ghost.cell == CELLS[0]
+
+    result = run_sweep(spec, options, objective=objectives.fake_objective)
+
+    assert result.complete, result.problems
+    assert _done_cells(objectives, tmp_path) == CELLS
+    states = {k: [s for _, s in v] for k, v in cell_trial_numbers(_load()).items()}
+    assert states[CELLS[0]] == ["FAIL", "COMPLETE"]
+    assert all(states[c] == ["COMPLETE"] for c in CELLS[1:])
+
+
+def test_failed_cell_leaves_the_study_incomplete_and_a_resume_reruns_only_it(
+    grid_file: Path,
+    objectives: ModuleType,
+    fast_options: dict,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    spec = load_study_spec(grid_file)
+    monkeypatch.setenv("SWEEP_TEST_FAIL_CELL", "row=bev,seed=1")
+    first = run_sweep(spec, SweepOptions(**fast_options), objective=objectives.fake_objective)
+    assert not first.complete and first.table is None
+    assert any("row=bev,seed=1" in p and "planned failure" in p for p in first.problems)
+    assert MlflowClient(default_tracking_uri()).get_run(first.parent_run_id).info.status == "FAILED"
+
+    assert _done_cells(objectives, tmp_path) == [c for c in CELLS if c != "row=bev,seed=1"]  # others went on
+
+    monkeypatch.delenv("SWEEP_TEST_FAIL_CELL")
+    second = run_sweep(spec, SweepOptions(**fast_options), objective=objectives.fake_objective)
+    assert second.complete, second.problems
+    assert _done_cells(objectives, tmp_path) == CELLS  # only the failed cell ran again
+    states = {k: [s for _, s in v] for k, v in cell_trial_numbers(_load()).items()}
+    assert states["row=bev,seed=1"] == ["FAIL", "COMPLETE"]
+
+
+def test_fail_fast_stops_at_the_first_error(
+    grid_file: Path,
+    objectives: ModuleType,
+    fast_options: dict,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setenv("SWEEP_TEST_FAIL_CELL", "row=bev,seed=1")
+    spec = load_study_spec(grid_file)
+    result = run_sweep(
+        spec, SweepOptions(**fast_options, fail_fast=True), objective=objectives.fake_objective
+    )
+    assert not result.complete
+    assert _done_cells(objectives, tmp_path) == ["row=bev,seed=0"]
+
+
+def test_report_of_an_unfinished_study_is_a_labelled_partial_table(
+    grid_file: Path, objectives: ModuleType, fast_options: dict, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setenv("SWEEP_TEST_FAIL_CELL", "row=full,seed=1")
+    run_sweep(load_study_spec(grid_file), SweepOptions(**fast_options), objective=objectives.fake_objective)
+    text = report_text("test-grid")
+    assert "PARTIAL: 3/4 cells finished" in text
+    assert "ours, navhard (n=1)" in text and "ours, navhard (n=2)" in text
+
+
+def test_changed_config_is_refused_on_resume(
+    grid_file: Path, objectives: ModuleType, fast_options: dict
+) -> None:
+    spec = load_study_spec(grid_file)
+    run_sweep(spec, SweepOptions(**fast_options), objective=objectives.fake_objective)
+    changed = SweepOptions(**fast_options, overrides=("optim.lr=0.01",))
+    with pytest.raises(SweepStateError, match="another config"):
+        run_sweep(spec, changed, objective=objectives.fake_objective)
+    renamed = SweepOptions(**fast_options, overrides=("optim.lr=0.01",), study_name="test-grid-lr")
+    assert run_sweep(spec, renamed, objective=objectives.fake_objective).complete
+
+
+def test_report_names_the_known_studies_when_one_is_missing(
+    grid_file: Path, objectives: ModuleType, fast_options: dict
+) -> None:
+    run_sweep(load_study_spec(grid_file), SweepOptions(**fast_options), objective=objectives.fake_objective)
+    with pytest.raises(LookupError, match=r"no sweep of study 'nope'.*test-grid"):
+        report_text("nope")
+
+
+def test_two_workers_in_threads_split_the_cells_without_duplicates(
+    grid_file: Path, objectives: ModuleType, fast_options: dict, tmp_path: Path
+) -> None:
+    """Two workers on one sqlite storage, racing for claims (threads: same code path as processes)."""
+    spec = load_study_spec(grid_file)
+    plan = build_plan(spec, SweepOptions(**fast_options), storage_url=default_storage_url())
+    started = dt.datetime.now()
+    _, parent = prepare(plan, started)
+    workers = [
+        SweepWorker(plan, objectives.fake_objective, parent_run_id=parent, started_at=started)
+        for _ in range(2)
+    ]
+    reports: list = []
+    threads = [threading.Thread(target=lambda w=w: reports.append(w.run())) for w in workers]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(timeout=120)
+    assert sorted(c for r in reports for c in r.completed) == CELLS
+    assert _done_cells(objectives, tmp_path) == CELLS
+    assert {k: [s for _, s in v] for k, v in cell_trial_numbers(_load()).items()} == {
+        c: ["COMPLETE"] for c in CELLS
+    }
