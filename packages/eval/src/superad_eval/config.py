@@ -147,8 +147,9 @@ class ScorerConfig:
 class PDMClosedConfig:
     """PDM-Closed planner constants (NAVSIM metric caching, §10 of the spec)."""
 
-    lateral_offsets: tuple[float, ...] = (-1.0, 0.0, 1.0)
-    """Lateral offsets of the centerline paths, m (left positive)."""
+    lateral_offsets: tuple[float, ...] = (-1.0, 1.0)
+    """Lateral offsets of the extra paths, m (left positive); the centerline itself always comes first,
+    so proposals are ordered [centerline, -1 m, +1 m] x speed fractions and ties go to the centerline."""
     speed_limit_fractions: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
     """IDM target speeds as fractions of the lane speed limit."""
     fallback_speed_limit: float = 15.0

@@ -233,3 +233,91 @@ def straight_poses(
     x = speed * dt * np.arange(steps)
     y = np.broadcast_to(np.asarray(lateral, dtype=np.float64), (steps,))
     return np.stack([x, y, np.zeros(steps)], axis=1)
+
+
+def traffic_scene(token: str, rng: np.random.Generator, n_agents: int = 40, **kwargs: object) -> ScoringScene:
+    """The straight road with `n_agents` random objects: vehicles ahead and behind in the ego lane,
+    oncoming vehicles, pedestrians on the verges and cones, seeded by `rng` (benchmark / demo load)."""
+    ego_speed = float(kwargs.pop("ego_speed", rng.uniform(4.0, 12.0)))
+    objs: list[ObjectSpec] = []
+    for k in range(n_agents):
+        kind = k % 4
+        if kind == 0:  # same lane: ahead (>= 30 m, not much slower) or behind (not faster)
+            ahead = rng.random() < 0.7
+            x = float(rng.uniform(30, 150)) if ahead else float(rng.uniform(-60, -15))
+            v = ego_speed * float(rng.uniform(0.7, 1.2) if ahead else rng.uniform(0.5, 1.0))
+            objs.append(ObjectSpec(f"veh{k}", "vehicle", x, float(rng.normal(0, 0.2)), vx=v))
+        elif kind == 1:  # oncoming lane
+            objs.append(
+                ObjectSpec(
+                    f"onc{k}",
+                    "vehicle",
+                    float(rng.uniform(-40, 200)),
+                    4.0,
+                    heading=np.pi,
+                    vx=-float(rng.uniform(0, 12)),
+                )
+            )
+        elif kind == 2:  # pedestrians walking on the verge
+            objs.append(
+                ObjectSpec(
+                    f"ped{k}",
+                    "pedestrian",
+                    float(rng.uniform(-20, 100)),
+                    float(rng.choice([-3.5, 7.5])),
+                    vx=float(rng.uniform(-1.5, 1.5)),
+                    length=0.6,
+                    width=0.6,
+                )
+            )
+        else:  # cones on the verges
+            objs.append(
+                ObjectSpec(
+                    f"cone{k}",
+                    "traffic_cone",
+                    float(rng.uniform(-20, 150)),
+                    float(rng.choice([-2.6, 6.6])),
+                    length=0.4,
+                    width=0.4,
+                )
+            )
+    return straight_road_scene(token, ego_speed=ego_speed, objects=objs, **kwargs)  # type: ignore[arg-type]
+
+
+def demo_scenes(
+    n: int = 8, seed: int = 0, n_agents: int = 40, frames_per_log: int = 4
+) -> dict[str, ScoringScene]:
+    """`n` traffic scenes in logs of `frames_per_log` consecutive frames 0.5 s apart (EC pairs), with an
+    intersection and a red light in every other log. A pure function of (n, seed, n_agents)."""
+    rng = np.random.default_rng(seed)
+    out: dict[str, ScoringScene] = {}
+    prev = ""
+    for i in range(n):
+        log, frame = divmod(i, frames_per_log)
+        if frame == 0:
+            prev = ""
+            isec = (35.0, 55.0) if log % 2 else None
+        token = f"demo-{i:05d}"
+        kw: dict[str, object] = {"intersection_x": isec}
+        if isec is not None:
+            kw["red_light_frames"] = range(4, 9)
+        speed = float(rng.uniform(4.0, 12.0))
+        # The logged expert changes speed a little over the horizon (so it differs from constant velocity).
+        factor = float(rng.uniform(0.8, 1.1))
+        t = np.arange(1, 9) * 0.5
+        x = speed * t * (1 + (factor - 1) * t / 8)
+        human = Trajectory(np.stack([x, np.zeros(8), np.zeros(8)], axis=1))
+        out[token] = traffic_scene(
+            token,
+            rng,
+            n_agents,
+            ego_speed=speed,
+            human_trajectory=human,
+            log_name=f"demo-log-{log}",
+            timestamp_s=1000.0 * log + 0.5 * frame,
+            previous_token=prev,
+            scenario_type="intersection" if isec is not None else "straight",
+            **kw,
+        )
+        prev = token
+    return out

@@ -91,7 +91,7 @@ def idm_rollouts(
     steps = cfg.num_poses
     out = []
     t_obs = obs.present.shape[0]
-    for lateral in cfg.lateral_offsets:
+    for lateral in (0.0, *cfg.lateral_offsets):
         path = center.offset(lateral)
         lead_s, lead_v = _lead_candidates(path, obs, veh.half_width)
         # A sentinel column "nothing ahead" keeps argmin defined when the scene has no objects.
