@@ -86,6 +86,12 @@ def test_bad_inputs_raise_clear_errors() -> None:
         model(images, k[:, :2], e)
     with pytest.raises(ValueError, match="cam_to_ego"):
         model(images, k, e[..., :3, :])
+    with pytest.raises(ValueError, match="255"):
+        model(images * 255, k, e)
+    with pytest.raises(ValueError, match="focal"):
+        model(images, torch.zeros_like(k), e)
+    with pytest.raises(ValueError, match="orthonormal"):
+        model(images, k, e * 2)
 
 
 def test_config_validation_and_round_trip() -> None:

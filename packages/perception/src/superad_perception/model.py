@@ -113,3 +113,15 @@ def _check_inputs(images: torch.Tensor, intrinsics: torch.Tensor, cam_to_ego: to
         raise ValueError(f"intrinsics must be {bn + (3, 3)}, got {tuple(intrinsics.shape)}")
     if tuple(cam_to_ego.shape) != bn + (4, 4):
         raise ValueError(f"cam_to_ego must be {bn + (4, 4)}, got {tuple(cam_to_ego.shape)}")
+    # Cheap reductions that catch the usual mistakes: uint8-range images, a zero K, a non-rigid pose
+    # (the projection inverts poses as R^T, -R^T t).
+    lo, hi = float(images.min()), float(images.max())
+    if lo < -1e-3 or hi > 1 + 1e-3:
+        raise ValueError(f"images must lie in [0, 1] (divide uint8 by 255), got range [{lo:.3g}, {hi:.3g}]")
+    if not (intrinsics[..., 0, 0] > 0).all() or not (intrinsics[..., 1, 1] > 0).all():
+        raise ValueError("intrinsics must have positive focal lengths fx = K[0, 0] and fy = K[1, 1]")
+    rot = cam_to_ego[..., :3, :3].double()
+    eye = torch.eye(3, dtype=rot.dtype, device=rot.device)
+    err = float((rot.transpose(-1, -2) @ rot - eye).abs().max()) if rot.numel() else 0.0
+    if err > 1e-3:
+        raise ValueError(f"cam_to_ego rotations must be orthonormal (rigid); max |R^T R - I| = {err:.3g}")
