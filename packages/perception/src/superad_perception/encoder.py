@@ -19,15 +19,21 @@ from superad_perception.config import PerceptionConfig
 from superad_perception.geometry import pillar_points, project_points
 
 
-def sinusoidal_encoding(points_xy: torch.Tensor, dim: int, scale: float = 64.0) -> torch.Tensor:
-    """Fixed 2-D sin/cos encoding (..., dim) of metric (x, y) points (..., 2); half the channels per axis."""
+def sinusoidal_encoding(
+    points_xy: torch.Tensor, dim: int, min_wavelength: float = 2.0, max_wavelength: float = 256.0
+) -> torch.Tensor:
+    """Fixed sin/cos encoding (..., dim) of metric ego points (..., 2): dim / 4 wavelengths per axis.
+
+    Wavelengths (metres) are spaced geometrically from min_wavelength to max_wavelength, so the finest
+    one resolves neighbouring cells and the coarsest stays unambiguous over the whole grid.
+    """
     if dim % 4:
         raise ValueError(f"sinusoidal_encoding needs dim divisible by 4, got {dim}")
     n = dim // 4
-    freqs = torch.exp(torch.arange(n, dtype=torch.float32, device=points_xy.device) * (-math.log(100.0) / n))
-    angles = points_xy[..., :, None] / scale * 2 * math.pi * freqs * 10.0  # (..., 2, n)
-    enc = torch.cat([angles.sin(), angles.cos()], dim=-1)  # (..., 2, 2n)
-    return enc.flatten(-2)
+    steps = torch.arange(n, dtype=torch.float32, device=points_xy.device) / max(n - 1, 1)
+    wavelengths = min_wavelength * (max_wavelength / min_wavelength) ** steps
+    angles = points_xy[..., :, None] * (2 * math.pi / wavelengths)  # (..., 2, n)
+    return torch.cat([angles.sin(), angles.cos()], dim=-1).flatten(-2)
 
 
 class SpatialCrossAttention(nn.Module):
