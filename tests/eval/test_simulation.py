@@ -79,8 +79,11 @@ def test_stop_reference_brakes_to_standstill() -> None:
 def test_bicycle_lags_and_no_lateral_acceleration() -> None:
     ref = np.stack([12.0 * T, 0 * T, 0 * T], axis=1)[None]
     s = simulate(ref, _ego(8.0))
-    # Accelerating: the first step's accel is the lagged command dt / (dt + 0.2) * u_a, u_a = -(10/11)(8 - v_ref).
-    assert 0 < s[0, 1, 5] < 10 / 11 * 5.0 / 3
+    # First step: LQR command u_a = -(10/11)(8 - 12) = 40/11, lagged by dt / (dt + 0.2) = 1/3.
+    assert s[0, 1, 5] == pytest.approx(40 / 33, rel=1e-6)
+    # Euler step: speed takes the new acceleration, position moves with the current speed.
+    assert s[0, 1, 3] == pytest.approx(8.0 + 0.1 * 40 / 33, rel=1e-6)
+    assert s[0, 1, 0] == pytest.approx(0.8)
     assert np.all(s[0, :, 6] == 0.0)
     assert np.all(s[0, 1:, 4] == 0.0)
 
