@@ -42,7 +42,7 @@ def test_forward_follows_the_contract_shapes() -> None:
     # Boxes and polylines are placed inside the BEV extent; sizes are positive.
     g = cfg.grid
     assert (out.det_boxes[..., 0] >= g.x_min).all() and (out.det_boxes[..., 0] <= g.x_max).all()
-    assert (out.map_points[..., 1] >= g.y_min).all() and (out.map_points[..., 1] <= g.y_max).all()
+    assert (out.map_points.abs() <= cfg.map_range).all()
     assert (out.det_boxes[..., 3:] > 0).all()
     # sigma starts near sigma_init so early training behaves like plain cross-entropy.
     assert out.seg_sigma.mean().item() == pytest.approx(cfg.sigma_init, rel=0.05)

@@ -69,6 +69,8 @@ class PerceptionConfig:
     """P: points per predicted polyline (must equal the targets' P)."""
     num_map_classes: int = 2
     """Vector-map element classes (0 road boundary, 1 lane divider)."""
+    map_range: float = 50.0
+    """Half-size (metres) of the ego-centred square predicted polyline points live in (scenes' map_range)."""
     map_scale_min: float = 1e-3
     """Lower clamp of the per-point Laplace scale b (metres)."""
     map_scale_max: float = 10.0
@@ -109,6 +111,8 @@ class PerceptionConfig:
             raise ValueError(
                 f"PerceptionConfig needs 0 < sigma_min < sigma_init, got {self.sigma_min}, {self.sigma_init}"
             )
+        if not self.map_range > 0:
+            raise ValueError(f"PerceptionConfig.map_range must be > 0, got {self.map_range}")
         if not 0 < self.map_scale_min < self.map_scale_max:
             raise ValueError("PerceptionConfig needs 0 < map_scale_min < map_scale_max")
         for name in (

@@ -113,7 +113,9 @@ class VectorMapHead(nn.Module):
 
     def __init__(self, cfg: PerceptionConfig) -> None:
         super().__init__()
-        self.grid = cfg.grid
+        r = cfg.map_range
+        # Map elements are clipped to an ego-centred square by the scenes, not to the BEV grid.
+        self.extent = BEVGrid(-r, r, -r, r, 2 * r)
         self.e, self.p = cfg.num_map_elements, cfg.num_map_points
         self.scale_min, self.scale_max = cfg.map_scale_min, cfg.map_scale_max
         self.decoder = QueryDecoder(cfg, cfg.num_map_elements)
@@ -125,7 +127,7 @@ class VectorMapHead(nn.Module):
     def forward(self, bev: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         feats = self.decoder(bev)
         b = feats.shape[0]
-        pts = _to_extent(torch.sigmoid(self.points(feats).view(b, self.e, self.p, 2)), self.grid)
+        pts = _to_extent(torch.sigmoid(self.points(feats).view(b, self.e, self.p, 2)), self.extent)
         # Floor by addition (keeps gradients near the floor), cap by clamp (UncAD caps b at 10).
         scale = (F.softplus(self.scale(feats).view(b, self.e, self.p, 2)) + self.scale_min).clamp_max(
             self.scale_max
