@@ -14,11 +14,11 @@ import numpy as np
 import torch
 
 from superad.config import SuperADConfig, config_from_dict, config_to_dict
-from superad.scene_data.batch import Batch
 from superad.modeling.driving_model import DrivingModel, DrivingOutput
 from superad.modeling.nan_guard import NonFiniteLossError, check_finite, first_non_finite
 from superad.modeling.objective import Objective
 from superad.modeling.schedule import warmup_cosine_factor
+from superad.scene_data.batch import Batch
 
 
 def inference_generator(seed: int, batch_index: int) -> torch.Generator:

@@ -44,7 +44,9 @@ def test_known_profiles_and_variants() -> None:
 def test_every_profile_variant_loads_with_the_table_switches(profile: str, variant: str) -> None:
     cfg = load_config(profile, variant=variant)
     v = cfg.variant
-    assert (v.seg_uncertainty, v.vector_map, v.lane_regularization, cfg.planner.scoring.mode) == EXPECTED[variant]
+    assert (v.seg_uncertainty, v.vector_map, v.lane_regularization, cfg.planner.scoring.mode) == EXPECTED[
+        variant
+    ]
     assert cfg.variant.name == variant and cfg.profile == profile
     # The three grids of the packages agree with each other and with the contracts.md defaults.
     assert dataclasses.asdict(cfg.perception.grid) == dataclasses.asdict(cfg.scenes.bev)
@@ -61,7 +63,12 @@ def test_overrides_parse_yaml_values() -> None:
     cfg = load_config(
         "smoke",
         variant="bev",
-        overrides=["optim.lr=1e-4", "eval.splits=[navhard, navsafe]", "trainer.progress_bar=true", "loss.center=0"],
+        overrides=[
+            "optim.lr=1e-4",
+            "eval.splits=[navhard, navsafe]",
+            "trainer.progress_bar=true",
+            "loss.center=0",
+        ],
     )
     assert cfg.optim.lr == pytest.approx(1e-4)
     assert cfg.eval.splits == ("navhard", "navsafe")
@@ -138,10 +145,14 @@ def test_round_trip_through_plain_dicts_and_yaml() -> None:
 def test_flat_params_and_fingerprint() -> None:
     a = load_config("smoke", variant="full")
     params = flat_params(a)
-    assert params["optim.lr"] == str(a.optim.lr) and params["eval.splits"] == '["navtest", "navhard", "navsafe"]'
+    assert (
+        params["optim.lr"] == str(a.optim.lr) and params["eval.splits"] == '["navtest", "navhard", "navsafe"]'
+    )
     assert all(isinstance(v, str) for v in params.values())
     assert config_fingerprint(a) == config_fingerprint(load_config("smoke", variant="full"))
-    assert config_fingerprint(a) != config_fingerprint(load_config("smoke", variant="full", overrides=["seed=1"]))
+    assert config_fingerprint(a) != config_fingerprint(
+        load_config("smoke", variant="full", overrides=["seed=1"])
+    )
     # Where the run is logged does not change what it computes.
     other = load_config("smoke", variant="full", overrides=["logging.experiment=elsewhere"])
     assert config_fingerprint(a) == config_fingerprint(other)

@@ -75,6 +75,8 @@ class DataConfig:
 
     cache_dir: str | None = None
     """Root folder of scene caches; None means ``$SUPERAD_DATA_DIR`` or ``<repo>/data``."""
+    scene_seed: int = 0
+    """Seed of the generated world (independent of the training ``seed``, so seeds share one cache)."""
     splits: SplitSizes = field(default_factory=SplitSizes)
     """Scenes per split."""
     batch_size: int = 16

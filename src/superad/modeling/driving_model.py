@@ -2,8 +2,8 @@
 
 The models live in the packages; this module only wires them: the perception tensors become planner
 inputs (contracts.md, perception -> planning), and at inference the variant's scoring mode picks the
-candidate through a score function built from the segmentation read-out (``seg``: deterministic drivable
-probability; ``seg_unc``: S_safe) or the predicted vector map (``vector_unc``).
+candidate through a score map built from the segmentation read-out (``seg``: deterministic drivable
+probability; ``seg_unc``: S_safe) or through the predicted vector map (``vector_unc``).
 """
 
 from __future__ import annotations
@@ -19,10 +19,10 @@ from torch import nn
 from superad.config import SuperADConfig
 from superad.scene_data.batch import Batch, images_to_float
 from superad_perception import BEVPerception, PerceptionOutput
-from superad_perception.uncertainty import make_score_fn
+from superad_perception.uncertainty import uncertainty_maps
 from superad_planning.grid import BevGrid
 from superad_planning.model import DiffusionPlanner, PlannerInputs, PlannerOutput
-from superad_planning.scoring import CandidateScores
+from superad_planning.scoring import CandidateScores, map_score_fn
 from superad_planning.vector_scoring import VectorMap
 
 
@@ -71,28 +71,31 @@ class DrivingModel(nn.Module):
         planner = self.planner.forward_train(self.planner_inputs(batch, perception), generator)
         return DrivingOutput(perception, planner)
 
-    def score_fn(self, perception: PerceptionOutput) -> Callable[[torch.Tensor], torch.Tensor] | None:
-        """The variant's map score ``(B, M, 2) -> (B, M)`` in [0, 1], or None for ``none``/``vector_unc``."""
+    def score_map(self, perception: PerceptionOutput) -> torch.Tensor | None:
+        """The variant's drivable score map (B, H, W) in [0, 1], or None for ``none`` / ``vector_unc``.
+
+        ``seg``: the deterministic drivable probability p_pos of softmax(mu); ``seg_unc``: S_safe from the
+        MC expected probabilities (Eq. 2-4), its noise seeded by the config so a run is reproducible. No
+        gradient flows through it: it weights candidates, it is not trained through the planner.
+        """
         mode = self.cfg.planner.scoring.mode
-        outside = self.cfg.planner.scoring.outside_score
-        drivable = self.cfg.perception.drivable_classes
-        grid = self.cfg.perception.grid
-        if mode == "seg":
-            return make_score_fn(
-                perception.seg_mu, None, grid, mode="drivable", drivable=drivable, outside=outside
-            )
-        if mode == "seg_unc":
-            return make_score_fn(
-                perception.seg_mu,
-                perception.seg_sigma,
-                grid,
-                mode="safe",
+        if mode not in ("seg", "seg_unc"):
+            return None
+        with torch.no_grad():
+            sigma = perception.seg_sigma.float() if mode == "seg_unc" else None
+            maps = uncertainty_maps(
+                perception.seg_mu.float(),
+                sigma,
                 samples=self.cfg.perception.mc_samples,
-                seed=self.cfg.seed,
-                drivable=drivable,
-                outside=outside,
+                generator=torch.Generator(device=perception.seg_mu.device).manual_seed(self.cfg.seed),
+                drivable=self.cfg.perception.drivable_classes,
             )
-        return None
+        return maps.s_safe if mode == "seg_unc" else maps.p_pos
+
+    def score_fn(self, score_map: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
+        """Planner-facing ``score_fn(points (B, M, 2)) -> (B, M)`` reading ``score_map`` as inference does."""
+        scoring = self.cfg.planner.scoring
+        return map_score_fn(score_map, self.planner.grid, scoring.outside_score, scoring.map_sampling)
 
     @torch.no_grad()
     def select(
@@ -104,9 +107,9 @@ class DrivingModel(nn.Module):
             vector_map = VectorMap(perception.map_points, perception.map_scale, perception.map_logits)
         return self.planner.plan(
             self.planner_inputs(batch, perception),
-            score_fn=self.score_fn(perception),
             vector_map=vector_map,
             generator=generator,
+            score_map=self.score_map(perception),
         )
 
     @torch.no_grad()

@@ -17,8 +17,8 @@ import torch
 from torch import nn
 
 from superad.config import SuperADConfig
-from superad.scene_data.batch import Batch
 from superad.modeling.driving_model import DrivingModel, DrivingOutput
+from superad.scene_data.batch import Batch
 from superad_losses import BEVLossWeights, bev_loss
 from superad_losses.planning import (
     center_loss,
@@ -102,9 +102,8 @@ class Objective(nn.Module):
         expert = batch["trajectory"]
         lane_follow = batch["lane_follow"]
         positive = positive_candidate_index(model.planner.anchors, expert)
-        score_fn = (
-            model.score_fn(output.perception) if self.cfg.planner.scoring.mode in ("seg", "seg_unc") else None
-        )
+        score_map = model.score_map(output.perception)
+        score_fn = model.score_fn(score_map) if score_map is not None else None
         weight = self.cfg.planner.scoring.safety_weight
         rows = torch.arange(expert.shape[0], device=expert.device)
         sums: dict[str, torch.Tensor] = {}

@@ -16,13 +16,17 @@ from superad_scenes.sample import ARRAY_FIELDS, SceneSample
 
 Batch = dict[str, torch.Tensor | list[str]]
 
+#: Fields a training sample adds to SceneSample's arrays (see ``scene_data.dataset.TrainingSample``).
+EXTRA_FIELDS = ("centerline_distance",)
+
 
 def collate_samples(samples: Sequence[SceneSample]) -> Batch:
     """Stack samples into a batch; every sample must have the same shapes (one cache, one config)."""
     if not samples:
         raise ValueError("collate_samples: empty list of samples")
     batch: Batch = {"token": [s.token for s in samples]}
-    for name in ARRAY_FIELDS:
+    names = [*ARRAY_FIELDS, *(f for f in EXTRA_FIELDS if hasattr(samples[0], f))]
+    for name in names:
         arrays = [getattr(s, name) for s in samples]
         shapes = {a.shape for a in arrays}
         if len(shapes) != 1:

@@ -1,0 +1,1 @@
+"""The ``superad`` subcommands, one module each (``register(subparsers)`` sets the parser's ``func``)."""

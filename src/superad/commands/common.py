@@ -1,0 +1,43 @@
+"""Arguments and printing shared by the subcommands."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Mapping
+
+from superad.config import SuperADConfig, load_config
+
+
+def add_config_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--config PROFILE``, ``--variant NAME`` and positional ``KEY=VALUE`` overrides."""
+    parser.add_argument(
+        "--config",
+        default="cpu",
+        metavar="PROFILE",
+        help="profile name (smoke, cpu, full) or a YAML path such as configs/cpu.yaml (default: cpu)",
+    )
+    parser.add_argument("--variant", default="full", help="configs/variants/<VARIANT>.yaml (default: full)")
+    parser.add_argument(
+        "overrides", nargs="*", metavar="KEY=VALUE", help="dotted config overrides, e.g. optim.lr=3e-4"
+    )
+
+
+def config_from_args(args: argparse.Namespace, extra: list[str] | None = None) -> SuperADConfig:
+    """The config named by ``--config``, ``--variant`` and the overrides (``extra`` applied last)."""
+    return load_config(args.config, variant=args.variant, overrides=[*args.overrides, *(extra or [])])
+
+
+def format_metrics_table(rows: list[Mapping[str, object]], columns: list[str]) -> str:
+    """A fixed-width text table of ``rows`` (dicts) over ``columns``; floats as percentages (2 decimals)."""
+
+    def cell(value: object) -> str:
+        if isinstance(value, float):
+            return f"{100 * value:.2f}"
+        return str(value)
+
+    body = [[cell(row.get(c, "")) for c in columns] for row in rows]
+    widths = [max(len(c), *(len(r[i]) for r in body)) if body else len(c) for i, c in enumerate(columns)]
+    line = "  ".join(c.ljust(w) for c, w in zip(columns, widths))
+    out = [line, "  ".join("-" * w for w in widths)]
+    out += ["  ".join(v.ljust(w) for v, w in zip(r, widths)) for r in body]
+    return "\n".join(out)

@@ -1,0 +1,99 @@
+"""Running a trained model over a split: chosen trajectories per token, perception metrics, pictures."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch.utils.data import DataLoader, Dataset
+from tqdm import tqdm
+
+from superad.config import SuperADConfig
+from superad.evaluation.perception_metrics import PerceptionMetrics
+from superad.lightning_module import inference_generator
+from superad.modeling.driving_model import DrivingModel, DrivingOutput
+from superad.scene_data.batch import Batch, batch_to, collate_samples
+from superad.tracking.pictures import ScenePicture
+from superad_perception.uncertainty import uncertainty_maps
+
+
+@dataclass
+class SplitPredictions:
+    """A model's outputs on one split."""
+
+    trajectories: dict[str, np.ndarray]
+    """Token -> chosen trajectory, float32 (8, 3) ego frame."""
+    perception: dict[str, float]
+    """Perception metrics of the split (``PerceptionMetrics.compute``)."""
+    pictures: list[ScenePicture] = field(default_factory=list)
+    """Pictures of the first scenes, as many as asked for."""
+
+
+def picture_of(
+    cfg: SuperADConfig, batch: Batch, out: DrivingOutput, i: int, generator: torch.Generator
+) -> ScenePicture:
+    """The picture data of sample ``i`` of a batch (``out`` from ``DrivingModel.plan``)."""
+    p = out.perception
+    sigma = p.seg_sigma[i : i + 1] if cfg.variant.seg_uncertainty else None
+    maps = uncertainty_maps(
+        p.seg_mu[i : i + 1].float().cpu(),
+        None if sigma is None else sigma.float().cpu(),
+        samples=cfg.perception.mc_samples,
+        generator=generator,
+        drivable=cfg.perception.drivable_classes,
+    )
+    grid = cfg.perception.grid
+    return ScenePicture(
+        token=batch["token"][i],
+        images=batch["images"][i].cpu().numpy(),
+        bev_target=batch["bev_semantic"][i].cpu().numpy(),
+        bev_pred=maps.p_bar[0].argmax(0).numpy(),
+        s_safe=maps.s_safe[0].numpy(),
+        entropy=maps.entropy[0].numpy(),
+        candidates=out.planner.trajectories[i].float().cpu().numpy(),
+        chosen=out.selection.chosen[i].float().cpu().numpy(),
+        expert=batch["trajectory"][i].cpu().numpy(),
+        extent=(grid.x_min, grid.x_max, grid.y_min, grid.y_max),
+        caption=f"variant {cfg.variant.name}, scoring {cfg.planner.scoring.mode}",
+    )
+
+
+@torch.no_grad()
+def predict_split(
+    model: DrivingModel,
+    dataset: Dataset,
+    cfg: SuperADConfig,
+    *,
+    pictures: int = 0,
+    device: torch.device | str = "cpu",
+    description: str = "predict",
+) -> SplitPredictions:
+    """Chosen trajectories for every scene of ``dataset`` plus its perception metrics.
+
+    Deterministic given the config: batches come in dataset order and the planner's inference noise is
+    seeded per batch index (``inference_generator``).
+    """
+    model.eval()
+    loader = DataLoader(
+        dataset,
+        batch_size=cfg.data.eval_batch_size,
+        shuffle=False,
+        num_workers=cfg.data.num_workers,
+        collate_fn=collate_samples,
+    )
+    metrics = PerceptionMetrics(cfg)
+    metric_gen = torch.Generator().manual_seed(cfg.seed)
+    trajectories: dict[str, np.ndarray] = {}
+    shots: list[ScenePicture] = []
+    for index, batch in enumerate(tqdm(loader, desc=description, leave=False, disable=None)):
+        batch = batch_to(batch, device)
+        out = model.plan(batch, inference_generator(cfg.seed, index))
+        chosen = out.selection.chosen.float().cpu().numpy()
+        for token, traj in zip(batch["token"], chosen):
+            trajectories[token] = traj.astype(np.float32)
+        metrics.update(out.perception, batch["bev_semantic"], metric_gen)
+        for i in range(len(batch["token"])):
+            if len(shots) < pictures:
+                shots.append(picture_of(cfg, batch, out, i, metric_gen))
+    return SplitPredictions(trajectories, metrics.compute(), shots)

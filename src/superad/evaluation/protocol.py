@@ -1,0 +1,81 @@
+"""The NAVSIM protocol through superad-eval: EPDMS of predictions, and the baselines cached per cache.
+
+Metric names are the paper's columns (``NC``, ``DAC``, ``DDC``, ``TLC``, ``EP``, ``TTC``, ``LK``, ``HC``,
+``EC``, ``EPDMS``) as fractions in [0, 1]. navhard and navsafe aggregate two-stage (superad-eval decides
+from the split name); navval and navtest are one-stage.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import json
+import math
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from superad.config import SuperADConfig
+from superad.scene_data.cache import OpenCache
+from superad_eval.evaluate import EvaluationResult, run_baseline, score_scenes
+
+#: Our baseline names (config ``eval.baselines``) -> superad-eval's agent names; the human is always shown.
+AGENTS = {"constant_velocity": "constant-velocity", "pdm_closed": "pdm-closed", "human": "human"}
+#: Bumped when what a cached baseline file holds changes.
+BASELINE_CACHE_VERSION = 1
+
+
+def result_metrics(result: EvaluationResult) -> dict[str, float]:
+    """The paper's columns of an evaluation result, e.g. ``{"NC": 0.97, ..., "EPDMS": 0.71}``."""
+    columns = result.columns()
+    metrics = {c: float(result.aggregate.get(c.lower(), math.nan)) for c in columns[:-1]}
+    metrics[columns[-1]] = float(result.score)
+    return metrics
+
+
+def score_predictions(
+    cfg: SuperADConfig, cache: OpenCache, split: str, trajectories: Mapping[str, np.ndarray]
+) -> dict[str, float]:
+    """Metrics of predicted trajectories (token -> (8, 3) ego frame) on ``split``; every scene needs one."""
+    scenes = cache.scoring_scenes(split)
+    missing = [t for t in scenes if t not in trajectories]
+    if missing:
+        raise ValueError(f"{split}: {len(missing)} scenes have no prediction, e.g. {missing[:3]}")
+    result = score_scenes(
+        scenes, dict(trajectories), workers=cfg.eval.workers, human_filter=cfg.eval.human_filter, split=split
+    )
+    return result_metrics(result)
+
+
+def baseline_cache_file(cfg: SuperADConfig, cache: OpenCache, split: str, method: str) -> Path:
+    """Where a baseline's metrics on ``split`` of this cache are kept (next to the cache)."""
+    tag = f"hf{int(cfg.eval.human_filter)}-v{BASELINE_CACHE_VERSION}"
+    return cache.path.parent / f"{cache.path.name}.baselines" / f"{split}-{method}-{tag}.json"
+
+
+def baseline_scores(cfg: SuperADConfig, cache: OpenCache, split: str) -> dict[str, dict[str, float]]:
+    """Method -> metrics for ``eval.baselines`` and the human on ``split``, scored once per cache.
+
+    Concurrent callers (sweep workers) serialise on a lock file; the second finds the first's result.
+    """
+    out: dict[str, dict[str, float]] = {}
+    for method in (*cfg.eval.baselines, "human"):
+        path = baseline_cache_file(cfg, cache, split, method)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path.with_suffix(".lock"), "w") as lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            if path.is_file():
+                out[method] = json.loads(path.read_text())
+                continue
+            result = run_baseline(
+                AGENTS[method],
+                cache.scoring_scenes(split),
+                workers=cfg.eval.workers,
+                human_filter=cfg.eval.human_filter,
+                split=split,
+            )
+            out[method] = result_metrics(result)
+            tmp = path.with_suffix(".tmp")
+            tmp.write_text(json.dumps(out[method], indent=2, sort_keys=True))
+            tmp.replace(path)
+    return out

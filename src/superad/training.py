@@ -1,0 +1,228 @@
+"""``run_training``: one training run of a config, tracked in MLflow, checkpointed, resumable, evaluated.
+
+The run lives in three places that share its MLflow run id: the MLflow store (params, metrics, tables,
+pictures, the best checkpoint), the run folder ``<runs>/train/<run_id>/`` (``meta.json``, ``anchors.npy``,
+``checkpoints/{best,last}.ckpt``), and the Lightning trainer. A killed run resumes from ``last.ckpt``
+into the same MLflow run (``resume=True`` picks the newest unfinished run of the same config).
+
+Under DDP (``trainer.strategy=ddp``) Lightning re-launches the command once per extra rank; those ranks
+find the run through the environment (``SUPERAD_RUN_ID``, ``SUPERAD_RUN_DIR``) instead of creating one,
+and only global rank 0 evaluates and logs artifacts.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import lightning.pytorch as pl
+import numpy as np
+import torch
+from lightning.pytorch.callbacks import Callback, LearningRateMonitor, ModelCheckpoint
+
+from superad.config import SuperADConfig, config_fingerprint
+from superad.evaluation.final import evaluate_and_log
+from superad.evaluation.validation import EPDMSValidation
+from superad.lightning_module import SuperADModule
+from superad.paths import runs_dir
+from superad.scene_data.anchors import anchors_for
+from superad.scene_data.datamodule import SceneDataModule
+from superad.tracking.mlflow_run import RunLogger, create_run, finish_run, reopen_run, tracking_uri
+
+# Lightning 2.6 under torch 2.13 warns on every fit (Lightning-AI/pytorch-lightning#21326); it is noise.
+warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*", category=FutureWarning)
+
+#: Environment variables through which rank 0 hands its run to the ranks Lightning launches.
+RUN_ID_ENV = "SUPERAD_RUN_ID"
+RUN_DIR_ENV = "SUPERAD_RUN_DIR"
+
+
+@dataclass
+class TrainResult:
+    """What a finished training run produced."""
+
+    run_id: str
+    """MLflow run id (the run holds params, metrics, tables, pictures and the checkpoint)."""
+    checkpoint: Path
+    """Best checkpoint by ``val/EPDMS`` (the last one when validation never ran)."""
+    metrics: dict[str, float] = field(default_factory=dict)
+    """Final evaluation, ``<split>/<METRIC>`` for every eval split and sub-metric, plus perception metrics
+    (``<split>/mIoU``, ``<split>/ECE``, ...); empty on non-zero DDP ranks."""
+
+
+def train_root() -> Path:
+    """Folder of the run folders: ``<runs>/train``."""
+    return runs_dir() / "train"
+
+
+def _is_launched_rank() -> bool:
+    """Whether this process is a rank that Lightning (or torchrun/SLURM) launched, not the run's owner."""
+    return os.environ.get("LOCAL_RANK", "0") != "0" or os.environ.get("NODE_RANK", "0") != "0"
+
+
+def _write_meta(run_dir: Path, **fields: object) -> None:
+    meta_path = run_dir / "meta.json"
+    meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
+    meta.update(fields)
+    meta_path.write_text(json.dumps(meta, indent=2, sort_keys=True))
+
+
+def find_resumable(cfg: SuperADConfig, resume: str | bool) -> tuple[str, Path, Path]:
+    """(run id, run folder, last checkpoint) of the run to resume.
+
+    ``resume`` is a run id, a run folder, or True for the newest unfinished run whose config fingerprint
+    equals ``cfg``'s. Raises FileNotFoundError / ValueError naming what was looked for.
+    """
+    root = train_root()
+    fingerprint = config_fingerprint(cfg)
+    if isinstance(resume, str) and resume:
+        run_dir = Path(resume) if Path(resume).is_dir() else root / resume
+        if not (run_dir / "meta.json").is_file():
+            raise FileNotFoundError(f"--resume {resume!r}: no run folder with meta.json at {run_dir}")
+        candidates = [run_dir]
+    else:
+        candidates = sorted(root.glob("*/meta.json"), key=lambda p: p.stat().st_mtime, reverse=True)
+        candidates = [p.parent for p in candidates]
+        candidates = [
+            d
+            for d in candidates
+            if json.loads((d / "meta.json").read_text()).get("fingerprint") == fingerprint
+            and json.loads((d / "meta.json").read_text()).get("status") != "FINISHED"
+        ]
+        if not candidates:
+            raise FileNotFoundError(
+                f"--resume: no unfinished run of this config (fingerprint {fingerprint}) under {root}"
+            )
+    run_dir = candidates[0]
+    meta = json.loads((run_dir / "meta.json").read_text())
+    if meta.get("fingerprint") != fingerprint:
+        raise ValueError(
+            f"--resume: run {meta.get('run_id')} was trained with another config "
+            f"(fingerprint {meta.get('fingerprint')}, this config {fingerprint}); pass the same config"
+        )
+    last = run_dir / "checkpoints" / "last.ckpt"
+    if not last.is_file():
+        raise FileNotFoundError(f"--resume: run {meta['run_id']} has no checkpoint yet ({last})")
+    return meta["run_id"], run_dir, last
+
+
+def build_trainer(
+    cfg: SuperADConfig, run_id: str, run_dir: Path, callbacks: Sequence[Callback], validation: EPDMSValidation
+) -> tuple[pl.Trainer, ModelCheckpoint]:
+    """The Lightning trainer of a run: MLflow logger bound to ``run_id``, checkpoints in ``run_dir``."""
+    t = cfg.trainer
+    checkpoint = ModelCheckpoint(
+        dirpath=run_dir / "checkpoints",
+        filename="best",
+        monitor="val/EPDMS",
+        mode="max",
+        save_top_k=1,
+        save_last=True,
+        auto_insert_metric_name=False,
+        enable_version_counter=False,
+    )
+    trainer = pl.Trainer(
+        accelerator=t.accelerator,
+        devices=t.devices,
+        num_nodes=t.num_nodes,
+        strategy=t.strategy,
+        precision=t.precision,
+        max_epochs=t.max_epochs,
+        max_steps=t.max_steps,
+        check_val_every_n_epoch=t.val_every_n_epochs,
+        log_every_n_steps=t.log_every_n_steps,
+        gradient_clip_val=cfg.optim.grad_clip or None,
+        deterministic=t.deterministic,
+        enable_progress_bar=t.progress_bar,
+        enable_model_summary=False,
+        num_sanity_val_steps=0,
+        logger=RunLogger(cfg, run_id),
+        callbacks=[validation, checkpoint, LearningRateMonitor("step"), *callbacks],
+        default_root_dir=run_dir,
+        enable_autolog_hparams=False,
+    )
+    return trainer, checkpoint
+
+
+def run_training(
+    cfg: SuperADConfig,
+    *,
+    parent_run_id: str | None = None,
+    run_name: str | None = None,
+    tags: Mapping[str, str] | None = None,
+    callbacks: Sequence[Callback] = (),
+    resume: str | bool = False,
+) -> TrainResult:
+    """Train ``cfg``, evaluate it on ``cfg.eval.splits`` and log everything to MLflow.
+
+    ``parent_run_id`` nests the run under a sweep's parent run (tag ``mlflow.parentRunId``); ``run_name``
+    and ``tags`` are passed to MLflow; ``callbacks`` join the trainer's (e.g. Optuna's pruning callback on
+    ``val/EPDMS``); ``resume`` continues a killed run (see ``find_resumable``) into the same MLflow run.
+    """
+    if cfg.trainer.threads:
+        torch.set_num_threads(cfg.trainer.threads)
+    pl.seed_everything(cfg.seed, workers=True, verbose=False)
+    launched = _is_launched_rank()
+    ckpt_path: Path | None = None
+    if launched:
+        run_id, run_dir = os.environ.get(RUN_ID_ENV, ""), Path(os.environ.get(RUN_DIR_ENV, ""))
+        if not run_id or not run_dir.is_dir():
+            raise RuntimeError(
+                f"rank {os.environ.get('LOCAL_RANK')} of node {os.environ.get('NODE_RANK', '0')} needs "
+                f"{RUN_ID_ENV} and {RUN_DIR_ENV} from rank 0 (set them when launching nodes yourself)"
+            )
+        last = run_dir / "checkpoints" / "last.ckpt"
+        ckpt_path = last if resume and last.is_file() else None
+    elif resume:
+        run_id, run_dir, ckpt_path = find_resumable(cfg, resume)
+        reopen_run(cfg, run_id)
+    else:
+        run_id = create_run(cfg, parent_run_id=parent_run_id, run_name=run_name, tags=tags)
+        run_dir = train_root() / run_id
+        (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
+        _write_meta(
+            run_dir,
+            run_id=run_id,
+            fingerprint=config_fingerprint(cfg),
+            experiment=cfg.logging.experiment,
+            tracking_uri=tracking_uri(cfg),
+            status="RUNNING",
+        )
+    try:
+        datamodule = SceneDataModule(cfg)
+        if not launched:
+            datamodule.prepare_data()
+            np.save(run_dir / "anchors.npy", anchors_for(cfg))
+        anchors = np.load(run_dir / "anchors.npy")
+        module = SuperADModule.from_config(cfg, anchors)
+        validation = EPDMSValidation(cfg)
+        trainer, checkpoint = build_trainer(cfg, run_id, run_dir, callbacks, validation)
+        os.environ[RUN_ID_ENV], os.environ[RUN_DIR_ENV] = run_id, str(run_dir)
+        try:
+            trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
+        finally:
+            os.environ.pop(RUN_ID_ENV, None)
+            os.environ.pop(RUN_DIR_ENV, None)
+        best = Path(
+            checkpoint.best_model_path or checkpoint.last_model_path or run_dir / "checkpoints/last.ckpt"
+        )
+        if not trainer.is_global_zero:
+            return TrainResult(run_id=run_id, checkpoint=best)
+        metrics = evaluate_and_log(cfg, run_id, best, datamodule)
+    except KeyboardInterrupt:
+        if not launched:
+            finish_run(cfg, run_id, "KILLED")
+            _write_meta(run_dir, status="KILLED")
+        raise
+    except BaseException:
+        if not launched:
+            finish_run(cfg, run_id, "FAILED")
+            _write_meta(run_dir, status="FAILED")
+        raise
+    finish_run(cfg, run_id, "FINISHED")
+    _write_meta(run_dir, status="FINISHED", checkpoint=str(best))
+    return TrainResult(run_id=run_id, checkpoint=best, metrics=metrics)
