@@ -41,3 +41,18 @@ def test_map_term_needs_its_targets() -> None:
     args = _batch(torch.Generator().manual_seed(0))
     with pytest.raises(ValueError, match="map"):
         bev_loss(*args, weights=BEVLossWeights(map=1.0))
+
+
+def test_every_loss_dataclass_field_has_a_docstring(repo_root) -> None:
+    import ast
+
+    src_dir = repo_root / "packages/losses/src/superad_losses"
+    for name in ("bev.py", "detection.py", "vector_map.py"):
+        tree = ast.parse((src_dir / name).read_text())
+        for cls in (n for n in tree.body if isinstance(n, ast.ClassDef)):
+            for i, node in enumerate(cls.body):
+                if isinstance(node, ast.AnnAssign):
+                    nxt = cls.body[i + 1] if i + 1 < len(cls.body) else None
+                    assert isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant), (
+                        f"{name}: {cls.name}.{node.target.id} has no docstring"
+                    )
