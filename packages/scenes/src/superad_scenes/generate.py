@@ -70,10 +70,26 @@ def _objects_at(frames: Frames, k: int) -> list[tuple[str, str, np.ndarray, floa
     ]  # fmt: skip
 
 
-def generate_scene(
-    split: str, index: int, seed: int, config: SceneConfig
-) -> tuple[SceneSample, ScoringScene]:
-    """The model sample and the scoring inputs of one scene token (pure: same inputs, same bytes)."""
+@dataclass
+class SimulatedScene:
+    """A scene before rendering: its world, 2 Hz frames (3 history frames, t0, then the future), role."""
+
+    episode: Episode
+    """Map, actors, scenario, weather."""
+    frames: Frames
+    """Frames at t0 - 1.5 s .. t0 + horizon; index 3 is the sample's t0."""
+    slot: SlotInfo
+    """World group and navhard role."""
+    t0: float
+    """Global time of the sample's current frame."""
+    num_future: int
+    """Future frames kept for scoring."""
+    render_rng: np.random.Generator
+    """The rng the renderer and degradations draw from."""
+
+
+def simulate_scene(split: str, index: int, seed: int, config: SceneConfig) -> SimulatedScene:
+    """Build and simulate the world of one scene token (deterministic in its inputs)."""
     cfg = config
     info = slot(split, index, cfg)
     world_rng, render_rng = _rngs(split, seed, info.group)
@@ -84,20 +100,31 @@ def generate_scene(
     t0 = -0.5 if info.role == "previous" else 0.0
     horizon = t0 + num_future * FRAME_DT
     sim = run_episode(ep, world_rng, until=4.0 if info.role == "stage2" else horizon)
-    vehicles = sim.vehicles
     if info.role == "stage2":
         # Follow-ups start near plausible 4 s endpoints: pushed sideways and faster/slower.
         brng = np.random.default_rng(
             np.random.SeedSequence([int(seed) & 0xFFFFFFFF, 99, info.group, info.member])
         )
-        lateral = float(brng.uniform(0.4, 1.4)) * (1.0 if brng.random() < 0.5 else -1.0)
+        amount = float(brng.uniform(0.3, 1.0))
+        side = 1.0 if brng.random() < 0.5 else -1.0
         speed_scale = float(brng.uniform(0.8, 1.2))
         t0 = 4.0
         horizon = t0 + num_future * FRAME_DT
-        sim = branch(sim, t0 - 1.5, lateral, speed_scale, horizon)
-        vehicles = sim.vehicles
+        sim = branch(sim, t0 - 1.5, t0, amount, side, speed_scale, horizon)
     times = t0 + FRAME_DT * np.arange(-3, num_future + 1)
-    frames = extract_frames(ep.map, vehicles, ep.pedestrians, times)
+    frames = extract_frames(ep.map, sim.vehicles, ep.pedestrians, times)
+    return SimulatedScene(ep, frames, info, t0, num_future, render_rng)
+
+
+def generate_scene(
+    split: str, index: int, seed: int, config: SceneConfig
+) -> tuple[SceneSample, ScoringScene]:
+    """The model sample and the scoring inputs of one scene token (pure: same inputs, same bytes)."""
+    cfg = config
+    sim = simulate_scene(split, index, seed, cfg)
+    ep, frames, info, t0, num_future, render_rng = (
+        sim.episode, sim.frames, sim.slot, sim.t0, sim.num_future, sim.render_rng,
+    )  # fmt: skip
     k0 = 3
     pose = frames.ego[k0, :3]
 

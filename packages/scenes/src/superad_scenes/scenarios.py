@@ -528,7 +528,7 @@ def _setup_drift(rng, density):
     ]
     drifter = b.vehicle("lane_b0", s_o, v=v_o, v0=v_o, dims=(4.8, 1.95, 1.6))
     peak = spec.lane_width * float(rng.uniform(0.55, 0.9))
-    drifter.drift = (t_meet - 2.0, 4.0, peak)
+    drifter.drift = (t_meet, 2.0, 2.5, peak)
     return rmap, b, {"layout": "road"}
 
 
@@ -566,9 +566,21 @@ def run_episode(ep: Episode, rng: np.random.Generator, until: float) -> Simulati
     return sim
 
 
-def branch(sim: Simulation, t_branch: float, lateral: float, speed_scale: float, until: float) -> Simulation:
-    """A stage-2 follow-up: restart the world from its state at ``t_branch`` with the ego pushed sideways
-    (smoothly, over the following seconds) and its speed scaled, then simulate to ``until``."""
+def branch(
+    sim: Simulation,
+    t_branch: float,
+    t_start: float,
+    amount: float,
+    side: float,
+    speed_scale: float,
+    until: float,
+) -> Simulation:
+    """A stage-2 follow-up: restart the world from its state at ``t_branch`` with the ego's speed scaled
+    and the ego easing sideways until ``t_start`` (its new t = 0), then recovering to its lane centre.
+
+    ``amount`` in [0, 1] scales the offset: up to 1 m towards a same-direction neighbour lane, or what
+    keeps the ego inside its lane when it has none on that side. ``side`` +1 prefers left, -1 right.
+    """
     vehicles = []
     for veh in sim.vehicles:
         entries = [e for e in veh.log if e[0] <= t_branch + 1e-9]
@@ -582,7 +594,12 @@ def branch(sim: Simulation, t_branch: float, lateral: float, speed_scale: float,
         clone.lane_changes = [x for x in veh.lane_changes if x > t_branch]
         if clone.is_ego:
             clone.v = v * speed_scale
-            clone.drift = (t_branch, 6.0, lateral)
+            lane = sim.map.lanes[route.lane_ids[route.lane_at(s)]]
+            has = {1.0: lane.left_neighbor is not None, -1.0: lane.right_neighbor is not None}
+            if not has[side] and has[-side]:
+                side = -side
+            limit = 1.0 if has[side] else max(0.0, (lane.width - EGO_WIDTH) / 2 - 0.1)
+            clone.drift = (t_start, t_start - t_branch, 4.0, side * amount * limit)
         vehicles.append(clone)
     out = Simulation(sim.map, vehicles, sim.pedestrians, t_branch, sim.rng, sim.index)
     out.run(until)

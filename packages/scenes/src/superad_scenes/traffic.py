@@ -97,19 +97,23 @@ def extend_lanes(
 
 
 def lateral_offset(
-    lat0: float, lat_t0: float, lat_dur: float, drift: tuple[float, float, float] | None, t: float
+    lat0: float, lat_t0: float, lat_dur: float, drift: tuple[float, float, float, float] | None, t: float
 ) -> tuple[float, float]:
     """Offset (m, left) and rate (m/s) at time t of a lane change that started at lat_t0 with offset lat0
-    and decays over lat_dur, plus an optional drift bump (t0, duration, peak)."""
+    and decays over lat_dur, plus an optional drift bump (t_peak, rise, fall, peak)."""
     u = (t - lat_t0) / lat_dur
     d = lat0 * (1.0 - smoothstep5(u))
     rate = -lat0 * smoothstep5_rate(u) / lat_dur
     if drift is not None:
-        t0, dur, peak = drift
-        w = (t - t0) / dur
-        if 0.0 < w < 1.0:
-            d += peak * math.sin(math.pi * w) ** 2
-            rate += peak * math.pi / dur * math.sin(2 * math.pi * w)
+        t_peak, rise, fall, peak = drift
+        if t_peak - rise < t <= t_peak:
+            u = (t - t_peak + rise) / rise
+            d += peak * smoothstep5(u)
+            rate += peak * smoothstep5_rate(u) / rise
+        elif t_peak < t < t_peak + fall:
+            u = (t - t_peak) / fall
+            d += peak * (1.0 - smoothstep5(u))
+            rate -= peak * smoothstep5_rate(u) / fall
     return d, rate
 
 
@@ -161,8 +165,8 @@ class Vehicle:
     """Start time of that manoeuvre (s)."""
     lat_dur: float = 1.0
     """Its duration (s); the offset decays to zero by lat_t0 + lat_dur."""
-    drift: tuple[float, float, float] | None = None
-    """Optional (t0, duration, peak offset): a temporary sideways drift and return (navsafe)."""
+    drift: tuple[float, float, float, float] | None = None
+    """Optional (t_peak, rise, fall, peak offset): a temporary sideways drift and return."""
     lane_changes: list[float] = field(default_factory=list)
     """Agents: times at which to try a lane change to a free neighbour lane."""
     turn: str | None = None
@@ -464,7 +468,11 @@ class Simulation:
         in_now = (lat[0] < reach[0]) & ahead[0]
         gap = s_abs - veh.s - EGO_FRONT - hl[:, 0][None]
         arrive = (s_abs - veh.s) / max(veh.v, 2.0)
-        entering = (lat < reach) & ahead & ~in_now[None] & (arrive < taus[:, None] + 2.5)
+        # Only what will be in front of where the ego itself will be (not followers catching up behind).
+        ahead_of_future_ego = s_abs + hl[:, 0][None] > veh.s + veh.v * taus[:, None]
+        entering = (
+            (lat < reach) & ahead & ahead_of_future_ego & ~in_now[None] & (arrive < taus[:, None] + 2.5)
+        )
         entering[0] = False
         best_gap, best_v = math.inf, 0.0
         if in_now.any():
