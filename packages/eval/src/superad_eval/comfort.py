@@ -8,6 +8,7 @@ yaw window 5 that ignores the configured 15), `mode='interp'`, and round every e
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from scipy.signal import savgol_filter
@@ -39,11 +40,24 @@ class ExtendedComfortThresholds:
     """RMS of yaw-acceleration differences, rad/s^2."""
 
 
+@lru_cache(maxsize=64)
+def savgol_operator(n: int, window: int, poly: int, deriv: int, delta: float) -> np.ndarray:
+    """The (n, n) matrix M with savgol_filter(x) == M @ x for length-n signals (mode='interp').
+
+    The filter, edge polynomial fits included, is linear in x, so applying scipy to the identity gives
+    its exact matrix; a matmul then replaces scipy's per-call setup (~1 ms) and agrees with
+    `savgol_filter` to ~1e-13 (tests/eval/test_comfort_operator.py).
+    """
+    w = min(window, n)
+    m = savgol_filter(np.eye(n), window_length=w, polyorder=poly, deriv=deriv, delta=delta, axis=0)
+    m.setflags(write=False)
+    return m
+
+
 def _sg(x: np.ndarray, window: int, poly: int, deriv: int = 0, delta: float = 1.0) -> np.ndarray:
-    w = min(window, x.shape[-1])
-    return np.round(
-        savgol_filter(x, window_length=w, polyorder=poly, deriv=deriv, delta=delta, axis=-1), DECIMALS
-    )
+    """savgol_filter along the last axis, rounded to 8 decimals as NAVSIM does after every extraction."""
+    m = savgol_operator(x.shape[-1], window, poly, deriv, float(delta))
+    return np.round(x @ m.T, DECIMALS)
 
 
 def _within(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
@@ -124,8 +138,7 @@ def extended_comfort(
         raise ValueError(f"extended_comfort: time gap {time_gap} s between frames is outside (0, 0.55)")
     s = int(round(time_gap / dt))
     n = current.shape[0]
-    cur = _ec_features(current[: n - s], dt)
-    prev = _ec_features(previous[s:], dt)
-    rms = [float(np.sqrt(np.mean((a - b) ** 2))) for a, b in zip(cur, prev)]
+    both = _ec_features(np.stack([current[: n - s], previous[s:]]), dt)
+    rms = [float(np.sqrt(np.mean((f[0] - f[1]) ** 2))) for f in both]
     ok = rms[0] <= th.acceleration and rms[1] <= th.jerk and rms[2] <= th.yaw_rate and rms[3] <= th.yaw_accel
     return 1.0 if ok else 0.0

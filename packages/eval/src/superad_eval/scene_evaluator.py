@@ -18,7 +18,14 @@ from superad_eval.interpolation import interpolate_history, reference_from_traje
 from superad_eval.observation import ScoringObservation, log_replay_observation
 from superad_eval.pdm_closed import pdm_closed_reference
 from superad_eval.scene_map import SceneMap
-from superad_eval.scorer import V1_METRICS, V2_METRICS, apply_human_filter, score_proposals
+from superad_eval.scorer import (
+    V1_METRICS,
+    V2_METRICS,
+    apply_human_filter,
+    complete_metrics,
+    padded_history_comfort,
+    proposal_metrics,
+)
 from superad_eval.simulation import simulate
 from superad_eval.types import TRAJECTORY_POSES, ScoringScene, Trajectory
 
@@ -94,35 +101,64 @@ class SceneEvaluator:
     def _simulate(self, references: np.ndarray) -> np.ndarray:
         return simulate(references, self.scene.ego_state, self.cfg.simulator, self.cfg.vehicle)
 
+    def _names(self) -> tuple[str, ...]:
+        return V1_METRICS if self.protocol == Protocol.PDMS else V2_METRICS[:-1]
+
+    def _human_reference(self) -> np.ndarray:
+        if self.scene.human_trajectory is None:
+            raise ValueError(f"ScoringScene {self.scene.token!r}: the human filter needs 'human_trajectory'")
+        sim = self.cfg.simulator
+        return reference_from_trajectory(self.scene, self.scene.human_trajectory, sim.num_steps, sim.dt)
+
+    def _human_from(self, states: np.ndarray, raw: dict[str, np.ndarray]) -> dict[str, float]:
+        """The human scored as a single proposal without history (so its EP and HC are 1)."""
+        one = {k: v[-1:] for k, v in raw.items()}
+        m = complete_metrics(one, self.cfg, self.protocol, hc=None)
+        return {k: float(m[k][0]) for k in self._names()}
+
     @cached_property
     def human_metrics(self) -> dict[str, float]:
         """The human trajectory scored alone (single proposal, no history), as the filter needs."""
-        if self.scene.human_trajectory is None:
-            raise ValueError(f"ScoringScene {self.scene.token!r}: the human filter needs 'human_trajectory'")
-        ref = reference_from_trajectory(self.scene, self.scene.human_trajectory, self.cfg.simulator.num_steps)
-        states = self._simulate(ref[None])
-        m = score_proposals(states, self.scene_map, self.observation, self.cfg, self.protocol)
-        names = V1_METRICS if self.protocol == Protocol.PDMS else V2_METRICS[:-1]
-        return {k: float(m[k][0]) for k in names}
+        states = self._simulate(self._human_reference()[None])
+        raw = proposal_metrics(states, self.scene_map, self.observation, self.cfg, self.protocol)
+        return self._human_from(states, raw)
+
+    def _needs_human(self) -> bool:
+        return self.human_filter and self.protocol == Protocol.EPDMS and not self.scene.synthetic
 
     def evaluate(self, trajectory: Trajectory) -> SceneScore:
         """Sub-metrics of `trajectory` against PDM-Closed (proposal 0) and, for stage-1 v2 scenes, the
-        human filter. EC is not included (it needs the neighbouring frame)."""
+        human filter. EC is not included (it needs the neighbouring frame).
+
+        PDM-Closed, the prediction and (once per scene) the human are simulated and measured in one
+        batch; EP is then normalised within {PDM-Closed, prediction} and for the human alone, exactly
+        as NAVSIM's separate calls do.
+        """
         if not isinstance(trajectory, Trajectory):
             raise TypeError(
                 f"scene {self.scene.token!r}: expected a Trajectory, got {type(trajectory).__name__}"
             )
-        n = self.cfg.simulator.num_steps
-        pred_ref = reference_from_trajectory(self.scene, trajectory, n, self.cfg.simulator.dt)
-        refs = np.stack([self.pdm_closed_poses[: n + 1], pred_ref])
-        states = self._simulate(refs)
-        m = score_proposals(states, self.scene_map, self.observation, self.cfg, self.protocol, self.history)
-        v1 = self.protocol == Protocol.PDMS
-        names = V1_METRICS if v1 else V2_METRICS[:-1]
-        raw = {k: float(m[k][1]) for k in names}
+        sim = self.cfg.simulator
+        n = sim.num_steps
+        refs = [self.pdm_closed_poses[: n + 1], reference_from_trajectory(self.scene, trajectory, n, sim.dt)]
+        human_now = self._needs_human() and "human_metrics" not in self.__dict__
+        if human_now:
+            refs.append(self._human_reference())
+        states = self._simulate(np.stack(refs))
+        raw_all = proposal_metrics(states, self.scene_map, self.observation, self.cfg, self.protocol)
+        if human_now:
+            self.__dict__["human_metrics"] = self._human_from(states, raw_all)
+        pair = {k: v[:2] for k, v in raw_all.items()}
+        hc = None
+        if self.protocol == Protocol.EPDMS:
+            # Only the prediction's HC is reported; PDM-Closed's does not enter EP.
+            hc = np.ones(2)
+            hc[1] = padded_history_comfort(states[1:2], self.history, self.cfg)[0]
+        m = complete_metrics(pair, self.cfg, self.protocol, hc)
+        raw = {k: float(m[k][1]) for k in self._names()}
         human = None
         metrics = raw
-        if self.human_filter and not v1 and not self.scene.synthetic:
+        if self._needs_human():
             human = self.human_metrics
             metrics = apply_human_filter(raw, human)
         endpoint = relative_to_global(self.scene.ego_state[:3], trajectory.poses[-1])[:2]

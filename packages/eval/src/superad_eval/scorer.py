@@ -31,20 +31,16 @@ V1_METRICS = ("nc", "dac", "ep", "ttc", "c", "ddc")
 HUMAN_FILTERED = ("nc", "dac", "ddc", "tlc", "ep", "ttc", "lk", "hc")
 
 
-def score_proposals(
+def proposal_metrics(
     states: np.ndarray,
     scene_map: SceneMap,
     obs: ScoringObservation,
     cfg: ScorerConfig,
     protocol: Protocol,
-    history: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
-    """Sub-metrics (P,) of simulated proposals (P, T, 11).
+    """The per-proposal metrics (P,) that do not depend on the other proposals or on the history.
 
-    `history` (H, 11) are the ego's past states on the dt grid, prepended for HC; None gives HC = 1
-    (NAVSIM's behaviour when no past trajectory is passed: the human-filter and PDM-Closed runs).
-    Keys: nc dac ddc tlc ttc lk progress ep multiplier and, for v2, hc and `pdm_score` (the scorer's
-    own aggregate without EC, /14); for v1, c and `pdm_score` (= PDMS).
+    Keys: nc dac ddc ttc progress, plus tlc lk (v2) or c (v1). EP and HC are added by the caller.
     """
     geo = ego_geometry(states, cfg)
     flags = scene_map.area_flags(geo.corners, geo.centers, geo.rear_axles)
@@ -56,11 +52,34 @@ def score_proposals(
         "ttc": time_to_collision(geo, flags, obs, cfg),
         "progress": raw_progress(geo, scene_map),
     }
-    dt = cfg.simulator.dt
     if v1:
-        mult = out["nc"] * out["dac"]
-        out["ep"] = normalised_progress(out["progress"], mult, cfg.progress_distance_threshold, v1=True)
-        out["c"] = comfort_v1(states, dt)
+        out["c"] = comfort_v1(states, cfg.simulator.dt)
+    else:
+        out["tlc"] = traffic_light_compliance(geo, obs)
+        out["lk"] = lane_keeping(geo, flags, scene_map, cfg)
+    return out
+
+
+def multiplier(m: dict[str, np.ndarray], protocol: Protocol) -> np.ndarray:
+    """The multiplicative part used for EP masking: NC DAC (v1) or NC DAC TLC DDC (v2)."""
+    if protocol == Protocol.PDMS:
+        return m["nc"] * m["dac"]
+    return m["nc"] * m["dac"] * m["tlc"] * m["ddc"]
+
+
+def complete_metrics(
+    m: dict[str, np.ndarray],
+    cfg: ScorerConfig,
+    protocol: Protocol,
+    hc: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
+    """Add EP (normalised across these proposals), HC (v2; 1 when None), `multiplier` and `pdm_score`."""
+    out = dict(m)
+    mult = multiplier(m, protocol)
+    v1 = protocol == Protocol.PDMS
+    out["ep"] = normalised_progress(m["progress"], mult, cfg.progress_distance_threshold, v1=v1)
+    out["multiplier"] = mult
+    if v1:
         w = cfg.progress_weight + cfg.ttc_weight + cfg.comfort_weight + cfg.driving_direction_weight_v1
         weighted = (
             cfg.progress_weight * out["ep"]
@@ -68,23 +87,41 @@ def score_proposals(
             + cfg.comfort_weight * out["c"]
             + cfg.driving_direction_weight_v1 * out["ddc"]
         )
-        out["multiplier"] = mult
         out["pdm_score"] = mult * weighted / w
         return out
-    out["tlc"] = traffic_light_compliance(geo, obs)
-    out["lk"] = lane_keeping(geo, flags, scene_map, cfg)
-    mult = out["nc"] * out["dac"] * out["tlc"] * out["ddc"]
-    out["ep"] = normalised_progress(out["progress"], mult, cfg.progress_distance_threshold)
-    if history is None:
-        out["hc"] = np.ones(states.shape[0])
-    else:
-        padded = np.concatenate(
-            [np.broadcast_to(history, (states.shape[0],) + history.shape), states], axis=1
-        )
-        out["hc"] = history_comfort(padded, dt, cfg.vehicle.rear_axle_to_center)
-    out["multiplier"] = mult
+    out["hc"] = np.ones(len(mult)) if hc is None else hc
     out["pdm_score"] = mult * weighted_v2(out, cfg, ec=None)
     return out
+
+
+def padded_history_comfort(states: np.ndarray, history: np.ndarray, cfg: ScorerConfig) -> np.ndarray:
+    """HC (P,) of simulated states (P, T, 11) preceded by the ego history (H, 11) on one uniform axis."""
+    hist = np.broadcast_to(history, (states.shape[0],) + history.shape)
+    padded = np.concatenate([hist, states], axis=1)
+    return history_comfort(padded, cfg.simulator.dt, cfg.vehicle.rear_axle_to_center)
+
+
+def score_proposals(
+    states: np.ndarray,
+    scene_map: SceneMap,
+    obs: ScoringObservation,
+    cfg: ScorerConfig,
+    protocol: Protocol,
+    history: np.ndarray | None = None,
+) -> dict[str, np.ndarray]:
+    """NAVSIM's `score_proposals`: sub-metrics (P,) of simulated proposals (P, T, 11), EP normalised
+    across them.
+
+    `history` (H, 11) are the ego's past states on the dt grid, prepended for HC; None gives HC = 1
+    (NAVSIM's behaviour when no past trajectory is passed: the human-filter and PDM-Closed runs).
+    Keys: nc dac ddc ttc progress ep multiplier pdm_score, plus tlc lk hc (v2) or c (v1); v2's
+    `pdm_score` is the scorer's own aggregate without EC (/14), v1's is the PDMS.
+    """
+    m = proposal_metrics(states, scene_map, obs, cfg, protocol)
+    hc = None
+    if history is not None and protocol == Protocol.EPDMS:
+        hc = padded_history_comfort(states, history, cfg)
+    return complete_metrics(m, cfg, protocol, hc)
 
 
 def weighted_v2(m: dict[str, np.ndarray] | dict[str, float], cfg: ScorerConfig, ec: object) -> np.ndarray:
