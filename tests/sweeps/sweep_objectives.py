@@ -14,6 +14,7 @@ spawned workers inherit too:
 from __future__ import annotations
 
 import json
+import math
 import os
 import time
 from pathlib import Path
@@ -99,6 +100,62 @@ def fake_objective(request: TrialRequest) -> TrialOutcome:
     run = client.create_run(experiment, run_name=request.run_name, tags=tags)
     for key, value in metrics.items():
         client.log_metric(run.info.run_id, key, value)
+    client.set_terminated(run.info.run_id, "FINISHED")
+    _log("done", request)
+    return TrialOutcome(run_id=run.info.run_id, metrics=metrics)
+
+
+def lightning_quality(lr: float) -> float:
+    """Final score of ``lightning_objective``: best at lr = 1e-3, worse by 0.3 per decade away."""
+    return 1.0 - 0.3 * abs(math.log10(lr) + 3.0)
+
+
+def lightning_objective(request: TrialRequest) -> TrialOutcome:
+    """A real (tiny) Lightning fit that logs ``val/EPDMS`` each epoch, so the pruning callback acts."""
+    import lightning.pytorch as pl
+    import torch
+    from torch.utils.data import DataLoader, TensorDataset
+
+    _log("start", request)
+    cfg = request.config()
+    quality = lightning_quality(cfg.optim.lr)
+
+    class Tiny(pl.LightningModule):
+        def __init__(self) -> None:
+            super().__init__()
+            self.w = torch.nn.Parameter(torch.zeros(1))
+
+        def training_step(self, batch, batch_idx):
+            return ((self.w - batch[0]) ** 2).mean()
+
+        def validation_step(self, batch, batch_idx):
+            # Rises over the epochs towards the trial's quality: a bad trial is behind at every epoch.
+            self.log("val/EPDMS", quality * (self.current_epoch + 1) / 3.0)
+
+        def configure_optimizers(self):
+            return torch.optim.SGD(self.parameters(), lr=0.1)
+
+    data = DataLoader(TensorDataset(torch.ones(4, 1)), batch_size=2)
+    trainer = pl.Trainer(
+        max_epochs=3,
+        callbacks=list(request.callbacks),
+        logger=False,
+        enable_checkpointing=False,
+        enable_progress_bar=False,
+        enable_model_summary=False,
+        num_sanity_val_steps=0,
+        accelerator="cpu",
+    )
+    trainer.fit(Tiny(), train_dataloaders=data, val_dataloaders=data)
+    metrics = {"navval/EPDMS": quality}
+    client = MlflowClient(default_tracking_uri())
+    experiment = client.get_run(request.parent_run_id).info.experiment_id
+    run = client.create_run(
+        experiment,
+        run_name=request.run_name,
+        tags={**request.tags, "mlflow.parentRunId": request.parent_run_id},
+    )
+    client.log_metric(run.info.run_id, "navval/EPDMS", quality)
     client.set_terminated(run.info.run_id, "FINISHED")
     _log("done", request)
     return TrialOutcome(run_id=run.info.run_id, metrics=metrics)
