@@ -132,3 +132,78 @@ def test_history_drops_the_last_sample() -> None:
     h = interpolate_history(straight_road_scene(ego_speed=10.0))
     assert len(h) == 14
     np.testing.assert_allclose(h[:, 0], 10.0 * (-1.5 + 0.1 * np.arange(14)), atol=1e-9)
+
+
+def _explicit_lateral(e, psi, d, v, a, kap, cfg, wheel_base):
+    """Reference: compose the H per-step matrices of the spec literally and solve the one-step LQR."""
+    from superad_eval.geometry import wrap_angle
+
+    dt, h = cfg.dt, cfg.tracking_horizon
+    vk = v + a * dt * np.arange(h)
+    big_a, big_b, g = np.eye(3), np.zeros(3), np.zeros(3)
+    for k in range(h):
+        ak = np.array([[1, vk[k] * dt, 0], [0, 1, vk[k] * dt / wheel_base], [0, 0, 1]])
+        big_a, big_b, g = (
+            ak @ big_a,
+            ak @ big_b + np.array([0, 0, dt]),
+            ak @ g + np.array([0, -vk[k] * kap[k] * dt, 0]),
+        )
+    x = big_a @ np.array([e, psi, d]) + g
+    x[1], x[2] = wrap_angle(x[1]), wrap_angle(x[2])
+    q = np.diag(cfg.q_lateral)
+    bm = big_b[:, None]
+    return float((-np.linalg.inv(bm.T @ q @ bm + cfg.r_lateral) @ bm.T @ q @ x)[0])
+
+
+def test_lateral_lqr_closed_form_matches_explicit_composition() -> None:
+    from superad_eval.simulation import _curvature_window_sums, _lateral_command
+
+    cfg = SimulatorConfig()
+    rng = np.random.default_rng(0)
+    curv = rng.normal(size=(1, 40)) * 0.05
+    sums = _curvature_window_sums(curv, cfg.tracking_horizon)
+    for i in (0, 7, 29, 30, 35, 39):  # windows before, at and after the padding starts
+        ref_idx = min(i + 10, 39)
+        kap = np.array([curv[0, min(i + k, ref_idx)] for k in range(10)])
+        e, psi, d, a = rng.normal(size=4)
+        v = abs(rng.normal()) * 5
+        want = _explicit_lateral(e, psi, d, v, a, kap, cfg, 3.089)
+        got = _lateral_command(
+            np.array([e]), np.array([psi]), np.array([d]), np.array([v]), np.array([a]),
+            tuple(s[:, i] for s in sums), cfg, 3.089,
+        )[0]  # fmt: skip
+        assert got == pytest.approx(want, rel=1e-9, abs=1e-12)
+
+
+def test_profile_fit_matches_regularised_least_squares_by_pinv() -> None:
+    cfg = SimulatorConfig()
+    rng = np.random.default_rng(1)
+    steps = np.cumsum(rng.uniform(0.3, 1.2, size=40))
+    head = np.cumsum(rng.normal(0, 0.02, size=41))
+    xy = np.zeros((41, 2))
+    for k in range(40):
+        xy[k + 1] = xy[k] + (steps[k] - (steps[k - 1] if k else 0)) * np.array(
+            [np.cos(head[k]), np.sin(head[k])]
+        )
+    poses = np.concatenate([xy, head[:, None]], axis=1)[None]
+    vel, kappa = fit_profiles(poses, cfg)
+    n, dt = 40, 0.1
+    a = np.zeros((2 * n, n))
+    for k in range(n):
+        row = np.concatenate([[1.0], np.where(np.arange(n - 1) < k, dt, 0.0)]) * dt
+        a[2 * k], a[2 * k + 1] = row * np.cos(head[k]), row * np.sin(head[k])
+    y = np.diff(xy, axis=0).reshape(-1)
+    dmat = np.zeros((n - 2, n))
+    for j in range(n - 2):
+        dmat[j, j + 1], dmat[j, j + 2] = -1.0, 1.0
+    sol = np.linalg.pinv(a.T @ a + 1e-4 * dmat.T @ dmat) @ a.T @ y
+    v_ref = sol[0] + np.concatenate([[0.0], np.cumsum(sol[1:] * dt)])
+    np.testing.assert_allclose(vel[0], v_ref, rtol=1e-8, atol=1e-9)
+    b = np.zeros((n, n))
+    for k in range(n):
+        b[k] = np.concatenate([[1.0], np.where(np.arange(n - 1) < k, dt, 0.0)]) * dt * v_ref[k]
+    reg = np.diag(np.concatenate([[1e-10], np.full(n - 1, 1e-2)]))
+    dth = np.angle(np.exp(1j * np.diff(head)))
+    solk = np.linalg.pinv(b.T @ b + reg) @ b.T @ dth
+    k_ref = solk[0] + np.concatenate([[0.0], np.cumsum(solk[1:] * dt)])
+    np.testing.assert_allclose(kappa[0], k_ref, rtol=1e-6, atol=1e-9)

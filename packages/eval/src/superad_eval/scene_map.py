@@ -50,7 +50,7 @@ class SceneMap:
         self.layers = np.array([_LAYER_CODES[p.layer] for p in polys], dtype=np.int64)
         self.geoms = geoms
         shapely.prepare(self.geoms)
-        self.tree = shapely.STRtree(self.geoms)
+        self.bounds = shapely.bounds(self.geoms).reshape(-1, 4)
         route = set(scene.route_lane_ids)
         is_lane = np.isin(self.layers, [_LAYER_CODES[x] for x in LANE_LAYERS])
         self.lane_mask = is_lane
@@ -70,23 +70,28 @@ class SceneMap:
             return shapely.polygons(self._all_ids[map_id].exterior)
         raise KeyError(f"ScoringScene {self.token!r}: no map polygon with id {map_id!r}")
 
-    def points_in_polygons(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(point index, polygon index) pairs with the point strictly inside the polygon; xy (M, 2)."""
+    def points_in_polygons(self, xy: np.ndarray) -> np.ndarray:
+        """bool (M, G): point m lies strictly inside polygon g (boundary excluded, like
+        `shapely.vectorized.contains`); xy (M, 2).
+
+        A numpy bounding-box test leaves only nearby points for the prepared-polygon `contains_xy`.
+        """
+        out = np.zeros((len(xy), len(self.geoms)), dtype=bool)
         if len(self.geoms) == 0 or len(xy) == 0:
-            return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-        pts = shapely.points(xy)
-        pi, gi = self.tree.query(pts, predicate="within")
-        return pi, gi
+            return out
+        x, y = xy[:, 0], xy[:, 1]
+        for g, (x0, y0, x1, y1) in enumerate(self.bounds):
+            near = np.flatnonzero((x > x0) & (x < x1) & (y > y0) & (y < y1))
+            if len(near):
+                out[near, g] = shapely.contains_xy(self.geoms[g], x[near], y[near])
+        return out
 
     def area_flags(self, corners: np.ndarray, centers: np.ndarray, rear_axles: np.ndarray) -> AreaFlags:
         """Ego-area flags from corners (P, T, 4, 2), box centres (P, T, 2) and rear axles (P, T, 2)."""
         p, t = centers.shape[:2]
         g = len(self.geoms)
         pts = np.concatenate([corners, centers[:, :, None], rear_axles[:, :, None]], axis=2).reshape(-1, 2)
-        pi, gi = self.points_in_polygons(pts)
-        inside = np.zeros((p * t * 6, g), dtype=bool)
-        inside[pi, gi] = True
-        inside = inside.reshape(p, t, 6, g)
+        inside = self.points_in_polygons(pts).reshape(p, t, 6, g)
         corner_in = inside[:, :, :4]  # (P, T, 4, G)
         lane_counts = corner_in[..., self.lane_mask].sum(axis=2)  # (P, T, n_lanes)
         multiple = ((lane_counts > 0).sum(axis=-1) > 1) & ~(lane_counts == 4).any(axis=-1)

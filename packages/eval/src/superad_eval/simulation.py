@@ -92,9 +92,43 @@ def fit_profiles(poses: np.ndarray, cfg: SimulatorConfig) -> tuple[np.ndarray, n
     reg[0] = cfg.initial_curvature_penalty
     ata = ata + np.diag(reg)[None]
     aty_k = np.einsum("pki,pk->pi", a, dtheta)
-    sol_k = np.einsum("pij,pj->pi", np.linalg.pinv(ata), aty_k)
+    # The ridge terms make the normal matrix positive definite, so a solve equals NAVSIM's pseudo-inverse.
+    sol_k = np.linalg.solve(ata, aty_k[..., None])[..., 0]
     curvature = sol_k @ r.T
     return velocity, curvature
+
+
+@lru_cache(maxsize=8)
+def _horizon_sums(h: int) -> dict[str, float]:
+    """Sums over k = 0 .. h-1 of the polynomials in k that the composed lateral model needs."""
+    k = np.arange(h, dtype=np.float64)
+    tri = k * (k - 1) / 2  # sum_{m<k} m
+    sq = (k - 1) * k * (2 * k - 1) / 6  # sum_{m<k} m^2
+    return {
+        "k1": float(k.sum()),
+        "k2": float((k * k).sum()),
+        "a1": float(tri.sum()),
+        "a2": float((k * tri).sum()),
+        "b2": float(sq.sum()),
+        "b4": float((k * sq).sum()),
+    }
+
+
+def _curvature_window_sums(curvature: np.ndarray, h: int) -> tuple[np.ndarray, ...]:
+    """Per step i, weighted sums (P, N) of the tracker's curvature window kappa[i : i + h] (padded with
+    kappa[ref_idx], ref_idx = min(i + h, N - 1)): sum kappa, sum k kappa and the three weights that the
+    curvature term of the composed lateral model contracts with."""
+    n = curvature.shape[1]
+    i = np.arange(n)[:, None]
+    k = np.arange(h)[None, :]
+    ref_idx = np.minimum(i + h, n - 1)
+    window = curvature[:, np.minimum(i + k, ref_idx)]  # (P, N, H)
+    kf = np.arange(h, dtype=np.float64)
+    d = _horizon_sums(h)["k1"] - kf * (kf + 1) / 2  # sum_{k>m} k
+    c1 = h - 1 - kf  # number of later steps
+    weights = np.stack([np.ones(h), kf, c1, d + kf * c1, kf * d])  # (5, H)
+    sums = np.einsum("pnh,wh->wpn", window, weights)
+    return tuple(sums)
 
 
 def _lateral_command(
@@ -103,37 +137,36 @@ def _lateral_command(
     delta0: np.ndarray,
     v: np.ndarray,
     accel: np.ndarray,
-    kappa: np.ndarray,
+    kappa_sums: tuple[np.ndarray, ...],
     cfg: SimulatorConfig,
     wheel_base: float,
 ) -> np.ndarray:
     """Steering-rate command (P,) of the one-step lateral LQR over the tracking horizon.
 
-    The 10 linearised steps e' = e + v dt psi, psi' = psi + v dt delta / L - v kappa dt,
-    delta' = delta + dt u (u held constant) compose into x_H = A x_0 + B u + g; written here in closed
-    form with cumulative sums instead of a product of matrices (same linear map).
+    The H linearised steps e' = e + v_k dt psi, psi' = psi + v_k dt delta / L - v_k kappa_k dt,
+    delta' = delta + dt u with v_k = v + accel dt k and u held constant compose into
+    x_H = A x_0 + B u + g. Written out, every entry is a polynomial in (v, accel) whose coefficients are
+    sums over k (and, for g, curvature-weighted sums), so it is evaluated in closed form here; the
+    test suite checks it against the explicit product of the H matrices. Then
+    u = -(B^T Q B + R)^-1 B^T Q (A x_0 + g) with the heading and steering entries angle-wrapped.
     """
-    dt = cfg.dt
-    hzn = cfg.tracking_horizon
-    k = np.arange(hzn)
-    vk = v[:, None] + accel[:, None] * dt * k  # (P, H)
-    # Heading increments per step: from delta0, from u (delta_k = delta0 + k dt u) and from curvature.
-    inc_d = vk * dt / wheel_base  # coefficient of delta0
-    inc_u = vk * dt / wheel_base * k * dt  # coefficient of u
-    inc_g = -vk * kappa * dt
-    # psi_k for k = 0..H-1 (before step k) as affine in (psi0, delta0, u).
-    cum = lambda x: np.concatenate([np.zeros((x.shape[0], 1)), np.cumsum(x, axis=1)[:, :-1]], axis=1)  # noqa: E731
-    psi_d, psi_u, psi_g = cum(inc_d), cum(inc_u), cum(inc_g)
-    w = vk * dt
-    # x_H components as zero-input part and u coefficient.
-    e_zero = e0 + np.sum(w, axis=1) * psi0 + np.sum(w * psi_d, axis=1) * delta0 + np.sum(w * psi_g, axis=1)
-    e_b = np.sum(w * psi_u, axis=1)
-    psi_zero = psi0 + np.sum(inc_d, axis=1) * delta0 + np.sum(inc_g, axis=1)
-    psi_b = np.sum(inc_u, axis=1)
-    delta_zero = delta0
-    delta_b = np.full_like(delta0, hzn * dt)
-    psi_zero = wrap_angle(psi_zero)
-    delta_zero = wrap_angle(delta_zero)
+    tau = cfg.dt
+    h = cfg.tracking_horizon
+    s = _horizon_sums(h)
+    L = wheel_base
+    sk0, sk1, c1, c2, c3 = kappa_sums
+    at = accel * tau
+    sum_w = tau * (h * v + at * s["k1"])
+    sum_w_psi_d = tau * tau / L * (v * v * s["k1"] + v * at * (s["a1"] + s["k2"]) + at * at * s["a2"])
+    sum_w_psi_u = tau**3 / L * (v * v * s["a1"] + v * at * (s["b2"] + s["a2"]) + at * at * s["b4"])
+    sum_w_psi_g = -tau * tau * (v * v * c1 + v * at * c2 + at * at * c3)
+    sum_inc_d = tau / L * (h * v + at * s["k1"])
+    sum_inc_u = tau * tau / L * (v * s["k1"] + at * s["k2"])
+    sum_inc_g = -tau * (v * sk0 + at * sk1)
+    e_zero = e0 + sum_w * psi0 + sum_w_psi_d * delta0 + sum_w_psi_g
+    psi_zero = wrap_angle(psi0 + sum_inc_d * delta0 + sum_inc_g)
+    delta_zero = wrap_angle(delta0)
+    e_b, psi_b, delta_b = sum_w_psi_u, sum_inc_u, h * tau
     q_e, q_psi, q_d = cfg.q_lateral
     num = q_e * e_b * e_zero + q_psi * psi_b * psi_zero + q_d * delta_b * delta_zero
     den = q_e * e_b**2 + q_psi * psi_b**2 + q_d * delta_b**2 + cfg.r_lateral
@@ -165,22 +198,21 @@ def simulate(
     b_lon = cfg.tracking_horizon * dt
     gain_lon = b_lon * cfg.q_longitudinal / (b_lon * b_lon * cfg.q_longitudinal + cfg.r_longitudinal)
     hzn = cfg.tracking_horizon
+    ksums = _curvature_window_sums(curvature, hzn)
+    sin_ref, cos_ref = np.sin(reference[:, :, 2]), np.cos(reference[:, :, 2])
     for i in range(n):
         s = states[:, i]
         ref_idx = min(i + hzn, n - 1)
         v_ref = velocity[:, ref_idx]
-        kappa = np.empty((p, hzn))
-        m = ref_idx - i
-        kappa[:, :m] = curvature[:, i:ref_idx]
-        kappa[:, m:] = curvature[:, ref_idx, None]
         ref_pose = reference[:, i]
         dx, dy = s[:, X] - ref_pose[:, 0], s[:, Y] - ref_pose[:, 1]
-        e = -dx * np.sin(ref_pose[:, 2]) + dy * np.cos(ref_pose[:, 2])
+        e = -dx * sin_ref[:, i] + dy * cos_ref[:, i]
         psi = wrap_angle(s[:, HEADING] - ref_pose[:, 2])
         v = s[:, VX]
         stop = (v_ref <= cfg.stopping_velocity) & (v <= cfg.stopping_velocity)
         accel_cmd = np.where(stop, -cfg.stopping_gain * (v - v_ref), -gain_lon * (v - v_ref))
-        steer_rate_cmd = _lateral_command(e, psi, s[:, STEER], v, accel_cmd, kappa, cfg, L)
+        kappa_i = tuple(k[:, i] for k in ksums)
+        steer_rate_cmd = _lateral_command(e, psi, s[:, STEER], v, accel_cmd, kappa_i, cfg, L)
         steer_rate_cmd = np.where(stop, 0.0, steer_rate_cmd)
 
         a_new = s[:, AX] + dt / (dt + cfg.accel_time_constant) * (accel_cmd - s[:, AX])
