@@ -60,6 +60,9 @@ class ScoringConfig:
     vector_nll_threshold: float = 2.5
     """`vector_unc`: a candidate has an uncertain map collision if a path sample inside a boundary
     point's Laplace ellipse has NLL below this (UncAD: 2.5)."""
+    vector_path_step_m: float = 1.0
+    """`vector_unc`: sample spacing (metres) along paths for the ellipse and near-pass tests; coarser than
+    path_step_m because boundary crossings are caught exactly by segment intersection anyway."""
     vector_crossing_distance: float = 1.4
     """`vector_unc`: a path passing a boundary polyline closer than this (metres) counts as crossing it."""
     min_laplace_scale: float = 1e-3
@@ -80,8 +83,9 @@ class ScoringConfig:
             raise ValueError(
                 f"ScoringConfig.map_sampling must be 'nearest' or 'bilinear', got {self.map_sampling!r}"
             )
-        if not self.path_step_m > 0:
-            raise ValueError(f"ScoringConfig.path_step_m must be > 0, got {self.path_step_m}")
+        for name in ("path_step_m", "vector_path_step_m"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"ScoringConfig.{name} must be > 0, got {getattr(self, name)}")
         if self.max_samples_per_segment < 1:
             raise ValueError(
                 f"ScoringConfig.max_samples_per_segment must be >= 1, got {self.max_samples_per_segment}"
@@ -108,6 +112,9 @@ class PlannerConfig:
     """C of the perception tensors: bev_features (B, C, H, W) and agent_queries (B, 30, C)."""
     ego_status_dim: int = 8
     """Length of the ego status vector (command one-hot 4, velocity 2, acceleration 2)."""
+    bev_pool: int = 1
+    """Average-pool the BEV features by this factor before the decoder (full profile: 4, giving 64 x 64 as
+    DiffusionDrive's planning BEV); sampling coordinates do not change, the extent stays the grid's."""
     d_model: int = 64
     """Width of the candidate queries inside the decoder (DiffusionDrive: 256)."""
     num_heads: int = 4
@@ -146,7 +153,15 @@ class PlannerConfig:
     """Candidate scoring and selection used by `DiffusionPlanner.plan`."""
 
     def __post_init__(self) -> None:
-        positive = ("num_anchors", "num_poses", "feature_channels", "ego_status_dim", "d_model", "num_heads")
+        positive = (
+            "num_anchors",
+            "num_poses",
+            "feature_channels",
+            "ego_status_dim",
+            "d_model",
+            "num_heads",
+            "bev_pool",
+        )
         for name in (*positive, "ffn_dim", "num_layers", "point_embed_dim", "inference_steps", "train_max_t"):
             if getattr(self, name) < 1:
                 raise ValueError(f"PlannerConfig.{name} must be >= 1, got {getattr(self, name)}")

@@ -47,14 +47,18 @@ class BevPointAttention(nn.Module):
         nn.init.xavier_uniform_(self.proj.weight)
         self.dropout = nn.Dropout(dropout)
 
+    def value_map(self, bev: torch.Tensor) -> torch.Tensor:
+        """(B, d, H, W) values to sample; independent of the candidates, so computed once per scene."""
+        return self.value(bev)
+
     def forward(
-        self, q: torch.Tensor, bev: torch.Tensor, points_xy: torch.Tensor, grid: BevGrid
+        self, q: torch.Tensor, values: torch.Tensor, points_xy: torch.Tensor, grid: BevGrid
     ) -> torch.Tensor:
-        """q (B, K, d), bev (B, d, H, W), points (B, K, T, 2) metres -> (B, K, d)."""
-        coords = to_grid_coords(points_xy, grid).to(bev.dtype)
+        """q (B, K, d), values (B, d, H, W) from value_map, points (B, K, T, 2) metres -> (B, K, d)."""
+        coords = to_grid_coords(points_xy, grid).to(values.dtype)
         # Off-grid waypoints read zeros: features there are unknown and the weights can learn to skip them.
         sampled = nn.functional.grid_sample(
-            self.value(bev), coords, mode="bilinear", padding_mode="zeros", align_corners=False
+            values, coords, mode="bilinear", padding_mode="zeros", align_corners=False
         )  # (B, d, K, T)
         w = self.weights(q).softmax(-1)  # (B, K, T)
         mixed = torch.einsum("bdkt,bkt->bkd", sampled, w)
@@ -100,16 +104,17 @@ class CascadeLayer(nn.Module):
         self,
         q: torch.Tensor,
         points_xy: torch.Tensor,
-        bev: torch.Tensor,
+        values: torch.Tensor,
         grid: BevGrid,
         agents: torch.Tensor,
         agent_pad: torch.Tensor | None,
         ego: torch.Tensor,
         time_emb: torch.Tensor,
     ) -> tuple[torch.Tensor, LayerPrediction]:
-        """q (B, K, d); points (B, K, T, 2); agents (B, A, d) with pad (B, A) True = ignore; ego (B, 1, d);
-        time_emb (B, d). Returns the updated queries and this layer's predictions."""
-        q = self.bev_attn(q, bev, points_xy, grid)
+        """q (B, K, d); points (B, K, T, 2); values (B, d, H', W') from bev_attn.value_map; agents (B, A, d)
+        with pad (B, A) True = ignore; ego (B, 1, d); time_emb (B, d). Returns the updated queries and this
+        layer's predictions."""
+        q = self.bev_attn(q, values, points_xy, grid)
         q = self.norm1(q + self.drop(self.agent_attn(q, agents, agents, key_padding_mask=agent_pad)[0]))
         q = self.norm2(q + self.drop(self.ego_attn(q, ego, ego)[0]))
         q = self.norm3(q + self.ffn(q))

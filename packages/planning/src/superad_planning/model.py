@@ -92,6 +92,11 @@ class DiffusionPlanner(nn.Module):
         self.traj_embed = TrajectoryEmbedding(config.num_poses, config.point_embed_dim, d)
         self.time_embed = TimeEmbedding(d)
         self.layers = nn.ModuleList(CascadeLayer(config) for _ in range(config.num_layers))
+        if grid.height % config.bev_pool or grid.width % config.bev_pool:
+            raise ValueError(
+                f"PlannerConfig.bev_pool {config.bev_pool} must divide the grid size "
+                f"({grid.height}, {grid.width})"
+            )
 
     def _check_inputs(self, inputs: PlannerInputs) -> None:
         c, g = self.config, self.grid
@@ -123,10 +128,15 @@ class DiffusionPlanner(nn.Module):
 
     def _context(
         self, inputs: PlannerInputs
-    ) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None, torch.Tensor]:
-        """Projected BEV (B, d, H, W), agent keys (B, A+1, d), their padding mask, ego query (B, 1, d)."""
+    ) -> tuple[list[torch.Tensor], torch.Tensor, torch.Tensor | None, torch.Tensor]:
+        """Per-layer BEV value maps (B, d, H', W'), agent keys (B, A+1, d), padding mask, ego (B, 1, d)."""
         self._check_inputs(inputs)
         bev = self.bev_proj(inputs.bev_features)
+        if self.config.bev_pool > 1:
+            bev = nn.functional.avg_pool2d(bev, self.config.bev_pool)
+        # The per-layer value maps depend on neither the candidates nor the timestep: computed once and
+        # reused by every DDIM step.
+        values = [layer.bev_attn.value_map(bev) for layer in self.layers]
         agents = self.agent_proj(inputs.agent_queries)
         b = agents.shape[0]
         agents = torch.cat([agents, self.null_agent.expand(b, 1, -1)], dim=1)
@@ -135,16 +145,16 @@ class DiffusionPlanner(nn.Module):
             real = torch.cat([inputs.agent_mask, inputs.agent_mask.new_ones(b, 1)], dim=1)
             pad = ~real
         ego = self.ego_proj(inputs.ego_status).unsqueeze(1)
-        return bev, agents, pad, ego
+        return values, agents, pad, ego
 
     def decode(self, points_xy: torch.Tensor, t: torch.Tensor, context: tuple) -> list[LayerPrediction]:
         """Run the cascade on candidate waypoints (B, K, T, 2) metres at timesteps t (B,)."""
-        bev, agents, pad, ego = context
+        values, agents, pad, ego = context
         q = self.traj_embed(points_xy)
         time_emb = self.time_embed(t)
         preds: list[LayerPrediction] = []
-        for layer in self.layers:
-            q, pred = layer(q, points_xy, bev, self.grid, agents, pad, ego, time_emb)
+        for layer, value in zip(self.layers, values):
+            q, pred = layer(q, points_xy, value, self.grid, agents, pad, ego, time_emb)
             preds.append(pred)
             # Later layers sample the BEV where the previous layer put the waypoints, without
             # back-propagating through that choice (as DiffusionDrive).

@@ -81,9 +81,8 @@ def vector_violations(
     )
     mu = vector_map.map_points.to(trajectories)
     scale = vector_map.map_scale.to(trajectories).clamp_min(config.min_laplace_scale)
-    samples, _ = densify_paths(
-        trajectories, config.path_step_m, config.max_samples_per_segment
-    )  # (B, K, M, 2)
+    step, cap = config.vector_path_step_m, config.max_samples_per_segment
+    samples, _ = densify_paths(trajectories, step, cap)  # (B, K, M, 2)
 
     # Uncertain map collision: (B, K, M, E, P) ellipse membership and NLL.
     z = (samples[:, :, :, None, None, :] - mu[:, None, None]) / scale[:, None, None]
