@@ -39,16 +39,16 @@ def degrade(
         sev = severity
         if weather == "fog":
             grey = np.float32(rng.uniform(170, 215))
-            img = _haze(img, d, 0.01 + 0.09 * sev, np.array([grey, grey, grey + 5], np.float32))
+            img = _haze(img, d, 0.005 + 0.07 * sev, np.array([grey, grey, grey + 5], np.float32))
         elif weather == "rain":
-            img = _haze(img, d, 0.005 + 0.04 * sev, np.array([140.0, 145.0, 150.0], np.float32))
+            img = _haze(img, d, 0.01 + 0.06 * sev, np.array([140.0, 145.0, 150.0], np.float32))
             img = img * (1.0 - 0.25 * sev)
             streaks = np.zeros((h, w), np.float32)
             for _ in range(int(120 * sev * scale * scale)):
                 x, y = rng.uniform(0, w), rng.uniform(0, h)
                 length = rng.uniform(3, 9) * scale
                 cv2.line(streaks, (int(x), int(y)), (int(x + length * 0.2), int(y + length)), 1.0, 1)
-            img = img + (streaks * 60.0 * sev)[..., None]
+            img = img + (streaks * 30.0 * sev)[..., None]
             k = 1 + 2 * int(round(1.5 * sev * scale))
             img = cv2.GaussianBlur(img, (k, k), 0) if k > 1 else img
             for _ in range(int(rng.poisson(6 * sev))):
@@ -100,11 +100,24 @@ def degrade(
     return out
 
 
-def contrast_by_distance(image: np.ndarray, depth: np.ndarray, bands: tuple[float, ...]) -> list[float]:
-    """RMS contrast (std of grey levels) of ground/object pixels per distance band [b_k, b_k+1)."""
+def _detail(image: np.ndarray) -> np.ndarray:
     grey = image.astype(np.float32).mean(axis=-1)
+    return cv2.GaussianBlur(grey, (0, 0), 0.7) - cv2.GaussianBlur(grey, (0, 0), 3.0)
+
+
+def contrast_by_distance(
+    clean: np.ndarray, degraded: np.ndarray, depth: np.ndarray, bands: tuple[float, ...]
+) -> list[float]:
+    """Share of the clean image's local detail that survives in the degraded one, per distance band
+    [b_k, b_k+1): the regression slope of band-passed degraded on band-passed clean grey levels. Noise and
+    smooth veils are uncorrelated with the scene's detail, so only real contrast loss lowers it."""
+    c, d = _detail(clean), _detail(degraded)
     out = []
     for lo, hi in zip(bands[:-1], bands[1:]):
         m = (depth >= lo) & (depth < hi)
-        out.append(float(grey[m].std()) if m.sum() > 20 else math.nan)
+        if m.sum() < 20 or c[m].var() < 1e-6:
+            out.append(math.nan)
+            continue
+        cm, dm = c[m] - c[m].mean(), d[m] - d[m].mean()
+        out.append(float((cm * dm).mean() / (cm * cm).mean()))
     return out

@@ -202,16 +202,21 @@ def ground_texture(
             _line(img, loc(np.stack([np.array(p[:2]) + n, np.array(p[:2]) - n])), grid, pal.marking, 0.4)
     for a in rmap.areas:
         if a.kind == "crosswalk" and a.axis is not None:
+            # Zebra stripes along the crossing line, only where it runs over the crosswalk (the road).
+            ring = loc(a.outline)
             axis = loc(a.axis)
             pts = resample_step(axis, 0.5)
             d = axis[-1] - axis[0]
             d = d / max(np.linalg.norm(d), 1e-6)
             across = np.array([-d[1], d[0]]) * 1.8
+            inside = [cv2.pointPolygonTest(ring.astype(np.float32), (float(p[0]), float(p[1])), True) > 0.3
+                      for p in pts]  # fmt: skip
             for k in range(0, len(pts) - 1, 2):
-                stripe = np.stack(
-                    [pts[k] - across, pts[k] + across, pts[k + 1] + across, pts[k + 1] - across]
-                )
-                _poly(img, [stripe], grid, pal.marking)
+                if inside[k] and inside[k + 1]:
+                    stripe = np.stack(
+                        [pts[k] - across, pts[k] + across, pts[k + 1] + across, pts[k + 1] - across]
+                    )
+                    _poly(img, [stripe], grid, pal.marking)
     # Noise from a fixed tile at a random offset and scale (the texture, not the geometry, is random).
     tile = _noise_tile(256)
     ox, oy = rng.integers(0, 256, 2)
@@ -308,11 +313,13 @@ def render_cameras(
     pose: np.ndarray,
     objects: list[tuple[str, str, np.ndarray, float, float, float]],
     rng: np.random.Generator,
+    palette: Palette | None = None,
 ) -> tuple[np.ndarray, np.ndarray, Palette]:
     """Clean images float32 ``(N, H, W, 3)`` in 0..255 and depth ``(N, H, W)`` (inf = sky) for the ego at
-    global rear-axle ``pose``. ``objects``: (token, kind, global (x, y, heading), length, width, height)."""
+    global rear-axle ``pose``. ``objects``: (token, kind, global (x, y, heading), length, width, height).
+    ``palette`` replaces the random surface colours (tests render label colours this way)."""
     look = rig_lookup(cfg)
-    pal = draw_palette(rng)
+    pal = draw_palette(rng) if palette is None else palette
     tex = ground_texture(rmap, pose, look.grid, pal, rng)
     boxes = []
     for token, kind, p, length, width, height in objects:
