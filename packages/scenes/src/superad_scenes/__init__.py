@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+from superad_scenes.cache import SceneCache, build_cache
 from superad_scenes.config import FORMAT_VERSION, SPLITS, CameraSpec, DegradationConfig, SceneConfig, profile
+from superad_scenes.generate import generate_sample, generate_scene
 from superad_scenes.grid import BEVGrid
 from superad_scenes.sample import AGENT_LABELS, BEV_CLASSES, COMMANDS, MAP_LABELS, SceneSample
 
@@ -19,6 +21,10 @@ __all__ = [
     "CameraSpec",
     "DegradationConfig",
     "SceneConfig",
+    "SceneCache",
     "SceneSample",
+    "build_cache",
+    "generate_sample",
+    "generate_scene",
     "profile",
 ]
