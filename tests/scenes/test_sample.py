@@ -69,7 +69,7 @@ def test_navhard_groups_follow_navsim_two_stage() -> None:
     assert len(stage1[0].token) == 16 and all(len(s[0].token) == 17 for s in stage2)
     assert stage1[1].previous_token == prev[0].token
     assert prev[1].timestamp_s == pytest.approx(stage1[1].timestamp_s - 0.5)
-    for sample, scene in stage2:
+    for _, scene in stage2:
         assert scene.stage == 2 and scene.parent_token == stage1[0].token and scene.human_trajectory is None
         # Stage-2 scenes start near the stage-1 expert's 4 s endpoint (within a few metres).
         end = stage1[1].human_trajectory.poses[-1, :2]
