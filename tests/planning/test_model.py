@@ -142,3 +142,23 @@ def test_tiny_planner_overfits_a_handful_of_experts(grid, trajectories_factory, 
     assert chosen == positive.tolist()
     assert after < 1.6, (before, after)
     assert after < 0.3 * before, (before, after)
+
+
+def test_bev_pool_sees_only_the_pooled_features(tiny_config, grid, anchors, inputs) -> None:
+    """With bev_pool = 2 the planner must be blind to detail inside 2 x 2 blocks, and only then."""
+    coarse = torch.nn.functional.avg_pool2d(inputs.bev_features, 2)
+    blocky = replace(
+        inputs, bev_features=torch.nn.functional.interpolate(coarse, scale_factor=2, mode="nearest")
+    )
+
+    def run(model: DiffusionPlanner, x) -> torch.Tensor:
+        return model.eval().forward_infer(x, torch.Generator().manual_seed(0)).trajectories
+
+    torch.manual_seed(0)
+    pooled = DiffusionPlanner(replace(tiny_config, bev_pool=2), grid, anchors)
+    torch.testing.assert_close(run(pooled, blocky), run(pooled, inputs), atol=1e-5, rtol=1e-5)
+    torch.manual_seed(0)
+    full = DiffusionPlanner(tiny_config, grid, anchors)
+    assert not torch.allclose(run(full, blocky), run(full, inputs), atol=1e-4)
+    with pytest.raises(ValueError, match="bev_pool"):
+        DiffusionPlanner(replace(tiny_config, bev_pool=3), grid, anchors)

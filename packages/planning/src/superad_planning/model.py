@@ -131,9 +131,11 @@ class DiffusionPlanner(nn.Module):
     ) -> tuple[list[torch.Tensor], torch.Tensor, torch.Tensor | None, torch.Tensor]:
         """Per-layer BEV value maps (B, d, H', W'), agent keys (B, A+1, d), padding mask, ego (B, 1, d)."""
         self._check_inputs(inputs)
-        bev = self.bev_proj(inputs.bev_features)
+        bev = inputs.bev_features
         if self.config.bev_pool > 1:
+            # Pool before the 1x1 projection: the same map (both are linear) at a fraction of the cost.
             bev = nn.functional.avg_pool2d(bev, self.config.bev_pool)
+        bev = self.bev_proj(bev)
         # The per-layer value maps depend on neither the candidates nor the timestep: computed once and
         # reused by every DDIM step.
         values = [layer.bev_attn.value_map(bev) for layer in self.layers]

@@ -1,0 +1,191 @@
+"""Benchmark of superad-planning: planner latency per sample (2 truncated DDIM steps vs a 20-step schedule)
+and the cost of each candidate-scoring mode, at the small (cpu) and full profiles.
+
+Usage: python benchmarks/bench_planning.py --out bench-results [--profiles small full] [--reps 5]
+
+Writes OUT/planning.json and OUT/planning.md and prints a table. Times are medians over `reps` runs on one
+thread (torch.set_num_threads(1)), batch 1, random inputs (latency does not depend on their values). The
+full profile pools the 256 x 256 BEV to 64 x 64 (bev_pool = 4), the size DiffusionDrive plans on. Scoring
+runs on the K anchors as candidates (realistic path lengths). Scoring costs are also given as ratios to
+the 2-step planner call measured in the same process, which is what stays comparable on a noisy machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import statistics
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm import tqdm
+
+from superad_planning import (
+    BevGrid,
+    DiffusionPlanner,
+    PlannerConfig,
+    PlannerInputs,
+    ScoringConfig,
+    VectorMap,
+    fit_anchors,
+    map_score_fn,
+    score_candidates,
+)
+
+
+@dataclass(frozen=True)
+class Profile:
+    """One benchmarked size: the planner config and its BEV grid."""
+
+    name: str
+    """Profile label in the tables."""
+    config: PlannerConfig
+    """Planner size (d_model, heads, FFN, feature channels)."""
+    grid: BevGrid
+    """BEV grid the features and score maps live on."""
+
+
+PROFILES = {
+    "small": Profile("small", PlannerConfig(), BevGrid(resolution=1.0)),
+    "full": Profile(
+        "full",
+        PlannerConfig(
+            feature_channels=256, bev_pool=4, d_model=256, num_heads=8, ffn_dim=1024, point_embed_dim=64
+        ),
+        BevGrid(resolution=0.25),
+    ),
+}
+#: Vector-map size for vector_unc: E polylines of P points (UncAD uses 20 points per element).
+MAP_ELEMENTS, MAP_POINTS = 20, 20
+
+
+def _median_time(fn: Callable[[], object], reps: int, warmup: int = 1) -> float:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def _anchors(k: int) -> np.ndarray:
+    rng = np.random.default_rng(0)
+    n = 400
+    speed, yaw = rng.uniform(1, 12, n), rng.uniform(-0.25, 0.25, n)
+    t = np.arange(1, 9) * 0.5
+    h = yaw[:, None] * t
+    x = speed[:, None] * np.sin(h + 1e-9) / (yaw[:, None] + 1e-9)
+    y = speed[:, None] * (1 - np.cos(h)) / (yaw[:, None] + 1e-9)
+    return fit_anchors(np.stack([x, y, h], -1).astype(np.float32), k=k, seed=0, restarts=1)
+
+
+def bench_profile(profile: Profile, reps: int) -> dict[str, float]:
+    cfg, grid = profile.config, profile.grid
+    torch.manual_seed(0)
+    model = DiffusionPlanner(cfg, grid, _anchors(cfg.num_anchors)).eval()
+    gen = torch.Generator().manual_seed(0)
+    inputs = PlannerInputs(
+        torch.randn(1, cfg.feature_channels, grid.height, grid.width, generator=gen),
+        torch.randn(1, 30, cfg.feature_channels, generator=gen),
+        torch.randn(1, cfg.ego_status_dim, generator=gen),
+    )
+    row: dict[str, float] = {"params_M": sum(p.numel() for p in model.parameters()) / 1e6}
+    with torch.no_grad():
+        row["plan_2step_ms"] = 1e3 * _median_time(lambda: model.forward_infer(inputs, steps=2), reps)
+        row["plan_20step_ms"] = 1e3 * _median_time(
+            lambda: model.forward_infer(inputs, steps=20), max(reps // 2, 1)
+        )
+        # Score the anchors themselves: realistic path lengths, unlike an untrained decoder's output.
+        candidates = model.anchors[None].clone()
+        logits = torch.randn(1, cfg.num_anchors, generator=gen)
+        s_map = torch.rand(1, grid.height, grid.width, generator=gen)
+        pts = torch.randn(1, MAP_ELEMENTS, MAP_POINTS, 2, generator=gen) * 15
+        vmap = VectorMap(
+            pts,
+            torch.rand(1, MAP_ELEMENTS, MAP_POINTS, 2, generator=gen) + 0.1,
+            torch.randn(1, MAP_ELEMENTS, 2),
+        )
+        cases = {
+            "none": (ScoringConfig(mode="none"), None, None),
+            "seg": (ScoringConfig(mode="seg"), s_map, None),
+            "seg_unc": (ScoringConfig(mode="seg_unc"), s_map, None),
+            "seg_unc_footprint": (ScoringConfig(mode="seg_unc", footprint=True), s_map, None),
+            "vector_unc": (ScoringConfig(mode="vector_unc"), None, vmap),
+        }
+        for name, (scfg, smap, vm) in cases.items():
+            fn = None if smap is None else map_score_fn(smap, grid, scfg.outside_score, scfg.map_sampling)
+            row[f"score_{name}_ms"] = 1e3 * _median_time(
+                lambda scfg=scfg, fn=fn, vm=vm: score_candidates(candidates, logits, scfg, fn, vm),
+                reps,
+            )
+    row["ratio_20_vs_2"] = row["plan_20step_ms"] / row["plan_2step_ms"]
+    for name in ("none", "seg", "seg_unc", "seg_unc_footprint", "vector_unc"):
+        row[f"score_{name}_vs_plan"] = row[f"score_{name}_ms"] / row["plan_2step_ms"]
+    return row
+
+
+def to_markdown(results: dict[str, dict[str, float]]) -> str:
+    lines = [
+        "# superad-planning benchmark (CPU, 1 thread, batch 1, medians)",
+        "",
+        "| profile | params (M) | plan 2-step (ms) | plan 20-step (ms) | 20/2 | score none | seg | seg_unc "
+        "| seg_unc+footprint | vector_unc (ms) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        lines.append(
+            f"| {name} | {r['params_M']:.2f} | {r['plan_2step_ms']:.1f} | {r['plan_20step_ms']:.1f} | "
+            f"{r['ratio_20_vs_2']:.1f}x | {r['score_none_ms']:.2f} | {r['score_seg_ms']:.2f} | "
+            f"{r['score_seg_unc_ms']:.2f} | {r['score_seg_unc_footprint_ms']:.2f} | "
+            f"{r['score_vector_unc_ms']:.2f} |"
+        )
+    lines += ["", "Scoring cost as a fraction of the 2-step planner call (same process):", ""]
+    lines += [
+        "| profile | none | seg | seg_unc | seg_unc+footprint | vector_unc |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        cells = " | ".join(
+            f"{r[f'score_{m}_vs_plan']:.3f}"
+            for m in ("none", "seg", "seg_unc", "seg_unc_footprint", "vector_unc")
+        )
+        lines.append(f"| {name} | {cells} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--out", type=Path, required=True, help="output directory")
+    parser.add_argument("--profiles", nargs="+", default=list(PROFILES), choices=list(PROFILES))
+    parser.add_argument("--reps", type=int, default=5, help="timed repetitions per measurement (median)")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    results = {}
+    for name in tqdm(args.profiles, desc="planning bench", unit="profile"):
+        results[name] = bench_profile(PROFILES[name], args.reps)
+    args.out.mkdir(parents=True, exist_ok=True)
+    meta = {
+        "python": sys.version.split()[0],
+        "torch": torch.__version__,
+        "machine": platform.machine(),
+        "threads": 1,
+    }
+    (args.out / "planning.json").write_text(json.dumps({"meta": meta, "results": results}, indent=2))
+    md = to_markdown(results)
+    (args.out / "planning.md").write_text(md)
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
