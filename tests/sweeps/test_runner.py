@@ -3,15 +3,18 @@
 from __future__ import annotations
 
 import datetime as dt
+import io
 import math
 import threading
 from pathlib import Path
 from types import ModuleType
 
 import optuna
+import pandas as pd
 import pytest
 from mlflow.tracking import MlflowClient
 
+from superad.cli import main
 from superad.paths import default_tracking_uri
 from superad.sweeps.plan import SweepOptions, build_plan
 from superad.sweeps.report import report_text
@@ -36,7 +39,7 @@ def _done_cells(objectives: ModuleType, tmp_path: Path) -> list[str]:
 
 
 def test_sweep_runs_every_cell_once_and_publishes_the_table(
-    grid_file: Path, objectives: ModuleType, fast_options: dict, tmp_path: Path
+    grid_file: Path, objectives: ModuleType, fast_options: dict, tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
     spec = load_study_spec(grid_file)
     result = run_sweep(spec, SweepOptions(**fast_options), objective=objectives.fake_objective)
@@ -75,10 +78,19 @@ def test_sweep_runs_every_cell_once_and_publishes_the_table(
     artifacts = {a.path for a in client.list_artifacts(result.parent_run_id, "tables")}
     assert {"tables/results.json", "tables/results.csv", "tables/results.md"} <= artifacts
 
-    # The report reads the same table back from MLflow.
+    # The report reads the same table back from MLflow, also through the `superad report` command.
     text = report_text("test-grid")
     assert result.table_text in text
     assert result.parent_run_id in text
+    assert main(["report", "--study", "test-grid"]) == 0
+    assert result.table_text in capsys.readouterr().out
+    assert main(["report", "--study", "test-grid", "--format", "csv"]) == 0
+    # MLflow's JSON table keeps 10 significant digits; the values are the sweep's up to that.
+    read_back = pd.read_csv(io.StringIO(capsys.readouterr().out))
+    expected = pd.read_csv(io.StringIO(result.table.to_csv(index=False)))
+    pd.testing.assert_frame_equal(read_back, expected, check_dtype=False, rtol=1e-9)
+    assert main(["report", "--study", "nope"]) == 2
+    assert "no sweep of study 'nope'" in capsys.readouterr().err
 
 
 def test_rerunning_a_complete_study_runs_nothing(
@@ -210,3 +222,13 @@ def test_two_workers_in_threads_split_the_cells_without_duplicates(
     assert {k: [s for _, s in v] for k, v in cell_trial_numbers(_load()).items()} == {
         c: ["COMPLETE"] for c in CELLS
     }
+
+
+def test_sweep_command_reports_bad_input_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("study: x\nkind: grid\n")
+    assert main(["sweep", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("superad sweep: error: ") and str(bad) in err and len(err.splitlines()) == 1
+    assert main(["sweep", str(tmp_path / "missing.yaml")]) == 2
+    assert "does not exist" in capsys.readouterr().err

@@ -68,11 +68,27 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--profile", default=None, help="only runs of this profile (default: the latest of any)"
     )
     report.add_argument("--tracking-uri", default=None, help="MLflow tracking URI (default as training)")
-    report.add_argument("--format", choices=("text", "markdown", "csv"), default="text", help="output format")
+    report.add_argument("--format", choices=("markdown", "csv"), default="markdown", help="output format")
     report.set_defaults(func=_run_report)
 
 
+def _fail(command: str, err: Exception) -> int:
+    print(f"superad {command}: error: {err}", file=sys.stderr)
+    return 2
+
+
 def _run_sweep(args: argparse.Namespace) -> int:
+    from superad.sweeps.scheduler import SweepStateError
+    from superad.sweeps.storage import LockTimeout
+
+    try:
+        return _sweep(args)
+    except (ValueError, LookupError, SweepStateError, LockTimeout) as err:
+        # Bad study files, options or stored state: one line naming the culprit, not a traceback.
+        return _fail("sweep", err)
+
+
+def _sweep(args: argparse.Namespace) -> int:
     from superad.sweeps.runner import run_sweep
     from superad.sweeps.spec import load_study_spec
 
@@ -99,7 +115,11 @@ def _run_sweep(args: argparse.Namespace) -> int:
 
 
 def _run_report(args: argparse.Namespace) -> int:
-    from superad.sweeps.report import report_text
+    from superad.sweeps.report import ReportError, report_text
 
-    print(report_text(args.study, profile=args.profile, tracking_uri=args.tracking_uri, fmt=args.format))
+    try:
+        text = report_text(args.study, profile=args.profile, tracking_uri=args.tracking_uri, fmt=args.format)
+    except ReportError as err:
+        return _fail("report", err)
+    print(text)
     return 0

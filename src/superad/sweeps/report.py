@@ -8,6 +8,7 @@ finished nested runs' metrics and says so.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pandas as pd
 import yaml
@@ -106,10 +107,16 @@ def partial_table(client: MlflowClient, run: Run, spec: StudySpec) -> tuple[pd.D
 
 
 def report_text(
-    study: str, *, profile: str | None = None, tracking_uri: str | None = None, fmt: str = "text"
+    study: str, *, profile: str | None = None, tracking_uri: str | None = None, fmt: str = "markdown"
 ) -> str:
-    """The study's table as Markdown (``text``/``markdown``) or CSV, from the latest parent run."""
-    client = MlflowClient(tracking_uri or default_tracking_uri())
+    """The study's table as Markdown (``markdown``) or CSV (``csv``), from the latest parent run."""
+    if fmt not in ("markdown", "csv"):
+        raise ValueError(f"report format must be markdown or csv, got {fmt!r}")
+    uri = tracking_uri or default_tracking_uri()
+    if uri.startswith("sqlite:///") and not Path(uri.removeprefix("sqlite:///")).is_file():
+        # Opening a missing sqlite store would create an empty one; say there is nothing instead.
+        raise ReportError(f"no MLflow store at {uri} (run a sweep first, or set MLFLOW_TRACKING_URI)")
+    client = MlflowClient(uri)
     run = find_parent_run(client, study, profile)
     spec = load_spec(client, run)
     if run.data.tags.get(TABLE_TAG):

@@ -227,7 +227,7 @@ class SweepWorker:
                 text = f"{type(err).__name__}: {err}"
                 trial.set_user_attr(ERROR_ATTR, text[:4000])
                 self.study.tell(trial, state=TrialState.FAIL)
-                LOG.error("[%s] trial %d %s: FAILED: %s", name, trial.number, claim.cell, text)
+                LOG.error("[%s] trial %d %s: FAILED: %s", name, trial.number, claim.cell, text, exc_info=err)
                 if not isinstance(err, Exception):
                     raise  # KeyboardInterrupt / SystemExit: stop this process after recording the trial
                 return text
