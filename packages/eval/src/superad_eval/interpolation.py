@@ -85,7 +85,21 @@ def interpolate_objects(scene: ScoringScene, num_steps: int = 40, dt: float = 0.
     vel = np.zeros((t_count, n, 2))
     present = np.zeros((t_count, n), dtype=bool)
     first_vel = np.zeros((n, 2))
-    for j in range(n):
+    # Objects seen in every frame (the common case) are interpolated together; the rest one by one.
+    full = present2.all(axis=0) if needed > 1 else np.zeros(n, dtype=bool)
+    if full.any():
+        pos = np.clip(q / FRAME_INTERVAL_S, 0, needed - 1)
+        k = np.minimum(np.floor(pos + 1e-9).astype(np.int64), needed - 2)
+        frac = (pos - k)[:, None]
+        src = np.concatenate([boxes2[:, full, :3], vel2[:, full]], axis=-1)  # (F, n_full, 5)
+        src[..., 2] = np.unwrap(src[..., 2], axis=0)
+        interp = src[k] + frac[..., None] * (src[k + 1] - src[k])
+        boxes[:, full, :3] = interp[..., :3]
+        vel[:, full] = interp[..., 3:]
+        boxes[:, full, 3:5] = boxes2[0, full, 3:5]
+        present[:, full] = True
+        first_vel[full] = vel2[0, full]
+    for j in np.flatnonzero(~full):
         idx = np.flatnonzero(present2[:, j])
         if len(idx) == 0:
             continue

@@ -52,22 +52,36 @@ def ego_geometry(states: np.ndarray, cfg: ScorerConfig) -> EgoGeometry:
 
 
 def _overlaps(ego_corners: np.ndarray, obs: ScoringObservation, frames: np.ndarray) -> np.ndarray:
-    """bool (P, S, N): ego boxes (P, S, 4, 2) overlap object boxes of obs frames `frames` (S,)."""
-    obj = obs.corners[frames]  # (S, N, 4, 2)
-    pres = obs.present[frames]  # (S, N)
-    if obj.shape[1] == 0:
-        return np.zeros(ego_corners.shape[:2] + (0,), dtype=bool)
-    # Cheap bounding-circle reject before the exact test.
-    ec = ego_corners.mean(axis=2)
-    er = np.linalg.norm(ego_corners - ec[:, :, None], axis=-1).max(axis=-1)
-    oc = obj.mean(axis=2)
-    orad = np.linalg.norm(obj - oc[:, :, None], axis=-1).max(axis=-1)
-    d = np.linalg.norm(ec[:, :, None] - oc[None], axis=-1)
-    cand = pres[None] & (d <= er[:, :, None] + orad[None] + 1e-6)
-    out = np.zeros(cand.shape, dtype=bool)
-    idx = np.nonzero(cand)
-    if len(idx[0]):
-        out[idx] = rectangles_intersect(ego_corners[idx[0], idx[1]], obj[idx[1], idx[2]])
+    """bool (P, S, N): ego boxes (P, S, 4, 2) overlap object boxes of obs frames `frames` (S,).
+
+    Two cheap rejections precede the exact separating-axis test: object circles against the box
+    spanned by all proposals at that step, then against each proposal's circumcircle.
+    """
+    p, s_len = ego_corners.shape[:2]
+    n = obs.corners.shape[1]
+    out = np.zeros((p, s_len, n), dtype=bool)
+    if n == 0 or p == 0:
+        return out
+    oc = obs.centers[frames]  # (S, N, 2)
+    orad = obs.radius[frames] + 1e-6
+    lo = ego_corners.min(axis=(0, 2))[:, None]  # (S, 1, 2)
+    hi = ego_corners.max(axis=(0, 2))[:, None]
+    near = (
+        obs.present[frames]
+        & np.all(oc >= lo - orad[..., None], axis=-1)
+        & np.all(oc <= hi + orad[..., None], axis=-1)
+    )
+    si, ni = np.nonzero(near)
+    if len(si) == 0:
+        return out
+    ec = 0.5 * (ego_corners[:, si, 0] + ego_corners[:, si, 2])  # (P, M, 2): rectangle centre
+    er = 0.5 * np.sqrt(np.sum((ego_corners[:, si, 0] - ego_corners[:, si, 2]) ** 2, axis=-1))
+    d2 = np.sum((ec - oc[si, ni][None]) ** 2, axis=-1)
+    reach = er + orad[si, ni][None]
+    pi, mi = np.nonzero(d2 <= reach * reach)
+    if len(pi):
+        hit = rectangles_intersect(ego_corners[pi, si[mi]], obs.corners[frames[si[mi]], ni[mi]])
+        out[pi[hit], si[mi][hit], ni[mi][hit]] = True
     return out
 
 
@@ -126,11 +140,12 @@ def time_to_collision(
         return ttc
     ts = np.arange(n_eval)
     u = np.stack([np.cos(geo.heading[:, ts]), np.sin(geo.heading[:, ts])], axis=-1)  # (P, S, 2)
-    hits = []
-    for k in offsets:
-        shift = (geo.speed[:, ts] * k * dt)[..., None] * u  # (P, S, 2)
-        hits.append(_overlaps(geo.corners[:, ts] + shift[:, :, None], obs, ts + k))
-    hits_arr = np.stack(hits, axis=2)  # (P, S, K, N)
+    # All projections in one overlap query: (P, K * S) boxes against frames t + k.
+    shift = (geo.speed[:, None, ts] * (offsets[:, None] * dt))[..., None] * u[:, None]  # (P, K, S, 2)
+    projected = geo.corners[:, None, ts] + shift[:, :, :, None]  # (P, K, S, 4, 2)
+    frames = (ts[None, :] + offsets[:, None]).reshape(-1)
+    hits_k = _overlaps(projected.reshape(p, -1, 4, 2), obs, frames).reshape(p, len(offsets), n_eval, -1)
+    hits_arr = hits_k.transpose(0, 2, 1, 3)  # (P, S, K, N): time-major as NAVSIM iterates
     ahead = np.deg2rad(cfg.ahead_angle_deg)
     behind = np.deg2rad(cfg.behind_angle_deg)
     for pi in range(p):

@@ -22,6 +22,8 @@ class ScoringObservation:
     """float64 (T, N, 4, 2): object box corners (FL, RL, RR, FR)."""
     centers: np.ndarray
     """float64 (T, N, 2): object box centres (= polygon centroids)."""
+    radius: np.ndarray
+    """float64 (T, N): half the box diagonal (circumradius), for cheap overlap rejection."""
     present: np.ndarray
     """bool (T, N): object exists in that frame."""
     velocities: np.ndarray
@@ -59,6 +61,7 @@ def _from_observation(obs: Observation, red: tuple[np.ndarray, np.ndarray]) -> S
     return ScoringObservation(
         corners=corners,
         centers=b[..., :2].copy(),
+        radius=0.5 * np.hypot(b[..., 3], b[..., 4]),
         present=obs.present,
         velocities=obs.velocities,
         first_speed=np.hypot(obs.first_velocity[:, 0], obs.first_velocity[:, 1]),

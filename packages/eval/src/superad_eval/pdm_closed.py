@@ -50,27 +50,37 @@ def starting_speed_limit(scene: ScoringScene, scene_map: SceneMap, fallback: flo
 def _lead_candidates(
     path: Polyline, obs: ScoringObservation, half_width: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per frame and object: the arc length where it starts on the path (inf if off the corridor) and its
-    speed along the path. Objects then red lights (speed 0); arrays (T, N + R)."""
+    """Per frame, for every object then every red light: the arc length at which it starts on the path
+    corridor (inf when it does not touch the corridor, i.e. the path buffered by the ego half width) and
+    its speed along the path (red lights 0). Arrays (T, N + R)."""
     line = shapely.linestrings(path.points)
     t, n = obs.present.shape
     start = np.full((t, n), np.inf)
     speed = np.zeros((t, n))
     if n:
-        polys = shapely.polygons(obs.corners)  # (T, N)
-        on = obs.present & (shapely.distance(line, polys) <= half_width)
-        if on.any():
-            s_corners = path.project(obs.corners[on])  # (M, 4)
-            start[on] = s_corners.min(axis=-1)
-            h = path.interpolate(start[on])[:, 2]
-            vel = obs.velocities[on]
-            speed[on] = vel[:, 0] * np.cos(h) + vel[:, 1] * np.sin(h)
+        # Cheap reject on box centres first; only boxes whose circumcircle reaches the corridor are
+        # tested exactly (polygon-to-path distance).
+        near = obs.present.copy()
+        idx = np.nonzero(near)
+        near[idx] = path.distance(obs.centers[idx]) <= half_width + obs.radius[idx]
+        idx = np.nonzero(near)
+        if len(idx[0]):
+            polys = shapely.polygons(obs.corners[idx])
+            on = shapely.distance(line, polys) <= half_width
+            on_idx = (idx[0][on], idx[1][on])
+            if len(on_idx[0]):
+                s_corners = shapely.line_locate_point(line, shapely.points(obs.corners[on_idx]))
+                first = s_corners.min(axis=-1)
+                start[on_idx] = first
+                h = path.interpolate(first)[:, 2]
+                vel = obs.velocities[on_idx]
+                speed[on_idx] = vel[:, 0] * np.cos(h) + vel[:, 1] * np.sin(h)
     r = len(obs.red_geoms)
     red_start = np.full((t, r), np.inf)
     for k, g in enumerate(obs.red_geoms):
         if shapely.distance(line, g) <= half_width:
-            ring = shapely.get_coordinates(g)
-            red_start[obs.red_active[:, k], k] = path.project(ring).min()
+            ring = shapely.points(shapely.get_coordinates(g))
+            red_start[obs.red_active[:, k], k] = shapely.line_locate_point(line, ring).min()
     return np.concatenate([start, red_start], axis=1), np.concatenate([speed, np.zeros((t, r))], axis=1)
 
 
@@ -81,59 +91,57 @@ def idm_rollouts(
     cfg: PDMClosedConfig,
     scorer_cfg: ScorerConfig,
 ) -> np.ndarray:
-    """Global rear-axle poses (len(offsets) * len(fractions), num_poses + 1, 3) of the IDM proposals."""
+    """Global rear-axle poses (paths * fractions, num_poses + 1, 3) of the IDM proposals, ordered
+    [centerline, offsets...] x speed fractions."""
     dt = scorer_cfg.simulator.dt
     veh = scorer_cfg.vehicle
     center = Polyline(scene.centerline)
     limit = starting_speed_limit(scene, scene_map, cfg.fallback_speed_limit)
     ego = scene.ego_state
-    v_init = max(0.0, float(ego[3]))
     steps = cfg.num_poses
-    out = []
     t_obs = obs.present.shape[0]
-    for lateral in (0.0, *cfg.lateral_offsets):
-        path = center.offset(lateral)
-        lead_s, lead_v = _lead_candidates(path, obs, veh.half_width)
-        # A sentinel column "nothing ahead" keeps argmin defined when the scene has no objects.
-        lead_s = np.concatenate([lead_s, np.full((len(lead_s), 1), np.inf)], axis=1)
-        lead_v = np.concatenate([lead_v, np.zeros((len(lead_v), 1))], axis=1)
-        fr = np.array(cfg.speed_limit_fractions)
-        target = fr * limit
-        s = np.full(len(fr), path.project(ego[:2]))
-        v = np.full(len(fr), v_init)
-        prog = np.zeros((len(fr), steps + 1))
-        prog[:, 0] = s
-        for i in range(steps):
-            fi = min(i, t_obs - 1)
-            cand_s, cand_v = lead_s[fi], lead_v[fi]
-            gap = cand_s[None, :] - (s[:, None] + veh.front_length)
-            ahead = cand_s[None, :] > s[:, None]
-            gap = np.where(ahead, gap, np.inf)
-            j = np.argmin(gap, axis=1)
-            g = gap[np.arange(len(fr)), j]
-            vl = cand_v[j]
-            # The path end acts as a standstill obstacle so the ego never runs off the centerline.
-            end_gap = path.length - (s + veh.front_length)
-            use_end = end_gap < g
-            g = np.where(use_end, end_gap, g)
-            vl = np.where(use_end, 0.0, vl)
-            free = 1.0 - (v / np.maximum(target, 1e-6)) ** cfg.idm_exponent
-            s_star = (
-                cfg.min_gap
-                + v * cfg.headway_time
-                + v * (v - vl) / (2.0 * np.sqrt(cfg.accel_max * cfg.decel_max))
-            )
-            inter = np.where(np.isfinite(g), (s_star / np.maximum(g, cfg.min_gap)) ** 2, 0.0)
-            acc = np.clip(cfg.accel_max * (free - inter), -cfg.decel_max, cfg.accel_max)
-            v_new = np.maximum(0.0, v + acc * dt)
-            s = np.minimum(s + 0.5 * (v + v_new) * dt, path.length)
-            v = v_new
-            prog[:, i + 1] = s
-        poses = path.interpolate(prog)
-        poses[:, 0] = ego[:3]  # the proposal starts at the ego pose, not its projection
-        poses[..., 2] = np.unwrap(poses[..., 2], axis=1)
-        out.append(poses)
-    return np.concatenate(out, axis=0)
+    paths = [center.offset(lat) for lat in (0.0, *cfg.lateral_offsets)]
+    leads = [_lead_candidates(path, obs, veh.half_width) for path in paths]
+    fr = np.array(cfg.speed_limit_fractions)
+    n_f = len(fr)
+    # (paths, T, M + 1): a sentinel column "nothing ahead" keeps argmin defined without objects.
+    lead_s = np.stack([np.concatenate([ls, np.full((t_obs, 1), np.inf)], axis=1) for ls, _ in leads])
+    lead_v = np.stack([np.concatenate([lv, np.zeros((t_obs, 1))], axis=1) for _, lv in leads])
+    path_of = np.repeat(np.arange(len(paths)), n_f)
+    target = np.tile(fr * limit, len(paths))
+    length = np.array([p.length for p in paths])[path_of]
+    s = np.array([p.project(ego[:2]) for p in paths])[path_of]
+    v = np.full(len(path_of), max(0.0, float(ego[3])))
+    rows = np.arange(len(path_of))
+    prog = np.zeros((len(path_of), steps + 1))
+    prog[:, 0] = s
+    sqrt_ab = 2.0 * np.sqrt(cfg.accel_max * cfg.decel_max)
+    for i in range(steps):
+        fi = min(i, t_obs - 1)
+        cand_s, cand_v = lead_s[path_of, fi], lead_v[path_of, fi]  # (proposals, M + 1)
+        gap = np.where(cand_s > s[:, None], cand_s - (s[:, None] + veh.front_length), np.inf)
+        j = np.argmin(gap, axis=1)
+        g, vl = gap[rows, j], cand_v[rows, j]
+        # The path end acts as a standstill obstacle so the ego never runs off the centerline.
+        end_gap = length - (s + veh.front_length)
+        use_end = end_gap < g
+        g = np.where(use_end, end_gap, g)
+        vl = np.where(use_end, 0.0, vl)
+        free = 1.0 - (v / np.maximum(target, 1e-6)) ** cfg.idm_exponent
+        s_star = cfg.min_gap + v * cfg.headway_time + v * (v - vl) / sqrt_ab
+        inter = np.where(np.isfinite(g), (s_star / np.maximum(g, cfg.min_gap)) ** 2, 0.0)
+        acc = np.clip(cfg.accel_max * (free - inter), -cfg.decel_max, cfg.accel_max)
+        v_new = np.maximum(0.0, v + acc * dt)
+        s = np.minimum(s + 0.5 * (v + v_new) * dt, length)
+        v = v_new
+        prog[:, i + 1] = s
+    out = np.empty((len(path_of), steps + 1, 3))
+    for k, path in enumerate(paths):
+        sel = path_of == k
+        out[sel] = path.interpolate(prog[sel])
+    out[:, 0] = ego[:3]  # the proposal starts at the ego pose, not its projection
+    out[..., 2] = np.unwrap(out[..., 2], axis=1)
+    return out
 
 
 def pdm_closed_reference(
@@ -155,6 +163,7 @@ def pdm_closed_reference(
             **obs.__dict__,
             "corners": obs.corners[: n + 1],
             "centers": obs.centers[: n + 1],
+            "radius": obs.radius[: n + 1],
             "present": obs.present[: n + 1],
             "velocities": obs.velocities[: n + 1],
             "red_active": obs.red_active[: n + 1],

@@ -33,17 +33,26 @@ class Polyline:
         xy = self.points[i] + frac[..., None] * (self.points[i + 1] - self.points[i])
         return np.concatenate([xy, self.seg_heading[i][..., None]], axis=-1)
 
-    def project(self, xy: np.ndarray) -> np.ndarray:
-        """Arc length (...,) of the nearest polyline point to each xy (..., 2)."""
+    def _nearest(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Nearest segment index, its parameter in [0, 1] and the distance, for points xy (..., 2)."""
         p = np.asarray(xy, dtype=np.float64)[..., None, :]  # (..., 1, 2)
         a = self.points[:-1]
         d = self.points[1:] - a
         t = np.clip(np.einsum("...kd,kd->...k", p - a, d) / (self.seg_len**2), 0.0, 1.0)
         foot = a + t[..., None] * d
-        dist = np.linalg.norm(p - foot, axis=-1)
-        k = np.argmin(dist, axis=-1)
+        dist2 = np.sum((p - foot) ** 2, axis=-1)
+        k = np.argmin(dist2, axis=-1)
         tk = np.take_along_axis(t, k[..., None], axis=-1)[..., 0]
+        return k, tk, np.sqrt(np.take_along_axis(dist2, k[..., None], axis=-1)[..., 0])
+
+    def project(self, xy: np.ndarray) -> np.ndarray:
+        """Arc length (...,) of the nearest polyline point to each xy (..., 2)."""
+        k, tk, _ = self._nearest(xy)
         return self.s[k] + tk * self.seg_len[k]
+
+    def distance(self, xy: np.ndarray) -> np.ndarray:
+        """Euclidean distance (...,) from each xy (..., 2) to the polyline."""
+        return self._nearest(xy)[2]
 
     def offset(self, lateral: float) -> Polyline:
         """The polyline shifted `lateral` metres to the left of its direction (vertex bisector normals)."""

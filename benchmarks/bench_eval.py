@@ -1,0 +1,153 @@
+"""Benchmark superad-eval: full EPDMS scenes per second per core and its time split.
+
+Scenes: the hand-built traffic scenes of `superad_eval.handbuilt.demo_scenes` (two-lane road, 40
+objects each, every other log with an intersection and a red light), scored with the human filter on
+by a constant-velocity agent. Reported per core (one process, OMP_NUM_THREADS=1 recommended):
+
+- `epdms_cached_reference`: per-scene scoring once the PDM-Closed reference exists (NAVSIM computes
+  it at metric-caching time): simulation of PDM-Closed + prediction + human, every sub-metric, human
+  filter, HC, EC pairing, aggregation;
+- `pdm_closed_reference`: building that reference (15 IDM proposals simulated and scored);
+- `epdms_end_to_end`: `score_scenes` from scratch (both of the above).
+
+The split attributes CPU time to simulation (LQR + bicycle), comfort (HC + EC Savitzky-Golay) and
+geometry (everything else: map queries, collisions, TTC, areas, progress). Times are process CPU time,
+so other load on the machine inflates them less than wall time would.
+
+    python benchmarks/bench_eval.py --out bench-results [--scenes 60]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+import superad_eval.evaluate as evaluate_mod
+import superad_eval.scene_evaluator as scene_evaluator_mod
+import superad_eval.scorer as scorer_mod
+from superad_eval.agents import constant_velocity_trajectory
+from superad_eval.evaluate import EvaluationSettings, _aggregate, score_scenes
+from superad_eval.handbuilt import demo_scenes
+from superad_eval.scene_evaluator import SceneEvaluator
+
+
+class _Timed:
+    """Wraps a module function, accumulating its process CPU time under a stage name."""
+
+    totals: dict[str, float] = {}
+
+    def __init__(self, module: object, name: str, stage: str) -> None:
+        self.module, self.name, self.stage = module, name, stage
+        self.orig = getattr(module, name)
+
+    def __enter__(self) -> None:
+        orig, stage = self.orig, self.stage
+
+        def wrapper(*a: object, **k: object) -> object:
+            t0 = time.process_time()
+            try:
+                return orig(*a, **k)
+            finally:
+                _Timed.totals[stage] = _Timed.totals.get(stage, 0.0) + time.process_time() - t0
+
+        setattr(self.module, self.name, wrapper)
+
+    def __exit__(self, *exc: object) -> None:
+        setattr(self.module, self.name, self.orig)
+
+
+def run(n_scenes: int, n_agents: int, seed: int) -> dict[str, object]:
+    scenes = demo_scenes(n_scenes, seed=seed, n_agents=n_agents)
+    preds = {t: constant_velocity_trajectory(s) for t, s in scenes.items()}
+    score_scenes(dict(list(scenes.items())[:4]), {t: preds[t] for t in list(scenes)[:4]})  # warm caches
+
+    t0 = time.process_time()
+    result = score_scenes(scenes, preds)
+    end_to_end = time.process_time() - t0
+
+    evaluators = {t: SceneEvaluator(s) for t, s in scenes.items()}
+    t0 = time.process_time()
+    for ev in evaluators.values():
+        _ = ev.pdm_closed_poses, ev.scene_map
+    reference = time.process_time() - t0
+
+    _Timed.totals = {}
+    settings = EvaluationSettings()
+    with (
+        _Timed(scene_evaluator_mod, "simulate", "simulation"),
+        _Timed(scene_evaluator_mod, "padded_history_comfort", "comfort"),
+        _Timed(evaluate_mod, "extended_comfort", "comfort"),
+        _Timed(scorer_mod, "comfort_v1", "comfort"),
+    ):
+        t0 = time.process_time()
+        scores = [evaluators[t].evaluate(preds[t]) for t in scenes]
+        cached_result = _aggregate(scenes, scores, settings, two_stage=False)
+        cached = time.process_time() - t0
+    split = dict(_Timed.totals)
+    split["geometry"] = cached - sum(split.values())
+    assert abs(cached_result.score - result.score) < 1e-12, "cached and end-to-end scores differ"
+    n = len(scenes)
+    return {
+        "scenes": n,
+        "agents_per_scene": n_agents,
+        "states_per_plan": 41,
+        "human_filter": True,
+        "epdms": result.score,
+        "epdms_cached_reference": {"scenes_per_s_per_core": n / cached, "ms_per_scene": 1e3 * cached / n},
+        "pdm_closed_reference": {"scenes_per_s_per_core": n / reference, "ms_per_scene": 1e3 * reference / n},
+        "epdms_end_to_end": {"scenes_per_s_per_core": n / end_to_end, "ms_per_scene": 1e3 * end_to_end / n},
+        "split_ms_per_scene": {k: 1e3 * v / n for k, v in sorted(split.items())},
+        "split_fraction": {k: v / cached for k, v in sorted(split.items())},
+        "target_scenes_per_s_per_core": 50.0,
+    }
+
+
+def to_markdown(r: dict[str, object]) -> str:
+    rows = [
+        ("EPDMS scoring, cached PDM-Closed reference", r["epdms_cached_reference"]),
+        ("PDM-Closed reference (15 proposals)", r["pdm_closed_reference"]),
+        ("EPDMS end to end (reference + scoring)", r["epdms_end_to_end"]),
+    ]
+    lines = [
+        f"# superad-eval benchmark ({r['scenes']} scenes, {r['agents_per_scene']} objects, human filter on)",
+        "",
+        "| stage | scenes/s/core | ms/scene |",
+        "|---|---|---|",
+    ]
+    lines += [f"| {name} | {v['scenes_per_s_per_core']:.1f} | {v['ms_per_scene']:.2f} |" for name, v in rows]
+    lines += [
+        "",
+        "Split of the cached-reference scoring (CPU ms per scene):",
+        "",
+        "| part | ms | share |",
+        "|---|---|---|",
+    ]
+    for k, v in r["split_ms_per_scene"].items():
+        lines.append(f"| {k} | {v:.2f} | {100 * r['split_fraction'][k]:.0f}% |")
+    lines += [
+        "",
+        f"Target: >= {r['target_scenes_per_s_per_core']:.0f} scenes/s/core. "
+        f"EPDMS of the agent: {r['epdms']:.4f}.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--out", type=Path, required=True, help="folder for eval.json and eval.md")
+    parser.add_argument("--scenes", type=int, default=60, help="number of scenes")
+    parser.add_argument("--agents", type=int, default=40, help="objects per scene")
+    parser.add_argument("--seed", type=int, default=0, help="scene seed")
+    args = parser.parse_args()
+    r = run(args.scenes, args.agents, args.seed)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "eval.json").write_text(json.dumps(r, indent=2))
+    md = to_markdown(r)
+    (args.out / "eval.md").write_text(md)
+    print(md)
+
+
+if __name__ == "__main__":
+    main()
