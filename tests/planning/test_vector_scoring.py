@@ -64,3 +64,12 @@ def test_vector_map_shapes_are_checked() -> None:
         vector_violations(_straight(0.0)[None, None], VectorMap(pts, scale[..., :1], logits), ScoringConfig())
     with pytest.raises(ValueError, match="vector_map"):
         score_candidates(_straight(0.0)[None, None], torch.zeros(1, 1), ScoringConfig(mode="vector_unc"))
+
+
+def test_near_pass_counts_as_crossing_within_the_distance_only() -> None:
+    """A sharp boundary 1 m beside the path: no intersection and no ellipse hit, only the near-pass rule."""
+    vm = VectorMap(*_boundary(1.0, 0.02))
+    traj = _straight(0.0)[None, None]
+    assert vector_violations(traj, vm, ScoringConfig(mode="vector_unc")).tolist() == [[1.0]]
+    close_only = ScoringConfig(mode="vector_unc", vector_crossing_distance=0.5)
+    assert vector_violations(traj, vm, close_only).tolist() == [[0.0]]

@@ -56,12 +56,20 @@ def _segments_intersect(
     return (d1 * d2 < 0) & (d3 * d4 < 0)
 
 
-def _point_segment_distance(w: torch.Tensor, a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Distance from points w to segments ab (broadcast; last dim 2)."""
-    ab = b - a
-    t = ((w - a) * ab).sum(-1) / (ab * ab).sum(-1).clamp_min(1e-12)
-    closest = a + t.clamp(0.0, 1.0)[..., None] * ab
-    return (w - closest).norm(dim=-1)
+def _near_segments(w: torch.Tensor, a: torch.Tensor, b: torch.Tensor, radius: float) -> torch.Tensor:
+    """Bool (B, K, E): does any sample w (B, K, M, 2) come within `radius` of a segment ab (B, E, S, 2)?
+
+    Per-axis arithmetic on (B, K, M, E, S) tensors, without a trailing coordinate axis or a square root,
+    because this is the hot loop of vector_unc.
+    """
+    wx, wy = (w[..., i].contiguous()[:, :, :, None, None] for i in (0, 1))
+    ax, ay = (a[..., i].contiguous()[:, None, None] for i in (0, 1))
+    abx, aby = ((b[..., i] - a[..., i]).contiguous()[:, None, None] for i in (0, 1))
+    inv_len2 = 1.0 / (abx * abx + aby * aby).clamp_min(1e-12)
+    rx, ry = wx - ax, wy - ay
+    t = ((rx * abx + ry * aby) * inv_len2).clamp_(0.0, 1.0)
+    dx, dy = rx - t * abx, ry - t * aby
+    return (dx * dx + dy * dy < radius * radius).any(dim=4).any(dim=2)
 
 
 def vector_violations(
@@ -84,12 +92,15 @@ def vector_violations(
     step, cap = config.vector_path_step_m, config.max_samples_per_segment
     samples, _ = densify_paths(trajectories, step, cap)  # (B, K, M, 2)
 
-    # Uncertain map collision: (B, K, M, E, P) ellipse membership and NLL.
-    z = (samples[:, :, :, None, None, :] - mu[:, None, None]) / scale[:, None, None]
-    inside = (z**2).sum(-1) <= 1.0
-    nll = (torch.log(2 * scale)[:, None, None] + z.abs()).sum(-1)
-    usable = inside & keep[:, None, None, :, None]
-    min_nll = torch.where(usable, nll, torch.full_like(nll, torch.inf)).flatten(2).amin(dim=-1)
+    # Uncertain map collision: (B, K, M, E, P) ellipse membership and NLL, one axis at a time.
+    # Contiguous per-axis copies: broadcasting strided coordinate slices is several times slower on CPU.
+    sx, sy = (samples[..., i].contiguous()[:, :, :, None, None] for i in (0, 1))
+    mx, my = (mu[..., i].contiguous()[:, None, None] for i in (0, 1))
+    ibx, iby = ((1.0 / scale[..., i]).contiguous()[:, None, None] for i in (0, 1))
+    zx, zy = (sx - mx) * ibx, (sy - my) * iby
+    usable = (zx * zx + zy * zy <= 1.0) & keep[:, None, None, :, None]
+    nll = torch.log(2 * scale).sum(-1)[:, None, None] + zx.abs() + zy.abs()
+    min_nll = nll.masked_fill(~usable, torch.inf).flatten(2).amin(dim=-1)
     collision = (min_nll < config.vector_nll_threshold).to(trajectories.dtype)
 
     # Deterministic crossings per boundary element: segment intersection or a near pass.
@@ -100,7 +111,8 @@ def vector_violations(
     crosses = _segments_intersect(
         p1[:, :, :, None, None], p2[:, :, :, None, None], a[:, None, None], c[:, None, None]
     ).any(dim=(2, 4))  # (B, K, E)
-    dist = _point_segment_distance(samples[:, :, :, None, None], a[:, None, None], c[:, None, None])
-    near = dist.amin(dim=(2, 4)) < config.vector_crossing_distance  # (B, K, E)
-    crossed = (crosses | near) & keep[:, None, :]
+    crossed = crosses
+    if config.vector_crossing_distance > 0:
+        crossed = crossed | _near_segments(samples, a, c, config.vector_crossing_distance)
+    crossed = crossed & keep[:, None, :]
     return crossed.sum(dim=-1).to(trajectories.dtype) + collision
