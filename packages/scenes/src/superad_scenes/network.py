@@ -61,6 +61,8 @@ ROAD_LENGTH = 420.0
 ROAD_EGO_S = 150.0
 JUNCTION_ARM = 160.0
 _STEP = 2.0
+KERB = 0.6
+"""Paved margin (m) between the outer lane line and the kerb, part of the roadblock (as in nuPlan)."""
 
 
 def _ref_line(curvature: tuple[float, float]) -> np.ndarray:
@@ -157,7 +159,8 @@ def build_road(spec: NetworkSpec, rng: np.random.Generator) -> RoadMap:
         if two_way:
             lanes[ids[0]].left_marking = "double"
         fwd_ids[tag] = ids
-        roadblocks[f"rb_f{tag}"] = Roadblock(f"rb_f{tag}", ids, _strip(seg, left_edge, left_edge - n * w))
+        top = left_edge if two_way else left_edge + KERB
+        roadblocks[f"rb_f{tag}"] = Roadblock(f"rb_f{tag}", ids, _strip(seg, top, left_edge - n * w - KERB))
     if spec.transition != "none":
         seg = span(t0, t1)
         u = _smoothstep((s_ref - t0) / (t1 - t0))
@@ -179,7 +182,8 @@ def build_road(spec: NetworkSpec, rng: np.random.Generator) -> RoadMap:
             _link(lanes, cid, fwd_ids["B"][j])
             ids.append(cid)
         n_max = max(n_a, n_b)
-        roadblocks["rbc_f"] = Roadblock("rbc_f", ids, _strip(seg, left_edge, left_edge - n_max * w), True)
+        top = left_edge if two_way else left_edge + KERB
+        roadblocks["rbc_f"] = Roadblock("rbc_f", ids, _strip(seg, top, left_edge - n_max * w - KERB), True)
         for lid in ids:
             lanes[lid].left_marking = "double" if two_way and lanes[lid].centerline is not None else "none"
     bwd_ids: list[str] = []
@@ -193,12 +197,12 @@ def build_road(spec: NetworkSpec, rng: np.random.Generator) -> RoadMap:
             bwd_ids.append(lid)
         _set_neighbors(lanes, bwd_ids)
         lanes[bwd_ids[0]].left_marking = "double"
-        roadblocks["rb_b"] = Roadblock("rb_b", bwd_ids, _strip(ref, spec.lanes_backward * w, 0.0))
+        roadblocks["rb_b"] = Roadblock("rb_b", bwd_ids, _strip(ref, spec.lanes_backward * w + KERB, 0.0))
 
     # Kerb offsets per side (left = beyond the oncoming lanes, right = beyond the forward lanes).
     n_right = max(n_a, n_b)
-    right_kerb = left_edge - n_right * w
-    left_kerb = spec.lanes_backward * w if two_way else left_edge
+    right_kerb = left_edge - n_right * w - KERB
+    left_kerb = (spec.lanes_backward * w if two_way else left_edge) + KERB
     if spec.shoulder > 0:
         areas.append(Area("carpark_r", "carpark", _strip(ref, right_kerb, right_kerb - spec.shoulder)))
         right_kerb -= spec.shoulder
@@ -295,26 +299,30 @@ def build_junction(spec: NetworkSpec, rng: np.random.Generator) -> RoadMap:
         _set_neighbors(lanes, ins)
         lanes[outs[0]].left_marking = lanes[ins[0]].left_marking = "double"
         arm_out[a], arm_in[a] = outs, ins
-        roadblocks[f"rb_a{a}_out"] = Roadblock(f"rb_a{a}_out", outs, _strip(ref, 0.0, -half))
-        roadblocks[f"rb_a{a}_in"] = Roadblock(f"rb_a{a}_in", ins, _strip(ref, half, 0.0)[::-1].copy())
+        roadblocks[f"rb_a{a}_out"] = Roadblock(f"rb_a{a}_out", outs, _strip(ref, 0.0, -half - KERB))
+        roadblocks[f"rb_a{a}_in"] = Roadblock(f"rb_a{a}_in", ins, _strip(ref, half + KERB, 0.0)[::-1].copy())
         ww = spec.walkway_width
         areas.append(
-            Area(f"walk_a{a}_r", "walkway", _strip(ref, -half - gap, -half - gap - ww),
-                 offset_polyline(ref, -half - gap - ww / 2))
+            Area(f"walk_a{a}_r", "walkway", _strip(ref, -half - KERB - gap, -half - KERB - gap - ww),
+                 offset_polyline(ref, -half - KERB - gap - ww / 2))
         )  # fmt: skip
         areas.append(
-            Area(f"walk_a{a}_l", "walkway", _strip(ref, half + gap + ww, half + gap),
-                 offset_polyline(ref, half + gap + ww / 2))
+            Area(f"walk_a{a}_l", "walkway", _strip(ref, half + KERB + gap + ww, half + KERB + gap),
+                 offset_polyline(ref, half + KERB + gap + ww / 2))
         )  # fmt: skip
         # Crosswalk across the arm, just outside the intersection box.
         cw = np.array([u * (radius + 0.5), u * (radius + 4.5)])
         nrm = np.array([-u[1], u[0]])
         c_mid = u * (radius + 2.5)
-        axis = np.array([c_mid + nrm * (half + gap + ww / 2), c_mid - nrm * (half + gap + ww / 2)])
-        areas.append(Area(f"crosswalk_a{a}", "crosswalk", _strip(cw, half + gap, -half - gap), axis))
+        axis = np.array(
+            [c_mid + nrm * (half + KERB + gap + ww / 2), c_mid - nrm * (half + KERB + gap + ww / 2)]
+        )
+        areas.append(
+            Area(f"crosswalk_a{a}", "crosswalk", _strip(cw, half + KERB + gap, -half - KERB - gap), axis)
+        )
         mouths += [
-            u * radius + nrm * (half + gap + spec.walkway_width),
-            u * radius - nrm * (half + gap + spec.walkway_width),
+            u * radius + nrm * (half + KERB + gap + spec.walkway_width),
+            u * radius - nrm * (half + KERB + gap + spec.walkway_width),
         ]
     # Intersection: the convex hull of the arm mouths (angle-sorted mouth corners).
     mouths = np.array(mouths)

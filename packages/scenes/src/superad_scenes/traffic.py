@@ -345,7 +345,8 @@ class Simulation:
     def _crosswalk_busy(self) -> list[bool]:
         if not self.index.crosswalks or not self.pedestrians:
             return [False] * len(self.index.crosswalks)
-        st = np.array([p.state(self.t)[:2] for p in self.pedestrians])
+        # Busy if someone is on it or will step onto it within 3 s, so drivers slow down in time.
+        st = np.array([p.state(self.t + tau)[:2] for p in self.pedestrians for tau in (0.0, 1.0, 2.0, 3.0)])
         return [bool(_inside(ring, st[:, 0], st[:, 1]).any()) for ring in self.index.crosswalks]
 
     def _lead(self, i: int, occ, busy, horizon: float = 90.0) -> tuple[float, float]:
@@ -384,8 +385,15 @@ class Simulation:
                 stop = start - STOP_LINE_BACK
                 gap = stop - front
                 if gap > -0.5 and status != GREEN:
-                    can_stop = gap > veh.v**2 / (2 * 3.0) or status == RED
-                    if (status == RED or (status == YELLOW and can_stop)) and gap < best_gap:
+                    stop_here = status == RED
+                    if status == YELLOW:
+                        # Go only if the connector is cleared before red; else stop if that is possible.
+                        remaining = light.green + light.yellow - (self.t + light.offset) % light.cycle
+                        clear = (gap + STOP_LINE_BACK + self.map.lanes[lid].length + veh.length) / max(
+                            veh.v, 0.5
+                        )
+                        stop_here = clear > remaining and gap > veh.v**2 / (2 * 4.5)
+                    if stop_here and gap < best_gap:
                         best_gap, best_v = max(gap, 0.0), 0.0
             if lid in self.index.conflicts and not veh.ignore_yield:
                 gap = self._yield_gap(veh, k, occ)
