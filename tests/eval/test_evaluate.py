@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from pathlib import Path
 
@@ -279,3 +280,19 @@ def test_cli_score_and_baseline(tmp_path: Path, capsys: pytest.CaptureFixture[st
     )
     assert rc == 2
     assert "ghost" in capsys.readouterr().err
+
+
+def test_attached_pdm_references_round_trip_and_give_identical_scores(tmp_path: Path) -> None:
+    from superad_eval import attach_pdm_references, load_scoring_scenes
+
+    scenes = demo_scenes(3, seed=5, n_agents=10)
+    with_ref = attach_pdm_references(scenes)
+    assert all(s.pdm_reference is not None and s.pdm_reference.shape == (51, 3) for s in with_ref.values())
+    save_scoring_scenes(tmp_path / "s.npz", with_ref)
+    back = load_scoring_scenes(tmp_path / "s.npz")
+    for t in scenes:
+        np.testing.assert_array_equal(back[t].pdm_reference, with_ref[t].pdm_reference)
+    a, b = run_baseline("constant-velocity", scenes), run_baseline("constant-velocity", back)
+    assert [r.score for r in a.tokens.values()] == [r.score for r in b.tokens.values()]
+    with pytest.raises(ValueError, match="pdm_reference"):
+        dataclasses.replace(scenes["demo-00000"], pdm_reference=np.zeros((10, 3)))

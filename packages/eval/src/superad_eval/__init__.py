@@ -2,6 +2,15 @@
 
 from __future__ import annotations
 
+from superad_eval.config import PDMClosedConfig, Protocol, ScorerConfig, SimulatorConfig, VehicleParameters
+from superad_eval.evaluate import (
+    EvaluationResult,
+    TokenResult,
+    attach_pdm_references,
+    run_baseline,
+    score_scenes,
+    stage_two_weights,
+)
 from superad_eval.io import (
     load_predictions,
     load_scoring_dir,
@@ -9,11 +18,27 @@ from superad_eval.io import (
     save_predictions,
     save_scoring_scenes,
 )
+from superad_eval.results import ResultsTable
+from superad_eval.scene_evaluator import SceneEvaluator, SceneScore
 from superad_eval.types import MapLayer, MapPolygon, ScoringScene, Trajectory
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "EvaluationResult",
+    "PDMClosedConfig",
+    "Protocol",
+    "ResultsTable",
+    "SceneEvaluator",
+    "SceneScore",
+    "ScorerConfig",
+    "SimulatorConfig",
+    "TokenResult",
+    "VehicleParameters",
+    "attach_pdm_references",
+    "run_baseline",
+    "score_scenes",
+    "stage_two_weights",
     "MapLayer",
     "MapPolygon",
     "ScoringScene",

@@ -13,7 +13,7 @@ import time
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -389,6 +389,35 @@ def _aggregate(
         _mean_rows(rows, keys),
         {k: _mean_rows(v, keys) for k, v in by_type.items()},
     )
+
+
+def _reference_job(args: tuple[list[ScoringScene], EvaluationSettings]) -> list[np.ndarray]:
+    scenes, settings = args
+    return [
+        SceneEvaluator(s, Protocol.EPDMS, False, settings.scorer, settings.pdm_closed).pdm_closed_poses
+        for s in scenes
+    ]
+
+
+def attach_pdm_references(
+    scenes: Mapping[str, ScoringScene], *, workers: int = 1, config: ScorerConfig | None = None
+) -> dict[str, ScoringScene]:
+    """The scenes with their PDM-Closed EPDMS reference planned once and stored in `pdm_reference`.
+
+    Scoring such scenes skips planning (NAVSIM likewise plans PDM-Closed at metric-caching time); a
+    scenes cache can store them via `save_scoring_scenes`.
+    """
+    settings = EvaluationSettings(scorer=config or ScorerConfig())
+    items = [s for s in scenes.values() if s.pdm_reference is None]
+    if workers > 1 and len(items) > 1:
+        chunk = max(1, len(items) // (4 * workers))
+        parts = [items[i : i + chunk] for i in range(0, len(items), chunk)]
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            refs = [r for rs in pool.map(_reference_job, [(c, settings) for c in parts]) for r in rs]
+    else:
+        refs = _reference_job((items, settings))
+    done = {s.token: replace(s, pdm_reference=r) for s, r in zip(items, refs)}
+    return {t: done.get(t, s) for t, s in scenes.items()}
 
 
 def _is_two_stage(split: str | None, scenes: Mapping[str, ScoringScene], tokens: Sequence[str]) -> bool:

@@ -8,8 +8,8 @@ Scoring-scene file (`format = "superad-eval/scoring-scenes"`, version 1): the he
 its scalar and string fields (token, log_name, timestamp_s, stage, parent_token, previous_token,
 scenario_type, route ids, object ids / types, traffic-light ids, map ids / layers / parent ids); the
 arrays of scene i are stored under `"<i>/<field>"` (ego_state, past_ego_states, past_times_s,
-human_trajectory (absent when None), centerline, object_boxes, object_velocities, object_present,
-traffic_light_red, map_exterior + map_exterior_offsets (concatenated rings, M + 1 offsets),
+human_trajectory and pdm_reference (absent when None), centerline, object_boxes, object_velocities,
+object_present, traffic_light_red, map_exterior + map_exterior_offsets (concatenated rings, M + 1 offsets),
 map_centerline + map_centerline_offsets (empty span = no centerline), map_speed_limit).
 
 Predictions file (`format = "superad-eval/predictions"`, version 1): `tokens` (N,) unicode scene
@@ -121,6 +121,8 @@ def save_scoring_scenes(
         arrays[pre + "past_times_s"] = s.past_times_s
         if s.human_trajectory is not None:
             arrays[pre + "human_trajectory"] = s.human_trajectory.poses
+        if s.pdm_reference is not None:
+            arrays[pre + "pdm_reference"] = s.pdm_reference
         arrays[pre + "centerline"] = s.centerline
         arrays[pre + "object_boxes"] = s.object_boxes
         arrays[pre + "object_velocities"] = s.object_velocities
@@ -187,6 +189,7 @@ def _scene_from_file(path: Path, i: int, h: dict, arrays: dict[str, np.ndarray])
         stage=h["stage"],
         parent_token=h["parent_token"],
         scenario_type=h["scenario_type"],
+        pdm_reference=arrays.get(pre + "pdm_reference"),
     )
 
 

@@ -89,7 +89,10 @@ class SceneEvaluator:
 
     @cached_property
     def pdm_closed_poses(self) -> np.ndarray:
-        """PDM-Closed's trajectory: global rear-axle poses (51, 3) at 0.1 s from t = 0."""
+        """PDM-Closed's trajectory: global rear-axle poses (51, 3) at 0.1 s from t = 0 (the scene's stored
+        `pdm_reference` when present and scoring EPDMS)."""
+        if self.scene.pdm_reference is not None and self.protocol == Protocol.EPDMS:
+            return self.scene.pdm_reference
         return pdm_closed_reference(self.scene, self.scene_map, self.cfg, self.protocol, self.pdm_cfg)
 
     def pdm_closed_trajectory(self) -> Trajectory:

@@ -208,6 +208,10 @@ class ScoringScene:
     this scene's start position (`ego_state[:2]`) for the Gaussian stage-2 weight."""
     scenario_type: str = ""
     """Free-form scenario tag for per-type breakdowns (e.g. 'lane_follow', 'unprotected_left')."""
+    pdm_reference: np.ndarray | None = None
+    """Optional float64 (K, 3), K >= 41: the precomputed PDM-Closed trajectory for EPDMS, global rear-axle
+    poses at 0.1 s from t = 0 (NAVSIM's metric-cache `trajectory`; see
+    `superad_eval.attach_pdm_references`). None: the evaluator plans it on the fly."""
 
     def __post_init__(self) -> None:
         owner = f"ScoringScene {self.token!r}"
@@ -299,6 +303,13 @@ class ScoringScene:
         red.setflags(write=False)
         object.__setattr__(self, "traffic_light_lane_ids", tl_ids)
         object.__setattr__(self, "traffic_light_red", red)
+        if self.pdm_reference is not None:
+            ref = _as_float_array(self.pdm_reference, "pdm_reference", (None, 3), owner)
+            if ref.shape[0] < 41:
+                raise ValueError(
+                    f"{owner}: field 'pdm_reference' needs >= 41 poses at 0.1 s, got {ref.shape[0]}"
+                )
+            object.__setattr__(self, "pdm_reference", ref)
         if self.stage not in (1, 2):
             raise ValueError(f"{owner}: field 'stage' must be 1 or 2, got {self.stage!r}")
         if self.stage == 2 and not self.parent_token:
