@@ -264,7 +264,14 @@ def run_sweep(
         plan.study_name, parent, complete=False, summary=summary, wall_s=time.monotonic() - t0
     )
     if summary.done == summary.total and not summary.failed:
-        result.table, result.table_text, result.artifacts = publish(study, plan, parent)
+        # Every invocation on the study gets here at the end; the lock and the table hash make the first
+        # one publish and the others find the same table already logged.
+        lock = StudyLock(plan.storage_url, plan.study_name)
+        try:
+            with lock:
+                result.table, result.table_text, result.artifacts = publish(study, plan, parent)
+        finally:
+            lock.dispose()
         result.complete = True
         finish_parent(plan, parent, "FINISHED")
     else:
