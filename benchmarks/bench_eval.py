@@ -10,6 +10,9 @@ by a constant-velocity agent. Reported per core (one process, OMP_NUM_THREADS=1 
 - `pdm_closed_reference`: building that reference (15 IDM proposals simulated and scored);
 - `epdms_end_to_end`: `score_scenes` from scratch (both of the above).
 
+Scenes are processed in batches of `BATCH_SCENES` as `score_scenes` does (their simulations share one
+vectorised LQR/bicycle run).
+
 The split attributes CPU time to simulation (LQR + bicycle), comfort (HC + EC Savitzky-Golay) and
 geometry (everything else: map queries, collisions, TTC, areas, progress). Times are process CPU time,
 so other load on the machine inflates them less than wall time would.
@@ -28,9 +31,9 @@ import superad_eval.evaluate as evaluate_mod
 import superad_eval.scene_evaluator as scene_evaluator_mod
 import superad_eval.scorer as scorer_mod
 from superad_eval.agents import constant_velocity_trajectory
-from superad_eval.evaluate import EvaluationSettings, _aggregate, score_scenes
+from superad_eval.evaluate import BATCH_SCENES, EvaluationSettings, _aggregate, score_scenes
 from superad_eval.handbuilt import demo_scenes
-from superad_eval.scene_evaluator import SceneEvaluator
+from superad_eval.scene_evaluator import SceneEvaluator, evaluate_batch, plan_pdm_closed_batch
 
 
 class _Timed:
@@ -67,22 +70,23 @@ def run(n_scenes: int, n_agents: int, seed: int) -> dict[str, object]:
     result = score_scenes(scenes, preds)
     end_to_end = time.process_time() - t0
 
-    evaluators = {t: SceneEvaluator(s) for t, s in scenes.items()}
+    evaluators = [SceneEvaluator(s) for s in scenes.values()]
+    chunks = [evaluators[i : i + BATCH_SCENES] for i in range(0, len(evaluators), BATCH_SCENES)]
     t0 = time.process_time()
-    for ev in evaluators.values():
-        _ = ev.pdm_closed_poses, ev.scene_map
+    for c in chunks:
+        plan_pdm_closed_batch(c)
     reference = time.process_time() - t0
 
     _Timed.totals = {}
     settings = EvaluationSettings()
     with (
-        _Timed(scene_evaluator_mod, "simulate", "simulation"),
+        _Timed(scene_evaluator_mod, "simulate_many", "simulation"),
         _Timed(scene_evaluator_mod, "padded_history_comfort", "comfort"),
         _Timed(evaluate_mod, "extended_comfort", "comfort"),
         _Timed(scorer_mod, "comfort_v1", "comfort"),
     ):
         t0 = time.process_time()
-        scores = [evaluators[t].evaluate(preds[t]) for t in scenes]
+        scores = [sc for c in chunks for sc in evaluate_batch(c, [preds[ev.scene.token] for ev in c])]
         cached_result = _aggregate(scenes, scores, settings, two_stage=False)
         cached = time.process_time() - t0
     split = dict(_Timed.totals)

@@ -296,3 +296,23 @@ def test_attached_pdm_references_round_trip_and_give_identical_scores(tmp_path: 
     assert [r.score for r in a.tokens.values()] == [r.score for r in b.tokens.values()]
     with pytest.raises(ValueError, match="pdm_reference"):
         dataclasses.replace(scenes["demo-00000"], pdm_reference=np.zeros((10, 3)))
+
+
+def test_batched_evaluation_equals_one_scene_at_a_time() -> None:
+    from superad_eval.scene_evaluator import evaluate_batch
+
+    scenes = demo_scenes(5, seed=7, n_agents=20)
+    trajs = [
+        straight_trajectory(7.0),
+        straight_trajectory(9.0, 0.5),
+        _swerve(),
+        straight_trajectory(3.0),
+        _swerve(),
+    ]
+    single = [SceneEvaluator(s).evaluate(t) for s, t in zip(scenes.values(), trajs)]
+    batch = evaluate_batch([SceneEvaluator(s) for s in scenes.values()], trajs)
+    for a, b in zip(single, batch):
+        assert a.token == b.token
+        for k in V2:
+            assert a.metrics[k] == pytest.approx(b.metrics[k], abs=1e-9), (a.token, k)
+        np.testing.assert_allclose(a.states, b.states, atol=1e-9)

@@ -21,7 +21,7 @@ from superad_eval.agents import AGENTS, agent_trajectory
 from superad_eval.comfort import extended_comfort
 from superad_eval.config import PDMClosedConfig, Protocol, ScorerConfig
 from superad_eval.results import V1_COLUMNS, V2_COLUMNS, ResultsTable, stack_rows
-from superad_eval.scene_evaluator import SceneEvaluator, SceneScore
+from superad_eval.scene_evaluator import SceneEvaluator, SceneScore, evaluate_batch, plan_pdm_closed_batch
 from superad_eval.scorer import weighted_v2
 from superad_eval.types import ScoringScene, Trajectory
 
@@ -29,6 +29,8 @@ from superad_eval.types import ScoringScene, Trajectory
 TWO_STAGE_SPLITS = frozenset(
     {"navhard", "navhard_two_stage", "navsafe", "navsafe_two_stage", "warmup_two_stage"}
 )
+#: Scenes simulated together in one batch (per worker task).
+BATCH_SCENES = 32
 #: Largest frame gap NAVSIM pairs for one-stage EC, s.
 EC_MAX_GAP = 0.55
 
@@ -137,15 +139,15 @@ def _score_job(
     args: tuple[list[tuple[ScoringScene, Trajectory | None]], str | None, EvaluationSettings],
 ) -> list[SceneScore]:
     jobs, agent, settings = args
-    out = []
-    for scene, traj in jobs:
-        ev = SceneEvaluator(
-            scene, settings.protocol, settings.human_filter, settings.scorer, settings.pdm_closed
-        )
-        if traj is None:
-            traj = agent_trajectory(agent or "", ev)
-        out.append(ev.evaluate(traj))
-    return out
+    evs = [
+        SceneEvaluator(scene, settings.protocol, settings.human_filter, settings.scorer, settings.pdm_closed)
+        for scene, _ in jobs
+    ]
+    plan_pdm_closed_batch(evs)
+    trajs = [
+        traj if traj is not None else agent_trajectory(agent or "", ev) for ev, (_, traj) in zip(evs, jobs)
+    ]
+    return evaluate_batch(evs, trajs)
 
 
 class _Progress:
@@ -182,14 +184,15 @@ def _run_jobs(
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     bar = _Progress(len(jobs), progress)
-    if workers == 1 or len(jobs) <= 1:
-        out = []
-        for j in jobs:
-            out.extend(_score_job(([j], agent, settings)))
-            bar.update(1)
-        return out
-    chunk = max(1, min(32, len(jobs) // (4 * workers) or 1))
+    # Scenes are scored in chunks so their simulations share one batch (see evaluate_batch).
+    chunk = max(1, min(BATCH_SCENES, -(-len(jobs) // workers)))
     chunks = [jobs[i : i + chunk] for i in range(0, len(jobs), chunk)]
+    if workers == 1 or len(chunks) <= 1:
+        out = []
+        for c in chunks:
+            out.extend(_score_job((c, agent, settings)))
+            bar.update(len(c))
+        return out
     out = []
     with ProcessPoolExecutor(max_workers=workers) as pool:
         for res in pool.map(_score_job, [(c, agent, settings) for c in chunks]):
@@ -255,7 +258,8 @@ def _one_stage(
             toks.sort(key=lambda t: scenes[t].timestamp_s)
             for prev, now in zip(toks, toks[1:]):
                 gap = scenes[now].timestamp_s - scenes[prev].timestamp_s
-                if 0.0 < gap <= EC_MAX_GAP and gap < EC_MAX_GAP:
+                # NAVSIM pairs |gap| <= 0.55 s and then asserts 0 < gap < 0.55; exactly 0.55 is left unpaired.
+                if 0.0 < gap < EC_MAX_GAP:
                     ec[now] = _ec(by_token[now], by_token[prev], gap, settings)
     return _finalise(scenes, by_token, ec, settings)
 

@@ -10,6 +10,8 @@ its (unsimulated) IDM poses are the reference trajectory.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import shapely
 
@@ -69,7 +71,7 @@ def _lead_candidates(
             on = shapely.distance(line, polys) <= half_width
             on_idx = (idx[0][on], idx[1][on])
             if len(on_idx[0]):
-                s_corners = shapely.line_locate_point(line, shapely.points(obs.corners[on_idx]))
+                s_corners = path.project(obs.corners[on_idx])
                 first = s_corners.min(axis=-1)
                 start[on_idx] = first
                 h = path.interpolate(first)[:, 2]
@@ -79,8 +81,7 @@ def _lead_candidates(
     red_start = np.full((t, r), np.inf)
     for k, g in enumerate(obs.red_geoms):
         if shapely.distance(line, g) <= half_width:
-            ring = shapely.points(shapely.get_coordinates(g))
-            red_start[obs.red_active[:, k], k] = shapely.line_locate_point(line, ring).min()
+            red_start[obs.red_active[:, k], k] = path.project(shapely.get_coordinates(g)).min()
     return np.concatenate([start, red_start], axis=1), np.concatenate([speed, np.zeros((t, r))], axis=1)
 
 
@@ -144,6 +145,52 @@ def idm_rollouts(
     return out
 
 
+@dataclass(frozen=True)
+class PDMClosedCandidates:
+    """PDM-Closed's proposals for one scene before simulation, and what selecting among them needs."""
+
+    proposals: np.ndarray
+    """float64 (15, num_poses + 1, 3): global rear-axle IDM poses at 0.1 s."""
+    observation: ScoringObservation
+    """The constant-velocity forecast over the scored horizon (41 frames)."""
+
+
+def pdm_closed_candidates(
+    scene: ScoringScene, scene_map: SceneMap, scorer_cfg: ScorerConfig, cfg: PDMClosedConfig | None = None
+) -> PDMClosedCandidates:
+    """The IDM proposals of a scene and the forecast they are scored against."""
+    cfg = cfg or PDMClosedConfig()
+    sim_cfg = scorer_cfg.simulator
+    obs = constant_velocity_observation(scene, scene_map, num_steps=cfg.num_poses, dt=sim_cfg.dt)
+    proposals = idm_rollouts(scene, scene_map, obs, cfg, scorer_cfg)
+    n1 = sim_cfg.num_steps + 1
+    short = ScoringObservation(
+        **{
+            **obs.__dict__,
+            "corners": obs.corners[:n1],
+            "centers": obs.centers[:n1],
+            "radius": obs.radius[:n1],
+            "present": obs.present[:n1],
+            "velocities": obs.velocities[:n1],
+            "red_active": obs.red_active[:n1],
+        }
+    )
+    return PDMClosedCandidates(proposals, short)
+
+
+def select_proposal(
+    candidates: PDMClosedCandidates,
+    states: np.ndarray,
+    scene_map: SceneMap,
+    scorer_cfg: ScorerConfig,
+    protocol: Protocol = Protocol.EPDMS,
+) -> np.ndarray:
+    """The best-scoring proposal's poses (num_poses + 1, 3), given its simulated states (15, 41, 11);
+    ties go to the first (centerline, slowest)."""
+    scores = score_proposals(states, scene_map, candidates.observation, scorer_cfg, protocol)["pdm_score"]
+    return candidates.proposals[int(np.argmax(scores))]
+
+
 def pdm_closed_reference(
     scene: ScoringScene,
     scene_map: SceneMap,
@@ -152,22 +199,7 @@ def pdm_closed_reference(
     cfg: PDMClosedConfig | None = None,
 ) -> np.ndarray:
     """PDM-Closed's chosen trajectory: global rear-axle poses (num_poses + 1, 3) at 0.1 s from t = 0."""
-    cfg = cfg or PDMClosedConfig()
-    sim_cfg = scorer_cfg.simulator
-    obs = constant_velocity_observation(scene, scene_map, num_steps=cfg.num_poses, dt=sim_cfg.dt)
-    proposals = idm_rollouts(scene, scene_map, obs, cfg, scorer_cfg)
-    n = sim_cfg.num_steps
-    states = simulate(proposals[:, : n + 1], scene.ego_state, sim_cfg, scorer_cfg.vehicle)
-    short = ScoringObservation(
-        **{
-            **obs.__dict__,
-            "corners": obs.corners[: n + 1],
-            "centers": obs.centers[: n + 1],
-            "radius": obs.radius[: n + 1],
-            "present": obs.present[: n + 1],
-            "velocities": obs.velocities[: n + 1],
-            "red_active": obs.red_active[: n + 1],
-        }
-    )
-    scores = score_proposals(states, scene_map, short, scorer_cfg, protocol)["pdm_score"]
-    return proposals[int(np.argmax(scores))]
+    cand = pdm_closed_candidates(scene, scene_map, scorer_cfg, cfg)
+    n1 = scorer_cfg.simulator.num_steps + 1
+    states = simulate(cand.proposals[:, :n1], scene.ego_state, scorer_cfg.simulator, scorer_cfg.vehicle)
+    return select_proposal(cand, states, scene_map, scorer_cfg, protocol)

@@ -7,6 +7,7 @@ trajectories for the same scene reuse it.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -16,7 +17,7 @@ from superad_eval.config import PDMClosedConfig, Protocol, ScorerConfig
 from superad_eval.geometry import global_to_relative, relative_to_global
 from superad_eval.interpolation import interpolate_history, reference_from_trajectory
 from superad_eval.observation import ScoringObservation, log_replay_observation
-from superad_eval.pdm_closed import pdm_closed_reference
+from superad_eval.pdm_closed import pdm_closed_candidates, pdm_closed_reference, select_proposal
 from superad_eval.scene_map import SceneMap
 from superad_eval.scorer import (
     V1_METRICS,
@@ -26,7 +27,7 @@ from superad_eval.scorer import (
     padded_history_comfort,
     proposal_metrics,
 )
-from superad_eval.simulation import simulate
+from superad_eval.simulation import simulate, simulate_many
 from superad_eval.types import TRAJECTORY_POSES, ScoringScene, Trajectory
 
 
@@ -87,11 +88,15 @@ class SceneEvaluator:
         out[:, :7] = h
         return out
 
+    def has_stored_reference(self) -> bool:
+        """Whether the scene carries a precomputed PDM-Closed reference usable for this protocol."""
+        return self.scene.pdm_reference is not None and self.protocol == Protocol.EPDMS
+
     @cached_property
     def pdm_closed_poses(self) -> np.ndarray:
         """PDM-Closed's trajectory: global rear-axle poses (51, 3) at 0.1 s from t = 0 (the scene's stored
         `pdm_reference` when present and scoring EPDMS)."""
-        if self.scene.pdm_reference is not None and self.protocol == Protocol.EPDMS:
+        if self.has_stored_reference():
             return self.scene.pdm_reference
         return pdm_closed_reference(self.scene, self.scene_map, self.cfg, self.protocol, self.pdm_cfg)
 
@@ -129,14 +134,9 @@ class SceneEvaluator:
     def _needs_human(self) -> bool:
         return self.human_filter and self.protocol == Protocol.EPDMS and not self.scene.synthetic
 
-    def evaluate(self, trajectory: Trajectory) -> SceneScore:
-        """Sub-metrics of `trajectory` against PDM-Closed (proposal 0) and, for stage-1 v2 scenes, the
-        human filter. EC is not included (it needs the neighbouring frame).
-
-        PDM-Closed, the prediction and (once per scene) the human are simulated and measured in one
-        batch; EP is then normalised within {PDM-Closed, prediction} and for the human alone, exactly
-        as NAVSIM's separate calls do.
-        """
+    def _references(self, trajectory: Trajectory) -> np.ndarray:
+        """Reference poses (2 or 3, 41, 3) to simulate: PDM-Closed, the prediction and, the first time a
+        stage-1 v2 scene is evaluated with the filter, the human."""
         if not isinstance(trajectory, Trajectory):
             raise TypeError(
                 f"scene {self.scene.token!r}: expected a Trajectory, got {type(trajectory).__name__}"
@@ -144,12 +144,23 @@ class SceneEvaluator:
         sim = self.cfg.simulator
         n = sim.num_steps
         refs = [self.pdm_closed_poses[: n + 1], reference_from_trajectory(self.scene, trajectory, n, sim.dt)]
-        human_now = self._needs_human() and "human_metrics" not in self.__dict__
-        if human_now:
+        if self._needs_human() and "human_metrics" not in self.__dict__:
             refs.append(self._human_reference())
-        states = self._simulate(np.stack(refs))
+        return np.stack(refs)
+
+    def evaluate(self, trajectory: Trajectory) -> SceneScore:
+        """Sub-metrics of `trajectory` against PDM-Closed (proposal 0) and, for stage-1 v2 scenes, the
+        human filter. EC is not included (it needs the neighbouring frame)."""
+        return self._finish(trajectory, self._simulate(self._references(trajectory)))
+
+    def _finish(self, trajectory: Trajectory, states: np.ndarray) -> SceneScore:
+        """Score simulated states (2 or 3, 41, 11) of `_references(trajectory)`.
+
+        PDM-Closed, the prediction and the human are measured in one batch; EP is then normalised within
+        {PDM-Closed, prediction} and for the human alone, exactly as NAVSIM's separate calls do.
+        """
         raw_all = proposal_metrics(states, self.scene_map, self.observation, self.cfg, self.protocol)
-        if human_now:
+        if len(states) == 3:
             self.__dict__["human_metrics"] = self._human_from(states, raw_all)
         pair = {k: v[:2] for k, v in raw_all.items()}
         hc = None
@@ -174,3 +185,42 @@ class SceneEvaluator:
             endpoint=endpoint,
             progress=float(m["progress"][1]),
         )
+
+
+def plan_pdm_closed_batch(evaluators: Sequence[SceneEvaluator]) -> None:
+    """Plan PDM-Closed for every evaluator that lacks it, simulating all their proposals in one batch."""
+    todo = [
+        ev for ev in evaluators if "pdm_closed_poses" not in ev.__dict__ and not ev.has_stored_reference()
+    ]
+    if not todo:
+        return
+    cands = [pdm_closed_candidates(ev.scene, ev.scene_map, ev.cfg, ev.pdm_cfg) for ev in todo]
+    n1 = todo[0].cfg.simulator.num_steps + 1
+    states = simulate_many(
+        [c.proposals[:, :n1] for c in cands],
+        [ev.scene.ego_state for ev in todo],
+        todo[0].cfg.simulator,
+        todo[0].cfg.vehicle,
+    )
+    for ev, cand, st in zip(todo, cands, states):
+        ev.__dict__["pdm_closed_poses"] = select_proposal(cand, st, ev.scene_map, ev.cfg, ev.protocol)
+
+
+def evaluate_batch(
+    evaluators: Sequence[SceneEvaluator], trajectories: Sequence[Trajectory]
+) -> list[SceneScore]:
+    """`SceneEvaluator.evaluate` for many scenes with every simulation batched (identical results).
+
+    All evaluators must share one scorer configuration.
+    """
+    if len(evaluators) != len(trajectories):
+        raise ValueError(f"evaluate_batch: {len(evaluators)} evaluators for {len(trajectories)} trajectories")
+    if not evaluators:
+        return []
+    cfg = evaluators[0].cfg
+    if any(ev.cfg != cfg for ev in evaluators):
+        raise ValueError("evaluate_batch: evaluators must share one ScorerConfig")
+    plan_pdm_closed_batch(evaluators)
+    refs = [ev._references(t) for ev, t in zip(evaluators, trajectories)]
+    states = simulate_many(refs, [ev.scene.ego_state for ev in evaluators], cfg.simulator, cfg.vehicle)
+    return [ev._finish(t, st) for ev, t, st in zip(evaluators, trajectories, states)]

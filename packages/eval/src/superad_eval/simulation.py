@@ -179,10 +179,12 @@ def simulate(
     cfg: SimulatorConfig | None = None,
     vehicle: VehicleParameters | None = None,
 ) -> np.ndarray:
-    """Simulated states (P, N + 1, 11) tracking reference poses (P, N + 1, 3) from one (7,) ego state.
+    """Simulated states (P, N + 1, 11) tracking reference poses (P, N + 1, 3) from the ego state(s):
+    one (7,) state shared by all rows, or (P, 7) (one per row, so several scenes share a batch).
 
     State 0 is the initial ego state; each step runs the LQR tracker (stopping controller below
-    0.2 m/s) and propagates the kinematic bicycle with first-order actuator lags (spec §9).
+    0.2 m/s) and propagates the kinematic bicycle with first-order actuator lags (spec §9). Rows
+    are independent: batching them changes no result.
     """
     cfg = cfg or SimulatorConfig()
     vehicle = vehicle or VehicleParameters()
@@ -194,7 +196,10 @@ def simulate(
     L = vehicle.wheel_base
     velocity, curvature = fit_profiles(reference, cfg)
     states = np.zeros((p, n1, 11))
-    states[:, 0] = initial_state(ego_state)
+    ego = np.asarray(ego_state, dtype=np.float64)
+    if ego.shape not in ((7,), (p, 7)):
+        raise ValueError(f"simulate: ego_state must have shape (7,) or ({p}, 7), got {ego.shape}")
+    states[:, 0, :7] = ego
     b_lon = cfg.tracking_horizon * dt
     gain_lon = b_lon * cfg.q_longitudinal / (b_lon * b_lon * cfg.q_longitudinal + cfg.r_longitudinal)
     hzn = cfg.tracking_horizon
@@ -233,3 +238,21 @@ def simulate(
         nxt[:, OMEGA] = nxt[:, VX] * np.tan(nxt[:, STEER]) / L
         nxt[:, OMEGA_DOT] = (nxt[:, OMEGA] - s[:, OMEGA]) / dt
     return states
+
+
+def simulate_many(
+    references: list[np.ndarray],
+    ego_states: list[np.ndarray],
+    cfg: SimulatorConfig | None = None,
+    vehicle: VehicleParameters | None = None,
+) -> list[np.ndarray]:
+    """`simulate` for several scenes in one batch: references[i] (P_i, N + 1, 3) from ego_states[i] (7,).
+
+    Returns the list of (P_i, N + 1, 11) states; one batch amortises the per-step numpy overhead.
+    """
+    if not references:
+        return []
+    counts = [len(r) for r in references]
+    egos = np.concatenate([np.repeat(np.asarray(e)[None], c, axis=0) for e, c in zip(ego_states, counts)])
+    states = simulate(np.concatenate(references, axis=0), egos, cfg, vehicle)
+    return np.split(states, np.cumsum(counts)[:-1])
