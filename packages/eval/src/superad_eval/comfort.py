@@ -64,6 +64,23 @@ def _within(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
     return ((x > lo) & (x < hi)).all(axis=-1)
 
 
+def _comfortable(*signals: np.ndarray) -> np.ndarray:
+    """1.0 where all six signals (lon accel, lat accel, jerk magnitude, lon jerk, yaw accel, yaw rate;
+    each (P, n)) stay strictly inside their bounds at every sample, else 0.0; shape (P,)."""
+    bounds = (
+        LON_ACCEL,
+        (-LAT_ACCEL, LAT_ACCEL),
+        (-JERK_MAGNITUDE, JERK_MAGNITUDE),
+        (-LON_JERK, LON_JERK),
+        (-YAW_ACCEL, YAW_ACCEL),
+        (-YAW_RATE, YAW_RATE),
+    )
+    ok = np.ones(signals[0].shape[0], dtype=bool)
+    for sig, (lo, hi) in zip(signals, bounds, strict=True):
+        ok &= _within(sig, lo, hi)
+    return ok.astype(np.float64)
+
+
 def _center_ax(states: np.ndarray, rear_axle_to_center: float) -> np.ndarray:
     # NAVSIM's rear-axle -> centre conversion adds d (omega^2 + omega_dot) to the x component only.
     return states[..., AX] + rear_axle_to_center * (states[..., OMEGA] ** 2 + states[..., OMEGA_DOT])
@@ -81,15 +98,7 @@ def history_comfort(states: np.ndarray, dt: float, rear_axle_to_center: float) -
     yaw = np.unwrap(states[..., HEADING], axis=-1)
     yaw_acc = _sg(yaw, 5, 3, deriv=2, delta=dt)
     yaw_rate = _sg(yaw, 5, 2, deriv=1, delta=dt)
-    ok = (
-        _within(lon_acc, *LON_ACCEL)
-        & _within(lat_acc, -LAT_ACCEL, LAT_ACCEL)
-        & _within(jerk_mag, -JERK_MAGNITUDE, JERK_MAGNITUDE)
-        & _within(lon_jerk, -LON_JERK, LON_JERK)
-        & _within(yaw_acc, -YAW_ACCEL, YAW_ACCEL)
-        & _within(yaw_rate, -YAW_RATE, YAW_RATE)
-    )
-    return ok.astype(np.float64)
+    return _comfortable(lon_acc, lat_acc, jerk_mag, lon_jerk, yaw_acc, yaw_rate)
 
 
 def comfort_v1(states: np.ndarray, dt: float) -> np.ndarray:
@@ -103,15 +112,7 @@ def comfort_v1(states: np.ndarray, dt: float) -> np.ndarray:
     yaw = np.unwrap(states[..., HEADING], axis=-1)
     yaw_acc = _sg(yaw, 5, 3, deriv=2, delta=dt)
     yaw_rate = _sg(yaw, 5, 2, deriv=1, delta=dt)
-    ok = (
-        _within(lon_acc, *LON_ACCEL)
-        & _within(lat_acc, -LAT_ACCEL, LAT_ACCEL)
-        & _within(jerk_mag, -JERK_MAGNITUDE, JERK_MAGNITUDE)
-        & _within(lon_jerk, -LON_JERK, LON_JERK)
-        & _within(yaw_acc, -YAW_ACCEL, YAW_ACCEL)
-        & _within(yaw_rate, -YAW_RATE, YAW_RATE)
-    )
-    return ok.astype(np.float64)
+    return _comfortable(lon_acc, lat_acc, jerk_mag, lon_jerk, yaw_acc, yaw_rate)
 
 
 def _ec_features(states: np.ndarray, dt: float) -> tuple[np.ndarray, ...]:

@@ -22,7 +22,7 @@ from superad_eval.comfort import extended_comfort
 from superad_eval.config import PDMClosedConfig, Protocol, ScorerConfig
 from superad_eval.results import V1_COLUMNS, V2_COLUMNS, ResultsTable, stack_rows
 from superad_eval.scene_evaluator import SceneEvaluator, SceneScore, evaluate_batch, plan_pdm_closed_batch
-from superad_eval.scorer import weighted_v2
+from superad_eval.scorer import weighted_v1, weighted_v2
 from superad_eval.types import ScoringScene, Trajectory
 
 #: Splits scored with the two-stage pseudo-closed-loop aggregation.
@@ -208,14 +208,7 @@ def _run_jobs(
 def _token_score(metrics: Mapping[str, float], ec: float, settings: EvaluationSettings) -> float:
     cfg = settings.scorer
     if settings.protocol == Protocol.PDMS:
-        w = cfg.progress_weight + cfg.ttc_weight + cfg.comfort_weight + cfg.driving_direction_weight_v1
-        weighted = (
-            cfg.progress_weight * metrics["ep"]
-            + cfg.ttc_weight * metrics["ttc"]
-            + cfg.comfort_weight * metrics["c"]
-            + cfg.driving_direction_weight_v1 * metrics["ddc"]
-        )
-        return float(metrics["nc"] * metrics["dac"] * weighted / w)
+        return float(metrics["nc"] * metrics["dac"] * weighted_v1(metrics, cfg))
     mult = metrics["nc"] * metrics["dac"] * metrics["ddc"] * metrics["tlc"]
     return float(mult * weighted_v2(metrics, cfg, ec))
 

@@ -6,6 +6,8 @@ the call (as NAVSIM: PDM-Closed + prediction, the 15 PDM-Closed candidates, or t
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 
 from superad_eval.comfort import comfort_v1, history_comfort
@@ -80,14 +82,7 @@ def complete_metrics(
     out["ep"] = normalised_progress(m["progress"], mult, cfg.progress_distance_threshold, v1=v1)
     out["multiplier"] = mult
     if v1:
-        w = cfg.progress_weight + cfg.ttc_weight + cfg.comfort_weight + cfg.driving_direction_weight_v1
-        weighted = (
-            cfg.progress_weight * out["ep"]
-            + cfg.ttc_weight * out["ttc"]
-            + cfg.comfort_weight * out["c"]
-            + cfg.driving_direction_weight_v1 * out["ddc"]
-        )
-        out["pdm_score"] = mult * weighted / w
+        out["pdm_score"] = mult * weighted_v1(out, cfg)
         return out
     out["hc"] = np.ones(len(mult)) if hc is None else hc
     out["pdm_score"] = mult * weighted_v2(out, cfg, ec=None)
@@ -124,7 +119,21 @@ def score_proposals(
     return complete_metrics(m, cfg, protocol, hc)
 
 
-def weighted_v2(m: dict[str, np.ndarray] | dict[str, float], cfg: ScorerConfig, ec: object) -> np.ndarray:
+def weighted_v1(m: Mapping[str, np.ndarray] | Mapping[str, float], cfg: ScorerConfig) -> np.ndarray:
+    """v1 weighted average (5 EP + 5 TTC + 2 C + 0 DDC) / 12."""
+    w = cfg.progress_weight + cfg.ttc_weight + cfg.comfort_weight + cfg.driving_direction_weight_v1
+    num = (
+        cfg.progress_weight * np.asarray(m["ep"])
+        + cfg.ttc_weight * np.asarray(m["ttc"])
+        + cfg.comfort_weight * np.asarray(m["c"])
+        + cfg.driving_direction_weight_v1 * np.asarray(m["ddc"])
+    )
+    return num / w
+
+
+def weighted_v2(
+    m: Mapping[str, np.ndarray] | Mapping[str, float], cfg: ScorerConfig, ec: object
+) -> np.ndarray:
     """v2 weighted average (5 EP + 5 TTC + 2 LK + 2 HC [+ 2 EC]) / (14 [+ 2]); EC None / NaN drops out."""
     num = (
         cfg.progress_weight * np.asarray(m["ep"])
