@@ -297,3 +297,18 @@ def test_ep_against_pdm_closed_end_to_end() -> None:
     assert slow.metrics["ep"] == pytest.approx(slow.progress / ref_progress, rel=0.02)
     assert 0.3 < slow.metrics["ep"] < 0.9
     assert pdm.metrics["ep"] == pytest.approx(1.0, abs=0.02)
+
+
+def test_map_polygons_with_different_vertex_counts() -> None:
+    from superad_eval.types import MapLayer, MapPolygon
+
+    base = straight_road_scene()
+    # A pentagonal carpark to the right of the road makes y in [-8, -2] drivable (ragged rings).
+    carpark = MapPolygon(
+        "park", MapLayer.CARPARK, np.array([[-10, -8], [60, -8], [70, -5], [60, -2], [-10, -2.0]])
+    )
+    scene = straight_road_scene(map_polygons=base.map_polygons + (carpark,))
+    y = np.full(41, -0.8)
+    y[23] = -1.0  # the right corners reach y = -2.1485: off the roadblock but inside the carpark
+    assert metrics_of(base, states_from_poses(straight_poses(5.0, y)))["dac"] == 0.0
+    assert metrics_of(scene, states_from_poses(straight_poses(5.0, y)))["dac"] == 1.0

@@ -34,7 +34,7 @@ class SceneMap:
     def __init__(self, scene: ScoringScene, map_radius: float = 100.0) -> None:
         ego_xy = shapely.points(scene.ego_state[0], scene.ego_state[1])
         polys = [p for p in scene.map_polygons]
-        geoms = shapely.polygons([p.exterior for p in polys]) if polys else np.empty(0, dtype=object)
+        geoms = np.array([shapely.polygons(p.exterior) for p in polys], dtype=object)
         if len(geoms):
             invalid = ~shapely.is_valid(geoms)
             if invalid.any():
