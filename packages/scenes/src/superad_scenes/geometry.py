@@ -160,6 +160,25 @@ class FastPath(Path):
         self._y = self.points[:, 1].tolist()
         self._h = self.vertex_heading.tolist()
 
+    def speed_cap(self, s: float, v: float, a_lat: float = 2.0, b: float = 1.5) -> float:
+        """Highest speed now that lets a vehicle at arc length ``s`` slow (at ``b`` m/s^2) to the speed each
+        curve ahead allows (lateral acceleration ``a_lat``), looking ``3 v + 15`` m ahead."""
+        if not hasattr(self, "_kappa"):
+            self._kappa = (
+                np.abs(np.gradient(self.vertex_heading, self.s)) if len(self.s) > 2 else np.zeros(len(self.s))
+            )
+            self._kappa_max = float(self._kappa.max()) if len(self._kappa) else 0.0
+        if self._kappa_max < a_lat / 40.0**2:
+            return math.inf
+        lo = max(bisect.bisect_left(self._s, s) - 1, 0)
+        hi = bisect.bisect_right(self._s, s + 3.0 * v + 15.0) + 1
+        k = self._kappa[lo:hi]
+        if not len(k):
+            return math.inf
+        d = np.maximum(self.s[lo:hi] - s, 0.0)
+        allowed = np.sqrt(a_lat / np.maximum(k, 1e-6) + 2.0 * b * d)
+        return float(allowed.min())
+
     def pose1(self, s: float, lateral: float = 0.0) -> tuple[float, float, float]:
         """(x, y, heading) at one arc length (linear extrapolation past the ends) and left offset."""
         ss = self._s

@@ -61,6 +61,10 @@ ROAD_LENGTH = 420.0
 ROAD_EGO_S = 150.0
 JUNCTION_ARM = 160.0
 _STEP = 2.0
+YELLOW_S = 4.0
+"""Yellow time of every signal phase (s)."""
+ALL_RED_S = 1.0
+"""All-red clearance between phases (s)."""
 KERB = 0.6
 """Paved margin (m) between the outer lane line and the kerb, part of the roadblock (as in nuPlan)."""
 
@@ -330,7 +334,7 @@ def build_junction(spec: NetworkSpec, rng: np.random.Generator) -> RoadMap:
     isec = mouths[order]
     areas.append(Area("isec_0", "intersection", isec))
     # Signal phases: opposite arms share a phase (for the tee, the through road is arms 0 and 2).
-    yellow, all_red = 3.0, 1.0
+    yellow, all_red = YELLOW_S, ALL_RED_S
     cycle = 2 * (spec.green_s + yellow + all_red)
     lights: dict[str, TrafficLight] = {}
     for a, tha in enumerate(angles):

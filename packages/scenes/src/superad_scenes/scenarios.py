@@ -11,7 +11,7 @@ import numpy as np
 
 from superad_scenes.config import SceneConfig
 from superad_scenes.geometry import FastPath
-from superad_scenes.network import ROAD_EGO_S, NetworkSpec, build_network
+from superad_scenes.network import ALL_RED_S, ROAD_EGO_S, YELLOW_S, NetworkSpec, build_network
 from superad_scenes.roadmap import RoadMap
 from superad_scenes.traffic import (
     EGO_HEIGHT,
@@ -363,8 +363,8 @@ def _setup_junction(kind: str):
 def _setup_stop_at_red(rng, density):
     spec = _junction_spec(rng)
     # Ego (arm 0, phase 0) turns red shortly before t = 0: the cycle position at t = 0 is green + yellow + x.
-    cycle = 2 * (spec.green_s + 4.0)
-    offset = (spec.green_s + 3.0 + float(rng.uniform(-2.5, 1.0))) % cycle
+    cycle = 2 * (spec.green_s + YELLOW_S + ALL_RED_S)
+    offset = (spec.green_s + YELLOW_S + float(rng.uniform(-2.5, 1.0))) % cycle
     spec = replace(spec, light_offset_s=offset)
     rmap, b, clear, turn = _junction_scene(
         rng, density, "straight", spec, dist=float(rng.uniform(15.0, 35.0))
@@ -470,7 +470,7 @@ def _conflict_s(a: np.ndarray, b: np.ndarray) -> tuple[float, float] | None:
 def _setup_crossing(kind: str):
     def setup(rng, density):
         spec = _junction_spec(rng, layout="cross", green_s=18.0)
-        cycle = 2 * (spec.green_s + 4.0)
+        cycle = 2 * (spec.green_s + YELLOW_S + ALL_RED_S)
         spec = replace(spec, light_offset_s=(0.0 - T_START) % cycle)  # ego's phase green from T_START
         ego_turn = "left" if (kind == "left_turn_across_path" and rng.random() < 0.5) else "straight"
         rmap, b, clear, ego_turn = _junction_scene(

@@ -173,6 +173,8 @@ class Vehicle:
     """Preferred turn when the route is re-extended after a lane change."""
     allow_overtake: bool = False
     """Ego: may change lanes to pass slow leaders."""
+    yellow_plan: dict[tuple[str, int], bool] = field(default_factory=dict)
+    """Stop (True) or go decisions taken at the onset of each yellow light, per (connector, cycle)."""
     cut_in: tuple[float, str] | None = None
     """Optional (time, lane id): change into that lane at that time without checking the gap (navsafe)."""
     log: list[tuple[float, Route, float, float, float, float, float, float, float]] = field(
@@ -310,7 +312,16 @@ def idm_accel(v: float, v0: float, gap: float, dv: float, veh: Vehicle) -> float
     if gap == math.inf:
         return veh.a_max * free
     s_star = veh.min_gap + max(0.0, v * veh.headway + v * dv / (2.0 * math.sqrt(veh.a_max * veh.b_comf)))
-    return veh.a_max * (free - (s_star / max(gap, 0.1)) ** 2)
+    accel_free = veh.a_max * free
+    brake = veh.a_max * (s_star / max(gap, 0.1)) ** 2
+    if dv > 0.0:
+        # IDM brakes harder than needed when closing in from far; cap the interaction term at the constant
+        # deceleration that cancels the closing speed within the gap (plus margin), so approaches stay
+        # comfortable. Free-road braking (over the desired speed, e.g. before a curve) is kept.
+        v_lead = v - dv
+        need = (v * v - v_lead * v_lead) / (2.0 * max(gap - veh.min_gap, 0.5))
+        brake = min(brake, 1.25 * need + 0.2 + max(accel_free, 0.0))
+    return accel_free - brake
 
 
 class Simulation:
@@ -342,12 +353,17 @@ class Simulation:
             occ.setdefault(veh.route.lane_ids[k], []).append((centre - veh.route.starts[k], i))
         return occ
 
-    def _crosswalk_busy(self) -> list[bool]:
+    def _crosswalk_busy(self) -> list[int]:
+        """Per crosswalk: 2 if someone is on it, 1 if someone will step onto it within 5 s, else 0."""
         if not self.index.crosswalks or not self.pedestrians:
-            return [False] * len(self.index.crosswalks)
-        # Busy if someone is on it or will step onto it within 3 s, so drivers slow down in time.
-        st = np.array([p.state(self.t + tau)[:2] for p in self.pedestrians for tau in (0.0, 1.0, 2.0, 3.0)])
-        return [bool(_inside(ring, st[:, 0], st[:, 1]).any()) for ring in self.index.crosswalks]
+            return [0] * len(self.index.crosswalks)
+        taus = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0)
+        st = np.array([p.state(self.t + tau)[:2] for tau in taus for p in self.pedestrians])
+        out = []
+        for ring in self.index.crosswalks:
+            inside = _inside(ring, st[:, 0], st[:, 1]).reshape(len(taus), -1)
+            out.append(2 if inside[0].any() else 1 if inside.any() else 0)
+        return out
 
     def _lead(self, i: int, occ, busy, horizon: float = 90.0) -> tuple[float, float]:
         """(bumper gap, lead speed) to the nearest obstacle on vehicle i's route."""
@@ -377,7 +393,9 @@ class Simulation:
             for c0, c1, ci in self.index.crosswalk_spans.get(lid, ()):
                 if busy[ci] and start + c1 > front - 0.5:
                     gap = start + c0 - 1.5 - front
-                    if gap > -2.0 and gap < best_gap:
+                    # Yield to someone about to cross only while a comfortable stop is still possible.
+                    yield_now = busy[ci] == 2 or gap > veh.v**2 / (2 * 2.5)
+                    if yield_now and gap > -2.0 and gap < best_gap:
                         best_gap, best_v = max(gap, 0.0), 0.0
             light = self.map.lights.get(lid)
             if light is not None and not veh.ignore_lights:
@@ -558,7 +576,7 @@ class Simulation:
             self._try_lane_change(veh, occ, None, 4.0)
             return
         if veh.allow_overtake and veh.v > 3.0:
-            gap, v_lead = self._lead(i, occ, [False] * len(self.index.crosswalks), horizon=40.0)
+            gap, v_lead = self._lead(i, occ, [0] * len(self.index.crosswalks), horizon=40.0)
             if gap < 35.0 and v_lead < 0.6 * veh.v0:
                 self._try_lane_change(veh, occ, "left", 4.5)
 
@@ -579,8 +597,7 @@ class Simulation:
                 g2, v2 = self._ego_corridor(veh)
                 if g2 < gap:
                     gap, v_lead = g2, v2
-            curv = abs(veh.route.path.curvature(veh.s + veh.v * 1.5)) if veh.is_ego else 0.0
-            v0 = min(veh.v0, math.sqrt(2.0 / max(curv, 1e-6)))  # lateral acceleration <= 2 m/s^2
+            v0 = min(veh.v0, veh.route.path.speed_cap(veh.s, veh.v))
             a = idm_accel(veh.v, v0, gap, veh.v - v_lead, veh)
             if veh.script_accel is not None:
                 forced = veh.script_accel(self.t, veh)
