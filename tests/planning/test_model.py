@@ -95,9 +95,9 @@ def test_config_rejects_bad_values() -> None:
 
 
 def test_tiny_planner_overfits_a_handful_of_experts(grid, trajectories_factory, inputs_factory) -> None:
-    """Four fixed scenes, 200 Adam steps: the selected candidate must become the positive one and its
-    2-step inference must land near the expert (the floor is the t = 8 start noise, ~1 m, which this
-    tiny decoder only partly learns to cancel)."""
+    """Four fixed scenes, 160 Adam steps of a one-layer decoder: the selected candidate must become the
+    positive one and its 2-step inference must land near the expert (from ~9 m; the floor is the t = 8
+    start noise, ~1 m, which so short a training only partly learns to cancel)."""
     from superad_losses.planning import cls_loss, positive_candidate_index, traj_loss
     from superad_planning import fit_anchors
 
@@ -110,12 +110,13 @@ def test_tiny_planner_overfits_a_handful_of_experts(grid, trajectories_factory, 
         ffn_dim=64,
         point_embed_dim=16,
         dropout=0.0,
+        num_layers=1,
     )
     experts = torch.from_numpy(trajectories_factory(4, seed=3))
     model = DiffusionPlanner(config, grid, fit_anchors(trajectories_factory(100, seed=4), 8))
     inputs = inputs_factory(config, grid, batch=4, seed=1)
     positive = positive_candidate_index(model.anchors, experts)
-    opt = torch.optim.Adam(model.parameters(), lr=3e-3)
+    opt = torch.optim.Adam(model.parameters(), lr=5e-3)
     gen = torch.Generator().manual_seed(0)
 
     def evaluate() -> tuple[float, list[int]]:
@@ -128,7 +129,7 @@ def test_tiny_planner_overfits_a_handful_of_experts(grid, trajectories_factory, 
         ), scores.chosen_index.tolist()
 
     before, _ = evaluate()
-    for _ in range(200):
+    for _ in range(160):
         model.train()
         out = model.forward_train(inputs, gen)
         loss = sum(
@@ -140,8 +141,8 @@ def test_tiny_planner_overfits_a_handful_of_experts(grid, trajectories_factory, 
         opt.step()
     after, chosen = evaluate()
     assert chosen == positive.tolist()
-    assert after < 1.6, (before, after)
-    assert after < 0.3 * before, (before, after)
+    assert after < 1.4, (before, after)
+    assert after < 0.25 * before, (before, after)
 
 
 def test_bev_pool_sees_only_the_pooled_features(tiny_config, grid, anchors, inputs) -> None:
