@@ -33,6 +33,7 @@ import superad_eval.scorer as scorer_mod
 from superad_eval.agents import constant_velocity_trajectory
 from superad_eval.evaluate import BATCH_SCENES, EvaluationSettings, _aggregate, score_scenes
 from superad_eval.handbuilt import demo_scenes
+from superad_eval.io import load_scoring_dir
 from superad_eval.scene_evaluator import SceneEvaluator, evaluate_batch, plan_pdm_closed_batch
 
 
@@ -61,8 +62,12 @@ class _Timed:
         setattr(self.module, self.name, self.orig)
 
 
-def run(n_scenes: int, n_agents: int, seed: int) -> dict[str, object]:
-    scenes = demo_scenes(n_scenes, seed=seed, n_agents=n_agents)
+def run(n_scenes: int, n_agents: int, seed: int, cache: Path | None = None) -> dict[str, object]:
+    if cache is not None:
+        scenes = dict(list(load_scoring_dir(cache).items())[:n_scenes])
+        n_agents = round(sum(s.num_objects for s in scenes.values()) / len(scenes))
+    else:
+        scenes = demo_scenes(n_scenes, seed=seed, n_agents=n_agents)
     preds = {t: constant_velocity_trajectory(s) for t, s in scenes.items()}
     score_scenes(dict(list(scenes.items())[:4]), {t: preds[t] for t in list(scenes)[:4]})  # warm caches
 
@@ -94,6 +99,7 @@ def run(n_scenes: int, n_agents: int, seed: int) -> dict[str, object]:
     assert abs(cached_result.score - result.score) < 1e-12, "cached and end-to-end scores differ"
     n = len(scenes)
     return {
+        "scene_source": str(cache) if cache is not None else "superad_eval.handbuilt.demo_scenes",
         "scenes": n,
         "agents_per_scene": n_agents,
         "states_per_plan": 41,
@@ -116,6 +122,8 @@ def to_markdown(r: dict[str, object]) -> str:
     ]
     lines = [
         f"# superad-eval benchmark ({r['scenes']} scenes, {r['agents_per_scene']} objects, human filter on)",
+        "",
+        f"Scenes: {r['scene_source']}.",
         "",
         "| stage | scenes/s/core | ms/scene |",
         "|---|---|---|",
@@ -144,8 +152,14 @@ def main() -> None:
     parser.add_argument("--scenes", type=int, default=60, help="number of scenes")
     parser.add_argument("--agents", type=int, default=40, help="objects per scene")
     parser.add_argument("--seed", type=int, default=0, help="scene seed")
+    parser.add_argument(
+        "--cache",
+        type=Path,
+        default=None,
+        help="score a superad-scenes cache (DIR/scoring) instead of demo scenes",
+    )
     args = parser.parse_args()
-    r = run(args.scenes, args.agents, args.seed)
+    r = run(args.scenes, args.agents, args.seed, args.cache)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "eval.json").write_text(json.dumps(r, indent=2))
     md = to_markdown(r)

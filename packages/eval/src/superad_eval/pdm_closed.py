@@ -53,35 +53,43 @@ def _lead_candidates(
     path: Polyline, obs: ScoringObservation, half_width: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per frame, for every object then every red light: the arc length at which it starts on the path
-    corridor (inf when it does not touch the corridor, i.e. the path buffered by the ego half width) and
-    its speed along the path (red lights 0). Arrays (T, N + R)."""
+    corridor (inf when it does not touch the corridor, the path buffered by the ego half width) and its
+    speed along the path (red lights 0). Arrays (T, N + R)."""
     line = shapely.linestrings(path.points)
+    corridor = shapely.buffer(line, half_width)
+    shapely.prepare(corridor)
     t, n = obs.present.shape
     start = np.full((t, n), np.inf)
     speed = np.zeros((t, n))
-    if n:
-        # Cheap reject on box centres first; only boxes whose circumcircle reaches the corridor are
-        # tested exactly (polygon-to-path distance).
-        near = obs.present.copy()
-        idx = np.nonzero(near)
-        near[idx] = path.distance(obs.centers[idx]) <= half_width + obs.radius[idx]
-        idx = np.nonzero(near)
+    if n and obs.present.any():
+        # Cheap reject on box centres (prepared point-in-polygon against a corridor widened by the largest
+        # box circumradius); only the remaining boxes are intersected with the corridor exactly.
+        coarse = shapely.buffer(line, half_width + float(obs.radius[obs.present].max()) + 1e-6)
+        shapely.prepare(coarse)
+        idx = np.nonzero(obs.present)
+        c = obs.centers[idx]
+        keep = shapely.contains_xy(coarse, c[:, 0], c[:, 1])
+        idx = (idx[0][keep], idx[1][keep])
         if len(idx[0]):
-            polys = shapely.polygons(obs.corners[idx])
-            on = shapely.distance(line, polys) <= half_width
+            on = shapely.intersects(corridor, shapely.polygons(obs.corners[idx]))
             on_idx = (idx[0][on], idx[1][on])
             if len(on_idx[0]):
-                s_corners = path.project(obs.corners[on_idx])
-                first = s_corners.min(axis=-1)
+                # Arc length of the box centre, minus the box's reach backwards along the local path
+                # direction: where the box starts on the path (exact on straight path pieces).
+                s_center = shapely.line_locate_point(line, shapely.points(obs.centers[on_idx]))
+                h = path.interpolate(s_center)[:, 2]
+                tangent = np.stack([np.cos(h), np.sin(h)], axis=-1)
+                rel = obs.corners[on_idx] - obs.centers[on_idx][:, None]
+                first = s_center + np.einsum("mkd,md->mk", rel, tangent).min(axis=-1)
                 start[on_idx] = first
-                h = path.interpolate(first)[:, 2]
                 vel = obs.velocities[on_idx]
                 speed[on_idx] = vel[:, 0] * np.cos(h) + vel[:, 1] * np.sin(h)
     r = len(obs.red_geoms)
     red_start = np.full((t, r), np.inf)
     for k, g in enumerate(obs.red_geoms):
-        if shapely.distance(line, g) <= half_width:
-            red_start[obs.red_active[:, k], k] = path.project(shapely.get_coordinates(g)).min()
+        if shapely.intersects(corridor, g):
+            ring = shapely.points(shapely.get_coordinates(g))
+            red_start[obs.red_active[:, k], k] = shapely.line_locate_point(line, ring).min()
     return np.concatenate([start, red_start], axis=1), np.concatenate([speed, np.zeros((t, r))], axis=1)
 
 
