@@ -54,6 +54,11 @@ def test_anchors_load_from_config_path(tmp_path: Path, tiny_config, grid, anchor
     assert model.anchor_hash == digest
     np.testing.assert_array_equal(model.anchors.numpy(), anchors)
     assert "anchors" in model.state_dict()
+    # A checkpoint carries its anchors: loading it into a model built with others updates the hash too.
+    other = DiffusionPlanner(tiny_config, grid, anchors + 1.0)
+    assert other.anchor_hash != digest
+    other.load_state_dict(model.state_dict())
+    assert other.anchor_hash == digest
     with pytest.raises(ValueError, match="anchor_path"):
         DiffusionPlanner(tiny_config, grid)
     with pytest.raises(ValueError, match="anchors have shape"):

@@ -68,12 +68,10 @@ class DiffusionPlanner(nn.Module):
         if anchors is None:
             if config.anchor_path is None:
                 raise ValueError("DiffusionPlanner: pass anchors or set PlannerConfig.anchor_path")
-            anchors, self.anchor_hash = load_anchors(config.anchor_path)
-        else:
-            anchors = (
-                anchors.detach().cpu().numpy() if isinstance(anchors, torch.Tensor) else np.asarray(anchors)
-            )
-            self.anchor_hash = anchors_hash(anchors)
+            anchors, _ = load_anchors(config.anchor_path)
+        elif isinstance(anchors, torch.Tensor):
+            anchors = anchors.detach().cpu().numpy()
+        anchors = np.asarray(anchors)
         expected = (config.num_anchors, config.num_poses, 3)
         if tuple(anchors.shape) != expected:
             raise ValueError(
@@ -97,6 +95,11 @@ class DiffusionPlanner(nn.Module):
                 f"PlannerConfig.bev_pool {config.bev_pool} must divide the grid size "
                 f"({grid.height}, {grid.width})"
             )
+
+    @property
+    def anchor_hash(self) -> str:
+        """SHA-256 of the anchors the model holds (also right after loading a checkpoint's anchors)."""
+        return anchors_hash(self.anchors.detach().cpu().numpy())
 
     def _check_inputs(self, inputs: PlannerInputs) -> None:
         c, g = self.config, self.grid
