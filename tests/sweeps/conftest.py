@@ -33,7 +33,12 @@ def objectives(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> ModuleType:
     """``sweep_objectives``, importable by name in this process and in spawned workers; log in tmp_path."""
     monkeypatch.syspath_prepend(str(HERE))
     monkeypatch.setenv("SWEEP_TEST_LOG", str(tmp_path / "objective-log.jsonl"))
-    for name in ("SWEEP_TEST_BARRIER", "SWEEP_TEST_HANG_CELL", "SWEEP_TEST_FAIL_CELL"):
+    for name in (
+        "SWEEP_TEST_BARRIER",
+        "SWEEP_TEST_HANG_CELL",
+        "SWEEP_TEST_FAIL_CELL",
+        "SWEEP_TEST_DECLARE_DEAD_CELL",
+    ):
         monkeypatch.delenv(name, raising=False)
     module = importlib.import_module("sweep_objectives")
     module._waited = False

@@ -9,6 +9,8 @@ spawned workers inherit too:
   a trial (proves the workers really ran concurrently).
 - ``SWEEP_TEST_HANG_CELL``: the call for this cell logs ``hang`` and sleeps (the test kills the process).
 - ``SWEEP_TEST_FAIL_CELL``: the call for this cell raises.
+- ``SWEEP_TEST_DECLARE_DEAD_CELL``: the first call for this cell fails its own trial in the storage
+  mid-run, as another worker does when it thinks the trial's worker died.
 """
 
 from __future__ import annotations
@@ -73,6 +75,25 @@ def _barrier(count: int, timeout: float = 120.0) -> None:
         time.sleep(0.1)
 
 
+def _already(cell: str) -> bool:
+    marker = Path(os.environ["SWEEP_TEST_LOG"]).with_suffix(f".{cell.replace(',', '_').replace('=', '')}")
+    if marker.exists():
+        return True
+    marker.touch()
+    return False
+
+
+def _declare_dead(request: TrialRequest) -> None:
+    """Fail our own running trial as a stale-heartbeat check elsewhere would (no error attr)."""
+    import optuna
+
+    from superad.sweeps.storage import default_storage_url
+
+    study = optuna.load_study(study_name=request.study, storage=default_storage_url())
+    trial = next(t for t in study.get_trials(deepcopy=False) if t.number == request.trial_number)
+    study._storage.set_trial_state_values(trial._trial_id, state=optuna.trial.TrialState.FAIL)
+
+
 def fake_objective(request: TrialRequest) -> TrialOutcome:
     """Check the trial's config, log a nested MLflow run with closed-form metrics, return them."""
     _log("start", request)
@@ -83,6 +104,8 @@ def fake_objective(request: TrialRequest) -> TrialOutcome:
         time.sleep(600)
     if os.environ.get("SWEEP_TEST_FAIL_CELL") == request.cell:
         raise RuntimeError(f"planned failure of {request.cell}")
+    if os.environ.get("SWEEP_TEST_DECLARE_DEAD_CELL") == request.cell and not _already(request.cell):
+        _declare_dead(request)
     cfg = request.config()
     if "row" in request.params:
         row, seed = str(request.params["row"]), int(request.params["seed"])

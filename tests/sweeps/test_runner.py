@@ -129,6 +129,24 @@ def test_dead_worker_trial_is_detected_and_rerun_without_duplicates(
     assert all(states[c] == ["COMPLETE"] for c in CELLS[1:])
 
 
+def test_result_of_a_trial_declared_dead_is_dropped_and_the_cell_rerun(
+    grid_file: Path,
+    objectives: ModuleType,
+    fast_options: dict,
+    tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """A worker whose trial was failed by a stale check (it stalled) must not record a second result."""
+    monkeypatch.setenv("SWEEP_TEST_DECLARE_DEAD_CELL", "row=full,seed=0")
+    result = run_sweep(
+        load_study_spec(grid_file), SweepOptions(**fast_options), objective=objectives.fake_objective
+    )
+    assert result.complete, result.problems
+    states = {k: [s for _, s in v] for k, v in cell_trial_numbers(_load()).items()}
+    assert states["row=full,seed=0"] == ["FAIL", "COMPLETE"]
+    assert _done_cells(objectives, tmp_path).count("row=full,seed=0") == 2  # ran twice, recorded once
+
+
 def test_failed_cell_leaves_the_study_incomplete_and_a_resume_reruns_only_it(
     grid_file: Path,
     objectives: ModuleType,

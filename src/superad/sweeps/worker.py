@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import datetime as dt
 import logging
+import math
 import sys
 import threading
 import time
@@ -88,7 +89,8 @@ def objective_value(plan: SweepPlan, metrics: dict[str, float]) -> float:
     return float(sum(values) / len(values))
 
 
-def _check_outcome(plan: SweepPlan, request: TrialRequest, outcome: TrialOutcome) -> None:
+def _check_outcome(plan: SweepPlan, request: TrialRequest, outcome: TrialOutcome) -> float:
+    """The trial's value; raises when metrics are missing or the value is not finite."""
     if not isinstance(outcome, TrialOutcome):
         raise TypeError(f"objective returned {type(outcome).__name__}, expected TrialOutcome")
     missing = [k for k in required_metrics(plan) if k not in outcome.metrics]
@@ -97,6 +99,11 @@ def _check_outcome(plan: SweepPlan, request: TrialRequest, outcome: TrialOutcome
             f"trial {request.trial_number} ({request.cell}) reported no {missing}; "
             f"it reported {sorted(outcome.metrics)}"
         )
+    value = objective_value(plan, outcome.metrics)
+    if not math.isfinite(value):
+        # Optuna would store a NaN value as a failure without a reason; say which metric it was.
+        raise ValueError(f"trial {request.trial_number} ({request.cell}): objective value is {value}")
+    return value
 
 
 def _run_name(study_name: str, number: int, cell: str) -> str:
@@ -218,28 +225,54 @@ class SweepWorker:
         with Heartbeat(self.storage, trial._trial_id, self.plan.options.heartbeat_interval):
             try:
                 outcome = self.objective(request)
-                _check_outcome(self.plan, request, outcome)
+                value = _check_outcome(self.plan, request, outcome)
             except optuna.TrialPruned as pruned:
-                self.study.tell(trial, state=TrialState.PRUNED)
+                self._finish(trial, claim, {}, state=TrialState.PRUNED)
                 LOG.info("[%s] trial %d %s: pruned (%s)", name, trial.number, claim.cell, pruned)
                 return None
             except BaseException as err:
                 text = f"{type(err).__name__}: {err}"
-                trial.set_user_attr(ERROR_ATTR, text[:4000])
-                self.study.tell(trial, state=TrialState.FAIL)
+                self._finish(trial, claim, {ERROR_ATTR: text[:4000]}, state=TrialState.FAIL)
                 LOG.error("[%s] trial %d %s: FAILED: %s", name, trial.number, claim.cell, text, exc_info=err)
                 if not isinstance(err, Exception):
                     raise  # KeyboardInterrupt / SystemExit: stop this process after recording the trial
                 return text
-            trial.set_user_attr(METRICS_ATTR, dict(outcome.metrics))
-            trial.set_user_attr(RUN_ATTR, outcome.run_id)
-            value = objective_value(self.plan, outcome.metrics)
-            self.study.tell(trial, value)
+            attrs = {METRICS_ATTR: dict(outcome.metrics), RUN_ATTR: outcome.run_id}
+            if not self._finish(trial, claim, attrs, value=value):
+                return None
         LOG.info(
             "[%s] trial %d %s: done in %.0f s, value %.4f (run %s)",
             name, trial.number, claim.cell, time.monotonic() - start, value, outcome.run_id,
         )  # fmt: skip
         return None
+
+    def _finish(
+        self,
+        trial: optuna.Trial,
+        claim: Claim,
+        attrs: dict[str, object],
+        *,
+        state: TrialState | None = None,
+        value: float | None = None,
+    ) -> bool:
+        """Record the trial's end; False when another worker had already declared it dead."""
+        try:
+            for key, item in attrs.items():
+                trial.set_user_attr(key, item)
+            if state is None:
+                self.study.tell(trial, value)
+            else:
+                self.study.tell(trial, state=state)
+        except optuna.exceptions.UpdateFinishedTrialError:
+            # Our heartbeats stopped reaching the storage for longer than the grace period (a stalled
+            # machine or database), so the trial was failed and its cell re-queued; that copy counts.
+            LOG.warning(
+                "[%s] trial %d %s: was declared dead while running; its result is dropped, the re-queued "
+                "copy of the cell counts",
+                self.plan.study_name, trial.number, claim.cell,
+            )  # fmt: skip
+            return False
+        return True
 
 
 def worker_main(
