@@ -101,7 +101,7 @@ class SceneConfig:
     """Half-size (metres) of the ego-centred square the vector map elements are clipped to."""
     render_range: float = 90.0
     """Farthest ground distance (metres) the cameras render; beyond it is horizon haze."""
-    texture_resolution: float = 0.2
+    texture_resolution: float = 0.25
     """Metres per pixel of the top-down ground texture that the cameras sample."""
     degradation: DegradationConfig = field(default_factory=DegradationConfig)
     """Weather and severity draws."""

@@ -15,8 +15,9 @@ import numpy as np
 
 from superad_scenes.camera import CameraModel, camera_rig
 from superad_scenes.config import SceneConfig
-from superad_scenes.geometry import resample_step, to_local
+from superad_scenes.geometry import arc_lengths, offset_polyline, resample_step, to_local
 from superad_scenes.roadmap import RoadMap
+from superad_scenes.traffic import STOP_LINE_BACK
 
 
 @dataclass(frozen=True)
@@ -95,20 +96,23 @@ def _poly(img: np.ndarray, rings: list[np.ndarray], grid: TextureGrid, color) ->
         cv2.fillPoly(img, pts, color, lineType=cv2.LINE_8, shift=3)
 
 
-def _line(
-    img: np.ndarray, line: np.ndarray, grid: TextureGrid, color, width_m: float, dash: float = 0.0
-) -> None:
-    thick = max(1, int(round(width_m / grid.resolution)))
-    if dash > 0:
-        pts = resample_step(line, 0.5)
-        seg = np.arange(len(pts) - 1)
-        on = ((seg * 0.5) % (2 * dash)) < dash
-        for k in np.flatnonzero(on):
-            p = np.round(grid.to_cv(pts[k : k + 2]) * 8).astype(np.int32)
-            cv2.line(img, tuple(p[0]), tuple(p[1]), color, thick, cv2.LINE_8, shift=3)
+def _segments(line: np.ndarray, dash: float) -> list[np.ndarray]:
+    """A polyline cut into ``dash``-long pieces with ``dash``-long gaps (dashed lane lines)."""
+    pts = resample_step(line, 0.5)
+    s = np.arange(len(pts)) * (arc_lengths(pts)[-1] / max(len(pts) - 1, 1))
+    on = (s % (2 * dash)) < dash
+    # Runs of consecutive "on" points form the dashes.
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
+    return [pts[a:b] for a, b in zip(edges[::2], edges[1::2]) if b - a >= 2]
+
+
+def _lines(img: np.ndarray, lines: list[np.ndarray], grid: TextureGrid, color, width_m: float) -> None:
+    """Draw many polylines in one cv2 call."""
+    if not lines:
         return
-    p = np.round(grid.to_cv(line) * 8).astype(np.int32)
-    cv2.polylines(img, [p], False, color, thick, cv2.LINE_8, shift=3)
+    thick = max(1, int(round(width_m / grid.resolution)))
+    pts = [np.round(grid.to_cv(p) * 8).astype(np.int32) for p in lines if len(p) >= 2]
+    cv2.polylines(img, pts, False, color, thick, cv2.LINE_8, shift=3)
 
 
 @dataclass(frozen=True)
@@ -153,9 +157,7 @@ def draw_palette(rng: np.random.Generator) -> Palette:
     )
 
 
-def ground_texture(
-    rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Palette, rng: np.random.Generator
-) -> np.ndarray:
+def ground_texture(rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Palette) -> np.ndarray:
     """The ground as seen from above in the ego frame of ``pose``: float32 RGB ``(rows, cols, 3)``."""
     img = np.empty((grid.rows, grid.cols, 3), np.float32)
     img[:] = pal.terrain
@@ -164,71 +166,91 @@ def ground_texture(
     _poly(img, [loc(a.outline) for a in rmap.areas if a.kind == "walkway"], grid, pal.walkway)
     _poly(img, [loc(rb.outline) for rb in rmap.roadblocks.values()] + carparks, grid, pal.road)
     _poly(img, [loc(a.outline) for a in rmap.areas if a.kind == "intersection"], grid, pal.road)
-    # Paving joints on walkways: a grid of darker lines, so walkways differ in texture, not just colour.
+    near = _near_box(grid)
+    # Paving joints on walkways: short dark lines across them, so walkways differ in texture, not colour.
+    joints = []
     for a in rmap.areas:
         if a.kind == "walkway" and a.axis is not None:
             axis = loc(a.axis)
+            if not _overlaps(axis, near):
+                continue
             pts = resample_step(axis, 1.5)
             d = np.gradient(pts, axis=0)
             n = np.stack([-d[:, 1], d[:, 0]], 1) / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-6)
-            dark = tuple(c * 0.8 for c in pal.walkway)
-            for p, nn in zip(pts, n):
-                seg = np.stack([p - nn * 1.6, p + nn * 1.6])
-                _line(img, seg, grid, dark, 0.12)
+            keep = _inside_box(pts, near)
+            joints += list(np.stack([pts[keep] - n[keep] * 1.6, pts[keep] + n[keep] * 1.6], axis=1))
+    _lines(img, joints, grid, tuple(c * 0.8 for c in pal.walkway), 0.12)
+    dashed, solid, yellow, stops = [], [], [], []
     for lane in rmap.lanes.values():
         if lane.is_connector:
             continue
-        if (
-            lane.left_marking == "dashed"
-            and lane.direction == "forward"
-            or (lane.left_marking == "dashed" and lane.direction == "backward")
-        ):
-            _line(img, loc(lane.left_boundary), grid, pal.marking, 0.15, dash=3.0)
+        left = loc(lane.left_boundary)
+        if not _overlaps(left, near):
+            continue
+        if lane.left_marking == "dashed":
+            dashed += _segments(left, 3.0)
         elif lane.left_marking == "double" and lane.direction == "forward":
-            for off in (-0.12, 0.12):
-                from superad_scenes.geometry import offset_polyline
-
-                _line(img, loc(offset_polyline(lane.left_boundary, off)), grid, pal.yellow, 0.12)
+            yellow += [loc(offset_polyline(lane.left_boundary, off)) for off in (-0.12, 0.12)]
         elif lane.left_marking == "solid":
-            _line(img, loc(lane.left_boundary), grid, pal.marking, 0.15)
+            solid.append(left)
         if lane.right_marking == "solid":
-            _line(img, loc(lane.right_boundary), grid, pal.marking, 0.15)
+            solid.append(loc(lane.right_boundary))
         if any(s in rmap.lights for s in lane.successors):
             # Stop line across the lane before the crosswalk.
-            from superad_scenes.traffic import STOP_LINE_BACK
-
             p = lane.path.pose1(lane.length - STOP_LINE_BACK + 0.6)
             n = np.array([-math.sin(p[2]), math.cos(p[2])]) * lane.width / 2
-            _line(img, loc(np.stack([np.array(p[:2]) + n, np.array(p[:2]) - n])), grid, pal.marking, 0.4)
+            stops.append(loc(np.stack([np.array(p[:2]) + n, np.array(p[:2]) - n])))
+    _lines(img, dashed, grid, pal.marking, 0.15)
+    _lines(img, solid, grid, pal.marking, 0.15)
+    _lines(img, yellow, grid, pal.yellow, 0.12)
+    _lines(img, stops, grid, pal.marking, 0.4)
+    stripes = []
     for a in rmap.areas:
         if a.kind == "crosswalk" and a.axis is not None:
             # Zebra stripes along the crossing line, only where it runs over the crosswalk (the road).
             ring = loc(a.outline)
+            if not _overlaps(ring, near):
+                continue
             axis = loc(a.axis)
             pts = resample_step(axis, 0.5)
             d = axis[-1] - axis[0]
             d = d / max(np.linalg.norm(d), 1e-6)
             across = np.array([-d[1], d[0]]) * 1.8
-            inside = [cv2.pointPolygonTest(ring.astype(np.float32), (float(p[0]), float(p[1])), True) > 0.3
-                      for p in pts]  # fmt: skip
+            ring32 = ring.astype(np.float32)
+            inside = [cv2.pointPolygonTest(ring32, (float(p[0]), float(p[1])), True) > 0.3 for p in pts]
             for k in range(0, len(pts) - 1, 2):
                 if inside[k] and inside[k + 1]:
-                    stripe = np.stack(
-                        [pts[k] - across, pts[k] + across, pts[k + 1] + across, pts[k + 1] - across]
+                    stripes.append(
+                        np.stack([pts[k] - across, pts[k] + across, pts[k + 1] + across, pts[k + 1] - across])
                     )
-                    _poly(img, [stripe], grid, pal.marking)
-    # Noise from a fixed tile at a random offset and scale (the texture, not the geometry, is random).
-    tile = _noise_tile(256)
-    ox, oy = rng.integers(0, 256, 2)
-    reps = (int(math.ceil((grid.rows + ox) / 256)) + 1, int(math.ceil((grid.cols + oy) / 256)) + 1)
-    noise = np.tile(tile, reps)[ox : ox + grid.rows, oy : oy + grid.cols]
-    img += (noise * pal.noise)[..., None]
+    _poly(img, stripes, grid, pal.marking)
     return img
 
 
-def _box_faces(corners_cam: np.ndarray):
-    """Faces of a box from its 8 camera-frame corners (bottom 0-3, top 4-7), each as 4 corner indices."""
-    return ((0, 1, 2, 3), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7))
+def _near_box(grid: TextureGrid) -> tuple[float, float, float, float]:
+    """The texture's extent in the ego frame (x0, x1, y0, y1)."""
+    return (
+        grid.x_min,
+        grid.x_min + grid.rows * grid.resolution,
+        grid.y_min,
+        grid.y_min + grid.cols * grid.resolution,
+    )
+
+
+def _inside_box(pts: np.ndarray, box) -> np.ndarray:
+    x0, x1, y0, y1 = box
+    return (pts[:, 0] >= x0) & (pts[:, 0] <= x1) & (pts[:, 1] >= y0) & (pts[:, 1] <= y1)
+
+
+def _overlaps(pts: np.ndarray, box) -> bool:
+    x0, x1, y0, y1 = box
+    return bool(
+        pts[:, 0].max() >= x0 and pts[:, 0].min() <= x1 and pts[:, 1].max() >= y0 and pts[:, 1].min() <= y1
+    )
+
+
+#: Faces of a box as corner indices (bottom 0-3, top 4-7).
+FACES = np.array([(0, 1, 2, 3), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)])
 
 
 def _clip_near(poly: np.ndarray, near: float = 0.2) -> np.ndarray:
@@ -279,19 +301,26 @@ def draw_boxes(
     h, w = depth.shape
     light = np.array([0.4, 0.3, 0.85])
     light /= np.linalg.norm(light)
+    half_fov = math.atan2(w / 2, float(cam.K[0, 0]))
     for corners, dist, color, _ in sorted(boxes, key=lambda b: -b[1]):
         pc = corners @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]
         if np.all(pc[:, 2] < 0.2):
             continue
+        # Horizontal frustum test on the corners: all left of the left edge or all right of the right.
+        ang = np.arctan2(pc[:, 0], np.maximum(pc[:, 2], 1e-3))
+        if np.all(pc[:, 2] > 0.2) and (np.all(ang > half_fov) or np.all(ang < -half_fov)):
+            continue
         centre = pc.mean(axis=0)
-        for face in _box_faces(pc):
-            quad = pc[list(face)]
-            normal = np.cross(quad[1] - quad[0], quad[2] - quad[0])
-            fc = quad.mean(axis=0)
-            if np.dot(normal, fc - centre) < 0:
-                normal = -normal
-            if np.dot(normal, fc) >= 0:  # faces pointing away from the camera are hidden
-                continue
+        quads = pc[FACES]  # (6, 4, 3)
+        e1, e2 = quads[:, 1] - quads[:, 0], quads[:, 2] - quads[:, 0]
+        normals = np.stack(
+            [e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1], e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2],
+             e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]], axis=1,
+        )  # fmt: skip
+        fcs = quads.mean(axis=1)
+        normals *= np.sign(((fcs - centre) * normals).sum(1))[:, None]  # point outwards
+        visible = (normals * fcs).sum(1) < 0  # faces pointing away from the camera are hidden
+        for quad, normal in zip(quads[visible], normals[visible]):
             clipped = _clip_near(quad)
             if len(clipped) < 3:
                 continue
@@ -320,7 +349,11 @@ def render_cameras(
     ``palette`` replaces the random surface colours (tests render label colours this way)."""
     look = rig_lookup(cfg)
     pal = draw_palette(rng) if palette is None else palette
-    tex = ground_texture(rmap, pose, look.grid, pal, rng)
+    tex = ground_texture(rmap, pose, look.grid, pal)
+    # Texture noise is looked up at the same ground coordinates (a wrapped fixed tile at a random offset),
+    # so it stays attached to the ground but costs only the image pixels.
+    tile = _noise_tile(256)
+    ox, oy = (float(v) for v in rng.integers(0, 256, 2))
     boxes = []
     for token, kind, p, length, width, height in objects:
         c, s = math.cos(p[2] - pose[2]), math.sin(p[2] - pose[2])
@@ -348,7 +381,12 @@ def render_cameras(
         ground = cv2.remap(
             tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=pal.terrain
         )
+        noise = cv2.remap(tile, mx + ox, my + oy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        ground += (noise * pal.noise)[..., None]
         img[cam.ground] = ground[cam.ground]
+        # Beyond the render range the ground fades into the horizon haze.
+        far = ~cam.ground & (rows > horizon)
+        img[far] = 0.5 * np.array(pal.terrain, np.float32) + 0.5 * np.array(pal.sky_horizon, np.float32)
         d = depths[i]
         d[:] = cam.depth
         draw_boxes(img, d, cam, boxes)

@@ -19,7 +19,7 @@ import numpy as np
 from superad_scenes.geometry import FastPath, Path
 from superad_scenes.roadmap import GREEN, RED, YELLOW, RoadMap
 
-DT = 0.25
+DT = 0.5
 """Simulation step (s); the 2 Hz frames are every second step."""
 
 # Ego vehicle: nuPlan's Chrysler Pacifica (the scorer uses the same box).
@@ -454,8 +454,13 @@ class Simulation:
         # anticipates what it can see them doing: cut-ins, crossings, drifts).
         taus = (0.0, 1.0, 2.0, 3.0)
         pts, vels, half = [], [], []
+        ex, ey, _ = veh.route.path.pose1(veh.s)
+        reach2 = (80.0 + 3.0 * veh.v) ** 2
         for o in self.vehicles:
             if o is veh:
+                continue
+            ox, oy, _ = o.route.path.pose1(o.s)
+            if (ox - ex) ** 2 + (oy - ey) ** 2 > reach2:
                 continue
             row = []
             for tau in taus:
@@ -470,6 +475,8 @@ class Simulation:
             vels.append(p.state(self.t)[3:5])
             half.append((0.5, 0.5))
         for o in self.statics:
+            if (o.pose[0] - ex) ** 2 + (o.pose[1] - ey) ** 2 > reach2:
+                continue
             pts.append([(o.pose[0], o.pose[1])] * len(taus))
             vels.append((0.0, 0.0))
             half.append((o.length / 2, o.width / 2))
