@@ -134,20 +134,26 @@ class Path:
 
     def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Arc length and signed lateral offset (left positive) of points ``(m, 2)`` nearest on the path."""
-        xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
-        a = self.points[:-1]
-        d = np.diff(self.points, axis=0)
-        seg_len2 = np.maximum((d**2).sum(1), 1e-12)
-        rel = xy[:, None, :] - a[None]
-        t = np.clip((rel * d[None]).sum(-1) / seg_len2, 0.0, 1.0)
-        foot = a[None] + t[..., None] * d[None]
-        dist2 = ((xy[:, None, :] - foot) ** 2).sum(-1)
-        k = np.argmin(dist2, axis=1)
-        idx = np.arange(len(xy))
-        s = self.s[k] + t[idx, k] * np.sqrt(seg_len2[k])
-        cross = d[k, 0] * rel[idx, k, 1] - d[k, 1] * rel[idx, k, 0]
-        lat = np.sign(cross) * np.sqrt(dist2[idx, k])
-        return s, lat
+        return project_onto(self.points, self.s, xy)
+
+
+def project_onto(points: np.ndarray, s_at: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Nearest-point arc length and signed lateral offset of ``xy (m, 2)`` on the polyline ``points (n, 2)``
+    whose vertices sit at arc lengths ``s_at (n,)``."""
+    xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
+    a = points[:-1]
+    d = points[1:] - a
+    seg_len2 = np.maximum((d**2).sum(1), 1e-12)
+    rel = xy[:, None, :] - a[None]
+    t = np.clip((rel * d[None]).sum(-1) / seg_len2, 0.0, 1.0)
+    foot = a[None] + t[..., None] * d[None]
+    dist2 = ((xy[:, None, :] - foot) ** 2).sum(-1)
+    k = np.argmin(dist2, axis=1)
+    idx = np.arange(len(xy))
+    s = s_at[k] + t[idx, k] * np.sqrt(seg_len2[k])
+    cross = d[k, 0] * rel[idx, k, 1] - d[k, 1] * rel[idx, k, 0]
+    lat = np.sign(cross) * np.sqrt(dist2[idx, k])
+    return s, lat
 
 
 class FastPath(Path):

@@ -180,6 +180,8 @@ class RoadMap:
     """Generator layout name (e.g. 'road', 'cross', 'tee')."""
     blockages: dict[str, list[tuple[float, float]]] = field(default_factory=dict)
     """Per lane id, arc-length intervals blocked by construction (traffic treats them as obstacles)."""
+    route_cache: dict = field(default_factory=dict, repr=False)
+    """Lane chain -> Route, shared by the vehicles driving it (filled by traffic.make_route)."""
 
     def areas_of(self, kind: str) -> list[Area]:
         """Areas of one kind."""

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from superad_scenes.geometry import FastPath, Path
+from superad_scenes.geometry import FastPath, project_onto
 from superad_scenes.roadmap import GREEN, RED, YELLOW, RoadMap
 
 DT = 0.5
@@ -68,7 +68,17 @@ class Route:
 
 
 def make_route(rmap: RoadMap, lane_ids: list[str]) -> Route:
-    """Concatenate lane centerlines into a Route (shared joint vertices are dropped)."""
+    """Concatenate lane centerlines into a Route (shared joint vertices are dropped); routes are
+    immutable, so one per lane chain is kept on the map and shared."""
+    key = tuple(lane_ids)
+    cache = rmap.route_cache
+    if key in cache:
+        return cache[key]
+    cache[key] = _make_route(rmap, lane_ids)
+    return cache[key]
+
+
+def _make_route(rmap: RoadMap, lane_ids: list[str]) -> Route:
     pts, starts, total = [], [], 0.0
     for i, lid in enumerate(lane_ids):
         lane = rmap.lanes[lid]
@@ -491,10 +501,9 @@ class Simulation:
         lo, hi = max(lo - 1, 0), min(hi + 1, len(path._s))
         if hi - lo < 2:
             return math.inf, 0.0
-        window = Path(path.points[lo:hi])
         taus = np.asarray(taus)
-        s_w, lat = window.project(q.reshape(-1, 2))
-        s_abs = (s_w + path.s[lo]).reshape(len(taus), -1)
+        s_abs, lat = project_onto(path.points[lo:hi], path.s[lo:hi], q.reshape(-1, 2))
+        s_abs = s_abs.reshape(len(taus), -1)
         lat = np.abs(lat).reshape(len(taus), -1)
         reach = EGO_WIDTH / 2 + 0.35 + np.minimum(hl[:, 1], hl[:, 0])[None]
         ahead = s_abs > veh.s + 0.5
