@@ -250,7 +250,7 @@ def test_cli_score_and_baseline(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert sorted(table.column("token")) == sorted(scenes)
     direct = score_scenes(scenes, preds)
     assert table.column("EPDMS") == pytest.approx([direct.tokens[t].score for t in table.column("token")])
-    assert (tmp_path / "sum.md").read_text().startswith("| subset | scenes | NC |")
+    assert (tmp_path / "sum.md").read_text().startswith("| subset | count | NC |")
     rc = main(
         [
             "baseline",
@@ -316,3 +316,22 @@ def test_batched_evaluation_equals_one_scene_at_a_time() -> None:
         for k in V2:
             assert a.metrics[k] == pytest.approx(b.metrics[k], abs=1e-9), (a.token, k)
         np.testing.assert_allclose(a.states, b.states, atol=1e-9)
+
+
+def test_two_stage_group_without_prev_side_uses_now_side_only() -> None:
+    scenes = {k: v for k, v in _two_stage_scenes().items() if not k.startswith("s2p")}
+    scenes = {
+        k: (dataclasses.replace(v, previous_token="") if k.startswith("s2n") else v)
+        for k, v in scenes.items()
+    }
+    groups = two_stage_groups(scenes, list(scenes))
+    assert (
+        len(groups) == 1 and groups[0].pairs == () and sorted(groups[0].now_only) == ["s2n0", "s2n1", "s2n2"]
+    )
+    res = score_scenes(scenes, {k: straight_trajectory(10.0) for k in scenes}, split="navhard")
+    sc = {k: r.score for k, r in res.tokens.items()}
+    w = stage_two_weights(res.tokens["orig"].raw.endpoint, np.array([[40.0, 0], [41.0, 0], [60.0, 0]]))
+    assert res.score == pytest.approx(sc["orig"] * sum(wi * sc[f"s2n{k}"] for k, wi in enumerate(w)))
+    assert res.two_stage["combined"]["groups_without_prev_side"] == 1.0
+    assert not math.isnan(res.tokens["orig"].metrics["ec"])  # the stage-1 pair still has its EC
+    assert math.isnan(res.tokens["s2n0"].metrics["ec"])

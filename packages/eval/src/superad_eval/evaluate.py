@@ -115,11 +115,11 @@ class EvaluationResult:
 
     def summary_table(self) -> ResultsTable:
         """Aggregate rows: 'all', two-stage rows if any, then one per scenario type."""
-        cols = ("subset", "scenes") + self.columns()
+        cols = ("subset", "count") + self.columns()
         keys = self._keys()
 
         def row(name: str, agg: Mapping[str, float]) -> dict[str, object]:
-            d: dict[str, object] = {"subset": name, "scenes": int(agg.get("count", math.nan))}
+            d: dict[str, object] = {"subset": name, "count": int(agg.get("count", math.nan))}
             d.update({c.upper(): agg.get(c, math.nan) for c in keys})
             d[self.columns()[-1]] = agg["score"]
             return d
@@ -277,36 +277,66 @@ def _finalise(
 
 @dataclass(frozen=True)
 class TwoStageGroup:
-    """One navhard group: stage-1 (orig, prev) and the stage-2 (now, prev) pairs that follow them."""
+    """One navhard group: stage-1 (orig, prev) and the stage-2 scenes that follow their plans."""
 
     orig: str
     """Stage-1 token at t = 0."""
     prev: str
-    """Stage-1 token 0.5 s earlier."""
+    """Stage-1 token 0.5 s earlier ('' if it was not scored)."""
     pairs: tuple[tuple[str, str], ...]
-    """(stage-2 token following orig, stage-2 token following prev) pairs."""
+    """(stage-2 token following orig, stage-2 token following prev) pairs (NAVSIM's layout)."""
+    now_only: tuple[str, ...] = ()
+    """Stage-2 tokens following orig without a paired stage-2 scene on the prev side."""
+
+    @property
+    def now_side(self) -> tuple[str, ...]:
+        """Every stage-2 token following orig."""
+        return tuple(p[0] for p in self.pairs) + self.now_only
+
+    @property
+    def prev_side(self) -> tuple[str, ...]:
+        """Every stage-2 token following prev."""
+        return tuple(p[1] for p in self.pairs)
 
 
 def two_stage_groups(scenes: Mapping[str, ScoringScene], tokens: Sequence[str]) -> list[TwoStageGroup]:
-    """Groups rebuilt from scene links: a stage-2 scene S (parent orig) whose `previous_token` S'
-    (parent prev) is also scored forms the pair (S, S'); orig.previous_token must be prev."""
+    """Groups rebuilt from scene links, one per stage-1 token that stage-2 scenes follow.
+
+    A stage-2 scene S (parent orig) whose `previous_token` S' (stage 2, parent prev) is also scored
+    forms the pair (S, S'), and orig.previous_token must then be prev; a stage-2 scene without such a
+    partner joins its parent's group on the now side only.
+    """
     scored = set(tokens)
-    pairs: dict[tuple[str, str], list[tuple[str, str]]] = defaultdict(list)
+    pairs: dict[str, list[tuple[str, str]]] = defaultdict(list)
+    singles: dict[str, list[str]] = defaultdict(list)
     for t in tokens:
         s = scenes[t]
-        if s.stage != 2 or not s.previous_token or s.previous_token not in scored:
+        if s.stage != 2:
             continue
-        sp = scenes[s.previous_token]
-        if sp.stage != 2:
-            raise ValueError(f"scene {t!r}: previous_token {sp.token!r} of a stage-2 scene is not stage 2")
-        orig, prev = s.parent_token, sp.parent_token
-        if orig in scenes and scenes[orig].previous_token != prev:
-            raise ValueError(
-                f"scene {t!r}: its parent {orig!r} has previous_token {scenes[orig].previous_token!r}, "
-                f"but the paired stage-2 scene {sp.token!r} follows {prev!r}"
-            )
-        pairs[(orig, prev)].append((t, sp.token))
-    return [TwoStageGroup(o, p, tuple(v)) for (o, p), v in pairs.items() if o in scored and p in scored]
+        if s.previous_token and s.previous_token in scored:
+            sp = scenes[s.previous_token]
+            if sp.stage != 2:
+                raise ValueError(
+                    f"scene {t!r}: previous_token {sp.token!r} of a stage-2 scene is not stage 2"
+                )
+            if s.parent_token in scenes and scenes[s.parent_token].previous_token != sp.parent_token:
+                raise ValueError(
+                    f"scene {t!r}: its parent {s.parent_token!r} has previous_token "
+                    f"{scenes[s.parent_token].previous_token!r}, but the paired stage-2 scene {sp.token!r} "
+                    f"follows {sp.parent_token!r}"
+                )
+            pairs[s.parent_token].append((t, sp.token))
+        else:
+            singles[s.parent_token].append(t)
+    # Stage-2 scenes that are the prev partner of a pair are not singles of their own parent.
+    partners = {p[1] for v in pairs.values() for p in v}
+    groups = []
+    heads = [o for o in set(pairs) | set(singles) if o in scored]
+    for orig in sorted(heads, key=lambda o: (scenes[o].log_name, scenes[o].timestamp_s, o)):
+        prev = scenes[orig].previous_token if scenes[orig].previous_token in scored else ""
+        now_only = tuple(t for t in singles.get(orig, ()) if t not in partners)
+        groups.append(TwoStageGroup(orig, prev, tuple(pairs.get(orig, ())), now_only))
+    return [g for g in groups if g.now_side]
 
 
 def _two_stage(
@@ -316,7 +346,7 @@ def _two_stage(
     groups = two_stage_groups(scenes, list(by_token))
     if not groups:
         raise ValueError(
-            "two-stage aggregation: no complete group (orig, prev, stage-2 pairs) among the scored tokens"
+            "two-stage aggregation: no scored stage-1 token has scored stage-2 scenes following it"
         )
     ec: dict[str, float] = {t: math.nan for t in by_token}
     v2 = settings.protocol == Protocol.EPDMS
@@ -330,7 +360,8 @@ def _two_stage(
         ec[now] = ec[prev] = _ec(by_token[now], by_token[prev], gap, settings) if v2 else math.nan
 
     for g in groups:
-        pair_ec(g.orig, g.prev)
+        if g.prev:
+            pair_ec(g.orig, g.prev)
         for now, prev in g.pairs:
             pair_ec(now, prev)
     tokens = _finalise(scenes, by_token, ec, settings)
@@ -339,21 +370,24 @@ def _two_stage(
     def vec(t: str) -> dict[str, float]:
         return {**tokens[t].metrics, "score": tokens[t].score}
 
-    sigma2 = settings.scorer.ec_sigma_squared
+    def side(head: str, members: Sequence[str]) -> tuple[dict[str, float], dict[str, float]]:
+        starts = np.array([scenes[m].ego_state[:2] for m in members])
+        w = stage_two_weights(by_token[head].endpoint, starts, settings.scorer.ec_sigma_squared)
+        return vec(head), {k: float(sum(wi * vec(m)[k] for wi, m in zip(w, members))) for k in keys}
+
     s1_rows, s2_rows, combined = [], [], []
     by_type: dict[str, list[dict[str, float]]] = defaultdict(list)
+    half = 0
     for g in groups:
-        sides = []
-        for head, idx in ((g.orig, 0), (g.prev, 1)):
-            members = [p[idx] for p in g.pairs]
-            starts = np.array([scenes[m].ego_state[:2] for m in members])
-            w = stage_two_weights(by_token[head].endpoint, starts, sigma2)
-            s1 = vec(head)
-            s2 = {k: float(sum(wi * vec(m)[k] for wi, m in zip(w, members))) for k in keys}
-            sides.append((s1, s2))
-            s1_rows.append(s1)
-            s2_rows.append(s2)
-        row = {k: 0.5 * (sides[0][0][k] * sides[0][1][k] + sides[1][0][k] * sides[1][1][k]) for k in keys}
+        sides = [side(g.orig, g.now_side)]
+        if g.prev and g.prev_side:
+            sides.append(side(g.prev, g.prev_side))
+        else:
+            half += 1
+        s1_rows += [s1 for s1, _ in sides]
+        s2_rows += [s2 for _, s2 in sides]
+        # NAVSIM: G = (S1 S2 + S1' S2') / 2; a group with no prev-side stage-2 scenes has only S1 S2.
+        row = {k: sum(s1[k] * s2[k] for s1, s2 in sides) / len(sides) for k in keys}
         combined.append(row)
         by_type[scenes[g.orig].scenario_type].append(row)
     summary = {
@@ -361,6 +395,7 @@ def _two_stage(
         "stage_two": _mean_rows(s2_rows, keys),
         "combined": _mean_rows(combined, keys),
     }
+    summary["combined"]["groups_without_prev_side"] = float(half)
     return tokens, summary, {k: _mean_rows(v, keys) for k, v in by_type.items()}
 
 
