@@ -24,6 +24,12 @@ def _check_trajectories(trajectories: np.ndarray, what: str) -> np.ndarray:
     return arr.astype(np.float64)
 
 
+def _sq_dists(points: np.ndarray, centres: np.ndarray) -> np.ndarray:
+    """(N, K) squared distances without an (N, K, D) temporary (navtrain has ~100k trajectories)."""
+    d2 = (points**2).sum(1)[:, None] - 2.0 * points @ centres.T + (centres**2).sum(1)[None]
+    return np.maximum(d2, 0.0)
+
+
 def _kmeans_pp_init(points: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
     """k-means++ seeding: each new centre drawn with probability proportional to squared distance."""
     centres = [points[rng.integers(len(points))]]
@@ -50,25 +56,24 @@ def fit_anchors(
     if k < 1 or n < k:
         raise ValueError(f"fit_anchors: need 1 <= k <= N trajectories, got k={k}, N={n}")
     points = traj[:, :, :2].reshape(n, t * 2)
+    dim = t * 2
     rng = np.random.default_rng(seed)
     best: tuple[float, np.ndarray, np.ndarray] | None = None
     for _ in range(max(restarts, 1)):
         centres = _kmeans_pp_init(points, k, rng)
         for _ in range(iterations):
-            d2 = ((points[:, None, :] - centres[None]) ** 2).sum(-1)
+            d2 = _sq_dists(points, centres)
             labels = d2.argmin(1)
-            new = centres.copy()
-            for j in range(k):
-                members = points[labels == j]
-                if len(members):
-                    new[j] = members.mean(0)
-                else:
-                    new[j] = points[d2.min(1).argmax()]
+            counts = np.bincount(labels, minlength=k)
+            sums = np.stack([np.bincount(labels, weights=points[:, i], minlength=k) for i in range(dim)], 1)
+            new = sums / np.maximum(counts, 1)[:, None]
+            # An emptied cluster restarts at the point farthest from its centre.
+            new[counts == 0] = points[d2.min(1).argmax()]
             if np.allclose(new, centres, atol=1e-9, rtol=0):
                 centres = new
                 break
             centres = new
-        d2 = ((points[:, None, :] - centres[None]) ** 2).sum(-1)
+        d2 = _sq_dists(points, centres)
         labels = d2.argmin(1)
         inertia = float(d2.min(1).sum())
         if best is None or inertia < best[0]:
