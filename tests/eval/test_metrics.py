@@ -180,17 +180,17 @@ def test_lk_off_centerline_outside_and_inside_intersection() -> None:
 
 
 def test_lk_intersection_steps_do_not_reset_the_counter() -> None:
-    # 12 steps off-centre, 8 steps in an intersection (x in [6.5, 10.5] holds the centre for steps 5..12 at
-    # 0.5 m/step... built directly): counting resumes after the intersection.
+    # An intersection holds the box centre for steps 12..19. Off-centre steps 2..33 count 10 before it and
+    # 14 after it: 24 >= 20 only because the intersection steps neither count nor reset the counter.
     speed = 5.0
     x_center = speed * 0.1 * np.arange(41) + CFG.vehicle.rear_axle_to_center
     isec = (x_center[12] - 0.1, x_center[19] + 0.1)  # centre inside for steps 12..19
     scene = straight_road_scene(intersection_x=isec)
     y = np.zeros(41)
-    y[2:34] = 0.6  # 32 off-centre steps, 8 of them inside: 24 counted consecutively
+    y[2:34] = 0.6
     assert metrics_of(scene, states_from_poses(straight_poses(speed, y)))["lk"] == 0.0
     y[:] = 0
-    y[2:26] = 0.6  # 24 off-centre, 8 inside: 16 counted
+    y[2:26] = 0.6  # 10 before + 6 after: 16 < 20
     assert metrics_of(scene, states_from_poses(straight_poses(speed, y)))["lk"] == 1.0
 
 
