@@ -76,3 +76,9 @@ def test_default_storage_is_absolute_sqlite_under_runs(tmp_path: Path) -> None:
 def test_bad_storage_settings_are_refused(url: str, interval: int, grace: int, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         make_storage(url, heartbeat_interval=interval, grace_period=grace)
+
+
+def test_missing_driver_is_named_and_the_password_hidden() -> None:
+    with pytest.raises(ValueError, match="driver is not installed") as info:
+        make_storage("postgresql://user:secret@db-host/superad", heartbeat_interval=10, grace_period=40)
+    assert "secret" not in str(info.value) and "user:***@db-host" in str(info.value)

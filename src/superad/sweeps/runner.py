@@ -177,7 +177,8 @@ class _Progress:
             initial=first.done,
             desc=plan.study_name,
             unit="cell",
-            disable=not plan.options.progress,
+            # None: tqdm turns itself off when stderr is not a terminal (logs get the per-cell lines).
+            disable=None if plan.options.progress else True,
             dynamic_ncols=True,
         )
         self._update(first)

@@ -33,6 +33,21 @@ def default_storage_url() -> str:
     return f"sqlite:///{runs_dir().resolve() / 'optuna.db'}"
 
 
+def safe_url(url: str) -> str:
+    """A storage URL with any password masked (it goes into tags, logs and error messages)."""
+    try:
+        return make_url(url).render_as_string(hide_password=True)
+    except sa.exc.ArgumentError:
+        return "<unparsable storage URL>"
+
+
+def _driver_missing(url: str, err: ImportError) -> ValueError:
+    return ValueError(
+        f"storage URL {safe_url(url)}: its database driver is not installed ({err}); "
+        "for PostgreSQL: pip install psycopg2-binary"
+    )
+
+
 def _engine_kwargs(url: str) -> dict[str, object]:
     try:
         parsed = make_url(url)
@@ -59,12 +74,15 @@ def make_storage(url: str, *, heartbeat_interval: int, grace_period: int) -> opt
     with warnings.catch_warnings():
         # heartbeat_interval is flagged experimental in Optuna 5; it is the documented liveness mechanism.
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        return optuna.storages.RDBStorage(
-            url,
-            engine_kwargs=_engine_kwargs(url),
-            heartbeat_interval=heartbeat_interval,
-            grace_period=grace_period,
-        )
+        try:
+            return optuna.storages.RDBStorage(
+                url,
+                engine_kwargs=_engine_kwargs(url),
+                heartbeat_interval=heartbeat_interval,
+                grace_period=grace_period,
+            )
+        except ImportError as err:
+            raise _driver_missing(url, err) from err
 
 
 def worker_identity() -> str:
@@ -95,7 +113,10 @@ class StudyLock:
         """Base seconds between attempts while another worker holds the lock (randomised x1-2)."""
         self.holder = worker_identity()
         """This process's holder token."""
-        self._engine = sa.create_engine(url, **_engine_kwargs(url))
+        try:
+            self._engine = sa.create_engine(url, **_engine_kwargs(url))
+        except ImportError as err:
+            raise _driver_missing(url, err) from err
         self._table = sa.Table(
             LOCK_TABLE,
             sa.MetaData(),
@@ -144,7 +165,10 @@ class StudyLock:
         deadline = time.monotonic() + timeout
         while not self.try_acquire():
             if time.monotonic() > deadline:
-                raise LockTimeout(f"study lock {self.name!r} in {self.url} still held after {timeout:.0f} s")
+                raise LockTimeout(
+                    f"study lock {self.name!r} in {safe_url(self.url)} still held after {timeout:.0f} s "
+                    f"by {self.holder_of()}"
+                )
             time.sleep(self.poll * (1.0 + random.random()))
         self._depth = 1
 

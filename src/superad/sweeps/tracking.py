@@ -19,11 +19,11 @@ import mlflow
 import optuna
 import pandas as pd
 from mlflow.tracking import MlflowClient
-from sqlalchemy.engine import make_url
 
 from superad.config import SuperADConfig, load_config
 from superad.sweeps.plan import SweepPlan
 from superad.sweeps.scheduler import PARENT_ATTR, SweepStateError
+from superad.sweeps.storage import safe_url
 from superad.tracking.mlflow_run import ensure_experiment, git_commit, tracking_uri
 
 PARENT_TAG = "superad.sweep"
@@ -45,14 +45,6 @@ def experiment_config(plan: SweepPlan) -> SuperADConfig:
     return load_config(
         plan.profile, variant=plan.spec.search.variant, overrides=(*plan.spec.overrides, *plan.base_overrides)
     )
-
-
-def safe_url(url: str) -> str:
-    """A storage URL with any password masked (it goes into tags and logs)."""
-    try:
-        return make_url(url).render_as_string(hide_password=True)
-    except Exception:
-        return "<unparsable storage URL>"
 
 
 def ensure_parent_run(plan: SweepPlan, study: optuna.Study) -> str:
