@@ -6,7 +6,8 @@ velocities / accelerations, which are in the ego frame (x forward, y left) like 
 and the human future trajectory, which is a `Trajectory` in the t = 0 rear-axle ego frame.
 
 Every array is validated on construction (shape, dtype, finite values, monotonic time); a failure
-raises `ValueError` / `TypeError` naming the scene token and the field.
+raises `ValueError` / `TypeError` naming the scene token and the field. The classes compare by identity
+(`eq=False`): field-wise `==` on numpy arrays has no single truth value.
 """
 
 from __future__ import annotations
@@ -80,7 +81,7 @@ def _as_str_tuple(value: object, name: str, owner: str) -> tuple[str, ...]:
     return out
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Trajectory:
     """A planned trajectory: 8 future rear-axle poses at 0.5 s (t = 0.5 .. 4.0 s).
 
@@ -104,7 +105,7 @@ class Trajectory:
         return cls(np.asarray(poses, dtype=np.float64))
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class MapPolygon:
     """One map element: a polygon with its layer, id and (for lanes) centerline and speed limit."""
 
@@ -149,7 +150,7 @@ class MapPolygon:
         object.__setattr__(self, "speed_limit", limit)
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class ScoringScene:
     """Everything the PDMS / EPDMS scorer needs for one scene token (NAVSIM's metric cache, restated).
 
