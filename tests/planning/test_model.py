@@ -168,3 +168,16 @@ def test_bev_pool_sees_only_the_pooled_features(tiny_config, grid, anchors, inpu
     assert not torch.allclose(run(full, blocky), run(full, inputs), atol=1e-4)
     with pytest.raises(ValueError, match="bev_pool"):
         DiffusionPlanner(replace(tiny_config, bev_pool=3), grid, anchors)
+
+
+def test_plan_with_a_score_map_never_picks_a_discarded_candidate(planner, inputs, grid) -> None:
+    """Everything over 2 m left of the ego is confidently non-drivable: the pick must stay right of it."""
+    planner.eval()
+    cols_y = grid.y_min + (torch.arange(grid.width) + 0.5) * grid.resolution
+    s_safe = torch.where(cols_y > 2.0, 0.02, 0.95).expand(2, grid.height, grid.width).clone()
+    out, sel = planner.plan(inputs, score_map=s_safe, generator=torch.Generator().manual_seed(0))
+    assert sel.path_scores is not None and sel.valid.shape == (2, planner.config.num_anchors)
+    left = out.trajectories[..., 1].amax(-1)  # (B, K) largest lateral offset of each candidate
+    assert torch.equal(sel.valid, left < 2.0)
+    assert sel.valid.any(dim=1).all(), "the fixture planner should have some candidates right of y = 2"
+    assert sel.valid[torch.arange(2), sel.chosen_index].all()
