@@ -62,7 +62,7 @@ def degrade(
                 if patch.size:
                     img[roi] = cv2.GaussianBlur(patch, (0, 0), r / 1.5) * 0.9 + 20
         elif weather == "night":
-            gain = 1.0 - 0.85 * sev
+            gain = 1.0 - 0.9 * math.sqrt(sev)
             # Headlight pool: bright near the ground ahead, falling off with distance.
             falloff = 1.0 / (1.0 + (np.minimum(d, 1e4) / (12.0 + 10.0 * (1 - sev))) ** 2)
             lit = gain + (1 - gain) * 0.8 * falloff
