@@ -335,3 +335,21 @@ def test_two_stage_group_without_prev_side_uses_now_side_only() -> None:
     assert res.two_stage["combined"]["groups_without_prev_side"] == 1.0
     assert not math.isnan(res.tokens["orig"].metrics["ec"])  # the stage-1 pair still has its EC
     assert math.isnan(res.tokens["s2n0"].metrics["ec"])
+
+
+def test_end_to_end_hard_braking_fails_hc_and_stopped_ego_is_not_at_fault() -> None:
+    # 15 m/s, then a plan that stops within ~1 s: the LQR asks for about -13 m/s^2, far past -4.05.
+    scene = straight_road_scene(ego_speed=15.0)
+    stop = Trajectory(
+        np.stack([np.minimum(np.arange(1, 9) * 0.5, 1.0) * 7.5, np.zeros(8), np.zeros(8)], axis=1)
+    )
+    r = SceneEvaluator(scene).evaluate(stop)
+    assert r.states[:, 5].min() < -4.05
+    assert r.metrics["hc"] == 0.0
+    assert SceneEvaluator(scene).evaluate(straight_trajectory(15.0)).metrics["hc"] == 1.0
+    # Standing still while a car drives into the ego from behind: NC stays 1 through the whole pipeline.
+    follower = ObjectSpec("car", "vehicle", -15.0, 0.0, vx=8.0)
+    parked = straight_road_scene(objects=[follower], ego_speed=0.0)
+    r = SceneEvaluator(parked).evaluate(straight_trajectory(0.0))
+    assert r.raw_metrics["nc"] == 1.0
+    assert np.abs(r.states[:, 3]).max() < 1e-9
