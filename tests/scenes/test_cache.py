@@ -127,12 +127,21 @@ def test_cli_build_stats_show(tmp_path: Path, capsys) -> None:
     assert main(["build", "--split", "navhard", "--num", "5", "--out", str(root), "--profile", "smoke",
                  "--quiet"]) == 0  # fmt: skip
     cache = SceneCache(root, split="navhard")
-    assert len(cache) == 5
+    assert len(cache) == 8  # rounded up to a whole group: 2 stage-1 frames + 3 stage-2 pairs
     roles = [m["role"] for m in cache.metadata]
-    assert roles == ["previous", "stage1", "stage2", "stage2", "stage2"]
+    assert roles == [
+        "previous",
+        "stage1",
+        "stage2",
+        "stage2_prev",
+        "stage2",
+        "stage2_prev",
+        "stage2",
+        "stage2_prev",
+    ]
     assert main(["stats", "--root", str(root)]) == 0
     out = capsys.readouterr().out
-    assert "navhard: 5 scenes" in out and "stage2=3" in out
+    assert "navhard: 8 scenes" in out and "stage2=3" in out and "stage2_prev=3" in out
     png = tmp_path / "sheet.png"
     assert main(["show", "--split", "navhard", "--index", "3", "--out", str(png), "--cache", str(root)]) == 0
     assert png.stat().st_size > 1000

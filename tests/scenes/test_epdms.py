@@ -1,4 +1,4 @@
-"""The world is scoreable: the expert's own plan scores like NAVSIM's human row, constant velocity far lower."""
+"""The world is scoreable: the expert's plan scores like NAVSIM's human row, constant velocity far lower."""
 
 from __future__ import annotations
 

@@ -63,21 +63,33 @@ def test_bev_shows_the_agents_where_the_boxes_are() -> None:
 
 
 def test_navhard_groups_follow_navsim_two_stage() -> None:
-    group = [generate_scene("navhard", i, 5, CFG) for i in range(2 + CFG.stage2_per_scene)]
-    prev, stage1, *stage2 = group
-    assert prev[0].metadata["role"] == "previous" and stage1[0].metadata["role"] == "stage1"
-    assert len(stage1[0].token) == 16 and all(len(s[0].token) == 17 for s in stage2)
-    assert stage1[1].previous_token == prev[0].token
-    assert prev[1].timestamp_s == pytest.approx(stage1[1].timestamp_s - 0.5)
-    for _, scene in stage2:
-        assert scene.stage == 2 and scene.parent_token == stage1[0].token and scene.human_trajectory is None
-        # Stage-2 scenes start near the stage-1 expert's 4 s endpoint (within a few metres).
-        end = stage1[1].human_trajectory.poses[-1, :2]
-        s1 = stage1[1].ego_state
-        c, sn = np.cos(s1[2]), np.sin(s1[2])
-        end_global = s1[:2] + np.array([c * end[0] - sn * end[1], sn * end[0] + c * end[1]])
-        assert np.linalg.norm(scene.ego_state[:2] - end_global) < 4.0
-        assert scene.log_name == stage1[1].log_name
+    """Per group: the stage-1 frame, its frame 0.5 s earlier, and K pairs of stage-2 follow-ups (one
+    following each side, 0.5 s apart in the same synthetic log), linked like reactive_all_mapping."""
+    k = CFG.stage2_per_scene
+    group = [generate_scene("navhard", i, 5, CFG) for i in range(2 + 2 * k)]
+    (prev_s, prev), (now_s, now), rest = group[0], group[1], group[2:]
+    assert prev_s.metadata["role"] == "previous" and now_s.metadata["role"] == "stage1"
+    assert len(now.token) == 16 and len(prev.token) == 16
+    assert now.previous_token == prev.token and prev.stage == now.stage == 1
+    assert prev.timestamp_s == pytest.approx(now.timestamp_s - 0.5)
+
+    def endpoint(scene) -> np.ndarray:
+        end = scene.human_trajectory.poses[-1, :2]
+        x, y, h = scene.ego_state[:3]
+        return np.array(
+            [x + np.cos(h) * end[0] - np.sin(h) * end[1], y + np.sin(h) * end[0] + np.cos(h) * end[1]]
+        )
+
+    for j in range(k):
+        (s2_sample, s2), (_, s2p) = rest[2 * j], rest[2 * j + 1]
+        assert s2_sample.metadata["role"] == "stage2" and len(s2.token) == 17 and len(s2p.token) == 17
+        assert s2.stage == s2p.stage == 2 and s2.human_trajectory is None and s2p.human_trajectory is None
+        assert s2.parent_token == now.token and s2p.parent_token == prev.token
+        assert s2.previous_token == s2p.token and s2.log_name == s2p.log_name
+        assert s2p.timestamp_s == pytest.approx(s2.timestamp_s - 0.5)
+        # Each follow-up starts near its parent's 4 s endpoint (within a few metres).
+        assert np.linalg.norm(s2.ego_state[:2] - endpoint(now)) < 4.0
+        assert np.linalg.norm(s2p.ego_state[:2] - endpoint(prev)) < 4.0
 
 
 def test_navsafe_has_sixteen_future_frames_and_tags() -> None:

@@ -30,7 +30,7 @@ from tqdm import tqdm
 from superad_eval.io import load_scoring_dir, save_scoring_scenes
 from superad_eval.types import ScoringScene
 from superad_scenes.config import FORMAT_VERSION, SPLITS, SceneConfig
-from superad_scenes.generate import generate_scene
+from superad_scenes.generate import generate_scene, navhard_group_size
 from superad_scenes.sample import ARRAY_FIELDS, SceneSample
 
 CACHE_FORMAT = "superad-scenes/cache"
@@ -106,9 +106,10 @@ def build_cache(
 ) -> Path:
     """Generate ``num`` scenes of ``split`` into ``out_dir/<split>/``; returns that folder.
 
-    navhard's ``num`` counts every token (each stage-1 scene brings its previous frame and stage-2
-    follow-ups, so groups are rounded up to whole ones). An existing cache of another config or version
-    is refused unless ``overwrite``.
+    navhard's ``num`` counts every token and is rounded up to whole groups (``navhard_group_size``:
+    the stage-1 frame, its frame 0.5 s earlier and a pair of stage-2 follow-ups per
+    ``stage2_per_scene``). An existing cache of another config or version is refused unless
+    ``overwrite``.
     """
     cfg = config or SceneConfig()
     if split not in SPLITS:
@@ -118,7 +119,7 @@ def build_cache(
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     if split == "navhard":
-        group = 2 + cfg.stage2_per_scene
+        group = navhard_group_size(cfg)
         num = -(-num // group) * group
     out = Path(out_dir) / split
     manifest_path = out / MANIFEST

@@ -28,9 +28,15 @@ class SlotInfo:
     group: int
     """World index (one simulated world per group)."""
     role: str
-    """'original', or for navhard: 'previous' (0.5 s earlier), 'stage1', 'stage2'."""
+    """'original', or for navhard: 'previous' (stage 1, 0.5 s earlier), 'stage1', 'stage2' (follows
+    stage1's plan) and 'stage2_prev' (the same synthetic log 0.5 s earlier, following 'previous')."""
     member: int
     """navhard stage-2 follow-up number (0-based); 0 otherwise."""
+
+
+def navhard_group_size(cfg: SceneConfig) -> int:
+    """Tokens per navhard group: two stage-1 frames (t and t - 0.5 s) plus a pair per stage-2 follow-up."""
+    return 2 + 2 * cfg.stage2_per_scene
 
 
 def slot(split: str, index: int, cfg: SceneConfig) -> SlotInfo:
@@ -41,19 +47,25 @@ def slot(split: str, index: int, cfg: SceneConfig) -> SlotInfo:
         raise ValueError(f"scene index must be a non-negative integer, got {index!r}")
     if split != "navhard":
         return SlotInfo(int(index), "original", 0)
-    size = 2 + cfg.stage2_per_scene
-    group, m = divmod(int(index), size)
+    group, m = divmod(int(index), navhard_group_size(cfg))
     if m == 0:
         return SlotInfo(group, "previous", 0)
     if m == 1:
         return SlotInfo(group, "stage1", 0)
-    return SlotInfo(group, "stage2", m - 2)
+    member, side = divmod(m - 2, 2)
+    return SlotInfo(group, "stage2" if side == 0 else "stage2_prev", member)
+
+
+#: Start of a stage-2 follow-up (global s): near the stage-1 plan's 4 s endpoint; its prev side is 0.5 s
+#: earlier. The branch leaves the base world 1.5 s before the prev side, so both have full histories.
+STAGE2_START = 4.0
+STAGE2_BRANCH = STAGE2_START - 0.5 - 1.5
 
 
 def scene_token(split: str, seed: int, group: int, role: str, member: int) -> str:
     """Hex token: 16 characters for original scenes, 17 for synthetic stage-2 scenes (NAVSIM's rule)."""
     digest = hashlib.sha256(f"{split}/{seed}/{group}/{role}/{member}".encode()).hexdigest()
-    return digest[:17] if role == "stage2" else digest[:16]
+    return digest[:17] if role.startswith("stage2") else digest[:16]
 
 
 def _rngs(split: str, seed: int, group: int) -> tuple[np.random.Generator, np.random.Generator]:
@@ -99,18 +111,20 @@ def simulate_scene(split: str, index: int, seed: int, config: SceneConfig) -> Si
         num_future = 8
     t0 = -0.5 if info.role == "previous" else 0.0
     horizon = t0 + num_future * FRAME_DT
-    sim = run_episode(ep, world_rng, until=4.0 if info.role == "stage2" else horizon)
-    if info.role == "stage2":
-        # Follow-ups start near plausible 4 s endpoints: pushed sideways and faster/slower.
+    synthetic = info.role.startswith("stage2")
+    sim = run_episode(ep, world_rng, until=STAGE2_START if synthetic else horizon)
+    if synthetic:
+        # Follow-ups start near plausible 4 s endpoints: eased sideways and faster/slower. Both sides of a
+        # pair come from the same branch (same draws), 0.5 s apart.
         brng = np.random.default_rng(
             np.random.SeedSequence([int(seed) & 0xFFFFFFFF, 99, info.group, info.member])
         )
         amount = float(brng.uniform(0.3, 1.0))
         side = 1.0 if brng.random() < 0.5 else -1.0
         speed_scale = float(brng.uniform(0.8, 1.2))
-        t0 = 4.0
-        horizon = t0 + num_future * FRAME_DT
-        sim = branch(sim, t0 - 1.5, t0, amount, side, speed_scale, horizon)
+        t0 = STAGE2_START if info.role == "stage2" else STAGE2_START - 0.5
+        horizon = STAGE2_START + num_future * FRAME_DT
+        sim = branch(sim, STAGE2_BRANCH, STAGE2_START, amount, side, speed_scale, horizon)
     times = t0 + FRAME_DT * np.arange(-3, num_future + 1)
     frames = extract_frames(ep.map, sim.vehicles, ep.pedestrians, times)
     return SimulatedScene(ep, frames, info, t0, num_future, render_rng)
@@ -130,10 +144,11 @@ def generate_scene(
 
     group_token = {r: scene_token(split, seed, info.group, r, 0) for r in ("previous", "stage1")}
     token = scene_token(split, seed, info.group, info.role, info.member)
+    partner = scene_token(split, seed, info.group, "stage2_prev", info.member)
     log_name = f"{split}-log-{info.group:06d}"
     timestamp = 1.0e6 + 1000.0 * info.group + t0
-    parent = group_token["stage1"] if info.role == "stage2" else ""
-    previous = group_token["previous"] if info.role == "stage1" else ""
+    parent = {"stage2": group_token["stage1"], "stage2_prev": group_token["previous"]}.get(info.role, "")
+    previous = {"stage1": group_token["previous"], "stage2": partner}.get(info.role, "")
 
     # Sensors.
     objects = _objects_at(frames, k0)
@@ -155,7 +170,7 @@ def generate_scene(
     command = np.zeros(4, np.float32)
     command[int(frames.ego_command[k0])] = 1.0
     status = np.concatenate([command, frames.ego[k0, 3:5], frames.ego[k0, 5:7]]).astype(np.float32)
-    stage = {"stage1": 1, "stage2": 2}.get(info.role, 0)
+    stage = {"previous": 1, "stage1": 1, "stage2": 2, "stage2_prev": 2}.get(info.role, 0)
     metadata = {
         "scenario_type": ep.scenario,
         "weather": ep.weather,
@@ -191,7 +206,7 @@ def generate_scene(
     ).validate(cfg.max_agents)
     scoring = build_scoring_scene(
         token=token, log_name=log_name, timestamp_s=timestamp, rmap=ep.map, frames=frames, t0_index=k0,
-        num_future=num_future, stage=2 if info.role == "stage2" else 1, parent_token=parent,
+        num_future=num_future, stage=2 if info.role.startswith("stage2") else 1, parent_token=parent,
         previous_token=previous, scenario_type=ep.scenario,
     )  # fmt: skip
     return sample, scoring
