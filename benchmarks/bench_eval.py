@@ -27,6 +27,8 @@ import json
 import time
 from pathlib import Path
 
+import numpy as np
+
 import superad_eval.evaluate as evaluate_mod
 import superad_eval.scene_evaluator as scene_evaluator_mod
 import superad_eval.scorer as scorer_mod
@@ -60,6 +62,19 @@ class _Timed:
 
     def __exit__(self, *exc: object) -> None:
         setattr(self.module, self.name, self.orig)
+
+
+def calibration_ms(repeats: int = 200) -> float:
+    """CPU ms of a fixed numpy + Python workload, so figures from a loaded machine can be normalised."""
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(40, 40)) + 40 * np.eye(40)
+    t0 = time.process_time()
+    for _ in range(repeats):
+        np.linalg.solve(a, np.ones(40))
+        x = np.zeros(11)
+        for i in range(40):
+            x = x + 0.1 * np.tanh(x + i)
+    return 1e3 * (time.process_time() - t0) / repeats
 
 
 def run(n_scenes: int, n_agents: int, seed: int, cache: Path | None = None) -> dict[str, object]:
@@ -98,7 +113,11 @@ def run(n_scenes: int, n_agents: int, seed: int, cache: Path | None = None) -> d
     split["geometry"] = cached - sum(split.values())
     assert abs(cached_result.score - result.score) < 1e-12, "cached and end-to-end scores differ"
     n = len(scenes)
+    calib = calibration_ms()
     return {
+        "calibration_ms": calib,
+        "cached_ms_per_calibration": 1e3 * cached / n / calib,
+        "end_to_end_ms_per_calibration": 1e3 * end_to_end / n / calib,
         "scene_source": str(cache) if cache is not None else "superad_eval.handbuilt.demo_scenes",
         "scenes": n,
         "agents_per_scene": n_agents,
@@ -139,6 +158,10 @@ def to_markdown(r: dict[str, object]) -> str:
     for k, v in r["split_ms_per_scene"].items():
         lines.append(f"| {k} | {v:.2f} | {100 * r['split_fraction'][k]:.0f}% |")
     lines += [
+        "",
+        f"Machine calibration (fixed numpy + Python kernel, same process): {r['calibration_ms']:.3f} ms; "
+        f"cached scoring = {r['cached_ms_per_calibration']:.1f} and end to end = "
+        f"{r['end_to_end_ms_per_calibration']:.1f} calibration units per scene (load-independent ratios).",
         "",
         f"Target: >= {r['target_scenes_per_s_per_core']:.0f} scenes/s/core. "
         f"EPDMS of the agent: {r['epdms']:.4f}.",

@@ -50,11 +50,11 @@ def starting_speed_limit(scene: ScoringScene, scene_map: SceneMap, fallback: flo
 
 
 def _lead_candidates(
-    path: Polyline, obs: ScoringObservation, half_width: float
+    path: Polyline, obs: ScoringObservation, half_width: float, polys: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per frame, for every object then every red light: the arc length at which it starts on the path
     corridor (inf when it does not touch the corridor, the path buffered by the ego half width) and its
-    speed along the path (red lights 0). Arrays (T, N + R)."""
+    speed along the path (red lights 0). Arrays (T, N + R). `polys` (T, N) are the object polygons."""
     line = shapely.linestrings(path.points)
     corridor = shapely.buffer(line, half_width)
     shapely.prepare(corridor)
@@ -71,7 +71,7 @@ def _lead_candidates(
         keep = shapely.contains_xy(coarse, c[:, 0], c[:, 1])
         idx = (idx[0][keep], idx[1][keep])
         if len(idx[0]):
-            on = shapely.intersects(corridor, shapely.polygons(obs.corners[idx]))
+            on = shapely.intersects(corridor, polys[idx])
             on_idx = (idx[0][on], idx[1][on])
             if len(on_idx[0]):
                 # Arc length of the box centre, minus the box's reach backwards along the local path
@@ -110,12 +110,17 @@ def idm_rollouts(
     steps = cfg.num_poses
     t_obs = obs.present.shape[0]
     paths = [center.offset(lat) for lat in (0.0, *cfg.lateral_offsets)]
-    leads = [_lead_candidates(path, obs, veh.half_width) for path in paths]
+    polys = shapely.polygons(obs.corners)  # (T, N), shared by the three paths
+    leads = [_lead_candidates(path, obs, veh.half_width, polys) for path in paths]
     fr = np.array(cfg.speed_limit_fractions)
     n_f = len(fr)
     # (paths, T, M + 1): a sentinel column "nothing ahead" keeps argmin defined without objects.
     lead_s = np.stack([np.concatenate([ls, np.full((t_obs, 1), np.inf)], axis=1) for ls, _ in leads])
     lead_v = np.stack([np.concatenate([lv, np.zeros((t_obs, 1))], axis=1) for _, lv in leads])
+    # Only objects that touch some corridor at some time can lead; dropping the rest changes no argmin.
+    used = np.isfinite(lead_s).any(axis=(0, 1))
+    used[-1] = True
+    lead_s, lead_v = lead_s[:, :, used], lead_v[:, :, used]
     path_of = np.repeat(np.arange(len(paths)), n_f)
     target = np.tile(fr * limit, len(paths))
     length = np.array([p.length for p in paths])[path_of]
