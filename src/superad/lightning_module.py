@@ -41,6 +41,11 @@ class SuperADModule(pl.LightningModule):
         """A fresh module for ``cfg`` with k-means ``anchors`` (K, 8, 3)."""
         return cls(config_to_dict(cfg), np.asarray(anchors, dtype=np.float32).tolist())
 
+    def on_fit_start(self) -> None:
+        """Record the process layout on the run (rank 0), so a DDP run can be told from a single one."""
+        if self.trainer.is_global_zero and self.logger is not None and hasattr(self.logger, "run_id"):
+            self.logger.experiment.set_tag(self.logger.run_id, "superad.world_size", str(self.trainer.world_size))
+
     def forward(self, batch: Batch) -> DrivingOutput:
         """Inference on a batch (perception, diffusion, selection)."""
         return self.model.plan(batch)

@@ -1,8 +1,10 @@
 """The NAVSIM protocol through superad-eval: EPDMS of predictions, and the baselines cached per cache.
 
 Metric names are the paper's columns (``NC``, ``DAC``, ``DDC``, ``TLC``, ``EP``, ``TTC``, ``LK``, ``HC``,
-``EC``, ``EPDMS``) as fractions in [0, 1]. navhard and navsafe aggregate two-stage (superad-eval decides
-from the split name); navval and navtest are one-stage.
+``EC``, ``EPDMS``) as fractions in [0, 1]. A split aggregates two-stage exactly when its scenes include
+stage-2 scenes (our navhard); superad-eval's split-name rule would also force navsafe two-stage, but the
+scene generator's navsafe is one-stage (16 future frames, no synthetic follow-ups), so we pass no split
+name and let the scenes decide.
 """
 
 from __future__ import annotations
@@ -42,7 +44,7 @@ def score_predictions(
     if missing:
         raise ValueError(f"{split}: {len(missing)} scenes have no prediction, e.g. {missing[:3]}")
     result = score_scenes(
-        scenes, dict(trajectories), workers=cfg.eval.workers, human_filter=cfg.eval.human_filter, split=split
+        scenes, dict(trajectories), workers=cfg.eval.workers, human_filter=cfg.eval.human_filter, split=None
     )
     return result_metrics(result)
 
@@ -72,7 +74,7 @@ def baseline_scores(cfg: SuperADConfig, cache: OpenCache, split: str) -> dict[st
                 cache.scoring_scenes(split),
                 workers=cfg.eval.workers,
                 human_filter=cfg.eval.human_filter,
-                split=split,
+                split=None,
             )
             out[method] = result_metrics(result)
             tmp = path.with_suffix(".tmp")

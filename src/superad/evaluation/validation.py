@@ -56,6 +56,8 @@ class EPDMSValidation(Callback):
         metrics: dict[str, float] | None = None
         if trainer.is_global_zero:
             metrics = trainer.datamodule.score(self.cfg.eval.val_split, collected)
+            # How many scenes were scored: the whole split, whatever the number of ranks.
+            metrics["scenes"] = float(len(collected))
         metrics = trainer.strategy.broadcast(metrics, src=0)
         self.history.append(dict(metrics))
         for name, value in metrics.items():
