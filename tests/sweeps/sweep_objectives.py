@@ -182,3 +182,15 @@ def lightning_objective(request: TrialRequest) -> TrialOutcome:
     client.set_terminated(run.info.run_id, "FINISHED")
     _log("done", request)
     return TrialOutcome(run_id=run.info.run_id, metrics=metrics)
+
+
+def trial_states(study_name: str = "test-grid-smoke") -> dict[str, list[str]]:
+    """Cell key -> the states of its trials in trial order, read from the default storage."""
+    import optuna
+
+    from superad.sweeps.runner import cell_trial_numbers
+    from superad.sweeps.storage import default_storage_url, make_storage
+
+    storage = make_storage(default_storage_url(), heartbeat_interval=1, grace_period=2)
+    study = optuna.load_study(study_name=study_name, storage=storage)
+    return {key: [state for _, state in trials] for key, trials in cell_trial_numbers(study).items()}

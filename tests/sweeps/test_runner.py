@@ -9,7 +9,6 @@ import threading
 from pathlib import Path
 from types import ModuleType
 
-import optuna
 import pandas as pd
 import pytest
 from mlflow.tracking import MlflowClient
@@ -18,18 +17,13 @@ from superad.cli import main
 from superad.paths import default_tracking_uri
 from superad.sweeps.plan import SweepOptions, build_plan
 from superad.sweeps.report import report_text
-from superad.sweeps.runner import cell_trial_numbers, prepare, run_sweep
+from superad.sweeps.runner import prepare, run_sweep
 from superad.sweeps.scheduler import ClaimStatus, SweepStateError, claim_next
 from superad.sweeps.spec import load_study_spec
-from superad.sweeps.storage import StudyLock, default_storage_url, make_storage
+from superad.sweeps.storage import StudyLock, default_storage_url
 from superad.sweeps.worker import SweepWorker
 
 CELLS = ["row=bev,seed=0", "row=bev,seed=1", "row=full,seed=0", "row=full,seed=1"]
-
-
-def _load(study_name: str = "test-grid-smoke", fast: dict | None = None) -> optuna.Study:
-    storage = make_storage(default_storage_url(), heartbeat_interval=1, grace_period=2)
-    return optuna.load_study(study_name=study_name, storage=storage)
 
 
 def _done_cells(objectives: ModuleType, tmp_path: Path) -> list[str]:
@@ -46,9 +40,7 @@ def test_sweep_runs_every_cell_once_and_publishes_the_table(
 
     assert result.complete, result.problems
     assert _done_cells(objectives, tmp_path) == CELLS
-    assert {k: [s for _, s in v] for k, v in cell_trial_numbers(_load()).items()} == {
-        c: ["COMPLETE"] for c in CELLS
-    }
+    assert objectives.trial_states() == {c: ["COMPLETE"] for c in CELLS}
 
     # Our lines are mean and sample std over the seeds of the closed-form metrics, in percent.
     table = result.table.set_index(["row", "source", "split"])
@@ -124,7 +116,7 @@ def test_dead_worker_trial_is_detected_and_rerun_without_duplicates(
 
     assert result.complete, result.problems
     assert _done_cells(objectives, tmp_path) == CELLS
-    states = {k: [s for _, s in v] for k, v in cell_trial_numbers(_load()).items()}
+    states = objectives.trial_states()
     assert states[CELLS[0]] == ["FAIL", "COMPLETE"]
     assert all(states[c] == ["COMPLETE"] for c in CELLS[1:])
 
@@ -142,7 +134,7 @@ def test_result_of_a_trial_declared_dead_is_dropped_and_the_cell_rerun(
         load_study_spec(grid_file), SweepOptions(**fast_options), objective=objectives.fake_objective
     )
     assert result.complete, result.problems
-    states = {k: [s for _, s in v] for k, v in cell_trial_numbers(_load()).items()}
+    states = objectives.trial_states()
     assert states["row=full,seed=0"] == ["FAIL", "COMPLETE"]
     assert _done_cells(objectives, tmp_path).count("row=full,seed=0") == 2  # ran twice, recorded once
 
@@ -167,7 +159,7 @@ def test_failed_cell_leaves_the_study_incomplete_and_a_resume_reruns_only_it(
     second = run_sweep(spec, SweepOptions(**fast_options), objective=objectives.fake_objective)
     assert second.complete, second.problems
     assert _done_cells(objectives, tmp_path) == CELLS  # only the failed cell ran again
-    states = {k: [s for _, s in v] for k, v in cell_trial_numbers(_load()).items()}
+    states = objectives.trial_states()
     assert states["row=bev,seed=1"] == ["FAIL", "COMPLETE"]
 
 
@@ -237,9 +229,7 @@ def test_two_workers_in_threads_split_the_cells_without_duplicates(
         thread.join(timeout=120)
     assert sorted(c for r in reports for c in r.completed) == CELLS
     assert _done_cells(objectives, tmp_path) == CELLS
-    assert {k: [s for _, s in v] for k, v in cell_trial_numbers(_load()).items()} == {
-        c: ["COMPLETE"] for c in CELLS
-    }
+    assert objectives.trial_states() == {c: ["COMPLETE"] for c in CELLS}
 
 
 def test_sweep_command_reports_bad_input_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

@@ -11,21 +11,13 @@ from collections import Counter
 from pathlib import Path
 from types import ModuleType
 
-import optuna
 import pytest
 
 from superad.sweeps.plan import SweepOptions
-from superad.sweeps.runner import cell_trial_numbers, run_sweep
+from superad.sweeps.runner import run_sweep
 from superad.sweeps.spec import load_study_spec
-from superad.sweeps.storage import default_storage_url, make_storage
 
 CELLS = ["row=bev,seed=0", "row=bev,seed=1", "row=full,seed=0", "row=full,seed=1"]
-
-
-def _states() -> dict[str, list[str]]:
-    storage = make_storage(default_storage_url(), heartbeat_interval=1, grace_period=2)
-    study = optuna.load_study(study_name="test-grid-smoke", storage=storage)
-    return {k: [s for _, s in v] for k, v in cell_trial_numbers(study).items()}
 
 
 @pytest.mark.slow
@@ -49,7 +41,7 @@ def test_two_worker_processes_run_each_cell_exactly_once(
     assert starts == Counter(CELLS), starts  # no cell started twice, none lost
     assert len({e["pid"] for e in events}) == 2
     assert os.getpid() not in {e["pid"] for e in events}
-    assert _states() == {c: ["COMPLETE"] for c in CELLS}
+    assert objectives.trial_states() == {c: ["COMPLETE"] for c in CELLS}
 
 
 _SWEEP_SCRIPT = """
@@ -85,7 +77,7 @@ def test_killed_sweep_resumes_and_finishes_without_duplicates(
     finally:
         if proc.poll() is None:
             proc.kill()
-    assert _states()["row=full,seed=0"] == ["RUNNING"]
+    assert objectives.trial_states()["row=full,seed=0"] == ["RUNNING"]
 
     result = run_sweep(
         load_study_spec(grid_file), SweepOptions(**fast_options), objective=objectives.fake_objective
@@ -97,6 +89,6 @@ def test_killed_sweep_resumes_and_finishes_without_duplicates(
     starts = Counter(e["cell"] for e in events if e["event"] == "start")
     assert done == Counter(CELLS)  # every cell finished exactly once
     assert starts == Counter({**Counter(CELLS), "row=full,seed=0": 2})  # only the killed cell ran again
-    states = _states()
+    states = objectives.trial_states()
     assert states["row=full,seed=0"] == ["FAIL", "COMPLETE"]
     assert all(states[c] == ["COMPLETE"] for c in CELLS if c != "row=full,seed=0")
