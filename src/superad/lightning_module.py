@@ -44,7 +44,8 @@ class SuperADModule(pl.LightningModule):
     def on_fit_start(self) -> None:
         """Record the process layout on the run (rank 0), so a DDP run can be told from a single one."""
         if self.trainer.is_global_zero and self.logger is not None and hasattr(self.logger, "run_id"):
-            self.logger.experiment.set_tag(self.logger.run_id, "superad.world_size", str(self.trainer.world_size))
+            world = str(self.trainer.world_size)
+            self.logger.experiment.set_tag(self.logger.run_id, "superad.world_size", world)
 
     def forward(self, batch: Batch) -> DrivingOutput:
         """Inference on a batch (perception, diffusion, selection)."""
