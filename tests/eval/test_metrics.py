@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from superad_eval.comfort import extended_comfort
+from superad_eval.comfort import extended_comfort, history_comfort
 from superad_eval.config import Protocol, ScorerConfig
 from superad_eval.handbuilt import (
     ObjectSpec,
@@ -23,6 +23,7 @@ from superad_eval.observation import log_replay_observation
 from superad_eval.scene_evaluator import SceneEvaluator
 from superad_eval.scene_map import SceneMap
 from superad_eval.scorer import score_proposals
+from superad_eval.types import Trajectory
 
 CFG = ScorerConfig()
 
@@ -214,8 +215,6 @@ def test_hc_yaw_rate_bound(rate: float, expected: float) -> None:
     poses = straight_poses(5.0)
     poses[:, 2] = rate * 0.1 * np.arange(41)  # a linear heading ramp: SG derivative is exactly `rate`
     m = metrics_of(straight_road_scene(), states_from_poses(poses), with_history=False)
-    from superad_eval.comfort import history_comfort
-
     assert history_comfort(states_from_poses(poses), 0.1, CFG.vehicle.rear_axle_to_center)[0] == expected
     assert m["hc"] == 1.0  # without history NAVSIM does not check HC
 
@@ -289,7 +288,7 @@ def test_ep_ratio_and_five_metre_rule() -> None:
 def test_ep_against_pdm_closed_end_to_end() -> None:
     scene = straight_road_scene(ego_speed=8.0)
     ev = SceneEvaluator(scene)
-    slow = ev.evaluate(__import__("superad_eval").Trajectory(straight_poses(4.0, steps=9, dt=0.5)[1:]))
+    slow = ev.evaluate(Trajectory(straight_poses(4.0, steps=9, dt=0.5)[1:]))
     pdm = ev.evaluate(ev.pdm_closed_trajectory())
     # Progress of the box centre along y = 0 equals its x displacement here.
     assert slow.progress == pytest.approx(slow.states[-1, 0] - slow.states[0, 0], abs=1e-6)
