@@ -54,7 +54,8 @@ def _lead_candidates(
 ) -> tuple[np.ndarray, np.ndarray]:
     """Per frame, for every object then every red light: the arc length at which it starts on the path
     corridor (inf when it does not touch the corridor, the path buffered by the ego half width) and its
-    speed along the path (red lights 0). Arrays (T, N + R). `polys` (T, N) are the object polygons."""
+    speed along the path (red lights 0). Arrays (T, N + R). `polys` (T, N) caches object polygons
+    (None = not built yet)."""
     line = shapely.linestrings(path.points)
     corridor = shapely.buffer(line, half_width)
     shapely.prepare(corridor)
@@ -71,6 +72,12 @@ def _lead_candidates(
         keep = shapely.contains_xy(coarse, c[:, 0], c[:, 1])
         idx = (idx[0][keep], idx[1][keep])
         if len(idx[0]):
+            # Object polygons are built on first use and shared with the other paths.
+            missing = np.array([g is None for g in polys[idx]], dtype=bool)
+            if missing.any():
+                polys[idx[0][missing], idx[1][missing]] = shapely.polygons(
+                    obs.corners[idx[0][missing], idx[1][missing]]
+                )
             on = shapely.intersects(corridor, polys[idx])
             on_idx = (idx[0][on], idx[1][on])
             if len(on_idx[0]):
@@ -110,7 +117,7 @@ def idm_rollouts(
     steps = cfg.num_poses
     t_obs = obs.present.shape[0]
     paths = [center.offset(lat) for lat in (0.0, *cfg.lateral_offsets)]
-    polys = shapely.polygons(obs.corners)  # (T, N), shared by the three paths
+    polys = np.full(obs.present.shape, None, dtype=object)  # (T, N), filled lazily, shared by the paths
     leads = [_lead_candidates(path, obs, veh.half_width, polys) for path in paths]
     fr = np.array(cfg.speed_limit_fractions)
     n_f = len(fr)
