@@ -166,14 +166,21 @@ class FastPath(Path):
         self._y = self.points[:, 1].tolist()
         self._h = self.vertex_heading.tolist()
 
+    def _curvature_table(self) -> None:
+        if not hasattr(self, "_kappa"):
+            n = len(self.s)
+            self._kappa = np.abs(np.gradient(self.vertex_heading, self.s)) if n > 2 else np.zeros(n)
+            self._kappa_max = float(self._kappa.max()) if n else 0.0
+
+    def max_curvature(self) -> float:
+        """Largest absolute curvature along the path (1/m)."""
+        self._curvature_table()
+        return self._kappa_max
+
     def speed_cap(self, s: float, v: float, a_lat: float = 2.0, b: float = 1.5) -> float:
         """Highest speed now that lets a vehicle at arc length ``s`` slow (at ``b`` m/s^2) to the speed each
         curve ahead allows (lateral acceleration ``a_lat``), looking ``3 v + 15`` m ahead."""
-        if not hasattr(self, "_kappa"):
-            self._kappa = (
-                np.abs(np.gradient(self.vertex_heading, self.s)) if len(self.s) > 2 else np.zeros(len(self.s))
-            )
-            self._kappa_max = float(self._kappa.max()) if len(self._kappa) else 0.0
+        self._curvature_table()
         if self._kappa_max < a_lat / 40.0**2:
             return math.inf
         lo = max(bisect.bisect_left(self._s, s) - 1, 0)

@@ -422,8 +422,8 @@ def _setup_cut_in(rng, density):
     ego = b.ego(lane_id, s, v)
     side = rmap.lanes[lane_id].left_neighbor or rmap.lanes[lane_id].right_neighbor
     t_cut = float(rng.uniform(-0.5, 1.0))
-    ahead = float(rng.uniform(4.0, 9.0))
-    v_cut = v * float(rng.uniform(0.7, 0.9))
+    ahead = float(rng.uniform(6.0, 12.0))
+    v_cut = v * float(rng.uniform(0.8, 0.95))
     # Start so the cutter is `ahead` metres in front of the ego's bumper when it starts to cut in.
     s_cut = s + v * (t_cut - T_START) + 4.0 + ahead - v_cut * (t_cut - T_START)
     cutter = b.vehicle(side, s_cut, v=v_cut, v0=v_cut, dims=(4.7, 1.9, 1.6))

@@ -415,12 +415,7 @@ class Simulation:
                 if gap > -0.5 and status != GREEN:
                     stop_here = status == RED
                     if status == YELLOW:
-                        # Go only if the connector is cleared before red; else stop if that is possible.
-                        remaining = light.green + light.yellow - (self.t + light.offset) % light.cycle
-                        clear = (gap + STOP_LINE_BACK + self.map.lanes[lid].length + veh.length) / max(
-                            veh.v, 0.5
-                        )
-                        stop_here = clear > remaining and gap > veh.v**2 / (2 * 4.5)
+                        stop_here = self._stop_on_yellow(veh, lid, light, gap)
                     if stop_here and gap < best_gap:
                         best_gap, best_v = max(gap, 0.0), 0.0
             if lid in self.index.conflicts and not veh.ignore_yield:
@@ -428,6 +423,18 @@ class Simulation:
                 if gap < best_gap:
                     best_gap, best_v = gap, 0.0
         return best_gap, best_v
+
+    def _stop_on_yellow(self, veh: Vehicle, lid: str, light, gap: float) -> bool:
+        """Decided once, when the yellow is first seen: go if the connector is cleared before red (at the
+        speed its curve allows), or if stopping would need more than 3 m/s^2; else stop."""
+        key = (lid, int((self.t + light.offset) // light.cycle))
+        if key not in veh.yellow_plan:
+            remaining = light.green + light.yellow - (self.t + light.offset) % light.cycle
+            conn = self.map.lanes[lid]
+            v_turn = min(veh.v, math.sqrt(2.0 / max(conn.path.max_curvature(), 1e-6)))
+            clear = (gap + STOP_LINE_BACK) / max(veh.v, 0.5) + (conn.length + veh.length) / max(v_turn, 0.5)
+            veh.yellow_plan[key] = clear > remaining and gap > veh.v**2 / (2 * 3.0)
+        return veh.yellow_plan[key]
 
     def _yield_gap(self, veh: Vehicle, k: int, occ) -> float:
         """Left turn: gap to the conflict point if oncoming traffic will reach it first."""
@@ -584,7 +591,7 @@ class Simulation:
             self._try_lane_change(veh, occ, None, 4.0)
             return
         if veh.cut_in is not None and self.t >= veh.cut_in[0]:
-            self._force_change(veh, veh.cut_in[1], 2.5)
+            self._force_change(veh, veh.cut_in[1], 3.0)
             veh.cut_in = None
             return
         if veh.lane_changes and self.t >= veh.lane_changes[0]:
