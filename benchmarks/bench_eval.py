@@ -8,7 +8,9 @@ by a constant-velocity agent. Reported per core (one process, OMP_NUM_THREADS=1 
   it at metric-caching time): simulation of PDM-Closed + prediction + human, every sub-metric, human
   filter, HC, EC pairing, aggregation;
 - `pdm_closed_reference`: building that reference (15 IDM proposals simulated and scored);
-- `epdms_end_to_end`: `score_scenes` from scratch (both of the above).
+- `epdms_end_to_end`: `score_scenes` from scratch (both of the above);
+- `epdms_repeat_call`: `score_scenes` again on the same scene objects (validation every epoch), which
+  reuses the memoised references.
 
 Scenes are processed in batches of `BATCH_SCENES` as `score_scenes` does (their simulations share one
 vectorised LQR/bicycle run).
@@ -86,9 +88,14 @@ def run(n_scenes: int, n_agents: int, seed: int, cache: Path | None = None) -> d
     preds = {t: constant_velocity_trajectory(s) for t, s in scenes.items()}
     score_scenes(dict(list(scenes.items())[:4]), {t: preds[t] for t in list(scenes)[:4]})  # warm caches
 
+    evaluate_mod._REFERENCE_MEMO.clear()  # the warm-up must not pre-plan any reference
     t0 = time.process_time()
     result = score_scenes(scenes, preds)
     end_to_end = time.process_time() - t0
+    t0 = time.process_time()
+    repeat = score_scenes(scenes, preds)  # same scene objects: references come from the memo
+    repeat_call = time.process_time() - t0
+    assert repeat.score == result.score
 
     evaluators = [SceneEvaluator(s) for s in scenes.values()]
     chunks = [evaluators[i : i + BATCH_SCENES] for i in range(0, len(evaluators), BATCH_SCENES)]
@@ -127,6 +134,10 @@ def run(n_scenes: int, n_agents: int, seed: int, cache: Path | None = None) -> d
         "epdms_cached_reference": {"scenes_per_s_per_core": n / cached, "ms_per_scene": 1e3 * cached / n},
         "pdm_closed_reference": {"scenes_per_s_per_core": n / reference, "ms_per_scene": 1e3 * reference / n},
         "epdms_end_to_end": {"scenes_per_s_per_core": n / end_to_end, "ms_per_scene": 1e3 * end_to_end / n},
+        "epdms_repeat_call": {
+            "scenes_per_s_per_core": n / repeat_call,
+            "ms_per_scene": 1e3 * repeat_call / n,
+        },
         "split_ms_per_scene": {k: 1e3 * v / n for k, v in sorted(split.items())},
         "split_fraction": {k: v / cached for k, v in sorted(split.items())},
         "target_scenes_per_s_per_core": 50.0,
@@ -138,6 +149,7 @@ def to_markdown(r: dict[str, object]) -> str:
         ("EPDMS scoring, cached PDM-Closed reference", r["epdms_cached_reference"]),
         ("PDM-Closed reference (15 proposals)", r["pdm_closed_reference"]),
         ("EPDMS end to end (reference + scoring)", r["epdms_end_to_end"]),
+        ("score_scenes again on the same scenes (memoised reference)", r["epdms_repeat_call"]),
     ]
     lines = [
         f"# superad-eval benchmark ({r['scenes']} scenes, {r['agents_per_scene']} objects, human filter on)",

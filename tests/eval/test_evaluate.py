@@ -353,3 +353,32 @@ def test_end_to_end_hard_braking_fails_hc_and_stopped_ego_is_not_at_fault() -> N
     r = SceneEvaluator(parked).evaluate(straight_trajectory(0.0))
     assert r.raw_metrics["nc"] == 1.0
     assert np.abs(r.states[:, 3]).max() < 1e-9
+
+
+def test_repeated_calls_reuse_pdm_closed_references(monkeypatch: pytest.MonkeyPatch) -> None:
+    import superad_eval.scene_evaluator as se
+    from superad_eval.evaluate import _REFERENCE_MEMO
+
+    scenes = demo_scenes(3, seed=9, n_agents=10)
+    preds = {t: straight_trajectory(8.0) for t in scenes}
+    first = score_scenes(scenes, preds)
+    assert all(s in _REFERENCE_MEMO for s in scenes.values())
+    planned: list[str] = []
+    orig = se.pdm_closed_candidates
+    monkeypatch.setattr(
+        se,
+        "pdm_closed_candidates",
+        lambda scene, *a, **k: planned.append(scene.token) or orig(scene, *a, **k),
+    )
+    second = score_scenes(scenes, preds)
+    assert planned == []  # nothing re-planned
+    assert [r.score for r in first.tokens.values()] == [r.score for r in second.tokens.values()]
+    # Other planner settings do not reuse the memo; fresh scene objects neither.
+    from superad_eval.config import ScorerConfig, SimulatorConfig
+
+    score_scenes(scenes, preds, config=ScorerConfig(simulator=SimulatorConfig(jerk_penalty=2e-4)))
+    assert sorted(planned) == sorted(scenes)
+    planned.clear()
+    fresh = {t: dataclasses.replace(s) for t, s in scenes.items()}
+    score_scenes(fresh, preds)
+    assert sorted(planned) == sorted(scenes)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import sys
 import time
+import weakref
 from collections import defaultdict
 from collections.abc import Mapping, Sequence
 from concurrent.futures import ProcessPoolExecutor
@@ -174,7 +175,50 @@ class _Progress:
             self.last = now
 
 
+#: PDM-Closed references planned by earlier calls, per scene object and settings. The reference is a
+#: pure function of (scene, scorer config, planner config), so repeated evaluations of the same scenes
+#: (validation every epoch) plan it once; scenes are held weakly, so dropping them frees the entry.
+_REFERENCE_MEMO: weakref.WeakKeyDictionary[ScoringScene, dict[tuple[object, ...], np.ndarray]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def _memo_key(settings: EvaluationSettings) -> tuple[object, ...]:
+    return (settings.scorer, settings.pdm_closed)
+
+
+def _with_memoised_reference(scene: ScoringScene, settings: EvaluationSettings) -> ScoringScene:
+    if settings.protocol != Protocol.EPDMS or scene.pdm_reference is not None:
+        return scene
+    ref = _REFERENCE_MEMO.get(scene, {}).get(_memo_key(settings))
+    return scene if ref is None else replace(scene, pdm_reference=ref)
+
+
+def _remember_references(
+    jobs: list[tuple[ScoringScene, Trajectory | None]], scores: list[SceneScore], settings: EvaluationSettings
+) -> None:
+    if settings.protocol != Protocol.EPDMS:
+        return
+    for (scene, _), sc in zip(jobs, scores):
+        if scene.pdm_reference is None and sc.pdm_closed_poses is not None:
+            _REFERENCE_MEMO.setdefault(scene, {})[_memo_key(settings)] = sc.pdm_closed_poses
+
+
 def _run_jobs(
+    jobs: list[tuple[ScoringScene, Trajectory | None]],
+    agent: str | None,
+    settings: EvaluationSettings,
+    workers: int,
+    progress: bool,
+) -> list[SceneScore]:
+    """Score every job; PDM-Closed references of earlier calls on the same scene objects are reused."""
+    prepared = [(_with_memoised_reference(scene, settings), traj) for scene, traj in jobs]
+    scores = _score_all(prepared, agent, settings, workers, progress)
+    _remember_references(jobs, scores, settings)
+    return scores
+
+
+def _score_all(
     jobs: list[tuple[ScoringScene, Trajectory | None]],
     agent: str | None,
     settings: EvaluationSettings,

@@ -49,6 +49,8 @@ class SceneScore:
     """float64 (2,): global position of the planned (not simulated) last pose."""
     progress: float = 0.0
     """Raw progress of the prediction along the centerline, m."""
+    pdm_closed_poses: np.ndarray | None = field(default=None, repr=False)
+    """float64 (51, 3): the PDM-Closed reference used (global), so callers can reuse it."""
 
 
 class SceneEvaluator:
@@ -184,6 +186,7 @@ class SceneEvaluator:
             states=states[1],
             endpoint=endpoint,
             progress=float(m["progress"][1]),
+            pdm_closed_poses=self.pdm_closed_poses,
         )
 
 
