@@ -55,13 +55,21 @@ def baseline_cache_file(cfg: SuperADConfig, cache: OpenCache, split: str, method
     return cache.path.parent / f"{cache.path.name}.baselines" / f"{split}-{method}-{tag}.json"
 
 
+def baseline_methods(cfg: SuperADConfig, cache: OpenCache, split: str) -> tuple[str, ...]:
+    """``eval.baselines`` plus the human where every scene of the split has a logged future (synthetic
+    stage-2 scenes of navhard have none, so the human row is left out there)."""
+    scenes = cache.scoring_scenes(split).values()
+    human = ("human",) if all(s.human_trajectory is not None for s in scenes) else ()
+    return (*cfg.eval.baselines, *human)
+
+
 def baseline_scores(cfg: SuperADConfig, cache: OpenCache, split: str) -> dict[str, dict[str, float]]:
-    """Method -> metrics for ``eval.baselines`` and the human on ``split``, scored once per cache.
+    """Method -> metrics for ``baseline_methods`` on ``split``, scored once per cache.
 
     Concurrent callers (sweep workers) serialise on a lock file; the second finds the first's result.
     """
     out: dict[str, dict[str, float]] = {}
-    for method in (*cfg.eval.baselines, "human"):
+    for method in baseline_methods(cfg, cache, split):
         path = baseline_cache_file(cfg, cache, split, method)
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(path.with_suffix(".lock"), "w") as lock:
