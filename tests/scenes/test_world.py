@@ -117,3 +117,19 @@ def test_everyday_expert_kinematics_within_comfort_bounds(index: int) -> None:
 def test_navsafe_cycles_through_the_nhtsa_types() -> None:
     seen = {simulate_scene("navsafe", i, 0, CFG).episode.scenario for i in range(40)}
     assert seen == set(SAFE_TYPES)
+
+
+@pytest.mark.parametrize("split, count", [("navtest", 12), ("navhard", 24)])
+def test_expert_does_not_run_into_anything_for_four_seconds(split: str, count: int) -> None:
+    """Everyday and navhard experts (stage-2 follow-ups included) stay clear of every vehicle and object."""
+    for index in range(count):
+        sim = simulate_scene(split, index, 0, CFG)
+        f = sim.frames
+        for k in range(3, 12):
+            st = f.ego[k]
+            c = st[:2] + EGO_REAR_TO_CENTER * np.array([np.cos(st[2]), np.sin(st[2])])
+            ego = shapely.Polygon(box_corners(c[0], c[1], st[2], EGO_LENGTH, EGO_WIDTH))
+            for j, box in enumerate(f.boxes[k]):
+                if f.types[j] != "pedestrian":
+                    hit = shapely.Polygon(box_corners(*box)).intersects(ego)
+                    assert not hit, f"{split}[{index}] {sim.slot.role}: ego hits {f.ids[j]} at {k - 3}"

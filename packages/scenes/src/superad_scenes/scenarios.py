@@ -28,7 +28,7 @@ from superad_scenes.traffic import (
     make_route,
 )
 
-T_START = -4.0
+T_START = -3.0
 """Global time at which every simulation starts (warm-up before the first history frame)."""
 
 EVERYDAY_TYPES = (
@@ -578,8 +578,8 @@ def branch(
     """A stage-2 follow-up: restart the world from its state at ``t_branch`` with the ego's speed scaled
     and the ego easing sideways until ``t_start`` (its new t = 0), then recovering to its lane centre.
 
-    ``amount`` in [0, 1] scales the offset: up to 1 m towards a same-direction neighbour lane, or what
-    keeps the ego inside its lane when it has none on that side. ``side`` +1 prefers left, -1 right.
+    ``amount`` in [0, 1] scales the offset up to what keeps the ego inside its lane; ``side`` +1 is
+    left, -1 right.
     """
     vehicles = []
     for veh in sim.vehicles:
@@ -594,11 +594,10 @@ def branch(
         clone.lane_changes = [x for x in veh.lane_changes if x > t_branch]
         if clone.is_ego:
             clone.v = v * speed_scale
+            # Stay inside the lane: pushing into a neighbour lane puts the ego on top of traffic that
+            # does not expect it there.
             lane = sim.map.lanes[route.lane_ids[route.lane_at(s)]]
-            has = {1.0: lane.left_neighbor is not None, -1.0: lane.right_neighbor is not None}
-            if not has[side] and has[-side]:
-                side = -side
-            limit = 1.0 if has[side] else max(0.0, (lane.width - EGO_WIDTH) / 2 - 0.1)
+            limit = max(0.0, (lane.width - EGO_WIDTH) / 2 - 0.1)
             clone.drift = (t_start, t_start - t_branch, 4.0, side * amount * limit)
         vehicles.append(clone)
     out = Simulation(sim.map, vehicles, sim.pedestrians, t_branch, sim.rng, sim.index)

@@ -275,9 +275,15 @@ def build_index(rmap: RoadMap) -> MapIndex:
     """Crosswalk spans per lane and left-turn conflict points (vectorised segment intersections)."""
     crosswalks = [a for a in rmap.areas if a.kind == "crosswalk"]
     spans: dict[str, list[tuple[float, float, int]]] = {}
+    boxes = {lid: (lane.centerline.min(0) - lane.width, lane.centerline.max(0) + lane.width)
+             for lid, lane in rmap.lanes.items()}  # fmt: skip
     for ci, cw in enumerate(crosswalks):
         ring = cw.outline
+        lo, hi = ring.min(0), ring.max(0)
         for lane in rmap.lanes.values():
+            b0, b1 = boxes[lane.id]
+            if np.any(b1 < lo) or np.any(b0 > hi):
+                continue
             s, lat = lane.path.project(ring)
             if np.all(np.abs(lat) > lane.width * 3) or s.min() >= lane.length - 1e-6 or s.max() <= 1e-6:
                 continue
@@ -470,7 +476,7 @@ class Simulation:
         # Other actors' positions now and 1, 2, 3 s ahead, along their own intended paths (the expert
         # anticipates what it can see them doing: cut-ins, crossings, drifts).
         taus = (0.0, 1.0, 2.0, 3.0)
-        pts, vels, half = [], [], []
+        pts, vels, half, heads = [], [], [], []
         ex, ey, _ = veh.route.path.pose1(veh.s)
         reach2 = (80.0 + 3.0 * veh.v) ** 2
         for o in self.vehicles:
@@ -487,16 +493,19 @@ class Simulation:
             h = o.route.path.pose1(o.s)[2]
             vels.append((o.v * math.cos(h), o.v * math.sin(h)))
             half.append((o.length / 2, o.width / 2))
+            heads.append(h)
         for p in self.pedestrians:
             pts.append([p.state(self.t + tau)[:2] for tau in taus])
             vels.append(p.state(self.t)[3:5])
             half.append((0.5, 0.5))
+            heads.append(0.0)
         for o in self.statics:
             if (o.pose[0] - ex) ** 2 + (o.pose[1] - ey) ** 2 > reach2:
                 continue
             pts.append([(o.pose[0], o.pose[1])] * len(taus))
             vels.append((0.0, 0.0))
             half.append((o.length / 2, o.width / 2))
+            heads.append(float(o.pose[2]))
         if not pts:
             return math.inf, 0.0
         q = np.asarray(pts).transpose(1, 0, 2)  # (tau, actor, 2)
@@ -512,13 +521,18 @@ class Simulation:
         s_abs, lat = project_onto(path.points[lo:hi], path.s[lo:hi], q.reshape(-1, 2))
         s_abs = s_abs.reshape(len(taus), -1)
         lat = np.abs(lat).reshape(len(taus), -1)
-        reach = EGO_WIDTH / 2 + 0.35 + np.minimum(hl[:, 1], hl[:, 0])[None]
+        # Half-extents of each box across and along the path at its projection (exact for the box's
+        # orientation; the heading is the current one, kept over the look-ahead).
+        rel = np.asarray(heads)[None] - np.interp(s_abs, path.s, path.vertex_heading)
+        across = np.abs(hl[:, 0][None] * np.sin(rel)) + np.abs(hl[:, 1][None] * np.cos(rel))
+        along = np.abs(hl[:, 0][None] * np.cos(rel)) + np.abs(hl[:, 1][None] * np.sin(rel))
+        reach = EGO_WIDTH / 2 + 0.35 + across
         ahead = s_abs > veh.s + 0.5
         in_now = (lat[0] < reach[0]) & ahead[0]
-        gap = s_abs - veh.s - EGO_FRONT - hl[:, 0][None]
+        gap = s_abs - veh.s - EGO_FRONT - along
         arrive = (s_abs - veh.s) / max(veh.v, 2.0)
         # Only what will be in front of where the ego itself will be (not followers catching up behind).
-        ahead_of_future_ego = s_abs + hl[:, 0][None] > veh.s + veh.v * taus[:, None]
+        ahead_of_future_ego = s_abs + along > veh.s + veh.v * taus[:, None]
         entering = (
             (lat < reach) & ahead & ahead_of_future_ego & ~in_now[None] & (arrive < taus[:, None] + 2.5)
         )
