@@ -10,7 +10,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from superad.commands import anchors, evaluate, predict, show, train
+from superad.commands import anchors, evaluate, predict, scenes, show, train
 from superad.config import ConfigError
 
 
@@ -21,7 +21,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="SUPER-AD: train, evaluate and ablate semantic-uncertainty-aware end-to-end driving.",
     )
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for command in (train, evaluate, predict, anchors, show):
+    for command in (train, evaluate, predict, anchors, show, scenes):
         command.register(subparsers)
     from superad.sweeps.cli import register as register_sweeps
 
