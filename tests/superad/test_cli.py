@@ -44,7 +44,7 @@ def test_train_arguments_map_to_config_overrides() -> None:
         (["show", "--checkpoint", "missing.ckpt"], "checkpoint missing.ckpt does not exist"),
     ],
 )
-def test_bad_input_exits_2_with_a_message(argv: list[str], needle: str, capsys: pytest.CaptureFixture) -> None:
+def test_bad_input_exits_2(argv: list[str], needle: str, capsys: pytest.CaptureFixture) -> None:
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert needle in err and err.startswith(f"superad {argv[0]}: error:")
