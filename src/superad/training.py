@@ -21,8 +21,10 @@ from pathlib import Path
 
 import lightning.pytorch as pl
 import numpy as np
+import optuna
 import torch
 from lightning.pytorch.callbacks import Callback, LearningRateMonitor, ModelCheckpoint
+from mlflow.tracking import MlflowClient
 
 from superad.config import SuperADConfig, config_fingerprint
 from superad.evaluation.final import evaluate_and_log
@@ -213,8 +215,11 @@ def run_training(
         if not trainer.is_global_zero:
             return TrainResult(run_id=run_id, checkpoint=best)
         metrics = evaluate_and_log(cfg, run_id, best, datamodule)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, optuna.TrialPruned) as stop:
+        # Ctrl-C, or a sweep's pruner stopping the trial: a stopped run, not a failed one.
         if not launched:
+            if isinstance(stop, optuna.TrialPruned):
+                MlflowClient(tracking_uri(cfg)).set_tag(run_id, "superad.pruned", "true")
             finish_run(cfg, run_id, "KILLED")
             _write_meta(run_dir, status="KILLED")
         raise

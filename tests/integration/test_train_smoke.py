@@ -106,3 +106,20 @@ def test_nan_loss_stops_training_naming_the_term(smoke_cache_dir: Path) -> None:
         filter_string="tags.`superad.variant` = 'bev'",
     )
     assert [r.info.status for r in runs] == ["FAILED"]
+
+
+def test_optuna_pruning_on_val_epdms_stops_the_run(smoke_cache_dir: Path) -> None:
+    """The sweeps' pruning callback reads ``val/EPDMS``; a pruned trial leaves a KILLED, tagged run."""
+    import optuna
+    from optuna_integration import PyTorchLightningPruningCallback
+
+    cfg = load_config("smoke", variant="bev", overrides=[f"data.cache_dir={smoke_cache_dir}"])
+    # EPDMS lies in [0, 1], so a lower threshold of 2 prunes at the first report.
+    study = optuna.create_study(direction="maximize", pruner=optuna.pruners.ThresholdPruner(lower=2.0))
+    trial = study.ask()
+    with pytest.raises(optuna.TrialPruned):
+        run_training(cfg, callbacks=[PyTorchLightningPruningCallback(trial, monitor="val/EPDMS")])
+    assert len(trial.storage.get_trial(trial._trial_id).intermediate_values) == 1
+    client = _client()
+    (run,) = client.search_runs([client.get_experiment_by_name(cfg.logging.experiment).experiment_id])
+    assert run.info.status == "KILLED" and run.data.tags["superad.pruned"] == "true"
