@@ -23,6 +23,7 @@ def run(args: argparse.Namespace) -> int:
     """Predict every scene of the split and save the file."""
     from superad.evaluation.final import load_module
     from superad.evaluation.inference import predict_split
+    from superad.scene_data.cache import split_dir
     from superad.scene_data.datamodule import SceneDataModule
     from superad_eval import save_predictions
 
@@ -34,4 +35,9 @@ def run(args: argparse.Namespace) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     save_predictions(out, preds.trajectories)
     print(f"wrote {len(preds.trajectories)} predictions to {out}")
+    # navsafe is one-stage in our world, so let superad-eval pick the aggregation from the scenes.
+    print(
+        f"score them with: superad-eval score --scenes {split_dir(module.cfg, args.split)} "
+        f"--predictions {out} --out scores-{args.split}.csv"
+    )
     return 0
