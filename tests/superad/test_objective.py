@@ -1,0 +1,69 @@
+"""Which loss terms each variant trains, and that the weighted total is the lambda-weighted sum."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from superad.config import load_config
+from superad.modeling.driving_model import DrivingModel
+from superad.modeling.objective import TERMS, Objective, active_terms
+from superad.scene_data.batch import collate_samples
+from superad.scene_data.dataset import TrainingSample
+from superad_scenes.generate import generate_scene
+
+EXPECTED_TERMS = {
+    "bev": ("perc", "focal", "dice", "det", "cls", "traj", "rank"),
+    "bev_vector_unc": ("perc", "focal", "dice", "det", "vector", "cls", "traj", "rank"),
+    "bev_seg": ("perc", "focal", "dice", "det", "cls", "traj", "rank"),
+    "bev_seg_unc": ("perc", "focal", "dice", "det", "cls", "traj", "rank"),
+    "bev_seg_lane": ("perc", "focal", "dice", "det", "cls", "traj", "rank", "intent", "center"),
+    "full": ("perc", "focal", "dice", "det", "cls", "traj", "rank", "intent", "center"),
+}
+
+
+@pytest.mark.parametrize("variant", sorted(EXPECTED_TERMS))
+def test_active_terms_follow_the_variant(variant: str) -> None:
+    assert active_terms(load_config("smoke", variant=variant)) == EXPECTED_TERMS[variant]
+
+
+def test_a_zero_lambda_drops_its_term_and_all_zero_is_an_error() -> None:
+    cfg = load_config("smoke", variant="full", overrides=["loss.center=0", "loss.dice=0"])
+    assert "center" not in active_terms(cfg) and "dice" not in active_terms(cfg)
+    zeros = [f"loss.{t}=0" for t in TERMS]
+    with pytest.raises(ValueError, match="every lambda is 0"):
+        Objective(load_config("smoke", variant="full", overrides=zeros))
+
+
+@pytest.fixture(scope="module")
+def smoke_batch() -> dict:
+    """Four generated navtrain scenes of the smoke profile, collated as the DataModule does."""
+    from superad_planning.centerline import centerline_distance_map
+
+    cfg = load_config("smoke", variant="full")
+    samples = []
+    for i in range(4):
+        sample, _ = generate_scene("navtrain", i, 0, cfg.scenes)
+        dist = centerline_distance_map(sample.bev_semantic, cfg.scenes.bev.resolution)
+        fields = {k: getattr(sample, k) for k in sample.__dataclass_fields__}
+        samples.append(TrainingSample(**fields, centerline_distance=dist))
+    return collate_samples(samples)
+
+
+@pytest.mark.parametrize("variant", ["full", "bev_vector_unc"])
+def test_total_is_the_weighted_sum_and_every_term_gets_gradient(variant: str, smoke_batch: dict) -> None:
+    cfg = load_config("smoke", variant=variant, overrides=["loss.traj=2.5", "loss.rank=0.25"])
+    anchors = np.stack([smoke_batch["trajectory"].numpy()[i % 4] for i in range(cfg.planner.num_anchors)])
+    torch.manual_seed(0)
+    model, objective = DrivingModel(cfg, anchors), Objective(cfg)
+    terms = objective(model(smoke_batch), smoke_batch, model)
+    assert set(EXPECTED_TERMS[variant]) <= set(terms)
+    expected = sum(getattr(cfg.loss, t) * terms[t] for t in EXPECTED_TERMS[variant])
+    total = objective.total(terms)
+    assert torch.allclose(total, expected)
+    assert all(torch.isfinite(v) for v in terms.values())
+    total.backward()
+    # The planner and the perception trunk both learn from the total.
+    assert model.planner.layers[0].parameters().__next__().grad is not None
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.perception.backbone.parameters())
