@@ -127,11 +127,14 @@ def build_trainer(
         auto_insert_metric_name=False,
         enable_version_counter=False,
     )
+    # Every variant leaves some heads untrained (sigma, vector map or intent), so plain DDP would stop
+    # at its unused-parameter check; let DDP find them instead.
+    strategy = "ddp_find_unused_parameters_true" if t.strategy == "ddp" else t.strategy
     trainer = pl.Trainer(
         accelerator=t.accelerator,
         devices=t.devices,
         num_nodes=t.num_nodes,
-        strategy=t.strategy,
+        strategy=strategy,
         precision=t.precision,
         max_epochs=t.max_epochs,
         max_steps=t.max_steps,

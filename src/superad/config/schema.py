@@ -165,7 +165,8 @@ class TrainerConfig:
     num_nodes: int = 1
     """Nodes for multi-node DDP."""
     strategy: str = "auto"
-    """Lightning strategy: auto, ddp, ddp_spawn, ..."""
+    """Lightning strategy: auto, ddp (run with unused-parameter detection: no variant trains every head),
+    ddp_spawn, ..."""
     precision: str = "32-true"
     """Lightning precision: 32-true, 16-mixed, bf16-mixed."""
     max_epochs: int = 6

@@ -55,6 +55,9 @@ def _bev_axes(ax: plt.Axes, raster: np.ndarray, extent: tuple[float, float, floa
     x_min, x_max, y_min, y_max = extent
     ax.imshow(raster[::-1, ::-1], extent=(y_max, y_min, x_min, x_max), interpolation="nearest", **kwargs)
     ax.plot([0.0], [0.0], marker="^", color="white", markersize=6, markeredgecolor="black")
+    # Paths may leave the grid; keep every panel on the same metric window.
+    ax.set_xlim(y_max, y_min)
+    ax.set_ylim(x_min, x_max)
     ax.set_xlabel("y (m, left)")
     ax.set_ylabel("x (m, forward)")
 
