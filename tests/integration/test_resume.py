@@ -10,6 +10,7 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from mlflow.tracking import MlflowClient
 
 #: Smoke run long enough to be killed between checkpoints (4 epochs of 4 steps), evaluated on navtest only.
@@ -35,6 +36,7 @@ def _wait_for_checkpoint(runs: Path, proc: subprocess.Popen, timeout: float) -> 
     raise AssertionError("no checkpoint within the timeout")
 
 
+@pytest.mark.slow
 def test_killed_run_resumes_into_the_same_mlflow_run(tmp_path: Path, smoke_cache_dir: Path) -> None:
     runs = Path(os.environ["SUPERAD_RUNS_DIR"])
     args = [*ARGS, f"data.cache_dir={smoke_cache_dir}"]
