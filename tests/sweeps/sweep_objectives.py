@@ -115,8 +115,8 @@ def fake_objective(request: TrialRequest) -> TrialOutcome:
         row, seed = "full", cfg.seed
     splits = list(cfg.eval.splits)
     metrics = {f"{s}/{m}": expected_metric(row, seed, s, m) for s in splits for m in METRICS}
-    if "lr_scale" in request.params:
-        metrics["navval/EPDMS"] = 1.0 - abs(float(request.params["lr_scale"]) - 1.0) * 0.1
+    if "lr" in request.params:
+        metrics["navval/EPDMS"] = lightning_quality(cfg.optim.lr)
     client = MlflowClient(default_tracking_uri())
     experiment = client.get_run(request.parent_run_id).info.experiment_id
     tags = {**request.tags, "mlflow.parentRunId": request.parent_run_id}

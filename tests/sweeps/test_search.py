@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import datetime as dt
+import threading
 from collections import Counter
 from pathlib import Path
 from types import ModuleType
@@ -9,11 +11,12 @@ from types import ModuleType
 import optuna
 import pytest
 
-from superad.sweeps.plan import SweepOptions
+from superad.sweeps.plan import SweepOptions, build_plan
 from superad.sweeps.report import report_text
-from superad.sweeps.runner import run_sweep
+from superad.sweeps.runner import prepare, run_sweep
 from superad.sweeps.spec import load_study_spec
 from superad.sweeps.storage import default_storage_url, make_storage
+from superad.sweeps.worker import SweepWorker
 
 SEARCH_YAML = """\
 study: test-search
@@ -62,3 +65,52 @@ def test_search_finishes_its_budget_once_with_pruning(
     assert result.table["navval/EPDMS"].iloc[0] == pytest.approx(100 * best.value)
     text = report_text("test-search")
     assert result.table_text in text
+
+
+def _search_file(tmp_path: Path, n_trials: int) -> Path:
+    path = tmp_path / "search.yaml"
+    text = SEARCH_YAML.replace("n_trials: 6", f"n_trials: {n_trials}").replace(
+        "prune_metric: val/EPDMS", "prune_metric: null"
+    )
+    path.write_text(text)
+    return path
+
+
+def _params(study_name: str) -> list[float]:
+    storage = make_storage(default_storage_url(), heartbeat_interval=1, grace_period=2)
+    study = optuna.load_study(study_name=study_name, storage=storage)
+    return [t.params["lr"] for t in sorted(study.trials, key=lambda t: t.number)]
+
+
+def test_parallel_workers_never_propose_the_same_parameters(
+    objectives: ModuleType, fast_options: dict, tmp_path: Path
+) -> None:
+    """Each worker has its own TPE sampler; with one shared seed they proposed identical trials."""
+    spec = load_study_spec(_search_file(tmp_path, 6))
+    plan = build_plan(spec, SweepOptions(**fast_options), storage_url=default_storage_url())
+    started = dt.datetime.now()
+    _, parent = prepare(plan, started)
+    workers = [
+        SweepWorker(plan, objectives.fake_objective, parent_run_id=parent, started_at=started)
+        for _ in range(2)
+    ]
+    threads = [threading.Thread(target=w.run) for w in workers]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join(timeout=120)
+    values = _params("test-search-smoke")
+    assert len(values) == 6 and len(set(values)) == 6, values
+
+
+def test_one_worker_search_is_reproducible(
+    objectives: ModuleType, fast_options: dict, tmp_path: Path
+) -> None:
+    spec = load_study_spec(_search_file(tmp_path, 4))
+    for name in ("first", "second"):
+        result = run_sweep(
+            spec, SweepOptions(**fast_options, study_name=name), objective=objectives.fake_objective
+        )
+        assert result.complete, result.problems
+    assert _params("first") == _params("second")
+    assert len(set(_params("first"))) == 4

@@ -133,7 +133,7 @@ def open_study(plan: SweepPlan, storage: optuna.storages.BaseStorage, *, create:
     else:
         search = spec.search
         assert search is not None
-        sampler = optuna.samplers.TPESampler(seed=search.sampler_seed)
+        sampler = search_sampler(plan, 0)
         direction = search.direction
         if search.prune_metric is None:
             pruner = optuna.pruners.NopPruner()
@@ -156,6 +156,18 @@ def open_study(plan: SweepPlan, storage: optuna.storages.BaseStorage, *, create:
         study.set_user_attr(KIND_ATTR, spec.kind)
         study.set_user_attr(SPEC_ATTR, spec.study)
     return study
+
+
+def search_sampler(plan: SweepPlan, number: int) -> optuna.samplers.TPESampler:
+    """The TPE sampler that proposes search trial ``number``, seeded from ``search.sampler_seed`` and it.
+
+    Every worker holds its own sampler; with one shared seed, workers at the same point of the history
+    proposed identical parameters. Seeding per trial number makes a proposal a function of the seed, the
+    number and the trials finished so far (so a one-worker search is reproducible) and never a copy.
+    """
+    search = plan.spec.search
+    assert search is not None
+    return optuna.samplers.TPESampler(seed=(search.sampler_seed * 1_000_003 + number) % 2**32)
 
 
 def cell_states(study: optuna.Study) -> dict[str, CellState]:
@@ -279,13 +291,17 @@ def claim_next(study: optuna.Study, plan: SweepPlan, *, worker: str, started_at:
             return Claim(ClaimStatus.BLOCKED)
         else:
             return Claim(ClaimStatus.DONE)
+    # Under the lock nobody else creates trials, so the next number is known before ask() samples it.
+    expected = len(study.get_trials(deepcopy=False)) if fresh_search else waiting[0].number
+    if fresh_search:
+        study.sampler = search_sampler(plan, expected)
     with warnings.catch_warnings():
         # Optuna warns that heartbeats are meant for Study.optimize; we beat ourselves (worker.Heartbeat).
         warnings.filterwarnings("ignore", message="Heartbeat of storage is supposed", category=UserWarning)
         trial = study.ask()
-    if not fresh_search and trial.number != waiting[0].number:
-        # Under the lock the oldest WAITING trial is ours; anything else means the lock was bypassed.
-        raise SweepStateError(f"claimed trial {trial.number}, expected queued trial {waiting[0].number}")
+    if trial.number != expected:
+        # The oldest WAITING trial (or the next new one) is ours; anything else means the lock was bypassed.
+        raise SweepStateError(f"claimed trial {trial.number}, expected trial {expected}")
     storage = study._storage
     storage.record_heartbeat(trial._trial_id)  # type: ignore[attr-defined]
     trial.set_user_attr(WORKER_ATTR, worker)
