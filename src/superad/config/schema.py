@@ -169,7 +169,7 @@ class TrainerConfig:
     ddp_spawn, ..."""
     precision: str = "32-true"
     """Lightning precision: 32-true, 16-mixed, bf16-mixed."""
-    max_epochs: int = 6
+    max_epochs: int = 3
     """Training epochs (the cosine schedule spans max_epochs, or max_steps when that is set)."""
     max_steps: int = -1
     """Stop after this many optimiser steps; -1 means run max_epochs."""
