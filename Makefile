@@ -46,33 +46,40 @@ bench: setup ## Run every benchmarks/bench_*.py; results land in bench-results/
 	@mkdir -p bench-results
 	@set -e; for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f --out bench-results; done
 
-define missing
-	@echo "make $@: not built yet ($(1)); see the open issue" >&2; exit 1
-endef
+SUPERAD    := $(VENV)/bin/superad
+VARIANT    ?= full
+SPLIT      ?=
+CHECKPOINT ?=
+RUNS_DIR   ?= $(if $(SUPERAD_RUNS_DIR),$(SUPERAD_RUNS_DIR),$(CURDIR)/runs)
+MLFLOW_URI ?= $(if $(MLFLOW_TRACKING_URI),$(MLFLOW_TRACKING_URI),sqlite:///$(RUNS_DIR)/mlflow.db)
+OPTUNA_URI ?= sqlite:///$(RUNS_DIR)/optuna.db
 
-scenes: setup ## Build the scene caches for PROFILE under data/
-	$(call missing,superad-scenes build CLI)
+scenes: setup ## Build the scene caches of PROFILE (navtrain, navval and every eval split) under data/
+	$(SUPERAD) scenes --config $(PROFILE)
 
-train: setup ## Train VARIANT (default full) at PROFILE
-	$(call missing,superad train CLI)
+train: setup ## Train VARIANT (default full) at PROFILE, evaluate it, log to MLflow (ARGS="key=value ...")
+	$(SUPERAD) train --config $(PROFILE) --variant $(VARIANT) $(ARGS)
 
-evaluate: setup ## Evaluate CHECKPOINT on SPLIT with the NAVSIM protocol
-	$(call missing,superad evaluate CLI)
+evaluate: setup ## Score CHECKPOINT=path.ckpt on SPLIT (default: the run's eval splits) with the NAVSIM protocol
+	@test -n "$(CHECKPOINT)" || { echo "make evaluate: set CHECKPOINT=path/to/last.ckpt (written by make train)" >&2; exit 2; }
+	$(SUPERAD) evaluate --checkpoint $(CHECKPOINT) $(if $(SPLIT),--split $(SPLIT))
 
-ablation-unc: setup ## Main job: Table 3 (uncertainty ablation) at PROFILE, logged to MLflow
-	$(call missing,superad sweep runner)
+ablation-unc: setup ## Main job: Table 3 (uncertainty ablation) at PROFILE with WORKERS, logged to MLflow
+	$(SUPERAD) sweep sweeps/ablation_unc.yaml --profile $(PROFILE) --workers $(WORKERS)
 
-ablation-lane: setup ## Table 4 (lane-regularization ablation) at PROFILE
-	$(call missing,superad sweep runner)
+ablation-lane: setup ## Table 4 (lane-regularization ablation) at PROFILE with WORKERS
+	$(SUPERAD) sweep sweeps/ablation_lane.yaml --profile $(PROFILE) --workers $(WORKERS)
 
-sweep-lambda: setup ## TPE search over the loss weights at PROFILE
-	$(call missing,superad sweep runner)
+sweep-lambda: setup ## TPE search over the loss weights at PROFILE with WORKERS (pruned on val/EPDMS)
+	$(SUPERAD) sweep sweeps/lambda_search.yaml --profile $(PROFILE) --workers $(WORKERS)
 
-mlflow-ui: setup ## Serve the MLflow runs on 127.0.0.1:5000
-	$(call missing,MLflow UI wiring)
+mlflow-ui: setup ## Serve the MLflow runs on http://127.0.0.1:5000
+	@mkdir -p $(RUNS_DIR)
+	$(VENV)/bin/mlflow ui --backend-store-uri $(MLFLOW_URI) --host 127.0.0.1 --port 5000
 
-dashboard: setup ## Start optuna-dashboard on the study storage
-	$(call missing,optuna-dashboard wiring)
+dashboard: setup ## Start optuna-dashboard on the study storage (http://127.0.0.1:8080)
+	@mkdir -p $(RUNS_DIR)
+	$(VENV)/bin/optuna-dashboard $(OPTUNA_URI) --host 127.0.0.1 --port 8080
 
 clean: ## Remove caches and build outputs (keeps .venv, runs/ and data/)
 	rm -rf .pytest_cache .ruff_cache bench-results build dist
