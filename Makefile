@@ -7,7 +7,7 @@ PY         := $(VENV)/bin/python
 PIP        := $(PY) -m pip
 TORCH_SPEC ?= torch==2.13.0
 PROFILE    ?= cpu
-WORKERS    ?= 1
+WORKERS    ?= 2
 PYTEST_WORKERS ?= 2
 STAMP      := $(VENV)/.superad-installed
 PYPROJECTS := pyproject.toml $(wildcard packages/*/pyproject.toml)
