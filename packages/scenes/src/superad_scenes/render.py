@@ -90,8 +90,23 @@ def _noise_tile(size: int) -> np.ndarray:
     return np.clip(out, -1, 1)
 
 
+def _fixed_point(grid: TextureGrid, polylines: list[np.ndarray]) -> list[np.ndarray]:
+    """cv2 fixed-point (shift=3) int32 coordinates of many ego polylines.
+
+    One ``to_cv`` over the concatenation instead of one per polyline: the arithmetic is elementwise, so
+    the values are identical, but the per-call numpy overhead (thousands of short dash segments per
+    scene) goes away."""
+    if not polylines:
+        return []
+    if len(polylines) == 1:
+        return [np.round(grid.to_cv(polylines[0]) * 8).astype(np.int32)]
+    cuts = np.cumsum([len(p) for p in polylines[:-1]])
+    flat = np.round(grid.to_cv(np.concatenate(polylines)) * 8).astype(np.int32)
+    return np.split(flat, cuts)
+
+
 def _poly(img: np.ndarray, rings: list[np.ndarray], grid: TextureGrid, color) -> None:
-    pts = [np.round(grid.to_cv(r) * 8).astype(np.int32) for r in rings if len(r) >= 3]
+    pts = _fixed_point(grid, [r for r in rings if len(r) >= 3])
     if pts:
         cv2.fillPoly(img, pts, color, lineType=cv2.LINE_8, shift=3)
 
@@ -111,7 +126,7 @@ def _lines(img: np.ndarray, lines: list[np.ndarray], grid: TextureGrid, color, w
     if not lines:
         return
     thick = max(1, int(round(width_m / grid.resolution)))
-    pts = [np.round(grid.to_cv(p) * 8).astype(np.int32) for p in lines if len(p) >= 2]
+    pts = _fixed_point(grid, [p for p in lines if len(p) >= 2])
     cv2.polylines(img, pts, False, color, thick, cv2.LINE_8, shift=3)
 
 
@@ -160,12 +175,17 @@ def draw_palette(rng: np.random.Generator) -> Palette:
 def ground_texture(rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Palette) -> np.ndarray:
     """The ground as seen from above in the ego frame of ``pose``: float32 RGB ``(rows, cols, 3)``."""
     img = np.empty((grid.rows, grid.cols, 3), np.float32)
-    img[:] = pal.terrain
+    # Broadcasting one prepared row is ~10x faster than broadcasting the 3-tuple over every texel (same
+    # float32 values: both round each component once).
+    row = np.empty((grid.cols, 3), np.float32)
+    row[:] = pal.terrain
+    img[:] = row
     loc = lambda ring: to_local(ring, pose)  # noqa: E731
-    carparks = [loc(a.outline) for a in rmap.areas if a.kind == "carpark"]
-    _poly(img, [loc(a.outline) for a in rmap.areas if a.kind == "walkway"], grid, pal.walkway)
-    _poly(img, [loc(rb.outline) for rb in rmap.roadblocks.values()] + carparks, grid, pal.road)
-    _poly(img, [loc(a.outline) for a in rmap.areas if a.kind == "intersection"], grid, pal.road)
+    carparks = _local_many([a.outline for a in rmap.areas if a.kind == "carpark"], pose)
+    _poly(img, _local_many([a.outline for a in rmap.areas if a.kind == "walkway"], pose), grid, pal.walkway)
+    blocks = _local_many([rb.outline for rb in rmap.roadblocks.values()], pose)
+    _poly(img, blocks + carparks, grid, pal.road)
+    _poly(img, _local_many([a.outline for a in rmap.areas if a.kind == "intersection"], pose), grid, pal.road)
     near = _near_box(grid)
     # Paving joints on walkways: short dark lines across them, so walkways differ in texture, not colour.
     joints = []
@@ -181,10 +201,9 @@ def ground_texture(rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Pale
             joints += list(np.stack([pts[keep] - n[keep] * 1.6, pts[keep] + n[keep] * 1.6], axis=1))
     _lines(img, joints, grid, tuple(c * 0.8 for c in pal.walkway), 0.12)
     dashed, solid, yellow, stops = [], [], [], []
-    for lane in rmap.lanes.values():
-        if lane.is_connector:
-            continue
-        left = loc(lane.left_boundary)
+    lanes = [lane for lane in rmap.lanes.values() if not lane.is_connector]
+    lefts = _local_many([lane.left_boundary for lane in lanes], pose)
+    for lane, left in zip(lanes, lefts):
         if not _overlaps(left, near):
             continue
         if lane.left_marking == "dashed":
@@ -225,6 +244,15 @@ def ground_texture(rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Pale
                     )
     _poly(img, stripes, grid, pal.marking)
     return img
+
+
+def _local_many(rings: list[np.ndarray], pose: np.ndarray) -> list[np.ndarray]:
+    """``to_local`` of many global polylines in one call (elementwise, so bit-identical to one call per
+    polyline, without the per-call overhead)."""
+    if len(rings) <= 1:
+        return [to_local(r, pose) for r in rings]
+    cuts = np.cumsum([len(r) for r in rings[:-1]])
+    return np.split(to_local(np.concatenate(rings), pose), cuts)
 
 
 def _near_box(grid: TextureGrid) -> tuple[float, float, float, float]:

@@ -340,6 +340,10 @@ def idm_accel(v: float, v0: float, gap: float, dv: float, veh: Vehicle) -> float
     return accel_free - brake
 
 
+#: Look-ahead times (s) at which pedestrian states are needed each step (crosswalk check: all; ego: 0..3).
+_PED_TAUS = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0)
+
+
 class Simulation:
     """Steps every vehicle and pedestrian of one world from ``t`` on; ``run(until)`` records each step."""
 
@@ -359,6 +363,17 @@ class Simulation:
         self.rng = rng
         self.index = index or build_index(rmap)
         self.statics = [o for o in rmap.static_objects if o.kind == "parked_vehicle"]
+        self._ped_t: float | None = None
+        self._ped_states: list[list[tuple[float, float, float, float, float]]] = []
+
+    def _pedestrian_states(self) -> list[list[tuple[float, float, float, float, float]]]:
+        """``states[k][j]``: pedestrian j's state at ``t + k`` s, k = 0..5. Pedestrians are fixed for a
+        simulation, so these are computed once per step and shared by the crosswalk check and the ego
+        look-ahead (which both asked for the same times)."""
+        if self._ped_t != self.t:
+            self._ped_states = [[p.state(self.t + tau) for p in self.pedestrians] for tau in _PED_TAUS]
+            self._ped_t = self.t
+        return self._ped_states
 
     # -- occupancy ------------------------------------------------------------------------------
     def _occupancy(self) -> dict[str, list[tuple[float, int]]]:
@@ -373,11 +388,10 @@ class Simulation:
         """Per crosswalk: 2 if someone is on it, 1 if someone will step onto it within 5 s, else 0."""
         if not self.index.crosswalks or not self.pedestrians:
             return [0] * len(self.index.crosswalks)
-        taus = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0)
-        st = np.array([p.state(self.t + tau)[:2] for tau in taus for p in self.pedestrians])
+        st = np.array([state[:2] for row in self._pedestrian_states() for state in row])
         out = []
         for ring in self.index.crosswalks:
-            inside = _inside(ring, st[:, 0], st[:, 1]).reshape(len(taus), -1)
+            inside = _inside(ring, st[:, 0], st[:, 1]).reshape(len(_PED_TAUS), -1)
             out.append(2 if inside[0].any() else 1 if inside.any() else 0)
         return out
 
@@ -482,7 +496,7 @@ class Simulation:
         for o in self.vehicles:
             if o is veh:
                 continue
-            ox, oy, _ = o.route.path.pose1(o.s)
+            ox, oy, h = o.route.path.pose1(o.s)
             if (ox - ex) ** 2 + (oy - ey) ** 2 > reach2:
                 continue
             row = []
@@ -490,13 +504,13 @@ class Simulation:
                 d, _ = o.lateral(self.t + tau)
                 row.append(o.route.path.pose1(o.s + o.v * tau, d)[:2])
             pts.append(row)
-            h = o.route.path.pose1(o.s)[2]
             vels.append((o.v * math.cos(h), o.v * math.sin(h)))
             half.append((o.length / 2, o.width / 2))
             heads.append(h)
-        for p in self.pedestrians:
-            pts.append([p.state(self.t + tau)[:2] for tau in taus])
-            vels.append(p.state(self.t)[3:5])
+        ped = self._pedestrian_states()
+        for j in range(len(self.pedestrians)):
+            pts.append([ped[k][j][:2] for k in range(len(taus))])
+            vels.append(ped[0][j][3:5])
             half.append((0.5, 0.5))
             heads.append(0.0)
         for o in self.statics:
