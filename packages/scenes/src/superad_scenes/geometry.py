@@ -141,17 +141,21 @@ def project_onto(points: np.ndarray, s_at: np.ndarray, xy: np.ndarray) -> tuple[
     """Nearest-point arc length and signed lateral offset of ``xy (m, 2)`` on the polyline ``points (n, 2)``
     whose vertices sit at arc lengths ``s_at (n,)``."""
     xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
-    a = points[:-1]
-    d = points[1:] - a
-    seg_len2 = np.maximum((d**2).sum(1), 1e-12)
-    rel = xy[:, None, :] - a[None]
-    t = np.clip((rel * d[None]).sum(-1) / seg_len2, 0.0, 1.0)
-    foot = a[None] + t[..., None] * d[None]
-    dist2 = ((xy[:, None, :] - foot) ** 2).sum(-1)
+    # Written per coordinate on (m, n) arrays rather than as sums over a trailing axis of 2: the same
+    # floating-point operations in the same order (a two-term sum is x0 + x1 either way), so results are
+    # bit-identical, without the (m, n, 2) temporaries and reductions. This runs every simulation step.
+    ax, ay = points[:-1, 0], points[:-1, 1]
+    dx, dy = points[1:, 0] - ax, points[1:, 1] - ay
+    seg_len2 = np.maximum(dx * dx + dy * dy, 1e-12)
+    px, py = xy[:, 0:1], xy[:, 1:2]
+    rx, ry = px - ax, py - ay
+    t = np.clip((rx * dx + ry * dy) / seg_len2, 0.0, 1.0)
+    ex, ey = px - (ax + t * dx), py - (ay + t * dy)
+    dist2 = ex * ex + ey * ey
     k = np.argmin(dist2, axis=1)
     idx = np.arange(len(xy))
     s = s_at[k] + t[idx, k] * np.sqrt(seg_len2[k])
-    cross = d[k, 0] * rel[idx, k, 1] - d[k, 1] * rel[idx, k, 0]
+    cross = dx[k] * ry[idx, k] - dy[k] * rx[idx, k]
     lat = np.sign(cross) * np.sqrt(dist2[idx, k])
     return s, lat
 
