@@ -175,6 +175,15 @@ class FastPath(Path):
             n = len(self.s)
             self._kappa = np.abs(np.gradient(self.vertex_heading, self.s)) if n > 2 else np.zeros(n)
             self._kappa_max = float(self._kappa.max()) if n else 0.0
+            self._v2_curve: dict[float, np.ndarray] = {}
+
+    def _curve_speed2(self, a_lat: float) -> np.ndarray:
+        """Squared speed each vertex's curve allows, ``a_lat / kappa`` ``(n,)``; fixed per path, so it is
+        computed once instead of on every simulation step."""
+        table = self._v2_curve.get(a_lat)
+        if table is None:
+            table = self._v2_curve[a_lat] = a_lat / np.maximum(self._kappa, 1e-6)
+        return table
 
     def max_curvature(self) -> float:
         """Largest absolute curvature along the path (1/m)."""
@@ -189,12 +198,12 @@ class FastPath(Path):
             return math.inf
         lo = max(bisect.bisect_left(self._s, s) - 1, 0)
         hi = bisect.bisect_right(self._s, s + 3.0 * v + 15.0) + 1
-        k = self._kappa[lo:hi]
-        if not len(k):
+        v2 = self._curve_speed2(a_lat)[lo:hi]
+        if not len(v2):
             return math.inf
         d = np.maximum(self.s[lo:hi] - s, 0.0)
-        allowed = np.sqrt(a_lat / np.maximum(k, 1e-6) + 2.0 * b * d)
-        return float(allowed.min())
+        # sqrt is correctly rounded and monotone, so sqrt(min) is exactly min(sqrt).
+        return math.sqrt(float((v2 + 2.0 * b * d).min()))
 
     def pose1(self, s: float, lateral: float = 0.0) -> tuple[float, float, float]:
         """(x, y, heading) at one arc length (linear extrapolation past the ends) and left offset."""

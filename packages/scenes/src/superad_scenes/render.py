@@ -322,6 +322,27 @@ def object_color(kind: str, token: str) -> tuple[float, float, float]:
     return base[h % len(base)]
 
 
+#: Margin (m, rad) of the batched frustum pre-test, far above the rounding differences between a batched
+#: and a per-box matrix product, so it only drops boxes that the exact per-box test drops too.
+_CULL_MARGIN = 1e-6
+
+
+def _surely_outside(boxes: list, cam: CameraModel, half_fov: float) -> np.ndarray:
+    """bool ``(B,)``: boxes that are certainly behind the camera or left/right of its view.
+
+    Most boxes lie in another camera's view; testing them all in one batched product avoids the per-box
+    numpy overhead. The test is conservative (``_CULL_MARGIN``), and the exact per-box test still runs on
+    the rest, so the drawn pixels are unchanged."""
+    if not boxes:
+        return np.zeros(0, bool)
+    pc = np.stack([b[0] for b in boxes]) @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]  # (B, 8, 3)
+    z = pc[..., 2]
+    behind = np.all(z < 0.2 - _CULL_MARGIN, axis=1)
+    ang = np.arctan2(pc[..., 0], np.maximum(z, 1e-3))
+    aside = np.all(ang > half_fov + _CULL_MARGIN, axis=1) | np.all(ang < -half_fov - _CULL_MARGIN, axis=1)
+    return behind | (np.all(z > 0.2 + _CULL_MARGIN, axis=1) & aside)
+
+
 def draw_boxes(
     img: np.ndarray, depth: np.ndarray, cam: CameraModel, boxes: list[tuple[np.ndarray, float, tuple, float]]
 ) -> None:
@@ -330,7 +351,12 @@ def draw_boxes(
     light = np.array([0.4, 0.3, 0.85])
     light /= np.linalg.norm(light)
     half_fov = math.atan2(w / 2, float(cam.K[0, 0]))
-    for corners, dist, color, _ in sorted(boxes, key=lambda b: -b[1]):
+    skip = _surely_outside(boxes, cam, half_fov)
+    order = sorted(range(len(boxes)), key=lambda i: -boxes[i][1])  # stable: same order as sorting boxes
+    for idx in order:
+        if skip[idx]:
+            continue
+        corners, dist, color, _ = boxes[idx]
         pc = corners @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]
         if np.all(pc[:, 2] < 0.2):
             continue
@@ -411,10 +437,12 @@ def render_cameras(
         )
         noise = cv2.remap(tile, mx + ox, my + oy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
         ground += (noise * pal.noise)[..., None]
-        img[cam.ground] = ground[cam.ground]
+        # copyto with a mask writes the same values as boolean-index assignment, without gathering.
+        np.copyto(img, ground, where=cam.ground[..., None])
         # Beyond the render range the ground fades into the horizon haze.
         far = ~cam.ground & (rows > horizon)
-        img[far] = 0.5 * np.array(pal.terrain, np.float32) + 0.5 * np.array(pal.sky_horizon, np.float32)
+        haze = 0.5 * np.array(pal.terrain, np.float32) + 0.5 * np.array(pal.sky_horizon, np.float32)
+        np.copyto(img, haze, where=far[..., None])
         d = depths[i]
         d[:] = cam.depth
         draw_boxes(img, d, cam, boxes)

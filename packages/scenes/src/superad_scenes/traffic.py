@@ -499,11 +499,17 @@ class Simulation:
             ox, oy, h = o.route.path.pose1(o.s)
             if (ox - ex) ** 2 + (oy - ey) ** 2 > reach2:
                 continue
-            row = []
-            for tau in taus:
-                d, _ = o.lateral(self.t + tau)
-                row.append(o.route.path.pose1(o.s + o.v * tau, d)[:2])
-            pts.append(row)
+            path1 = o.route.path.pose1
+            if o.drift is None and (self.t - o.lat_t0) / o.lat_dur >= 1.0:
+                # Lane change finished: lateral_offset would return exactly +-0.0 for every tau >= 0 (its
+                # ramp is clamped at 1 and time only grows), which pose1 ignores, so skip computing it.
+                pts.append([path1(o.s + o.v * tau)[:2] for tau in taus])
+            else:
+                row = []
+                for tau in taus:
+                    d, _ = o.lateral(self.t + tau)
+                    row.append(path1(o.s + o.v * tau, d)[:2])
+                pts.append(row)
             vels.append((o.v * math.cos(h), o.v * math.sin(h)))
             half.append((o.length / 2, o.width / 2))
             heads.append(h)
