@@ -175,14 +175,14 @@ class FastPath(Path):
             n = len(self.s)
             self._kappa = np.abs(np.gradient(self.vertex_heading, self.s)) if n > 2 else np.zeros(n)
             self._kappa_max = float(self._kappa.max()) if n else 0.0
-            self._v2_curve: dict[float, np.ndarray] = {}
+            self._v2_curve: dict[float, list[float]] = {}
 
-    def _curve_speed2(self, a_lat: float) -> np.ndarray:
-        """Squared speed each vertex's curve allows, ``a_lat / kappa`` ``(n,)``; fixed per path, so it is
+    def _curve_speed2(self, a_lat: float) -> list[float]:
+        """Squared speed each vertex's curve allows, ``a_lat / kappa`` (n values); fixed per path, so it is
         computed once instead of on every simulation step."""
         table = self._v2_curve.get(a_lat)
         if table is None:
-            table = self._v2_curve[a_lat] = a_lat / np.maximum(self._kappa, 1e-6)
+            table = self._v2_curve[a_lat] = (a_lat / np.maximum(self._kappa, 1e-6)).tolist()
         return table
 
     def max_curvature(self) -> float:
@@ -198,12 +198,18 @@ class FastPath(Path):
             return math.inf
         lo = max(bisect.bisect_left(self._s, s) - 1, 0)
         hi = bisect.bisect_right(self._s, s + 3.0 * v + 15.0) + 1
-        v2 = self._curve_speed2(a_lat)[lo:hi]
-        if not len(v2):
-            return math.inf
-        d = np.maximum(self.s[lo:hi] - s, 0.0)
-        # sqrt is correctly rounded and monotone, so sqrt(min) is exactly min(sqrt).
-        return math.sqrt(float((v2 + 2.0 * b * d).min()))
+        # The window holds ~12 vertices on average, where a Python loop beats numpy's per-call overhead; the
+        # float operations are the same IEEE ones. sqrt is correctly rounded and monotone, so taking it of
+        # the minimum is exactly the minimum of the square roots.
+        v2, ss = self._curve_speed2(a_lat), self._s
+        two_b = 2.0 * b
+        best = math.inf
+        for j in range(lo, min(hi, len(ss))):
+            d = ss[j] - s
+            val = v2[j] + two_b * (d if d > 0.0 else 0.0)
+            if val < best:
+                best = val
+        return math.sqrt(best) if best < math.inf else math.inf
 
     def pose1(self, s: float, lateral: float = 0.0) -> tuple[float, float, float]:
         """(x, y, heading) at one arc length (linear extrapolation past the ends) and left offset."""

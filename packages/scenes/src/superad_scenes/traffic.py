@@ -389,8 +389,14 @@ class Simulation:
         if not self.index.crosswalks or not self.pedestrians:
             return [0] * len(self.index.crosswalks)
         st = np.array([state[:2] for row in self._pedestrian_states() for state in row])
+        lo, hi = st.min(0), st.max(0)
         out = []
         for ring in self.index.crosswalks:
+            # Nobody within 1 m of the crosswalk's bounding box: the even-odd test would find no one
+            # inside (a point outside the box crosses the ring an even number of times), so skip it.
+            if np.any(lo > ring.max(0) + 1.0) or np.any(hi < ring.min(0) - 1.0):
+                out.append(0)
+                continue
             inside = _inside(ring, st[:, 0], st[:, 1]).reshape(len(_PED_TAUS), -1)
             out.append(2 if inside[0].any() else 1 if inside.any() else 0)
         return out
