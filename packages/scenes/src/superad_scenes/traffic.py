@@ -363,17 +363,25 @@ class Simulation:
         self.rng = rng
         self.index = index or build_index(rmap)
         self.statics = [o for o in rmap.static_objects if o.kind == "parked_vehicle"]
-        self._ped_t: float | None = None
-        self._ped_states: list[list[tuple[float, float, float, float, float]]] = []
+        self._ped_at: dict[float, list[tuple[float, float, float, float, float]]] = {}
 
     def _pedestrian_states(self) -> list[list[tuple[float, float, float, float, float]]]:
-        """``states[k][j]``: pedestrian j's state at ``t + k`` s, k = 0..5. Pedestrians are fixed for a
-        simulation, so these are computed once per step and shared by the crosswalk check and the ego
-        look-ahead (which both asked for the same times)."""
-        if self._ped_t != self.t:
-            self._ped_states = [[p.state(self.t + tau) for p in self.pedestrians] for tau in _PED_TAUS]
-            self._ped_t = self.t
-        return self._ped_states
+        """``states[k][j]``: pedestrian j's state at ``t + k`` s, k = 0..5.
+
+        A pedestrian's state is a pure function of time, so states are memoised by absolute time: the
+        crosswalk check and the ego look-ahead share them, and since steps are 0.5 s apart and the
+        look-ahead times 1 s apart, each step reuses five of the six time points of the step before last.
+        """
+        out = []
+        for tau in _PED_TAUS:
+            t = self.t + tau
+            states = self._ped_at.get(t)
+            if states is None:
+                states = self._ped_at[t] = [p.state(t) for p in self.pedestrians]
+            out.append(states)
+        for t in [t for t in self._ped_at if t < self.t]:
+            del self._ped_at[t]  # times already passed are never asked for again
+        return out
 
     # -- occupancy ------------------------------------------------------------------------------
     def _occupancy(self) -> dict[str, list[tuple[float, int]]]:
@@ -509,7 +517,10 @@ class Simulation:
             if o.drift is None and (self.t - o.lat_t0) / o.lat_dur >= 1.0:
                 # Lane change finished: lateral_offset would return exactly +-0.0 for every tau >= 0 (its
                 # ramp is clamped at 1 and time only grows), which pose1 ignores, so skip computing it.
-                pts.append([path1(o.s + o.v * tau)[:2] for tau in taus])
+                s0 = o.s + o.v * taus[0]
+                same = s0 == o.s and math.copysign(1.0, s0) == math.copysign(1.0, o.s)  # same bits
+                first = (ox, oy) if same else path1(s0)[:2]  # tau = 0 is the pose already looked up
+                pts.append([first] + [path1(o.s + o.v * tau)[:2] for tau in taus[1:]])
             else:
                 row = []
                 for tau in taus:
