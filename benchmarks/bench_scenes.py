@@ -7,15 +7,27 @@ process CPU time, so other load on a shared machine inflates them less than wall
 is given as fractions of the total, which stays comparable across machines.
 
     python benchmarks/bench_scenes.py --out bench-results [--scenes 40] [--profiles cpu smoke]
+        [--baseline-rev REV [--rounds 3]]
 
 Writes OUT/scenes.json and OUT/scenes.md and prints a table. Target: >= 50 scenes/s/core at `cpu`.
+
+With ``--baseline-rev`` (a git revision of this repository) the package source of that revision is
+extracted to a temporary folder and both versions are benchmarked in subprocesses, alternating
+(baseline, current) ``--rounds`` times; the report adds the median throughputs and their ratio, which
+is what to quote on a shared, noisy machine.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
+import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
 import time
 from collections import defaultdict
 from pathlib import Path
@@ -90,17 +102,70 @@ def bench_profile(name: str, scenes: int) -> dict:
     }
 
 
+REPO = Path(__file__).resolve().parents[1]
+PACKAGE_SRC = "packages/scenes/src"
+
+
+def _run_child(src: Path | None, scenes: int, profiles: list[str], out: Path) -> list[dict]:
+    """Run this benchmark in a subprocess (on ``src``'s superad_scenes if given) and return its rows."""
+    env = dict(os.environ)
+    if src is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(src), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--out", str(out), "--scenes", str(scenes)]
+    subprocess.run([*cmd, "--profiles", *profiles], env=env, check=True, stdout=subprocess.DEVNULL)
+    return json.loads((out / "scenes.json").read_text())["results"]
+
+
+def compare(rev: str, scenes: int, profiles: list[str], rounds: int) -> list[dict]:
+    """Alternate baseline (``rev``) and current runs; median scenes/s/core per profile and their ratio."""
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = Path(tmp) / "base.tar"
+        try:
+            subprocess.run(
+                ["git", "-C", str(REPO), "archive", "-o", str(archive), rev, PACKAGE_SRC],
+                check=True, capture_output=True, text=True,
+            )  # fmt: skip
+        except subprocess.CalledProcessError as e:
+            raise SystemExit(f"--baseline-rev {rev!r}: git archive failed: {e.stderr.strip()}") from e
+        with tarfile.open(archive) as tar:
+            tar.extractall(Path(tmp) / "base", filter="data")
+        base_src = Path(tmp) / "base" / PACKAGE_SRC
+        runs: dict[str, dict[str, list[float]]] = {"baseline": {}, "current": {}}
+        for r in range(rounds):
+            for label, src in (("baseline", base_src), ("current", None)):
+                rows = _run_child(src, scenes, profiles, Path(tmp) / f"{label}{r}")
+                for row in rows:
+                    runs[label].setdefault(row["profile"], []).append(row["scenes_per_s_per_core"])
+    out = []
+    for p in profiles:
+        base, cur = statistics.median(runs["baseline"][p]), statistics.median(runs["current"][p])
+        out.append({"profile": p, "baseline_rev": rev, "rounds": rounds, "baseline_scenes_per_s": base,
+                    "current_scenes_per_s": cur, "speedup": cur / base,
+                    "baseline_runs": runs["baseline"][p], "current_runs": runs["current"][p]})  # fmt: skip
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", required=True, help="folder for scenes.json and scenes.md")
     ap.add_argument("--scenes", type=int, default=40, help="navtest scenes per profile (default 40)")
     ap.add_argument("--profiles", nargs="+", default=["cpu", "smoke"])
+    ap.add_argument("--baseline-rev", default=None, help="git revision to compare against (subprocesses)")
+    ap.add_argument("--rounds", type=int, default=3, help="alternating rounds with --baseline-rev")
     args = ap.parse_args()
+    if args.rounds < 1:
+        raise SystemExit(f"--rounds must be >= 1, got {args.rounds}")
     rows = [bench_profile(p, args.scenes) for p in args.profiles]
+    comparison = []
+    if args.baseline_rev:
+        comparison = compare(args.baseline_rev, args.scenes, args.profiles, args.rounds)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     meta = {"python": platform.python_version(), "machine": platform.machine(), "target": TARGET_PER_SECOND}
-    (out / "scenes.json").write_text(json.dumps({"meta": meta, "results": rows}, indent=2))
+    payload = {"meta": meta, "results": rows}
+    if comparison:
+        payload["comparison"] = comparison
+    (out / "scenes.json").write_text(json.dumps(payload, indent=2))
     stage_names = list(rows[0]["stage_fraction"])
     head = (
         "| profile | cams | image | BEV | scenes | scenes/s/core (CPU) | wall scenes/s | "
@@ -120,6 +185,20 @@ def main() -> None:
             f"| {r['profile']} | {r['cameras']} | {r['image']} | {r['bev']} | {r['scenes']} | "
             f"{r['scenes_per_s_per_core']:.1f} | {r['wall_scenes_per_s']:.1f} | {fr} |"
         )
+    if comparison:
+        lines += [
+            "",
+            f"Against {comparison[0]['baseline_rev']} (median of {comparison[0]['rounds']} alternating "
+            "subprocess runs each, scenes/s/core):",
+            "",
+            "| profile | baseline | current | speedup |",
+            "|---|---|---|---|",
+        ]
+        lines += [
+            f"| {c['profile']} | {c['baseline_scenes_per_s']:.1f} | {c['current_scenes_per_s']:.1f} | "
+            f"{c['speedup']:.2f}x |"
+            for c in comparison
+        ]
     text = "\n".join(lines) + "\n"
     (out / "scenes.md").write_text(text)
     print(text)
