@@ -100,9 +100,8 @@ def _fixed_point(grid: TextureGrid, polylines: list[np.ndarray]) -> list[np.ndar
         return []
     if len(polylines) == 1:
         return [np.round(grid.to_cv(polylines[0]) * 8).astype(np.int32)]
-    cuts = np.cumsum([len(p) for p in polylines[:-1]])
     flat = np.round(grid.to_cv(np.concatenate(polylines)) * 8).astype(np.int32)
-    return np.split(flat, cuts)
+    return _split(flat, polylines)
 
 
 def _poly(img: np.ndarray, rings: list[np.ndarray], grid: TextureGrid, color) -> None:
@@ -251,8 +250,16 @@ def _local_many(rings: list[np.ndarray], pose: np.ndarray) -> list[np.ndarray]:
     polyline, without the per-call overhead)."""
     if len(rings) <= 1:
         return [to_local(r, pose) for r in rings]
-    cuts = np.cumsum([len(r) for r in rings[:-1]])
-    return np.split(to_local(np.concatenate(rings), pose), cuts)
+    return _split(to_local(np.concatenate(rings), pose), rings)
+
+
+def _split(flat: np.ndarray, parts: list[np.ndarray]) -> list[np.ndarray]:
+    """``flat`` cut back into pieces as long as ``parts`` (plain slicing; np.split is far slower here)."""
+    out, start = [], 0
+    for p in parts:
+        out.append(flat[start : start + len(p)])
+        start += len(p)
+    return out
 
 
 def _near_box(grid: TextureGrid) -> tuple[float, float, float, float]:
@@ -283,6 +290,8 @@ FACES = np.array([(0, 1, 2, 3), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3,
 
 def _clip_near(poly: np.ndarray, near: float = 0.2) -> np.ndarray:
     """Clip a camera-frame polygon ``(k, 3)`` to z >= near (Sutherland-Hodgman, one plane)."""
+    if np.all(poly[:, 2] >= near):
+        return poly  # nothing to clip (the common case); the loop below would copy it unchanged
     out = []
     n = len(poly)
     for i in range(n):
@@ -351,6 +360,7 @@ def draw_boxes(
     light = np.array([0.4, 0.3, 0.85])
     light /= np.linalg.norm(light)
     half_fov = math.atan2(w / 2, float(cam.K[0, 0]))
+    rot = cam.cam_to_ego[:3, :3].astype(np.float64)
     skip = _surely_outside(boxes, cam, half_fov)
     order = sorted(range(len(boxes)), key=lambda i: -boxes[i][1])  # stable: same order as sorting boxes
     for idx in order:
@@ -382,12 +392,36 @@ def draw_boxes(
             if np.all(uv[:, 0] < 0) or np.all(uv[:, 0] > w) or np.all(uv[:, 1] < 0) or np.all(uv[:, 1] > h):
                 continue
             # Shade by the face normal in ego coordinates against a fixed sun direction.
-            n_ego = cam.cam_to_ego[:3, :3].astype(np.float64) @ (normal / max(np.linalg.norm(normal), 1e-9))
+            n_ego = rot @ (normal / max(np.linalg.norm(normal), 1e-9))
             shade = 0.55 + 0.45 * max(0.0, float(n_ego @ light))
             col = tuple(float(c) * shade for c in color)
             pts = np.round((uv - 0.5) * 8).astype(np.int32)
             cv2.fillConvexPoly(img, pts, col, cv2.LINE_8, shift=3)
             cv2.fillConvexPoly(depth, pts, float(dist), cv2.LINE_8, shift=3)
+
+
+def _object_corners(
+    objects: list[tuple[str, str, np.ndarray, float, float, float]], pose: np.ndarray, render_range: float
+) -> tuple[list, np.ndarray, list[float]]:
+    """(objects kept, ego-frame box corners ``(K, 8, 3)`` bottom then top, distances) of the objects
+    within ``render_range``; all objects at once, with the same elementwise arithmetic as one at a time
+    (headings go through math.cos / math.sin per object, as before)."""
+    if not objects:
+        return [], np.zeros((0, 8, 3)), []
+    p = np.array([o[2] for o in objects], dtype=np.float64)  # (n, 3) global (x, y, heading)
+    centres = to_local(p[:, :2], pose)
+    dists = np.hypot(centres[:, 0], centres[:, 1])
+    keep = [i for i in range(len(objects)) if not dists[i] > render_range]
+    dh = p[keep, 2] - pose[2]
+    c = np.array([math.cos(v) for v in dh])[:, None]
+    s = np.array([math.sin(v) for v in dh])[:, None]
+    lon = np.array([1, 1, -1, -1]) * np.array([objects[i][3] for i in keep])[:, None] / 2
+    lat = np.array([1, -1, -1, 1]) * np.array([objects[i][4] for i in keep])[:, None] / 2
+    corners = np.zeros((len(keep), 8, 3))
+    corners[:, :4, 0] = corners[:, 4:, 0] = centres[keep, 0][:, None] + c * lon - s * lat
+    corners[:, :4, 1] = corners[:, 4:, 1] = centres[keep, 1][:, None] + s * lon + c * lat
+    corners[:, 4:, 2] = np.array([float(objects[i][5]) for i in keep])[:, None]
+    return [objects[i] for i in keep], corners, [float(dists[i]) for i in keep]
 
 
 def render_cameras(
@@ -408,20 +442,10 @@ def render_cameras(
     # so it stays attached to the ground but costs only the image pixels.
     tile = _noise_tile(256)
     ox, oy = (float(v) for v in rng.integers(0, 256, 2))
-    boxes = []
-    for token, kind, p, length, width, height in objects:
-        c, s = math.cos(p[2] - pose[2]), math.sin(p[2] - pose[2])
-        centre = to_local(np.asarray(p[:2]), pose)
-        dist = float(np.hypot(*centre))
-        if dist > cfg.render_range:
-            continue
-        lon = np.array([1, 1, -1, -1]) * length / 2
-        lat = np.array([1, -1, -1, 1]) * width / 2
-        xy = np.stack([centre[0] + c * lon - s * lat, centre[1] + s * lon + c * lat], 1)
-        corners = np.concatenate(
-            [np.column_stack([xy, np.zeros(4)]), np.column_stack([xy, np.full(4, height)])]
-        )
-        boxes.append((corners, dist, object_color(kind, token), 1.0))
+    boxes = [
+        (corners, dist, object_color(kind, token), 1.0)
+        for (token, kind, *_), corners, dist in zip(*_object_corners(objects, pose, cfg.render_range))
+    ]
     n, hh, ww = len(look.cameras), cfg.image_height, cfg.image_width
     images = np.empty((n, hh, ww, 3), np.float32)
     depths = np.empty((n, hh, ww), np.float32)
