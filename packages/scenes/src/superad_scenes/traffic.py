@@ -310,15 +310,14 @@ def build_index(rmap: RoadMap) -> MapIndex:
 
 def _inside(ring: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     """Even-odd point-in-polygon for many points."""
-    inside = np.zeros(xs.shape, dtype=bool)
-    x0, y0 = ring[:, 0], ring[:, 1]
-    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
-    for a, b, c, d in zip(x0, y0, x1, y1):
-        cond = (b > ys) != (d > ys)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xint = a + (ys - b) * (c - a) / (d - b)
-        inside ^= cond & (xs < xint)
-    return inside
+    # All edges at once as (edges, points) arrays; the crossing parity is an XOR, which does not depend on
+    # the order the edges are combined in, so this equals the edge-by-edge loop exactly.
+    a, b = ring[:, 0:1], ring[:, 1:2]
+    c, d = np.roll(a, -1, axis=0), np.roll(b, -1, axis=0)
+    cond = (b > ys) != (d > ys)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xint = a + (ys - b) * (c - a) / (d - b)
+    return np.logical_xor.reduce(cond & (xs < xint), axis=0)
 
 
 def idm_accel(v: float, v0: float, gap: float, dv: float, veh: Vehicle) -> float:
