@@ -275,14 +275,17 @@ def build_index(rmap: RoadMap) -> MapIndex:
     """Crosswalk spans per lane and left-turn conflict points (vectorised segment intersections)."""
     crosswalks = [a for a in rmap.areas if a.kind == "crosswalk"]
     spans: dict[str, list[tuple[float, float, int]]] = {}
-    boxes = {lid: (lane.centerline.min(0) - lane.width, lane.centerline.max(0) + lane.width)
-             for lid, lane in rmap.lanes.items()}  # fmt: skip
+    lanes = list(rmap.lanes.values())
+    # Lane bounding boxes (padded by the width) as (L, 2) arrays, so each crosswalk's overlap test is one
+    # vectorised comparison instead of one small numpy call per (crosswalk, lane) pair.
+    box_lo = np.array([lane.centerline.min(0) - lane.width for lane in lanes]).reshape(-1, 2)
+    box_hi = np.array([lane.centerline.max(0) + lane.width for lane in lanes]).reshape(-1, 2)
     for ci, cw in enumerate(crosswalks):
         ring = cw.outline
         lo, hi = ring.min(0), ring.max(0)
-        for lane in rmap.lanes.values():
-            b0, b1 = boxes[lane.id]
-            if np.any(b1 < lo) or np.any(b0 > hi):
+        apart = np.any(box_hi < lo, axis=1) | np.any(box_lo > hi, axis=1)
+        for lane, skip in zip(lanes, apart):
+            if skip:
                 continue
             s, lat = lane.path.project(ring)
             if np.all(np.abs(lat) > lane.width * 3) or s.min() >= lane.length - 1e-6 or s.max() <= 1e-6:
