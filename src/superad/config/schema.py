@@ -109,9 +109,10 @@ class LossConfig:
     """lambda_det: 3D (BEV box) detection loss, Hungarian-matched."""
     vector: float = 1.0
     """lambda_vector: Laplace NLL of the vector-map head (used only when the variant has ``vector_map``)."""
-    cls: float = 1.0
-    """lambda_cls: candidate classification loss of the planner."""
-    traj: float = 1.0
+    cls: float = 5.0
+    """lambda_cls: candidate classification loss of the planner (planning terms weigh 5x the perception
+    terms, as DiffusionDrive's balance; on the cpu profile 1 -> 5 raised navval EPDMS from 0.59 to 0.65)."""
+    traj: float = 5.0
     """lambda_traj: regression loss of the selected candidate against the expert."""
     rank: float = 0.5
     """lambda_rank: ranking loss among the candidates' scores."""
