@@ -75,7 +75,8 @@ sweep-lambda: setup ## TPE search over the loss weights at PROFILE with WORKERS 
 
 mlflow-ui: setup ## Serve the MLflow runs on http://127.0.0.1:5000
 	@mkdir -p $(RUNS_DIR)
-	$(VENV)/bin/mlflow ui --backend-store-uri $(MLFLOW_URI) --host 127.0.0.1 --port 5000
+	$(VENV)/bin/mlflow ui --backend-store-uri $(MLFLOW_URI) --default-artifact-root $(RUNS_DIR)/artifacts \
+	  --host 127.0.0.1 --port 5000
 
 dashboard: setup ## Start optuna-dashboard on the study storage (http://127.0.0.1:8080)
 	@mkdir -p $(RUNS_DIR)
