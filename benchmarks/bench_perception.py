@@ -13,13 +13,11 @@ import argparse
 import json
 import math
 import platform
-import statistics
 import sys
-import time
-from collections.abc import Callable
 from pathlib import Path
 
 import torch
+from timing import median_time
 from tqdm import tqdm
 
 from superad_losses import mc_perception_loss
@@ -49,17 +47,6 @@ def _rig(batch: int, cams: int, hw: tuple[int, int]) -> tuple[torch.Tensor, torc
     return k.expand(batch, cams, 3, 3).clone(), torch.stack(mats).expand(batch, cams, 4, 4).clone()
 
 
-def _median_time(fn: Callable[[], object], reps: int, warmup: int = 1) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
-
-
 def bench_profile(name: str, batch: int, cams: int, reps: int) -> dict:
     """All measurements for one profile; seconds are per sample (batch time / batch)."""
     torch.manual_seed(0)
@@ -83,9 +70,9 @@ def bench_profile(name: str, batch: int, cams: int, reps: int) -> dict:
         loss.backward()
 
     model.eval()
-    t_fwd = _median_time(forward, reps)
+    t_fwd = median_time(forward, reps)
     model.train()
-    t_fb = _median_time(forward_backward, reps)
+    t_fb = median_time(forward_backward, reps)
     model.eval()
     with torch.no_grad():
         out = model(images, k, e)
@@ -108,10 +95,10 @@ def bench_profile(name: str, batch: int, cams: int, reps: int) -> dict:
         safe_score_at(mu, None, pts, cfg.grid)
 
     readout = {
-        "full_map_mc": _median_time(full_map, reps),
-        "full_map_deterministic": _median_time(full_map_det, reps),
-        "path_points_mc": _median_time(path_points, reps),
-        "path_points_deterministic": _median_time(path_points_det, reps),
+        "full_map_mc": median_time(full_map, reps),
+        "full_map_deterministic": median_time(full_map_det, reps),
+        "path_points_mc": median_time(path_points, reps),
+        "path_points_deterministic": median_time(path_points_det, reps),
     }
     return {
         "profile": name,

@@ -15,15 +15,13 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import statistics
 import sys
-import time
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
+from timing import median_time
 from tqdm import tqdm
 
 from superad_planning import (
@@ -65,17 +63,6 @@ PROFILES = {
 MAP_ELEMENTS, MAP_POINTS = 20, 20
 
 
-def _median_time(fn: Callable[[], object], reps: int, warmup: int = 1) -> float:
-    for _ in range(warmup):
-        fn()
-    times = []
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return statistics.median(times)
-
-
 def _anchors(k: int) -> np.ndarray:
     rng = np.random.default_rng(0)
     n = 400
@@ -99,8 +86,8 @@ def bench_profile(profile: Profile, reps: int) -> dict[str, float]:
     )
     row: dict[str, float] = {"params_M": sum(p.numel() for p in model.parameters()) / 1e6}
     with torch.no_grad():
-        row["plan_2step_ms"] = 1e3 * _median_time(lambda: model.forward_infer(inputs, steps=2), reps)
-        row["plan_20step_ms"] = 1e3 * _median_time(
+        row["plan_2step_ms"] = 1e3 * median_time(lambda: model.forward_infer(inputs, steps=2), reps)
+        row["plan_20step_ms"] = 1e3 * median_time(
             lambda: model.forward_infer(inputs, steps=20), max(reps // 2, 1)
         )
         # Score the anchors themselves: realistic path lengths, unlike an untrained decoder's output.
@@ -122,7 +109,7 @@ def bench_profile(profile: Profile, reps: int) -> dict[str, float]:
         }
         for name, (scfg, smap, vm) in cases.items():
             fn = None if smap is None else map_score_fn(smap, grid, scfg.outside_score, scfg.map_sampling)
-            row[f"score_{name}_ms"] = 1e3 * _median_time(
+            row[f"score_{name}_ms"] = 1e3 * median_time(
                 lambda scfg=scfg, fn=fn, vm=vm: score_candidates(candidates, logits, scfg, fn, vm),
                 reps,
             )
