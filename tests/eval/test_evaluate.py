@@ -187,6 +187,21 @@ def test_two_stage_groups_and_combination() -> None:
     assert res.tokens["s2n1"].metrics["ec"] == res.tokens["s2p1"].metrics["ec"]
 
 
+def test_navsafe_aggregation_follows_the_data() -> None:
+    """navsafe is two-stage on NAVSIM but one-stage in the procedural world: the scenes decide."""
+    two = _two_stage_scenes()
+    preds = {k: straight_trajectory(10.0) for k in two}
+    preds["s2n2"] = straight_trajectory(10.0, lateral=-3.0)
+    assert score_scenes(two, preds, split="navsafe").score == pytest.approx(
+        score_scenes(two, preds, split="navhard").score
+    )
+    one = {k: v for k, v in two.items() if v.stage == 1}
+    one_preds = {k: preds[k] for k in one}
+    res = score_scenes(one, one_preds, split="navsafe")
+    assert res.two_stage is None
+    assert res.score == pytest.approx(score_scenes(one, one_preds, split="navtest").score)
+
+
 # ---------------------------------------------------------------- errors
 
 

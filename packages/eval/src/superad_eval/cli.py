@@ -32,7 +32,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--split",
         default=None,
-        help="split name: navtest (one-stage), navhard / navsafe (two-stage); default: two-stage iff "
+        help="split name: navtest (one-stage), navhard (two-stage); default and navsafe: two-stage iff "
         "stage-2 scenes are present",
     )
     p.add_argument("--protocol", choices=[x.value for x in Protocol], default=Protocol.EPDMS.value)

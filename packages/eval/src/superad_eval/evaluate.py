@@ -27,9 +27,7 @@ from superad_eval.scorer import weighted_v1, weighted_v2
 from superad_eval.types import ScoringScene, Trajectory
 
 #: Splits scored with the two-stage pseudo-closed-loop aggregation.
-TWO_STAGE_SPLITS = frozenset(
-    {"navhard", "navhard_two_stage", "navsafe", "navsafe_two_stage", "warmup_two_stage"}
-)
+TWO_STAGE_SPLITS = frozenset({"navhard", "navhard_two_stage", "navsafe_two_stage", "warmup_two_stage"})
 #: Scenes simulated together in one batch (per worker task).
 BATCH_SCENES = 32
 #: Largest frame gap NAVSIM pairs for one-stage EC, s.
@@ -496,8 +494,13 @@ def attach_pdm_references(
     return {t: done.get(t, s) for t, s in scenes.items()}
 
 
+#: Splits whose aggregation follows the data: two-stage iff a stage-2 scene is scored. NAVSIM's navsafe is
+#: two-stage, the procedural world's navsafe is one-stage (NHTSA scenarios without follow-ups).
+DATA_DEFINED_SPLITS = frozenset({"navsafe"})
+
+
 def _is_two_stage(split: str | None, scenes: Mapping[str, ScoringScene], tokens: Sequence[str]) -> bool:
-    if split is None:
+    if split is None or split in DATA_DEFINED_SPLITS:
         return any(scenes[t].stage == 2 for t in tokens)
     return split in TWO_STAGE_SPLITS
 
@@ -516,8 +519,9 @@ def score_scenes(
     """Score predicted trajectories (token -> 8 ego-frame poses) on their scenes.
 
     Every prediction token must be a scene token (ValueError naming the unknown ones); scenes without
-    a prediction are not scored. `split` picks the aggregation (navhard / navsafe: two-stage; None:
-    two-stage iff a stage-2 scene is scored). `workers` > 1 scores in that many processes.
+    a prediction are not scored. `split` picks the aggregation (navhard: two-stage; None or navsafe:
+    two-stage iff a stage-2 scene is scored; anything else: one-stage). `workers` > 1 scores in that
+    many processes.
     """
     unknown = [t for t in predictions if t not in scenes]
     if unknown:
