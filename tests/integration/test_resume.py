@@ -11,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 from mlflow.tracking import MlflowClient
 
 #: Smoke run long enough to be killed between checkpoints (4 epochs of 4 steps), evaluated on navtest only.
@@ -60,6 +61,11 @@ def test_killed_run_resumes_into_the_same_mlflow_run(tmp_path: Path, smoke_cache
     steps_before = {m.step for m in client.get_metric_history(run_id, "train/loss_step")}
     epochs_before = len(client.get_metric_history(run_id, "val/EPDMS"))
     assert 1 <= epochs_before < 4
+    # The kill can land between an epoch's validation log and its checkpoint; that epoch is then redone
+    # after the resume (as after any preemption) and its validation appears twice at the same step.
+    resumed_from_epoch = torch.load(last, map_location="cpu", weights_only=False)["epoch"]
+    redone = epochs_before - (resumed_from_epoch + 1)
+    assert redone in (0, 1)
 
     done = subprocess.run(_superad(*args, "--resume"), env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
@@ -68,10 +74,12 @@ def test_killed_run_resumes_into_the_same_mlflow_run(tmp_path: Path, smoke_cache
     resumed = client.get_run(run_id)
     assert resumed.info.status == "FINISHED"
     assert "navtest/EPDMS" in resumed.data.metrics
-    # The resumed half logged the later epochs into the same run: 4 validations in all, each epoch once
-    # (no epoch was redone from scratch), and step metrics past the kill.
+    # The resumed half logged the later epochs into the same run: one validation per epoch at 4 distinct
+    # steps (only an epoch lost to the kill is logged twice; nothing restarted from scratch), and step
+    # metrics past the kill.
     history = client.get_metric_history(run_id, "val/EPDMS")
-    assert len(history) == 4 and sorted(m.step for m in history) == sorted({m.step for m in history})
+    assert len({m.step for m in history}) == 4
+    assert len(history) == 4 + redone
     steps_after = {m.step for m in client.get_metric_history(run_id, "train/loss_step")}
     assert max(steps_after) > max(steps_before)
     # Only one run exists: the resume did not open a second one.
