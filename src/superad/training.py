@@ -13,6 +13,7 @@ and only global rank 0 evaluates and logs artifacts.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import warnings
 from collections.abc import Mapping, Sequence
@@ -41,6 +42,16 @@ warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*
 #: Environment variables through which rank 0 hands its run to the ranks Lightning launches.
 RUN_ID_ENV = "SUPERAD_RUN_ID"
 RUN_DIR_ENV = "SUPERAD_RUN_DIR"
+
+
+class _DropLightningTips(logging.Filter):
+    """Lightning 2.6 advertises its cloud logger on every fit; in sweep logs of many runs that is noise."""
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not str(record.msg).startswith("\N{ELECTRIC LIGHT BULB} Tip")
+
+
+logging.getLogger("lightning.pytorch.utilities.rank_zero").addFilter(_DropLightningTips())
 
 
 @dataclass
