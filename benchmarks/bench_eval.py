@@ -25,11 +25,11 @@ so other load on the machine inflates them less than wall time would.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 import numpy as np
+from report import write_report
 
 import superad_eval.evaluate as evaluate_mod
 import superad_eval.scene_evaluator as scene_evaluator_mod
@@ -195,11 +195,7 @@ def main() -> None:
     )
     args = parser.parse_args()
     r = run(args.scenes, args.agents, args.seed, args.cache)
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "eval.json").write_text(json.dumps(r, indent=2))
-    md = to_markdown(r)
-    (args.out / "eval.md").write_text(md)
-    print(md)
+    write_report(args.out, "eval", r, to_markdown(r))
 
 
 if __name__ == "__main__":

@@ -10,13 +10,13 @@ forward pass measured in the same process, which is what stays comparable on a n
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import platform
 import sys
 from pathlib import Path
 
 import torch
+from report import write_report
 from timing import median_time
 from tqdm import tqdm
 
@@ -160,11 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         "threads": torch.get_num_threads(),
         "results": results,
     }
-    args.out.mkdir(parents=True, exist_ok=True)
-    (args.out / "perception.json").write_text(json.dumps(payload, indent=2))
-    md = to_markdown(results)
-    (args.out / "perception.md").write_text(md)
-    print(md)
+    write_report(args.out, "perception", payload, to_markdown(results))
     return 0
 
 

@@ -13,7 +13,6 @@ the 2-step planner call measured in the same process, which is what stays compar
 from __future__ import annotations
 
 import argparse
-import json
 import platform
 import sys
 from dataclasses import dataclass
@@ -21,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from report import write_report
 from timing import median_time
 from tqdm import tqdm
 
@@ -160,17 +160,13 @@ def main(argv: list[str] | None = None) -> int:
     results = {}
     for name in tqdm(args.profiles, desc="planning bench", unit="profile"):
         results[name] = bench_profile(PROFILES[name], args.reps)
-    args.out.mkdir(parents=True, exist_ok=True)
     meta = {
         "python": sys.version.split()[0],
         "torch": torch.__version__,
         "machine": platform.machine(),
         "threads": 1,
     }
-    (args.out / "planning.json").write_text(json.dumps({"meta": meta, "results": results}, indent=2))
-    md = to_markdown(results)
-    (args.out / "planning.md").write_text(md)
-    print(md)
+    write_report(args.out, "planning", {"meta": meta, "results": results}, to_markdown(results))
     return 0
 
 

@@ -32,6 +32,8 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+from report import write_report
+
 import superad_scenes.generate as generate_mod
 import superad_scenes.targets as targets_mod
 from superad_scenes import generate_scene, profile
@@ -159,13 +161,10 @@ def main() -> None:
     comparison = []
     if args.baseline_rev:
         comparison = compare(args.baseline_rev, args.scenes, args.profiles, args.rounds)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     meta = {"python": platform.python_version(), "machine": platform.machine(), "target": TARGET_PER_SECOND}
     payload = {"meta": meta, "results": rows}
     if comparison:
         payload["comparison"] = comparison
-    (out / "scenes.json").write_text(json.dumps(payload, indent=2))
     stage_names = list(rows[0]["stage_fraction"])
     head = (
         "| profile | cams | image | BEV | scenes | scenes/s/core (CPU) | wall scenes/s | "
@@ -199,9 +198,7 @@ def main() -> None:
             f"{c['speedup']:.2f}x |"
             for c in comparison
         ]
-    text = "\n".join(lines) + "\n"
-    (out / "scenes.md").write_text(text)
-    print(text)
+    write_report(args.out, "scenes", payload, "\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":

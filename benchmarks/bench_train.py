@@ -13,12 +13,12 @@ absolute times are best-of-N and noisy.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
+from report import write_report
 
 from superad.config import load_config
 from superad.lightning_module import inference_generator
@@ -101,10 +101,8 @@ def main() -> None:
     for row in rows:
         row["step_vs_bev"] = row["step_s"] / bev["step_s"]
         row["infer_vs_bev"] = row["infer_s_per_scene"] / bev["infer_s_per_scene"]
-    args.out.mkdir(parents=True, exist_ok=True)
     batch_size = base.data.batch_size
     meta = {"profile": "cpu", "batch_size": batch_size, "threads": args.threads, "repeats": args.repeats}
-    (args.out / "train.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2))
     lines = [
         f"# bench_train (cpu profile, batch {batch_size}, {args.threads} threads, best of {args.repeats})",
         "",
@@ -117,9 +115,7 @@ def main() -> None:
             f"| {1000 * r['infer_s_per_scene']:.1f} | {r['infer_vs_bev']:.2f} "
             f"| {1000 * r['score_s_per_scene']:.1f} |"
         )
-    text = "\n".join(lines) + "\n"
-    (args.out / "train.md").write_text(text)
-    print(text)
+    write_report(args.out, "train", {"meta": meta, "rows": rows}, "\n".join(lines) + "\n")
     scoring = np.mean([r["score_s_per_scene"] for r in rows])
     print(f"steps/s at bev: {1 / bev['step_s']:.2f}; EPDMS scoring {scoring:.3f} s/scene")
 
