@@ -23,7 +23,7 @@ from report import write_report
 from superad.config import load_config
 from superad.lightning_module import inference_generator
 from superad.modeling.driving_model import DrivingModel
-from superad.modeling.objective import Objective
+from superad.modeling.loss import TrainingLoss
 from superad.scene_data.batch import collate_samples
 from superad.scene_data.dataset import TrainingSample
 from superad_eval.evaluate import score_scenes
@@ -72,13 +72,13 @@ def main() -> None:
     for variant in VARIANTS:
         cfg = load_config("cpu", variant=variant)
         torch.manual_seed(0)
-        model, objective = DrivingModel(cfg, anchors), Objective(cfg)
+        model, loss_fn = DrivingModel(cfg, anchors), TrainingLoss(cfg)
         optimizer = torch.optim.AdamW(model.parameters(), lr=1e-4)
 
-        def step(model=model, objective=objective, optimizer=optimizer) -> None:
+        def step(model=model, loss_fn=loss_fn, optimizer=optimizer) -> None:
             model.train()
             out = model(batch)
-            loss = objective.total(objective(out, batch, model))
+            loss = loss_fn.total(loss_fn(out, batch, model))
             optimizer.zero_grad()
             loss.backward()
             optimizer.step()

@@ -1,4 +1,4 @@
-"""The thin LightningModule: one shared step over ``DrivingModel`` and ``Objective``, optimiser from config.
+"""The thin LightningModule: one step over ``DrivingModel`` and ``TrainingLoss``, optimiser from config.
 
 Hyperparameters are stored as plain dicts (the resolved config tree and the anchors as nested lists), so
 ``load_from_checkpoint`` works under torch's ``weights_only`` default and a checkpoint alone rebuilds the
@@ -15,8 +15,8 @@ import torch
 
 from superad.config import SuperADConfig, config_from_dict, config_to_dict
 from superad.modeling.driving_model import DrivingModel, DrivingOutput
+from superad.modeling.loss import TrainingLoss
 from superad.modeling.nan_guard import NonFiniteLossError, check_finite, first_non_finite
-from superad.modeling.objective import Objective
 from superad.modeling.schedule import warmup_cosine_factor
 from superad.scene_data.batch import Batch
 
@@ -27,14 +27,14 @@ def inference_generator(seed: int, batch_index: int) -> torch.Generator:
 
 
 class SuperADModule(pl.LightningModule):
-    """Trains ``DrivingModel`` on the SUPER-AD objective; validation returns the chosen trajectories."""
+    """Trains ``DrivingModel`` on the SUPER-AD training loss; validation returns the chosen trajectories."""
 
     def __init__(self, config: dict[str, Any], anchors: list) -> None:
         super().__init__()
         self.save_hyperparameters({"config": config, "anchors": anchors})
         self.cfg: SuperADConfig = config_from_dict(config)
         self.model = DrivingModel(self.cfg, np.asarray(anchors, dtype=np.float32))
-        self.objective = Objective(self.cfg)
+        self.training_loss = TrainingLoss(self.cfg)
 
     @classmethod
     def from_config(cls, cfg: SuperADConfig, anchors: np.ndarray) -> SuperADModule:
@@ -53,7 +53,7 @@ class SuperADModule(pl.LightningModule):
 
     def _step(self, batch: Batch, stage: str) -> tuple[torch.Tensor, DrivingOutput]:
         output = self.model(batch)
-        terms = self.objective(output, batch, self.model)
+        terms = self.training_loss(output, batch, self.model)
         bad = first_non_finite(terms)
         # Every rank must agree to stop, else the healthy ranks wait forever in the next all-reduce.
         if self.trainer.strategy.reduce_boolean_decision(bad is not None, all=False):
@@ -62,7 +62,7 @@ class SuperADModule(pl.LightningModule):
                     f"a loss term became non-finite on another rank at step {self.global_step}"
                 )
             check_finite(terms, step=self.global_step)
-        total = self.objective.total(terms)
+        total = self.training_loss.total(terms)
         size = len(batch["token"])
         train = stage == "train"
         for name, value in {**terms, "loss": total}.items():

@@ -28,6 +28,7 @@ from lightning.pytorch.callbacks import Callback, LearningRateMonitor, ModelChec
 from mlflow.tracking import MlflowClient
 
 from superad.config import SuperADConfig, config_fingerprint
+from superad.evaluation import SplitScorer
 from superad.evaluation.final import evaluate_and_log
 from superad.evaluation.validation import EPDMSValidation
 from superad.lightning_module import SuperADModule
@@ -215,7 +216,8 @@ def run_training(
             np.save(run_dir / "anchors.npy", anchors_for(cfg))
         anchors = np.load(run_dir / "anchors.npy")
         module = SuperADModule.from_config(cfg, anchors)
-        validation = EPDMSValidation(cfg)
+        scorer = SplitScorer(cfg, datamodule.cache)
+        validation = EPDMSValidation(cfg, scorer)
         trainer, checkpoint = build_trainer(cfg, run_id, run_dir, callbacks, validation)
         os.environ[RUN_ID_ENV], os.environ[RUN_DIR_ENV] = run_id, str(run_dir)
         try:
@@ -228,7 +230,7 @@ def run_training(
         )
         if not trainer.is_global_zero:
             return TrainResult(run_id=run_id, checkpoint=best)
-        metrics = evaluate_and_log(cfg, run_id, best, datamodule)
+        metrics = evaluate_and_log(cfg, run_id, best, datamodule, scorer)
     except (KeyboardInterrupt, optuna.TrialPruned) as stop:
         # Ctrl-C, or a sweep's pruner stopping the trial: a stopped run, not a failed one.
         if not launched:

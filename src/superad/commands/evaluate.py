@@ -48,6 +48,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Evaluate and print the table (fractions shown as percentages)."""
+    from superad.evaluation import SplitScorer
     from superad.evaluation.final import evaluate_splits, load_module
     from superad.scene_data.datamodule import SceneDataModule
 
@@ -55,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
     splits = tuple(args.split) if args.split else module.cfg.eval.splits
     datamodule = SceneDataModule(module.cfg)
     datamodule.prepare_data()
-    metrics, table, _ = evaluate_splits(module, datamodule, splits)
+    scorer = SplitScorer(module.cfg, datamodule.cache)
+    metrics, table, _ = evaluate_splits(module, datamodule, scorer, splits)
     print(format_metrics_table(table.to_dict("records"), [c for c in COLUMNS if c in table.columns]))
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)

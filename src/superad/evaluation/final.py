@@ -19,6 +19,7 @@ from mlflow.tracking import MlflowClient
 
 from superad.config import SuperADConfig
 from superad.evaluation.inference import SplitPredictions, predict_split
+from superad.evaluation.split_scorer import SplitScorer
 from superad.lightning_module import SuperADModule
 from superad.scene_data.datamodule import SceneDataModule
 from superad.tracking.mlflow_run import log_results_table, tracking_uri
@@ -40,12 +41,14 @@ def load_module(checkpoint: Path, device: torch.device | str = "cpu") -> SuperAD
 def evaluate_splits(
     module: SuperADModule,
     datamodule: SceneDataModule,
+    scorer: SplitScorer,
     splits: tuple[str, ...],
     *,
     pictures_split: str | None = None,
 ) -> tuple[dict[str, float], pd.DataFrame, SplitPredictions | None]:
-    """Score the model on ``splits``: (metrics ``<split>/<METRIC>``, results table, predictions of
-    ``pictures_split`` when it is given, with ``eval.num_pictures`` pictures)."""
+    """Score the model on ``splits`` of ``datamodule`` with ``scorer``: (metrics ``<split>/<METRIC>``,
+    results table, predictions of ``pictures_split`` when it is given, with ``eval.num_pictures``
+    pictures)."""
     cfg = module.cfg
     metrics: dict[str, float] = {}
     rows: list[dict[str, object]] = []
@@ -57,11 +60,11 @@ def evaluate_splits(
         )
         if split == pictures_split:
             shown = preds
-        scores = datamodule.score(split, preds.trajectories)
+        scores = scorer.score(split, preds.trajectories)
         for name, value in {**scores, **preds.perception}.items():
             metrics[f"{split}/{name}"] = float(value)
         rows.append({"split": split, "method": MODEL_ROW, **scores, **preds.perception})
-        for method, baseline in datamodule.baselines(split).items():
+        for method, baseline in scorer.baselines(split).items():
             rows.append({"split": split, "method": method, **baseline})
     if pictures_split is not None and shown is None:
         shown = predict_split(
@@ -75,12 +78,12 @@ def evaluate_splits(
 
 
 def evaluate_and_log(
-    cfg: SuperADConfig, run_id: str, checkpoint: Path, datamodule: SceneDataModule
+    cfg: SuperADConfig, run_id: str, checkpoint: Path, datamodule: SceneDataModule, scorer: SplitScorer
 ) -> dict[str, float]:
     """Evaluate ``checkpoint`` on ``cfg.eval.splits`` and log metrics, table, pictures and checkpoint."""
     module = load_module(checkpoint)
     metrics, table, shown = evaluate_splits(
-        module, datamodule, cfg.eval.splits, pictures_split=cfg.eval.val_split
+        module, datamodule, scorer, cfg.eval.splits, pictures_split=cfg.eval.val_split
     )
     client = MlflowClient(tracking_uri(cfg))
     finite = {k: v for k, v in metrics.items() if math.isfinite(v)}

@@ -2,8 +2,8 @@
 
 Each rank collects the chosen trajectories of its share of navval (``SuperADModule.validation_step``
 returns them); at the epoch's end they are gathered on every rank, rank 0 scores the whole split with
-the NAVSIM protocol, and the numbers are broadcast so every rank logs the same values (checkpointing and
-Optuna pruning monitor ``val/EPDMS``).
+the NAVSIM protocol (the ``SplitScorer`` it was handed), and the numbers are broadcast so every rank
+logs the same values (checkpointing and Optuna pruning monitor ``val/EPDMS``).
 """
 
 from __future__ import annotations
@@ -16,13 +16,15 @@ import torch.distributed as dist
 from lightning.pytorch.callbacks import Callback
 
 from superad.config import SuperADConfig
+from superad.evaluation.split_scorer import SplitScorer
 
 
 class EPDMSValidation(Callback):
     """Scores the validation split's chosen trajectories each validation epoch; logs ``val/<METRIC>``."""
 
-    def __init__(self, cfg: SuperADConfig) -> None:
+    def __init__(self, cfg: SuperADConfig, scorer: SplitScorer) -> None:
         self.cfg = cfg
+        self.scorer = scorer
         self._trajectories: dict[str, np.ndarray] = {}
         self.history: list[dict[str, float]] = []
         """Per validation epoch, the metrics logged (rank 0 and the others alike)."""
@@ -55,7 +57,7 @@ class EPDMSValidation(Callback):
             collected = {k: v for part in parts if part for k, v in part.items()}
         metrics: dict[str, float] | None = None
         if trainer.is_global_zero:
-            metrics = trainer.datamodule.score(self.cfg.eval.val_split, collected)
+            metrics = self.scorer.score(self.cfg.eval.val_split, collected)
             # How many scenes were scored: the whole split, whatever the number of ranks.
             metrics["scenes"] = float(len(collected))
         metrics = trainer.strategy.broadcast(metrics, src=0)

@@ -1,21 +1,16 @@
-"""The Lightning DataModule over a superad-scenes cache, and the scoring of predictions on its splits.
+"""The Lightning DataModule over a superad-scenes cache.
 
 ``prepare_data`` builds the cache when it is missing (once, under a file lock shared by sweep workers);
-``setup`` opens it. Besides the loaders it answers, per split, the NAVSIM-protocol score of a set of
-predicted trajectories (``score``) and the reference planners' scores (``baselines``, computed once per
-cache and kept beside it).
+``setup`` opens it. Scoring predictions on its splits is ``evaluation.SplitScorer``'s job (handed
+``datamodule.cache``): data sits below evaluation and never imports it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-
 import lightning.pytorch as pl
-import numpy as np
 from torch.utils.data import DataLoader
 
 from superad.config import SuperADConfig
-from superad.evaluation.protocol import baseline_scores, score_predictions
 from superad.scene_data.batch import collate_samples
 from superad.scene_data.cache import OpenCache, ensure_cache, open_cache
 from superad.scene_data.dataset import SceneDataset
@@ -71,11 +66,3 @@ class SceneDataModule(pl.LightningDataModule):
             num_workers=self.cfg.data.num_workers,
             collate_fn=collate_samples,
         )
-
-    def score(self, split: str, trajectories: Mapping[str, np.ndarray]) -> dict[str, float]:
-        """NAVSIM-protocol metrics (``EPDMS``, ``NC``, ...) of the trajectories predicted on ``split``."""
-        return score_predictions(self.cfg, self.cache, split, trajectories)
-
-    def baselines(self, split: str) -> dict[str, dict[str, float]]:
-        """Method -> metrics of the configured baselines and the human on ``split`` (cached per cache)."""
-        return baseline_scores(self.cfg, self.cache, split)

@@ -1,9 +1,11 @@
-"""The SUPER-AD objective L_total = L_BEV + L_lane + L_planning (paper Sec. 3.4) from the packages' losses.
+"""The training loss L_total = L_BEV + L_lane + L_planning (paper Sec. 3.4) from the packages' losses.
 
-``Objective(output, batch)`` returns the unweighted terms that this variant trains (a term whose lambda
-is 0 is not computed); ``total`` weighs and sums them. Term names are the config's lambda names
-(``perc``, ``focal``, ``dice``, ``det``, ``vector``, ``cls``, ``traj``, ``rank``, ``intent``, ``center``),
-so the logged ``train/<term>`` and the NaN guard's message name the same thing as ``loss.<term>``.
+Not the sweep ``Objective`` (``superad.sweeps.objective``: what a trial maximises); this is what the
+optimiser minimises. ``TrainingLoss(output, batch, model)`` returns the unweighted terms that this
+variant trains (a term whose lambda is 0 is not computed); ``total`` weighs and sums them. Term names
+are the config's lambda names (``perc``, ``focal``, ``dice``, ``det``, ``vector``, ``cls``, ``traj``,
+``rank``, ``intent``, ``center``), so the logged ``train/<term>`` and the NaN guard's message name the
+same thing as ``loss.<term>``.
 
 Planning terms are summed over the decoder layers (deep supervision, as DiffusionDrive). With a map
 scoring mode (``seg``, ``seg_unc``) the classification and ranking terms use the combined score
@@ -46,7 +48,7 @@ def active_terms(cfg: SuperADConfig) -> tuple[str, ...]:
     return tuple(t for t in TERMS if getattr(cfg.loss, t) > 0 and enabled.get(t, True))
 
 
-class Objective(nn.Module):
+class TrainingLoss(nn.Module):
     """Weighted sum of the active loss terms of one config (no parameters of its own)."""
 
     def __init__(self, cfg: SuperADConfig) -> None:

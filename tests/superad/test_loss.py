@@ -8,7 +8,7 @@ import torch
 
 from superad.config import load_config
 from superad.modeling.driving_model import DrivingModel
-from superad.modeling.objective import TERMS, Objective, active_terms
+from superad.modeling.loss import TERMS, TrainingLoss, active_terms
 from superad.scene_data.batch import collate_samples
 from superad.scene_data.dataset import TrainingSample
 from superad_scenes.generate import generate_scene
@@ -33,7 +33,7 @@ def test_a_zero_lambda_drops_its_term_and_all_zero_is_an_error() -> None:
     assert "center" not in active_terms(cfg) and "dice" not in active_terms(cfg)
     zeros = [f"loss.{t}=0" for t in TERMS]
     with pytest.raises(ValueError, match="every lambda is 0"):
-        Objective(load_config("smoke", variant="full", overrides=zeros))
+        TrainingLoss(load_config("smoke", variant="full", overrides=zeros))
 
 
 @pytest.fixture(scope="module")
@@ -56,11 +56,11 @@ def test_total_is_the_weighted_sum_and_every_term_gets_gradient(variant: str, sm
     cfg = load_config("smoke", variant=variant, overrides=["loss.traj=2.5", "loss.rank=0.25"])
     anchors = np.stack([smoke_batch["trajectory"].numpy()[i % 4] for i in range(cfg.planner.num_anchors)])
     torch.manual_seed(0)
-    model, objective = DrivingModel(cfg, anchors), Objective(cfg)
-    terms = objective(model(smoke_batch), smoke_batch, model)
+    model, loss_fn = DrivingModel(cfg, anchors), TrainingLoss(cfg)
+    terms = loss_fn(model(smoke_batch), smoke_batch, model)
     assert set(EXPECTED_TERMS[variant]) <= set(terms)
     expected = sum(getattr(cfg.loss, t) * terms[t] for t in EXPECTED_TERMS[variant])
-    total = objective.total(terms)
+    total = loss_fn.total(terms)
     assert torch.allclose(total, expected)
     assert all(torch.isfinite(v) for v in terms.values())
     total.backward()
