@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import copy
 import hashlib
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,6 +19,7 @@ from superad_scenes.render import render_cameras
 from superad_scenes.sample import SceneSample
 from superad_scenes.scenarios import Episode, branch, build_episode, run_episode
 from superad_scenes.scoring import build_scoring_scene
+from superad_scenes.traffic import Simulation
 
 _SPLIT_IDS = {s: i for i, s in enumerate(SPLITS)}
 
@@ -100,20 +103,84 @@ class SimulatedScene:
     """The rng the renderer and degradations draw from."""
 
 
+@dataclass
+class _BaseWorld:
+    """A navhard group's world simulated to ``STAGE2_START``, shared by every token of the group."""
+
+    episode: Episode
+    """Map, actors (their logs run to STAGE2_START), scenario, weather; read-only once stored."""
+    sim: Simulation
+    """The simulation that produced the logs; stage-2 branches restart from its vehicles."""
+    rng_state: dict
+    """``bit_generator.state`` of the world rng after the run: every branch starts from this state."""
+
+
+#: Recently simulated navhard base worlds, keyed by (seed, group, config hash). A group's 8 tokens are
+#: consecutive indices (and land in one cache shard), so a couple of entries serve a sequential build.
+_BASE_WORLDS: OrderedDict[tuple[int, int, str], _BaseWorld] = OrderedDict()
+_BASE_WORLDS_MAX = 2
+
+
+def clear_world_cache() -> None:
+    """Forget the stored navhard base worlds (the next token of every group simulates its world again)."""
+    _BASE_WORLDS.clear()
+
+
+def _navhard_base(seed: int, group: int, cfg: SceneConfig) -> tuple[_BaseWorld, np.random.Generator]:
+    """The group's base world (simulated once per group) and its render rng.
+
+    Every navhard role runs the same world from T_START: stage 1 to its horizon (3.5 s or 4.0 s) and the
+    stage-2 follow-ups to STAGE2_START before branching. The simulation is causal (a longer run only adds
+    later log entries and later rng draws), so one run to STAGE2_START holds every role's frames, and
+    restoring the rng state reproduces the draws each branch made when it re-simulated the world itself.
+    """
+    world_rng, render_rng = _rngs("navhard", seed, group)
+    key = (int(seed), int(group), cfg.config_hash())
+    base = _BASE_WORLDS.get(key)
+    if base is None:
+        ep = build_episode("navhard", world_rng, cfg)
+        sim = run_episode(ep, world_rng, until=STAGE2_START)
+        base = _BaseWorld(ep, sim, copy.deepcopy(world_rng.bit_generator.state))
+        _BASE_WORLDS[key] = base
+        while len(_BASE_WORLDS) > _BASE_WORLDS_MAX:
+            _BASE_WORLDS.popitem(last=False)
+    else:
+        _BASE_WORLDS.move_to_end(key)
+    return base, render_rng
+
+
+def _restored_rng(state: dict) -> np.random.Generator:
+    bit_gen = getattr(np.random, state["bit_generator"])()
+    bit_gen.state = copy.deepcopy(state)
+    return np.random.Generator(bit_gen)
+
+
 def simulate_scene(split: str, index: int, seed: int, config: SceneConfig) -> SimulatedScene:
-    """Build and simulate the world of one scene token (deterministic in its inputs)."""
+    """Build and simulate the world of one scene token (deterministic in its inputs).
+
+    navhard tokens share their group's base world (see ``_navhard_base``): the returned episode is the
+    stored one, so treat it as read-only.
+    """
     cfg = config
     info = slot(split, index, cfg)
+    if split == "navhard":
+        return _simulate_navhard(info, seed, cfg)
     world_rng, render_rng = _rngs(split, seed, info.group)
     ep: Episode = build_episode(split, world_rng, cfg)
     num_future = cfg.num_future_safe if split == "navsafe" else cfg.num_future
-    if split == "navhard":
-        num_future = 8
+    t0 = 0.0
+    sim = run_episode(ep, world_rng, until=t0 + num_future * FRAME_DT)
+    times = t0 + FRAME_DT * np.arange(-3, num_future + 1)
+    frames = extract_frames(ep.map, sim.vehicles, ep.pedestrians, times)
+    return SimulatedScene(ep, frames, info, t0, num_future, render_rng)
+
+
+def _simulate_navhard(info: SlotInfo, seed: int, cfg: SceneConfig) -> SimulatedScene:
+    base, render_rng = _navhard_base(seed, info.group, cfg)
+    ep, num_future = base.episode, 8
+    vehicles = base.sim.vehicles
     t0 = -0.5 if info.role == "previous" else 0.0
-    horizon = t0 + num_future * FRAME_DT
-    synthetic = info.role.startswith("stage2")
-    sim = run_episode(ep, world_rng, until=STAGE2_START if synthetic else horizon)
-    if synthetic:
+    if info.role.startswith("stage2"):
         # Follow-ups start near plausible 4 s endpoints: eased sideways and faster/slower. Both sides of a
         # pair come from the same branch (same draws), 0.5 s apart.
         brng = np.random.default_rng(
@@ -124,9 +191,11 @@ def simulate_scene(split: str, index: int, seed: int, config: SceneConfig) -> Si
         speed_scale = float(brng.uniform(0.8, 1.2))
         t0 = STAGE2_START if info.role == "stage2" else STAGE2_START - 0.5
         horizon = STAGE2_START + num_future * FRAME_DT
-        sim = branch(sim, STAGE2_BRANCH, STAGE2_START, amount, side, speed_scale, horizon)
+        parent = copy.copy(base.sim)
+        parent.rng = _restored_rng(base.rng_state)
+        vehicles = branch(parent, STAGE2_BRANCH, STAGE2_START, amount, side, speed_scale, horizon).vehicles
     times = t0 + FRAME_DT * np.arange(-3, num_future + 1)
-    frames = extract_frames(ep.map, sim.vehicles, ep.pedestrians, times)
+    frames = extract_frames(ep.map, vehicles, ep.pedestrians, times)
     return SimulatedScene(ep, frames, info, t0, num_future, render_rng)
 
 

@@ -592,6 +592,9 @@ def branch(
         clone.lat0, clone.lat_t0, clone.lat_dur = lat0, lat_t0, lat_dur
         clone.log = list(entries[:-1])
         clone.lane_changes = [x for x in veh.lane_changes if x > t_branch]
+        # Its own copy of the yellow-light decisions, so a branch never writes into the parent world's
+        # vehicles (several branches restart from one stored parent).
+        clone.yellow_plan = dict(veh.yellow_plan)
         if clone.is_ego:
             clone.v = v * speed_scale
             # Stay inside the lane: pushing into a neighbour lane puts the ego on top of traffic that
