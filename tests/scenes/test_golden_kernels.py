@@ -152,3 +152,18 @@ def test_near_clip_fast_path_matches_reference() -> None:
     for _ in range(50):
         quad = rng.uniform(-3, 3, (4, 3)) + np.array([0, 0, rng.choice([0.0, 3.0])])
         assert _same(_clip_near(quad), ref_clip_near(quad))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_scalar_light_status_matches_array_status(seed: int) -> None:
+    from superad_scenes.roadmap import TrafficLight
+
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        green, yellow = float(rng.uniform(5, 15)), 4.0
+        light = TrafficLight("c", float(rng.uniform(0, 60)), green, yellow, green + yellow + float(rng.uniform(1, 20)))
+        # Steps of the simulation (multiples of 0.5 s, rounded as it rounds them) and arbitrary floats,
+        # including the exact phase boundaries.
+        ts = np.concatenate([np.round(np.arange(-3.0, 12.0, 0.5), 6), rng.uniform(-100, 100, 200)])
+        ts = np.concatenate([ts, [light.green - light.offset, light.cycle - light.offset, -light.offset]])
+        assert [light.status1(float(t)) for t in ts] == [int(light.status(float(t))) for t in ts]

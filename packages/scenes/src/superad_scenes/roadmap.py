@@ -161,6 +161,15 @@ class TrafficLight:
         phase = (np.asarray(t, dtype=np.float64) + self.offset) % self.cycle
         return np.where(phase < self.green, GREEN, np.where(phase < self.green + self.yellow, YELLOW, RED))
 
+    def status1(self, t: float) -> int:
+        """``status`` at one time, in plain floats: the simulation asks once per vehicle and step, where
+        numpy's per-call overhead dominates. Python's float ``%`` and numpy's remainder are both fmod with
+        the sign fixed towards the divisor, so the phase (and the state) is the same bit for bit."""
+        phase = (float(t) + self.offset) % self.cycle
+        if phase < self.green:
+            return GREEN
+        return YELLOW if phase < self.green + self.yellow else RED
+
 
 @dataclass(eq=False)
 class RoadMap:

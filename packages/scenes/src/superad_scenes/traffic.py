@@ -311,16 +311,27 @@ def build_index(rmap: RoadMap) -> MapIndex:
     return MapIndex(spans, [c.outline for c in crosswalks], conflicts)
 
 
-def _inside(ring: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    """Even-odd point-in-polygon for many points."""
-    # All edges at once as (edges, points) arrays; the crossing parity is an XOR, which does not depend on
-    # the order the edges are combined in, so this equals the edge-by-edge loop exactly.
+def _ring_edges(ring: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Edge arrays ``(edges, 1)`` of a ring for ``_inside_edges``: start (a, b), end y (d), c - a, d - b."""
     a, b = ring[:, 0:1], ring[:, 1:2]
     c, d = np.roll(a, -1, axis=0), np.roll(b, -1, axis=0)
+    return a, b, d, c - a, d - b
+
+
+def _inside_edges(edges, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """Even-odd point-in-polygon of many points against a ring's precomputed ``_ring_edges``."""
+    # All edges at once as (edges, points) arrays; the crossing parity is an XOR, which does not depend on
+    # the order the edges are combined in, so this equals the edge-by-edge loop exactly.
+    a, b, d, ca, db = edges
     cond = (b > ys) != (d > ys)
     with np.errstate(divide="ignore", invalid="ignore"):
-        xint = a + (ys - b) * (c - a) / (d - b)
+        xint = a + (ys - b) * ca / db
     return np.logical_xor.reduce(cond & (xs < xint), axis=0)
+
+
+def _inside(ring: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """Even-odd point-in-polygon for many points."""
+    return _inside_edges(_ring_edges(ring), xs, ys)
 
 
 def idm_accel(v: float, v0: float, gap: float, dv: float, veh: Vehicle) -> float:
@@ -366,6 +377,10 @@ class Simulation:
         self.index = index or build_index(rmap)
         self.statics = [o for o in rmap.static_objects if o.kind == "parked_vehicle"]
         self._ped_at: dict[float, list[tuple[float, float, float, float, float]]] = {}
+        # Per crosswalk: its bounding box grown by 1 m (the quick reject) and its edge arrays, fixed per map.
+        self._crosswalk_tests = [
+            (ring.min(0) - 1.0, ring.max(0) + 1.0, _ring_edges(ring)) for ring in self.index.crosswalks
+        ]
 
     def _pedestrian_states(self) -> list[list[tuple[float, float, float, float, float]]]:
         """``states[k][j]``: pedestrian j's state at ``t + k`` s, k = 0..5.
@@ -401,13 +416,14 @@ class Simulation:
         st = np.array([state[:2] for row in self._pedestrian_states() for state in row])
         lo, hi = st.min(0), st.max(0)
         out = []
-        for ring in self.index.crosswalks:
+        lo_x, lo_y, hi_x, hi_y = float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+        for box_lo, box_hi, edges in self._crosswalk_tests:
             # Nobody within 1 m of the crosswalk's bounding box: the even-odd test would find no one
             # inside (a point outside the box crosses the ring an even number of times), so skip it.
-            if np.any(lo > ring.max(0) + 1.0) or np.any(hi < ring.min(0) - 1.0):
+            if lo_x > box_hi[0] or lo_y > box_hi[1] or hi_x < box_lo[0] or hi_y < box_lo[1]:
                 out.append(0)
                 continue
-            inside = _inside(ring, st[:, 0], st[:, 1]).reshape(len(_PED_TAUS), -1)
+            inside = _inside_edges(edges, st[:, 0], st[:, 1]).reshape(len(_PED_TAUS), -1)
             out.append(2 if inside[0].any() else 1 if inside.any() else 0)
         return out
 
@@ -445,7 +461,7 @@ class Simulation:
                         best_gap, best_v = max(gap, 0.0), 0.0
             light = self.map.lights.get(lid)
             if light is not None and not veh.ignore_lights:
-                status = int(light.status(self.t))
+                status = light.status1(self.t)
                 stop = start - STOP_LINE_BACK
                 gap = stop - front
                 if gap > -0.5 and status != GREEN:
@@ -493,7 +509,7 @@ class Simulation:
                     o = self.vehicles[j]
                     dist = self.map.lanes[pred].length - s_in
                     light = self.map.lights.get(other_id)
-                    green = light is None or int(light.status(self.t)) != RED
+                    green = light is None or light.status1(self.t) != RED
                     if other_id in o.route.index and green and dist < max(12.0, o.v * 5.0) and o.v > 1.0:
                         threat = True
             if threat:
@@ -506,7 +522,10 @@ class Simulation:
         # Other actors' positions now and 1, 2, 3 s ahead, along their own intended paths (the expert
         # anticipates what it can see them doing: cut-ins, crossings, drifts).
         taus = (0.0, 1.0, 2.0, 3.0)
-        pts, vels, half, heads = [], [], [], []
+        # Flat float lists (x, y per tau per actor), turned into one array at the end: the same numbers as
+        # nested (actor, tau, 2) lists, without numpy inspecting thousands of small tuples.
+        xy: list[float] = []
+        vels, half, heads = [], [], []
         ex, ey, _ = veh.route.path.pose1(veh.s)
         reach2 = (80.0 + 3.0 * veh.v) ** 2
         for o in self.vehicles:
@@ -521,33 +540,36 @@ class Simulation:
                 # ramp is clamped at 1 and time only grows), which pose1 ignores, so skip computing it.
                 s0 = o.s + o.v * taus[0]
                 same = s0 == o.s and math.copysign(1.0, s0) == math.copysign(1.0, o.s)  # same bits
-                first = (ox, oy) if same else path1(s0)[:2]  # tau = 0 is the pose already looked up
-                pts.append([first] + [path1(o.s + o.v * tau)[:2] for tau in taus[1:]])
+                if same:  # tau = 0 is the pose already looked up
+                    xy += (ox, oy)
+                else:
+                    xy += path1(s0)[:2]
+                for tau in taus[1:]:
+                    xy += path1(o.s + o.v * tau)[:2]
             else:
-                row = []
                 for tau in taus:
                     d, _ = o.lateral(self.t + tau)
-                    row.append(path1(o.s + o.v * tau, d)[:2])
-                pts.append(row)
+                    xy += path1(o.s + o.v * tau, d)[:2]
             vels.append((o.v * math.cos(h), o.v * math.sin(h)))
             half.append((o.length / 2, o.width / 2))
             heads.append(h)
         ped = self._pedestrian_states()
         for j in range(len(self.pedestrians)):
-            pts.append([ped[k][j][:2] for k in range(len(taus))])
+            for k in range(len(taus)):
+                xy += ped[k][j][:2]
             vels.append(ped[0][j][3:5])
             half.append((0.5, 0.5))
             heads.append(0.0)
         for o in self.statics:
             if (o.pose[0] - ex) ** 2 + (o.pose[1] - ey) ** 2 > reach2:
                 continue
-            pts.append([(o.pose[0], o.pose[1])] * len(taus))
+            xy += (float(o.pose[0]), float(o.pose[1])) * len(taus)
             vels.append((0.0, 0.0))
             half.append((o.length / 2, o.width / 2))
             heads.append(float(o.pose[2]))
-        if not pts:
+        if not heads:
             return math.inf, 0.0
-        q = np.asarray(pts).transpose(1, 0, 2)  # (tau, actor, 2)
+        q = np.array(xy, dtype=np.float64).reshape(len(heads), len(taus), 2).transpose(1, 0, 2)  # (tau, actor, 2)
         vel = np.asarray(vels)
         hl = np.asarray(half)
         path = veh.route.path
