@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from superad_eval.config import SimulatorConfig, VehicleParameters
+from superad_eval.config import EvalMode, SimulatorConfig, VehicleParameters
 from superad_eval.handbuilt import ObjectSpec, straight_road_scene
 from superad_eval.interpolation import interpolate_history, interpolate_objects, reference_from_trajectory
 from superad_eval.simulation import fit_profiles, simulate
@@ -176,7 +176,9 @@ def test_lateral_lqr_closed_form_matches_explicit_composition() -> None:
 
 
 def test_profile_fit_matches_regularised_least_squares_by_pinv() -> None:
-    cfg = SimulatorConfig()
+    # The spec's jerk penalty (true first differences); NAVSIM's as-built matrix is pinned in
+    # test_navsim_mode.py.
+    cfg = SimulatorConfig(mode=EvalMode.SPEC)
     rng = np.random.default_rng(1)
     steps = np.cumsum(rng.uniform(0.3, 1.2, size=40))
     head = np.cumsum(rng.normal(0, 0.02, size=41))

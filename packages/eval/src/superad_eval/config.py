@@ -3,8 +3,15 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
+
+
+def _as_mode(value: object, name: str) -> EvalMode:
+    try:
+        return EvalMode(value)
+    except ValueError as exc:
+        raise ValueError(f"{name} is {value!r}, not one of {[m.value for m in EvalMode]}") from exc
 
 
 class Protocol(StrEnum):
@@ -14,6 +21,18 @@ class Protocol(StrEnum):
     """v2 (NAVSIM main): NC DAC DDC TLC multipliers; EP TTC LK HC EC weighted 5 5 2 2 2."""
     PDMS = "pdms"
     """v1 (branch v1.1): NC DAC multipliers; EP TTC C weighted 5 5 2 (DDC reported, weight 0)."""
+
+
+class EvalMode(StrEnum):
+    """Which code path a quirk follows: NAVSIM's official one or the mathematically intended one."""
+
+    NAVSIM = "navsim"
+    """Reproduce NAVSIM's official scorer (commit 0a380a9) where it departs from its own documentation:
+    the velocity fit's banded matrix as it is actually built, nuPlan's unclipped relative-angle arccos,
+    PDM-Closed's implementation details. The default, so scores compare with the leaderboard."""
+    SPEC = "spec"
+    """The behaviour the spec / nuPlan docstrings describe: a jerk penalty on true first differences of
+    acceleration, a clipped arccos, the spec's PDM-Closed (see the package README)."""
 
 
 @dataclass(frozen=True)
@@ -74,6 +93,13 @@ class SimulatorConfig:
     """First-order lag of the steering command, s."""
     max_steering_angle: float = 1.0471975511965976
     """Steering angle limit, rad (pi / 3)."""
+    mode: EvalMode = EvalMode.NAVSIM
+    """Velocity-fit regulariser. NAVSIM: `_make_banded_difference_matrix` as it runs (its -1 band
+    overwrites the +1 band, so every acceleration but the last pair is ridge-penalised); SPEC: first
+    differences of acceleration."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mode", _as_mode(self.mode, "SimulatorConfig.mode"))
 
 
 @dataclass(frozen=True)
@@ -126,6 +152,19 @@ class ScorerConfig:
     """Ego geometry."""
     simulator: SimulatorConfig = field(default_factory=SimulatorConfig)
     """Tracker and motion model."""
+    mode: EvalMode = EvalMode.NAVSIM
+    """Scorer and PDM-Closed code path: NAVSIM (nuPlan's unclipped relative-angle arccos, NAVSIM's
+    PDM-Closed details) or SPEC. The velocity fit follows `simulator.mode`; `for_mode` sets both."""
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "mode", _as_mode(self.mode, "ScorerConfig.mode"))
+
+    @classmethod
+    def for_mode(cls, mode: EvalMode | str, **overrides: object) -> ScorerConfig:
+        """The default configuration with every quirk switch (scorer, PDM-Closed, simulator) on `mode`."""
+        m = _as_mode(mode, "mode")
+        sim = overrides.pop("simulator", None) or SimulatorConfig()
+        return cls(mode=m, simulator=replace(sim, mode=m), **overrides)  # type: ignore[arg-type]
 
     @property
     def ddc_window_steps(self) -> int:

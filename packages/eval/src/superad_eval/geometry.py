@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from superad_eval.config import VehicleParameters
+from superad_eval.config import EvalMode, VehicleParameters
 
 
 def wrap_angle(a: np.ndarray | float) -> np.ndarray:
@@ -92,13 +92,40 @@ def rectangles_intersect(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return ~separated.any(axis=-1)
 
 
-def relative_angle(heading: np.ndarray, origin_xy: np.ndarray, target_xy: np.ndarray) -> np.ndarray:
-    """Angle in [0, pi] between the heading unit vector at origin and the direction origin -> target."""
-    d = target_xy - origin_xy
-    norm = np.linalg.norm(d, axis=-1)
-    u = np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+def relative_angle(
+    heading: np.ndarray, origin_xy: np.ndarray, target_xy: np.ndarray, mode: EvalMode = EvalMode.SPEC
+) -> np.ndarray:
+    """Angle in [0, pi] between the heading unit vector at origin and the direction origin -> target.
+
+    NAVSIM (nuPlan `get_agent_relative_angle`): the direction is normalised first, dotted with the
+    heading vector and passed to an unclipped `arccos`, so a dot product that rounds past +-1 (a target
+    exactly on the heading line) gives NaN, which is neither ahead (< 30 deg) nor behind (> 150 deg).
+    SPEC clips the cosine to [-1, 1]. Both give NaN for a target exactly at the origin (no direction).
+    """
+    if mode == EvalMode.NAVSIM:
+        return _nuplan_relative_angle(heading, origin_xy, target_xy)
+    d = np.asarray(target_xy, dtype=np.float64) - origin_xy
+    norm = np.hypot(d[..., 0], d[..., 1])
     with np.errstate(invalid="ignore", divide="ignore"):
-        cosang = np.einsum("...d,...d->...", u, d) / norm
-    # A target exactly at the origin has no direction; nuPlan's arccos would give NaN (neither ahead nor
-    # behind), which the NaN comparisons below reproduce.
+        cosang = (np.cos(heading) * d[..., 0] + np.sin(heading) * d[..., 1]) / norm
     return np.arccos(np.clip(cosang, -1.0, 1.0))
+
+
+def _nuplan_relative_angle(heading: np.ndarray, origin_xy: np.ndarray, target_xy: np.ndarray) -> np.ndarray:
+    """nuPlan's operations per element (`np.linalg.norm` and `np.dot` on 2-vectors go through BLAS,
+    whose rounding differs from elementwise numpy), so NaNs fall exactly where nuPlan's do. The
+    scorer calls this only on actual contacts, so the loop is cheap."""
+    h = np.asarray(heading, dtype=np.float64)
+    o = np.asarray(origin_xy, dtype=np.float64)
+    t = np.asarray(target_xy, dtype=np.float64)
+    shape = np.broadcast_shapes(h.shape, o.shape[:-1], t.shape[:-1])
+    h = np.broadcast_to(h, shape).reshape(-1)
+    o = np.broadcast_to(o, (*shape, 2)).reshape(-1, 2)
+    t = np.broadcast_to(t, (*shape, 2)).reshape(-1, 2)
+    out = np.empty(len(h))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        for i in range(len(h)):
+            agent = np.array([t[i, 0] - o[i, 0], t[i, 1] - o[i, 1]])
+            ego = np.array([np.cos(h[i]), np.sin(h[i])])
+            out[i] = np.arccos(np.dot(ego, agent / np.linalg.norm(agent)))
+    return out.reshape(shape)

@@ -106,7 +106,9 @@ def no_at_fault_collision(
             if not obs.is_agent[ni] or obs.first_speed[ni] <= stop_v:  # STOPPED_TRACK: at fault
                 at_fault = True
             else:
-                ang = relative_angle(geo.heading[pi, ti], geo.rear_axles[pi, ti], obs.centers[ti, ni])
+                ang = relative_angle(
+                    geo.heading[pi, ti], geo.rear_axles[pi, ti], obs.centers[ti, ni], cfg.mode
+                )
                 if ang > behind:  # ACTIVE_REAR
                     at_fault = False
                 else:
@@ -154,7 +156,7 @@ def time_to_collision(
             if ni in ignored or geo.speed[pi, ti] < cfg.stopped_speed_threshold:
                 continue
             ang = relative_angle(
-                geo.heading[pi, ti], geo.rear_axles[pi, ti], obs.centers[ti + offsets[ki], ni]
+                geo.heading[pi, ti], geo.rear_axles[pi, ti], obs.centers[ti + offsets[ki], ni], cfg.mode
             )
             risky_area = (
                 flags.multiple_lanes[pi, ti]

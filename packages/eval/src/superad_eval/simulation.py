@@ -11,7 +11,7 @@ from functools import lru_cache
 
 import numpy as np
 
-from superad_eval.config import SimulatorConfig, VehicleParameters
+from superad_eval.config import EvalMode, SimulatorConfig, VehicleParameters
 from superad_eval.geometry import wrap_angle
 
 #: Columns of a simulated state (nuPlan StateIndex); pose, velocity and acceleration at the rear axle,
@@ -49,8 +49,29 @@ def _structure(n: int, dt: float) -> np.ndarray:
     return r
 
 
+def _acceleration_regulariser(n: int, mode: EvalMode) -> np.ndarray:
+    """The (n - 2, n) matrix R whose ||R [v0, a_0 .. a_{n-2}]||^2 the velocity fit penalises.
+
+    SPEC: rows a_{k+1} - a_k (true first differences, the documented jerk penalty). NAVSIM:
+    `_make_banded_difference_matrix` writes the +1 band, then assigns the -1 band over columns that
+    overlap it, so only the last row keeps its +1: rows -a_k (k < n - 3) and a_{n-2} - a_{n-3}, an
+    effective ridge penalty on all but the last acceleration.
+    """
+    rows = n - 2
+    idx = np.arange(rows)
+    band = np.zeros((rows, n - 1))
+    band[idx, idx] = -1.0
+    if mode == EvalMode.SPEC:
+        band[idx, idx + 1] = 1.0
+    elif rows:
+        band[rows - 1, rows] = 1.0
+    reg = np.zeros((rows, n))
+    reg[:, 1:] = band
+    return reg
+
+
 @lru_cache(maxsize=8)
-def _velocity_solver(n: int, dt: float, jerk_penalty: float) -> np.ndarray:
+def _velocity_solver(n: int, dt: float, jerk_penalty: float, mode: EvalMode = EvalMode.SPEC) -> np.ndarray:
     """Matrix (n, n) mapping A^T y to [v0, a_0 .. a_{n-2}] for the regularised velocity fit.
 
     With rows dt * r_k * (cos, sin) the normal matrix A^T A = dt^2 sum r_k r_k^T does not depend on
@@ -58,12 +79,7 @@ def _velocity_solver(n: int, dt: float, jerk_penalty: float) -> np.ndarray:
     """
     r = _structure(n, dt)
     ata = dt * dt * r.T @ r
-    d = np.zeros((n - 2, n - 1))
-    idx = np.arange(n - 2)
-    d[idx, idx] = -1.0
-    d[idx, idx + 1] = 1.0
-    reg = np.zeros((n - 2, n))
-    reg[:, 1:] = d
+    reg = _acceleration_regulariser(n, mode)
     return np.linalg.pinv(ata + jerk_penalty * reg.T @ reg)
 
 
@@ -72,8 +88,8 @@ def fit_profiles(poses: np.ndarray, cfg: SimulatorConfig) -> tuple[np.ndarray, n
 
     Regularised least squares of nuPlan's `get_velocity_curvature_profiles_with_derivatives_from_poses`:
     displacements are explained by a speed v_k = v0 + sum a_j dt along the start heading of each step
-    (jerk penalty on first differences of a), heading increments by v_k dt kappa_k with kappa_k =
-    kappa0 + sum kappa_dot_j dt (ridge penalties on kappa_dot and kappa0).
+    (the penalty on a follows `cfg.mode`, see `_acceleration_regulariser`), heading increments by
+    v_k dt kappa_k with kappa_k = kappa0 + sum kappa_dot_j dt (ridge penalties on kappa_dot, kappa0).
     """
     dt = cfg.dt
     n = poses.shape[1] - 1
@@ -82,7 +98,7 @@ def fit_profiles(poses: np.ndarray, cfg: SimulatorConfig) -> tuple[np.ndarray, n
     h = poses[:, :-1, 2]
     along = dxy[..., 0] * np.cos(h) + dxy[..., 1] * np.sin(h)  # (P, N)
     aty = dt * along @ r  # (P, N)
-    sol = aty @ _velocity_solver(n, dt, cfg.jerk_penalty).T
+    sol = aty @ _velocity_solver(n, dt, cfg.jerk_penalty, cfg.mode).T
     velocity = sol @ r.T  # (P, N): v_k = v0 + sum_{j<k} a_j dt
 
     dtheta = wrap_angle(np.diff(poses[:, :, 2], axis=1))  # (P, N)

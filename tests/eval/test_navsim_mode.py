@@ -1,0 +1,160 @@
+"""`navsim` mode against `spec` mode: each of NAVSIM's quirks pinned on hand-built inputs.
+
+The references are written independently of the package: NAVSIM's velocity-fit system is assembled
+literally (heading-dependent design matrix, its banded matrix built by the same two slice assignments
+NAVSIM makes) and solved by stacked least squares; nuPlan's relative angle is evaluated as its source
+states it (normalise, `np.dot`, unclipped `arccos`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from superad_eval.config import EvalMode, ScorerConfig, SimulatorConfig
+from superad_eval.geometry import relative_angle
+from superad_eval.handbuilt import ObjectSpec, straight_road_scene, transform_scene
+from superad_eval.observation import log_replay_observation
+from superad_eval.scene_map import SceneMap
+from superad_eval.scorer import proposal_metrics
+from superad_eval.simulation import fit_profiles
+
+DT = 0.1
+
+
+def _banded_as_navsim_builds_it(rows: int) -> np.ndarray:
+    """NAVSIM's `_make_banded_difference_matrix`: the +1 band, then the -1 band assigned over it."""
+    b = np.zeros((rows, rows + 1))
+    b[:, 1:] = np.eye(rows)
+    b[:, :-1] = -np.eye(rows)
+    return b
+
+
+def _true_difference(rows: int) -> np.ndarray:
+    b = np.zeros((rows, rows + 1))
+    b[np.arange(rows), np.arange(rows)] = -1.0
+    b[np.arange(rows), np.arange(rows) + 1] = 1.0
+    return b
+
+
+def _lstsq_velocity(poses: np.ndarray, band: np.ndarray, penalty: float) -> np.ndarray:
+    """Velocity profile (N,) of min ||y - A x||^2 + penalty ||[0 | band] x||^2, x = [v0, a_0 ..]."""
+    n = len(poses) - 1
+    h = poses[:-1, 2]
+    y = np.diff(poses[:, :2], axis=0).reshape(-1)
+    a = np.zeros((2 * n, n))
+    for k in range(n):
+        a[2 * k, 0], a[2 * k + 1, 0] = np.cos(h[k]) * DT, np.sin(h[k]) * DT
+        for j in range(1, k + 1):
+            a[2 * k, j], a[2 * k + 1, j] = np.cos(h[k]) * DT**2, np.sin(h[k]) * DT**2
+    r = np.concatenate([np.zeros((len(band), 1)), band], axis=1)
+    x = np.linalg.lstsq(np.concatenate([a, np.sqrt(penalty) * r]), np.concatenate([y, np.zeros(len(r))]))[0]
+    return x[0] + np.concatenate([[0.0], np.cumsum(x[1:] * DT)])
+
+
+def _braking_poses(v0: float = 10.0, decel: float = 4.0, heading: float = 0.3) -> np.ndarray:
+    """41 poses at 0.1 s of constant deceleration along a fixed heading (stops after v0 / decel s)."""
+    t = np.arange(41) * DT
+    tc = np.minimum(t, v0 / decel)
+    s = v0 * tc - 0.5 * decel * tc**2
+    return np.stack([s * np.cos(heading), s * np.sin(heading), np.full_like(s, heading)], axis=1)
+
+
+def test_navsim_banded_matrix_is_an_effective_ridge() -> None:
+    b = _banded_as_navsim_builds_it(6)
+    # Only the last row keeps its +1: every acceleration but the last pair is penalised on its own.
+    want = -np.eye(6, 7)
+    want[5, 6] = 1.0
+    np.testing.assert_array_equal(b, want)
+
+
+@pytest.mark.parametrize(
+    "mode, band", [(EvalMode.NAVSIM, _banded_as_navsim_builds_it), (EvalMode.SPEC, _true_difference)]
+)
+def test_velocity_fit_equals_literal_least_squares(mode: EvalMode, band) -> None:
+    rng = np.random.default_rng(0)
+    poses = _braking_poses()
+    poses = poses + np.concatenate([rng.normal(0, 0.02, (41, 2)), np.zeros((41, 1))], axis=1)
+    cfg = SimulatorConfig(mode=mode)
+    vel, _ = fit_profiles(poses[None], cfg)
+    want = _lstsq_velocity(poses, band(38), cfg.jerk_penalty)  # 39 accelerations, 38 rows
+    np.testing.assert_allclose(vel[0], want, atol=1e-9)
+
+
+def test_constant_deceleration_is_exact_in_spec_and_damped_in_navsim() -> None:
+    # A constant deceleration has zero jerk: the spec fit reproduces it, NAVSIM's ridge pulls the
+    # accelerations towards 0 (the speed drops more slowly at first).
+    poses = _braking_poses(v0=10.0, decel=2.0)  # 2 m/s^2 for the whole 4 s: no stop inside the horizon
+    # Step k's displacement is v_k dt under the fit's model, so the exact fit is the mid-step speed.
+    true_v = 10.0 - 2.0 * (np.arange(40) + 0.5) * DT
+    spec_v = fit_profiles(poses[None], SimulatorConfig(mode=EvalMode.SPEC))[0][0]
+    nav_v = fit_profiles(poses[None], SimulatorConfig(mode=EvalMode.NAVSIM))[0][0]
+    np.testing.assert_allclose(spec_v, true_v, atol=1e-8)
+    assert np.abs(nav_v - true_v).max() > 1e-3
+
+
+def _nuplan_relative_angle(ego_xy, ego_heading, agent_xy) -> float:
+    agent_vector = np.array([agent_xy[0] - ego_xy[0], agent_xy[1] - ego_xy[1]])
+    ego_vector = np.array([np.cos(ego_heading), np.sin(ego_heading)])
+    with np.errstate(invalid="ignore"):
+        return float(np.arccos(np.dot(ego_vector, agent_vector / np.linalg.norm(agent_vector))))
+
+
+def test_relative_angle_navsim_equals_nuplan_bit_for_bit_including_nan() -> None:
+    rng = np.random.default_rng(1)
+    h = rng.uniform(-np.pi, np.pi, 4000)
+    origin = rng.uniform(-500, 500, (4000, 2))
+    dist = rng.uniform(0.5, 60, 4000)
+    # Half the targets exactly on the heading line (where the rounding decides), half anywhere.
+    ang = np.where(np.arange(4000) % 2 == 0, h, rng.uniform(-np.pi, np.pi, 4000))
+    target = origin + dist[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    want = np.array([_nuplan_relative_angle(o, hh, t) for o, hh, t in zip(origin, h, target)])
+    got = relative_angle(h, origin, target, EvalMode.NAVSIM)
+    np.testing.assert_array_equal(got, want)  # NaN positions equal too
+    nan = np.isnan(want)
+    assert nan.sum() > 50  # the quirk really occurs on aligned targets
+    spec = relative_angle(h, origin, target, EvalMode.SPEC)
+    assert not np.isnan(spec).any()
+    np.testing.assert_allclose(spec[~nan], want[~nan], atol=1e-7)
+    np.testing.assert_allclose(spec[nan], 0.0, atol=1e-7)  # clipped: straight ahead or behind (pi)
+    assert np.all((spec[nan] < 1e-7) | (spec[nan] > np.pi - 1e-7))
+
+
+def _aligned_ttc_case() -> tuple:
+    """A rotated straight road whose ego (held at the origin, 5 m/s) faces a parked car 8 m ahead on
+    its own heading; the heading is chosen so that nuPlan's normalised dot product rounds past 1."""
+    for i in range(1, 2000):
+        angle = 0.0137 * i
+        scene = transform_scene(
+            straight_road_scene(objects=[ObjectSpec("car", "vehicle", 8.0, 0.0)]), angle, (0.0, 0.0)
+        )
+        centre = scene.object_boxes[0, 0, :2]
+        heading = scene.ego_state[2]
+        if np.isnan(_nuplan_relative_angle(scene.ego_state[:2], heading, centre)):
+            return scene, heading
+    raise AssertionError("no aligned heading found")
+
+
+def test_ttc_ignores_an_aligned_agent_in_navsim_mode_only() -> None:
+    scene, heading = _aligned_ttc_case()
+    states = np.zeros((1, 41, 11))
+    states[..., :2] = scene.ego_state[:2]  # the rear axle stays put, so every step sees the same angle
+    states[..., 2] = heading
+    states[..., 3] = 5.0  # the TTC projections (0.3, 0.6, 0.9 s) move the box 1.5 .. 4.5 m ahead
+    smap = SceneMap(scene)
+    obs = log_replay_observation(scene, smap, ScorerConfig().vehicle)
+    got = {}
+    for mode in EvalMode:
+        cfg = ScorerConfig.for_mode(mode)
+        got[mode] = proposal_metrics(states, smap, obs, cfg, "epdms")
+    # The projection 0.6 s ahead reaches the parked car (front bumper 4.049 + 3.0 > 8 - 2.25): spec
+    # sees it straight ahead; NAVSIM's arccos is NaN, the car is neither ahead nor behind and, in a
+    # single lane on drivable ground, it is ignored for the rest of the horizon.
+    assert got[EvalMode.SPEC]["ttc"][0] == 0.0
+    assert got[EvalMode.NAVSIM]["ttc"][0] == 1.0
+    assert got[EvalMode.SPEC]["nc"][0] == got[EvalMode.NAVSIM]["nc"][0] == 1.0
+
+
+def test_mode_rejects_unknown_value() -> None:
+    with pytest.raises(ValueError, match="ScorerConfig.mode is 'exact'"):
+        ScorerConfig(mode="exact")  # type: ignore[arg-type]
