@@ -7,6 +7,7 @@ import torch
 import torch.nn.functional as F
 
 from superad_losses.bev import BEVLossWeights, bev_loss
+from superad_losses.inputs import BEVPrediction, BEVTargets
 
 
 def _batch(gen: torch.Generator):
@@ -21,10 +22,14 @@ def _batch(gen: torch.Generator):
     return mu, sigma, sem, boxes, logits, gt, mask
 
 
+def _typed(mu, sigma, sem, boxes, logits, gt, mask) -> tuple[BEVPrediction, BEVTargets]:
+    return BEVPrediction(mu, sigma, boxes, logits), BEVTargets(sem, gt, mask)
+
+
 def test_total_is_the_weighted_sum() -> None:
     args = _batch(torch.Generator().manual_seed(0))
     w = BEVLossWeights(perc=0.5, focal=2.0, dice=3.0, det=0.25)
-    terms = bev_loss(*args, weights=w, generator=torch.Generator().manual_seed(1))
+    terms = bev_loss(*_typed(*args), w, generator=torch.Generator().manual_seed(1))
     expected = 0.5 * terms["perc"] + 2.0 * terms["focal"] + 3.0 * terms["dice"] + 0.25 * terms["det"]
     torch.testing.assert_close(terms["total"], expected)
     assert all(torch.isfinite(v) for v in terms.values())
@@ -32,7 +37,8 @@ def test_total_is_the_weighted_sum() -> None:
 
 def test_zero_weights_skip_terms_and_deterministic_mode_is_cross_entropy() -> None:
     mu, _, sem, boxes, logits, gt, mask = _batch(torch.Generator().manual_seed(0))
-    terms = bev_loss(mu, None, sem, boxes, logits, gt, mask, weights=BEVLossWeights(focal=0, dice=0, det=0))
+    pred, target = _typed(mu, None, sem, boxes, logits, gt, mask)
+    terms = bev_loss(pred, target, BEVLossWeights(focal=0, dice=0, det=0))
     assert set(terms) == {"perc", "total"}
     torch.testing.assert_close(terms["perc"], F.cross_entropy(mu, sem))
 
@@ -40,14 +46,14 @@ def test_zero_weights_skip_terms_and_deterministic_mode_is_cross_entropy() -> No
 def test_map_term_needs_its_targets() -> None:
     args = _batch(torch.Generator().manual_seed(0))
     with pytest.raises(ValueError, match="map"):
-        bev_loss(*args, weights=BEVLossWeights(map=1.0))
+        bev_loss(*_typed(*args), BEVLossWeights(map=1.0))
 
 
 def test_every_loss_dataclass_field_has_a_docstring(repo_root) -> None:
     import ast
 
     src_dir = repo_root / "packages/losses/src/superad_losses"
-    for name in ("bev.py", "detection.py", "vector_map.py"):
+    for name in ("bev.py", "detection.py", "vector_map.py", "inputs.py"):
         tree = ast.parse((src_dir / name).read_text())
         for cls in (n for n in tree.body if isinstance(n, ast.ClassDef)):
             for i, node in enumerate(cls.body):

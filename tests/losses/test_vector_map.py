@@ -5,7 +5,17 @@ from __future__ import annotations
 import pytest
 import torch
 
-from superad_losses.vector_map import laplace_nll, vector_map_loss
+from superad_losses.inputs import VectorMapPrediction, VectorMapTargets
+from superad_losses.vector_map import VectorMapLossWeights, laplace_nll, vector_map_loss
+
+
+def _loss(points, scale, logits, polylines, labels, mask, **weights):
+    """vector_map_loss on plain tensors, in the order of the typed inputs' fields."""
+    return vector_map_loss(
+        VectorMapPrediction(points, scale, logits),
+        VectorMapTargets(polylines, labels, mask),
+        VectorMapLossWeights(**weights),
+    )
 
 
 def test_laplace_nll_matches_torch_distributions() -> None:
@@ -37,15 +47,15 @@ def test_matching_finds_reversed_polylines_and_is_permutation_invariant() -> Non
     pred = torch.stack([gt[0, 2].flip(0), gt[0, 0], _line(100, 100, p), gt[0, 1]])[None]
     scale = torch.ones_like(pred)
     logits = torch.zeros(1, 4, 2)
-    out = vector_map_loss(pred, scale, logits, gt, labels, mask)
+    out = _loss(pred, scale, logits, gt, labels, mask)
     pi, gi, rev = out.matches[0]
     assert gi.tolist() == [0, 1, 2] and pi.tolist() == [1, 3, 0] and rev.tolist() == [False, False, True]
     # Exact matches: NLL per coordinate = log(2 * 1) + 0.
     assert out.nll.item() == pytest.approx(torch.log(torch.tensor(2.0)).item(), abs=1e-6)
     perm = torch.tensor([2, 0, 3, 1])
-    shuffled = vector_map_loss(pred[:, perm], scale[:, perm], logits[:, perm], gt, labels, mask)
+    shuffled = _loss(pred[:, perm], scale[:, perm], logits[:, perm], gt, labels, mask)
     torch.testing.assert_close(shuffled.total, out.total)
-    strict = vector_map_loss(pred, scale, logits, gt, labels, mask, allow_reverse=False)
+    strict = _loss(pred, scale, logits, gt, labels, mask, allow_reverse=False)
     assert strict.nll.item() > out.nll.item()
 
 
@@ -56,8 +66,8 @@ def test_class_targets_follow_the_matches() -> None:
     pred = torch.stack([gt[0, 0], gt[0, 1], _line(50, 50, p)])[None]
     good = torch.tensor([[[-9.0, 9.0], [9.0, -9.0], [-9.0, -9.0]]])
     bad = -good
-    lg = vector_map_loss(pred, torch.ones_like(pred), good, gt, labels, mask)
-    lb = vector_map_loss(pred, torch.ones_like(pred), bad, gt, labels, mask, cost_cls=0.0)
+    lg = _loss(pred, torch.ones_like(pred), good, gt, labels, mask)
+    lb = _loss(pred, torch.ones_like(pred), bad, gt, labels, mask, cost_cls=0.0)
     assert lg.cls.item() < 1e-3 < lb.cls.item()
 
 
@@ -65,7 +75,7 @@ def test_empty_targets_and_bad_shapes() -> None:
     pred = torch.randn(2, 4, 5, 2, requires_grad=True)
     scale = torch.rand(2, 4, 5, 2).requires_grad_()
     logits = torch.randn(2, 4, 2, requires_grad=True)
-    out = vector_map_loss(
+    out = _loss(
         pred,
         scale,
         logits,
@@ -75,8 +85,8 @@ def test_empty_targets_and_bad_shapes() -> None:
     )
     out.total.backward()
     assert out.nll.item() == 0.0 and torch.isfinite(out.total)
-    with pytest.raises(ValueError, match="gt_polylines"):
-        vector_map_loss(
+    with pytest.raises(ValueError, match="target.polylines"):
+        _loss(
             pred,
             scale,
             logits,
@@ -84,8 +94,8 @@ def test_empty_targets_and_bad_shapes() -> None:
             torch.zeros(2, 3, dtype=torch.long),
             torch.zeros(2, 3, dtype=torch.bool),
         )
-    with pytest.raises(ValueError, match="gt_labels"):
-        vector_map_loss(
+    with pytest.raises(ValueError, match="target.labels"):
+        _loss(
             pred,
             scale,
             logits,

@@ -21,7 +21,14 @@ from torch import nn
 from superad.config import SuperADConfig
 from superad.modeling.driving_model import DrivingModel, DrivingOutput
 from superad.scene_data.batch import Batch
-from superad_losses import BEVLossWeights, bev_loss
+from superad_losses import (
+    BEVLossWeights,
+    BEVPrediction,
+    BEVTargets,
+    VectorMapPrediction,
+    VectorMapTargets,
+    bev_loss,
+)
 from superad_losses.planning import (
     center_loss,
     cls_loss,
@@ -74,23 +81,20 @@ class TrainingLoss(nn.Module):
             det=w.det if "det" in self.terms else 0.0,
             map=w.vector if "vector" in self.terms else 0.0,
         )
-        bev = bev_loss(
-            p.seg_mu,
-            p.seg_sigma if self.cfg.variant.seg_uncertainty else None,
-            batch["bev_semantic"],
-            p.det_boxes,
-            p.det_logits,
-            batch["agent_boxes"],
-            batch["agent_mask"],
-            weights=weights,
-            samples=self.cfg.perception.mc_samples,
-            map_points=p.map_points,
-            map_scale=p.map_scale,
-            map_logits=p.map_logits,
-            map_polylines=batch["map_polylines"],
-            map_labels=batch["map_labels"],
-            map_mask=batch["map_mask"],
+        pred = BEVPrediction(
+            seg_mu=p.seg_mu,
+            seg_sigma=p.seg_sigma if self.cfg.variant.seg_uncertainty else None,
+            det_boxes=p.det_boxes,
+            det_logits=p.det_logits,
+            map=VectorMapPrediction(p.map_points, p.map_scale, p.map_logits),
         )
+        target = BEVTargets(
+            bev_semantic=batch["bev_semantic"],
+            agent_boxes=batch["agent_boxes"],
+            agent_mask=batch["agent_mask"],
+            map=VectorMapTargets(batch["map_polylines"], batch["map_labels"], batch["map_mask"]),
+        )
+        bev = bev_loss(pred, target, weights, samples=self.cfg.perception.mc_samples)
         terms = {_BEV_NAMES.get(k, k): v for k, v in bev.items() if k != "total"}
         terms.update(self._planning(output, batch, model))
         order = [t for t in TERMS if t in terms] + sorted(k for k in terms if k not in TERMS)

@@ -12,16 +12,22 @@ from superad_losses.detection import DetectionLoss, detection_loss
 from superad_losses.dice import dice_loss, dice_loss_from_probs
 from superad_losses.focal import sigmoid_focal_loss, softmax_focal_loss
 from superad_losses.heteroscedastic import mc_perception_loss
+from superad_losses.inputs import BEVPrediction, BEVTargets, VectorMapPrediction, VectorMapTargets
 from superad_losses.matching import hungarian_match
 from superad_losses.reduction import masked_reduce
-from superad_losses.vector_map import VectorMapLoss, laplace_nll, vector_map_loss
+from superad_losses.vector_map import VectorMapLoss, VectorMapLossWeights, laplace_nll, vector_map_loss
 
 __version__ = "0.1.0"
 
 __all__ = [
     "BEVLossWeights",
+    "BEVPrediction",
+    "BEVTargets",
     "DetectionLoss",
     "VectorMapLoss",
+    "VectorMapLossWeights",
+    "VectorMapPrediction",
+    "VectorMapTargets",
     "bev_loss",
     "detection_loss",
     "dice_loss",

@@ -1,8 +1,8 @@
 """L_BEV (paper Sec. 3.3) = l_perc L_perc + l_focal L_focal + l_dice L_dice + l_det L_det (l = lambda).
 
-Takes plain tensors (the contracts.md names), so the training code can pass a `PerceptionOutput`'s
-fields and a batch of scene targets without this package importing perception. The vector-map NLL
-(the "Vector Unc" baseline) joins when its weight is positive and its targets are given.
+Takes a `BEVPrediction` and `BEVTargets` (`superad_losses.inputs`: the contracts.md tensor names), so the
+training code fills them from a `PerceptionOutput` and a batch without this package importing
+perception. The vector-map NLL (the "Vector Unc" baseline) joins when its weight is positive.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from superad_losses.detection import detection_loss
 from superad_losses.dice import dice_loss
 from superad_losses.focal import softmax_focal_loss
 from superad_losses.heteroscedastic import mc_perception_loss
+from superad_losses.inputs import BEVPrediction, BEVTargets
 from superad_losses.vector_map import vector_map_loss
 
 
@@ -39,34 +40,25 @@ class BEVLossWeights:
 
 
 def bev_loss(
-    seg_mu: torch.Tensor,
-    seg_sigma: torch.Tensor | None,
-    bev_semantic: torch.Tensor,
-    det_boxes: torch.Tensor,
-    det_logits: torch.Tensor,
-    agent_boxes: torch.Tensor,
-    agent_mask: torch.Tensor,
+    pred: BEVPrediction,
+    target: BEVTargets,
+    weights: BEVLossWeights = BEVLossWeights(),
     *,
-    weights: BEVLossWeights | None = None,
     samples: int = 10,
     generator: torch.Generator | None = None,
-    valid: torch.Tensor | None = None,
-    map_points: torch.Tensor | None = None,
-    map_scale: torch.Tensor | None = None,
-    map_logits: torch.Tensor | None = None,
-    map_polylines: torch.Tensor | None = None,
-    map_labels: torch.Tensor | None = None,
-    map_mask: torch.Tensor | None = None,
 ) -> dict[str, torch.Tensor]:
     """All BEV loss terms and their weighted sum under "total" (each a scalar tensor).
 
     Args:
-        seg_mu, seg_sigma: (B, 7, H, W); seg_sigma=None (deterministic ablation) makes L_perc plain CE.
-        bev_semantic: (B, H, W) int64 targets; valid: optional (B, H, W) ignore mask.
-        det_boxes (B, Q, 5), det_logits (B, Q); agent_boxes (B, G, 5), agent_mask (B, G) bool.
-        map_*: the vector-map predictions and targets, needed when weights.map > 0.
+        pred: seg_mu, seg_sigma (B, 7, H, W; seg_sigma None makes L_perc plain CE), det_boxes (B, Q, 5),
+            det_logits (B, Q), and the vector map when ``weights.map > 0``.
+        target: bev_semantic (B, H, W) int64, agent_boxes (B, G, 5), agent_mask (B, G) bool, the optional
+            ignore mask ``valid`` (B, H, W), and the map elements when ``weights.map > 0``.
+        weights: the lambdas; a zero weight skips computing its term.
+        samples: MC samples T of L_perc (1 when seg_sigma is None); generator: their noise source.
     """
-    w = weights if weights is not None else BEVLossWeights()
+    w = weights
+    seg_mu, seg_sigma, bev_semantic, valid = pred.seg_mu, pred.seg_sigma, target.bev_semantic, target.valid
     terms: dict[str, torch.Tensor] = {}
     zero = seg_mu.sum() * 0.0
     if w.perc:
@@ -84,15 +76,14 @@ def bev_loss(
     if w.dice:
         terms["dice"] = dice_loss(seg_mu, bev_semantic, valid=valid)
     if w.det:
-        det = detection_loss(det_boxes, det_logits, agent_boxes, agent_mask, box_weight=w.det_box)
+        det = detection_loss(
+            pred.det_boxes, pred.det_logits, target.agent_boxes, target.agent_mask, box_weight=w.det_box
+        )
         terms["det"], terms["det_cls"], terms["det_box"] = det.total, det.cls, det.box
     if w.map:
-        needed = (map_points, map_scale, map_logits, map_polylines, map_labels, map_mask)
-        if any(t is None for t in needed):
-            raise ValueError(
-                "bev_loss: weights.map > 0 needs map_points, map_scale, map_logits and the map targets"
-            )
-        vm = vector_map_loss(map_points, map_scale, map_logits, map_polylines, map_labels, map_mask)
+        if pred.map is None or target.map is None:
+            raise ValueError("bev_loss: weights.map > 0 needs pred.map (VectorMapPrediction) and target.map")
+        vm = vector_map_loss(pred.map, target.map)
         terms["map"], terms["map_nll"], terms["map_cls"] = vm.total, vm.nll, vm.cls
     total = zero
     for name, weight in (

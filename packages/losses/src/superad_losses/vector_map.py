@@ -2,7 +2,7 @@
 
 Per point and axis j: NLL = log(2 b_j) + |p_j - mu_j| / b_j (metres). Predicted polylines are matched
 one-to-one to ground-truth ones by Hungarian matching on the mean point L1 distance plus a class
-cost; a polyline may match in either direction when `allow_reverse` (a road boundary has no
+cost; a polyline may match in either direction when `weights.allow_reverse` (a road boundary has no
 preferred direction), and the loss then uses the matched direction.
 """
 
@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import torch
 
 from superad_losses.focal import sigmoid_focal_loss
+from superad_losses.inputs import VectorMapPrediction, VectorMapTargets
 from superad_losses.matching import hungarian_match
 from superad_losses.reduction import Reduction, masked_reduce
 
@@ -42,12 +43,32 @@ def laplace_nll(
     return masked_reduce(loss, valid, reduction)
 
 
+@dataclass(frozen=True)
+class VectorMapLossWeights:
+    """Term weights, matching costs and numerics of ``vector_map_loss``."""
+
+    nll: float = 1.0
+    """Weight of the Laplace NLL of matched points in ``total``."""
+    cls: float = 1.0
+    """Weight of the sigmoid focal class loss in ``total``."""
+    cost_points: float = 1.0
+    """Matching cost weight of the mean point L1 distance."""
+    cost_cls: float = 1.0
+    """Matching cost weight of -sigmoid(logit) of the target's class."""
+    allow_reverse: bool = True
+    """Let a polyline match back to front (a road boundary has no preferred direction)."""
+    scale_min: float = 1e-3
+    """Floor of the Laplace scale b, so b -> 0 gives a large but finite loss."""
+    focal_gamma: float = 2.0
+    """Focusing exponent of the class focal loss."""
+
+
 @dataclass
 class VectorMapLoss:
     """Vector-map loss terms (scalars) and the matching used."""
 
     total: torch.Tensor
-    """nll_weight * nll + cls_weight * cls."""
+    """weights.nll * nll + weights.cls * cls."""
     nll: torch.Tensor
     """Laplace NLL averaged over the points and axes of matched polylines (0 without ground truth)."""
     cls: torch.Tensor
@@ -62,48 +83,41 @@ def polyline_l1(pred: torch.Tensor, gt: torch.Tensor) -> torch.Tensor:
 
 
 def vector_map_loss(
-    map_points: torch.Tensor,
-    map_scale: torch.Tensor,
-    map_logits: torch.Tensor,
-    gt_polylines: torch.Tensor,
-    gt_labels: torch.Tensor,
-    gt_mask: torch.Tensor,
-    *,
-    nll_weight: float = 1.0,
-    cls_weight: float = 1.0,
-    cost_points: float = 1.0,
-    cost_cls: float = 1.0,
-    allow_reverse: bool = True,
-    scale_min: float = 1e-3,
-    focal_gamma: float = 2.0,
+    pred: VectorMapPrediction,
+    target: VectorMapTargets,
+    weights: VectorMapLossWeights = VectorMapLossWeights(),
 ) -> VectorMapLoss:
     """Match predicted polylines to ground truth, then Laplace NLL on points and focal on classes.
 
     Args:
-        map_points: (B, E, P, 2) predicted points; map_scale: (B, E, P, 2) Laplace scales b > 0.
-        map_logits: (B, E, C) class logits (sigmoid per class, no background class).
-        gt_polylines: (B, G, P, 2) targets (map_polylines); gt_labels: (B, G) int64; gt_mask: (B, G) bool.
+        pred: points (B, E, P, 2), Laplace scales (B, E, P, 2) b > 0, class logits (B, E, C) (sigmoid per
+            class, no background class).
+        target: polylines (B, G, P, 2) (the scenes' map_polylines), labels (B, G) int, mask (B, G) bool.
+        weights: term weights, matching costs, whether a match may run back to front, numerics.
     """
+    map_points, map_scale, map_logits = pred.points, pred.scale, pred.logits
+    gt_polylines, gt_labels, gt_mask = target.polylines, target.labels, target.mask
+    w = weights
     if map_points.dim() != 4 or map_points.shape[-1] != 2 or map_scale.shape != map_points.shape:
         raise ValueError(
-            f"vector_map_loss: map_points and map_scale must be (B, E, P, 2), got {tuple(map_points.shape)} "
-            f"and {tuple(map_scale.shape)}"
+            f"vector_map_loss: pred.points and pred.scale must be (B, E, P, 2), got "
+            f"{tuple(map_points.shape)} and {tuple(map_scale.shape)}"
         )
     b, e, p, _ = map_points.shape
     if map_logits.dim() != 3 or map_logits.shape[:2] != (b, e):
         raise ValueError(
-            f"vector_map_loss: map_logits must be (B={b}, E={e}, C), got {tuple(map_logits.shape)}"
+            f"vector_map_loss: pred.logits must be (B={b}, E={e}, C), got {tuple(map_logits.shape)}"
         )
     if gt_polylines.dim() != 4 or gt_polylines.shape[0] != b or gt_polylines.shape[2:] != (p, 2):
         raise ValueError(
-            f"vector_map_loss: gt_polylines must be (B={b}, G, P={p}, 2), got {tuple(gt_polylines.shape)}"
+            f"vector_map_loss: target.polylines must be (B={b}, G, P={p}, 2), got {tuple(gt_polylines.shape)}"
         )
     g = gt_polylines.shape[1]
     if gt_labels.shape != (b, g) or gt_mask.shape != (b, g) or gt_mask.dtype != torch.bool:
-        raise ValueError(f"vector_map_loss: gt_labels and bool gt_mask must be (B={b}, G={g})")
+        raise ValueError(f"vector_map_loss: target.labels and bool target.mask must be (B={b}, G={g})")
     n_cls = map_logits.shape[-1]
     if gt_mask.any() and (int(gt_labels[gt_mask].min()) < 0 or int(gt_labels[gt_mask].max()) >= n_cls):
-        raise ValueError(f"vector_map_loss: gt_labels must lie in [0, {n_cls}) on valid rows")
+        raise ValueError(f"vector_map_loss: target.labels must lie in [0, {n_cls}) on valid rows")
     cls_targets = torch.zeros_like(map_logits)
     prob = torch.sigmoid(map_logits.detach())
     matches = []
@@ -112,28 +126,28 @@ def vector_map_loss(
         gt = gt_polylines[i][gt_mask[i]]
         labels = gt_labels[i][gt_mask[i]].long()
         cost_fwd = polyline_l1(map_points[i].detach(), gt)
-        if allow_reverse:
+        if w.allow_reverse:
             cost_rev = polyline_l1(map_points[i].detach(), gt.flip(1))
             reversed_ = cost_rev < cost_fwd
             geo = torch.minimum(cost_fwd, cost_rev)
         else:
             reversed_ = torch.zeros_like(cost_fwd, dtype=torch.bool)
             geo = cost_fwd
-        cost = cost_points * geo - cost_cls * prob[i][:, labels]
+        cost = w.cost_points * geo - w.cost_cls * prob[i][:, labels]
         pi, gi = hungarian_match(cost)
         rev = reversed_[pi, gi]
         matches.append((pi, gi, rev))
         cls_targets[i, pi, labels[gi]] = 1.0
         if gi.numel():
-            target = torch.where(rev[:, None, None], gt[gi].flip(1), gt[gi])
+            matched = torch.where(rev[:, None, None], gt[gi].flip(1), gt[gi])
             nll_terms.append(
                 laplace_nll(
-                    map_points[i, pi], map_scale[i, pi], target, scale_min=scale_min, reduction="none"
+                    map_points[i, pi], map_scale[i, pi], matched, scale_min=w.scale_min, reduction="none"
                 )
             )
-    cls = sigmoid_focal_loss(map_logits, cls_targets, gamma=focal_gamma, alpha=0.25)
+    cls = sigmoid_focal_loss(map_logits, cls_targets, gamma=w.focal_gamma, alpha=0.25)
     if nll_terms:
         nll = torch.cat(nll_terms).mean()
     else:
         nll = (map_points.sum() + map_scale.sum()) * 0.0
-    return VectorMapLoss(total=nll_weight * nll + cls_weight * cls, nll=nll, cls=cls, matches=matches)
+    return VectorMapLoss(total=w.nll * nll + w.cls * cls, nll=nll, cls=cls, matches=matches)
