@@ -233,10 +233,10 @@ def test_pdms_v1_end_to_end() -> None:
 
 def test_baselines_and_worker_processes_agree() -> None:
     scenes = demo_scenes(4, seed=3, n_agents=12)
-    one = run_baseline("constant-velocity", scenes)
-    two = run_baseline("constant-velocity", scenes, workers=2)
+    one = run_baseline("constant_velocity", scenes)
+    two = run_baseline("constant_velocity", scenes, workers=2)
     assert [r.score for r in one.tokens.values()] == [r.score for r in two.tokens.values()]
-    pdm = run_baseline("pdm-closed", scenes)
+    pdm = run_baseline("pdm_closed", scenes)
     human = run_baseline("human", scenes)
     for res in (one, pdm, human):
         assert 0.0 <= res.score <= 1.0 and len(res.tokens) == 4
@@ -307,7 +307,7 @@ def test_attached_pdm_references_round_trip_and_give_identical_scores(tmp_path: 
     back = load_scoring_scenes(tmp_path / "s.npz")
     for t in scenes:
         np.testing.assert_array_equal(back[t].pdm_reference, with_ref[t].pdm_reference)
-    a, b = run_baseline("constant-velocity", scenes), run_baseline("constant-velocity", back)
+    a, b = run_baseline("constant_velocity", scenes), run_baseline("constant_velocity", back)
     assert [r.score for r in a.tokens.values()] == [r.score for r in b.tokens.values()]
     with pytest.raises(ValueError, match="pdm_reference"):
         dataclasses.replace(scenes["demo-00000"], pdm_reference=np.zeros((10, 3)))

@@ -20,7 +20,7 @@ def _scenes(split: str, n: int, seed: int) -> dict:
 
 def _check(scenes: dict, split: str, human_min: float) -> tuple[float, float]:
     human = run_baseline("human", scenes, split=split, human_filter=False)
-    cv = run_baseline("constant-velocity", scenes, split=split, human_filter=False)
+    cv = run_baseline("constant_velocity", scenes, split=split, human_filter=False)
     assert human.score >= human_min, human.aggregate
     assert cv.score < human.score - 0.3, (cv.aggregate, human.aggregate)
     # The expert never collides at fault and stays on the road in these worlds.

@@ -86,6 +86,12 @@ def test_overrides_parse_yaml_values() -> None:
         ("trainer.devices=0", "devices must be > 0"),
         ("loss.rank=-1", "rank must be >= 0"),
         ("eval.splits=[navtrain]", "unknown split 'navtrain'"),
+        # Baselines are superad-eval's registered agents, in their one spelling; the human is added by itself.
+        (
+            "eval.baselines=[pdm-closed]",
+            "unknown baseline 'pdm-closed' (known: ['constant_velocity', 'pdm_closed'",
+        ),
+        ("eval.baselines=[human]", "unknown baseline 'human'"),
         ("planner.scoring.mode=bogus", "'planner.scoring.mode': 'bogus' is not one of"),
         ("perception.embed_dim=48", "planner.feature_channels (32) must equal perception.embed_dim (48)"),
         ("scenes.bev.resolution=1.0", "perception.grid"),

@@ -6,6 +6,12 @@ import argparse
 from collections.abc import Mapping
 
 from superad.config import SuperADConfig, load_config
+from superad_eval import DEFAULT_METRICS, Protocol
+
+_EPDMS_COLUMNS = DEFAULT_METRICS.columns(Protocol.EPDMS)
+#: Metric columns printed per split after training and evaluation: the EPDMS, its sub-metrics (in
+#: superad-eval's metric table order) and the perception metrics.
+SUMMARY_METRICS = [_EPDMS_COLUMNS[-1], *_EPDMS_COLUMNS[:-1], "mIoU", "ECE"]
 
 
 def add_config_arguments(parser: argparse.ArgumentParser) -> None:

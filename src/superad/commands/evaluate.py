@@ -6,25 +6,10 @@ import argparse
 import json
 from pathlib import Path
 
-from superad.commands.common import format_metrics_table
+from superad.commands.common import SUMMARY_METRICS, format_metrics_table
 
 #: Columns printed per (split, method) row.
-COLUMNS = [
-    "split",
-    "method",
-    "EPDMS",
-    "NC",
-    "DAC",
-    "DDC",
-    "TLC",
-    "EP",
-    "TTC",
-    "LK",
-    "HC",
-    "EC",
-    "mIoU",
-    "ECE",
-]
+COLUMNS = ["split", "method", *SUMMARY_METRICS]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

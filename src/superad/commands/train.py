@@ -5,10 +5,12 @@ from __future__ import annotations
 import argparse
 import time
 
-from superad.commands.common import add_config_arguments, config_from_args, format_metrics_table
-
-#: Columns printed after training, per eval split.
-SUMMARY_METRICS = ["EPDMS", "NC", "DAC", "DDC", "TLC", "EP", "TTC", "LK", "HC", "EC", "mIoU", "ECE"]
+from superad.commands.common import (
+    SUMMARY_METRICS,
+    add_config_arguments,
+    config_from_args,
+    format_metrics_table,
+)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

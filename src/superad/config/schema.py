@@ -10,13 +10,21 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from superad_eval.agents import HumanAgent, agent_names
 from superad_perception.config import PerceptionConfig
 from superad_planning.config import PlannerConfig
 from superad_scenes import SceneConfig
 
 SPLITS = ("navtrain", "navval", "navtest", "navhard", "navsafe")
 EVAL_SPLITS = ("navval", "navtest", "navhard", "navsafe")
+#: Default ``eval.baselines``: superad-eval agent names.
 BASELINES = ("constant_velocity", "pdm_closed")
+
+
+def known_baselines() -> tuple[str, ...]:
+    """Names ``eval.baselines`` accepts: every registered superad-eval agent but the human, which is
+    added by itself wherever a split has logged futures."""
+    return tuple(n for n in agent_names() if n != HumanAgent.name)
 
 
 def _positive(name: str, value: float) -> None:
@@ -211,7 +219,8 @@ class EvalConfig:
     human_filter: bool = True
     """NAVSIM v2's false-positive (human) filter on multiplier metrics."""
     baselines: tuple[str, ...] = BASELINES
-    """Reference planners scored once per cache and shown beside the model."""
+    """Reference planners (registered superad-eval agent names) scored once per cache and shown beside
+    the model."""
     num_pictures: int = 4
     """Validation scenes rendered to PNG after training (camera, BEV, S_safe, uncertainty, candidates)."""
 
@@ -221,9 +230,10 @@ class EvalConfig:
         bad = [s for s in self.splits if s not in EVAL_SPLITS]
         if bad:
             raise ValueError(f"splits: unknown split {bad[0]!r} (known: {list(EVAL_SPLITS)})")
-        bad = [b for b in self.baselines if b not in BASELINES]
+        known = known_baselines()
+        bad = [b for b in self.baselines if b not in known]
         if bad:
-            raise ValueError(f"baselines: unknown baseline {bad[0]!r} (known: {list(BASELINES)})")
+            raise ValueError(f"baselines: unknown baseline {bad[0]!r} (known: {list(known)})")
         _positive("workers", self.workers)
         _non_negative("num_pictures", self.num_pictures)
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import fcntl
 import json
-import math
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -19,20 +18,11 @@ import numpy as np
 
 from superad.config import SuperADConfig
 from superad.scene_data.cache import OpenCache
-from superad_eval.evaluate import EvaluationResult, run_baseline, score_scenes
+from superad_eval.agents import HumanAgent
+from superad_eval.evaluate import run_baseline, score_scenes
 
-#: Our baseline names (config ``eval.baselines``) -> superad-eval's agent names; the human is always shown.
-AGENTS = {"constant_velocity": "constant-velocity", "pdm_closed": "pdm-closed", "human": "human"}
 #: Bumped when what a cached baseline file holds changes.
 BASELINE_CACHE_VERSION = 1
-
-
-def result_metrics(result: EvaluationResult) -> dict[str, float]:
-    """The paper's columns of an evaluation result, e.g. ``{"NC": 0.97, ..., "EPDMS": 0.71}``."""
-    columns = result.columns()
-    metrics = {c: float(result.aggregate.get(c.lower(), math.nan)) for c in columns[:-1]}
-    metrics[columns[-1]] = float(result.score)
-    return metrics
 
 
 def score_predictions(
@@ -46,7 +36,7 @@ def score_predictions(
     result = score_scenes(
         scenes, dict(trajectories), workers=cfg.eval.workers, human_filter=cfg.eval.human_filter, split=None
     )
-    return result_metrics(result)
+    return result.headline()
 
 
 def baseline_cache_file(cfg: SuperADConfig, cache: OpenCache, split: str, method: str) -> Path:
@@ -59,7 +49,7 @@ def baseline_methods(cfg: SuperADConfig, cache: OpenCache, split: str) -> tuple[
     """``eval.baselines`` plus the human where every scene of the split has a logged future (synthetic
     stage-2 scenes of navhard have none, so the human row is left out there)."""
     scenes = cache.scoring_scenes(split).values()
-    human = ("human",) if all(s.human_trajectory is not None for s in scenes) else ()
+    human = (HumanAgent.name,) if all(s.human_trajectory is not None for s in scenes) else ()
     return (*cfg.eval.baselines, *human)
 
 
@@ -78,13 +68,13 @@ def baseline_scores(cfg: SuperADConfig, cache: OpenCache, split: str) -> dict[st
                 out[method] = json.loads(path.read_text())
                 continue
             result = run_baseline(
-                AGENTS[method],
+                method,
                 cache.scoring_scenes(split),
                 workers=cfg.eval.workers,
                 human_filter=cfg.eval.human_filter,
                 split=None,
             )
-            out[method] = result_metrics(result)
+            out[method] = result.headline()
             tmp = path.with_suffix(".tmp")
             tmp.write_text(json.dumps(out[method], indent=2, sort_keys=True))
             tmp.replace(path)

@@ -18,9 +18,11 @@ from superad.config import ConfigError, known_profiles, known_variants
 from superad.config.dataclass_tree import from_tree
 from superad.config.loading import read_yaml_mapping
 from superad.config.schema import EVAL_SPLITS
+from superad_eval import DEFAULT_METRICS
 
-#: Metric names the NAVSIM protocol reports per split (``<split>/<METRIC>`` in a training result).
-KNOWN_METRICS = ("NC", "DAC", "DDC", "TLC", "EP", "TTC", "LK", "HC", "EC", "C", "PDMS", "EPDMS")
+#: Metric names the NAVSIM protocol reports per split (``<split>/<METRIC>`` in a training result): every
+#: column of superad-eval's metric table, both protocols.
+KNOWN_METRICS = DEFAULT_METRICS.all_columns()
 
 _STUDY_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]*$")
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from superad_eval.agents import Agent, PredictionsAgent, agent_names, make_agent, register_agent
 from superad_eval.config import PDMClosedConfig, Protocol, ScorerConfig, SimulatorConfig, VehicleParameters
 from superad_eval.evaluate import (
     EvaluationResult,
@@ -18,6 +19,7 @@ from superad_eval.io import (
     save_predictions,
     save_scoring_scenes,
 )
+from superad_eval.metric_set import DEFAULT_METRICS, Metric, MetricSet, ProposalContext, Role, Stage
 from superad_eval.results import ResultsTable
 from superad_eval.scene_evaluator import SceneEvaluator, SceneScore
 from superad_eval.types import MapLayer, MapPolygon, ScoringScene, Trajectory
@@ -25,6 +27,17 @@ from superad_eval.types import MapLayer, MapPolygon, ScoringScene, Trajectory
 __version__ = "0.1.0"
 
 __all__ = [
+    "Agent",
+    "PredictionsAgent",
+    "agent_names",
+    "make_agent",
+    "register_agent",
+    "DEFAULT_METRICS",
+    "Metric",
+    "MetricSet",
+    "ProposalContext",
+    "Role",
+    "Stage",
     "EvaluationResult",
     "PDMClosedConfig",
     "Protocol",

@@ -1,21 +1,23 @@
 """`superad-eval`: score a predictions file or a baseline agent on a scenes cache; write demo scenes.
 
     superad-eval score --scenes DIR --predictions FILE --split navtest --out results.csv
-    superad-eval baseline --agent pdm-closed --scenes DIR --out results.csv
+    superad-eval baseline --agent pdm_closed --scenes DIR --out results.csv [--import MODULE]
     superad-eval demo-scenes --out DIR [--num 16 --seed 0]
 
 `--scenes DIR` reads every scoring-scene file in DIR/scoring/ (or DIR itself). The per-scene table
 (every sub-metric and the score) goes to --out (CSV, or Markdown if it ends in .md); the aggregate
-table is printed and, with --summary FILE, written too.
+table is printed and, with --summary FILE, written too. `--agent` takes a registered agent name
+(`superad_eval.agents`); `--import MODULE` imports a module first so that the agents it registers exist.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import sys
 from pathlib import Path
 
-from superad_eval.agents import AGENTS
+from superad_eval.agents import agent_names
 from superad_eval.config import Protocol
 from superad_eval.evaluate import EvaluationResult, run_baseline, score_scenes
 from superad_eval.handbuilt import demo_scenes
@@ -61,6 +63,13 @@ def _report(result: EvaluationResult, args: argparse.Namespace) -> None:
     )
 
 
+def _import_agents(module: str) -> None:
+    try:
+        importlib.import_module(module)
+    except ImportError as exc:
+        raise ValueError(f"--import {module}: {exc}") from exc
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `superad-eval` console script; returns the exit status."""
     parser = argparse.ArgumentParser(prog="superad-eval", description=__doc__.split("\n")[0])
@@ -72,7 +81,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     p_base = sub.add_parser("baseline", help="score a baseline agent")
     _common(p_base)
-    p_base.add_argument("--agent", required=True, choices=AGENTS)
+    p_base.add_argument(
+        "--agent",
+        required=True,
+        help=f"registered agent name ({', '.join(agent_names())}, or one --import adds)",
+    )
+    p_base.add_argument(
+        "--import",
+        dest="imports",
+        action="append",
+        default=[],
+        metavar="MODULE",
+        help="import this module first (it registers more agents); repeatable",
+    )
     p_demo = sub.add_parser("demo-scenes", help="write hand-built demo scenes as a scenes cache")
     p_demo.add_argument("--out", required=True, type=Path, help="cache folder; files go to OUT/scoring/")
     p_demo.add_argument("--num", type=int, default=16, help="number of scenes")
@@ -86,6 +107,8 @@ def main(argv: list[str] | None = None) -> int:
             save_scoring_scenes(path, scenes)
             sys.stdout.write(f"wrote {len(scenes)} scenes to {path}\n")
             return 0
+        for module in getattr(args, "imports", ()):
+            _import_agents(module)
         scenes = load_scoring_dir(args.scenes)
         common = dict(
             protocol=args.protocol,

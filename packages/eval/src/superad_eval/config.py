@@ -5,6 +5,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from superad_eval.metric_set import MetricSet
 
 
 def _as_mode(value: object, name: str) -> EvalMode:
@@ -102,24 +106,18 @@ class SimulatorConfig:
         object.__setattr__(self, "mode", _as_mode(self.mode, "SimulatorConfig.mode"))
 
 
+def _default_metric_set() -> MetricSet:
+    # Imported on use: the metric table binds the metric functions, and those take a ScorerConfig.
+    from superad_eval.metric_set import DEFAULT_METRICS
+
+    return DEFAULT_METRICS
+
+
 @dataclass(frozen=True)
 class ScorerConfig:
-    """`PDMScorerConfig` defaults plus the hard-coded thresholds of NAVSIM's scorer."""
+    """`PDMScorerConfig` defaults plus the hard-coded thresholds of NAVSIM's scorer (the metric weights are
+    rows of `metric_set`)."""
 
-    progress_weight: float = 5.0
-    """EP weight."""
-    ttc_weight: float = 5.0
-    """TTC weight."""
-    lane_keeping_weight: float = 2.0
-    """LK weight (v2)."""
-    history_comfort_weight: float = 2.0
-    """HC weight (v2)."""
-    two_frame_extended_comfort_weight: float = 2.0
-    """EC weight (v2)."""
-    comfort_weight: float = 2.0
-    """C weight (v1)."""
-    driving_direction_weight_v1: float = 0.0
-    """DDC weight in v1 (reported only)."""
     driving_direction_horizon: float = 1.0
     """DDC window, s (divided by dt: 10 steps, summing 11 entries)."""
     driving_direction_compliance_threshold: float = 2.0
@@ -155,6 +153,8 @@ class ScorerConfig:
     mode: EvalMode = EvalMode.NAVSIM
     """Scorer and PDM-Closed code path: NAVSIM (nuPlan's unclipped relative-angle arccos, NAVSIM's
     PDM-Closed details) or SPEC. The velocity fit follows `simulator.mode`; `for_mode` sets both."""
+    metric_set: MetricSet = field(default_factory=_default_metric_set)
+    """The metrics scored, their roles and weights (`superad_eval.metric_set.DEFAULT_METRICS`: NAVSIM's)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mode", _as_mode(self.mode, "ScorerConfig.mode"))
@@ -207,3 +207,17 @@ class PDMClosedConfig:
     """Trajectory length at 0.1 s (5 s); the first 41 poses are scored."""
     lookahead: float = 150.0
     """How far along the path the leading object is searched, m."""
+
+
+@dataclass(frozen=True)
+class EvaluationSettings:
+    """How to score: protocol, filter and the scorer / planner constants."""
+
+    protocol: Protocol = Protocol.EPDMS
+    """EPDMS (v2) or PDMS (v1)."""
+    human_filter: bool = True
+    """Apply NAVSIM's v2 human filter on stage-1 scenes."""
+    scorer: ScorerConfig = field(default_factory=ScorerConfig)
+    """Scorer, simulator and vehicle constants."""
+    pdm_closed: PDMClosedConfig = field(default_factory=PDMClosedConfig)
+    """EP reference planner constants."""

@@ -18,12 +18,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from superad_eval.agents import AGENTS, agent_trajectory
+from superad_eval.agents import Agent, make_agent
 from superad_eval.comfort import extended_comfort
-from superad_eval.config import PDMClosedConfig, Protocol, ScorerConfig
-from superad_eval.results import V1_COLUMNS, V2_COLUMNS, ResultsTable, stack_rows
+from superad_eval.config import EvaluationSettings, Protocol, ScorerConfig
+from superad_eval.metric_set import DEFAULT_METRICS, MetricSet, Stage
+from superad_eval.results import ResultsTable, stack_rows
 from superad_eval.scene_evaluator import SceneEvaluator, SceneScore, evaluate_batch, plan_pdm_closed_batch
-from superad_eval.scorer import weighted_v1, weighted_v2
 from superad_eval.types import ScoringScene, Trajectory
 
 #: Splits scored with the two-stage pseudo-closed-loop aggregation.
@@ -32,20 +32,6 @@ TWO_STAGE_SPLITS = frozenset({"navhard", "navhard_two_stage", "navsafe_two_stage
 BATCH_SCENES = 32
 #: Largest frame gap NAVSIM pairs for one-stage EC, s.
 EC_MAX_GAP = 0.55
-
-
-@dataclass(frozen=True)
-class EvaluationSettings:
-    """How to score: protocol, filter and the scorer / planner constants."""
-
-    protocol: Protocol = Protocol.EPDMS
-    """EPDMS (v2) or PDMS (v1)."""
-    human_filter: bool = True
-    """Apply NAVSIM's v2 human filter on stage-1 scenes."""
-    scorer: ScorerConfig = field(default_factory=ScorerConfig)
-    """Scorer, simulator and vehicle constants."""
-    pdm_closed: PDMClosedConfig = field(default_factory=PDMClosedConfig)
-    """EP reference planner constants."""
 
 
 @dataclass(frozen=True)
@@ -61,7 +47,7 @@ class TokenResult:
     stage: int
     """1 or 2."""
     metrics: dict[str, float]
-    """Sub-metrics (after the human filter); v2 includes 'ec' (NaN when unpaired)."""
+    """Sub-metrics (after the human filter) keyed by metric key; v2 includes 'ec' (NaN when unpaired)."""
     score: float
     """EPDMS (v2) or PDMS (v1) of the token."""
     raw: SceneScore = field(repr=False)
@@ -77,11 +63,13 @@ class EvaluationResult:
     tokens: dict[str, TokenResult]
     """Per-token results, in scoring order."""
     aggregate: dict[str, float]
-    """Headline figures: each paper column (lower-case keys) and 'score'."""
+    """Headline figures: the mean of each table metric (by metric key, e.g. 'nc'), 'score' and 'count'."""
     by_scenario: dict[str, dict[str, float]]
     """The same aggregate per scenario type (one-stage: over tokens; two-stage: over groups)."""
     two_stage: dict[str, dict[str, float]] | None = None
     """Two-stage only: 'stage_one', 'stage_two' and 'combined' rows."""
+    metric_set: MetricSet = DEFAULT_METRICS
+    """The metrics scored (their keys and columns name the aggregates and table columns)."""
 
     @property
     def score(self) -> float:
@@ -89,16 +77,21 @@ class EvaluationResult:
         return self.aggregate["score"]
 
     def columns(self) -> tuple[str, ...]:
-        """The paper's columns for this protocol."""
-        return V1_COLUMNS if self.protocol == Protocol.PDMS else V2_COLUMNS
+        """The paper's columns for this protocol, the score's last (e.g. ``("NC", ..., "EC", "EPDMS")``)."""
+        return self.metric_set.columns(self.protocol)
 
-    def _keys(self) -> list[str]:
-        return [c.lower() for c in self.columns()[:-1]]
+    def headline(self) -> dict[str, float]:
+        """The aggregate under the column names, e.g. ``{"NC": 0.97, ..., "EPDMS": 0.71}``."""
+        out = {
+            m.column: float(self.aggregate.get(m.key, math.nan)) for m in self.metric_set.table(self.protocol)
+        }
+        out[self.columns()[-1]] = float(self.score)
+        return out
 
     def per_scene_table(self) -> ResultsTable:
         """One row per token: token, log, scenario, stage, every sub-metric and the score."""
         cols = ("token", "log_name", "scenario_type", "stage") + self.columns()
-        keys = self._keys()
+        table = self.metric_set.table(self.protocol)
         rows = []
         for r in self.tokens.values():
             row: dict[str, object] = {
@@ -107,7 +100,7 @@ class EvaluationResult:
                 "scenario_type": r.scenario_type,
                 "stage": r.stage,
             }
-            row.update({c.upper(): r.metrics.get(c, math.nan) for c in keys})
+            row.update({m.column: r.metrics.get(m.key, math.nan) for m in table})
             row[self.columns()[-1]] = r.score
             rows.append(row)
         return stack_rows(cols, rows)  # type: ignore[arg-type]
@@ -115,11 +108,11 @@ class EvaluationResult:
     def summary_table(self) -> ResultsTable:
         """Aggregate rows: 'all', two-stage rows if any, then one per scenario type."""
         cols = ("subset", "count") + self.columns()
-        keys = self._keys()
+        table = self.metric_set.table(self.protocol)
 
         def row(name: str, agg: Mapping[str, float]) -> dict[str, object]:
             d: dict[str, object] = {"subset": name, "count": int(agg.get("count", math.nan))}
-            d.update({c.upper(): agg.get(c, math.nan) for c in keys})
+            d.update({m.column: agg.get(m.key, math.nan) for m in table})
             d[self.columns()[-1]] = agg["score"]
             return d
 
@@ -135,18 +128,33 @@ class EvaluationResult:
 
 
 def _score_job(
-    args: tuple[list[tuple[ScoringScene, Trajectory | None]], str | None, EvaluationSettings],
+    args: tuple[list[tuple[ScoringScene, Trajectory | None]], Agent | None, EvaluationSettings],
 ) -> list[SceneScore]:
+    """Score one chunk: each job's trajectory, or where it is None the agent's plan."""
     jobs, agent, settings = args
     evs = [
         SceneEvaluator(scene, settings.protocol, settings.human_filter, settings.scorer, settings.pdm_closed)
         for scene, _ in jobs
     ]
     plan_pdm_closed_batch(evs)
-    trajs = [
-        traj if traj is not None else agent_trajectory(agent or "", ev) for ev, (_, traj) in zip(evs, jobs)
-    ]
+    trajs = []
+    for ev, (_, traj) in zip(evs, jobs):
+        if traj is None:
+            if agent is None:
+                raise ValueError(f"scene {ev.scene.token!r}: no trajectory and no agent to plan one")
+            traj = _agent_plan(agent, ev)
+        trajs.append(traj)
     return evaluate_batch(evs, trajs)
+
+
+def _agent_plan(agent: Agent, evaluator: SceneEvaluator) -> Trajectory:
+    traj = agent.plan_scored(evaluator)
+    if not isinstance(traj, Trajectory):
+        raise TypeError(
+            f"agent {agent.name!r} returned {type(traj).__name__} for scene {evaluator.scene.token!r}, "
+            "not a Trajectory"
+        )
+    return traj
 
 
 class _Progress:
@@ -204,7 +212,7 @@ def _remember_references(
 
 def _run_jobs(
     jobs: list[tuple[ScoringScene, Trajectory | None]],
-    agent: str | None,
+    agent: Agent | None,
     settings: EvaluationSettings,
     workers: int,
     progress: bool,
@@ -218,7 +226,7 @@ def _run_jobs(
 
 def _score_all(
     jobs: list[tuple[ScoringScene, Trajectory | None]],
-    agent: str | None,
+    agent: Agent | None,
     settings: EvaluationSettings,
     workers: int,
     progress: bool,
@@ -247,12 +255,13 @@ def _score_all(
 # Aggregation
 
 
-def _token_score(metrics: Mapping[str, float], ec: float, settings: EvaluationSettings) -> float:
-    cfg = settings.scorer
-    if settings.protocol == Protocol.PDMS:
-        return float(metrics["nc"] * metrics["dac"] * weighted_v1(metrics, cfg))
-    mult = metrics["nc"] * metrics["dac"] * metrics["ddc"] * metrics["tlc"]
-    return float(mult * weighted_v2(metrics, cfg, ec))
+def _token_score(metrics: Mapping[str, float], settings: EvaluationSettings) -> float:
+    return float(settings.scorer.metric_set.score(metrics, settings.protocol))
+
+
+def _table_keys(settings: EvaluationSettings) -> list[str]:
+    """Keys aggregated over tokens / groups: the table metrics and 'score'."""
+    return [m.key for m in settings.scorer.metric_set.table(settings.protocol)] + ["score"]
 
 
 def _ec(now: SceneScore, prev: SceneScore, gap: float, settings: EvaluationSettings) -> float:
@@ -284,7 +293,7 @@ def _one_stage(
 ) -> dict[str, TokenResult]:
     by_token = {s.token: s for s in scores}
     ec: dict[str, float] = {t: math.nan for t in by_token}
-    if settings.protocol == Protocol.EPDMS:
+    if settings.scorer.metric_set.stage_row(settings.protocol, Stage.FRAME_PAIR) is not None:
         logs: dict[str, list[str]] = defaultdict(list)
         for t in by_token:
             if scenes[t].stage == 1:
@@ -305,15 +314,14 @@ def _finalise(
     ec: Mapping[str, float],
     settings: EvaluationSettings,
 ) -> dict[str, TokenResult]:
+    pair = settings.scorer.metric_set.stage_row(settings.protocol, Stage.FRAME_PAIR)
     out = {}
     for t, s in by_token.items():
         m = dict(s.metrics)
-        if settings.protocol == Protocol.EPDMS:
-            m["ec"] = ec[t]
+        if pair is not None:
+            m[pair.key] = ec[t]
         sc = scenes[t]
-        out[t] = TokenResult(
-            t, sc.log_name, sc.scenario_type, sc.stage, m, _token_score(m, ec[t], settings), s
-        )
+        out[t] = TokenResult(t, sc.log_name, sc.scenario_type, sc.stage, m, _token_score(m, settings), s)
     return out
 
 
@@ -391,7 +399,7 @@ def _two_stage(
             "two-stage aggregation: no scored stage-1 token has scored stage-2 scenes following it"
         )
     ec: dict[str, float] = {t: math.nan for t in by_token}
-    v2 = settings.protocol == Protocol.EPDMS
+    has_ec = settings.scorer.metric_set.stage_row(settings.protocol, Stage.FRAME_PAIR) is not None
 
     def pair_ec(now: str, prev: str) -> None:
         gap = scenes[now].timestamp_s - scenes[prev].timestamp_s
@@ -399,7 +407,7 @@ def _two_stage(
             raise ValueError(
                 f"two-stage EC: tokens {now!r} and {prev!r} are {gap:.3f} s apart, not in (0, 0.55)"
             )
-        ec[now] = ec[prev] = _ec(by_token[now], by_token[prev], gap, settings) if v2 else math.nan
+        ec[now] = ec[prev] = _ec(by_token[now], by_token[prev], gap, settings) if has_ec else math.nan
 
     for g in groups:
         if g.prev:
@@ -407,7 +415,7 @@ def _two_stage(
         for now, prev in g.pairs:
             pair_ec(now, prev)
     tokens = _finalise(scenes, by_token, ec, settings)
-    keys = [c.lower() for c in (V2_COLUMNS if v2 else V1_COLUMNS)[:-1]] + ["score"]
+    keys = _table_keys(settings)
 
     def vec(t: str) -> dict[str, float]:
         return {**tokens[t].metrics, "score": tokens[t].score}
@@ -447,11 +455,11 @@ def _aggregate(
     settings: EvaluationSettings,
     two_stage: bool,
 ) -> EvaluationResult:
-    v2 = settings.protocol == Protocol.EPDMS
-    keys = [c.lower() for c in (V2_COLUMNS if v2 else V1_COLUMNS)[:-1]] + ["score"]
+    keys = _table_keys(settings)
+    metric_set = settings.scorer.metric_set
     if two_stage:
         tokens, summary, by_type = _two_stage(scenes, scores, settings)
-        return EvaluationResult(settings.protocol, tokens, summary["combined"], by_type, summary)
+        return EvaluationResult(settings.protocol, tokens, summary["combined"], by_type, summary, metric_set)
     tokens = _one_stage(scenes, scores, settings)
     rows = [{**r.metrics, "score": r.score} for r in tokens.values()]
     by_type: dict[str, list[dict[str, float]]] = defaultdict(list)
@@ -462,6 +470,7 @@ def _aggregate(
         tokens,
         _mean_rows(rows, keys),
         {k: _mean_rows(v, keys) for k, v in by_type.items()},
+        metric_set=metric_set,
     )
 
 
@@ -541,7 +550,7 @@ def score_scenes(
 
 
 def run_baseline(
-    agent: str,
+    agent: str | Agent,
     scenes: Mapping[str, ScoringScene],
     *,
     protocol: Protocol | str = Protocol.EPDMS,
@@ -551,10 +560,13 @@ def run_baseline(
     config: ScorerConfig | None = None,
     progress: bool = False,
 ) -> EvaluationResult:
-    """Score a baseline agent ('constant-velocity', 'human', 'pdm-closed') on every scene."""
-    if agent not in AGENTS:
-        raise ValueError(f"unknown agent {agent!r}; choose one of {list(AGENTS)}")
+    """Score an agent on every scene: a registered name (`agents.agent_names()`: built in
+    'constant_velocity', 'human', 'pdm_closed'; ValueError listing them for another) or an `Agent`."""
     settings = EvaluationSettings(Protocol(protocol), human_filter, config or ScorerConfig())
+    if isinstance(agent, str):
+        agent = make_agent(agent, settings)
+    elif not isinstance(agent, Agent):
+        raise TypeError(f"run_baseline: agent must be a name or an Agent, got {type(agent).__name__}")
     jobs: list[tuple[ScoringScene, Trajectory | None]] = [(s, None) for s in scenes.values()]
     scores = _run_jobs(jobs, agent, settings, workers, progress)
     return _aggregate(scenes, scores, settings, _is_two_stage(split, scenes, list(scenes)))

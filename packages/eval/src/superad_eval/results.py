@@ -9,10 +9,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-#: Paper column order (upper-case headers) for each protocol's summary.
-V2_COLUMNS = ("NC", "DAC", "DDC", "TLC", "EP", "TTC", "LK", "HC", "EC", "EPDMS")
-V1_COLUMNS = ("NC", "DAC", "EP", "TTC", "C", "PDMS")
-
 Cell = str | float | int
 
 

@@ -16,12 +16,11 @@ import numpy as np
 from superad_eval.config import PDMClosedConfig, Protocol, ScorerConfig
 from superad_eval.geometry import global_to_relative, relative_to_global
 from superad_eval.interpolation import interpolate_history, reference_from_trajectory
+from superad_eval.metric_set import Stage
 from superad_eval.observation import ScoringObservation, log_replay_observation
 from superad_eval.pdm_closed import pdm_closed_candidates, pdm_closed_reference, select_proposal
 from superad_eval.scene_map import SceneMap
 from superad_eval.scorer import (
-    V1_METRICS,
-    V2_METRICS,
     apply_human_filter,
     complete_metrics,
     padded_history_comfort,
@@ -38,7 +37,8 @@ class SceneScore:
     token: str
     """Scene token."""
     metrics: dict[str, float]
-    """Sub-metrics after the human filter (v2: nc dac ddc tlc ep ttc lk hc; v1: nc dac ep ttc c ddc)."""
+    """Sub-metrics after the human filter, keyed by `MetricSet.scene_keys` (built in, v2: nc dac ddc tlc ep
+    ttc lk hc; v1: nc dac ep ttc c ddc)."""
     raw_metrics: dict[str, float]
     """The same before the human filter."""
     human_metrics: dict[str, float] | None
@@ -54,7 +54,12 @@ class SceneScore:
 
 
 class SceneEvaluator:
-    """Scores trajectories on one scene under one protocol."""
+    """Scores trajectories on one scene under one protocol.
+
+    The PDM-Closed reference and the human's metrics are computed on first use, or handed in by the
+    batch functions below (`set_pdm_closed_poses`, and the human scored inside the first batch), so
+    that many scenes share one simulation batch.
+    """
 
     def __init__(
         self,
@@ -69,6 +74,8 @@ class SceneEvaluator:
         self.human_filter = human_filter
         self.cfg = config or ScorerConfig()
         self.pdm_cfg = pdm_config or PDMClosedConfig()
+        self._pdm_closed_poses: np.ndarray | None = None
+        self._human_metrics: dict[str, float] | None = None
 
     @cached_property
     def scene_map(self) -> SceneMap:
@@ -94,13 +101,27 @@ class SceneEvaluator:
         """Whether the scene carries a precomputed PDM-Closed reference usable for this protocol."""
         return self.scene.pdm_reference is not None and self.protocol == Protocol.EPDMS
 
-    @cached_property
+    def needs_pdm_planning(self) -> bool:
+        """Whether PDM-Closed still has to be planned for this evaluator (no stored or given reference)."""
+        return self._pdm_closed_poses is None and not self.has_stored_reference()
+
+    def set_pdm_closed_poses(self, poses: np.ndarray) -> None:
+        """Adopt a PDM-Closed reference planned elsewhere (`plan_pdm_closed_batch`): global poses (51, 3)."""
+        if not self.needs_pdm_planning():
+            raise ValueError(f"scene {self.scene.token!r}: the PDM-Closed reference is already known")
+        self._pdm_closed_poses = np.asarray(poses, dtype=np.float64)
+
+    @property
     def pdm_closed_poses(self) -> np.ndarray:
         """PDM-Closed's trajectory: global rear-axle poses (51, 3) at 0.1 s from t = 0 (the scene's stored
-        `pdm_reference` when present and scoring EPDMS)."""
+        `pdm_reference` when present and scoring EPDMS; planned here on first use otherwise)."""
         if self.has_stored_reference():
             return self.scene.pdm_reference
-        return pdm_closed_reference(self.scene, self.scene_map, self.cfg, self.protocol, self.pdm_cfg)
+        if self._pdm_closed_poses is None:
+            self._pdm_closed_poses = pdm_closed_reference(
+                self.scene, self.scene_map, self.cfg, self.protocol, self.pdm_cfg
+            )
+        return self._pdm_closed_poses
 
     def pdm_closed_trajectory(self) -> Trajectory:
         """PDM-Closed's plan as a submitted 8-pose trajectory (poses at 0.5 .. 4.0 s, ego frame)."""
@@ -112,7 +133,7 @@ class SceneEvaluator:
         return simulate(references, self.scene.ego_state, self.cfg.simulator, self.cfg.vehicle)
 
     def _names(self) -> tuple[str, ...]:
-        return V1_METRICS if self.protocol == Protocol.PDMS else V2_METRICS[:-1]
+        return self.cfg.metric_set.scene_keys(self.protocol)
 
     def _human_reference(self) -> np.ndarray:
         if self.scene.human_trajectory is None:
@@ -126,12 +147,14 @@ class SceneEvaluator:
         m = complete_metrics(one, self.cfg, self.protocol, hc=None)
         return {k: float(m[k][0]) for k in self._names()}
 
-    @cached_property
+    @property
     def human_metrics(self) -> dict[str, float]:
         """The human trajectory scored alone (single proposal, no history), as the filter needs."""
-        states = self._simulate(self._human_reference()[None])
-        raw = proposal_metrics(states, self.scene_map, self.observation, self.cfg, self.protocol)
-        return self._human_from(states, raw)
+        if self._human_metrics is None:
+            states = self._simulate(self._human_reference()[None])
+            raw = proposal_metrics(states, self.scene_map, self.observation, self.cfg, self.protocol)
+            self._human_metrics = self._human_from(states, raw)
+        return self._human_metrics
 
     def _needs_human(self) -> bool:
         return self.human_filter and self.protocol == Protocol.EPDMS and not self.scene.synthetic
@@ -146,7 +169,7 @@ class SceneEvaluator:
         sim = self.cfg.simulator
         n = sim.num_steps
         refs = [self.pdm_closed_poses[: n + 1], reference_from_trajectory(self.scene, trajectory, n, sim.dt)]
-        if self._needs_human() and "human_metrics" not in self.__dict__:
+        if self._needs_human() and self._human_metrics is None:
             refs.append(self._human_reference())
         return np.stack(refs)
 
@@ -163,10 +186,10 @@ class SceneEvaluator:
         """
         raw_all = proposal_metrics(states, self.scene_map, self.observation, self.cfg, self.protocol)
         if len(states) == 3:
-            self.__dict__["human_metrics"] = self._human_from(states, raw_all)
+            self._human_metrics = self._human_from(states, raw_all)
         pair = {k: v[:2] for k, v in raw_all.items()}
         hc = None
-        if self.protocol == Protocol.EPDMS:
+        if self.cfg.metric_set.stage_row(self.protocol, Stage.HISTORY) is not None:
             # Only the prediction's HC is reported; PDM-Closed's does not enter EP.
             hc = np.ones(2)
             hc[1] = padded_history_comfort(states[1:2], self.history, self.cfg)[0]
@@ -176,7 +199,7 @@ class SceneEvaluator:
         metrics = raw
         if self._needs_human():
             human = self.human_metrics
-            metrics = apply_human_filter(raw, human)
+            metrics = apply_human_filter(raw, human, self.cfg.metric_set.human_filtered(self.protocol))
         endpoint = relative_to_global(self.scene.ego_state[:3], trajectory.poses[-1])[:2]
         return SceneScore(
             token=self.scene.token,
@@ -192,9 +215,7 @@ class SceneEvaluator:
 
 def plan_pdm_closed_batch(evaluators: Sequence[SceneEvaluator]) -> None:
     """Plan PDM-Closed for every evaluator that lacks it, simulating all their proposals in one batch."""
-    todo = [
-        ev for ev in evaluators if "pdm_closed_poses" not in ev.__dict__ and not ev.has_stored_reference()
-    ]
+    todo = [ev for ev in evaluators if ev.needs_pdm_planning()]
     if not todo:
         return
     cands = [pdm_closed_candidates(ev.scene, ev.scene_map, ev.cfg, ev.pdm_cfg) for ev in todo]
@@ -206,7 +227,7 @@ def plan_pdm_closed_batch(evaluators: Sequence[SceneEvaluator]) -> None:
         todo[0].cfg.vehicle,
     )
     for ev, cand, st in zip(todo, cands, states):
-        ev.__dict__["pdm_closed_poses"] = select_proposal(cand, st, ev.scene_map, ev.cfg, ev.protocol)
+        ev.set_pdm_closed_poses(select_proposal(cand, st, ev.scene_map, ev.cfg, ev.protocol))
 
 
 def evaluate_batch(
