@@ -12,7 +12,7 @@ PYTEST_WORKERS ?= 2
 STAMP      := $(VENV)/.superad-installed
 PYPROJECTS := pyproject.toml $(wildcard packages/*/pyproject.toml)
 LOCAL_PKGS := -e . -e ./packages/eval -e ./packages/scenes -e ./packages/losses \
-              -e ./packages/perception -e ./packages/planning
+              -e ./packages/perception -e ./packages/planning -e ./packages/navsim
 
 .PHONY: help setup test test-slow lint format bench scenes train evaluate ablation-unc \
         ablation-lane sweep-lambda mlflow-ui dashboard clean

@@ -17,8 +17,10 @@ ALLOWED_IMPORTS: dict[str, frozenset[str]] = {
     "superad_losses": frozenset({"torch", "numpy", "scipy"}),
     "superad_perception": frozenset({"torch", "numpy"}),
     "superad_planning": frozenset({"torch", "numpy", "cv2"}),
+    "superad_navsim": frozenset({"numpy", "cv2", "shapely", "superad_eval"}),
 }
 _LOCAL = {"superad_eval", "superad_scenes", "superad_losses", "superad_perception", "superad_planning"}
+_LOCAL |= {"superad_navsim"}
 ALLOWED_IMPORTS["superad"] = frozenset(
     _LOCAL
     | {"torch", "numpy", "scipy", "shapely", "cv2", "lightning", "optuna", "optuna_integration", "mlflow"}
@@ -33,6 +35,7 @@ SOURCE_DIRS: dict[str, str] = {
     "superad_losses": "packages/losses/src/superad_losses",
     "superad_perception": "packages/perception/src/superad_perception",
     "superad_planning": "packages/planning/src/superad_planning",
+    "superad_navsim": "packages/navsim/src/superad_navsim",
 }
 
 #: Import name -> distribution name, where they differ; used to check declared dependencies.
