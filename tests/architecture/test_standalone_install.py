@@ -40,7 +40,7 @@ def test_navsim_installs_with_eval_only_without_torch(tmp_path: Path, repo_root:
         [str(python), "-m", "pip", "install", "-q", *pkgs], check=True, capture_output=True, text=True
     )
     probe = (
-        "import importlib.util, superad_navsim\n"
+        "import importlib.util, superad_navsim, superad_navsim.cli\n"
         "for mod in ('torch', 'navsim', 'nuplan'):\n"
         "    assert importlib.util.find_spec(mod) is None, mod + ' was installed alongside superad-navsim'\n"
         "print(superad_navsim.__version__)\n"
