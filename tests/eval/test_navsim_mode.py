@@ -11,10 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from superad_eval.config import EvalMode, ScorerConfig, SimulatorConfig
+from superad_eval.config import EvalMode, PDMClosedConfig, ScorerConfig, SimulatorConfig
 from superad_eval.geometry import relative_angle
 from superad_eval.handbuilt import ObjectSpec, straight_road_scene, transform_scene
 from superad_eval.observation import log_replay_observation
+from superad_eval.pdm_closed import pdm_closed_candidates, pdm_closed_reference
+from superad_eval.pdm_navsim import VertexPath, navsim_forecast, vertex_headings
 from superad_eval.scene_map import SceneMap
 from superad_eval.scorer import proposal_metrics
 from superad_eval.simulation import fit_profiles
@@ -158,3 +160,123 @@ def test_ttc_ignores_an_aligned_agent_in_navsim_mode_only() -> None:
 def test_mode_rejects_unknown_value() -> None:
     with pytest.raises(ValueError, match="ScorerConfig.mode is 'exact'"):
         ScorerConfig(mode="exact")  # type: ignore[arg-type]
+
+
+# ---------------------------------------------------------------- PDM-Closed (NAVSIM's metric caching)
+
+PDM = PDMClosedConfig()
+VEH = ScorerConfig().vehicle
+
+
+def _rollouts(scene, mode: EvalMode = EvalMode.NAVSIM) -> np.ndarray:
+    return pdm_closed_candidates(scene, SceneMap(scene), ScorerConfig.for_mode(mode), PDM).proposals
+
+
+def _idm_reference(v0: float, target: float, leader_at, steps: int = 50) -> tuple[np.ndarray, np.ndarray]:
+    """NAVSIM's IDM recurrence on the straight road, written out: path arc length s (the road starts at
+    x = -60), explicit Euler, the leader refreshed on even steps from the previous step's state (step 1
+    keeps the zero entry), `leader_at(s_prev)` giving (progress, speed, rear length)."""
+    s, v = [60.0], [v0]
+    lead = (0.0, 0.0, 0.0)
+    for t in range(1, steps + 1):
+        if t % 2 == 0:
+            lead = leader_at(s[-1])
+        s_star = PDM.min_gap + v[-1] * PDM.headway_time + v[-1] * (v[-1] - lead[1]) / (2 * np.sqrt(4.5))
+        gap = max(lead[0] - s[-1] - lead[2], PDM.min_gap)
+        acc = PDM.accel_max * (1 - (v[-1] / target) ** 10 - (s_star / gap) ** 2)
+        acc = min(max(acc, -PDM.decel_max), PDM.accel_max)
+        s.append(s[-1] + 0.1 * v[-1])
+        v.append(v[-1] + 0.1 * acc)
+    return np.array(s), np.array(v)
+
+
+def _free(s_prev: float) -> tuple[float, float, float]:
+    return (360.0, 0.0, VEH.half_length)  # path end, the ego half length as rear length
+
+
+def test_navsim_idm_free_road_matches_the_written_out_recurrence() -> None:
+    props = _rollouts(straight_road_scene(ego_speed=10.0))
+    for f, frac in enumerate(PDM.speed_limit_fractions):
+        s, _ = _idm_reference(10.0, 15.0 * frac, _free)
+        np.testing.assert_allclose(props[f, :, 0], s - 60.0, atol=1e-9)
+    # Step 1 brakes at the limit for the zero-initialised leader: v1 = 9.7, so x2 = 1.0 + 0.97.
+    np.testing.assert_allclose(props[:, 1, 0], 1.0, atol=1e-12)
+    np.testing.assert_allclose(props[:, 2, 0], 1.97, atol=1e-12)
+    spec = _rollouts(straight_road_scene(ego_speed=10.0), EvalMode.SPEC)
+    assert spec[4, 2, 0] > 2.0  # no phantom leader in the spec's planner: the 15 m/s one speeds up
+
+
+def test_navsim_idm_does_not_clip_the_speed_at_zero() -> None:
+    # A reversing ego (-0.5 m/s): NAVSIM integrates its signed speed, the spec clips it to 0.
+    ego = np.array([0.0, 0.0, 0.0, -0.5, 0.0, 0.0, 0.0])
+    nav = _rollouts(straight_road_scene(ego_state=ego))
+    spec = _rollouts(straight_road_scene(ego_state=ego), EvalMode.SPEC)
+    np.testing.assert_allclose(nav[:, 1, 0], -0.05, atol=1e-12)
+    assert np.all(np.diff(spec[:, :, 0], axis=1) >= -1e-12)
+
+
+def test_navsim_leader_gap_is_the_footprint_distance_on_even_steps() -> None:
+    car = ObjectSpec("car", "vehicle", 40.0, 0.0)  # parked, rear bumper at x = 37.75
+    props = _rollouts(straight_road_scene(ego_speed=10.0, objects=[car]))
+
+    def leader(s_prev: float) -> tuple[float, float, float]:
+        front = s_prev - 60.0 + VEH.front_length
+        return (s_prev + max(37.75 - front, 0.0), 0.0, 0.0)
+
+    s, _ = _idm_reference(10.0, 3.0, leader)
+    np.testing.assert_allclose(props[0, :, 0], s - 60.0, atol=1e-9)
+
+
+def test_navsim_leader_search_ends_at_v_max_times_five_seconds() -> None:
+    # 15 m/s * 5 s = 75 m of corridor from the ego: a parked car at 90 m is not searched.
+    far = straight_road_scene(ego_speed=10.0, objects=[ObjectSpec("car", "vehicle", 90.0, 0.0)])
+    free = _rollouts(straight_road_scene(ego_speed=10.0))
+    np.testing.assert_array_equal(_rollouts(far), free)
+    spec_far = _rollouts(far, EvalMode.SPEC)
+    spec_free = _rollouts(straight_road_scene(ego_speed=10.0), EvalMode.SPEC)
+    assert np.abs(spec_far - spec_free).max() > 0.1  # the spec's 150 m look-ahead brakes for it
+
+
+def test_navsim_forecast_holds_moves_along_heading_filters_and_drops_t0_overlaps() -> None:
+    objects = [
+        ObjectSpec("fwd", "vehicle", 30.0, 4.0, vx=3.0, vy=4.0),  # |v| = 5 along heading 0
+        ObjectSpec("back", "vehicle", 50.0, 4.0, vx=-5.0),  # drives backwards: heading reversed
+        ObjectSpec("touch", "vehicle", 5.0, 0.0),  # overlaps the ego box at t = 0
+    ] + [ObjectSpec(f"far{i}", "vehicle", 40.0 + 2 * (i % 20), 10.0 + 5 * (i // 20)) for i in range(60)]
+    scene = straight_road_scene(objects=objects, num_frames=9)
+    fc = navsim_forecast(scene, VEH, SceneMap(scene), 50, 0.1)
+    ids = fc.observation.ids
+    assert "touch" not in ids
+    vehicles = [i for i in ids if i.startswith("far")]
+    d = [np.hypot(40.0 + 2 * (i % 20) - VEH.rear_axle_to_center, 10.0 + 5 * (i // 20)) for i in range(60)]
+    # The cap of 50 is applied before t = 0 overlaps are dropped: touch, fwd, back and 47 of these.
+    nearest = {f"far{i}" for i in np.argsort(d, kind="stable")[:47]}
+    assert set(vehicles) == nearest
+    c = fc.observation.centers
+    j, b = ids.index("fwd"), ids.index("back")
+    np.testing.assert_allclose(c[[0, 1, 2, 3, 4], j, 0], [30.0, 30.0, 31.0, 31.0, 32.0], atol=1e-12)
+    np.testing.assert_allclose(c[:, j, 1], 4.0, atol=1e-12)
+    np.testing.assert_allclose(c[[2, 3], b, 0], [49.0, 49.0], atol=1e-12)
+
+
+def test_navsim_proposals_start_at_the_projection_and_offset_along_vertex_headings() -> None:
+    scene = straight_road_scene(ego_speed=5.0, ego_state=np.array([0.0, 0.5, 0.0, 5.0, 0.0, 0.0, 0.0]))
+    nav, spec = _rollouts(scene), _rollouts(scene, EvalMode.SPEC)
+    np.testing.assert_allclose(nav[0, 0], [0.0, 0.0, 0.0], atol=1e-12)  # centerline proposal
+    np.testing.assert_allclose(nav[5, 0], [0.0, -1.0, 0.0], atol=1e-12)  # -1 m offset path
+    np.testing.assert_allclose(spec[:, 0], np.tile(scene.ego_state[:3], (15, 1)))
+    # A bend: the corner vertex takes the heading of the segment leaving it, is offset along that
+    # heading's normal, and headings interpolate linearly between vertices.
+    pts = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    path = VertexPath(pts, vertex_headings(pts))
+    np.testing.assert_allclose(path.offset(1.0).points, [[0.0, 1.0], [9.0, 0.0], [9.0, 10.0]], atol=1e-12)
+    np.testing.assert_allclose(path.interpolate(np.array([5.0]))[0], [5.0, 0.0, np.pi / 4], atol=1e-12)
+
+
+def test_navsim_and_spec_pdm_closed_references_differ_end_to_end() -> None:
+    scene = straight_road_scene(ego_speed=10.0, objects=[ObjectSpec("car", "vehicle", 30.0, 0.0, vx=5.0)])
+    smap = SceneMap(scene)
+    nav = pdm_closed_reference(scene, smap, ScorerConfig.for_mode(EvalMode.NAVSIM))
+    spec = pdm_closed_reference(scene, smap, ScorerConfig.for_mode(EvalMode.SPEC))
+    assert nav.shape == spec.shape == (51, 3)
+    assert np.abs(nav[1:, 0] - spec[1:, 0]).max() > 0.05

@@ -15,8 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from superad_eval.config import PDMClosedConfig, Protocol, ScorerConfig
+from superad_eval.config import EvalMode, PDMClosedConfig, Protocol, ScorerConfig
 from superad_eval.observation import ScoringObservation, constant_velocity_observation
+from superad_eval.pdm_navsim import navsim_forecast, navsim_idm_rollouts
 from superad_eval.polyline import Polyline
 from superad_eval.scene_map import SceneMap
 from superad_eval.scorer import score_proposals
@@ -181,8 +182,13 @@ def pdm_closed_candidates(
     """The IDM proposals of a scene and the forecast they are scored against."""
     cfg = cfg or PDMClosedConfig()
     sim_cfg = scorer_cfg.simulator
-    obs = constant_velocity_observation(scene, scene_map, num_steps=cfg.num_poses, dt=sim_cfg.dt)
-    proposals = idm_rollouts(scene, scene_map, obs, cfg, scorer_cfg)
+    if scorer_cfg.mode == EvalMode.NAVSIM:
+        forecast = navsim_forecast(scene, scorer_cfg.vehicle, scene_map, cfg.num_poses, sim_cfg.dt)
+        obs = forecast.observation
+        proposals = navsim_idm_rollouts(scene, scene_map, forecast, cfg, scorer_cfg.vehicle, sim_cfg.dt)
+    else:
+        obs = constant_velocity_observation(scene, scene_map, num_steps=cfg.num_poses, dt=sim_cfg.dt)
+        proposals = idm_rollouts(scene, scene_map, obs, cfg, scorer_cfg)
     n1 = sim_cfg.num_steps + 1
     short = ScoringObservation(
         **{

@@ -1,0 +1,325 @@
+"""PDM-Closed as NAVSIM's metric caching runs it (`EvalMode.NAVSIM`), restated from its source.
+
+Where it departs from the spec's PDM-Closed (`pdm_closed.py`, `EvalMode.SPEC`), largest effect first:
+
+- the leading agent is refreshed on even steps only; odd steps reuse the previous one, and step 1 reuses
+  the zero-initialised entry (a leader at progress 0: the first step brakes at the -3 m/s^2 limit);
+- explicit Euler IDM integration (s += v dt, then v += a dt) with no v >= 0 clip, from the ego's
+  longitudinal speed (not clipped either);
+- the leader search covers only the path substring [s0, s0 + v_max * 5 s] buffered by the ego half width
+  with square caps (taking only the path vertices inside that interval when there are two or more);
+- the leader gap is the distance from the ego footprint (at the previous step) to the object polygon;
+  free driving brakes for the path end with the ego half length as rear length;
+- the paths carry per-vertex headings (direction to the next vertex, the last repeated), offsets move
+  each vertex along its own heading's normal, and poses interpolate (x, y, heading) linearly in arc
+  length (clipped to [1e-5, length]);
+- the forecast moves agents at |v| along their box heading (reversed when driving backwards), samples
+  positions every 0.2 s and holds them, keeps the 50 vehicles / 25 pedestrians / 10 bicycles / 50 static
+  objects nearest to the ego centre within 100 m, and drops objects that overlap the ego at t = 0;
+  red lights are the on-route lane connectors red at t = 0 (the corrected route);
+- each proposal starts at the ego's projection onto its path, not at the ego pose;
+- the starting lane is the on-route lane under the rear axle whose nearest centerline vertex has the
+  least heading error (else the route lane holding the ego centre, else the nearest route lane); its
+  speed limit, or 15 m/s when it has none, sets the IDM targets.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from superad_eval.config import PDMClosedConfig, VehicleParameters
+from superad_eval.geometry import box_corners, ego_centers, ego_corners, rectangles_intersect
+from superad_eval.observation import ScoringObservation
+from superad_eval.polyline import Polyline
+from superad_eval.scene_map import SceneMap
+from superad_eval.types import AGENT_TYPES, LANE_LAYERS, MapPolygon, ScoringScene
+
+#: NAVSIM's PDMObjectManager keeps this many objects per type, nearest to the ego centre first.
+MAX_OBJECTS = {"vehicle": 50, "pedestrian": 25, "bicycle": 10, "static": 50}
+#: Forecast positions are sampled every this many steps and held in between (observation_sample_res).
+FORECAST_HOLD_STEPS = 2
+#: The leading agent is refreshed every this many steps (leading_agent_update_rate).
+LEADER_UPDATE_STEPS = 2
+
+
+def _normalize_angle(a: np.ndarray) -> np.ndarray:
+    """NAVSIM's `normalize_angle`: arctan2(sin, cos), range [-pi, pi]."""
+    return np.arctan2(np.sin(a), np.cos(a))
+
+
+def vertex_headings(points: np.ndarray) -> np.ndarray:
+    """Heading (K,) of each vertex towards its successor, the last repeating the one before (nuPlan's
+    discrete baseline path)."""
+    d = np.diff(points, axis=0)
+    h = np.arctan2(d[:, 1], d[:, 0])
+    return np.concatenate([h, h[-1:]])
+
+
+class VertexPath:
+    """A NAVSIM `PDMPath`: vertices (K, 2) with their own headings, interpolated linearly in arc length."""
+
+    def __init__(self, points: np.ndarray, headings: np.ndarray) -> None:
+        self.line = Polyline(points)
+        keep = np.concatenate([[True], np.linalg.norm(np.diff(points, axis=0), axis=1) > 1e-9])
+        self.points = np.asarray(points, dtype=np.float64)[keep]
+        self.headings = np.unwrap(np.asarray(headings, dtype=np.float64)[keep])
+        self.s = self.line.s
+        self.length = self.line.length
+
+    def offset(self, lateral: float) -> VertexPath:
+        """`parallel_discrete_path`: every vertex moved `lateral` m along its heading + pi / 2."""
+        h = self.headings
+        pts = self.points + lateral * np.stack([np.cos(h + np.pi / 2), np.sin(h + np.pi / 2)], axis=1)
+        return VertexPath(pts, h)
+
+    def interpolate(self, s: np.ndarray) -> np.ndarray:
+        """Poses (..., 3) at arc lengths s, clipped to [1e-5, length]; heading normalised."""
+        q = np.clip(np.asarray(s, dtype=np.float64), 1e-5, self.length)
+        out = np.stack(
+            [np.interp(q, self.s, self.points[:, 0]), np.interp(q, self.s, self.points[:, 1])], axis=-1
+        )
+        return np.concatenate(
+            [out, _normalize_angle(np.interp(q, self.s, self.headings))[..., None]], axis=-1
+        )
+
+    def substring(self, start: float, end: float) -> np.ndarray:
+        """`PDMPath.substring`: the vertices with arc length in [start, end] when there are two or more,
+        else the exact sub-polyline between the clipped distances. Points (M, 2)."""
+        start, end = float(np.clip(start, 0.0, self.length)), float(np.clip(end, 0.0, self.length))
+        inside = (start <= self.s) & (self.s <= end)
+        if inside.sum() > 1:
+            return self.points[inside]
+        a, b = self.line.interpolate(np.array([start, end]))[:, :2]
+        mid = self.points[(self.s > start) & (self.s < end)]
+        return np.concatenate([a[None], mid, b[None]])
+
+
+@dataclass(frozen=True)
+class NavsimForecast:
+    """PDM-Closed's own observation: the held constant-velocity forecast of the t = 0 objects."""
+
+    observation: ScoringObservation
+    """(T, N) frames at 0.1 s, objects as NAVSIM keeps them (filtered, overlapping-at-t=0 dropped)."""
+    agent_speed: np.ndarray
+    """float64 (N,): |v| at t = 0 for agents, 0 for static objects (the leader speed projection)."""
+    agent_heading: np.ndarray
+    """float64 (N,): box heading at t = 0."""
+    red_in_leader_search: np.ndarray
+    """bool (R,): red light r may lead (False when the ego footprint lies within it at t = 0)."""
+
+
+def navsim_forecast(
+    scene: ScoringScene, vehicle: VehicleParameters, scene_map: SceneMap, num_steps: int, dt: float
+) -> NavsimForecast:
+    """The forecast over num_steps + 1 frames at dt (see the module docstring)."""
+    ego = scene.ego_state
+    ego_centre = ego_centers(ego[None, :3], vehicle)[0]
+    present0 = scene.object_present[0]
+    boxes0 = scene.object_boxes[0]
+    vel0 = scene.object_velocities[0]
+    dist = np.hypot(boxes0[:, 0] - ego_centre[0], boxes0[:, 1] - ego_centre[1])
+    types = np.array(["static" if t not in AGENT_TYPES else t for t in scene.object_types])
+    ok = present0 & (dist <= 100.0)
+    keep = np.zeros(len(types), dtype=bool)
+    for kind, cap in MAX_OBJECTS.items():
+        idx = np.flatnonzero(ok & (types == kind))
+        keep[idx[np.argsort(dist[idx], kind="stable")[:cap]]] = True
+    corners0 = box_corners(boxes0[:, 0], boxes0[:, 1], boxes0[:, 2], boxes0[:, 3] / 2, boxes0[:, 4] / 2)
+    ego_box = ego_corners(ego[None, :3], vehicle)[0]
+    keep &= ~rectangles_intersect(corners0, ego_box[None])  # collided at t = 0: ignored from now on
+    sel = np.flatnonzero(keep)
+    is_agent = types[sel] != "static"
+    speed = np.where(is_agent, np.hypot(vel0[sel, 0], vel0[sel, 1]), 0.0)
+    heading = boxes0[sel, 2]
+    vel_angle = np.arctan2(vel0[sel, 1], vel0[sel, 0])
+    forward = np.abs(_normalize_angle(heading - vel_angle)) < np.pi / 2
+    track_heading = np.where(forward, heading, _normalize_angle(heading + np.pi))
+    dxy = speed[:, None] * np.stack([np.cos(track_heading), np.sin(track_heading)], axis=1)
+    held_t = (np.arange(num_steps + 1) // FORECAST_HOLD_STEPS) * FORECAST_HOLD_STEPS * dt
+    shift = held_t[:, None, None] * dxy[None]  # (T, N, 2)
+    corners = corners0[sel][None] + shift[:, :, None]
+    centres = boxes0[sel, :2][None] + shift
+    t_count = num_steps + 1
+    route = set(scene.route_lane_ids)
+    red0 = scene.traffic_light_red[0]
+    red_ids = [lid for k, lid in enumerate(scene.traffic_light_lane_ids) if red0[k] and lid in route]
+    red_geoms = np.array([scene_map.polygon_of(lid) for lid in red_ids], dtype=object)
+    ego_poly = shapely.polygons(ego_box)
+    red_lead = np.array([not shapely.within(ego_poly, g) for g in red_geoms], dtype=bool)
+    obs = ScoringObservation(
+        corners=corners,
+        centers=centres,
+        radius=np.broadcast_to(0.5 * np.hypot(boxes0[sel, 3], boxes0[sel, 4]), (t_count, len(sel))).copy(),
+        present=np.ones((t_count, len(sel)), dtype=bool),
+        velocities=np.broadcast_to(dxy[None], (t_count, len(sel), 2)).copy(),
+        first_speed=np.hypot(vel0[sel, 0], vel0[sel, 1]),
+        is_agent=is_agent,
+        ids=tuple(scene.object_ids[i] for i in sel),
+        red_geoms=red_geoms,
+        red_active=np.ones((t_count, len(red_ids)), dtype=bool),
+    )
+    return NavsimForecast(obs, speed, heading, red_lead)
+
+
+def _lane_vertex_heading_error(lane: MapPolygon, xy: np.ndarray, heading: float) -> float:
+    pts = lane.centerline
+    k = int(np.argmin(np.sum((pts - xy) ** 2, axis=1) ** 0.5))
+    return float(np.abs(_normalize_angle(vertex_headings(pts)[k] - heading)))
+
+
+def navsim_starting_lane(
+    scene: ScoringScene, scene_map: SceneMap, vehicle: VehicleParameters
+) -> MapPolygon | None:
+    """`_get_starting_lane`: see the module docstring; None when the route has no lanes."""
+    by_id = {p.id: p for p in scene.map_polygons}
+    route = [by_id[i] for i in scene.route_lane_ids if i in by_id and by_id[i].layer in LANE_LAYERS]
+    ego = scene.ego_state
+    rear = shapely.points(ego[0], ego[1])
+    on = [
+        p for p in route if p.centerline is not None and shapely.intersects(scene_map.polygon_of(p.id), rear)
+    ]
+    if on:
+        errors = [_lane_vertex_heading_error(p, ego[:2], float(ego[2])) for p in on]
+        return on[int(np.argmin(errors))]
+    centre = shapely.points(*ego_centers(ego[None, :3], vehicle)[0])
+    footprint = shapely.polygons(ego_corners(ego[None, :3], vehicle)[0])
+    best, best_d = None, np.inf
+    for p in route:
+        geom = scene_map.polygon_of(p.id)
+        if shapely.contains(geom, centre):
+            return p
+        d = float(shapely.distance(geom, footprint))
+        if d < best_d:
+            best, best_d = p, d
+    return best
+
+
+def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance (...,) from points p (..., 2) to segments a-b (..., 2)."""
+    d = b - a
+    t = np.clip(np.sum((p - a) * d, axis=-1) / np.maximum(np.sum(d * d, axis=-1), 1e-300), 0.0, 1.0)
+    return np.hypot(*np.moveaxis(a + t[..., None] * d - p, -1, 0))
+
+
+def rectangle_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Euclidean distance (...,) between rectangles a (..., 4, 2) and b (..., 4, 2) (broadcast); 0 when they
+    overlap or touch. Disjoint convex polygons are closest at a vertex of one and an edge of the other."""
+    a, b = np.broadcast_arrays(a, b)
+    ea, eb = np.roll(a, -1, axis=-2), np.roll(b, -1, axis=-2)
+    # (..., 4 vertices, 4 edges) both ways.
+    d1 = _point_segment_distance(a[..., :, None, :], b[..., None, :, :], eb[..., None, :, :])
+    d2 = _point_segment_distance(b[..., :, None, :], a[..., None, :, :], ea[..., None, :, :])
+    d = np.minimum(d1.min(axis=(-1, -2)), d2.min(axis=(-1, -2)))
+    return np.where(rectangles_intersect(a, b), 0.0, d)
+
+
+def navsim_idm_rollouts(
+    scene: ScoringScene,
+    scene_map: SceneMap,
+    forecast: NavsimForecast,
+    cfg: PDMClosedConfig,
+    vehicle: VehicleParameters,
+    dt: float,
+) -> np.ndarray:
+    """Global rear-axle poses (paths * fractions, num_poses + 1, 3) of NAVSIM's IDM proposals, ordered
+    [centerline, offsets...] x speed fractions, pose 0 the ego's projection onto each path."""
+    obs = forecast.observation
+    lane = navsim_starting_lane(scene, scene_map, vehicle)
+    limit = cfg.fallback_speed_limit if lane is None or np.isnan(lane.speed_limit) else lane.speed_limit
+    centre = VertexPath(scene.centerline, vertex_headings(scene.centerline))
+    paths = [centre] + [centre.offset(lat) for lat in cfg.lateral_offsets]
+    fr = np.array(cfg.speed_limit_fractions)
+    n_f, n_p, steps = len(fr), len(paths), cfg.num_poses
+    path_of = np.repeat(np.arange(n_p), n_f)
+    target = np.tile(fr * limit, n_p)
+    ego = scene.ego_state
+    s0 = np.array([p.line.project(ego[:2]) for p in paths])
+    length = np.array([p.length for p in paths])
+    horizon = float(np.max(target)) * steps * dt
+    n_obj, n_red = obs.corners.shape[1], len(obs.red_geoms)
+    # Per path and forecast frame: which objects meet the corridor, and their arc length on the path.
+    hits = np.zeros((n_p, steps + 1, n_obj + n_red), dtype=bool)
+    prog = np.zeros((n_p, steps + 1, n_obj + n_red))
+    for k, path in enumerate(paths):
+        corridor = shapely.buffer(
+            shapely.linestrings(path.substring(s0[k], s0[k] + horizon)),
+            vehicle.half_width,
+            cap_style="square",
+        )
+        shapely.prepare(corridor)
+        frames = np.arange(0, steps + 1, FORECAST_HOLD_STEPS)  # held frames: odd steps repeat them
+        if n_obj:
+            c = obs.centers[frames]  # (F, N, 2)
+            near = path.line.distance(c) <= vehicle.half_width * np.sqrt(2) + obs.radius[frames]
+            fi, ni = np.nonzero(near)
+            on = np.zeros(near.shape, dtype=bool)
+            if len(fi):
+                on[fi, ni] = shapely.intersects(corridor, shapely.polygons(obs.corners[frames[fi], ni]))
+            full = np.repeat(on, FORECAST_HOLD_STEPS, axis=0)[: steps + 1]
+            hits[k, :, :n_obj] = full
+            prog[k, :, :n_obj] = np.repeat(path.line.project(c), FORECAST_HOLD_STEPS, axis=0)[: steps + 1]
+        for r, geom in enumerate(obs.red_geoms):
+            if forecast.red_in_leader_search[r] and shapely.intersects(corridor, geom):
+                hits[k, :, n_obj + r] = True
+                cen = shapely.get_coordinates(shapely.centroid(geom))[0]
+                prog[k, :, n_obj + r] = path.line.project(cen)
+    used = np.flatnonzero(hits.any(axis=(0, 1)))
+    hits, prog = hits[:, :, used], prog[:, :, used]
+    used_obj = used[used < n_obj]
+    n_used_obj = len(used_obj)
+    red_used = used[used >= n_obj] - n_obj
+    lead_speed = forecast.agent_speed[used_obj]
+    lead_heading = forecast.agent_heading[used_obj]
+
+    n = len(path_of)
+    s = np.zeros((n, steps + 1))
+    v = np.zeros((n, steps + 1))
+    poses = np.zeros((n, steps + 1, 3))
+    s[:, 0] = s0[path_of]
+    v[:, 0] = ego[3]
+    for k, path in enumerate(paths):
+        poses[path_of == k, 0] = path.interpolate(s0[k])
+    lead = np.zeros((n, 3))  # progress, velocity, rear length; zero-initialised as NAVSIM's array
+    sqrt_ab = 2.0 * np.sqrt(cfg.accel_max * cfg.decel_max)
+    for t in range(1, steps + 1):
+        if t % LEADER_UPDATE_STEPS == 0:
+            lead = np.zeros((n, 3))
+            s_prev = s[:, t - 1]
+            ahead = hits[path_of, t] & (prog[path_of, t] > s_prev[:, None])  # (n, M)
+            free = ~ahead.any(axis=1)
+            lead[free, 0] = length[path_of[free]]
+            lead[free, 2] = vehicle.half_length
+            busy = np.flatnonzero(~free)
+            if len(busy):
+                ego_box = ego_corners(poses[busy, t - 1], vehicle)  # (B, 4, 2)
+                dist = np.full((len(busy), len(used)), np.inf)
+                if n_used_obj:
+                    dist[:, :n_used_obj] = rectangle_distance(
+                        ego_box[:, None], obs.corners[t, used_obj][None]
+                    )
+                if len(red_used):
+                    ego_polys = shapely.polygons(ego_box)
+                    for j, r in enumerate(red_used):
+                        dist[:, n_used_obj + j] = shapely.distance(ego_polys, obs.red_geoms[r])
+                dist = np.where(ahead[busy], dist, np.inf)
+                j = np.argmin(dist, axis=1)
+                lead[busy, 0] = s_prev[busy] + dist[np.arange(len(busy)), j]
+                is_obj = j < n_used_obj
+                jo = np.minimum(j, max(n_used_obj - 1, 0))
+                if n_used_obj:
+                    rel = _normalize_angle(lead_heading[jo] - poses[busy, t - 1, 2])
+                    lead[busy, 1] = np.where(is_obj, lead_speed[jo] * np.cos(rel), 0.0)
+        v_prev = v[:, t - 1]
+        s_star = cfg.min_gap + v_prev * cfg.headway_time + v_prev * (v_prev - lead[:, 1]) / sqrt_ab
+        s_alpha = np.maximum(lead[:, 0] - s[:, t - 1] - lead[:, 2], cfg.min_gap)
+        acc = cfg.accel_max * (1 - (v_prev / target) ** cfg.idm_exponent - (s_star / s_alpha) ** 2)
+        acc = np.clip(acc, -cfg.decel_max, cfg.accel_max)
+        s[:, t] = s[:, t - 1] + dt * v_prev
+        v[:, t] = v_prev + dt * acc
+        for k, path in enumerate(paths):
+            sel = path_of == k
+            poses[sel, t] = path.interpolate(s[sel, t])
+    return poses
