@@ -59,6 +59,11 @@ def test_bad_rows_and_sets_are_rejected() -> None:
         Metric("xp", "XP", Role.WEIGHTED, frozenset({Protocol.EPDMS}), weight=1.0)
     with pytest.raises(ValueError, match="multiplier is a PROPOSAL metric with weight 0"):
         Metric("xp", "XP", Role.MULTIPLIER, frozenset({Protocol.EPDMS}), compute=x_progress, weight=1.0)
+    with pytest.raises(ValueError, match="'score': the key is reserved"):
+        Metric("score", "S", Role.WEIGHTED, {"epdms"}, compute=x_progress)
+    assert Metric("xp", "XP", "weighted", {"epdms"}, compute=x_progress) == Metric(
+        "xp", "XP", Role.WEIGHTED, frozenset({Protocol.EPDMS}), compute=x_progress
+    )
     with pytest.raises(ValueError, match="epdms has key 'ttc' twice"):
         DEFAULT_METRICS.with_metric(
             Metric("ttc", "TTC2", Role.WEIGHTED, frozenset(Protocol), compute=x_progress)

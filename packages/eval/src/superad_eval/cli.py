@@ -17,7 +17,7 @@ import importlib
 import sys
 from pathlib import Path
 
-from superad_eval.agents import agent_names
+from superad_eval.agents import agent_names, make_agent
 from superad_eval.config import Protocol
 from superad_eval.evaluate import EvaluationResult, run_baseline, score_scenes
 from superad_eval.handbuilt import demo_scenes
@@ -109,6 +109,8 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         for module in getattr(args, "imports", ()):
             _import_agents(module)
+        if args.command == "baseline" and args.agent not in agent_names():
+            make_agent(args.agent)  # raises the unknown-name error before a large cache is read
         scenes = load_scoring_dir(args.scenes)
         common = dict(
             protocol=args.protocol,

@@ -82,6 +82,9 @@ class ProposalContext:
     """The protocol being scored."""
 
 
+#: Keys the scorer and the aggregation use for their own values beside the metrics.
+RESERVED_KEYS = frozenset({"progress", "multiplier", "pdm_score", "score", "count"})
+
 #: A per-proposal metric function: (P,) float64 values in [0, 1] from a `ProposalContext`.
 ProposalMetric = Callable[[ProposalContext], np.ndarray]
 
@@ -115,8 +118,16 @@ class Metric:
 
     def __post_init__(self) -> None:
         where = f"Metric {self.key!r}"
+        # Plain strings and sets are accepted and normalised, so rows hash and compare by value.
+        object.__setattr__(self, "role", Role(self.role))
+        object.__setattr__(self, "stage", Stage(self.stage))
+        object.__setattr__(self, "protocols", frozenset(Protocol(p) for p in self.protocols))
         if not self.key.isidentifier() or self.key != self.key.lower():
             raise ValueError(f"{where}: key must be a lower-case identifier")
+        if self.key in RESERVED_KEYS:
+            raise ValueError(
+                f"{where}: the key is reserved for the scorer's own values {sorted(RESERVED_KEYS)}"
+            )
         if not self.column:
             raise ValueError(f"{where}: empty column name")
         if not self.protocols:
