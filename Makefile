@@ -11,7 +11,7 @@ WORKERS    ?= 2
 PYTEST_WORKERS ?= 2
 STAMP      := $(VENV)/.superad-installed
 PYPROJECTS := pyproject.toml $(wildcard packages/*/pyproject.toml)
-LOCAL_PKGS := -e . -e ./packages/eval -e ./packages/scenes -e ./packages/losses \
+LOCAL_PKGS := -e . -e ./packages/contracts -e ./packages/eval -e ./packages/scenes -e ./packages/losses \
               -e ./packages/perception -e ./packages/planning -e ./packages/navsim
 
 .PHONY: help setup test test-slow lint format bench scenes train evaluate ablation-unc \

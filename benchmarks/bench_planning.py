@@ -25,7 +25,7 @@ from timing import median_time
 from tqdm import tqdm
 
 from superad_planning import (
-    BevGrid,
+    BEVGrid,
     DiffusionPlanner,
     PlannerConfig,
     PlannerInputs,
@@ -45,18 +45,18 @@ class Profile:
     """Profile label in the tables."""
     config: PlannerConfig
     """Planner size (d_model, heads, FFN, feature channels)."""
-    grid: BevGrid
+    grid: BEVGrid
     """BEV grid the features and score maps live on."""
 
 
 PROFILES = {
-    "small": Profile("small", PlannerConfig(), BevGrid(resolution=1.0)),
+    "small": Profile("small", PlannerConfig(), BEVGrid(resolution=1.0)),
     "full": Profile(
         "full",
         PlannerConfig(
             feature_channels=256, bev_pool=4, d_model=256, num_heads=8, ffn_dim=1024, point_embed_dim=64
         ),
-        BevGrid(resolution=0.25),
+        BEVGrid(resolution=0.25),
     ),
 }
 #: Vector-map size for vector_unc: E polylines of P points (UncAD uses 20 points per element).

@@ -12,15 +12,23 @@ from pathlib import Path
 
 #: Third-party or local top-level modules each package may import (stdlib is always allowed).
 ALLOWED_IMPORTS: dict[str, frozenset[str]] = {
+    "superad_contracts": frozenset({"numpy"}),
     "superad_eval": frozenset({"numpy", "scipy", "shapely"}),
-    "superad_scenes": frozenset({"numpy", "cv2", "shapely", "tqdm", "superad_eval"}),
-    "superad_losses": frozenset({"torch", "numpy", "scipy"}),
-    "superad_perception": frozenset({"torch", "numpy"}),
-    "superad_planning": frozenset({"torch", "numpy", "cv2"}),
-    "superad_navsim": frozenset({"numpy", "cv2", "shapely", "superad_eval"}),
+    "superad_scenes": frozenset({"numpy", "cv2", "shapely", "tqdm", "superad_contracts", "superad_eval"}),
+    "superad_losses": frozenset({"torch", "numpy", "scipy", "superad_contracts"}),
+    "superad_perception": frozenset({"torch", "numpy", "superad_contracts"}),
+    "superad_planning": frozenset({"torch", "numpy", "cv2", "superad_contracts"}),
+    "superad_navsim": frozenset({"numpy", "cv2", "shapely", "superad_contracts", "superad_eval"}),
 }
-_LOCAL = {"superad_eval", "superad_scenes", "superad_losses", "superad_perception", "superad_planning"}
-_LOCAL |= {"superad_navsim"}
+_LOCAL = {
+    "superad_contracts",
+    "superad_eval",
+    "superad_scenes",
+    "superad_losses",
+    "superad_perception",
+    "superad_planning",
+    "superad_navsim",
+}
 ALLOWED_IMPORTS["superad"] = frozenset(
     _LOCAL
     | {"torch", "numpy", "scipy", "shapely", "cv2", "lightning", "optuna", "optuna_integration", "mlflow"}
@@ -30,6 +38,7 @@ ALLOWED_IMPORTS["superad"] = frozenset(
 #: Where each import package's sources live, relative to the repository root.
 SOURCE_DIRS: dict[str, str] = {
     "superad": "src/superad",
+    "superad_contracts": "packages/contracts/src/superad_contracts",
     "superad_eval": "packages/eval/src/superad_eval",
     "superad_scenes": "packages/scenes/src/superad_scenes",
     "superad_losses": "packages/losses/src/superad_losses",

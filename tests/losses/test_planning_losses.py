@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from superad_contracts import BEVGrid
 from superad_losses.planning import (
     center_loss,
     cls_loss,
@@ -19,7 +20,7 @@ from superad_losses.planning import (
     traj_loss,
 )
 
-EXTENT = (-16.0, 48.0, -32.0, 32.0)  # cpu grid, 1 m/px: 64 x 64
+GRID = BEVGrid(-16.0, 48.0, -32.0, 32.0, 1.0)  # cpu grid: 64 x 64
 
 
 def _line_map(col: int) -> torch.Tensor:
@@ -29,7 +30,7 @@ def _line_map(col: int) -> torch.Tensor:
 
 
 def _col_centre_y(col: int) -> float:
-    return EXTENT[2] + col + 0.5
+    return GRID.y_min + col + 0.5
 
 
 def test_positive_is_the_anchor_nearest_the_expert() -> None:
@@ -115,14 +116,14 @@ def test_center_loss_zero_on_line_grows_with_distance_and_points_toward_it() -> 
     for offset in (0.0, 0.5, 1.0, 2.0, 3.5):
         pred = expert[..., :2].clone()
         pred[..., 1] += offset
-        values.append(float(center_loss(pred, expert[..., :2], follow, maps, EXTENT)))
+        values.append(float(center_loss(pred, expert[..., :2], follow, maps, GRID)))
     assert values[0] == pytest.approx(0.0, abs=1e-6)
     np.testing.assert_allclose(values, [0.0, 0.5, 1.0, 2.0, 3.5], atol=1e-5)
     for offset in (-2.3, 1.7):
         pred = expert[..., :2].clone()
         pred[..., 1] += offset
         pred.requires_grad_(True)
-        center_loss(pred, expert[..., :2], follow, maps, EXTENT).backward()
+        center_loss(pred, expert[..., :2], follow, maps, GRID).backward()
         step = -pred.grad[0, :, 1]
         assert (torch.sign(step) == -math.copysign(1.0, offset)).all()
         assert pred.grad[0, :, 0].abs().max() < 1e-6
@@ -138,14 +139,14 @@ def test_center_loss_respects_the_follow_mask_and_missing_centerlines() -> None:
     follow = torch.zeros(2, 8, dtype=torch.bool)
     follow[0, :4] = True
     follow[1] = True  # no centerline in sample 1: skipped, not NaN
-    loss = center_loss(pred, expert_xy, follow, maps, EXTENT)
+    loss = center_loss(pred, expert_xy, follow, maps, GRID)
     assert float(loss) == pytest.approx(2.0, abs=1e-5)
-    none = center_loss(pred, expert_xy, torch.zeros_like(follow), maps, EXTENT)
+    none = center_loss(pred, expert_xy, torch.zeros_like(follow), maps, GRID)
     assert float(none) == 0.0
     partly = maps.clone()
     partly[0, 0, 0] = float("nan")
     with pytest.raises(ValueError, match="partly"):
-        center_loss(pred, expert_xy, follow, partly, EXTENT)
+        center_loss(pred, expert_xy, follow, partly, GRID)
 
 
 def test_shape_errors_name_the_argument() -> None:
@@ -161,5 +162,5 @@ def test_shape_errors_name_the_argument() -> None:
             torch.zeros(1, 8, 2),
             torch.zeros(1, 8, dtype=torch.bool),
             torch.zeros(64, 64),
-            EXTENT,
+            GRID,
         )

@@ -9,8 +9,9 @@ import torch
 import torch.nn.functional as F
 from tests.perception.camera_rig import pinhole, rig, yaw_camera
 
+from superad_contracts import BEVGrid
 from superad_perception.geometry import invert_rigid, pillar_points, project_points
-from superad_perception.grid import BEVGrid
+from superad_perception.grid import cell_centers, sampling_coords
 
 
 def _point_on_ray(
@@ -92,19 +93,15 @@ def test_projection_rejects_bad_shapes() -> None:
 def test_grid_normalize_reads_cell_centres_exactly() -> None:
     grid = BEVGrid(-16.0, 48.0, -32.0, 32.0, 2.0)
     raster = torch.randn(1, 1, grid.height, grid.width)
-    centers = grid.cell_centers().reshape(1, -1, 2)
-    got = F.grid_sample(raster, grid.normalize(centers)[:, None], align_corners=False)[0, 0, 0]
+    centers = cell_centers(grid).reshape(1, -1, 2)
+    got = F.grid_sample(raster, sampling_coords(centers, grid)[:, None], align_corners=False)[0, 0, 0]
     torch.testing.assert_close(got, raster.reshape(-1))
     # Row r follows x, column c follows y (contracts.md): pixel [3, 5] centre.
-    assert grid.cell_centers()[3, 5].tolist() == [-16.0 + 3.5 * 2, -32.0 + 5.5 * 2]
-
-
-def test_grid_validation_and_coarsening() -> None:
-    with pytest.raises(ValueError, match="whole number"):
-        BEVGrid(0.0, 10.0, 0.0, 10.0, 3.0)
-    with pytest.raises(ValueError, match="stride"):
-        BEVGrid().coarsened(5)
-    assert BEVGrid().coarsened(2).height == 32
+    assert cell_centers(grid)[3, 5].tolist() == [-16.0 + 3.5 * 2, -32.0 + 5.5 * 2]
+    # The torch centres are the contracts grid's centres, cast to float32.
+    torch.testing.assert_close(cell_centers(grid), torch.from_numpy(grid.pixel_centers()).float())
+    with pytest.raises(ValueError, match="points_xy"):
+        sampling_coords(torch.zeros(4, 3), grid)
 
 
 def test_pillar_points_layout() -> None:

@@ -10,6 +10,7 @@ from tests.perception.camera_rig import rig
 
 from superad_perception import BEVPerception, PerceptionConfig, PerceptionOutput, profile
 from superad_perception.encoder import SpatialCrossAttention
+from superad_perception.grid import cell_centers
 
 
 def _smoke_inputs(batch: int = 2, cams: int = 3) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -177,7 +178,7 @@ def test_bev_cells_no_camera_sees_do_not_depend_on_the_images() -> None:
         feats_b = model.backbone((b[0] - model.img_mean) / model.img_std)
         bev_a = model.encoder(feats_a, k, e, (32, 64))
         bev_b = model.encoder(feats_b, k, e, (32, 64))
-    qx = cfg.query_grid.cell_centers()[:, 0, 0]
+    qx = cell_centers(cfg.query_grid)[:, 0, 0]
     assert (qx[:3] < -1).all()
     torch.testing.assert_close(bev_a[:, :, :3], bev_b[:, :, :3])
     assert (bev_a[:, :, 8:] - bev_b[:, :, 8:]).abs().max() > 1e-3

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 import torch
 
-from superad_perception.grid import BEVGrid
+from superad_contracts import BEVGrid
+from superad_perception.grid import cell_centers
 from superad_perception.uncertainty import (
     drivable_prob_at,
     expected_probs,
@@ -93,7 +94,7 @@ def test_point_queries_at_cell_centres_match_the_full_map() -> None:
     gen = torch.Generator().manual_seed(0)
     mu = torch.randn(2, 7, GRID.height, GRID.width, generator=gen) * 3
     sigma = torch.rand(2, 7, GRID.height, GRID.width, generator=gen)
-    centers = GRID.cell_centers()  # (H, W, 2)
+    centers = cell_centers(GRID)  # (H, W, 2)
     rows, cols = torch.tensor([0, 5, 31, 17]), torch.tensor([0, 9, 31, 2])
     pts = centers[rows, cols][None].expand(2, -1, -1)
     full_det = uncertainty_maps(mu, None)
@@ -121,7 +122,7 @@ def test_bilinear_point_query_interpolates_between_centres() -> None:
     # mu linear in x: the bilinear sample at a midpoint is the mean of the neighbouring centres.
     mu = torch.zeros(1, 7, GRID.height, GRID.width)
     mu[:, 1] = torch.arange(GRID.height, dtype=torch.float32)[:, None]
-    c0 = GRID.cell_centers()[4, 4]
+    c0 = cell_centers(GRID)[4, 4]
     mid = (c0 + torch.tensor([1.0, 0.0]))[None, None]  # halfway to row 5
     p_mid = drivable_prob_at(mu, mid, GRID)
     expected = positive_prob(

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from superad_planning import BevGrid, DiffusionPlanner, PlannerConfig, PlannerInputs
+from superad_planning import BEVGrid, DiffusionPlanner, PlannerConfig, PlannerInputs
 
 
 def synthetic_trajectories(n: int, seed: int = 0) -> np.ndarray:
@@ -26,8 +26,8 @@ def synthetic_trajectories(n: int, seed: int = 0) -> np.ndarray:
 
 
 @pytest.fixture
-def grid() -> BevGrid:
-    return BevGrid(x_min=-16.0, x_max=48.0, y_min=-32.0, y_max=32.0, resolution=2.0)
+def grid() -> BEVGrid:
+    return BEVGrid(x_min=-16.0, x_max=48.0, y_min=-32.0, y_max=32.0, resolution=2.0)
 
 
 @pytest.fixture
@@ -51,12 +51,12 @@ def anchors(tiny_config: PlannerConfig) -> np.ndarray:
 
 
 @pytest.fixture
-def planner(tiny_config: PlannerConfig, grid: BevGrid, anchors: np.ndarray) -> DiffusionPlanner:
+def planner(tiny_config: PlannerConfig, grid: BEVGrid, anchors: np.ndarray) -> DiffusionPlanner:
     torch.manual_seed(0)
     return DiffusionPlanner(tiny_config, grid, anchors)
 
 
-def make_inputs(config: PlannerConfig, grid: BevGrid, batch: int = 2, seed: int = 0) -> PlannerInputs:
+def make_inputs(config: PlannerConfig, grid: BEVGrid, batch: int = 2, seed: int = 0) -> PlannerInputs:
     gen = torch.Generator().manual_seed(seed)
     return PlannerInputs(
         bev_features=torch.randn(batch, config.feature_channels, grid.height, grid.width, generator=gen),
@@ -66,7 +66,7 @@ def make_inputs(config: PlannerConfig, grid: BevGrid, batch: int = 2, seed: int 
 
 
 @pytest.fixture
-def inputs(tiny_config: PlannerConfig, grid: BevGrid) -> PlannerInputs:
+def inputs(tiny_config: PlannerConfig, grid: BEVGrid) -> PlannerInputs:
     return make_inputs(tiny_config, grid)
 
 

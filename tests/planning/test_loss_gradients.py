@@ -37,7 +37,6 @@ def test_each_loss_reaches_the_decoder(name, planner, inputs, grid, trajectories
     sem = np.zeros((grid.height, grid.width), np.int64)
     sem[:, grid.width // 2 + 2] = 3  # a centerline along x, 4 m to the left
     dist = torch.from_numpy(np.stack([centerline_distance_map(sem, grid.resolution)] * 2))
-    extent = (grid.x_min, grid.x_max, grid.y_min, grid.y_max)
     s_map = torch.rand(2, grid.height, grid.width, generator=torch.Generator().manual_seed(1)) * 0.5 + 0.5
     path = path_min_scores(out.trajectories.detach(), map_score_fn(s_map, grid), ScoringConfig())
     losses = {
@@ -47,7 +46,7 @@ def test_each_loss_reaches_the_decoder(name, planner, inputs, grid, trajectories
         "intent": lambda: intent_loss(
             chosen[..., :2], out.intent_logits[torch.arange(2), pos], expert[..., :2], lane_follow
         ),
-        "center": lambda: center_loss(chosen[..., :2], expert[..., :2], lane_follow, dist, extent),
+        "center": lambda: center_loss(chosen[..., :2], expert[..., :2], lane_follow, dist, grid),
     }
     loss = losses[name]()
     assert torch.isfinite(loss) and float(loss.detach()) > 0

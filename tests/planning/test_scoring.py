@@ -7,9 +7,9 @@ import math
 import pytest
 import torch
 
-from superad_planning import BevGrid, ScoringConfig, map_score_fn, path_min_scores, score_candidates
+from superad_planning import BEVGrid, ScoringConfig, map_score_fn, path_min_scores, score_candidates
 
-GRID = BevGrid(x_min=-16.0, x_max=48.0, y_min=-32.0, y_max=32.0, resolution=1.0)
+GRID = BEVGrid(x_min=-16.0, x_max=48.0, y_min=-32.0, y_max=32.0, resolution=1.0)
 
 
 def _straight(y: float, speed: float = 4.0) -> torch.Tensor:

@@ -13,7 +13,7 @@ from superad.config import load_config
 from superad.scene_data.batch import collate_samples, images_to_float
 from superad.scene_data.cache import cache_root, ensure_split, needed_splits, open_cache, split_dir
 from superad.scene_data.dataset import SceneDataset
-from superad_scenes.sample import ARRAY_FIELDS
+from superad_contracts import ARRAY_FIELDS
 
 TINY = ["data.splits.navtrain=3", "data.splits.navval=2", "data.splits.navtest=2", "eval.splits=[navtest]"]
 

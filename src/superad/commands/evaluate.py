@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from superad.commands.common import SUMMARY_METRICS, format_metrics_table
+from superad_contracts import EVAL_SPLITS
 
 #: Columns printed per (split, method) row.
 COLUMNS = ["split", "method", *SUMMARY_METRICS]
@@ -24,7 +25,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "--split",
         nargs="+",
         default=None,
-        choices=["navval", "navtest", "navhard", "navsafe"],
+        choices=EVAL_SPLITS,
         help="split(s) to score (default: the run's eval.splits)",
     )
     parser.add_argument("--out", type=Path, default=None, help="folder for results.csv and metrics.json")

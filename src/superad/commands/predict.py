@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from superad_contracts import EVAL_SPLITS
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``predict``."""
@@ -12,7 +14,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "predict", help="write a predictions file (token -> 8 ego-frame poses) for superad-eval score"
     )
     parser.add_argument("--checkpoint", type=Path, required=True, help="a .ckpt written by superad train")
-    parser.add_argument("--split", default="navtest", choices=["navval", "navtest", "navhard", "navsafe"])
+    parser.add_argument("--split", default="navtest", choices=EVAL_SPLITS)
     parser.add_argument(
         "--out", type=Path, default=None, help="output file (default predictions-<split>.npz)"
     )

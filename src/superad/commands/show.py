@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from superad_contracts import SPLITS
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``show``."""
@@ -13,9 +15,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="render a scene with a checkpoint's outputs (camera, BEV, S_safe, uncertainty, candidates)",
     )
     parser.add_argument("--checkpoint", type=Path, required=True, help="a .ckpt written by superad train")
-    parser.add_argument(
-        "--split", default="navval", choices=["navtrain", "navval", "navtest", "navhard", "navsafe"]
-    )
+    parser.add_argument("--split", default="navval", choices=SPLITS)
     which = parser.add_mutually_exclusive_group()
     which.add_argument("--token", default=None, help="scene token (default: the scene at --index)")
     which.add_argument("--index", type=int, default=0, help="scene index in the split (default 0)")

@@ -10,13 +10,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from superad_contracts import EVAL_SPLITS, SPLITS
 from superad_eval.agents import HumanAgent, agent_names
 from superad_perception.config import PerceptionConfig
 from superad_planning.config import PlannerConfig
 from superad_scenes import SceneConfig
 
-SPLITS = ("navtrain", "navval", "navtest", "navhard", "navsafe")
-EVAL_SPLITS = ("navval", "navtest", "navhard", "navsafe")
 #: Default ``eval.baselines``: superad-eval agent names.
 BASELINES = ("constant_velocity", "pdm_closed")
 

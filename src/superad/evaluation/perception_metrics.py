@@ -12,7 +12,8 @@ import math
 import torch
 
 from superad.config import SuperADConfig
-from superad_perception import BEV_CLASSES, PerceptionOutput
+from superad_contracts import BEV_CLASSES
+from superad_perception import PerceptionOutput
 from superad_perception.metrics import (
     auroc,
     confusion_matrix,

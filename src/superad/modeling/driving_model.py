@@ -8,7 +8,6 @@ probability; ``seg_unc``: S_safe) or through the predicted vector map (``vector_
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -20,7 +19,6 @@ from superad.config import SuperADConfig
 from superad.scene_data.batch import Batch, images_to_float
 from superad_perception import BEVPerception, PerceptionOutput
 from superad_perception.uncertainty import uncertainty_maps
-from superad_planning.grid import BevGrid
 from superad_planning.model import DiffusionPlanner, PlannerInputs, PlannerOutput
 from superad_planning.scoring import CandidateScores, map_score_fn
 from superad_planning.vector_scoring import VectorMap
@@ -38,11 +36,6 @@ class DrivingOutput:
     """Inference only: the chosen trajectory (B, 8, 3) and the per-candidate scores behind it."""
 
 
-def planner_grid(cfg: SuperADConfig) -> BevGrid:
-    """The planner's copy of the BEV grid (the same values as ``perception.grid`` and ``scenes.bev``)."""
-    return BevGrid(**dataclasses.asdict(cfg.perception.grid))
-
-
 class DrivingModel(nn.Module):
     """Camera images -> BEV perception -> truncated-diffusion candidates -> variant-specific selection."""
 
@@ -50,7 +43,7 @@ class DrivingModel(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.perception = BEVPerception(cfg.perception)
-        self.planner = DiffusionPlanner(cfg.planner, planner_grid(cfg), anchors)
+        self.planner = DiffusionPlanner(cfg.planner, cfg.perception.grid, anchors)
 
     def perceive(self, batch: Batch) -> PerceptionOutput:
         """Perception on the batch's uint8 images, intrinsics and extrinsics."""

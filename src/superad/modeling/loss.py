@@ -64,8 +64,7 @@ class TrainingLoss(nn.Module):
         self.terms = active_terms(cfg)
         if not self.terms:
             raise ValueError("loss: every lambda is 0 (or switched off by the variant); nothing to train")
-        grid = cfg.perception.grid
-        self.extent = (grid.x_min, grid.x_max, grid.y_min, grid.y_max)
+        self.grid = cfg.perception.grid
 
     def forward(self, output: DrivingOutput, batch: Batch, model: DrivingModel) -> dict[str, torch.Tensor]:
         """Unweighted active terms (scalars) of one batch, plus diagnostics named ``<term>_<part>``.
@@ -139,7 +138,7 @@ class TrainingLoss(nn.Module):
                 add(
                     "center",
                     center_loss(
-                        chosen_xy, expert[..., :2], lane_follow, batch["centerline_distance"], self.extent
+                        chosen_xy, expert[..., :2], lane_follow, batch["centerline_distance"], self.grid
                     ),
                 )
         return {name: sums[name] for name in TERMS if name in sums}

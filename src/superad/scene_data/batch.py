@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import numpy as np
 import torch
 
-from superad_scenes.sample import ARRAY_FIELDS, SceneSample
+from superad_contracts import ARRAY_FIELDS, SceneSample
 
 Batch = dict[str, torch.Tensor | list[str]]
 

@@ -19,9 +19,9 @@ import numpy as np
 
 from superad.config import SuperADConfig
 from superad.paths import data_dir
+from superad_contracts import SceneSample
 from superad_eval.types import ScoringScene
 from superad_scenes.cache import MANIFEST, SceneCache, build_cache
-from superad_scenes.sample import SceneSample
 
 
 def cache_root(cfg: SuperADConfig) -> Path:

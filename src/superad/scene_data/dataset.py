@@ -9,8 +9,8 @@ from torch.utils.data import Dataset
 
 from superad.config import SuperADConfig
 from superad.scene_data.cache import OpenCache
+from superad_contracts import SceneSample
 from superad_planning.centerline import centerline_distance_map
-from superad_scenes.sample import SceneSample
 
 
 @dataclasses.dataclass(frozen=True, eq=False)

@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.colors import ListedColormap  # noqa: E402
 
-from superad_perception import BEV_CLASSES  # noqa: E402
+from superad_contracts import BEV_CLASSES  # noqa: E402
 
 #: One colour per BEV class (background, road, walkway, centerline, static object, vehicle, pedestrian).
 CLASS_COLOURS = ("#1b1b1b", "#6e6e6e", "#b59b6d", "#f2e14c", "#8a4fbf", "#2f7ed8", "#e8463a")

@@ -24,6 +24,7 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
+from superad_contracts import BEVGrid
 from superad_losses.focal import sigmoid_focal_loss
 from superad_losses.reduction import masked_reduce
 
@@ -149,17 +150,12 @@ def intent_loss(
     return (torch.sigmoid(intent_logits) - target).abs().mean()
 
 
-def sample_distance_map(
-    distance_maps: torch.Tensor, points_xy: torch.Tensor, extent: tuple[float, float, float, float]
-) -> torch.Tensor:
-    """Bilinear read of (B, H, W) maps at ego points (B, N, 2) -> (B, N), contracts.md grid convention.
+def sample_distance_map(distance_maps: torch.Tensor, points_xy: torch.Tensor, grid: BEVGrid) -> torch.Tensor:
+    """Bilinear read of (B, H, W) maps on `grid` at ego points (B, N, 2) -> (B, N).
 
-    `extent` is (x_min, x_max, y_min, y_max) in metres; off-grid points read the nearest border pixel.
+    Off-grid points read the nearest border pixel.
     """
-    x_min, x_max, y_min, y_max = extent
-    gx = 2.0 * (points_xy[..., 1] - y_min) / (y_max - y_min) - 1.0
-    gy = 2.0 * (points_xy[..., 0] - x_min) / (x_max - x_min) - 1.0
-    coords = torch.stack([gx, gy], dim=-1).unsqueeze(1).to(distance_maps.dtype)
+    coords = torch.stack(grid.sampling_axes(points_xy), dim=-1).unsqueeze(1).to(distance_maps.dtype)
     out = F.grid_sample(
         distance_maps.unsqueeze(1), coords, mode="bilinear", padding_mode="border", align_corners=False
     )
@@ -171,10 +167,10 @@ def center_loss(
     expert_xy: torch.Tensor,
     lane_follow: torch.Tensor,
     distance_maps: torch.Tensor,
-    extent: tuple[float, float, float, float],
+    grid: BEVGrid,
 ) -> torch.Tensor:
     """L_center (Eq. 6): mean centerline distance (metres) of predicted poses (B, ..., T, 2) that must follow
-    the lane (matched expert flag), from `centerline_distance_map` rasters (B, H, W).
+    the lane (matched expert flag), from `centerline_distance_map` rasters (B, H, W) on `grid`.
 
     Samples whose map is all NaN (no centerline in the raster) contribute nothing.
     """
@@ -187,6 +183,6 @@ def center_loss(
     if bool((finite.any(dim=1) & ~has_line).any()):
         raise ValueError("center_loss: a distance map is partly non-finite (expected all finite or all NaN)")
     maps = torch.where(has_line[:, None, None], distance_maps, torch.zeros_like(distance_maps))
-    dist = sample_distance_map(maps, pred_xy.reshape(b, -1, 2), extent)
+    dist = sample_distance_map(maps, pred_xy.reshape(b, -1, 2), grid)
     weight = follow * has_line[:, None].to(follow.dtype)
     return masked_reduce(dist, weight, "mean")

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from superad_perception.config import BEV_CLASSES, PROFILES, PerceptionConfig, profile
-from superad_perception.grid import BEVGrid
+# The grid and class table live in superad_contracts; re-exported because PerceptionConfig.grid and the
+# seg channels are in their terms.
+from superad_contracts import BEV_CLASSES, BEVGrid
+from superad_perception.config import PROFILES, PerceptionConfig, profile
 from superad_perception.model import BEVPerception, PerceptionOutput
 
 __version__ = "0.1.0"

@@ -5,18 +5,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 
-from superad_perception.grid import BEVGrid
-
-BEV_CLASSES: tuple[str, ...] = (
-    "background",
-    "road",
-    "walkway",
-    "centerline",
-    "static_object",
-    "vehicle",
-    "pedestrian",
-)
-"""TransFuser's 7 BEV classes; index = value in the raster (docs/contracts.md)."""
+from superad_contracts import DRIVABLE_CLASSES, NUM_BEV_CLASSES, BEVGrid
 
 
 @dataclass(frozen=True)
@@ -25,9 +14,9 @@ class PerceptionConfig:
 
     grid: BEVGrid = field(default_factory=BEVGrid)
     """BEV output grid (seg maps and bev_features live on it); contracts.md defaults."""
-    num_classes: int = 7
+    num_classes: int = NUM_BEV_CLASSES
     """K: BEV semantic classes (contracts.md); seg_mu / seg_sigma have K channels."""
-    drivable_classes: tuple[int, ...] = (1, 3)
+    drivable_classes: tuple[int, ...] = DRIVABLE_CLASSES
     """Class indices summed into p_pos (default road and centerline)."""
     backbone_depth: int = 18
     """ResNet depth of the image trunk: 18 or 34 (BasicBlock layouts [2,2,2,2] / [3,4,6,3])."""

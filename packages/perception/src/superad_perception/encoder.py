@@ -17,6 +17,7 @@ from torch import nn
 
 from superad_perception.config import PerceptionConfig
 from superad_perception.geometry import pillar_points, project_points
+from superad_perception.grid import cell_centers
 
 
 def sinusoidal_encoding(
@@ -186,7 +187,7 @@ class BEVEncoder(nn.Module):
         self.queries = nn.Parameter(torch.randn(qgrid.height * qgrid.width, c) * 0.02)
         self.pos_proj = nn.Linear(c, c)
         self.register_buffer(
-            "pos_raw", sinusoidal_encoding(qgrid.cell_centers().reshape(-1, 2), c), persistent=False
+            "pos_raw", sinusoidal_encoding(cell_centers(qgrid).reshape(-1, 2), c), persistent=False
         )
         self.register_buffer("pillars", pillar_points(qgrid, cfg.pillar_heights), persistent=False)
         self.layers = nn.ModuleList(BEVEncoderLayer(cfg, levels) for _ in range(cfg.num_encoder_layers))

@@ -10,7 +10,8 @@ from dataclasses import dataclass
 
 import torch
 
-from superad_perception.grid import BEVGrid
+from superad_contracts import BEVGrid
+from superad_perception.grid import cell_centers
 
 
 @dataclass(frozen=True)
@@ -93,7 +94,7 @@ def pillar_points(
     grid: BEVGrid, heights: tuple[float, ...], device: torch.device | None = None
 ) -> torch.Tensor:
     """Reference points of every BEV cell's pillar: (H * W, Z, 3) ego (x, y, z), rows-major cell order."""
-    centers = grid.cell_centers(device).reshape(-1, 1, 2)
+    centers = cell_centers(grid, device).reshape(-1, 1, 2)
     z = torch.tensor(heights, dtype=torch.float32, device=device).view(1, -1, 1)
     q = centers.shape[0]
     return torch.cat([centers.expand(q, len(heights), 2), z.expand(q, len(heights), 1)], dim=-1)

@@ -8,9 +8,9 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from superad_contracts import BEVGrid
 from superad_perception.config import PerceptionConfig
 from superad_perception.encoder import sinusoidal_encoding
-from superad_perception.grid import BEVGrid
 
 #: Existence/class logit bias at init: a prior probability of 1 % (RetinaNet), stable for focal losses.
 _PRIOR_BIAS = -math.log((1 - 0.01) / 0.01)

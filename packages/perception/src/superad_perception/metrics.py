@@ -11,6 +11,8 @@ from dataclasses import dataclass
 
 import torch
 
+from superad_contracts import DRIVABLE_CLASSES
+
 
 def confusion_matrix(
     pred: torch.Tensor, target: torch.Tensor, num_classes: int, valid: torch.Tensor | None = None
@@ -146,7 +148,7 @@ def _average_ranks(x: torch.Tensor) -> torch.Tensor:
     return ranks
 
 
-def is_drivable(bev_semantic: torch.Tensor, drivable: Sequence[int] = (1, 3)) -> torch.Tensor:
+def is_drivable(bev_semantic: torch.Tensor, drivable: Sequence[int] = DRIVABLE_CLASSES) -> torch.Tensor:
     """Bool mask of pixels whose class is in the drivable set (contracts.md default: road, centerline)."""
     return torch.isin(bev_semantic, torch.tensor(list(drivable), device=bev_semantic.device))
 

@@ -22,10 +22,8 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
-from superad_perception.grid import BEVGrid
-
-#: Default drivable set (road, centerline), as contracts.md.
-DEFAULT_DRIVABLE: tuple[int, ...] = (1, 3)
+from superad_contracts import DRIVABLE_CLASSES, BEVGrid
+from superad_perception.grid import sampling_coords
 
 
 def draw_noise(
@@ -65,7 +63,7 @@ def expected_probs(
 
 
 def positive_prob(
-    p_bar: torch.Tensor, drivable: Sequence[int] = DEFAULT_DRIVABLE, class_dim: int = 1
+    p_bar: torch.Tensor, drivable: Sequence[int] = DRIVABLE_CLASSES, class_dim: int = 1
 ) -> torch.Tensor:
     """p_pos (Eq. 3): the summed probability of the drivable classes; class axis removed."""
     k = p_bar.shape[class_dim]
@@ -112,7 +110,7 @@ def uncertainty_maps(
     seg_sigma: torch.Tensor | None,
     samples: int = 10,
     generator: torch.Generator | None = None,
-    drivable: Sequence[int] = DEFAULT_DRIVABLE,
+    drivable: Sequence[int] = DRIVABLE_CLASSES,
 ) -> UncertaintyMaps:
     """Full-map read-out from seg_mu, seg_sigma (B, K, H, W); seg_sigma=None is the deterministic mode."""
     _check_map(seg_mu, "seg_mu")
@@ -131,7 +129,7 @@ def sample_map_at(maps: torch.Tensor, points_xy: torch.Tensor, grid: BEVGrid) ->
         raise ValueError(
             f"map size {tuple(maps.shape[-2:])} does not match the grid {grid.height}x{grid.width}"
         )
-    g = grid.normalize(points_xy.to(maps.dtype)).unsqueeze(1)  # (B, 1, M, 2)
+    g = sampling_coords(points_xy.to(maps.dtype), grid).unsqueeze(1)  # (B, 1, M, 2)
     # 'border' so that points in the outermost half pixel read the edge value; truly outside points are
     # overwritten by the callers, so unknown space is never mistaken for non-drivable.
     out = F.grid_sample(maps, g, mode="bilinear", padding_mode="border", align_corners=False)
@@ -145,7 +143,7 @@ def safe_score_at(
     grid: BEVGrid,
     samples: int = 10,
     generator: torch.Generator | None = None,
-    drivable: Sequence[int] = DEFAULT_DRIVABLE,
+    drivable: Sequence[int] = DRIVABLE_CLASSES,
     outside: float = 0.5,
 ) -> torch.Tensor:
     """S_safe (B, M) at ego points (B, M, 2): bilinear mu and sigma at the points, then Eq. 2-4.
@@ -163,7 +161,7 @@ def drivable_prob_at(
     seg_mu: torch.Tensor,
     points_xy: torch.Tensor,
     grid: BEVGrid,
-    drivable: Sequence[int] = DEFAULT_DRIVABLE,
+    drivable: Sequence[int] = DRIVABLE_CLASSES,
     outside: float = 0.5,
 ) -> torch.Tensor:
     """Deterministic drivable probability (B, M) = p_pos of softmax(mu) at ego points (B, M, 2)."""
@@ -180,7 +178,7 @@ def make_score_fn(
     mode: str = "safe",
     samples: int = 10,
     seed: int | None = 0,
-    drivable: Sequence[int] = DEFAULT_DRIVABLE,
+    drivable: Sequence[int] = DRIVABLE_CLASSES,
     outside: float = 0.5,
 ) -> Callable[[torch.Tensor], torch.Tensor]:
     """A planner-facing `score_fn(points_xy (B, M, 2)) -> (B, M)` in [0, 1] (contracts.md).

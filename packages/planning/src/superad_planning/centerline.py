@@ -5,7 +5,9 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-CENTERLINE_CLASS = 3
+from superad_contracts import BEV_CLASSES
+
+CENTERLINE_CLASS = BEV_CLASSES.index("centerline")
 """Index of the centerline class in the BEV semantic raster (contracts.md)."""
 
 

@@ -15,8 +15,9 @@ from dataclasses import dataclass
 import torch
 from torch import nn
 
+from superad_contracts import BEVGrid
 from superad_planning.config import PlannerConfig
-from superad_planning.grid import BevGrid, to_grid_coords
+from superad_planning.grid import to_grid_coords
 
 _POINT_SCALE = 32.0
 """Metres per unit of the waypoint skip path, so its weights live near unit scale."""
@@ -52,7 +53,7 @@ class BevPointAttention(nn.Module):
         return self.value(bev)
 
     def forward(
-        self, q: torch.Tensor, values: torch.Tensor, points_xy: torch.Tensor, grid: BevGrid
+        self, q: torch.Tensor, values: torch.Tensor, points_xy: torch.Tensor, grid: BEVGrid
     ) -> torch.Tensor:
         """q (B, K, d), values (B, d, H, W) from value_map, points (B, K, T, 2) metres -> (B, K, d)."""
         coords = to_grid_coords(points_xy, grid).to(values.dtype)
@@ -105,7 +106,7 @@ class CascadeLayer(nn.Module):
         q: torch.Tensor,
         points_xy: torch.Tensor,
         values: torch.Tensor,
-        grid: BevGrid,
+        grid: BEVGrid,
         agents: torch.Tensor,
         agent_pad: torch.Tensor | None,
         ego: torch.Tensor,

@@ -17,11 +17,11 @@ import numpy as np
 import torch
 from torch import nn
 
+from superad_contracts import BEVGrid
 from superad_planning.anchors import anchors_hash, load_anchors
 from superad_planning.config import PlannerConfig, ScoringConfig
 from superad_planning.decoder import CascadeLayer, LayerPrediction
 from superad_planning.embeddings import TimeEmbedding, TrajectoryEmbedding
-from superad_planning.grid import BevGrid
 from superad_planning.scheduler import TruncatedDDIM
 from superad_planning.scoring import CandidateScores, VectorMap, map_score_fn, score_candidates
 
@@ -62,7 +62,7 @@ class DiffusionPlanner(nn.Module):
     """Truncated-diffusion planner over K anchors with a cascade decoder; see the module docstring."""
 
     def __init__(
-        self, config: PlannerConfig, grid: BevGrid, anchors: np.ndarray | torch.Tensor | None = None
+        self, config: PlannerConfig, grid: BEVGrid, anchors: np.ndarray | torch.Tensor | None = None
     ) -> None:
         super().__init__()
         if anchors is None:

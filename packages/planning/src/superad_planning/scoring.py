@@ -19,8 +19,9 @@ from dataclasses import dataclass
 import torch
 import torch.nn.functional as F
 
+from superad_contracts import BEVGrid
 from superad_planning.config import MapSampling, ScoringConfig
-from superad_planning.grid import BevGrid, inside_grid, sample_bev
+from superad_planning.grid import sample_bev
 from superad_planning.path_sampling import densify_paths, footprint_offsets, footprint_points
 from superad_planning.vector_scoring import VectorMap, vector_violations
 
@@ -49,7 +50,7 @@ class CandidateScores:
 
 
 def map_score_fn(
-    score_map: torch.Tensor, grid: BevGrid, outside_score: float = 0.5, sampling: MapSampling = "nearest"
+    score_map: torch.Tensor, grid: BEVGrid, outside_score: float = 0.5, sampling: MapSampling = "nearest"
 ) -> ScoreFn:
     """A score_fn reading a (B, H, W) map in [0, 1] on the contracts.md grid.
 
@@ -69,7 +70,7 @@ def map_score_fn(
         values = sample_bev(
             maps, points_xy.to(maps.dtype), grid, padding_mode="border", mode=sampling
         ).squeeze(1)
-        return torch.where(inside_grid(points_xy, grid), values, torch.full_like(values, outside_score))
+        return torch.where(grid.contains(points_xy), values, torch.full_like(values, outside_score))
 
     return score_fn
 

@@ -2,11 +2,12 @@
 
 from __future__ import annotations
 
+# The grid, tables and SceneSample live in superad_contracts; they are re-exported here because this
+# package's API hands them out (SceneConfig.bev, SceneCache items).
+from superad_contracts import AGENT_LABELS, BEV_CLASSES, COMMANDS, MAP_LABELS, SPLITS, BEVGrid, SceneSample
 from superad_scenes.cache import SceneCache, build_cache
-from superad_scenes.config import FORMAT_VERSION, SPLITS, CameraSpec, DegradationConfig, SceneConfig, profile
+from superad_scenes.config import FORMAT_VERSION, CameraSpec, DegradationConfig, SceneConfig, profile
 from superad_scenes.generate import generate_sample, generate_scene
-from superad_scenes.grid import BEVGrid
-from superad_scenes.sample import AGENT_LABELS, BEV_CLASSES, COMMANDS, MAP_LABELS, SceneSample
 
 __version__ = "0.1.0"
 

@@ -27,11 +27,11 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from superad_contracts import ARRAY_FIELDS, SPLITS, SceneSample
 from superad_eval.io import load_scoring_dir, save_scoring_scenes
 from superad_eval.types import ScoringScene
-from superad_scenes.config import FORMAT_VERSION, SPLITS, SceneConfig
+from superad_scenes.config import FORMAT_VERSION, SceneConfig
 from superad_scenes.generate import generate_scene, navhard_group_size
-from superad_scenes.sample import ARRAY_FIELDS, SceneSample
 
 CACHE_FORMAT = "superad-scenes/cache"
 MANIFEST = "manifest.json"

@@ -8,8 +8,9 @@ import sys
 from collections import Counter
 from pathlib import Path
 
+from superad_contracts import SPLITS
 from superad_scenes.cache import SceneCache, build_cache, cache_splits, default_root
-from superad_scenes.config import PROFILES, SPLITS, SceneConfig, profile
+from superad_scenes.config import PROFILES, SceneConfig, profile
 
 
 def _config(args: argparse.Namespace) -> SceneConfig:

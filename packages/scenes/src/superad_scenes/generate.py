@@ -9,14 +9,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from superad_contracts import SPLITS, SceneSample
 from superad_eval.types import ScoringScene
 from superad_scenes.camera import camera_rig
-from superad_scenes.config import SPLITS, SceneConfig
+from superad_scenes.config import SceneConfig
 from superad_scenes.degrade import degrade
 from superad_scenes.frames import FRAME_DT, Frames, extract_frames
 from superad_scenes.geometry import poses_to_local
 from superad_scenes.render import render_cameras
-from superad_scenes.sample import SceneSample
 from superad_scenes.scenarios import Episode, branch, build_episode, run_episode
 from superad_scenes.scoring import build_scoring_scene
 from superad_scenes.traffic import Simulation

@@ -6,8 +6,8 @@ import cv2
 import numpy as np
 import shapely
 
+from superad_contracts import BEVGrid
 from superad_scenes.geometry import poses_to_local, resample, to_local
-from superad_scenes.grid import BEVGrid
 from superad_scenes.roadmap import RoadMap
 
 ROAD, WALKWAY, CENTERLINE, STATIC, VEHICLE, PEDESTRIAN = 1, 2, 3, 4, 5, 6

@@ -5,9 +5,8 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from superad_contracts import BEVGrid, SceneSample
 from superad_scenes.geometry import box_corners
-from superad_scenes.grid import BEVGrid
-from superad_scenes.sample import SceneSample
 
 #: Display colour per BEV class (RGB).
 BEV_COLORS = np.array(
