@@ -30,9 +30,9 @@ from superad_planning import (
     PlannerConfig,
     PlannerInputs,
     ScoringConfig,
+    ScoringEvidence,
     VectorMap,
     fit_anchors,
-    map_score_fn,
     score_candidates,
 )
 
@@ -108,10 +108,11 @@ def bench_profile(profile: Profile, reps: int) -> dict[str, float]:
             "vector_unc": (ScoringConfig(mode="vector_unc"), None, vmap),
         }
         for name, (scfg, smap, vm) in cases.items():
-            fn = None if smap is None else map_score_fn(smap, grid, scfg.outside_score, scfg.map_sampling)
+            ev = (
+                ScoringEvidence(vector_map=vm) if smap is None else ScoringEvidence.from_map(smap, grid, scfg)
+            )
             row[f"score_{name}_ms"] = 1e3 * median_time(
-                lambda scfg=scfg, fn=fn, vm=vm: score_candidates(candidates, logits, scfg, fn, vm),
-                reps,
+                lambda scfg=scfg, ev=ev: score_candidates(candidates, logits, scfg, ev), reps
             )
     row["ratio_20_vs_2"] = row["plan_20step_ms"] / row["plan_2step_ms"]
     for name in ("none", "seg", "seg_unc", "seg_unc_footprint", "vector_unc"):

@@ -87,7 +87,7 @@ class SuperADModule(pl.LightningModule):
         """Validation losses, plus the chosen trajectories for the EPDMS callback."""
         _, output = self._step(batch, "val")
         _, selection = self.model.select(
-            batch, output.perception, inference_generator(self.cfg.seed, batch_idx)
+            batch, output.perception, output.maps, inference_generator(self.cfg.seed, batch_idx)
         )
         return {"token": list(batch["token"]), "trajectory": selection.chosen.detach().cpu()}
 

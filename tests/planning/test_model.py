@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from superad_planning import DiffusionPlanner, PlannerConfig, ScoringConfig, save_anchors
+from superad_planning import DiffusionPlanner, PlannerConfig, ScoringConfig, ScoringEvidence, save_anchors
 
 
 def test_training_forward_shapes_and_noise_level(planner, inputs, tiny_config) -> None:
@@ -95,8 +95,8 @@ def test_config_rejects_bad_values() -> None:
         PlannerConfig(train_max_t=2000)
     with pytest.raises(ValueError, match="mode"):
         ScoringConfig(mode="bogus")  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="seg_unc_discard_below"):
-        ScoringConfig(seg_unc_discard_below=1.5)
+    with pytest.raises(ValueError, match="params.seg_unc: .*discard_below"):
+        ScoringConfig(params={"seg_unc": {"discard_below": 1.5}})
 
 
 def test_tiny_planner_overfits_a_handful_of_experts(grid, trajectories_factory, inputs_factory) -> None:
@@ -175,7 +175,8 @@ def test_plan_with_a_score_map_never_picks_a_discarded_candidate(planner, inputs
     planner.eval()
     cols_y = grid.y_min + (torch.arange(grid.width) + 0.5) * grid.resolution
     s_safe = torch.where(cols_y > 2.0, 0.02, 0.95).expand(2, grid.height, grid.width).clone()
-    out, sel = planner.plan(inputs, score_map=s_safe, generator=torch.Generator().manual_seed(0))
+    evidence = ScoringEvidence.from_map(s_safe, grid, planner.config.scoring)
+    out, sel = planner.plan(inputs, evidence, generator=torch.Generator().manual_seed(0))
     assert sel.path_scores is not None and sel.valid.shape == (2, planner.config.num_anchors)
     left = out.trajectories[..., 1].amax(-1)  # (B, K) largest lateral offset of each candidate
     assert torch.equal(sel.valid, left < 2.0)

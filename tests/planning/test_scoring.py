@@ -7,7 +7,14 @@ import math
 import pytest
 import torch
 
-from superad_planning import BEVGrid, ScoringConfig, map_score_fn, path_min_scores, score_candidates
+from superad_planning import (
+    BEVGrid,
+    ScoringConfig,
+    ScoringEvidence,
+    map_score_fn,
+    path_min_scores,
+    score_candidates,
+)
 
 GRID = BEVGrid(x_min=-16.0, x_max=48.0, y_min=-32.0, y_max=32.0, resolution=1.0)
 
@@ -49,14 +56,19 @@ def test_candidate_through_a_non_drivable_pixel_is_discarded() -> None:
     p[0, r, c] = 0.001  # one confidently non-drivable pixel on the left candidate's path
     traj = torch.stack([_straight(3.5), _straight(-3.5)])[None]
     logits = torch.tensor([[3.0, -1.0]])  # the left one is far more confident
-    res = score_candidates(traj, logits, ScoringConfig(mode="seg_unc"), map_score_fn(_s_safe(p), GRID))
+    res = score_candidates(
+        traj, logits, ScoringConfig(mode="seg_unc"), ScoringEvidence(map_score_fn(_s_safe(p), GRID))
+    )
     assert res.valid.tolist() == [[False, True]]
     assert res.chosen_index.tolist() == [1]
     assert res.scores[0, 0] == 0.0 and res.scores[0, 1] > 0.0
     assert not res.all_discarded.any()
     # Without that pixel the confident candidate wins.
     clean = score_candidates(
-        traj, logits, ScoringConfig(mode="seg_unc"), map_score_fn(_s_safe(_drivable_map()), GRID)
+        traj,
+        logits,
+        ScoringConfig(mode="seg_unc"),
+        ScoringEvidence(map_score_fn(_s_safe(_drivable_map()), GRID)),
     )
     assert clean.chosen_index.tolist() == [0]
 
@@ -72,7 +84,9 @@ def test_raising_uncertainty_along_a_path_lowers_its_score_toward_half() -> None
         m = _drivable_map(0.99)
         rows = slice(_pixel(0.0, 0.0)[0], _pixel(32.0, 0.0)[0] + 1)
         m[0, rows, :] = p_bar
-        res = score_candidates(traj, logits, ScoringConfig(mode="seg_unc"), map_score_fn(_s_safe(m), GRID))
+        res = score_candidates(
+            traj, logits, ScoringConfig(mode="seg_unc"), ScoringEvidence(map_score_fn(_s_safe(m), GRID))
+        )
         paths.append(float(res.path_scores[0, 0]))
         scores.append(float(res.scores[0, 0]))
     assert all(a > b for a, b in zip(paths, paths[1:])), paths
@@ -90,7 +104,7 @@ def test_path_sampling_catches_a_thin_strip_between_waypoints() -> None:
     fn = map_score_fn(s_map, GRID)
     waypoint_only = fn(traj[0, :, :, :2])
     assert float(waypoint_only.min()) > 0.9  # reading only the waypoints would miss it
-    res = score_candidates(traj, torch.zeros(1, 1), ScoringConfig(mode="seg_unc"), fn)
+    res = score_candidates(traj, torch.zeros(1, 1), ScoringConfig(mode="seg_unc"), ScoringEvidence(fn))
     assert float(res.path_scores[0, 0]) < 0.1
     assert not res.valid[0, 0] and res.all_discarded[0]
 
@@ -102,9 +116,13 @@ def test_all_discarded_uses_the_defined_fallback() -> None:
     traj = torch.stack([_straight(0.0), _straight(3.5), _straight(-3.5)])[None]
     logits = torch.tensor([[2.0, 0.0, 1.0]])
     fn = map_score_fn(_s_safe(p), GRID)
-    best = score_candidates(traj, logits, ScoringConfig(mode="seg_unc", fallback="best_path"), fn)
+    best = score_candidates(
+        traj, logits, ScoringConfig(mode="seg_unc", fallback="best_path"), ScoringEvidence(fn)
+    )
     assert best.all_discarded.tolist() == [True] and best.chosen_index.tolist() == [1]
-    conf = score_candidates(traj, logits, ScoringConfig(mode="seg_unc", fallback="confidence"), fn)
+    conf = score_candidates(
+        traj, logits, ScoringConfig(mode="seg_unc", fallback="confidence"), ScoringEvidence(fn)
+    )
     assert conf.chosen_index.tolist() == [0]
 
 
@@ -114,7 +132,7 @@ def test_seg_mode_discards_below_half_and_combines_by_product() -> None:
     p[0, _pixel(8.0, -3.5)[0], _pixel(8.0, -3.5)[1]] = 0.6
     traj = torch.stack([_straight(3.5), _straight(-3.5)])[None]
     logits = torch.tensor([[0.5, 0.2]])
-    res = score_candidates(traj, logits, ScoringConfig(mode="seg"), map_score_fn(p, GRID))
+    res = score_candidates(traj, logits, ScoringConfig(mode="seg"), ScoringEvidence(map_score_fn(p, GRID)))
     assert res.valid.tolist() == [[False, True]]
     torch.testing.assert_close(res.path_scores[0, 1], torch.tensor(0.6))
     torch.testing.assert_close(res.scores[0, 1], torch.sigmoid(torch.tensor(0.2)) * 0.6)
@@ -126,9 +144,14 @@ def test_log_weighted_combination_orders_like_the_product() -> None:
     m = torch.rand(1, GRID.height, GRID.width, generator=gen) * 0.5 + 0.5
     logits = torch.randn(1, 5, generator=gen)
     fn = map_score_fn(m, GRID)
-    prod = score_candidates(traj, logits, ScoringConfig(mode="seg_unc", safety_weight=2.0), fn)
+    prod = score_candidates(
+        traj, logits, ScoringConfig(mode="seg_unc", safety_weight=2.0), ScoringEvidence(fn)
+    )
     logw = score_candidates(
-        traj, logits, ScoringConfig(mode="seg_unc", safety_weight=2.0, combination="log_weighted"), fn
+        traj,
+        logits,
+        ScoringConfig(mode="seg_unc", safety_weight=2.0, combination="log_weighted"),
+        ScoringEvidence(fn),
     )
     assert torch.equal(prod.scores.argsort(), logw.scores.argsort())
     torch.testing.assert_close(logw.scores.exp(), prod.scores, rtol=1e-5, atol=1e-7)
@@ -154,9 +177,11 @@ def test_off_grid_samples_are_unknown_not_non_drivable() -> None:
 def test_score_fn_contract_is_enforced() -> None:
     traj = _straight(0.0)[None, None]
     with pytest.raises(ValueError, match=r"\[0, 1\]"):
-        score_candidates(traj, torch.zeros(1, 1), ScoringConfig(mode="seg"), lambda pts: pts[..., 0])
+        score_candidates(
+            traj, torch.zeros(1, 1), ScoringConfig(mode="seg"), ScoringEvidence(lambda pts: pts[..., 0])
+        )
     with pytest.raises(ValueError, match=r"\(B, M\)"):
-        score_candidates(traj, torch.zeros(1, 1), ScoringConfig(mode="seg"), lambda pts: pts)
+        score_candidates(traj, torch.zeros(1, 1), ScoringConfig(mode="seg"), ScoringEvidence(lambda pts: pts))
     with pytest.raises(ValueError, match="score_fn"):
         score_candidates(traj, torch.zeros(1, 1), ScoringConfig(mode="seg_unc"))
     with pytest.raises(ValueError, match="confidence_logits"):

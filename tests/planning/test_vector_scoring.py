@@ -7,7 +7,8 @@ import math
 import pytest
 import torch
 
-from superad_planning import ScoringConfig, VectorMap, score_candidates, vector_violations
+from superad_planning import ScoringConfig, ScoringEvidence, VectorMap, score_candidates, vector_violations
+from superad_planning.scoring import VectorUncScorer
 
 
 def _straight(y: float) -> torch.Tensor:
@@ -31,7 +32,7 @@ def test_crossing_a_confident_boundary_loses_to_staying_in_lane() -> None:
     vm = VectorMap(*_boundary(3.0, 0.2))
     traj = torch.stack([_straight(0.0), _lane_change(7.0)])[None]
     logits = torch.tensor([[-1.0, 2.0]])  # the crossing candidate is more confident
-    res = score_candidates(traj, logits, ScoringConfig(mode="vector_unc"), vector_map=vm)
+    res = score_candidates(traj, logits, ScoringConfig(mode="vector_unc"), ScoringEvidence(vector_map=vm))
     # One crossing plus an uncertain collision (it passes through the 0.2 m ellipses: NLL < 0 < 2.5).
     assert res.violations.tolist() == [[0.0, 2.0]]
     assert res.valid.tolist() == [[True, False]] and res.chosen_index.tolist() == [0]
@@ -40,28 +41,30 @@ def test_crossing_a_confident_boundary_loses_to_staying_in_lane() -> None:
 def test_low_score_boundaries_are_ignored() -> None:
     vm = VectorMap(*_boundary(3.0, 0.2, logit=-3.0))
     traj = torch.stack([_straight(0.0), _lane_change(7.0)])[None]
-    res = score_candidates(traj, torch.tensor([[-1.0, 2.0]]), ScoringConfig(mode="vector_unc"), vector_map=vm)
+    res = score_candidates(
+        traj, torch.tensor([[-1.0, 2.0]]), ScoringConfig(mode="vector_unc"), ScoringEvidence(vector_map=vm)
+    )
     assert res.violations.tolist() == [[0.0, 0.0]] and res.chosen_index.tolist() == [1]
 
 
 def test_uncertain_map_collision_matches_the_laplace_nll_rule() -> None:
     """A boundary 0.8 m beside the path with scale 1: inside the ellipse, NLL = 2 log 2 + 0.8 < 2.5."""
-    cfg = ScoringConfig(mode="vector_unc", vector_crossing_distance=0.0)
-    near = vector_violations(_straight(0.0)[None, None], VectorMap(*_boundary(0.8, 1.0)), cfg)
+    scorer = VectorUncScorer(crossing_distance=0.0)
+    near = vector_violations(_straight(0.0)[None, None], VectorMap(*_boundary(0.8, 1.0)), scorer)
     assert 2 * math.log(2.0) + 0.8 < 2.5
     assert near.tolist() == [[1.0]]
     # Scale 1.5: still inside (0.8 / 1.5 < 1) but NLL = 2 log 3 + 0.53 > 2.5, so no collision.
-    wide = vector_violations(_straight(0.0)[None, None], VectorMap(*_boundary(0.8, 1.5)), cfg)
+    wide = vector_violations(_straight(0.0)[None, None], VectorMap(*_boundary(0.8, 1.5)), scorer)
     assert wide.tolist() == [[0.0]]
     # Far outside every ellipse: nothing.
-    far = vector_violations(_straight(0.0)[None, None], VectorMap(*_boundary(10.0, 1.0)), cfg)
+    far = vector_violations(_straight(0.0)[None, None], VectorMap(*_boundary(10.0, 1.0)), scorer)
     assert far.tolist() == [[0.0]]
 
 
 def test_vector_map_shapes_are_checked() -> None:
     pts, scale, logits = _boundary(3.0, 1.0)
     with pytest.raises(ValueError, match="map_scale"):
-        vector_violations(_straight(0.0)[None, None], VectorMap(pts, scale[..., :1], logits), ScoringConfig())
+        vector_violations(_straight(0.0)[None, None], VectorMap(pts, scale[..., :1], logits))
     with pytest.raises(ValueError, match="vector_map"):
         score_candidates(_straight(0.0)[None, None], torch.zeros(1, 1), ScoringConfig(mode="vector_unc"))
 
@@ -70,6 +73,6 @@ def test_near_pass_counts_as_crossing_within_the_distance_only() -> None:
     """A sharp boundary 1 m beside the path: no intersection and no ellipse hit, only the near-pass rule."""
     vm = VectorMap(*_boundary(1.0, 0.02))
     traj = _straight(0.0)[None, None]
-    assert vector_violations(traj, vm, ScoringConfig(mode="vector_unc")).tolist() == [[1.0]]
-    close_only = ScoringConfig(mode="vector_unc", vector_crossing_distance=0.5)
+    assert vector_violations(traj, vm).tolist() == [[1.0]]
+    close_only = VectorUncScorer(crossing_distance=0.5)
     assert vector_violations(traj, vm, close_only).tolist() == [[0.0]]

@@ -92,7 +92,7 @@ def test_overrides_parse_yaml_values() -> None:
             "unknown baseline 'pdm-closed' (known: ['constant_velocity', 'pdm_closed'",
         ),
         ("eval.baselines=[human]", "unknown baseline 'human'"),
-        ("planner.scoring.mode=bogus", "'planner.scoring.mode': 'bogus' is not one of"),
+        ("planner.scoring.mode=bogus", "'planner.scoring': ScoringConfig.mode 'bogus' is not one of"),
         ("perception.embed_dim=48", "planner.feature_channels (32) must equal perception.embed_dim (48)"),
         ("scenes.bev.resolution=1.0", "perception.grid"),
         ("optim.lr", "not of the form key=value"),

@@ -25,8 +25,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Run the model on the one scene and write the picture."""
-    import torch
-
     from superad.evaluation.final import load_module
     from superad.evaluation.inference import picture_of
     from superad.lightning_module import inference_generator
@@ -50,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
         index = args.index
     batch = collate_samples([dataset[index]])
     out = module.model.plan(batch, inference_generator(module.cfg.seed, 0))
-    pic = picture_of(module.cfg, batch, out, 0, torch.Generator().manual_seed(module.cfg.seed))
+    pic = picture_of(module.cfg, batch, out, 0)
     path = render_scene(pic, args.out or Path(f"show-{pic.token}.png"))
     print(f"wrote {path}")
     return 0

@@ -23,6 +23,7 @@ from superad.config.schema import (
     SuperADConfig,
     TrainerConfig,
     VariantConfig,
+    uses_sigma,
 )
 
 __all__ = [
@@ -44,4 +45,5 @@ __all__ = [
     "known_profiles",
     "known_variants",
     "load_config",
+    "uses_sigma",
 ]

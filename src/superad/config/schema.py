@@ -14,6 +14,7 @@ from superad_contracts import EVAL_SPLITS, SPLITS
 from superad_eval.agents import HumanAgent, agent_names
 from superad_perception.config import PerceptionConfig
 from superad_planning.config import PlannerConfig
+from superad_planning.scoring import Evidence
 from superad_scenes import SceneConfig
 
 #: Default ``eval.baselines``: superad-eval agent names.
@@ -41,8 +42,8 @@ class VariantConfig:
     """Which ablation row (paper Tables 3-4) this run is: which heads are trained and which losses are on.
 
     The segmentation and detection heads are always trained (the BEV encoder of every row); the switches
-    add the uncertainty (sigma) head, the vector-map head and the lane losses. The planner's scoring mode
-    lives in ``planner.scoring.mode``; ``SuperADConfig`` checks that it agrees with these switches.
+    add the uncertainty (sigma) head, the vector-map head and the lane losses. The planner's scorer
+    lives in ``planner.scoring.mode``; ``SuperADConfig`` checks that the evidence it reads is trained.
     """
 
     name: str = "full"
@@ -264,7 +265,7 @@ class SuperADConfig:
     seed: int = 0
     """Seed of the run's randomness (weights, batches, diffusion noise); scenes have their own seed."""
     variant: VariantConfig = field(default_factory=VariantConfig)
-    """Ablation switches (heads and losses; the scoring mode is ``planner.scoring.mode``)."""
+    """Ablation switches (heads and losses; the scorer is ``planner.scoring.mode``)."""
     scenes: SceneConfig = field(default_factory=SceneConfig)
     """The scene generator (superad_scenes): cameras, image size, BEV grid, map sizes."""
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
@@ -292,6 +293,17 @@ def _grid_tuple(grid: object) -> tuple[float, ...]:
     return tuple(float(getattr(grid, k)) for k in ("x_min", "x_max", "y_min", "y_max", "resolution"))
 
 
+def uses_sigma(cfg: SuperADConfig) -> bool:
+    """The one rule for whether the predicted logit sigma enters: exactly when the variant trains it.
+
+    With ``variant.seg_uncertainty`` the sigma head is trained with the MC-sampled L_perc, and the
+    segmentation read-out (p-bar, p_pos, H_group, S_safe) samples logits with it; without it the head is
+    untrained, so sigma is dropped everywhere (plain CE; read-out = softmax(mu)). The loss, the planner's
+    score maps, the perception metrics and the pictures all ask this function.
+    """
+    return cfg.variant.seg_uncertainty
+
+
 def check_consistent(cfg: SuperADConfig) -> None:
     """Raise ValueError naming the fields where the packages' configs or the variant disagree."""
     grid, bev = _grid_tuple(cfg.perception.grid), _grid_tuple(cfg.scenes.bev)
@@ -308,8 +320,13 @@ def check_consistent(cfg: SuperADConfig) -> None:
     for name_a, a, name_b, b in pairs:
         if a != b:
             raise ValueError(f"{name_a} ({a}) must equal {name_b} ({b})")
-    mode = cfg.planner.scoring.mode
-    if mode == "seg_unc" and not cfg.variant.seg_uncertainty:
-        raise ValueError("planner.scoring.mode 'seg_unc' needs variant.seg_uncertainty: true")
-    if mode == "vector_unc" and not cfg.variant.vector_map:
-        raise ValueError("planner.scoring.mode 'vector_unc' needs variant.vector_map: true")
+    # The scorer declares its evidence; the variant must train the head that evidence comes from.
+    mode, evidence = cfg.planner.scoring.mode, cfg.planner.scoring.scorer().evidence
+    if evidence is Evidence.S_SAFE and not uses_sigma(cfg):
+        raise ValueError(
+            f"planner.scoring.mode {mode!r} needs variant.seg_uncertainty: true (its scorer reads S_safe)"
+        )
+    if evidence is Evidence.VECTOR_MAP and not cfg.variant.vector_map:
+        raise ValueError(
+            f"planner.scoring.mode {mode!r} needs variant.vector_map: true (its scorer reads the vector map)"
+        )

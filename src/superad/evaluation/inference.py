@@ -15,7 +15,6 @@ from superad.lightning_module import inference_generator
 from superad.modeling.driving_model import DrivingModel, DrivingOutput
 from superad.scene_data.batch import Batch, batch_to, collate_samples
 from superad.tracking.pictures import ScenePicture
-from superad_perception.uncertainty import uncertainty_maps
 
 
 @dataclass
@@ -30,27 +29,20 @@ class SplitPredictions:
     """Pictures of the first scenes, as many as asked for."""
 
 
-def picture_of(
-    cfg: SuperADConfig, batch: Batch, out: DrivingOutput, i: int, generator: torch.Generator
-) -> ScenePicture:
-    """The picture data of sample ``i`` of a batch (``out`` from ``DrivingModel.plan``)."""
-    p = out.perception
-    sigma = p.seg_sigma[i : i + 1] if cfg.variant.seg_uncertainty else None
-    maps = uncertainty_maps(
-        p.seg_mu[i : i + 1].float().cpu(),
-        None if sigma is None else sigma.float().cpu(),
-        samples=cfg.perception.mc_samples,
-        generator=generator,
-        drivable=cfg.perception.drivable_classes,
-    )
+def picture_of(cfg: SuperADConfig, batch: Batch, out: DrivingOutput, i: int) -> ScenePicture:
+    """The picture data of sample ``i`` of a batch (``out`` from ``DrivingModel.plan``, whose read-out
+    ``out.maps`` it draws)."""
+    if out.maps is None or out.selection is None:
+        raise ValueError("picture_of: needs an inference output (DrivingModel.plan) with its read-out")
+    maps = out.maps
     grid = cfg.perception.grid
     return ScenePicture(
         token=batch["token"][i],
         images=batch["images"][i].cpu().numpy(),
         bev_target=batch["bev_semantic"][i].cpu().numpy(),
-        bev_pred=maps.p_bar[0].argmax(0).numpy(),
-        s_safe=maps.s_safe[0].numpy(),
-        entropy=maps.entropy[0].numpy(),
+        bev_pred=maps.p_bar[i].argmax(0).cpu().numpy(),
+        s_safe=maps.s_safe[i].float().cpu().numpy(),
+        entropy=maps.entropy[i].float().cpu().numpy(),
         candidates=out.planner.trajectories[i].float().cpu().numpy(),
         chosen=out.selection.chosen[i].float().cpu().numpy(),
         expert=batch["trajectory"][i].cpu().numpy(),
@@ -83,7 +75,6 @@ def predict_split(
         collate_fn=collate_samples,
     )
     metrics = PerceptionMetrics(cfg)
-    metric_gen = torch.Generator().manual_seed(cfg.seed)
     trajectories: dict[str, np.ndarray] = {}
     shots: list[ScenePicture] = []
     for index, batch in enumerate(tqdm(loader, desc=description, leave=False, disable=None)):
@@ -92,8 +83,8 @@ def predict_split(
         chosen = out.selection.chosen.float().cpu().numpy()
         for token, traj in zip(batch["token"], chosen):
             trajectories[token] = traj.astype(np.float32)
-        metrics.update(out.perception, batch["bev_semantic"], metric_gen)
+        metrics.update(out.maps, batch["bev_semantic"])
         for i in range(len(batch["token"])):
             if len(shots) < pictures:
-                shots.append(picture_of(cfg, batch, out, i, metric_gen))
+                shots.append(picture_of(cfg, batch, out, i))
     return SplitPredictions(trajectories, metrics.compute(), shots)

@@ -1,8 +1,8 @@
 """Perception metrics over a whole split: BEV IoU per class, ECE and AUROC of the drivable probability.
 
 Accumulated batch by batch: a summed confusion matrix for IoU, and per-pixel (p_pos, drivable target,
-entropy, correct) for ECE and AUROC, which need every pixel at once. The read-out uses the variant's own
-probabilities: MC p-bar with sigma for uncertainty variants, softmax(mu) for the deterministic ones.
+entropy, correct) for ECE and AUROC, which need every pixel at once. The maps are the batch's one
+read-out (``DrivingOutput.maps``, sigma per ``superad.config.uses_sigma``), not a second computation.
 """
 
 from __future__ import annotations
@@ -13,7 +13,6 @@ import torch
 
 from superad.config import SuperADConfig
 from superad_contracts import BEV_CLASSES
-from superad_perception import PerceptionOutput
 from superad_perception.metrics import (
     auroc,
     confusion_matrix,
@@ -22,7 +21,7 @@ from superad_perception.metrics import (
     is_drivable,
     uncertainty_error_auroc,
 )
-from superad_perception.uncertainty import uncertainty_maps
+from superad_perception.uncertainty import UncertaintyMaps
 
 
 class PerceptionMetrics:
@@ -39,24 +38,14 @@ class PerceptionMetrics:
         self._target: list[torch.Tensor] = []
 
     @torch.no_grad()
-    def update(
-        self, perception: PerceptionOutput, bev_semantic: torch.Tensor, generator: torch.Generator
-    ) -> None:
-        """Add a batch: perception maps (B, K, H, W) against the target classes ``bev_semantic`` (B, H, W)."""
-        sigma = perception.seg_sigma if self.cfg.variant.seg_uncertainty else None
-        maps = uncertainty_maps(
-            perception.seg_mu.float().cpu(),
-            None if sigma is None else sigma.float().cpu(),
-            samples=self.cfg.perception.mc_samples,
-            generator=generator,
-            drivable=self.cfg.perception.drivable_classes,
-        )
+    def update(self, maps: UncertaintyMaps, bev_semantic: torch.Tensor) -> None:
+        """Add a batch: its read-out (B, K, H, W) p-bar etc. against the target classes (B, H, W)."""
         target = bev_semantic.cpu()
-        pred = maps.p_bar.argmax(dim=1)
+        pred = maps.p_bar.cpu().argmax(dim=1)
         self.confusion += confusion_matrix(pred, target, self.cfg.perception.num_classes)
-        self._p_pos.append(maps.p_pos.flatten())
+        self._p_pos.append(maps.p_pos.cpu().flatten())
         self._drivable.append(is_drivable(target, self.cfg.perception.drivable_classes).flatten())
-        self._entropy.append(maps.entropy.flatten())
+        self._entropy.append(maps.entropy.cpu().flatten())
         self._pred.append(pred.flatten())
         self._target.append(target.flatten())
 

@@ -1,9 +1,10 @@
 """The end-to-end driving model: ``BEVPerception`` feeding ``DiffusionPlanner``, scored per the variant.
 
 The models live in the packages; this module only wires them: the perception tensors become planner
-inputs (contracts.md, perception -> planning), and at inference the variant's scoring mode picks the
-candidate through a score map built from the segmentation read-out (``seg``: deterministic drivable
-probability; ``seg_unc``: S_safe) or through the predicted vector map (``vector_unc``).
+inputs (contracts.md, perception -> planning), the segmentation read-out (``uncertainty_maps``: p-bar,
+p_pos, H_group, S_safe) is computed once per batch and carried on the output, and the candidates are
+selected by the registered scorer of ``planner.scoring.mode``, which says which evidence it reads
+(``superad_planning.scoring.Evidence``): a map of the read-out, the predicted vector map, or nothing.
 """
 
 from __future__ import annotations
@@ -15,13 +16,18 @@ import numpy as np
 import torch
 from torch import nn
 
-from superad.config import SuperADConfig
+from superad.config import SuperADConfig, uses_sigma
 from superad.scene_data.batch import Batch, images_to_float
 from superad_perception import BEVPerception, PerceptionOutput
-from superad_perception.uncertainty import uncertainty_maps
+from superad_perception.uncertainty import UncertaintyMaps, uncertainty_maps
 from superad_planning.model import DiffusionPlanner, PlannerInputs, PlannerOutput
-from superad_planning.scoring import CandidateScores, map_score_fn
-from superad_planning.vector_scoring import VectorMap
+from superad_planning.scoring import CandidateScorer, CandidateScores, Evidence, ScoringEvidence, VectorMap
+
+#: The read-out map each map evidence kind names.
+_MAP_OF: dict[Evidence, Callable[[UncertaintyMaps], torch.Tensor]] = {
+    Evidence.DRIVABLE_PROB: lambda maps: maps.p_pos,
+    Evidence.S_SAFE: lambda maps: maps.s_safe,
+}
 
 
 @dataclass
@@ -34,16 +40,21 @@ class DrivingOutput:
     """Candidates (B, K, 8, 3), confidence logits (B, K), intent logits (B, K, 8), per-layer outputs."""
     selection: CandidateScores | None = None
     """Inference only: the chosen trajectory (B, 8, 3) and the per-candidate scores behind it."""
+    maps: UncertaintyMaps | None = None
+    """The batch's one segmentation read-out (``DrivingModel.read_out``): always at inference (the
+    planner, metrics and pictures all read it); in training only when the scorer reads a map (the loss's
+    path scores); else None."""
 
 
 class DrivingModel(nn.Module):
-    """Camera images -> BEV perception -> truncated-diffusion candidates -> variant-specific selection."""
+    """Camera images -> BEV perception -> truncated-diffusion candidates -> the scorer's selection."""
 
     def __init__(self, cfg: SuperADConfig, anchors: np.ndarray) -> None:
         super().__init__()
         self.cfg = cfg
         self.perception = BEVPerception(cfg.perception)
         self.planner = DiffusionPlanner(cfg.planner, cfg.perception.grid, anchors)
+        self.scorer: CandidateScorer = cfg.planner.scoring.scorer()
 
     def perceive(self, batch: Batch) -> PerceptionOutput:
         """Perception on the batch's uint8 images, intrinsics and extrinsics."""
@@ -59,55 +70,60 @@ class DrivingModel(nn.Module):
         )
 
     def forward(self, batch: Batch, generator: torch.Generator | None = None) -> DrivingOutput:
-        """Training pass: perception, then one planner decoder call on noised anchors."""
+        """Training pass: perception, then one planner decoder call on noised anchors (plus the read-out
+        when the scorer reads a map, for the loss's path scores)."""
         perception = self.perceive(batch)
         planner = self.planner.forward_train(self.planner_inputs(batch, perception), generator)
-        return DrivingOutput(perception, planner)
+        maps = self.read_out(perception) if self.scorer.evidence.reads_map else None
+        return DrivingOutput(perception, planner, maps=maps)
 
-    def score_map(self, perception: PerceptionOutput) -> torch.Tensor | None:
-        """The variant's drivable score map (B, H, W) in [0, 1], or None for ``none`` / ``vector_unc``.
+    def read_out(self, perception: PerceptionOutput) -> UncertaintyMaps:
+        """The segmentation read-out (Eq. 2-4) of a batch: the one call of ``uncertainty_maps``.
 
-        ``seg``: the deterministic drivable probability p_pos of softmax(mu); ``seg_unc``: S_safe from the
-        MC expected probabilities (Eq. 2-4), its noise seeded by the config so a run is reproducible. No
-        gradient flows through it: it weights candidates, it is not trained through the planner.
+        sigma enters when ``uses_sigma(cfg)``; the MC noise is seeded by the config (a fresh generator
+        per batch on the maps' device), so a run is reproducible. No gradient flows through it: it
+        weights candidates and is reported, it is not trained through.
         """
-        mode = self.cfg.planner.scoring.mode
-        if mode not in ("seg", "seg_unc"):
-            return None
         with torch.no_grad():
-            sigma = perception.seg_sigma.float() if mode == "seg_unc" else None
-            maps = uncertainty_maps(
+            sigma = perception.seg_sigma.float() if uses_sigma(self.cfg) else None
+            return uncertainty_maps(
                 perception.seg_mu.float(),
                 sigma,
                 samples=self.cfg.perception.mc_samples,
                 generator=torch.Generator(device=perception.seg_mu.device).manual_seed(self.cfg.seed),
                 drivable=self.cfg.perception.drivable_classes,
             )
-        return maps.s_safe if mode == "seg_unc" else maps.p_pos
 
-    def score_fn(self, score_map: torch.Tensor) -> Callable[[torch.Tensor], torch.Tensor]:
-        """Planner-facing ``score_fn(points (B, M, 2)) -> (B, M)`` reading ``score_map`` as inference does."""
-        scoring = self.cfg.planner.scoring
-        return map_score_fn(score_map, self.planner.grid, scoring.outside_score, scoring.map_sampling)
+    def evidence(self, perception: PerceptionOutput, maps: UncertaintyMaps | None) -> ScoringEvidence:
+        """The evidence the configured scorer declares, from the batch's perception and read-out."""
+        kind = self.scorer.evidence
+        if kind.reads_map:
+            if maps is None:
+                raise ValueError(f"scorer {self.scorer.name!r} reads {kind.value}: pass the batch's read-out")
+            return ScoringEvidence.from_map(_MAP_OF[kind](maps), self.planner.grid, self.cfg.planner.scoring)
+        if kind is Evidence.VECTOR_MAP:
+            p = perception
+            return ScoringEvidence(vector_map=VectorMap(p.map_points, p.map_scale, p.map_logits))
+        return ScoringEvidence()
 
     @torch.no_grad()
     def select(
-        self, batch: Batch, perception: PerceptionOutput, generator: torch.Generator | None = None
+        self,
+        batch: Batch,
+        perception: PerceptionOutput,
+        maps: UncertaintyMaps | None,
+        generator: torch.Generator | None = None,
     ) -> tuple[PlannerOutput, CandidateScores]:
-        """Truncated DDIM from the anchors and candidate selection by the variant's scoring mode."""
-        vector_map = None
-        if self.cfg.planner.scoring.mode == "vector_unc":
-            vector_map = VectorMap(perception.map_points, perception.map_scale, perception.map_logits)
+        """Truncated DDIM from the anchors and candidate selection by the configured scorer."""
         return self.planner.plan(
-            self.planner_inputs(batch, perception),
-            vector_map=vector_map,
-            generator=generator,
-            score_map=self.score_map(perception),
+            self.planner_inputs(batch, perception), self.evidence(perception, maps), generator=generator
         )
 
     @torch.no_grad()
     def plan(self, batch: Batch, generator: torch.Generator | None = None) -> DrivingOutput:
-        """Inference: perception, then ``select``; ``selection.chosen`` is the driven trajectory (B, 8, 3)."""
+        """Inference: perception, the read-out, then ``select``; ``selection.chosen`` is the driven
+        trajectory (B, 8, 3) and ``maps`` the read-out that metrics and pictures use."""
         perception = self.perceive(batch)
-        planner, selection = self.select(batch, perception, generator)
-        return DrivingOutput(perception, planner, selection)
+        maps = self.read_out(perception)
+        planner, selection = self.select(batch, perception, maps, generator)
+        return DrivingOutput(perception, planner, selection, maps)

@@ -7,8 +7,8 @@ are the config's lambda names (``perc``, ``focal``, ``dice``, ``det``, ``vector`
 ``rank``, ``intent``, ``center``), so the logged ``train/<term>`` and the NaN guard's message name the
 same thing as ``loss.<term>``.
 
-Planning terms are summed over the decoder layers (deep supervision, as DiffusionDrive). With a map
-scoring mode (``seg``, ``seg_unc``) the classification and ranking terms use the combined score
+Planning terms are summed over the decoder layers (deep supervision, as DiffusionDrive). With a scorer
+that reads a map (``seg``, ``seg_unc``) the classification and ranking terms use the combined score
 sigmoid(c) * s, where s is each candidate's minimum map score along its path, read from the predicted map
 without gradient: the planner learns to rank candidates the way inference selects them.
 """
@@ -18,7 +18,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from superad.config import SuperADConfig
+from superad.config import SuperADConfig, uses_sigma
 from superad.modeling.driving_model import DrivingModel, DrivingOutput
 from superad.scene_data.batch import Batch
 from superad_losses import (
@@ -82,7 +82,7 @@ class TrainingLoss(nn.Module):
         )
         pred = BEVPrediction(
             seg_mu=p.seg_mu,
-            seg_sigma=p.seg_sigma if self.cfg.variant.seg_uncertainty else None,
+            seg_sigma=p.seg_sigma if uses_sigma(self.cfg) else None,
             det_boxes=p.det_boxes,
             det_logits=p.det_logits,
             map=VectorMapPrediction(p.map_points, p.map_scale, p.map_logits),
@@ -107,8 +107,7 @@ class TrainingLoss(nn.Module):
         expert = batch["trajectory"]
         lane_follow = batch["lane_follow"]
         positive = positive_candidate_index(model.planner.anchors, expert)
-        score_map = model.score_map(output.perception)
-        score_fn = model.score_fn(score_map) if score_map is not None else None
+        score_fn = model.evidence(output.perception, output.maps).score_fn
         weight = self.cfg.planner.scoring.safety_weight
         rows = torch.arange(expert.shape[0], device=expert.device)
         sums: dict[str, torch.Tensor] = {}

@@ -9,21 +9,36 @@ from superad_planning.decoder import LayerPrediction
 from superad_planning.grid import sample_bev, to_grid_coords
 from superad_planning.model import DiffusionPlanner, PlannerInputs, PlannerOutput
 from superad_planning.scheduler import TrajectoryNormalizer, TruncatedDDIM
-from superad_planning.scoring import CandidateScores, map_score_fn, path_min_scores, score_candidates
-from superad_planning.vector_scoring import VectorMap, vector_violations
+from superad_planning.scoring import (
+    SCORERS,
+    CandidateScorer,
+    CandidateScores,
+    Evidence,
+    ScoringEvidence,
+    VectorMap,
+    map_score_fn,
+    path_min_scores,
+    register_scorer,
+    score_candidates,
+    vector_violations,
+)
 
 __version__ = "0.1.0"
 
 __all__ = [
     "CENTERLINE_CLASS",
+    "SCORERS",
     "BEVGrid",
+    "CandidateScorer",
     "CandidateScores",
     "DiffusionPlanner",
+    "Evidence",
     "LayerPrediction",
     "PlannerConfig",
     "PlannerInputs",
     "PlannerOutput",
     "ScoringConfig",
+    "ScoringEvidence",
     "TrajectoryNormalizer",
     "TruncatedDDIM",
     "VectorMap",
@@ -34,6 +49,7 @@ __all__ = [
     "map_score_fn",
     "path_min_scores",
     "read_trajectories",
+    "register_scorer",
     "sample_bev",
     "save_anchors",
     "score_candidates",

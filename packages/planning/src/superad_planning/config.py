@@ -3,23 +3,32 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Any, Literal
 
-ScoringMode = Literal["none", "seg", "seg_unc", "vector_unc"]
+if TYPE_CHECKING:
+    from superad_planning.scoring import CandidateScorer
+
 Combination = Literal["product", "log_weighted"]
 Fallback = Literal["best_path", "confidence"]
 MapSampling = Literal["nearest", "bilinear"]
 
-SCORING_MODES: tuple[str, ...] = ("none", "seg", "seg_unc", "vector_unc")
-
 
 @dataclass(frozen=True)
 class ScoringConfig:
-    """How candidates are scored and one is selected (planner-agnostic; see scoring.py)."""
+    """How candidates are scored and one is selected (planner-agnostic; see the scoring package).
 
-    mode: ScoringMode = "seg_unc"
-    """`none`: argmax confidence; `seg`: deterministic drivable probability; `seg_unc`: S_safe;
-    `vector_unc`: UncAD-style test against predicted road boundaries with Laplace scales."""
+    `mode` names a registered scorer (`superad_planning.scoring.SCORERS`); the scorer's own fields (its
+    discard threshold, ...) are its config, overridden per scorer name through `params`. The remaining
+    fields are shared by every scorer: how paths are sampled and how confidence and path score combine.
+    """
+
+    mode: str = "seg_unc"
+    """The registered scorer: `none` (argmax confidence), `seg` (deterministic drivable probability),
+    `seg_unc` (S_safe), `vector_unc` (UncAD-style test against predicted road boundaries), or any scorer
+    registered with `register_scorer`."""
+    params: dict[str, dict[str, Any]] = field(default_factory=dict)
+    """Per scorer name, values for that scorer's fields over its registered defaults, e.g.
+    `{seg_unc: {discard_below: 0.3}}` or `{vector_unc: {nll_threshold: 2.0}}`."""
     path_step_m: float = 0.25
     """Maximum spacing (metres) of the samples taken along each candidate's path, origin included; a quarter
     of the 1 m cpu pixel so that a one-pixel strip is always hit."""
@@ -33,12 +42,6 @@ class ScoringConfig:
     """Ego width (metres), nuPlan Pacifica."""
     rear_axle_to_center: float = 1.461
     """Distance (metres) from the rear axle (ego origin) forward to the box centre."""
-    seg_discard_below: float = 0.5
-    """`seg`: a candidate is discarded if any path sample has drivable probability below this (the
-    deterministic map calls that pixel non-drivable)."""
-    seg_unc_discard_below: float = 0.2
-    """`seg_unc`: a candidate is discarded if any path sample has S_safe below this. S_safe < 0.2 needs
-    p_pos < ~0.055 with low entropy, i.e. confidently non-drivable; uncertain pixels sit near 0.5."""
     combination: Combination = "product"
     """How confidence sigmoid(c) and path score s (min along the path) combine: `product` gives
     sigmoid(c) * s**safety_weight; `log_weighted` gives log sigmoid(c) + safety_weight * log s (same order
@@ -53,24 +56,8 @@ class ScoringConfig:
     map_sampling: MapSampling = "nearest"
     """How `map_score_fn` reads the score map: `nearest` = the pixel containing the sample (a path
     entering a bad pixel sees its full value), `bilinear` = blend of the four nearest pixel centres."""
-    vector_boundary_class: int = 0
-    """`vector_unc`: the map class index of road boundaries (contracts.md: 0)."""
-    vector_score_threshold: float = 0.5
-    """`vector_unc`: boundaries with sigmoid(logit) below this are ignored (UncAD SparseDrive: 0.5)."""
-    vector_nll_threshold: float = 2.5
-    """`vector_unc`: a candidate has an uncertain map collision if a path sample inside a boundary
-    point's Laplace ellipse has NLL below this (UncAD: 2.5)."""
-    vector_path_step_m: float = 1.0
-    """`vector_unc`: sample spacing (metres) along paths for the ellipse and near-pass tests; coarser than
-    path_step_m because boundary crossings are caught exactly by segment intersection anyway."""
-    vector_crossing_distance: float = 1.4
-    """`vector_unc`: a path passing a boundary polyline closer than this (metres) counts as crossing it."""
-    min_laplace_scale: float = 1e-3
-    """`vector_unc`: Laplace scales are clamped to at least this (metres) before division."""
 
     def __post_init__(self) -> None:
-        if self.mode not in SCORING_MODES:
-            raise ValueError(f"ScoringConfig.mode must be one of {SCORING_MODES}, got {self.mode!r}")
         if self.combination not in ("product", "log_weighted"):
             raise ValueError(
                 f"ScoringConfig.combination must be 'product' or 'log_weighted', got {self.combination!r}"
@@ -83,19 +70,41 @@ class ScoringConfig:
             raise ValueError(
                 f"ScoringConfig.map_sampling must be 'nearest' or 'bilinear', got {self.map_sampling!r}"
             )
-        for name in ("path_step_m", "vector_path_step_m"):
-            if not getattr(self, name) > 0:
-                raise ValueError(f"ScoringConfig.{name} must be > 0, got {getattr(self, name)}")
+        if not self.path_step_m > 0:
+            raise ValueError(f"ScoringConfig.path_step_m must be > 0, got {self.path_step_m}")
         if self.max_samples_per_segment < 1:
             raise ValueError(
                 f"ScoringConfig.max_samples_per_segment must be >= 1, got {self.max_samples_per_segment}"
             )
         if self.safety_weight < 0:
             raise ValueError(f"ScoringConfig.safety_weight must be >= 0, got {self.safety_weight}")
-        for name in ("seg_discard_below", "seg_unc_discard_below", "outside_score", "vector_score_threshold"):
-            value = getattr(self, name)
-            if not 0.0 <= value <= 1.0:
-                raise ValueError(f"ScoringConfig.{name} must lie in [0, 1], got {value}")
+        if not 0.0 <= self.outside_score <= 1.0:
+            raise ValueError(f"ScoringConfig.outside_score must lie in [0, 1], got {self.outside_score}")
+        # Imported here: the scoring package imports this module for the config types.
+        from superad_planning.scoring.registry import SCORERS, configured_scorer
+
+        if self.mode not in SCORERS:
+            raise ValueError(
+                f"ScoringConfig.mode {self.mode!r} is not one of the registered scorers {sorted(SCORERS)}"
+            )
+        for name, values in self.params.items():
+            if name not in SCORERS:
+                raise ValueError(
+                    f"ScoringConfig.params: no registered scorer named {name!r} "
+                    f"(registered: {sorted(SCORERS)})"
+                )
+            if not isinstance(values, dict):
+                raise ValueError(f"ScoringConfig.params.{name}: expected a mapping of fields, got {values!r}")
+            try:
+                configured_scorer(name, values)
+            except ValueError as err:
+                raise ValueError(f"ScoringConfig.{err}") from err
+
+    def scorer(self) -> CandidateScorer:
+        """The registered scorer `mode` with its `params` applied."""
+        from superad_planning.scoring.registry import configured_scorer
+
+        return configured_scorer(self.mode, self.params.get(self.mode))
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,6 @@ goes from t to t - 1 (planner-spec 1.4).
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -23,7 +22,7 @@ from superad_planning.config import PlannerConfig, ScoringConfig
 from superad_planning.decoder import CascadeLayer, LayerPrediction
 from superad_planning.embeddings import TimeEmbedding, TrajectoryEmbedding
 from superad_planning.scheduler import TruncatedDDIM
-from superad_planning.scoring import CandidateScores, VectorMap, map_score_fn, score_candidates
+from superad_planning.scoring import CandidateScores, ScoringEvidence, score_candidates
 
 
 @dataclass
@@ -218,23 +217,20 @@ class DiffusionPlanner(nn.Module):
     def plan(
         self,
         inputs: PlannerInputs,
-        score_fn: Callable[[torch.Tensor], torch.Tensor] | None = None,
-        vector_map: VectorMap | None = None,
+        evidence: ScoringEvidence | None = None,
+        *,
         scoring: ScoringConfig | None = None,
         generator: torch.Generator | None = None,
         steps: int | None = None,
-        score_map: torch.Tensor | None = None,
     ) -> tuple[PlannerOutput, CandidateScores]:
-        """Inference plus candidate selection (config.scoring unless `scoring` is given).
+        """Inference plus candidate selection by the scorer of `scoring` (default: config.scoring).
 
-        For `seg` / `seg_unc` pass either `score_fn` or `score_map` (B, H, W) in [0, 1] on the planner's
-        grid (S_safe or the drivable probability), read with the scoring config's sampling rule.
+        `evidence` holds what that scorer's `evidence` kind names (`ScoringEvidence.from_map(map, grid,
+        scoring)` for a (B, H, W) S_safe or drivable-probability map on the planner's grid).
         """
         scoring = scoring or self.config.scoring
-        if score_fn is None and score_map is not None:
-            score_fn = map_score_fn(score_map, self.grid, scoring.outside_score, scoring.map_sampling)
         out = self.forward_infer(inputs, generator, steps)
-        scores = score_candidates(out.trajectories, out.confidence_logits, scoring, score_fn, vector_map)
+        scores = score_candidates(out.trajectories, out.confidence_logits, scoring, evidence)
         return out, scores
 
 

@@ -1,0 +1,54 @@
+"""Planner-agnostic candidate scoring and selection (paper Sec. 3.1, last paragraphs; planner-spec 3.2, 6).
+
+One scorer per file, registered by name in `SCORERS`; `ScoringConfig.mode` picks one and
+`ScoringConfig.params` overrides its fields. Built in:
+
+- `none` (confidence.py): the candidate with the highest confidence.
+- `seg` (seg.py) / `seg_unc` (seg_unc.py): the drivable probability / S_safe map read along each path
+  (and optionally the ego footprint); the path score is the minimum; candidates below the scorer's
+  `discard_below` are discarded, the rest ranked by the combined score (`ScoringConfig.combination`),
+  `ScoringConfig.fallback` choosing when all are discarded (flagged in `all_discarded`).
+- `vector_unc` (vector_unc.py): UncAD's test against predicted road boundaries; the candidates with the
+  fewest violations keep their confidence, the others are discarded.
+
+Add a scorer: a file with a frozen dataclass carrying `name`, `evidence` and `score()` (`CandidateScorer`),
+decorated with `@register_scorer`, imported below (or from any module of yours).
+"""
+
+from superad_planning.scoring.evidence import Evidence, ScoreFn, ScoringEvidence, VectorMap
+from superad_planning.scoring.paths import map_score_fn, path_min_scores
+from superad_planning.scoring.registry import (
+    SCORERS,
+    CandidateScorer,
+    configured_scorer,
+    register_scorer,
+    score_candidates,
+)
+from superad_planning.scoring.selection import CandidateScores, combine
+
+# The built-in scorers register themselves on import.
+from superad_planning.scoring.confidence import ConfidenceScorer  # noqa: E402  isort: skip
+from superad_planning.scoring.seg import DrivableScorer  # noqa: E402  isort: skip
+from superad_planning.scoring.seg_unc import SafeScorer  # noqa: E402  isort: skip
+from superad_planning.scoring.vector_unc import VectorUncScorer, vector_violations  # noqa: E402  isort: skip
+
+__all__ = [
+    "SCORERS",
+    "CandidateScorer",
+    "CandidateScores",
+    "ConfidenceScorer",
+    "DrivableScorer",
+    "Evidence",
+    "SafeScorer",
+    "ScoreFn",
+    "ScoringEvidence",
+    "VectorMap",
+    "VectorUncScorer",
+    "combine",
+    "configured_scorer",
+    "map_score_fn",
+    "path_min_scores",
+    "register_scorer",
+    "score_candidates",
+    "vector_violations",
+]

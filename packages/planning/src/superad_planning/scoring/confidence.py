@@ -1,0 +1,36 @@
+"""`none`: the candidate with the highest confidence (no map evidence)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+import torch
+
+from superad_planning.config import ScoringConfig
+from superad_planning.scoring.evidence import Evidence, ScoringEvidence
+from superad_planning.scoring.registry import register_scorer
+from superad_planning.scoring.selection import CandidateScores, confidence_only, gather
+
+
+@register_scorer
+@dataclass(frozen=True)
+class ConfidenceScorer:
+    """Argmax of the confidence logits; every candidate stays valid."""
+
+    name: ClassVar[str] = "none"
+    evidence: ClassVar[Evidence] = Evidence.NOTHING
+
+    def score(
+        self,
+        trajectories: torch.Tensor,
+        confidence_logits: torch.Tensor,
+        evidence: ScoringEvidence,
+        config: ScoringConfig,
+    ) -> CandidateScores:
+        """The most confident candidate; scores are the combination with a path score of 1."""
+        scores = confidence_only(confidence_logits, config)
+        index = confidence_logits.argmax(dim=1)
+        empty = torch.zeros(confidence_logits.shape[0], dtype=torch.bool, device=trajectories.device)
+        valid = torch.ones_like(scores, dtype=torch.bool)
+        return CandidateScores(gather(trajectories, index), index, scores, valid, empty)
