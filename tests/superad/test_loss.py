@@ -10,8 +10,6 @@ from superad.config import load_config
 from superad.modeling.driving_model import DrivingModel
 from superad.modeling.loss import TERMS, TrainingLoss, active_terms
 from superad.scene_data.batch import collate_samples
-from superad.scene_data.dataset import TrainingSample
-from superad_scenes.generate import generate_scene
 
 EXPECTED_TERMS = {
     "bev": ("perc", "focal", "dice", "det", "cls", "traj", "rank"),
@@ -37,18 +35,9 @@ def test_a_zero_lambda_drops_its_term_and_all_zero_is_an_error() -> None:
 
 
 @pytest.fixture(scope="module")
-def smoke_batch() -> dict:
+def smoke_batch(smoke_samples) -> dict:
     """Four generated navtrain scenes of the smoke profile, collated as the DataModule does."""
-    from superad_planning.centerline import centerline_distance_map
-
-    cfg = load_config("smoke", variant="full")
-    samples = []
-    for i in range(4):
-        sample, _ = generate_scene("navtrain", i, 0, cfg.scenes)
-        dist = centerline_distance_map(sample.bev_semantic, cfg.scenes.bev.resolution)
-        fields = {k: getattr(sample, k) for k in sample.__dataclass_fields__}
-        samples.append(TrainingSample(**fields, centerline_distance=dist))
-    return collate_samples(samples)
+    return collate_samples(smoke_samples)
 
 
 @pytest.mark.parametrize("variant", ["full", "bev_vector_unc"])

@@ -21,23 +21,8 @@ from superad.scene_data.batch import collate_samples
 from superad.scene_data.dataset import TrainingSample
 from superad_perception.uncertainty import uncertainty_maps
 from superad_planning import SCORERS, CandidateScores, Evidence, ScoringEvidence, register_scorer
-from superad_planning.centerline import centerline_distance_map
-from superad_scenes.generate import generate_scene
 
 VARIANTS = ("bev", "bev_seg", "bev_seg_lane", "bev_seg_unc", "bev_vector_unc", "full")
-
-
-@pytest.fixture(scope="module")
-def samples() -> list[TrainingSample]:
-    """Four generated navtrain scenes of the smoke profile, as the dataset yields them."""
-    cfg = load_config("smoke", variant="full")
-    out = []
-    for i in range(4):
-        sample, _ = generate_scene("navtrain", i, 0, cfg.scenes)
-        dist = centerline_distance_map(sample.bev_semantic, cfg.scenes.bev.resolution)
-        fields = {k: getattr(sample, k) for k in sample.__dataclass_fields__}
-        out.append(TrainingSample(**fields, centerline_distance=dist))
-    return out
 
 
 def _anchors(samples: list[TrainingSample], k: int) -> np.ndarray:
@@ -60,13 +45,13 @@ def count_readouts(monkeypatch: pytest.MonkeyPatch) -> list[int]:
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
-def test_sigma_enters_exactly_when_the_variant_trains_it(variant: str, samples) -> None:
+def test_sigma_enters_exactly_when_the_variant_trains_it(variant: str, smoke_samples) -> None:
     cfg = load_config("smoke", variant=variant)
     assert uses_sigma(cfg) is cfg.variant.seg_uncertainty
     torch.manual_seed(0)
-    model = DrivingModel(cfg, _anchors(samples, cfg.planner.num_anchors)).eval()
+    model = DrivingModel(cfg, _anchors(smoke_samples, cfg.planner.num_anchors)).eval()
     with torch.no_grad():
-        perception = model.perceive(collate_samples(samples[:2]))
+        perception = model.perceive(collate_samples(smoke_samples[:2]))
     maps = model.read_out(perception)
     gen = torch.Generator().manual_seed(cfg.seed)
     sigma = perception.seg_sigma if uses_sigma(cfg) else None
@@ -81,9 +66,9 @@ def test_sigma_enters_exactly_when_the_variant_trains_it(variant: str, samples) 
 
 
 @pytest.mark.parametrize("variant", ["full", "bev_seg", "bev", "bev_vector_unc"])
-def test_one_readout_per_validation_batch(variant: str, samples, count_readouts) -> None:
+def test_one_readout_per_validation_batch(variant: str, smoke_samples, count_readouts) -> None:
     cfg = load_config("smoke", variant=variant)
-    module = SuperADModule.from_config(cfg, _anchors(samples, cfg.planner.num_anchors))
+    module = SuperADModule.from_config(cfg, _anchors(smoke_samples, cfg.planner.num_anchors))
     trainer = pl.Trainer(
         accelerator="cpu",
         logger=False,
@@ -91,7 +76,7 @@ def test_one_readout_per_validation_batch(variant: str, samples, count_readouts)
         enable_progress_bar=False,
         enable_model_summary=False,
     )
-    loader = DataLoader(samples, batch_size=2, collate_fn=collate_samples)
+    loader = DataLoader(smoke_samples, batch_size=2, collate_fn=collate_samples)
     trainer.validate(module, dataloaders=loader, verbose=False)
     # The loss's path scores and the selection share the batch's read-out; a scorer without map
     # evidence needs none in validation (which only selects; metrics come from predict_split).
@@ -101,16 +86,16 @@ def test_one_readout_per_validation_batch(variant: str, samples, count_readouts)
 
 @pytest.mark.parametrize("variant", ["full", "bev"])
 def test_one_readout_per_prediction_batch_feeds_planner_metrics_and_pictures(
-    variant: str, samples, count_readouts
+    variant: str, smoke_samples, count_readouts
 ) -> None:
     cfg = load_config("smoke", variant=variant, overrides=["data.eval_batch_size=2"])
     torch.manual_seed(0)
-    model = DrivingModel(cfg, _anchors(samples, cfg.planner.num_anchors))
-    preds = predict_split(model, samples, cfg, pictures=3)
+    model = DrivingModel(cfg, _anchors(smoke_samples, cfg.planner.num_anchors))
+    preds = predict_split(model, smoke_samples, cfg, pictures=3)
     assert count_readouts == [2, 2]
     assert len(preds.pictures) == 3 and len(preds.trajectories) == 4
     # The third picture is sample 0 of the second batch: it shows that batch's read-out.
-    batch = collate_samples(samples[2:])
+    batch = collate_samples(smoke_samples[2:])
     with torch.no_grad():
         maps = model.read_out(model.perceive(batch))
     np.testing.assert_array_equal(preds.pictures[2].s_safe, maps.s_safe[0].numpy())
@@ -147,11 +132,11 @@ def toy_scorers():
         del SCORERS[name]
 
 
-def test_a_scorer_registered_here_drives_the_app_by_its_evidence(toy_scorers, samples) -> None:
+def test_a_scorer_registered_here_drives_the_app_by_its_evidence(toy_scorers, smoke_samples) -> None:
     cfg = load_config("smoke", variant="bev_seg", overrides=["planner.scoring.mode=toy_most_drivable_end"])
     torch.manual_seed(0)
-    model = DrivingModel(cfg, _anchors(samples, cfg.planner.num_anchors)).eval()
-    out = model.plan(collate_samples(samples), torch.Generator().manual_seed(0))
+    model = DrivingModel(cfg, _anchors(smoke_samples, cfg.planner.num_anchors)).eval()
+    out = model.plan(collate_samples(smoke_samples), torch.Generator().manual_seed(0))
     # Independent reference: the pixel of p_pos containing each candidate's last pose (nearest read).
     grid, ends = cfg.perception.grid, out.planner.trajectories[:, :, -1, :2]
     r = ((ends[..., 0] - grid.x_min) // grid.resolution).long().clamp(0, grid.height - 1)
@@ -165,3 +150,12 @@ def test_a_scorer_registered_here_drives_the_app_by_its_evidence(toy_scorers, sa
     with pytest.raises(ConfigError, match="toy_needs_s_safe' needs variant.seg_uncertainty"):
         load_config("smoke", variant="bev_seg", overrides=["planner.scoring.mode=toy_needs_s_safe"])
     load_config("smoke", variant="full", overrides=["planner.scoring.mode=toy_needs_s_safe"])
+
+
+def test_the_app_calls_the_readout_in_one_place(repo_root) -> None:
+    callers = sorted(
+        str(path.relative_to(repo_root))
+        for path in (repo_root / "src" / "superad").rglob("*.py")
+        if "uncertainty_maps(" in path.read_text(encoding="utf-8")
+    )
+    assert callers == ["src/superad/modeling/driving_model.py"]
