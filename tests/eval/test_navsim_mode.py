@@ -280,3 +280,25 @@ def test_navsim_and_spec_pdm_closed_references_differ_end_to_end() -> None:
     spec = pdm_closed_reference(scene, smap, ScorerConfig.for_mode(EvalMode.SPEC))
     assert nav.shape == spec.shape == (51, 3)
     assert np.abs(nav[1:, 0] - spec[1:, 0]).max() > 0.05
+
+
+def test_cli_mode_flag_selects_the_code_path(tmp_path) -> None:
+    from superad_eval.cli import main
+    from superad_eval.evaluate import run_baseline
+    from superad_eval.handbuilt import demo_scenes
+    from superad_eval.io import save_scoring_scenes
+
+    scenes = demo_scenes(4)
+    save_scoring_scenes(tmp_path / "scoring" / "s.npz", scenes)
+    ep = {}
+    for mode in EvalMode:
+        out = tmp_path / f"{mode.value}.csv"
+        args = ["baseline", "--agent", "constant_velocity", "--scenes", str(tmp_path), "--out", str(out)]
+        assert main([*args, "--mode", mode.value, "--quiet"]) == 0
+        rows = out.read_text().splitlines()
+        col = rows[0].split(",").index("EP")
+        ep[mode] = {r.split(",")[0]: float(r.split(",")[col]) for r in rows[1:]}
+        want = run_baseline("constant_velocity", demo_scenes(4), config=ScorerConfig.for_mode(mode))
+        for token, row in want.tokens.items():
+            assert ep[mode][token] == pytest.approx(row.metrics["ep"], abs=1e-9)
+    assert ep[EvalMode.NAVSIM] != ep[EvalMode.SPEC]

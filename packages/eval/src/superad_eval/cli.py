@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from superad_eval.agents import agent_names, make_agent
-from superad_eval.config import Protocol
+from superad_eval.config import EvalMode, Protocol, ScorerConfig
 from superad_eval.evaluate import EvaluationResult, run_baseline, score_scenes
 from superad_eval.handbuilt import demo_scenes
 from superad_eval.io import load_predictions, load_scoring_dir, save_scoring_scenes
@@ -38,6 +38,12 @@ def _common(p: argparse.ArgumentParser) -> None:
         "stage-2 scenes are present",
     )
     p.add_argument("--protocol", choices=[x.value for x in Protocol], default=Protocol.EPDMS.value)
+    p.add_argument(
+        "--mode",
+        choices=[x.value for x in EvalMode],
+        default=EvalMode.NAVSIM.value,
+        help="navsim: NAVSIM's official code path (default); spec: the mathematically intended one",
+    )
     p.add_argument(
         "--no-human-filter", action="store_true", help="report raw v2 sub-metrics (no human filter)"
     )
@@ -118,6 +124,7 @@ def main(argv: list[str] | None = None) -> int:
             human_filter=not args.no_human_filter,
             split=args.split,
             progress=not args.quiet,
+            config=ScorerConfig.for_mode(args.mode),
         )
         if args.command == "score":
             result = score_scenes(scenes, load_predictions(args.predictions), **common)  # type: ignore[arg-type]
