@@ -10,7 +10,9 @@ Tables and columns are those nuPlan's `NuPlanMap` reads (nuplan/common/maps/nupl
 - baseline path: `baseline_paths` (`lane_fid` or `lane_connector_fid`): the centerline in driving order;
 - roadblock: `lane_groups_polygons` (`fid`); roadblock connector: `lane_group_connectors` (`fid`;
   `from_lane_group_fid`, `to_lane_group_fid`, `intersection_fid`);
-- areas: `intersections`, `crosswalks`, `walkways`, `carpark_areas`, `stop_polygons` (`fid`).
+- areas: `intersections`, `crosswalks`, `walkways`, `carpark_areas`, `stop_polygons` (`fid`);
+- lane edges: `boundaries` (`fid`, LineString), referenced by `lanes_polygons.left_boundary_fid` /
+  `right_boundary_fid` (the devkit's `NuPlanLane.left_boundary` / `right_boundary`).
 
 Geometries are stored as WGS84 lon / lat and the `meta` table names the city's UTM zone
 (`projectedCoordSystem`); like the devkit's `GPKGMapsDB.load_vector_layer`, every layer is reprojected
@@ -70,6 +72,10 @@ class LaneEdge:
     """Edges this one drives into."""
     has_traffic_light: bool = False
     """Connectors with a non-empty `traffic_light_stop_line_fids`."""
+    left_boundary_id: str = ""
+    """Lanes: `left_boundary_fid` into `NuPlanMap.boundaries` ('' for connectors or when unset)."""
+    right_boundary_id: str = ""
+    """Lanes: `right_boundary_fid` into `NuPlanMap.boundaries` ('' for connectors or when unset)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,6 +154,8 @@ class NuPlanMap:
         self.lanes: dict[str, LaneEdge] = {}
         self.roadblocks: dict[str, Roadblock] = {}
         self.areas: dict[str, dict[str, shapely.Geometry]] = {}
+        self.boundaries: dict[str, np.ndarray] = {}
+        """`boundaries` table: fid -> float64 (L, 2) polyline (projected metres)."""
         try:
             self._load()
         finally:
@@ -208,9 +216,31 @@ class NuPlanMap:
                 raise ValueError(f"{self.path}: no baseline_paths row with {kind} = {fid}")
             return baselines[(is_conn, fid)]
 
+        if "boundaries" in self._gpkg.tables():
+            for row, geom in self._layer("boundaries", []):
+                if geom is None or geom.geom_type != "LineString":
+                    raise ValueError(f"{self.path}: boundaries fid {row['fid']} is not a LineString")
+                self.boundaries[_fid(row["fid"])] = np.asarray(geom.coords, dtype=np.float64)[:, :2]
+
         lanes: dict[str, dict] = {}
-        for row, geom in self._layer("lanes_polygons", ["lane_group_fid", "lane_index", "speed_limit_mps"]):
+        lane_cols = [
+            "lane_group_fid",
+            "lane_index",
+            "speed_limit_mps",
+            "left_boundary_fid",
+            "right_boundary_fid",
+        ]
+        for row, geom in self._layer("lanes_polygons", lane_cols):
             fid = _fid(row["fid"])
+            sides = {}
+            for side in ("left", "right"):
+                bid = _fid(row[f"{side}_boundary_fid"])
+                if bid and bid not in self.boundaries:
+                    raise ValueError(
+                        f"{self.path}: lanes_polygons fid {fid} names {side}_boundary_fid {bid}, "
+                        f"which is not in table 'boundaries'"
+                    )
+                sides[f"{side}_boundary_id"] = bid
             lanes[fid] = dict(
                 id=fid,
                 is_connector=False,
@@ -219,6 +249,7 @@ class NuPlanMap:
                 roadblock_id=_fid(row["lane_group_fid"]),
                 speed_limit=_speed(row["speed_limit_mps"]),
                 lane_index=int(row["lane_index"]) if row["lane_index"] is not None else -1,
+                **sides,
             )
         conn_polys = {
             _fid(r["lane_connector_fid"]): g
