@@ -43,6 +43,8 @@ data:
   eval_batch_size: 64
   num_workers: 8
   build_workers: 16
+  decoded_shards: 16   # 16 x 38 MB per loader process; 100000 scenes are 1563 shards (see README)
+  pin_memory: true
 optim:
   lr: 6.0e-4
   weight_decay: 1.0e-4

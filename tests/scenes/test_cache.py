@@ -146,3 +146,25 @@ def test_cli_build_stats_show(tmp_path: Path, capsys) -> None:
     assert main(["show", "--split", "navhard", "--index", "3", "--out", str(png), "--cache", str(root)]) == 0
     assert png.stat().st_size > 1000
     assert main(["stats", "--root", str(tmp_path / "nothing")]) == 1
+
+
+def test_decoded_shard_budget(tmp_path: Path, monkeypatch) -> None:
+    import superad_scenes.cache as cache_mod
+
+    monkeypatch.setattr(cache_mod, "SHARD_SIZE", 2)  # 5 scenes -> shards of 2, 2, 1
+    build_cache(tmp_path, "navtest", 5, seed=2, config=CFG, progress=False)
+    decodes = []
+    real = cache_mod._decode_shard
+    monkeypatch.setattr(cache_mod, "_decode_shard", lambda path, data: decodes.append(path.name) or real(path, data))
+    order = [0, 2, 4, 0, 2, 4, 1, 3]  # round-robin over the three shards
+    seen = {}
+    for max_shards, expected in ((2, 8), (3, 3)):
+        decodes.clear()
+        cache = SceneCache(tmp_path, "navtest", config=CFG, max_shards=max_shards)
+        samples = [cache[i] for i in order]
+        assert len(decodes) == expected, (max_shards, decodes)
+        for i, s in zip(order, samples):
+            assert seen.setdefault(i, _digest(s)) == _digest(s)  # the budget never changes a sample
+    for bad in (0, -1, 1.5):
+        with pytest.raises(ValueError, match="max_shards"):
+            SceneCache(tmp_path, "navtest", max_shards=bad)

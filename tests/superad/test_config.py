@@ -85,6 +85,7 @@ def test_overrides_parse_yaml_values() -> None:
         ("trainer.progress_bar=maybe", "'trainer.progress_bar': expected true or false"),
         ("trainer.devices=0", "devices must be > 0"),
         ("loss.rank=-1", "rank must be >= 0"),
+        ("data.decoded_shards=0", "decoded_shards must be > 0"),
         ("eval.splits=[navtrain]", "unknown split 'navtrain'"),
         # Baselines are superad-eval's registered agents, in their one spelling; the human is added by itself.
         (

@@ -72,6 +72,7 @@ def test_dataset_and_batch_follow_the_contract(tmp_path: Path) -> None:
     ensure_split(cfg, "navtrain", progress=False)
     ds = SceneDataset(open_cache(cfg), "navtrain", cfg)
     assert len(ds) == 3 and ds.tokens == open_cache(cfg).tokens("navtrain")
+    assert ds.cache.reader("navtrain").max_shards == cfg.data.decoded_shards  # the loader's shard budget
     batch = collate_samples([ds[0], ds[1]])
     h, w = cfg.scenes.bev.shape
     assert batch["token"] == ds.tokens[:2]

@@ -95,12 +95,20 @@ class DataConfig:
     """DataLoader worker processes (0 loads in the main process)."""
     build_workers: int = 1
     """Processes used to build a missing scene cache."""
+    decoded_shards: int = 32
+    """Cache shards (64 scenes each) that every loader process keeps decoded, per split. Training reads
+    navtrain shuffled, so with fewer shards than the split has most samples decode a whole shard; 32
+    holds the cpu profile's 1200 scenes (19 shards, about 110 MB of uint8 images and targets)."""
+    pin_memory: bool = False
+    """Page-locked training batches (faster, asynchronous host-to-GPU copies); used only when CUDA is
+    available."""
 
     def __post_init__(self) -> None:
         _positive("batch_size", self.batch_size)
         _positive("eval_batch_size", self.eval_batch_size)
         _non_negative("num_workers", self.num_workers)
         _positive("build_workers", self.build_workers)
+        _positive("decoded_shards", self.decoded_shards)
 
 
 @dataclass

@@ -96,7 +96,9 @@ class OpenCache:
                     f"no scene cache for split {split!r} at {folder}; build it with `superad train` or "
                     f"SceneDataModule.prepare_data()"
                 )
-            self._readers[split] = SceneCache(folder, config=self.cfg.scenes)
+            self._readers[split] = SceneCache(
+                folder, config=self.cfg.scenes, max_shards=self.cfg.data.decoded_shards
+            )
         return self._readers[split]
 
     def tokens(self, split: str) -> list[str]:

@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import lightning.pytorch as pl
+import torch
 from torch.utils.data import DataLoader
 
 from superad.config import SuperADConfig
@@ -55,6 +56,7 @@ class SceneDataModule(pl.LightningDataModule):
             num_workers=self.cfg.data.num_workers,
             collate_fn=collate_samples,
             persistent_workers=self.cfg.data.num_workers > 0,
+            pin_memory=self.cfg.data.pin_memory and torch.cuda.is_available(),
         )
 
     def val_dataloader(self) -> DataLoader:

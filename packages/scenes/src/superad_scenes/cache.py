@@ -179,10 +179,22 @@ class SceneCache:
     ``config``, ``metadata``, ``scoring_scenes()``.
 
     ``path`` is the split folder, or a cache root together with ``split``. With ``config`` given, a cache
-    of another config is refused; a cache of another format version is always refused.
+    of another config is refused; a cache of another format version is always refused. ``max_shards``
+    decoded shards are kept (least recently used first out): reading in shuffled order needs about as many
+    as the split has, else nearly every sample decodes a whole shard of 64.
     """
 
-    def __init__(self, path: str | Path, split: str | None = None, config: SceneConfig | None = None) -> None:
+    def __init__(
+        self,
+        path: str | Path,
+        split: str | None = None,
+        config: SceneConfig | None = None,
+        max_shards: int = 2,
+    ) -> None:
+        if not isinstance(max_shards, int) or max_shards < 1:
+            raise ValueError(f"SceneCache: max_shards must be a positive integer, got {max_shards!r}")
+        self.max_shards = max_shards
+        """Decoded shards kept in memory."""
         path = Path(path)
         if split is not None:
             path = path / split
@@ -258,7 +270,7 @@ class SceneCache:
         if len(header["tokens"]) != entry["count"]:
             raise ValueError(f"{path}: holds {len(header['tokens'])} scenes, manifest says {entry['count']}")
         self._loaded[k] = (header, arrays)
-        while len(self._loaded) > 2:
+        while len(self._loaded) > self.max_shards:
             self._loaded.popitem(last=False)
         return header, arrays
 
