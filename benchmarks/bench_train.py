@@ -125,7 +125,7 @@ def main() -> None:
     for name in args.profiles:
         on_cpu = device.type == "cpu" and name == "full"
         steps = 2 if on_cpu else args.steps
-        scenes = 8 if on_cpu else args.train_scenes
+        scenes = 24 if on_cpu else args.train_scenes  # k-means needs >= 20 (the full profile's anchors)
         profiles.append(breakdown(name, steps, scenes, args.full_batch if on_cpu else None, device))
     if args.no_variants:
         _write(args, profiles, [])
@@ -199,7 +199,9 @@ def _write(args, profiles: list[dict], rows: list[dict]) -> None:
                 f"| {1000 * r['score_s_per_scene']:.1f} |"
             )
     meta = {"threads": args.threads, "repeats": args.repeats}
-    write_report(args.out, "train", {"meta": meta, "breakdown": profiles, "rows": rows}, "\n".join(lines) + "\n")
+    write_report(
+        args.out, "train", {"meta": meta, "breakdown": profiles, "rows": rows}, "\n".join(lines) + "\n"
+    )
 
 
 if __name__ == "__main__":

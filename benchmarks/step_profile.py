@@ -22,6 +22,7 @@ import superad_losses.bev as bev_mod
 from superad.config import SuperADConfig
 from superad.modeling.driving_model import DrivingModel
 from superad.modeling.loss import TrainingLoss
+from superad.modeling.precision import autocast
 from superad.scene_data.batch import Batch, batch_to
 
 #: Phases in report order; ``other`` is what no timer covers (input checks, image conversion, glue).
@@ -105,20 +106,11 @@ def _patched(timer: PhaseTimer, model: DrivingModel, loss: TrainingLoss) -> Iter
 _MISSING = object()
 
 
-def autocast_context(cfg: SuperADConfig, device: torch.device) -> contextlib.AbstractContextManager:
-    """bf16 / fp16 autocast as ``trainer.precision`` asks, on CUDA only (full precision on CPU)."""
-    precision = cfg.trainer.precision
-    if device.type != "cuda" or not precision.endswith("-mixed"):
-        return contextlib.nullcontext()
-    dtype = torch.bfloat16 if precision.startswith("bf16") else torch.float16
-    return torch.autocast("cuda", dtype=dtype)
-
-
 def train_step(
     model: DrivingModel, loss: TrainingLoss, optimizer: torch.optim.Optimizer, batch: Batch, cfg, device
 ) -> torch.Tensor:
     """One optimisation step as Lightning runs it (autocast forward + loss, backward, clip, AdamW)."""
-    with autocast_context(cfg, device):
+    with autocast(cfg, device):
         out = model(batch)
         total = loss.total(loss(out, batch, model))
     optimizer.zero_grad(set_to_none=True)
@@ -154,7 +146,7 @@ def profile_steps(
             with timer.phase("data"):
                 batch = batch_to(next(batches), device)
             with timer.phase("other"):
-                with autocast_context(cfg, device):
+                with autocast(cfg, device):
                     out = model(batch)
                     total = loss.total(loss(out, batch, model))
                 optimizer.zero_grad(set_to_none=True)

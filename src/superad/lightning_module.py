@@ -17,6 +17,7 @@ from superad.config import SuperADConfig, config_from_dict, config_to_dict
 from superad.modeling.driving_model import DrivingModel, DrivingOutput
 from superad.modeling.loss import TrainingLoss
 from superad.modeling.nan_guard import NonFiniteLossError, check_finite, first_non_finite
+from superad.modeling.precision import apply_memory_format
 from superad.modeling.schedule import warmup_cosine_factor
 from superad.scene_data.batch import Batch
 
@@ -42,7 +43,9 @@ class SuperADModule(pl.LightningModule):
         return cls(config_to_dict(cfg), np.asarray(anchors, dtype=np.float32).tolist())
 
     def on_fit_start(self) -> None:
-        """Record the process layout on the run (rank 0), so a DDP run can be told from a single one."""
+        """Channels-last weights on CUDA when configured; record the process layout on the run (rank 0),
+        so a DDP run can be told from a single one."""
+        apply_memory_format(self.model, self.cfg, self.device)
         if self.trainer.is_global_zero and self.logger is not None and hasattr(self.logger, "run_id"):
             world = str(self.trainer.world_size)
             self.logger.experiment.set_tag(self.logger.run_id, "superad.world_size", world)

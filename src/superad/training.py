@@ -32,6 +32,7 @@ from superad.evaluation import SplitScorer
 from superad.evaluation.final import evaluate_and_log
 from superad.evaluation.validation import EPDMSValidation
 from superad.lightning_module import SuperADModule
+from superad.modeling.precision import lightning_precision
 from superad.paths import runs_dir
 from superad.scene_data.anchors import anchors_for
 from superad.scene_data.datamodule import SceneDataModule
@@ -147,7 +148,7 @@ def build_trainer(
         devices=t.devices,
         num_nodes=t.num_nodes,
         strategy=strategy,
-        precision=t.precision,
+        precision=lightning_precision(t),
         max_epochs=t.max_epochs,
         max_steps=t.max_steps,
         check_val_every_n_epoch=t.val_every_n_epochs,

@@ -155,7 +155,9 @@ def test_decoded_shard_budget(tmp_path: Path, monkeypatch) -> None:
     build_cache(tmp_path, "navtest", 5, seed=2, config=CFG, progress=False)
     decodes = []
     real = cache_mod._decode_shard
-    monkeypatch.setattr(cache_mod, "_decode_shard", lambda path, data: decodes.append(path.name) or real(path, data))
+    monkeypatch.setattr(
+        cache_mod, "_decode_shard", lambda path, data: decodes.append(path.name) or real(path, data)
+    )
     order = [0, 2, 4, 0, 2, 4, 1, 3]  # round-robin over the three shards
     seen = {}
     for max_shards, expected in ((2, 8), (3, 3)):

@@ -161,7 +161,9 @@ def test_scalar_light_status_matches_array_status(seed: int) -> None:
     rng = np.random.default_rng(seed)
     for _ in range(20):
         green, yellow = float(rng.uniform(5, 15)), 4.0
-        light = TrafficLight("c", float(rng.uniform(0, 60)), green, yellow, green + yellow + float(rng.uniform(1, 20)))
+        light = TrafficLight(
+            "c", float(rng.uniform(0, 60)), green, yellow, green + yellow + float(rng.uniform(1, 20))
+        )
         # Steps of the simulation (multiples of 0.5 s, rounded as it rounds them) and arbitrary floats,
         # including the exact phase boundaries.
         ts = np.concatenate([np.round(np.arange(-3.0, 12.0, 0.5), 6), rng.uniform(-100, 100, 200)])

@@ -4,10 +4,10 @@ generated from scratch (its own world built and simulated again, as before the r
 from __future__ import annotations
 
 import pytest
+from tests.scenes.test_golden_bytes import digest
 
 from superad_scenes import profile
 from superad_scenes.generate import _BASE_WORLDS, clear_world_cache, generate_scene, navhard_group_size
-from tests.scenes.test_golden_bytes import digest
 
 
 def _scene_digest(index: int, cfg) -> str:

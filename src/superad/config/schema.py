@@ -185,7 +185,11 @@ class TrainerConfig:
     """Lightning strategy: auto, ddp (run with unused-parameter detection: no variant trains every head),
     ddp_spawn, ..."""
     precision: str = "32-true"
-    """Lightning precision: 32-true, 16-mixed, bf16-mixed."""
+    """Lightning precision: 32-true, 16-mixed, bf16-mixed. Mixed precision applies on CUDA only: a run
+    whose accelerator resolves to the CPU trains in 32-true (``modeling.precision``)."""
+    channels_last: bool = False
+    """Convert the convolution weights (ResNet trunk, BEV upsampling, heads) to channels-last memory
+    format, which lets cuDNN use its NHWC tensor-core kernels under bf16; CUDA only, ignored on the CPU."""
     max_epochs: int = 3
     """Training epochs (the cosine schedule spans max_epochs, or max_steps when that is set)."""
     max_steps: int = -1

@@ -13,6 +13,7 @@ from superad.config import SuperADConfig
 from superad.evaluation.perception_metrics import PerceptionMetrics
 from superad.lightning_module import inference_generator
 from superad.modeling.driving_model import DrivingModel, DrivingOutput
+from superad.modeling.precision import autocast
 from superad.scene_data.batch import Batch, batch_to, collate_samples
 from superad.tracking.pictures import ScenePicture
 
@@ -79,7 +80,8 @@ def predict_split(
     shots: list[ScenePicture] = []
     for index, batch in enumerate(tqdm(loader, desc=description, leave=False, disable=None)):
         batch = batch_to(batch, device)
-        out = model.plan(batch, inference_generator(cfg.seed, index))
+        with autocast(cfg, device):
+            out = model.plan(batch, inference_generator(cfg.seed, index))
         chosen = out.selection.chosen.float().cpu().numpy()
         for token, traj in zip(batch["token"], chosen):
             trajectories[token] = traj.astype(np.float32)

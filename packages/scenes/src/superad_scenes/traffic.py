@@ -569,7 +569,9 @@ class Simulation:
             heads.append(float(o.pose[2]))
         if not heads:
             return math.inf, 0.0
-        q = np.array(xy, dtype=np.float64).reshape(len(heads), len(taus), 2).transpose(1, 0, 2)  # (tau, actor, 2)
+        q = (
+            np.array(xy, dtype=np.float64).reshape(len(heads), len(taus), 2).transpose(1, 0, 2)
+        )  # (tau, actor, 2)
         vel = np.asarray(vels)
         hl = np.asarray(half)
         path = veh.route.path
