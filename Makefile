@@ -42,9 +42,19 @@ lint: setup ## Lint with ruff
 format: setup ## Format and auto-fix with ruff
 	$(VENV)/bin/ruff format . && $(VENV)/bin/ruff check --fix .
 
-bench: setup ## Run every benchmarks/bench_*.py; results land in bench-results/
-	@mkdir -p bench-results
-	@set -e; for f in benchmarks/bench_*.py; do echo "== $$f"; $(PY) $$f --out bench-results; done
+BENCH_OUT       ?= bench-results
+SCENES_BASELINE ?= 5ccc50c
+
+bench: setup ## Run every benchmark (+ the GPU check on CUDA); figures and commands -> docs/results/bench.md
+	@mkdir -p $(BENCH_OUT)
+	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_scenes.py --out $(BENCH_OUT) --baseline-rev $(SCENES_BASELINE) --rounds 3
+	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_train.py --out $(BENCH_OUT)
+	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_perception.py --out $(BENCH_OUT)
+	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_planning.py --out $(BENCH_OUT)
+	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_eval.py --out $(BENCH_OUT)
+	@if $(PY) -c "import sys, torch; sys.exit(not torch.cuda.is_available())"; then \
+	  PYTHON=$(PY) benchmarks/gpu_check.sh --out $(BENCH_OUT); else rm -f $(BENCH_OUT)/gpu_check.json; fi
+	$(PY) benchmarks/collect.py --results $(BENCH_OUT) --out docs/results/bench.md --readme README.md
 
 SUPERAD    := $(VENV)/bin/superad
 VARIANT    ?= full

@@ -185,7 +185,7 @@ def _write(args, profiles: list[dict], rows: list[dict]) -> None:
         for row in rows:
             row["step_vs_bev"] = row["step_s"] / bev["step_s"]
             row["infer_vs_bev"] = row["infer_s_per_scene"] / bev["infer_s_per_scene"]
-        batch_size = load_config("cpu").data.batch_size
+        batch_size = load_config("cpu", variant="bev").data.batch_size
         lines += [
             f"## Variants (cpu profile, batch {batch_size}, {args.threads} threads, best of {args.repeats})",
             "",

@@ -30,6 +30,7 @@ import time
 from pathlib import Path
 
 import torch
+from report import command_line
 from step_profile import profile_steps, train_step
 
 from superad.config import load_config
@@ -198,6 +199,7 @@ def run(out: Path, tiny: bool, train_budget_s: float, data_dir: str | None) -> d
             "readout_share": readout_ms / latency[2] <= GOAL_READOUT_SHARE,
         },
     }  # fmt: skip
+    result["command"] = command_line()
     out.mkdir(parents=True, exist_ok=True)
     (out / "gpu_check.json").write_text(json.dumps(result, indent=2))
     return result

@@ -1,5 +1,5 @@
 # The paper's scale, for GPUs: 6 surround cameras at 256x128, BEV 256x256 at 0.25 m/px,
-# a ResNet-18 trunk at full width, 256-channel BEV, 20 anchors, 100 epochs of DDP at 16-mixed.
+# a ResNet-18 trunk at full width, 256-channel BEV, 20 anchors, 100 epochs of DDP at bf16-mixed.
 seed: 0
 scenes:
   profile: full
@@ -54,7 +54,8 @@ trainer:
   accelerator: auto
   devices: 8
   strategy: ddp
-  precision: 16-mixed
+  precision: bf16-mixed   # CUDA only: a CPU run trains in 32-true (superad.modeling.precision)
+  channels_last: true     # NHWC conv weights for cuDNN's tensor-core kernels; ignored on the CPU
   max_epochs: 100
   log_every_n_steps: 50
 eval:

@@ -36,7 +36,7 @@ def test_gpu_check_tiny_writes_the_json(repo_root: Path, tmp_path: Path) -> None
     )  # fmt: skip
     assert done.returncode == 0, done.stderr[-3000:]
     result = json.loads((out / "gpu_check.json").read_text())
-    assert set(result) == set(SCHEMA)
+    assert set(result) == {*SCHEMA, "command"} and "gpu_check.py --tiny" in result["command"]
     for section, keys in SCHEMA.items():
         assert set(result[section]) == set(keys), section
         for key, types in keys.items():
