@@ -48,11 +48,13 @@ def gpu_section(results: Path) -> list[str]:
         "|---|---|",
         f"| train steps/s (full, batch {tr['batch_size']}) | {tr['steps_per_s']:.2f} |",
         f"| peak GPU memory (GiB) | {tr['peak_memory_gib']:.1f} |",
-        f"| batch-1 latency, 2 steps (ms) / FPS | {inf['steps_2']['latency_ms']:.1f} / {inf['steps_2']['fps']:.1f} |",
+        f"| batch-1 latency, 2 steps (ms) / FPS | {inf['steps_2']['latency_ms']:.1f} / "
+        f"{inf['steps_2']['fps']:.1f} |",
         f"| batch-1 latency, 20 steps (ms) / FPS | {inf['steps_20']['latency_ms']:.1f} / "
         f"{inf['steps_20']['fps']:.1f} |",
         f"| 2-step speedup over 20 | {inf['speedup_2_vs_20']:.2f}x |",
-        f"| MC read-out ({ro['mc_samples']} samples) share of the forward pass | {100 * ro['share_of_forward']:.1f}% |",
+        f"| MC read-out ({ro['mc_samples']} samples) share of the forward pass | "
+        f"{100 * ro['share_of_forward']:.1f}% |",
         f"| navtest EPDMS after {ep['train_steps']} steps vs constant velocity | {ep['model']:.3f} vs "
         f"{ep['constant_velocity']:.3f} |",
         "",
