@@ -5,8 +5,8 @@ Step breakdown (``--profiles``, default cpu and full; variant ``full``): a navtr
 temporary folder (``--train-scenes`` scenes, 256 by default so the loader crosses shards), the real
 ``SceneDataModule`` loader feeds ``--steps`` optimiser steps and ``step_profile.profile_steps`` splits
 each step into data loading, backbone, BEV encoder, seg head + MC loss, detection, vector map,
-planner, backward and optimiser. The full profile on a CPU runs 2 steps at batch 2 (``--full-batch``):
-its shares, not its seconds, are what to read there.
+planner, backward and optimiser. The full profile on a CPU runs 1 step (after 1 warm-up) at batch 1
+(``--full-batch``) with in-process loading: its shares, not its seconds, are what to read there.
 
 Variants (cpu profile): the optimiser step (forward, loss, backward, AdamW) on one real navtrain batch,
 the inference pass (perception, truncated diffusion, scoring and selection) per scene, and the NAVSIM
@@ -15,7 +15,7 @@ scoring of the chosen trajectories per scene. Batches are generated directly wit
 measured in the same process, are the figures to read; absolute times are best-of-N and noisy.
 
     python benchmarks/bench_train.py --out bench-results [--repeats 3] [--threads 2]
-        [--profiles cpu full] [--steps 8] [--train-scenes 256] [--full-batch 2] [--no-variants]
+        [--profiles cpu full] [--steps 8] [--train-scenes 256] [--full-batch 1] [--no-variants]
 """
 
 from __future__ import annotations
@@ -75,11 +75,12 @@ def _endless(loader):
 
 
 def breakdown(profile: str, steps: int, train_scenes: int, batch: int | None, device: torch.device) -> dict:
-    """The step profile of the ``full`` variant at ``profile`` on a fresh navtrain cache."""
+    """The step profile of the ``full`` variant at ``profile`` on a fresh navtrain cache (``batch``: a
+    smaller batch, loaded in-process, for a profile too big for this machine)."""
     with tempfile.TemporaryDirectory() as tmp:
         overrides = [f"data.cache_dir={tmp}", f"data.splits.navtrain={train_scenes}"]
         if batch is not None:
-            overrides.append(f"data.batch_size={batch}")
+            overrides += [f"data.batch_size={batch}", "data.num_workers=0"]
         cfg = load_config(profile, variant="full", overrides=overrides)
         t0 = time.perf_counter()
         ensure_split(cfg, "navtrain", progress=False)
@@ -116,7 +117,7 @@ def main() -> None:
     parser.add_argument("--profiles", nargs="*", default=["cpu", "full"], help="step-breakdown profiles")
     parser.add_argument("--steps", type=int, default=8, help="profiled steps at cpu (full: 2 on a CPU)")
     parser.add_argument("--train-scenes", type=int, default=256, help="navtrain scenes of the cache")
-    parser.add_argument("--full-batch", type=int, default=2, help="batch of the full profile on a CPU")
+    parser.add_argument("--full-batch", type=int, default=1, help="batch of the full profile on a CPU")
     parser.add_argument("--no-variants", action="store_true", help="skip the per-variant comparison")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
@@ -124,7 +125,7 @@ def main() -> None:
     profiles = []
     for name in args.profiles:
         on_cpu = device.type == "cpu" and name == "full"
-        steps = 2 if on_cpu else args.steps
+        steps = 1 if on_cpu else args.steps
         scenes = 24 if on_cpu else args.train_scenes  # k-means needs >= 20 (the full profile's anchors)
         profiles.append(breakdown(name, steps, scenes, args.full_batch if on_cpu else None, device))
     if args.no_variants:

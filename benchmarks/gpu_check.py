@@ -161,7 +161,7 @@ def run(out: Path, tiny: bool, train_budget_s: float, data_dir: str | None) -> d
         preds = predict_split(model, test, cfg, device=device, description="navtest")
         scenes = open_cache(cfg).scoring_scenes("navtest")
         model_epdms = score_scenes(scenes, preds.trajectories, split="navtest").score
-        cv_epdms = run_baseline("constant-velocity", scenes, split="navtest").score
+        cv_epdms = run_baseline("constant_velocity", scenes, split="navtest").score
 
     fps = {n: 1000.0 / ms for n, ms in latency.items()}
     result = {
