@@ -85,15 +85,16 @@ def _endless(loader):
 
 @torch.no_grad()
 def _plan(model: DrivingModel, batch, steps: int, cfg, device) -> torch.Tensor:
-    """``DrivingModel.plan`` with the denoising steps given (the variant's scoring, seeded noise)."""
+    """``DrivingModel.plan`` with the denoising steps given (read-out, the scorer's evidence, seeded
+    noise)."""
     with autocast(cfg, device):
         perception = model.perceive(batch)
-        inputs = model.planner_inputs(batch, perception)
+        maps = model.read_out(perception)
         _, scores = model.planner.plan(
-            inputs,
+            model.planner_inputs(batch, perception),
+            model.evidence(perception, maps),
             generator=inference_generator(cfg.seed, 0),
             steps=steps,
-            score_map=model.score_map(perception),
         )
     return scores.chosen
 
@@ -155,7 +156,7 @@ def run(out: Path, tiny: bool, train_budget_s: float, data_dir: str | None) -> d
         }
         with torch.no_grad(), autocast(cfg, device):
             perception = model.perceive(one)
-            readout_ms = _median_ms(lambda: model.score_map(perception), device, s["latency_reps"])
+            readout_ms = _median_ms(lambda: model.read_out(perception), device, s["latency_reps"])
 
         # EPDMS of the short run against constant velocity on the same navtest scenes.
         preds = predict_split(model, test, cfg, device=device, description="navtest")

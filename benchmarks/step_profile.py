@@ -1,5 +1,6 @@
 """Where one training step's time goes: data loading, backbone, BEV encoder, seg head + MC loss,
-detection, vector map, planner, backward and the optimiser (run by bench_train.py and gpu_check.py).
+detection, vector map, the S_safe read-out (when the scorer reads a map), planner, backward and the
+optimiser (run by bench_train.py and gpu_check.py).
 
 The step is the one Lightning runs (``DrivingModel`` forward, ``TrainingLoss``, backward, gradient
 clipping, AdamW), written out so each part can be timed: the model's submodules and the loss functions
@@ -27,7 +28,7 @@ from superad.scene_data.batch import Batch, batch_to
 
 #: Phases in report order; ``other`` is what no timer covers (input checks, image conversion, glue).
 PHASES = (
-    "data", "backbone", "bev_encoder", "seg_head_mc_loss", "detection", "vector_map", "planner",
+    "data", "backbone", "bev_encoder", "seg_head_mc_loss", "detection", "vector_map", "readout", "planner",
     "backward", "optimizer", "other",
 )  # fmt: skip
 
@@ -82,6 +83,7 @@ def _patched(timer: PhaseTimer, model: DrivingModel, loss: TrainingLoss) -> Iter
         (p.det_head, "forward", "detection"),
         (p.map_head, "forward", "vector_map"),
         (model.planner, "forward_train", "planner"),
+        (model, "read_out", "readout"),
         (loss, "_planning", "planner"),
         (bev_mod, "mc_perception_loss", "seg_head_mc_loss"),
         (bev_mod, "softmax_focal_loss", "seg_head_mc_loss"),

@@ -23,8 +23,8 @@ SCHEMA: dict[str, dict[str, tuple[type, ...]]] = {
               "constant_velocity": (float, int)},
     "goals": {"fps_2_steps": (bool,), "speedup_2_vs_20": (bool,), "readout_share": (bool,)},
 }  # fmt: skip
-PHASES = {"data", "backbone", "bev_encoder", "seg_head_mc_loss", "detection", "vector_map", "planner",
-          "backward", "optimizer", "other"}  # fmt: skip
+PHASES = {"data", "backbone", "bev_encoder", "seg_head_mc_loss", "detection", "vector_map", "readout",
+          "planner", "backward", "optimizer", "other"}  # fmt: skip
 
 
 def test_gpu_check_tiny_writes_the_json(repo_root: Path, tmp_path: Path) -> None:
