@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import Any, ClassVar, Protocol, TypeVar, runtime_checkable
 
 import torch
 
@@ -39,11 +39,13 @@ class CandidateScorer(Protocol):
         ...
 
 
+S = TypeVar("S")
+
 SCORERS: dict[str, CandidateScorer] = {}
 """Registered scorers by name, each with its default config (its dataclass defaults)."""
 
 
-def register_scorer(scorer):
+def register_scorer(scorer: S) -> S:
     """Register a scorer instance, or a scorer class with its defaults (usable as a class decorator).
 
     Returns its argument. Raises ValueError if the object does not follow `CandidateScorer` or its name is
