@@ -1,7 +1,7 @@
 # The default profile: one training run of variant `full` incl. its evaluation on navtest / navhard /
-# navsafe in ~6 minutes on 2 CPU cores. Scenes, grid (64 x 64 at 1 m/px) and head sizes are the packages'
-# `cpu` defaults; the BEV encoder is thinned (16 x 16 queries, one layer, one sampling point) because its
-# spatial cross-attention dominates the step time on CPU.
+# navsafe in ~6 minutes on 2 CPU cores. Scenes, shared sizes (grid 64 x 64 at 1 m/px) and head sizes are
+# the dataclass defaults; the BEV encoder is thinned (16 x 16 queries, one layer, one sampling point)
+# because its spatial cross-attention dominates the step time on CPU.
 seed: 0
 perception:
   bev_query_stride: 4

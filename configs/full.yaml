@@ -1,6 +1,11 @@
 # The paper's scale, for GPUs: 6 surround cameras at 256x128, BEV 256x256 at 0.25 m/px,
 # a ResNet-18 trunk at full width, 256-channel BEV, 20 anchors, 100 epochs of DDP at bf16-mixed.
 seed: 0
+sizes:
+  grid: {x_min: -16.0, x_max: 48.0, y_min: -32.0, y_max: 32.0, resolution: 0.25}
+  map_elements: 60
+  map_points: 20
+  embed_dim: 256
 scenes:
   profile: full
   cameras:
@@ -12,26 +17,18 @@ scenes:
     - {name: CAM_5, yaw_deg: -60.0, hfov_deg: 70.0}
   image_width: 256
   image_height: 128
-  bev: {x_min: -16.0, x_max: 48.0, y_min: -32.0, y_max: 32.0, resolution: 0.25}
   texture_resolution: 0.1
-  map_elements: 60
-  map_points: 20
 perception:
-  grid: {x_min: -16.0, x_max: 48.0, y_min: -32.0, y_max: 32.0, resolution: 0.25}
   width_multiplier: 1.0
   feature_levels: [1, 2, 3]
-  embed_dim: 256
   num_heads: 8
   num_encoder_layers: 3
   bev_query_stride: 4
   points_per_anchor: 4
   mc_samples: 20
-  num_map_elements: 60
-  num_map_points: 20
   num_decoder_layers: 3
 planner:
   num_anchors: 20
-  feature_channels: 256
   d_model: 256
   num_heads: 8
   ffn_dim: 1024

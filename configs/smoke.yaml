@@ -1,30 +1,27 @@
 # Seconds, for tests: 64x32 images, BEV 32x32 at 2 m/px, a few dozen scenes, a few steps.
 # One train + eval of one variant must take < ~45 s on 2 cores.
 seed: 0
+sizes:
+  grid: {x_min: -16.0, x_max: 48.0, y_min: -32.0, y_max: 32.0, resolution: 2.0}
+  map_elements: 24
+  map_points: 10
+  embed_dim: 32
 scenes:
   profile: smoke
   image_width: 64
   image_height: 32
-  bev: {x_min: -16.0, x_max: 48.0, y_min: -32.0, y_max: 32.0, resolution: 2.0}
   texture_resolution: 0.3
-  map_elements: 24
-  map_points: 10
 perception:
-  grid: {x_min: -16.0, x_max: 48.0, y_min: -32.0, y_max: 32.0, resolution: 2.0}
   width_multiplier: 0.125
-  embed_dim: 32
   num_heads: 2
   num_encoder_layers: 1
   bev_query_stride: 2
   pillar_heights: [0.0, 0.9, 1.8]
   points_per_anchor: 1
   mc_samples: 4
-  num_map_elements: 24
-  num_map_points: 10
   decoder_memory_size: 4
 planner:
   num_anchors: 8
-  feature_channels: 32
   d_model: 32
   num_heads: 2
   ffn_dim: 64

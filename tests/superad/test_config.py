@@ -21,6 +21,8 @@ from superad.config import (
     load_config,
 )
 from superad.config.dataclass_tree import from_tree
+from superad.config.sizes import DERIVED
+from superad_contracts import NUM_POSES, BEVGrid
 
 VARIANTS = ["bev", "bev_vector_unc", "bev_seg", "bev_seg_unc", "bev_seg_lane", "full"]
 #: Expected (seg_uncertainty, vector_map, lane_regularization, scoring mode) per variant (Tables 3-4).
@@ -52,6 +54,42 @@ def test_every_profile_variant_loads_with_the_table_switches(profile: str, varia
     assert dataclasses.asdict(cfg.perception.grid) == dataclasses.asdict(cfg.scenes.bev)
     res = {"smoke": 2.0, "cpu": 1.0, "full": 0.25}[profile]
     assert cfg.scenes.bev.resolution == res and cfg.scenes.bev.shape == (int(64 / res), int(64 / res))
+
+
+def test_shared_sizes_reach_every_package_config() -> None:
+    """One ``sizes`` override moves every copy: both grids, map sizes, agent rows, channels."""
+    cfg = load_config(
+        "smoke",
+        variant="bev",
+        overrides=[
+            "sizes.grid={x_min: -8.0, x_max: 24.0, y_min: -16.0, y_max: 16.0, resolution: 1.0}",
+            "sizes.map_elements=7",
+            "sizes.map_points=5",
+            "sizes.max_agents=12",
+            "sizes.embed_dim=48",
+        ],
+    )
+    assert cfg.scenes.bev == cfg.perception.grid == BEVGrid(-8.0, 24.0, -16.0, 16.0, 1.0)
+    assert (cfg.scenes.map_elements, cfg.perception.num_map_elements) == (7, 7)
+    assert (cfg.scenes.map_points, cfg.perception.num_map_points) == (5, 5)
+    assert (cfg.scenes.max_agents, cfg.perception.num_det_queries) == (12, 12)
+    assert (cfg.perception.embed_dim, cfg.planner.feature_channels) == (48, 48)
+    assert cfg.planner.num_poses == NUM_POSES
+
+
+def test_dataclass_defaults_agree_with_the_shared_sizes() -> None:
+    """``SuperADConfig()`` built without resolution must equal the resolved empty config (no hidden copy)."""
+    assert config_from_dict({}) == SuperADConfig()
+
+
+def test_the_written_tree_states_each_size_once() -> None:
+    tree = config_to_dict(load_config("full", variant="full"))
+    for key in DERIVED:
+        section, leaf = key.split(".")
+        assert leaf not in tree[section], f"{key} is written besides sizes.{DERIVED[key]}"
+    assert tree["sizes"]["grid"]["resolution"] == 0.25 and tree["sizes"]["embed_dim"] == 256
+    back = config_from_dict(tree)
+    assert back == load_config("full", variant="full")
 
 
 def test_profile_by_path_equals_profile_by_name(repo_root: Path) -> None:
@@ -94,8 +132,11 @@ def test_overrides_parse_yaml_values() -> None:
         ),
         ("eval.baselines=[human]", "unknown baseline 'human'"),
         ("planner.scoring.mode=bogus", "'planner.scoring': ScoringConfig.mode 'bogus' is not one of"),
-        ("perception.embed_dim=48", "planner.feature_channels (32) must equal perception.embed_dim (48)"),
-        ("scenes.bev.resolution=1.0", "perception.grid"),
+        ("perception.embed_dim=48", "'perception.embed_dim': derived from 'sizes.embed_dim'"),
+        ("scenes.bev.resolution=1.0", "'scenes.bev.resolution': derived from 'sizes.grid'"),
+        ("planner.num_poses=6", "'planner.num_poses': derived from the contracts"),
+        ("sizes.grid.resolution=0.7", "'sizes.grid': BEVGrid x extent"),
+        ("sizes.embed_dim=31", "num_heads (2) must divide embed_dim (31)"),
         ("optim.lr", "not of the form key=value"),
     ],
 )

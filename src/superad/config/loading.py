@@ -16,6 +16,7 @@ import yaml
 
 from superad.config.dataclass_tree import ConfigError, deep_merge, flatten, from_tree, set_dotted, to_tree
 from superad.config.schema import SuperADConfig
+from superad.config.sizes import reject_derived_keys, resolve_sizes, strip_derived
 from superad.paths import configs_dir
 
 
@@ -81,7 +82,8 @@ def parse_override(text: str) -> tuple[str, Any]:
 def _apply_layer(tree: dict[str, Any], layer: Mapping[str, Any], source: str) -> dict[str, Any]:
     merged = deep_merge(tree, layer)
     try:
-        from_tree(SuperADConfig, merged)
+        reject_derived_keys(layer)
+        from_tree(SuperADConfig, resolve_sizes(merged))
     except ConfigError as err:
         raise ConfigError(f"{source}: {err}") from err
     return merged
@@ -104,17 +106,17 @@ def load_config(profile: str | Path, *, variant: str, overrides: Sequence[str] =
     for text in overrides:
         key, value = parse_override(text)
         tree = _apply_layer(tree, set_dotted({}, key, value), f"override {text!r}")
-    return from_tree(SuperADConfig, tree)
+    return from_tree(SuperADConfig, resolve_sizes(tree))
 
 
 def config_to_dict(cfg: SuperADConfig) -> dict[str, Any]:
-    """The config as a tree of primitives (YAML-, JSON- and checkpoint-safe)."""
-    return to_tree(cfg)
+    """The config as a tree of primitives (YAML-, JSON- and checkpoint-safe); shared sizes once."""
+    return strip_derived(to_tree(cfg))
 
 
 def config_from_dict(tree: Mapping[str, Any]) -> SuperADConfig:
     """Rebuild a config from ``config_to_dict`` output (e.g. a checkpoint's hyperparameters)."""
-    return from_tree(SuperADConfig, dict(tree))
+    return from_tree(SuperADConfig, resolve_sizes(tree))
 
 
 def config_to_yaml(cfg: SuperADConfig) -> str:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from superad.config.sizes import SharedSizes
 from superad_contracts import EVAL_SPLITS, SPLITS
 from superad_eval.agents import HumanAgent, agent_names
 from superad_perception.config import PerceptionConfig
@@ -278,12 +279,15 @@ class SuperADConfig:
     """Seed of the run's randomness (weights, batches, diffusion noise); scenes have their own seed."""
     variant: VariantConfig = field(default_factory=VariantConfig)
     """Ablation switches (heads and losses; the scorer is ``planner.scoring.mode``)."""
+    sizes: SharedSizes = field(default_factory=SharedSizes)
+    """The sizes the packages share (grid, map elements and points, agents, embedding width), stated once;
+    config resolution copies them into ``scenes``, ``perception`` and ``planner`` (``config.sizes``)."""
     scenes: SceneConfig = field(default_factory=SceneConfig)
-    """The scene generator (superad_scenes): cameras, image size, BEV grid, map sizes."""
+    """The scene generator (superad_scenes): cameras, image size; grid and map sizes from ``sizes``."""
     perception: PerceptionConfig = field(default_factory=PerceptionConfig)
-    """The BEV perception model (superad_perception); its grid must equal ``scenes.bev``."""
+    """The BEV perception model (superad_perception); grid, map, query and channel sizes from ``sizes``."""
     planner: PlannerConfig = field(default_factory=PlannerConfig)
-    """The diffusion planner and candidate scoring (superad_planning)."""
+    """The diffusion planner and candidate scoring (superad_planning); input channels from ``sizes``."""
     data: DataConfig = field(default_factory=DataConfig)
     """Scene cache and loaders."""
     loss: LossConfig = field(default_factory=LossConfig)
@@ -298,11 +302,7 @@ class SuperADConfig:
     """MLflow tracking."""
 
     def __post_init__(self) -> None:
-        check_consistent(self)
-
-
-def _grid_tuple(grid: object) -> tuple[float, ...]:
-    return tuple(float(getattr(grid, k)) for k in ("x_min", "x_max", "y_min", "y_max", "resolution"))
+        check_variant_scoring(self)
 
 
 def uses_sigma(cfg: SuperADConfig) -> bool:
@@ -316,22 +316,8 @@ def uses_sigma(cfg: SuperADConfig) -> bool:
     return cfg.variant.seg_uncertainty
 
 
-def check_consistent(cfg: SuperADConfig) -> None:
-    """Raise ValueError naming the fields where the packages' configs or the variant disagree."""
-    grid, bev = _grid_tuple(cfg.perception.grid), _grid_tuple(cfg.scenes.bev)
-    if grid != bev:
-        raise ValueError(f"perception.grid {grid} must equal scenes.bev {bev}")
-    p, s = cfg.perception, cfg.scenes
-    pairs = (
-        ("planner.feature_channels", cfg.planner.feature_channels, "perception.embed_dim", p.embed_dim),
-        ("perception.num_map_elements", p.num_map_elements, "scenes.map_elements", s.map_elements),
-        ("perception.num_map_points", p.num_map_points, "scenes.map_points", s.map_points),
-        ("perception.num_det_queries", p.num_det_queries, "scenes.max_agents", s.max_agents),
-        ("planner.num_poses", cfg.planner.num_poses, "the contract's 8 poses", 8),
-    )
-    for name_a, a, name_b, b in pairs:
-        if a != b:
-            raise ValueError(f"{name_a} ({a}) must equal {name_b} ({b})")
+def check_variant_scoring(cfg: SuperADConfig) -> None:
+    """Raise ValueError when the planner's scorer needs evidence from a head the variant does not train."""
     # The scorer declares its evidence; the variant must train the head that evidence comes from.
     mode, evidence = cfg.planner.scoring.mode, cfg.planner.scoring.scorer().evidence
     if evidence is Evidence.S_SAFE and not uses_sigma(cfg):
