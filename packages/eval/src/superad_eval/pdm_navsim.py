@@ -296,10 +296,10 @@ def navsim_idm_rollouts(
             if len(busy):
                 ego_box = ego_corners(poses[busy, t - 1], vehicle)  # (B, 4, 2)
                 dist = np.full((len(busy), len(used)), np.inf)
-                if n_used_obj:
-                    dist[:, :n_used_obj] = rectangle_distance(
-                        ego_box[:, None], obs.corners[t, used_obj][None]
-                    )
+                # Distances only to objects ahead of some busy proposal; the rest cannot be the argmin.
+                cols = np.flatnonzero(ahead[busy, :n_used_obj].any(axis=0))
+                if len(cols):
+                    dist[:, cols] = rectangle_distance(ego_box[:, None], obs.corners[t, used_obj[cols]][None])
                 if len(red_used):
                     ego_polys = shapely.polygons(ego_box)
                     for j, r in enumerate(red_used):
