@@ -136,7 +136,7 @@ def main() -> None:
     batch, scenes = _batch(base, base.data.batch_size)
     # Anchors from a few more expert trajectories than the batch holds (k-means needs N >= K).
     extra = [generate_scene("navtrain", 100 + i, base.data.scene_seed, base.scenes)[0] for i in range(8)]
-    pool = np.concatenate([batch["trajectory"].numpy(), np.stack([s.trajectory for s in extra])])
+    pool = np.concatenate([batch.trajectory.numpy(), np.stack([s.trajectory for s in extra])])
     anchors = fit_anchors(pool, k=base.planner.num_anchors, seed=0)
     rows = []
     for variant in VARIANTS:
@@ -160,7 +160,7 @@ def main() -> None:
 
         def infer(model=model, cfg=cfg, chosen=chosen) -> None:
             out = model.plan(batch, inference_generator(cfg.seed, 0))
-            chosen.update(zip(batch["token"], out.selection.chosen.numpy()))
+            chosen.update(zip(batch.token, out.selection.chosen.numpy()))
 
         infer()
         infer_s = _best(infer, args.repeats)

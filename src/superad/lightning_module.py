@@ -66,7 +66,7 @@ class SuperADModule(pl.LightningModule):
                 )
             check_finite(terms, step=self.global_step)
         total = self.training_loss.total(terms)
-        size = len(batch["token"])
+        size = len(batch)
         train = stage == "train"
         for name, value in {**terms, "loss": total}.items():
             self.log(
@@ -92,7 +92,7 @@ class SuperADModule(pl.LightningModule):
         _, selection = self.model.select(
             batch, output.perception, output.maps, inference_generator(self.cfg.seed, batch_idx)
         )
-        return {"token": list(batch["token"]), "trajectory": selection.chosen.detach().cpu()}
+        return {"token": list(batch.token), "trajectory": selection.chosen.detach().cpu()}
 
     def configure_optimizers(self) -> dict[str, Any]:
         """AdamW with per-step linear warmup then cosine decay to ``optim.min_lr``."""

@@ -94,7 +94,7 @@ class _PoisonExpert(Callback):
 
     def on_train_batch_start(self, trainer, pl_module, batch, batch_idx: int) -> None:  # noqa: ANN001
         if batch_idx == 1:
-            batch["trajectory"][:] = math.nan
+            batch.trajectory[:] = math.nan
 
 
 def test_nan_loss_stops_training_naming_the_term(smoke_cache_dir: Path) -> None:

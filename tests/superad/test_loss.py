@@ -9,7 +9,7 @@ import torch
 from superad.config import load_config
 from superad.modeling.driving_model import DrivingModel
 from superad.modeling.loss import TERMS, TrainingLoss, active_terms
-from superad.scene_data.batch import collate_samples
+from superad.scene_data.batch import Batch, collate_samples
 
 EXPECTED_TERMS = {
     "bev": ("perc", "focal", "dice", "det", "cls", "traj", "rank"),
@@ -35,15 +35,15 @@ def test_a_zero_lambda_drops_its_term_and_all_zero_is_an_error() -> None:
 
 
 @pytest.fixture(scope="module")
-def smoke_batch(smoke_samples) -> dict:
+def smoke_batch(smoke_samples) -> Batch:
     """Four generated navtrain scenes of the smoke profile, collated as the DataModule does."""
     return collate_samples(smoke_samples)
 
 
 @pytest.mark.parametrize("variant", ["full", "bev_vector_unc"])
-def test_total_is_the_weighted_sum_and_every_term_gets_gradient(variant: str, smoke_batch: dict) -> None:
+def test_total_is_the_weighted_sum_and_every_term_gets_gradient(variant: str, smoke_batch: Batch) -> None:
     cfg = load_config("smoke", variant=variant, overrides=["loss.traj=2.5", "loss.rank=0.25"])
-    anchors = np.stack([smoke_batch["trajectory"].numpy()[i % 4] for i in range(cfg.planner.num_anchors)])
+    anchors = np.stack([smoke_batch.trajectory.numpy()[i % 4] for i in range(cfg.planner.num_anchors)])
     torch.manual_seed(0)
     model, loss_fn = DrivingModel(cfg, anchors), TrainingLoss(cfg)
     terms = loss_fn(model(smoke_batch), smoke_batch, model)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import multiprocessing as mp
 from pathlib import Path
 
@@ -10,7 +11,7 @@ import pytest
 import torch
 
 from superad.config import load_config
-from superad.scene_data.batch import collate_samples, images_to_float
+from superad.scene_data.batch import EXTRA_FIELDS, Batch, collate_samples, images_to_float
 from superad.scene_data.cache import cache_root, ensure_split, needed_splits, open_cache, split_dir
 from superad.scene_data.dataset import SceneDataset
 from superad_contracts import ARRAY_FIELDS
@@ -75,18 +76,39 @@ def test_dataset_and_batch_follow_the_contract(tmp_path: Path) -> None:
     assert ds.cache.reader("navtrain").max_shards == cfg.data.decoded_shards  # the loader's shard budget
     batch = collate_samples([ds[0], ds[1]])
     h, w = cfg.scenes.bev.shape
-    assert batch["token"] == ds.tokens[:2]
-    assert set(ARRAY_FIELDS) | {"centerline_distance", "token"} == set(batch)
-    assert batch["bev_semantic"].shape == (2, h, w) and batch["bev_semantic"].dtype == torch.int64
-    assert batch["trajectory"].shape == (2, 8, 3) and batch["ego_status"].shape == (2, 8)
+    assert batch.token == ds.tokens[:2]
+    assert {f.name for f in dataclasses.fields(Batch)} == {*ARRAY_FIELDS, *EXTRA_FIELDS, "token"}
+    for name, dtype in ARRAY_FIELDS.items():
+        expected = np.stack([getattr(ds[0], name), getattr(ds[1], name)])
+        assert getattr(batch, name).numpy().dtype == dtype and np.array_equal(getattr(batch, name), expected)
+    assert batch.bev_semantic.shape == (2, h, w) and batch.bev_semantic.dtype == torch.int64
+    assert batch.trajectory.shape == (2, 8, 3) and batch.ego_status.shape == (2, 8)
     # The L_center target is the distance to the nearest centerline pixel: 0 on the centerline.
-    dist = batch["centerline_distance"][0].numpy()
-    on_line = batch["bev_semantic"][0].numpy() == 3
+    dist = batch.centerline_distance[0].numpy()
+    on_line = batch.bev_semantic[0].numpy() == 3
     if on_line.any():
         assert np.all(dist[on_line] == 0) and np.all(dist[~on_line] > 0)
-    images = images_to_float(batch["images"])
+    images = images_to_float(batch.images)
     n, hi, wi = len(cfg.scenes.cameras), cfg.scenes.image_height, cfg.scenes.image_width
     assert images.shape == (2, n, 3, hi, wi) and 0.0 <= float(images.min()) <= float(images.max()) <= 1.0
+
+
+def test_lightning_moves_a_batch_with_its_to(tmp_path: Path) -> None:
+    """Lightning's own transfer hook moves every tensor (to the meta device here, so it runs on any host)
+    and leaves the tokens; a plain SceneSample has no L_center target, so the batch carries None."""
+    import lightning.pytorch as pl
+
+    cfg = _config(tmp_path)
+    ensure_split(cfg, "navtrain", progress=False)
+    cache = open_cache(cfg)
+    batch = collate_samples([cache.sample("navtrain", 0), cache.sample("navtrain", 1)])
+    assert batch.centerline_distance is None and len(batch) == 2
+    moved = pl.LightningModule().transfer_batch_to_device(batch, torch.device("meta"), 0)
+    assert isinstance(moved, Batch) and moved.token == batch.token
+    for name in ARRAY_FIELDS:
+        before, after = getattr(batch, name), getattr(moved, name)
+        assert after.device.type == "meta" and after.shape == before.shape and after.dtype == before.dtype
+        assert before.device.type == "cpu"  # the source batch is left where it was
 
 
 def test_missing_cache_is_a_clear_error(tmp_path: Path) -> None:

@@ -14,7 +14,7 @@ from superad.evaluation.perception_metrics import PerceptionMetrics
 from superad.lightning_module import inference_generator
 from superad.modeling.driving_model import DrivingModel, DrivingOutput
 from superad.modeling.precision import autocast
-from superad.scene_data.batch import Batch, batch_to, collate_samples
+from superad.scene_data.batch import Batch, collate_samples
 from superad.tracking.pictures import ScenePicture
 
 
@@ -38,15 +38,15 @@ def picture_of(cfg: SuperADConfig, batch: Batch, out: DrivingOutput, i: int) -> 
     maps = out.maps
     grid = cfg.perception.grid
     return ScenePicture(
-        token=batch["token"][i],
-        images=batch["images"][i].cpu().numpy(),
-        bev_target=batch["bev_semantic"][i].cpu().numpy(),
+        token=batch.token[i],
+        images=batch.images[i].cpu().numpy(),
+        bev_target=batch.bev_semantic[i].cpu().numpy(),
         bev_pred=maps.p_bar[i].argmax(0).cpu().numpy(),
         s_safe=maps.s_safe[i].float().cpu().numpy(),
         entropy=maps.entropy[i].float().cpu().numpy(),
         candidates=out.planner.trajectories[i].float().cpu().numpy(),
         chosen=out.selection.chosen[i].float().cpu().numpy(),
-        expert=batch["trajectory"][i].cpu().numpy(),
+        expert=batch.trajectory[i].cpu().numpy(),
         extent=(grid.x_min, grid.x_max, grid.y_min, grid.y_max),
         caption=f"variant {cfg.variant.name}, scoring {cfg.planner.scoring.mode}",
     )
@@ -79,14 +79,14 @@ def predict_split(
     trajectories: dict[str, np.ndarray] = {}
     shots: list[ScenePicture] = []
     for index, batch in enumerate(tqdm(loader, desc=description, leave=False, disable=None)):
-        batch = batch_to(batch, device)
+        batch = batch.to(device)
         with autocast(cfg, device):
             out = model.plan(batch, inference_generator(cfg.seed, index))
         chosen = out.selection.chosen.float().cpu().numpy()
-        for token, traj in zip(batch["token"], chosen):
+        for token, traj in zip(batch.token, chosen):
             trajectories[token] = traj.astype(np.float32)
-        metrics.update(out.maps, batch["bev_semantic"])
-        for i in range(len(batch["token"])):
+        metrics.update(out.maps, batch.bev_semantic)
+        for i in range(len(batch)):
             if len(shots) < pictures:
                 shots.append(picture_of(cfg, batch, out, i))
     return SplitPredictions(trajectories, metrics.compute(), shots)

@@ -58,15 +58,15 @@ class DrivingModel(nn.Module):
 
     def perceive(self, batch: Batch) -> PerceptionOutput:
         """Perception on the batch's uint8 images, intrinsics and extrinsics."""
-        images = images_to_float(batch["images"])
-        return self.perception(images, batch["intrinsics"], batch["cam_to_ego"])
+        images = images_to_float(batch.images)
+        return self.perception(images, batch.intrinsics, batch.cam_to_ego)
 
     def planner_inputs(self, batch: Batch, perception: PerceptionOutput) -> PlannerInputs:
         """The contracts.md perception -> planning tensors plus the ego status."""
         return PlannerInputs(
             bev_features=perception.bev_features,
             agent_queries=perception.agent_queries,
-            ego_status=batch["ego_status"],
+            ego_status=batch.ego_status,
         )
 
     def forward(self, batch: Batch, generator: torch.Generator | None = None) -> DrivingOutput:

@@ -88,10 +88,10 @@ class TrainingLoss(nn.Module):
             map=VectorMapPrediction(p.map_points, p.map_scale, p.map_logits),
         )
         target = BEVTargets(
-            bev_semantic=batch["bev_semantic"],
-            agent_boxes=batch["agent_boxes"],
-            agent_mask=batch["agent_mask"],
-            map=VectorMapTargets(batch["map_polylines"], batch["map_labels"], batch["map_mask"]),
+            bev_semantic=batch.bev_semantic,
+            agent_boxes=batch.agent_boxes,
+            agent_mask=batch.agent_mask,
+            map=VectorMapTargets(batch.map_polylines, batch.map_labels, batch.map_mask),
         )
         bev = bev_loss(pred, target, weights, samples=self.cfg.perception.mc_samples)
         terms = {_BEV_NAMES.get(k, k): v for k, v in bev.items() if k != "total"}
@@ -104,8 +104,8 @@ class TrainingLoss(nn.Module):
         return torch.stack([getattr(self.cfg.loss, name) * terms[name] for name in self.terms]).sum()
 
     def _planning(self, output: DrivingOutput, batch: Batch, model: DrivingModel) -> dict[str, torch.Tensor]:
-        expert = batch["trajectory"]
-        lane_follow = batch["lane_follow"]
+        expert = batch.trajectory
+        lane_follow = batch.lane_follow
         positive = positive_candidate_index(model.planner.anchors, expert)
         score_fn = model.evidence(output.perception, output.maps).score_fn
         weight = self.cfg.planner.scoring.safety_weight
@@ -137,7 +137,7 @@ class TrainingLoss(nn.Module):
                 add(
                     "center",
                     center_loss(
-                        chosen_xy, expert[..., :2], lane_follow, batch["centerline_distance"], self.grid
+                        chosen_xy, expert[..., :2], lane_follow, batch.centerline_distance, self.grid
                     ),
                 )
         return {name: sums[name] for name in TERMS if name in sums}
