@@ -1,6 +1,6 @@
 """``Batch``: ``SceneSample``s stacked for the model (one typed dataclass), and the image conversion.
 
-Every tensor field is the ``superad_scenes.SceneSample`` array of the same name with a leading batch
+Every tensor field is the ``superad_contracts.SceneSample`` array of the same name with a leading batch
 dimension B, dtypes kept (images stay uint8 so loaders move a quarter of the bytes; the model converts
 them with ``images_to_float``). Frames are SceneSample's: the ego frame of each scene's t = 0 pose (x
 forward, y left, origin at the rear axle, metres, headings in radians). ``N`` cameras of
@@ -36,7 +36,7 @@ class Batch:
     cam_to_ego: torch.Tensor
     """float32 ``(B, N, 4, 4)``: camera frame (x right, y down, z forward; OpenCV) to ego frame."""
     bev_semantic: torch.Tensor
-    """int64 ``(B, H, W)``: BEV class per pixel (superad-scenes ``BEV_CLASSES``)."""
+    """int64 ``(B, H, W)``: BEV class per pixel (superad-contracts ``BEV_CLASSES``)."""
     agent_boxes: torch.Tensor
     """float32 ``(B, A, 5)``: agent boxes (x, y, heading, length, width); zero rows past the mask."""
     agent_mask: torch.Tensor
