@@ -40,7 +40,7 @@ from superad.modeling.driving_model import DrivingModel
 from superad.modeling.loss import TrainingLoss
 from superad.modeling.precision import apply_memory_format, autocast
 from superad.scene_data.anchors import anchors_for
-from superad.scene_data.batch import batch_to, collate_samples
+from superad.scene_data.batch import collate_samples
 from superad.scene_data.cache import ensure_split, open_cache
 from superad.scene_data.datamodule import SceneDataModule
 from superad_eval.evaluate import run_baseline, score_scenes
@@ -135,7 +135,7 @@ def run(out: Path, tiny: bool, train_budget_s: float, data_dir: str | None) -> d
         _sync(device)
         t0 = time.perf_counter()
         for _ in range(s["timed_steps"]):
-            train_step(model, loss, optimizer, batch_to(next(batches), device), cfg, device)
+            train_step(model, loss, optimizer, next(batches).to(device), cfg, device)
         _sync(device)
         steps_per_s = s["timed_steps"] / (time.perf_counter() - t0)
         peak = torch.cuda.max_memory_allocated(device) / 2**30 if device.type == "cuda" else None
@@ -143,13 +143,13 @@ def run(out: Path, tiny: bool, train_budget_s: float, data_dir: str | None) -> d
         done = s["warmup"] + s["profile_steps"] + s["timed_steps"]
         t_train = time.perf_counter()
         while done < s["max_train_steps"] and time.perf_counter() - t_train < train_budget_s:
-            train_step(model, loss, optimizer, batch_to(next(batches), device), cfg, device)
+            train_step(model, loss, optimizer, next(batches).to(device), cfg, device)
             done += 1
 
         # Inference at batch 1.
         model.eval()
         test = SceneDataModule(cfg).dataset("navtest")
-        one = batch_to(collate_samples([test[0]]), device)
+        one = collate_samples([test[0]]).to(device)
         latency = {
             n: _median_ms(lambda n=n: _plan(model, one, n, cfg, device), device, s["latency_reps"])
             for n in (2, 20)

@@ -24,7 +24,7 @@ from superad.config import SuperADConfig
 from superad.modeling.driving_model import DrivingModel
 from superad.modeling.loss import TrainingLoss
 from superad.modeling.precision import autocast
-from superad.scene_data.batch import Batch, batch_to
+from superad.scene_data.batch import Batch
 
 #: Phases in report order; ``other`` is what no timer covers (input checks, image conversion, glue).
 PHASES = (
@@ -140,13 +140,13 @@ def profile_steps(
     optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.optim.lr)
     model.train()
     for _ in range(warmup):
-        train_step(model, loss, optimizer, batch_to(next(batches), device), cfg, device)
+        train_step(model, loss, optimizer, next(batches).to(device), cfg, device)
     timer = PhaseTimer(device)
     with _patched(timer, model, loss):
         start = timer._now()
         for _ in range(steps):
             with timer.phase("data"):
-                batch = batch_to(next(batches), device)
+                batch = next(batches).to(device)
             with timer.phase("other"):
                 with autocast(cfg, device):
                     out = model(batch)
