@@ -37,6 +37,13 @@ def run(args: argparse.Namespace) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     save_predictions(out, preds.trajectories)
     print(f"wrote {len(preds.trajectories)} predictions to {out}")
+    if module.cfg.data.source == "navsim":
+        d = module.cfg.data
+        print(
+            f"score them with: superad-navsim score --root {d.navsim_root} --split {args.split} "
+            f"--predictions {out}"
+        )
+        return 0
     # navsafe is one-stage in our world, so let superad-eval pick the aggregation from the scenes.
     print(
         f"score them with: superad-eval score --scenes {split_dir(module.cfg, args.split)} "

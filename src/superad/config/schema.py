@@ -103,8 +103,29 @@ class DataConfig:
     pin_memory: bool = False
     """Page-locked training batches (faster, asynchronous host-to-GPU copies); used only when CUDA is
     available."""
+    source: Literal["scenes", "navsim"] = "scenes"
+    """Where scenes come from: ``scenes`` generates our world (superad-scenes); ``navsim`` reads a NAVSIM
+    download at ``navsim_root`` (superad-navsim)."""
+    navsim_root: str | None = None
+    """NAVSIM's OPENSCENE_DATA_ROOT (``navsim_logs/<log split>/``, ``sensor_blobs/<log split>/``); None
+    means ``$OPENSCENE_DATA_ROOT``. Only read with ``source: navsim``."""
+    navsim_maps_root: str | None = None
+    """NUPLAN_MAPS_ROOT (``<location>/<version>/map.gpkg``); None means ``$NUPLAN_MAPS_ROOT``, else
+    ``<navsim_root>/maps``."""
+    navsim_log_split: str | None = None
+    """One ``navsim_logs/<name>`` folder every split reads (e.g. ``mini`` for the fixture); None maps each
+    split to NAVSIM's own (navtrain/navval -> trainval, navtest/navsafe -> test, navhard ->
+    navhard_two_stage)."""
+    navsim_filter_dir: str | None = None
+    """Folder of NAVSIM scene-filter YAMLs named ``<split>.yaml`` (navtrain.yaml, navtest.yaml, ...),
+    applied to the split of that name; a split without one keeps every scene of its logs."""
+    navsim_frame_interval: int | None = None
+    """Stride between scene starts for splits without a filter YAML; None is NAVSIM's default (the
+    scene length, 14 frames, so scenes do not overlap)."""
 
     def __post_init__(self) -> None:
+        if self.navsim_frame_interval is not None:
+            _positive("navsim_frame_interval", self.navsim_frame_interval)
         _positive("batch_size", self.batch_size)
         _positive("eval_batch_size", self.eval_batch_size)
         _non_negative("num_workers", self.num_workers)

@@ -71,7 +71,15 @@ def ensure_split(cfg: SuperADConfig, split: str, *, progress: bool = True) -> Pa
 
 
 def ensure_cache(cfg: SuperADConfig, *, progress: bool = True) -> Path:
-    """Build every split the run needs (``needed_splits``) that is missing; returns the cache root."""
+    """Build every split the run needs (``needed_splits``) that is missing; returns the cache root.
+
+    With ``data.source: navsim`` nothing is built (samples are converted from the download when read);
+    the download's folders are checked and the folder for derived files is returned.
+    """
+    if cfg.data.source == "navsim":
+        from superad.scene_data.navsim_source import NavsimCache
+
+        return NavsimCache(cfg).path
     for split in needed_splits(cfg):
         ensure_split(cfg, split, progress=progress)
     return cache_root(cfg)
@@ -131,5 +139,10 @@ class OpenCache:
 
 
 def open_cache(cfg: SuperADConfig) -> OpenCache:
-    """Readers over the config's cache (which must have been built: ``ensure_cache``)."""
+    """Readers over the config's cache (which must have been built: ``ensure_cache``), or over the NAVSIM
+    download with ``data.source: navsim`` (``navsim_source.NavsimCache``, the same interface)."""
+    if cfg.data.source == "navsim":
+        from superad.scene_data.navsim_source import NavsimCache
+
+        return NavsimCache(cfg)  # type: ignore[return-value]
     return OpenCache(cfg)

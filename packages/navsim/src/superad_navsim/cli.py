@@ -111,9 +111,9 @@ def cmd_submission(args: argparse.Namespace) -> int:
 
 
 def cmd_make_fixture(args: argparse.Namespace) -> int:
-    from superad_navsim.fixture import FIXTURE_SPLIT, write_fixture
+    from superad_navsim.fixture import FIXTURE_SPLIT, FixtureConfig, write_fixture
 
-    root = write_fixture(args.out)
+    root = write_fixture(args.out, FixtureConfig(num_frames=args.frames))
     print(f"wrote the NAVSIM fixture to {root} (log split {FIXTURE_SPLIT!r}, maps under {root / 'maps'})")
     return 0
 
@@ -153,6 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_submission)
     p = sub.add_parser("make-fixture", help="write the tiny test download in NAVSIM's formats")
     p.add_argument("--out", required=True)
+    p.add_argument("--frames", type=int, default=20, help="2 Hz frames in the log (14 make one scene)")
     p.set_defaults(func=cmd_make_fixture)
     return parser
 

@@ -81,6 +81,18 @@ def resized_intrinsics(K: np.ndarray, source: tuple[int, int], target: tuple[int
     return S @ np.asarray(K, dtype=np.float64)
 
 
+def prepare_camera(rgb: np.ndarray, K: np.ndarray, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """One camera resized to `size` (width, height): (uint8 `(H, W, 3)` RGB, float64 K scaled to it).
+
+    Shared by the log conversion and the NAVSIM agent adapter, so both feed the model identical inputs.
+    """
+    source = (rgb.shape[1], rgb.shape[0])
+    if source == tuple(size):
+        return rgb, np.asarray(K, dtype=np.float64)
+    interp = cv2.INTER_AREA if size[0] < source[0] else cv2.INTER_LINEAR
+    return cv2.resize(rgb, tuple(size), interpolation=interp), resized_intrinsics(K, source, size)
+
+
 def camera_inputs(
     scene: NavsimScene, frame: LogFrame, config: SampleConfig
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -94,11 +106,9 @@ def camera_inputs(
                 f"(it has {sorted(frame.cameras)})"
             )
         cam = frame.cameras[name]
-        rgb = load_image(scene.sensor_dir, cam)
-        source = (rgb.shape[1], rgb.shape[0])
-        interp = cv2.INTER_AREA if size[0] < source[0] else cv2.INTER_LINEAR
-        images.append(rgb if source == size else cv2.resize(rgb, size, interpolation=interp))
-        Ks.append(resized_intrinsics(cam.intrinsics, source, size))
+        image, K = prepare_camera(load_image(scene.sensor_dir, cam), cam.intrinsics, size)
+        images.append(image)
+        Ks.append(K)
         extr.append(camera_to_ego(frame, cam))
     return np.stack(images), np.stack(Ks).astype(np.float32), np.stack(extr).astype(np.float32)
 
@@ -107,6 +117,15 @@ def ego_boxes(frame: LogFrame) -> np.ndarray:
     """float64 `(N, 5)` (x, y, heading, length, width) of the frame's boxes in its ego frame."""
     b = frame.annotations.boxes
     return np.column_stack([b[:, 0], b[:, 1], b[:, 6], b[:, 3], b[:, 4]]) if len(b) else np.zeros((0, 5))
+
+
+def expert_trajectory(scene: NavsimScene) -> np.ndarray:
+    """float32 `(8, 3)`: the 8 future frames' rear-axle poses in the current ego frame."""
+    if scene.num_future < NUM_POSES:
+        raise ValueError(f"scene {scene.token}: {scene.num_future} future frames, a sample needs {NUM_POSES}")
+    h = scene.num_history
+    future = np.stack([f.ego_pose for f in scene.frames[h : h + NUM_POSES]])
+    return se2_to_local(future, scene.current.ego_pose).astype(np.float32)
 
 
 def to_scene_sample(
@@ -118,8 +137,7 @@ def to_scene_sample(
 ) -> SceneSample:
     """The SceneSample of a NAVSIM scene (it needs 8 future frames: test splits ship them too)."""
     cfg = config or SampleConfig()
-    if scene.num_future < NUM_POSES:
-        raise ValueError(f"scene {scene.token}: {scene.num_future} future frames, a sample needs {NUM_POSES}")
+    trajectory = expert_trajectory(scene)
     now = scene.current
     pose = now.ego_pose
     images, intrinsics, cam_to_ego = camera_inputs(scene, now, cfg)
@@ -152,7 +170,7 @@ def to_scene_sample(
         map_polylines=lines,
         map_labels=m_labels,
         map_mask=m_mask,
-        trajectory=se2_to_local(future, pose).astype(np.float32),
+        trajectory=trajectory,
         lane_follow=lane_follow(
             nmap, future, cfg.lane_follow_tolerance, np.radians(cfg.lane_follow_heading_deg)
         ),
