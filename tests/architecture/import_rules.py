@@ -35,6 +35,13 @@ ALLOWED_IMPORTS["superad"] = frozenset(
     | {"pandas", "yaml", "matplotlib", "tqdm", "sqlalchemy"}
 )
 
+#: Modules allowed in one file only: NAVSIM's (installed from its repository, not the package index) in
+#: the optional agent adapter, which imports them lazily.
+OPTIONAL_IMPORTS: dict[str, tuple[str, ...]] = {
+    "navsim": ("src/superad/evaluation/navsim_agent.py",),
+    "nuplan": ("src/superad/evaluation/navsim_agent.py",),
+}
+
 #: Where each import package's sources live, relative to the repository root.
 SOURCE_DIRS: dict[str, str] = {
     "superad": "src/superad",
@@ -86,6 +93,8 @@ def violations(package: str, source_dir: Path) -> list[ImportViolation]:
     for path in sorted(source_dir.rglob("*.py")):
         for line, module in top_level_imports(path):
             if module in sys.stdlib_module_names or module == "__future__" or module in allowed:
+                continue
+            if any(path.as_posix().endswith(f) for f in OPTIONAL_IMPORTS.get(module, ())):
                 continue
             bad.append(ImportViolation(path, line, module))
     return bad

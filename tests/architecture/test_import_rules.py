@@ -36,6 +36,16 @@ def test_checker_catches_torch_in_eval(tmp_path: Path) -> None:
     assert [(v.file.name, v.line, v.module) for v in bad] == [("bad.py", 2, "torch")]
 
 
+def test_navsim_is_imported_by_the_adapter_only(tmp_path: Path) -> None:
+    """NAVSIM may appear in the agent adapter and nowhere else in the app."""
+    app = tmp_path / "src" / "superad"
+    (app / "evaluation").mkdir(parents=True)
+    (app / "evaluation" / "navsim_agent.py").write_text("def f():\n    from navsim.agents import x\n")
+    (app / "training.py").write_text("import navsim\n")
+    bad = violations("superad", app)
+    assert [(v.file.name, v.module) for v in bad] == [("training.py", "navsim")]
+
+
 def _requirement_name(req: str) -> str:
     return re.split(r"[<>=!~\[; ]", req, maxsplit=1)[0].strip().lower()
 

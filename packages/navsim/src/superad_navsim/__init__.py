@@ -1,7 +1,8 @@
 """Readers of NAVSIM / OpenScene / nuPlan on-disk data and their conversion to SUPER-AD's types.
 
 numpy, opencv, shapely, superad-contracts and superad-eval only: no torch, no navsim, no nuplan-devkit
-(the optional `superad_navsim.agent` adapter is the one module that imports navsim, lazily).
+(the optional NAVSIM agent adapter, `superad.evaluation.navsim_agent` in the app, is the one module
+that imports navsim, lazily).
 """
 
 from __future__ import annotations
