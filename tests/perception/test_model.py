@@ -8,6 +8,7 @@ import pytest
 import torch
 from tests.perception.camera_rig import rig
 
+from superad_contracts.dataclass_tree import ConfigError, from_tree, to_tree
 from superad_perception import BEVPerception, PerceptionConfig, PerceptionOutput, profile
 from superad_perception.encoder import SpatialCrossAttention
 from superad_perception.grid import cell_centers
@@ -104,13 +105,15 @@ def test_config_validation_and_round_trip() -> None:
         PerceptionConfig(drivable_classes=(9,))
     with pytest.raises(ValueError, match="stride"):
         PerceptionConfig(bev_query_stride=3)
-    with pytest.raises(ValueError, match="unknown keys"):
-        PerceptionConfig.from_dict({"embed": 3})
+    with pytest.raises(ConfigError, match="'embed': unknown key"):
+        from_tree(PerceptionConfig, {"embed": 3})
+    with pytest.raises(ConfigError, match="'grid': BEVGrid.resolution"):
+        from_tree(PerceptionConfig, {"grid": {"resolution": 0.0}})
     with pytest.raises(ValueError, match="profile"):
         profile("huge")
     for name in ("smoke", "cpu", "full"):
         cfg = profile(name)
-        assert PerceptionConfig.from_dict(cfg.to_dict()) == cfg
+        assert from_tree(PerceptionConfig, to_tree(cfg)) == cfg
 
 
 def test_every_config_field_has_a_docstring(repo_root) -> None:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from superad_contracts.dataclass_tree import ConfigError, from_tree, to_tree
 from superad_scenes import SceneConfig, profile
 from superad_scenes.config import CameraSpec, front_cameras, surround_cameras
 
@@ -33,11 +34,13 @@ def test_front_cameras_cover_180_degrees() -> None:
 def test_config_round_trip_and_hash() -> None:
     for name in ("smoke", "cpu", "full"):
         cfg = profile(name)
-        back = SceneConfig.from_dict(cfg.to_dict())
+        back = from_tree(SceneConfig, to_tree(cfg))
         assert back == cfg and back.config_hash() == cfg.config_hash()
     assert profile("cpu").config_hash() != profile("smoke").config_hash()
-    with pytest.raises(ValueError, match="unknown keys"):
-        SceneConfig.from_dict({"bogus": 1})
+    with pytest.raises(ConfigError, match="'bogus': unknown key"):
+        from_tree(SceneConfig, {"bogus": 1})
+    with pytest.raises(ConfigError, match=r"'cameras\.0\.yaw_deg': expected a number"):
+        from_tree(SceneConfig, {"cameras": [{"name": "c", "yaw_deg": "left"}]})
 
 
 @pytest.mark.parametrize(

@@ -20,9 +20,9 @@ from superad.config import (
     known_variants,
     load_config,
 )
-from superad.config.dataclass_tree import from_tree
 from superad.config.sizes import DERIVED
 from superad_contracts import NUM_POSES, BEVGrid
+from superad_contracts.dataclass_tree import from_tree
 
 VARIANTS = ["bev", "bev_vector_unc", "bev_seg", "bev_seg_unc", "bev_seg_lane", "full"]
 #: Expected (seg_uncertainty, vector_map, lane_regularization, scoring mode) per variant (Tables 3-4).

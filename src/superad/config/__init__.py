@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-from superad.config.dataclass_tree import ConfigError
 from superad.config.loading import (
     config_fingerprint,
     config_from_dict,
@@ -25,6 +24,7 @@ from superad.config.schema import (
     VariantConfig,
     uses_sigma,
 )
+from superad_contracts.dataclass_tree import ConfigError
 
 __all__ = [
     "ConfigError",

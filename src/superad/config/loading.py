@@ -14,10 +14,10 @@ from typing import Any
 
 import yaml
 
-from superad.config.dataclass_tree import ConfigError, deep_merge, flatten, from_tree, set_dotted, to_tree
 from superad.config.schema import SuperADConfig
 from superad.config.sizes import reject_derived_keys, resolve_sizes, strip_derived
 from superad.paths import configs_dir
+from superad_contracts.dataclass_tree import ConfigError, deep_merge, flatten, from_tree, set_dotted, to_tree
 
 
 def known_profiles() -> list[str]:

@@ -2,7 +2,7 @@
 
 Every field has a default so a profile YAML only states what differs; the dataclass defaults are the
 ``cpu`` profile's scale where a scale is implied. Values are checked in ``__post_init__`` so a bad value
-fails at load time with its key named (``superad.config.dataclass_tree`` adds the dotted prefix).
+fails at load time with its key named (``superad_contracts.dataclass_tree`` adds the dotted prefix).
 """
 
 from __future__ import annotations

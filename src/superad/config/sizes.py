@@ -12,8 +12,8 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from superad.config.dataclass_tree import ConfigError, flatten, from_tree, set_dotted, to_tree
 from superad_contracts import NUM_POSES, BEVGrid
+from superad_contracts.dataclass_tree import ConfigError, flatten, from_tree, set_dotted, to_tree
 
 
 @dataclass

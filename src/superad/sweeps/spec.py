@@ -15,9 +15,9 @@ from pathlib import Path
 from typing import Any, Literal
 
 from superad.config import ConfigError, known_profiles, known_variants
-from superad.config.dataclass_tree import from_tree
 from superad.config.loading import read_yaml_mapping
 from superad_contracts import EVAL_SPLITS
+from superad_contracts.dataclass_tree import from_tree
 from superad_eval import DEFAULT_METRICS
 
 #: Metric names the NAVSIM protocol reports per split (``<split>/<METRIC>`` in a training result): every

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 
 from superad_contracts import DRIVABLE_CLASSES, NUM_BEV_CLASSES, BEVGrid
@@ -123,25 +122,6 @@ class PerceptionConfig:
     def query_grid(self) -> BEVGrid:
         """The grid of the BEV queries (the output grid coarsened by bev_query_stride)."""
         return self.grid.coarsened(self.bev_query_stride)
-
-    def to_dict(self) -> dict:
-        """Plain nested dict (for logging / checkpoints); inverse of `from_dict`."""
-        return dataclasses.asdict(self)
-
-    @classmethod
-    def from_dict(cls, data: dict) -> PerceptionConfig:
-        """Build from a (possibly partial) dict; unknown keys raise ValueError naming them."""
-        known = {f.name for f in dataclasses.fields(cls)}
-        unknown = set(data) - known
-        if unknown:
-            raise ValueError(f"PerceptionConfig: unknown keys {sorted(unknown)}")
-        data = dict(data)
-        if isinstance(data.get("grid"), dict):
-            data["grid"] = BEVGrid(**data["grid"])
-        for key in ("drivable_classes", "feature_levels", "pillar_heights"):
-            if key in data:
-                data[key] = tuple(data[key])
-        return cls(**data)
 
 
 def profile(name: str) -> PerceptionConfig:

@@ -28,6 +28,7 @@ import numpy as np
 from tqdm import tqdm
 
 from superad_contracts import ARRAY_FIELDS, SPLITS, SceneSample
+from superad_contracts.dataclass_tree import from_tree, to_tree
 from superad_eval.io import load_scoring_dir, save_scoring_scenes
 from superad_eval.types import ScoringScene
 from superad_scenes.config import FORMAT_VERSION, SceneConfig
@@ -81,7 +82,7 @@ def _decode_shard(path: Path, data: bytes) -> tuple[dict, dict[str, np.ndarray]]
 def _build_shard(args: tuple) -> tuple[int, list[str], list[dict], str, str]:
     """Worker: generate one shard's scenes, write the shard and its scoring file, return its entry."""
     out, split, start, stop, seed, cfg_dict, shard_id = args
-    cfg = SceneConfig.from_dict(cfg_dict)
+    cfg = from_tree(SceneConfig, cfg_dict)
     samples, scoring = [], []
     for i in range(start, stop):
         sample, scene = generate_scene(split, i, seed, cfg)
@@ -136,7 +137,7 @@ def build_cache(
     for stale in list(out.glob("shard_*.npz")) + list((out / "scoring").glob("scoring_*.npz")):
         stale.unlink()
     jobs = [
-        (str(out), split, start, min(start + SHARD_SIZE, num), int(seed), cfg.to_dict(), k)
+        (str(out), split, start, min(start + SHARD_SIZE, num), int(seed), to_tree(cfg), k)
         for k, start in enumerate(range(0, num, SHARD_SIZE))
     ]
     results = []
@@ -156,7 +157,7 @@ def build_cache(
         "format": CACHE_FORMAT,
         "version": FORMAT_VERSION,
         "config_hash": cfg.config_hash(),
-        "config": cfg.to_dict(),
+        "config": to_tree(cfg),
         "split": split,
         "seed": int(seed),
         "num": num,
@@ -220,7 +221,11 @@ class SceneCache:
                 f"{manifest_path}: cache format version {m.get('version')} but this superad_scenes writes "
                 f"version {FORMAT_VERSION}; rebuild the cache (superad-scenes build --overwrite)"
             )
-        self.config = SceneConfig.from_dict(m["config"])
+        try:
+            stored = from_tree(SceneConfig, m.get("config"), path="config")
+        except ValueError as exc:
+            raise ValueError(f"{manifest_path}: {exc}") from exc
+        self.config = stored
         """The SceneConfig the cache was built with."""
         if self.config.config_hash() != m.get("config_hash"):
             raise ValueError(

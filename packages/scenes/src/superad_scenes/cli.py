@@ -9,6 +9,7 @@ from collections import Counter
 from pathlib import Path
 
 from superad_contracts import SPLITS
+from superad_contracts.dataclass_tree import from_tree
 from superad_scenes.cache import SceneCache, build_cache, cache_splits, default_root
 from superad_scenes.config import PROFILES, SceneConfig, profile
 
@@ -16,8 +17,8 @@ from superad_scenes.config import PROFILES, SceneConfig, profile
 def _config(args: argparse.Namespace) -> SceneConfig:
     if getattr(args, "config", None):
         try:
-            return SceneConfig.from_dict(json.loads(Path(args.config).read_text()))
-        except (OSError, json.JSONDecodeError) as exc:
+            return from_tree(SceneConfig, json.loads(Path(args.config).read_text()))
+        except (OSError, ValueError) as exc:  # JSONDecodeError and ConfigError are ValueErrors
             raise SystemExit(f"superad-scenes: cannot read config {args.config}: {exc}") from exc
     return profile(args.profile)
 
