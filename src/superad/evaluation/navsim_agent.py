@@ -26,8 +26,9 @@ import numpy as np
 import torch
 
 from superad.lightning_module import inference_generator
-from superad.scene_data.batch import Batch
+from superad.scene_data.batch import Batch, collate_samples
 from superad.scene_data.navsim_source import sample_config_of
+from superad_contracts import AGENT_BOX_DIM, NUM_POSES, POSE_DIM, SceneSample
 from superad_navsim.geometry import pose_matrix
 from superad_navsim.logs import read_log
 from superad_navsim.sample import SampleConfig, prepare_camera
@@ -70,13 +71,27 @@ def agent_input_batch(agent_input: Any, config: SampleConfig, lidar_to_ego: np.n
             np.asarray(status.ego_acceleration, dtype=np.float64).reshape(2),
         ]
     )
-    return {
-        "token": ["navsim"],
-        "images": torch.from_numpy(np.stack(images)[None]),
-        "intrinsics": torch.from_numpy(np.stack(Ks).astype(np.float32)[None]),
-        "cam_to_ego": torch.from_numpy(np.stack(extr).astype(np.float32)[None]),
-        "ego_status": torch.from_numpy(ego.astype(np.float32)[None]),
-    }
+    # Inference reads only the cameras and the ego status; the targets are zero placeholders with the
+    # contract's shapes so the batch is the same typed Batch the loaders give.
+    c, a, e = config, config.max_agents, config.map_elements
+    sample = SceneSample(
+        token="navsim",
+        split="navtest",
+        images=np.stack(images),
+        intrinsics=np.stack(Ks).astype(np.float32),
+        cam_to_ego=np.stack(extr).astype(np.float32),
+        bev_semantic=np.zeros(c.bev.shape, np.int64),
+        agent_boxes=np.zeros((a, AGENT_BOX_DIM), np.float32),
+        agent_mask=np.zeros(a, bool),
+        agent_labels=np.zeros(a, np.int64),
+        map_polylines=np.zeros((e, c.map_points, 2), np.float32),
+        map_labels=np.zeros(e, np.int64),
+        map_mask=np.zeros(e, bool),
+        trajectory=np.zeros((NUM_POSES, POSE_DIM), np.float32),
+        lane_follow=np.zeros(NUM_POSES, bool),
+        ego_status=ego.astype(np.float32),
+    ).validate(a)
+    return collate_samples([sample])
 
 
 class CheckpointPlanner:
@@ -94,8 +109,7 @@ class CheckpointPlanner:
     @torch.no_grad()
     def plan(self, agent_input: Any) -> np.ndarray:
         """float32 (8, 3): the chosen trajectory (x, y, heading at 0.5 .. 4 s) in the current ego frame."""
-        batch = agent_input_batch(agent_input, self.config, self.lidar_to_ego)
-        batch = {k: v.to(self.device) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
+        batch = agent_input_batch(agent_input, self.config, self.lidar_to_ego).to(self.device)
         # Seeded per call, as predict_split seeds per batch, so a run of the agent is reproducible.
         out = self.module.model.plan(batch, inference_generator(self.module.cfg.seed, self.calls))
         self.calls += 1
