@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import fcntl
 import json
+import logging
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -19,10 +20,13 @@ import numpy as np
 from superad.config import SuperADConfig
 from superad.scene_data.cache import OpenCache
 from superad_eval.agents import HumanAgent
+from superad_eval.atomic import write_text_atomic
 from superad_eval.evaluate import run_baseline, score_scenes
 
 #: Bumped when what a cached baseline file holds changes.
 BASELINE_CACHE_VERSION = 1
+
+log = logging.getLogger(__name__)
 
 
 def score_predictions(
@@ -53,29 +57,67 @@ def baseline_methods(cfg: SuperADConfig, cache: OpenCache, split: str) -> tuple[
     return (*cfg.eval.baselines, *human)
 
 
+def read_baseline_file(path: Path) -> dict[str, float] | None:
+    """The metrics kept in a baseline cache file, or None when it is missing or unreadable.
+
+    A truncated or corrupt file (a kill or a full disk while an older version wrote it without
+    renaming) is reported once with its name and treated as missing, so the caller recomputes it.
+    """
+    if not path.is_file():
+        return None
+    try:
+        metrics = json.loads(path.read_text(encoding="utf-8"))
+        if not isinstance(metrics, dict) or not all(isinstance(v, int | float) for v in metrics.values()):
+            raise ValueError("not an object of numbers")
+    except (ValueError, UnicodeDecodeError) as err:
+        log.warning("%s: corrupt baseline cache (%s); recomputing it", path, err)
+        return None
+    return {str(k): float(v) for k, v in metrics.items()}
+
+
+def _score_baseline(cfg: SuperADConfig, cache: OpenCache, split: str, method: str) -> dict[str, float]:
+    result = run_baseline(
+        method,
+        cache.scoring_scenes(split),
+        workers=cfg.eval.workers,
+        human_filter=cfg.eval.human_filter,
+        split=None,
+    )
+    return result.headline()
+
+
 def baseline_scores(cfg: SuperADConfig, cache: OpenCache, split: str) -> dict[str, dict[str, float]]:
     """Method -> metrics for ``baseline_methods`` on ``split``, scored once per cache.
 
-    Concurrent callers (sweep workers) serialise on a lock file; the second finds the first's result.
+    A cached file is read without locking (read-only data folders work). A missing or corrupt one is
+    scored under a lock file, so concurrent callers (sweep workers) score it once; where the folder is
+    not writable the scores are computed and used without being kept.
     """
     out: dict[str, dict[str, float]] = {}
     for method in baseline_methods(cfg, cache, split):
         path = baseline_cache_file(cfg, cache, split, method)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(path.with_suffix(".lock"), "w") as lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-            if path.is_file():
-                out[method] = json.loads(path.read_text())
-                continue
-            result = run_baseline(
+        cached = read_baseline_file(path)
+        if cached is not None:
+            out[method] = cached
+            continue
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            lock = open(path.with_suffix(".lock"), "w")
+        except OSError as err:
+            reason = err.strerror or err
+            log.warning(
+                "%s: cannot keep baselines there (%s); scoring %s for this run only",
+                path.parent,
+                reason,
                 method,
-                cache.scoring_scenes(split),
-                workers=cfg.eval.workers,
-                human_filter=cfg.eval.human_filter,
-                split=None,
             )
-            out[method] = result.headline()
-            tmp = path.with_suffix(".tmp")
-            tmp.write_text(json.dumps(out[method], indent=2, sort_keys=True))
-            tmp.replace(path)
+            out[method] = _score_baseline(cfg, cache, split, method)
+            continue
+        with lock:
+            fcntl.flock(lock, fcntl.LOCK_EX)
+            cached = read_baseline_file(path)  # another worker may have written it while we waited
+            if cached is None:
+                cached = _score_baseline(cfg, cache, split, method)
+                write_text_atomic(path, json.dumps(cached, indent=2, sort_keys=True))
+            out[method] = cached
     return out

@@ -19,13 +19,13 @@ tokens and `poses` float64 (N, 8, 3) ego-frame `(x, y, heading)` at t = 0.5 .. 4
 from __future__ import annotations
 
 import json
-import os
 import zipfile
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
 import numpy as np
 
+from superad_eval.atomic import atomic_write
 from superad_eval.types import MapPolygon, ScoringScene, Trajectory
 
 SCENES_FORMAT = "superad-eval/scoring-scenes"
@@ -43,10 +43,8 @@ def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
     """Write atomically so a reader never sees a half-written cache file."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as fh:
+    with atomic_write(path) as fh:
         np.savez(fh, **arrays)
-    os.replace(tmp, path)
 
 
 def _read_npz(path: Path, fmt: str, version: int) -> tuple[dict, dict[str, np.ndarray]]:

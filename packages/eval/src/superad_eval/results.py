@@ -9,6 +9,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from superad_eval.atomic import write_text_atomic
+
 Cell = str | float | int
 
 
@@ -54,7 +56,7 @@ class ResultsTable:
         text = buf.getvalue()
         if path is not None:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
-            Path(path).write_text(text, encoding="utf-8")
+            write_text_atomic(path, text)
         return text
 
     def to_markdown(self, path: str | Path | None = None) -> str:
@@ -64,7 +66,7 @@ class ResultsTable:
         text = "\n".join(lines) + "\n"
         if path is not None:
             Path(path).parent.mkdir(parents=True, exist_ok=True)
-            Path(path).write_text(text, encoding="utf-8")
+            write_text_atomic(path, text)
         return text
 
     def to_text(self) -> str:

@@ -29,6 +29,7 @@ from tqdm import tqdm
 
 from superad_contracts import ARRAY_FIELDS, SPLITS, SceneSample
 from superad_contracts.dataclass_tree import from_tree, to_tree
+from superad_eval.atomic import write_bytes_atomic
 from superad_eval.io import load_scoring_dir, save_scoring_scenes
 from superad_eval.types import ScoringScene
 from superad_scenes.config import FORMAT_VERSION, SceneConfig
@@ -48,12 +49,6 @@ def default_root() -> Path:
 
 def _sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
 
 
 def _encode_shard(samples: list[SceneSample]) -> bytes:
@@ -90,7 +85,7 @@ def _build_shard(args: tuple) -> tuple[int, list[str], list[dict], str, str]:
         scoring.append(scene)
     data = _encode_shard(samples)
     name = f"shard_{shard_id:05d}.npz"
-    _write_atomic(Path(out) / name, data)
+    write_bytes_atomic(Path(out) / name, data)
     save_scoring_scenes(Path(out) / "scoring" / f"scoring_{shard_id:05d}.npz", scoring)
     return shard_id, [s.token for s in samples], [s.metadata for s in samples], name, _sha256(data)
 
@@ -165,7 +160,7 @@ def build_cache(
         "metadata": [m for r in results for m in r[2]],
         "shards": [{"file": r[3], "count": len(r[1]), "sha256": r[4]} for r in results],
     }
-    _write_atomic(manifest_path, json.dumps(manifest).encode("utf-8"))
+    write_bytes_atomic(manifest_path, json.dumps(manifest).encode("utf-8"))
     return out
 
 
