@@ -24,10 +24,12 @@ import lightning.pytorch as pl
 import numpy as np
 import optuna
 import torch
+from lightning.fabric.utilities.exceptions import MisconfigurationException
 from lightning.pytorch.callbacks import Callback, LearningRateMonitor, ModelCheckpoint
 from mlflow.tracking import MlflowClient
 
-from superad.config import SuperADConfig, config_fingerprint
+from superad.checkpoints import AtomicCheckpointIO
+from superad.config import ConfigError, SuperADConfig, config_fingerprint
 from superad.evaluation import SplitScorer
 from superad.evaluation.final import evaluate_and_log
 from superad.evaluation.validation import EPDMSValidation
@@ -37,6 +39,7 @@ from superad.paths import runs_dir
 from superad.scene_data.anchors import anchors_for
 from superad.scene_data.datamodule import SceneDataModule
 from superad.tracking.mlflow_run import RunLogger, create_run, finish_run, reopen_run, tracking_uri
+from superad_eval.atomic import write_text_atomic
 
 # Lightning 2.6 under torch 2.13 warns on every fit (Lightning-AI/pytorch-lightning#21326); it is noise.
 warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*", category=FutureWarning)
@@ -83,7 +86,7 @@ def _write_meta(run_dir: Path, **fields: object) -> None:
     meta_path = run_dir / "meta.json"
     meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
     meta.update(fields)
-    meta_path.write_text(json.dumps(meta, indent=2, sort_keys=True))
+    write_text_atomic(meta_path, json.dumps(meta, indent=2, sort_keys=True))
 
 
 def find_resumable(cfg: SuperADConfig, resume: str | bool) -> tuple[str, Path, Path]:
@@ -143,7 +146,23 @@ def build_trainer(
     # Every variant leaves some heads untrained (sigma, vector map or intent), so plain DDP would stop
     # at its unused-parameter check; let DDP find them instead.
     strategy = "ddp_find_unused_parameters_true" if t.strategy == "ddp" else t.strategy
-    trainer = pl.Trainer(
+    try:
+        trainer = _trainer(
+            cfg, run_id, run_dir, strategy, [validation, checkpoint, LearningRateMonitor("step"), *callbacks]
+        )
+    except MisconfigurationException as err:
+        # An accelerator, device count or strategy this machine cannot run: the user's config to fix.
+        raise ConfigError(
+            f"trainer (accelerator={t.accelerator!r}, devices={t.devices}, strategy={t.strategy!r}): {err}"
+        ) from err
+    return trainer, checkpoint
+
+
+def _trainer(
+    cfg: SuperADConfig, run_id: str, run_dir: Path, strategy: str, callbacks: Sequence[Callback]
+) -> pl.Trainer:
+    t = cfg.trainer
+    return pl.Trainer(
         accelerator=t.accelerator,
         devices=t.devices,
         num_nodes=t.num_nodes,
@@ -159,11 +178,11 @@ def build_trainer(
         enable_model_summary=False,
         num_sanity_val_steps=0,
         logger=RunLogger(cfg, run_id),
-        callbacks=[validation, checkpoint, LearningRateMonitor("step"), *callbacks],
+        callbacks=list(callbacks),
+        plugins=[AtomicCheckpointIO()],
         default_root_dir=run_dir,
         enable_autolog_hparams=False,
     )
-    return trainer, checkpoint
 
 
 def run_training(

@@ -4,14 +4,19 @@ from __future__ import annotations
 
 import argparse
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
-from superad.config import SuperADConfig, load_config
-from superad_eval import DEFAULT_METRICS, Protocol
+if TYPE_CHECKING:  # the config schema imports torch (through perception); --help must not pay for it
+    from superad.config import SuperADConfig
 
-_EPDMS_COLUMNS = DEFAULT_METRICS.columns(Protocol.EPDMS)
-#: Metric columns printed per split after training and evaluation: the EPDMS, its sub-metrics (in
-#: superad-eval's metric table order) and the perception metrics.
-SUMMARY_METRICS = [_EPDMS_COLUMNS[-1], *_EPDMS_COLUMNS[:-1], "mIoU", "ECE"]
+
+def summary_metrics() -> list[str]:
+    """Metric columns printed per split after training and evaluation: the EPDMS, its sub-metrics (in
+    superad-eval's metric table order) and the perception metrics."""
+    from superad_eval import DEFAULT_METRICS, Protocol  # loads scipy and shapely: not at --help time
+
+    columns = DEFAULT_METRICS.columns(Protocol.EPDMS)
+    return [columns[-1], *columns[:-1], "mIoU", "ECE"]
 
 
 def add_config_arguments(parser: argparse.ArgumentParser) -> None:
@@ -30,6 +35,8 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
 
 def config_from_args(args: argparse.Namespace, extra: list[str] | None = None) -> SuperADConfig:
     """The config named by ``--config``, ``--variant`` and the overrides (``extra`` applied last)."""
+    from superad.config import load_config
+
     return load_config(args.config, variant=args.variant, overrides=[*args.overrides, *(extra or [])])
 
 

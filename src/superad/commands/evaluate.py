@@ -6,11 +6,8 @@ import argparse
 import json
 from pathlib import Path
 
-from superad.commands.common import SUMMARY_METRICS, format_metrics_table
+from superad.commands.common import format_metrics_table, summary_metrics
 from superad_contracts import EVAL_SPLITS
-
-#: Columns printed per (split, method) row.
-COLUMNS = ["split", "method", *SUMMARY_METRICS]
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -44,7 +41,8 @@ def run(args: argparse.Namespace) -> int:
     datamodule.prepare_data()
     scorer = SplitScorer(module.cfg, datamodule.cache)
     metrics, table, _ = evaluate_splits(module, datamodule, scorer, splits)
-    print(format_metrics_table(table.to_dict("records"), [c for c in COLUMNS if c in table.columns]))
+    columns = ["split", "method", *summary_metrics()]  # printed per (split, method) row
+    print(format_metrics_table(table.to_dict("records"), [c for c in columns if c in table.columns]))
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)
         table.to_csv(args.out / "results.csv", index=False)

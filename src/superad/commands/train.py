@@ -6,10 +6,10 @@ import argparse
 import time
 
 from superad.commands.common import (
-    SUMMARY_METRICS,
     add_config_arguments,
     config_from_args,
     format_metrics_table,
+    summary_metrics,
 )
 
 
@@ -51,12 +51,11 @@ def run(args: argparse.Namespace) -> int:
     if not result.metrics:
         return 0  # a DDP rank other than 0: rank 0 reports
     rows = []
+    metrics = summary_metrics()
     for split in cfg.eval.splits:
         row: dict[str, object] = {"split": split}
-        row.update(
-            {m: result.metrics[f"{split}/{m}"] for m in SUMMARY_METRICS if f"{split}/{m}" in result.metrics}
-        )
+        row.update({m: result.metrics[f"{split}/{m}"] for m in metrics if f"{split}/{m}" in result.metrics})
         rows.append(row)
-    print(format_metrics_table(rows, ["split", *SUMMARY_METRICS]))
+    print(format_metrics_table(rows, ["split", *metrics]))
     print(f"run {result.run_id}  checkpoint {result.checkpoint}  ({time.perf_counter() - start:.0f} s)")
     return 0

@@ -17,6 +17,7 @@ import pandas as pd
 import torch
 from mlflow.tracking import MlflowClient
 
+from superad.checkpoints import read_checkpoint
 from superad.config import SuperADConfig
 from superad.evaluation.inference import SplitPredictions, predict_split
 from superad.evaluation.split_scorer import SplitScorer
@@ -30,10 +31,14 @@ MODEL_ROW = "model"
 
 
 def load_module(checkpoint: Path, device: torch.device | str = "cpu") -> SuperADModule:
-    """A trained module from a checkpoint (its hyperparameters hold the config and anchors)."""
-    if not Path(checkpoint).is_file():
-        raise FileNotFoundError(f"checkpoint {checkpoint} does not exist")
-    module = SuperADModule.load_from_checkpoint(str(checkpoint), map_location=device)
+    """A trained module from a checkpoint (its hyperparameters hold the config and anchors).
+
+    Raises FileNotFoundError or ``CheckpointError`` naming the file when it cannot be used.
+    """
+    content = read_checkpoint(checkpoint, map_location=device)
+    module = SuperADModule(**content["hyper_parameters"])
+    module.load_state_dict(content["state_dict"])
+    module.to(device)
     module.eval()
     return module
 
@@ -80,12 +85,18 @@ def evaluate_splits(
 def evaluate_and_log(
     cfg: SuperADConfig, run_id: str, checkpoint: Path, datamodule: SceneDataModule, scorer: SplitScorer
 ) -> dict[str, float]:
-    """Evaluate ``checkpoint`` on ``cfg.eval.splits`` and log metrics, table, pictures and checkpoint."""
+    """Log ``checkpoint``, then evaluate it on ``cfg.eval.splits`` and log metrics, table and pictures.
+
+    The checkpoint goes first so that an evaluation that fails (a read-only or full disk, a bad cache)
+    never loses the trained model.
+    """
+    client = MlflowClient(tracking_uri(cfg))
+    if cfg.logging.log_checkpoint:
+        client.log_artifact(run_id, str(checkpoint), "checkpoints")
     module = load_module(checkpoint)
     metrics, table, shown = evaluate_splits(
         module, datamodule, scorer, cfg.eval.splits, pictures_split=cfg.eval.val_split
     )
-    client = MlflowClient(tracking_uri(cfg))
     finite = {k: v for k, v in metrics.items() if math.isfinite(v)}
     items = sorted(finite.items())
     now = int(time.time() * 1000)
@@ -97,6 +108,4 @@ def evaluate_and_log(
         for i, pic in enumerate(shown.pictures if shown else []):
             path = render_scene(pic, Path(tmp) / f"scene_{i:02d}_{pic.token}.png")
             client.log_artifact(run_id, str(path), "pictures")
-    if cfg.logging.log_checkpoint:
-        client.log_artifact(run_id, str(checkpoint), "checkpoints")
     return metrics

@@ -9,8 +9,6 @@ import argparse
 import sys
 from pathlib import Path
 
-from superad.sweeps.plan import SweepOptions
-
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``sweep`` and ``report`` to the ``superad`` subcommand parsers (each sets ``func``)."""
@@ -89,6 +87,7 @@ def _run_sweep(args: argparse.Namespace) -> int:
 
 
 def _sweep(args: argparse.Namespace) -> int:
+    from superad.sweeps.plan import SweepOptions
     from superad.sweeps.runner import run_sweep
     from superad.sweeps.spec import load_study_spec
 

@@ -19,6 +19,7 @@ from superad.paths import default_tracking_uri
 from superad.sweeps.results import CellResult, ablation_table, render_table, search_table
 from superad.sweeps.spec import StudySpec, spec_from_mapping
 from superad.sweeps.tracking import PARENT_TAG, SPEC_ARTIFACT, TABLE_TAG, download_artifact
+from superad.tracking.server import TrackingServerError, check_tracking_server
 
 
 class ReportError(LookupError):
@@ -116,6 +117,10 @@ def report_text(
     if uri.startswith("sqlite:///") and not Path(uri.removeprefix("sqlite:///")).is_file():
         # Opening a missing sqlite store would create an empty one; say there is nothing instead.
         raise ReportError(f"no MLflow store at {uri} (run a sweep first, or set MLFLOW_TRACKING_URI)")
+    try:
+        check_tracking_server(uri)
+    except TrackingServerError as err:
+        raise ReportError(str(err)) from None
     client = MlflowClient(uri)
     run = find_parent_run(client, study, profile)
     spec = load_spec(client, run)

@@ -25,6 +25,7 @@ from superad.sweeps.plan import SweepPlan
 from superad.sweeps.scheduler import PARENT_ATTR, SweepStateError
 from superad.sweeps.storage import safe_url
 from superad.tracking.mlflow_run import ensure_experiment, git_commit, tracking_uri
+from superad.tracking.server import check_tracking_server
 
 PARENT_TAG = "superad.sweep"
 """Tag marking a study's parent run (value ``parent``); the report searches for it."""
@@ -51,6 +52,7 @@ def ensure_parent_run(plan: SweepPlan, study: optuna.Study) -> str:
     """The study's parent run id: the stored one (marked RUNNING again) or a new one. Hold the study lock."""
     cfg = experiment_config(plan)
     uri = tracking_uri(cfg)
+    check_tracking_server(uri)
     client = MlflowClient(uri)
     stored = study.user_attrs.get(PARENT_ATTR)
     if stored:

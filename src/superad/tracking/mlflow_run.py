@@ -19,6 +19,7 @@ from mlflow.tracking import MlflowClient
 
 from superad.config import SuperADConfig, config_fingerprint, config_to_yaml, flat_params
 from superad.paths import REPO_ROOT, default_tracking_uri, runs_dir
+from superad.tracking.server import check_tracking_server
 
 #: Distributions whose versions are recorded as run tags.
 VERSIONED_DISTRIBUTIONS = (
@@ -111,6 +112,7 @@ def create_run(
     tags: Mapping[str, str] | None = None,
 ) -> str:
     """A new RUNNING run with the resolved config as params and YAML artifact; returns its id."""
+    check_tracking_server(tracking_uri(cfg))
     client = MlflowClient(tracking_uri(cfg))
     experiment_id = ensure_experiment(client, cfg)
     all_tags = run_tags(cfg)
@@ -131,6 +133,7 @@ def create_run(
 
 def reopen_run(cfg: SuperADConfig, run_id: str) -> None:
     """Mark an existing run RUNNING again (a resumed training); errors if it does not exist."""
+    check_tracking_server(tracking_uri(cfg))
     client = MlflowClient(tracking_uri(cfg))
     client.get_run(run_id)  # raises MlflowException naming the id when missing
     client.update_run(run_id, status="RUNNING")

@@ -1,0 +1,82 @@
+"""Baseline caches (``<cache>.baselines/*.json``): corrupt files are named and recomputed, read-only
+data folders are read without a lock, and a folder that cannot be written is scored without caching."""
+
+from __future__ import annotations
+
+import builtins
+import errno
+import json
+import logging
+from pathlib import Path
+
+import pytest
+
+from superad.config import SuperADConfig, load_config
+from superad.evaluation import protocol
+from superad.scene_data.cache import ensure_split, open_cache
+
+
+@pytest.fixture
+def cfg(tmp_path: Path) -> SuperADConfig:
+    """Smoke config over a two-scene navtest of its own (this test rewrites its baseline files)."""
+    overrides = [
+        f"data.cache_dir={tmp_path / 'data'}",
+        "data.splits.navtest=2",
+        "eval.baselines=[constant_velocity]",
+    ]
+    cfg = load_config("smoke", variant="bev", overrides=overrides)
+    ensure_split(cfg, "navtest", progress=False)
+    return cfg
+
+
+def _same(a: object, b: object) -> bool:
+    """Equal metric dicts, NaN (EC without a previous frame) equal to NaN."""
+    return json.dumps(a, sort_keys=True) == json.dumps(b, sort_keys=True)
+
+
+def _read_only(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every open for writing fails as on a read-only mount (root ignores chmod, so a mode will not do)."""
+    real = builtins.open
+
+    def guarded(file: object, mode: str = "r", *args: object, **kwargs: object) -> object:
+        if any(c in mode for c in "wax+"):
+            raise OSError(errno.EROFS, "Read-only file system", str(file))
+        return real(file, mode, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", guarded)
+
+
+def test_a_truncated_baseline_file_is_named_and_recomputed(
+    cfg: SuperADConfig, caplog: pytest.LogCaptureFixture
+) -> None:
+    cache = open_cache(cfg)
+    first = protocol.baseline_scores(cfg, cache, "navtest")
+    path = protocol.baseline_cache_file(cfg, cache, "navtest", "constant_velocity")
+    text = path.read_text()
+    path.write_text(text[: len(text) // 2])  # a writer killed halfway
+    with caplog.at_level(logging.WARNING):
+        again = protocol.baseline_scores(cfg, open_cache(cfg), "navtest")
+    assert _same(again, first)
+    assert str(path) in caplog.text and "corrupt baseline cache" in caplog.text
+    assert _same(json.loads(path.read_text()), first["constant_velocity"])  # repaired for the next reader
+
+
+def test_a_read_only_cache_is_read_without_a_lock(
+    cfg: SuperADConfig, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    first = protocol.baseline_scores(cfg, open_cache(cfg), "navtest")
+    _read_only(monkeypatch)
+    assert _same(protocol.baseline_scores(cfg, open_cache(cfg), "navtest"), first)
+
+
+def test_an_unwritable_cache_is_scored_without_keeping_it(
+    cfg: SuperADConfig, monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    cache = open_cache(cfg)
+    cache.scoring_scenes("navtest")  # read before the folder turns read-only
+    _read_only(monkeypatch)
+    with caplog.at_level(logging.WARNING):
+        scores = protocol.baseline_scores(cfg, cache, "navtest")
+    assert 0.0 <= scores["constant_velocity"]["EPDMS"] <= 1.0
+    assert "cannot keep baselines there" in caplog.text
+    assert not protocol.baseline_cache_file(cfg, cache, "navtest", "constant_velocity").exists()
