@@ -20,12 +20,11 @@ from report import write_report
 from timing import median_time
 from tqdm import tqdm
 
+from superad.config import known_profiles, load_config
 from superad_losses import mc_perception_loss
-from superad_perception import BEVPerception, profile
+from superad_perception import BEVPerception
 from superad_perception.uncertainty import safe_score_at, uncertainty_maps
 
-#: Camera image size (H, W) per profile, as the scene profiles render them.
-IMAGE_HW = {"smoke": (32, 64), "cpu": (64, 128), "full": (128, 256)}
 #: Planner path points scored per sample: 20 candidates x 8 poses.
 PATH_POINTS = 160
 
@@ -50,10 +49,11 @@ def _rig(batch: int, cams: int, hw: tuple[int, int]) -> tuple[torch.Tensor, torc
 def bench_profile(name: str, batch: int, cams: int, reps: int) -> dict:
     """All measurements for one profile; seconds are per sample (batch time / batch)."""
     torch.manual_seed(0)
-    cfg = profile(name)
+    run = load_config(name, variant="full")  # the profile's perception model and rendered image size
+    cfg, image_hw = run.perception, (run.scenes.image_height, run.scenes.image_width)
     model = BEVPerception(cfg)
-    k, e = _rig(batch, cams, IMAGE_HW[name])
-    images = torch.rand(batch, cams, 3, *IMAGE_HW[name], generator=torch.Generator().manual_seed(0))
+    k, e = _rig(batch, cams, image_hw)
+    images = torch.rand(batch, cams, 3, *image_hw, generator=torch.Generator().manual_seed(0))
     target = torch.randint(0, 7, (batch, cfg.grid.height, cfg.grid.width))
 
     def forward() -> None:
@@ -104,7 +104,7 @@ def bench_profile(name: str, batch: int, cams: int, reps: int) -> dict:
         "profile": name,
         "batch": batch,
         "cameras": cams,
-        "image_hw": list(IMAGE_HW[name]),
+        "image_hw": list(image_hw),
         "bev_hw": [cfg.grid.height, cfg.grid.width],
         "mc_samples": t_samples,
         "path_points": PATH_POINTS,
@@ -142,7 +142,7 @@ def to_markdown(results: list[dict]) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, required=True, help="output directory for perception.json/.md")
-    parser.add_argument("--profiles", nargs="+", default=["smoke", "cpu"], choices=sorted(IMAGE_HW))
+    parser.add_argument("--profiles", nargs="+", default=["smoke", "cpu"], choices=known_profiles())
     parser.add_argument("--batch", type=int, default=4, help="samples per batch")
     parser.add_argument("--cameras", type=int, default=3, help="cameras per sample")
     parser.add_argument("--reps", type=int, default=5, help="timed repetitions (median reported)")

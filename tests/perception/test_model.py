@@ -7,11 +7,14 @@ import dataclasses
 import pytest
 import torch
 from tests.perception.camera_rig import rig
+from tests.profiles import run_config
 
 from superad_contracts.dataclass_tree import ConfigError, from_tree, to_tree
-from superad_perception import BEVPerception, PerceptionConfig, PerceptionOutput, profile
+from superad_perception import BEVPerception, PerceptionConfig, PerceptionOutput
 from superad_perception.encoder import SpatialCrossAttention
 from superad_perception.grid import cell_centers
+
+SMOKE = run_config("smoke").perception
 
 
 def _smoke_inputs(batch: int = 2, cams: int = 3) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
@@ -23,7 +26,7 @@ def _smoke_inputs(batch: int = 2, cams: int = 3) -> tuple[torch.Tensor, torch.Te
 
 def test_forward_follows_the_contract_shapes() -> None:
     torch.manual_seed(0)
-    cfg = profile("smoke")
+    cfg = SMOKE
     model = BEVPerception(cfg)
     out = model(*_smoke_inputs())
     assert isinstance(out, PerceptionOutput)
@@ -52,7 +55,7 @@ def test_forward_follows_the_contract_shapes() -> None:
 
 def test_camera_count_is_free_and_gradients_reach_every_head() -> None:
     torch.manual_seed(0)
-    model = BEVPerception(profile("smoke"))
+    model = BEVPerception(SMOKE)
     out = model(*_smoke_inputs(batch=1, cams=2))
     loss = sum(t.float().mean() for t in out.to_dict().values())
     loss.backward()
@@ -71,14 +74,14 @@ def test_forward_is_deterministic_given_the_seed() -> None:
     outs = []
     for _ in range(2):
         torch.manual_seed(7)
-        model = BEVPerception(profile("smoke")).eval()
+        model = BEVPerception(SMOKE).eval()
         with torch.no_grad():
             outs.append(model(*inputs).seg_mu)
     assert torch.equal(outs[0], outs[1])
 
 
 def test_bad_inputs_raise_clear_errors() -> None:
-    model = BEVPerception(profile("smoke"))
+    model = BEVPerception(SMOKE)
     images, k, e = _smoke_inputs(batch=1)
     with pytest.raises(ValueError, match="images"):
         model(images[0], k, e)
@@ -109,10 +112,8 @@ def test_config_validation_and_round_trip() -> None:
         from_tree(PerceptionConfig, {"embed": 3})
     with pytest.raises(ConfigError, match="'grid': BEVGrid.resolution"):
         from_tree(PerceptionConfig, {"grid": {"resolution": 0.0}})
-    with pytest.raises(ValueError, match="profile"):
-        profile("huge")
     for name in ("smoke", "cpu", "full"):
-        cfg = profile(name)
+        cfg = run_config(name).perception
         assert from_tree(PerceptionConfig, to_tree(cfg)) == cfg
 
 
@@ -132,7 +133,7 @@ def test_every_config_field_has_a_docstring(repo_root) -> None:
 
 
 def test_depth_34_and_attention_mixer_build_and_run() -> None:
-    cfg = dataclasses.replace(profile("smoke"), backbone_depth=34, bev_mixer="attention")
+    cfg = dataclasses.replace(SMOKE, backbone_depth=34, bev_mixer="attention")
     out = BEVPerception(cfg)(*_smoke_inputs(batch=1))
     assert out.seg_mu.shape[1] == 7 and torch.isfinite(out.seg_mu).all()
 
@@ -172,7 +173,7 @@ def test_bev_cells_no_camera_sees_do_not_depend_on_the_images() -> None:
     # One forward camera at x = 1.5 m: query rows behind it (x < 0) project behind the lens. With one
     # encoder layer the 3x3 mixer spreads information by one query cell, so rows 0..2 stay image-free.
     torch.manual_seed(0)
-    cfg = profile("smoke")
+    cfg = SMOKE
     model = BEVPerception(cfg).eval()
     k, e = rig(1, 64, 32, yaws=(0.0,))
     a, b = torch.rand(2, 1, 1, 3, 32, 64, generator=torch.Generator().manual_seed(3))

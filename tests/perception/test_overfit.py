@@ -2,21 +2,19 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import numpy as np
 import torch
 import torch.nn.functional as F
+from tests.profiles import run_config
 
 from superad_losses import mc_perception_loss
-from superad_perception import BEVGrid, BEVPerception, profile
-from superad_scenes import profile as scene_profile
+from superad_perception import BEVPerception
 from superad_scenes.generate import generate_sample
 
 
 def _rendered_batch(n: int) -> dict[str, torch.Tensor]:
     """n smoke-profile navtrain scenes as model inputs and BEV targets."""
-    cfg = scene_profile("smoke")
+    cfg = run_config("smoke").scenes
     samples = [generate_sample("navtrain", i, 0, cfg) for i in range(n)]
     images = torch.from_numpy(np.stack([s.images for s in samples])).permute(0, 1, 4, 2, 3).float() / 255
     return {
@@ -24,15 +22,15 @@ def _rendered_batch(n: int) -> dict[str, torch.Tensor]:
         "intrinsics": torch.from_numpy(np.stack([s.intrinsics for s in samples])),
         "cam_to_ego": torch.from_numpy(np.stack([s.cam_to_ego for s in samples])),
         "bev_semantic": torch.from_numpy(np.stack([s.bev_semantic for s in samples])),
-        "grid": BEVGrid(**dataclasses.asdict(cfg.bev)),
+        "grid": cfg.bev,
     }
 
 
 def test_tiny_encoder_overfits_one_batch_of_rendered_scenes() -> None:
     torch.manual_seed(0)
-    cfg = profile("smoke")
+    cfg = run_config("smoke").perception
     batch = _rendered_batch(2)
-    assert batch["grid"] == cfg.grid  # the perception and scene smoke profiles share the BEV grid
+    assert batch["grid"] == cfg.grid  # resolution gives both the one sizes.grid
     images, k, e, sem = batch["images"], batch["intrinsics"], batch["cam_to_ego"], batch["bev_semantic"]
     model = BEVPerception(cfg)
     opt = torch.optim.AdamW(model.parameters(), lr=3e-3)

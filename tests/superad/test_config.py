@@ -243,3 +243,11 @@ def test_from_tree_rejects_wrong_container_types() -> None:
         from_tree(SuperADConfig, {"optim": 3})
     with pytest.raises(ConfigError, match=r"'optim.betas': expected 2 items"):
         from_tree(SuperADConfig, {"optim": {"betas": [0.9]}})
+
+
+@pytest.mark.parametrize("profile", ["smoke", "cpu", "full"])
+def test_scene_profiles_equal_the_run_profiles_scenes(profile: str) -> None:
+    """superad-scenes keeps named worlds for its standalone CLI and golden bytes; they must be the runs'."""
+    from superad_scenes import profile as scene_profile
+
+    assert load_config(profile, variant="full").scenes == scene_profile(profile)

@@ -5,17 +5,15 @@ from __future__ import annotations
 # The grid and class table live in superad_contracts; re-exported because PerceptionConfig.grid and the
 # seg channels are in their terms.
 from superad_contracts import BEV_CLASSES, BEVGrid
-from superad_perception.config import PROFILES, PerceptionConfig, profile
+from superad_perception.config import PerceptionConfig
 from superad_perception.model import BEVPerception, PerceptionOutput
 
 __version__ = "0.1.0"
 
 __all__ = [
     "BEV_CLASSES",
-    "PROFILES",
     "BEVGrid",
     "BEVPerception",
     "PerceptionConfig",
     "PerceptionOutput",
-    "profile",
 ]

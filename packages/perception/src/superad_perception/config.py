@@ -1,4 +1,4 @@
-"""`PerceptionConfig`: every size and switch of the BEV perception model, with named profiles."""
+"""`PerceptionConfig`: every size and switch of the BEV perception model (defaults: the cpu scale)."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from superad_contracts import DRIVABLE_CLASSES, NUM_BEV_CLASSES, BEVGrid
 
 @dataclass(frozen=True)
 class PerceptionConfig:
-    """Sizes of the camera-only BEV perception model (`BEVPerception`); `profile()` gives the presets."""
+    """Sizes of the camera-only BEV perception model (`BEVPerception`); run profiles live in configs/."""
 
     grid: BEVGrid = field(default_factory=BEVGrid)
     """BEV output grid (seg maps and bev_features live on it); contracts.md defaults."""
@@ -122,43 +122,3 @@ class PerceptionConfig:
     def query_grid(self) -> BEVGrid:
         """The grid of the BEV queries (the output grid coarsened by bev_query_stride)."""
         return self.grid.coarsened(self.bev_query_stride)
-
-
-def profile(name: str) -> PerceptionConfig:
-    """Named presets matching the scene profiles: "smoke" (tests, 2 m/px), "cpu" (default, 1 m/px), "full"."""
-    if name == "smoke":
-        return PerceptionConfig(
-            grid=BEVGrid(-16.0, 48.0, -32.0, 32.0, 2.0),
-            width_multiplier=0.125,
-            embed_dim=32,
-            num_heads=2,
-            num_encoder_layers=1,
-            bev_query_stride=2,
-            pillar_heights=(0.0, 0.9, 1.8),
-            points_per_anchor=1,
-            mc_samples=4,
-            num_map_elements=24,
-            num_map_points=10,
-            decoder_memory_size=4,
-        )
-    if name == "cpu":
-        return PerceptionConfig()
-    if name == "full":
-        return PerceptionConfig(
-            grid=BEVGrid(-16.0, 48.0, -32.0, 32.0, 0.25),
-            width_multiplier=1.0,
-            feature_levels=(1, 2, 3),
-            embed_dim=256,
-            num_heads=8,
-            num_encoder_layers=3,
-            bev_query_stride=4,
-            points_per_anchor=4,
-            mc_samples=20,
-            num_map_elements=60,
-            num_map_points=20,
-            num_decoder_layers=3,
-        )
-    raise ValueError(f"unknown perception profile {name!r}; choose smoke, cpu or full")
-
-
-PROFILES: tuple[str, ...] = ("smoke", "cpu", "full")
