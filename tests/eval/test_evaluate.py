@@ -302,15 +302,16 @@ def test_attached_pdm_references_round_trip_and_give_identical_scores(tmp_path: 
 
     scenes = demo_scenes(3, seed=5, n_agents=10)
     with_ref = attach_pdm_references(scenes)
-    assert all(s.pdm_reference is not None and s.pdm_reference.shape == (51, 3) for s in with_ref.values())
+    assert all(s.pdm_reference is not None and s.pdm_reference.poses.shape == (51, 3) for s in with_ref.values())
     save_scoring_scenes(tmp_path / "s.npz", with_ref)
     back = load_scoring_scenes(tmp_path / "s.npz")
     for t in scenes:
-        np.testing.assert_array_equal(back[t].pdm_reference, with_ref[t].pdm_reference)
+        np.testing.assert_array_equal(back[t].pdm_reference.poses, with_ref[t].pdm_reference.poses)
+        assert back[t].pdm_reference.settings_key == with_ref[t].pdm_reference.settings_key
     a, b = run_baseline("constant_velocity", scenes), run_baseline("constant_velocity", back)
     assert [r.score for r in a.tokens.values()] == [r.score for r in b.tokens.values()]
-    with pytest.raises(ValueError, match="pdm_reference"):
-        dataclasses.replace(scenes["demo-00000"], pdm_reference=np.zeros((10, 3)))
+    with pytest.raises(TypeError, match="pdm_reference"):
+        dataclasses.replace(scenes["demo-00000"], pdm_reference=np.zeros((51, 3)))
 
 
 def test_batched_evaluation_equals_one_scene_at_a_time() -> None:

@@ -22,11 +22,12 @@ from superad_eval.io import (
 from superad_eval.metric_set import DEFAULT_METRICS, Metric, MetricSet, ProposalContext, Role, Stage
 from superad_eval.results import ResultsTable
 from superad_eval.scene_evaluator import SceneEvaluator, SceneScore
-from superad_eval.types import MapLayer, MapPolygon, ScoringScene, Trajectory
+from superad_eval.types import MapLayer, MapPolygon, PDMReference, ScoringScene, Trajectory
 
 __version__ = "0.1.0"
 
 __all__ = [
+    "PDMReference",
     "Agent",
     "PredictionsAgent",
     "agent_names",

@@ -24,7 +24,8 @@ from superad_eval.config import EvaluationSettings, Protocol, ScorerConfig
 from superad_eval.metric_set import DEFAULT_METRICS, MetricSet, Stage
 from superad_eval.results import ResultsTable, stack_rows
 from superad_eval.scene_evaluator import SceneEvaluator, SceneScore, evaluate_batch, plan_pdm_closed_batch
-from superad_eval.types import ScoringScene, Trajectory
+from superad_eval.reference_key import reference_settings_key
+from superad_eval.types import PDMReference, ScoringScene, Trajectory
 
 #: Splits scored with the two-stage pseudo-closed-loop aggregation.
 TWO_STAGE_SPLITS = frozenset({"navhard", "navhard_two_stage", "navsafe_two_stage", "warmup_two_stage"})
@@ -193,11 +194,21 @@ def _memo_key(settings: EvaluationSettings) -> tuple[object, ...]:
     return (settings.scorer, settings.pdm_closed)
 
 
+def _usable_reference(scene: ScoringScene, settings: EvaluationSettings) -> bool:
+    ref = scene.pdm_reference
+    return ref is not None and ref.settings_key == reference_settings_key(settings.scorer, settings.pdm_closed)
+
+
 def _with_memoised_reference(scene: ScoringScene, settings: EvaluationSettings) -> ScoringScene:
-    if settings.protocol != Protocol.EPDMS or scene.pdm_reference is not None:
+    if settings.protocol != Protocol.EPDMS or _usable_reference(scene, settings):
         return scene
-    ref = _REFERENCE_MEMO.get(scene, {}).get(_memo_key(settings))
-    return scene if ref is None else replace(scene, pdm_reference=ref)
+    poses = _REFERENCE_MEMO.get(scene, {}).get(_memo_key(settings))
+    return scene if poses is None else replace(scene, pdm_reference=_reference(poses, settings))
+
+
+def _reference(poses: np.ndarray, settings: EvaluationSettings) -> PDMReference:
+    key = reference_settings_key(settings.scorer, settings.pdm_closed)
+    return PDMReference(poses, settings.scorer.mode.value, key)
 
 
 def _remember_references(
@@ -206,7 +217,7 @@ def _remember_references(
     if settings.protocol != Protocol.EPDMS:
         return
     for (scene, _), sc in zip(jobs, scores):
-        if scene.pdm_reference is None and sc.pdm_closed_poses is not None:
+        if not _usable_reference(scene, settings) and sc.pdm_closed_poses is not None:
             _REFERENCE_MEMO.setdefault(scene, {})[_memo_key(settings)] = sc.pdm_closed_poses
 
 
@@ -485,13 +496,16 @@ def _reference_job(args: tuple[list[ScoringScene], EvaluationSettings]) -> list[
 def attach_pdm_references(
     scenes: Mapping[str, ScoringScene], *, workers: int = 1, config: ScorerConfig | None = None
 ) -> dict[str, ScoringScene]:
-    """The scenes with their PDM-Closed EPDMS reference planned once and stored in `pdm_reference`.
+    """The scenes with their PDM-Closed EPDMS reference planned once and stored in `pdm_reference`,
+    tagged with `config`'s mode and settings key.
 
-    Scoring such scenes skips planning (NAVSIM likewise plans PDM-Closed at metric-caching time); a
-    scenes cache can store them via `save_scoring_scenes`.
+    Scoring such scenes with the same settings skips planning (NAVSIM likewise plans PDM-Closed at
+    metric-caching time); scoring them in another mode or with other constants replans. A scenes cache
+    can store them via `save_scoring_scenes`. A reference already planned with these settings is kept;
+    one planned with other settings is replaced.
     """
     settings = EvaluationSettings(scorer=config or ScorerConfig())
-    items = [s for s in scenes.values() if s.pdm_reference is None]
+    items = [s for s in scenes.values() if not _usable_reference(s, settings)]
     if workers > 1 and len(items) > 1:
         chunk = max(1, len(items) // (4 * workers))
         parts = [items[i : i + chunk] for i in range(0, len(items), chunk)]
@@ -499,7 +513,7 @@ def attach_pdm_references(
             refs = [r for rs in pool.map(_reference_job, [(c, settings) for c in parts]) for r in rs]
     else:
         refs = _reference_job((items, settings))
-    done = {s.token: replace(s, pdm_reference=r) for s, r in zip(items, refs)}
+    done = {s.token: replace(s, pdm_reference=_reference(r, settings)) for s, r in zip(items, refs)}
     return {t: done.get(t, s) for t, s in scenes.items()}
 
 

@@ -8,7 +8,8 @@ Scoring-scene file (`format = "superad-eval/scoring-scenes"`, version 1): the he
 its scalar and string fields (token, log_name, timestamp_s, stage, parent_token, previous_token,
 scenario_type, route ids, object ids / types, traffic-light ids, map ids / layers / parent ids); the
 arrays of scene i are stored under `"<i>/<field>"` (ego_state, past_ego_states, past_times_s,
-human_trajectory and pdm_reference (absent when None), centerline, object_boxes, object_velocities,
+human_trajectory and pdm_reference (poses; absent when None, its mode and settings key then in the
+header as pdm_reference_mode / pdm_reference_key), centerline, object_boxes, object_velocities,
 object_present, traffic_light_red, map_exterior + map_exterior_offsets (concatenated rings, M + 1 offsets),
 map_centerline + map_centerline_offsets (empty span = no centerline), map_speed_limit).
 
@@ -26,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from superad_eval.atomic import atomic_write
-from superad_eval.types import MapPolygon, ScoringScene, Trajectory
+from superad_eval.types import MapPolygon, PDMReference, ScoringScene, Trajectory
 
 SCENES_FORMAT = "superad-eval/scoring-scenes"
 SCENES_VERSION = 1
@@ -111,6 +112,8 @@ def save_scoring_scenes(
                 "map_ids": [p.id for p in s.map_polygons],
                 "map_layers": [p.layer.value for p in s.map_polygons],
                 "map_parent_ids": [p.parent_id for p in s.map_polygons],
+                "pdm_reference_mode": None if s.pdm_reference is None else s.pdm_reference.mode,
+                "pdm_reference_key": None if s.pdm_reference is None else s.pdm_reference.settings_key,
             }
         )
         pre = f"{i}/"
@@ -120,7 +123,7 @@ def save_scoring_scenes(
         if s.human_trajectory is not None:
             arrays[pre + "human_trajectory"] = s.human_trajectory.poses
         if s.pdm_reference is not None:
-            arrays[pre + "pdm_reference"] = s.pdm_reference
+            arrays[pre + "pdm_reference"] = s.pdm_reference.poses
         arrays[pre + "centerline"] = s.centerline
         arrays[pre + "object_boxes"] = s.object_boxes
         arrays[pre + "object_velocities"] = s.object_velocities
@@ -163,6 +166,17 @@ def _scene_from_file(path: Path, i: int, h: dict, arrays: dict[str, np.ndarray])
         for k in range(n_map)
     )
     human_key = pre + "human_trajectory"
+    ref = None
+    if pre + "pdm_reference" in arrays:
+        if not h.get("pdm_reference_key") or not h.get("pdm_reference_mode"):
+            raise ValueError(
+                f"{path}: scene {h['token']!r} stores a PDM-Closed reference without the mode and settings "
+                "that planned it (written before they were recorded); re-run attach_pdm_references"
+            )
+        try:
+            ref = PDMReference(arrays[pre + "pdm_reference"], h["pdm_reference_mode"], h["pdm_reference_key"])
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: scene {h['token']!r}: {exc}") from exc
     tl_route = h["tl_route_lane_ids"]
     return ScoringScene(
         token=h["token"],
@@ -187,7 +201,7 @@ def _scene_from_file(path: Path, i: int, h: dict, arrays: dict[str, np.ndarray])
         stage=h["stage"],
         parent_token=h["parent_token"],
         scenario_type=h["scenario_type"],
-        pdm_reference=arrays.get(pre + "pdm_reference"),
+        pdm_reference=ref,
     )
 
 

@@ -18,6 +18,7 @@ from superad_eval.geometry import global_to_relative, relative_to_global
 from superad_eval.interpolation import interpolate_history, reference_from_trajectory
 from superad_eval.metric_set import Stage
 from superad_eval.observation import ScoringObservation, log_replay_observation
+from superad_eval.reference_key import reference_settings_key
 from superad_eval.pdm_closed import pdm_closed_candidates, pdm_closed_reference, select_proposal
 from superad_eval.scene_map import SceneMap
 from superad_eval.scorer import (
@@ -97,9 +98,16 @@ class SceneEvaluator:
         out[:, :7] = h
         return out
 
+    @cached_property
+    def reference_key(self) -> str:
+        """The settings key a stored PDM-Closed reference must carry to be used here."""
+        return reference_settings_key(self.cfg, self.pdm_cfg)
+
     def has_stored_reference(self) -> bool:
-        """Whether the scene carries a precomputed PDM-Closed reference usable for this protocol."""
-        return self.scene.pdm_reference is not None and self.protocol == Protocol.EPDMS
+        """Whether the scene carries a precomputed PDM-Closed reference usable here: EPDMS, and planned
+        with this evaluator's mode and settings (a reference of the other mode is ignored and replanned)."""
+        ref = self.scene.pdm_reference
+        return ref is not None and self.protocol == Protocol.EPDMS and ref.settings_key == self.reference_key
 
     def needs_pdm_planning(self) -> bool:
         """Whether PDM-Closed still has to be planned for this evaluator (no stored or given reference)."""
@@ -114,9 +122,9 @@ class SceneEvaluator:
     @property
     def pdm_closed_poses(self) -> np.ndarray:
         """PDM-Closed's trajectory: global rear-axle poses (51, 3) at 0.1 s from t = 0 (the scene's stored
-        `pdm_reference` when present and scoring EPDMS; planned here on first use otherwise)."""
+        `pdm_reference` when it was planned with these settings and scoring EPDMS; planned here on first use otherwise)."""
         if self.has_stored_reference():
-            return self.scene.pdm_reference
+            return self.scene.pdm_reference.poses  # type: ignore[union-attr]
         if self._pdm_closed_poses is None:
             self._pdm_closed_poses = pdm_closed_reference(
                 self.scene, self.scene_map, self.cfg, self.protocol, self.pdm_cfg

@@ -151,6 +151,33 @@ class MapPolygon:
 
 
 @dataclass(frozen=True, eq=False)
+class PDMReference:
+    """A stored PDM-Closed EPDMS reference and the settings that planned it.
+
+    The reference depends on the evaluation mode (navsim and spec plan differently) and on every scorer
+    and planner constant (the proposals are ranked with the metric set), so it records them: an evaluator
+    uses it only when `settings_key` equals its own and plans afresh otherwise.
+    """
+
+    poses: np.ndarray
+    """float64 (K, 3), K >= 41: global rear-axle poses (x, y, heading) at 0.1 s from t = 0."""
+    mode: str
+    """The `EvalMode` value ('navsim' or 'spec') it was planned in (also part of `settings_key`)."""
+    settings_key: str
+    """`superad_eval.reference_key.reference_settings_key` of the scorer and planner configs used."""
+
+    def __post_init__(self) -> None:
+        poses = _as_float_array(self.poses, "pdm_reference.poses", (None, 3), "PDMReference")
+        if poses.shape[0] < 41:
+            raise ValueError(f"PDMReference: field 'poses' needs >= 41 poses at 0.1 s, got {poses.shape[0]}")
+        object.__setattr__(self, "poses", poses)
+        if self.mode not in ("navsim", "spec"):
+            raise ValueError(f"PDMReference: field 'mode' is {self.mode!r}, not 'navsim' or 'spec'")
+        if not isinstance(self.settings_key, str) or not self.settings_key:
+            raise ValueError(f"PDMReference: field 'settings_key' must be a non-empty string, got {self.settings_key!r}")
+
+
+@dataclass(frozen=True, eq=False)
 class ScoringScene:
     """Everything the PDMS / EPDMS scorer needs for one scene token (NAVSIM's metric cache, restated).
 
@@ -209,10 +236,10 @@ class ScoringScene:
     this scene's start position (`ego_state[:2]`) for the Gaussian stage-2 weight."""
     scenario_type: str = ""
     """Free-form scenario tag for per-type breakdowns (e.g. 'lane_follow', 'unprotected_left')."""
-    pdm_reference: np.ndarray | None = None
-    """Optional float64 (K, 3), K >= 41: the precomputed PDM-Closed trajectory for EPDMS, global rear-axle
-    poses at 0.1 s from t = 0 (NAVSIM's metric-cache `trajectory`; see
-    `superad_eval.attach_pdm_references`). None: the evaluator plans it on the fly."""
+    pdm_reference: PDMReference | None = None
+    """Optional precomputed PDM-Closed trajectory for EPDMS with the mode and settings that planned it
+    (NAVSIM's metric-cache `trajectory`; see `superad_eval.attach_pdm_references`). Used only by an
+    evaluator with the same settings; None (or other settings): the evaluator plans it on the fly."""
 
     def __post_init__(self) -> None:
         owner = f"ScoringScene {self.token!r}"
@@ -304,13 +331,11 @@ class ScoringScene:
         red.setflags(write=False)
         object.__setattr__(self, "traffic_light_lane_ids", tl_ids)
         object.__setattr__(self, "traffic_light_red", red)
-        if self.pdm_reference is not None:
-            ref = _as_float_array(self.pdm_reference, "pdm_reference", (None, 3), owner)
-            if ref.shape[0] < 41:
-                raise ValueError(
-                    f"{owner}: field 'pdm_reference' needs >= 41 poses at 0.1 s, got {ref.shape[0]}"
-                )
-            object.__setattr__(self, "pdm_reference", ref)
+        if self.pdm_reference is not None and not isinstance(self.pdm_reference, PDMReference):
+            raise TypeError(
+                f"{owner}: field 'pdm_reference' must be a PDMReference (poses with the mode and settings "
+                f"that planned them), got {type(self.pdm_reference).__name__}"
+            )
         if self.stage not in (1, 2):
             raise ValueError(f"{owner}: field 'stage' must be 1 or 2, got {self.stage!r}")
         if self.stage == 2 and not self.parent_token:
