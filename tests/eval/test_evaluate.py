@@ -302,7 +302,7 @@ def test_attached_pdm_references_round_trip_and_give_identical_scores(tmp_path: 
 
     scenes = demo_scenes(3, seed=5, n_agents=10)
     with_ref = attach_pdm_references(scenes)
-    assert all(s.pdm_reference is not None and s.pdm_reference.poses.shape == (51, 3) for s in with_ref.values())
+    assert all(s.pdm_reference.poses.shape == (51, 3) for s in with_ref.values())
     save_scoring_scenes(tmp_path / "s.npz", with_ref)
     back = load_scoring_scenes(tmp_path / "s.npz")
     for t in scenes:
@@ -380,11 +380,11 @@ def test_repeated_calls_reuse_pdm_closed_references(monkeypatch: pytest.MonkeyPa
     first = score_scenes(scenes, preds)
     assert all(s in _REFERENCE_MEMO for s in scenes.values())
     planned: list[str] = []
-    orig = se.pdm_closed_candidates
+    orig = se.pdm_closed_candidates_batch
     monkeypatch.setattr(
         se,
-        "pdm_closed_candidates",
-        lambda scene, *a, **k: planned.append(scene.token) or orig(scene, *a, **k),
+        "pdm_closed_candidates_batch",
+        lambda batch, *a, **k: planned.extend(s.token for s in batch) or orig(batch, *a, **k),
     )
     second = score_scenes(scenes, preds)
     assert planned == []  # nothing re-planned

@@ -52,13 +52,11 @@ def test_other_mode_replans_instead_of_reusing_the_stored_reference(tmp_path: Pa
     stored = load_scoring_scenes(tmp_path / "nav.npz")
     # The modes plan different references on these scenes, so reuse would be visible.
     moved = [
-        np.abs(
-            SceneEvaluator(scenes[t], config=SPEC).pdm_closed_poses - stored[t].pdm_reference.poses
-        ).max()
+        np.abs(SceneEvaluator(scenes[t], config=SPEC).pdm_closed_poses - stored[t].pdm_reference.poses).max()
         for t in scenes
     ]
     assert max(moved) > 0.1
-    for t, s in stored.items():
+    for s in stored.values():
         assert not SceneEvaluator(s, config=SPEC).has_stored_reference()
         assert SceneEvaluator(s, config=NAVSIM).has_stored_reference()
     fresh = run_baseline("constant_velocity", scenes, config=SPEC)
@@ -79,8 +77,10 @@ def test_other_metric_table_replans() -> None:
     stored = attach_pdm_references(scenes)
     assert all(not SceneEvaluator(s, config=extended).has_stored_reference() for s in stored.values())
     again = attach_pdm_references(stored, config=extended)
-    assert all(s.pdm_reference.settings_key == reference_settings_key(extended, SceneEvaluator(s).pdm_cfg)
-               for s in again.values())
+    assert all(
+        s.pdm_reference.settings_key == reference_settings_key(extended, SceneEvaluator(s).pdm_cfg)
+        for s in again.values()
+    )
 
 
 def _x_progress(ctx) -> np.ndarray:

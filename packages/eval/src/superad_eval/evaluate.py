@@ -22,9 +22,9 @@ from superad_eval.agents import Agent, make_agent
 from superad_eval.comfort import extended_comfort
 from superad_eval.config import EvaluationSettings, Protocol, ScorerConfig
 from superad_eval.metric_set import DEFAULT_METRICS, MetricSet, Stage
+from superad_eval.reference_key import reference_settings_key
 from superad_eval.results import ResultsTable, stack_rows
 from superad_eval.scene_evaluator import SceneEvaluator, SceneScore, evaluate_batch, plan_pdm_closed_batch
-from superad_eval.reference_key import reference_settings_key
 from superad_eval.types import PDMReference, ScoringScene, Trajectory
 
 #: Splits scored with the two-stage pseudo-closed-loop aggregation.
@@ -196,7 +196,8 @@ def _memo_key(settings: EvaluationSettings) -> tuple[object, ...]:
 
 def _usable_reference(scene: ScoringScene, settings: EvaluationSettings) -> bool:
     ref = scene.pdm_reference
-    return ref is not None and ref.settings_key == reference_settings_key(settings.scorer, settings.pdm_closed)
+    key = reference_settings_key(settings.scorer, settings.pdm_closed)
+    return ref is not None and ref.settings_key == key
 
 
 def _with_memoised_reference(scene: ScoringScene, settings: EvaluationSettings) -> ScoringScene:

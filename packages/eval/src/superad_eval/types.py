@@ -174,7 +174,9 @@ class PDMReference:
         if self.mode not in ("navsim", "spec"):
             raise ValueError(f"PDMReference: field 'mode' is {self.mode!r}, not 'navsim' or 'spec'")
         if not isinstance(self.settings_key, str) or not self.settings_key:
-            raise ValueError(f"PDMReference: field 'settings_key' must be a non-empty string, got {self.settings_key!r}")
+            raise ValueError(
+                f"PDMReference: field 'settings_key' must be a non-empty string, got {self.settings_key!r}"
+            )
 
 
 @dataclass(frozen=True, eq=False)
