@@ -10,6 +10,7 @@ its (unsimulated) IDM poses are the reference trajectory.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -17,7 +18,8 @@ import shapely
 
 from superad_eval.config import EvalMode, PDMClosedConfig, Protocol, ScorerConfig
 from superad_eval.observation import ScoringObservation, constant_velocity_observation
-from superad_eval.pdm_navsim import navsim_forecast, navsim_idm_rollouts
+from superad_eval.pdm_navsim import navsim_forecast
+from superad_eval.pdm_navsim_rollouts import navsim_idm_rollouts_batch
 from superad_eval.polyline import Polyline
 from superad_eval.scene_map import SceneMap
 from superad_eval.scorer import score_proposals
@@ -180,17 +182,43 @@ def pdm_closed_candidates(
     scene: ScoringScene, scene_map: SceneMap, scorer_cfg: ScorerConfig, cfg: PDMClosedConfig | None = None
 ) -> PDMClosedCandidates:
     """The IDM proposals of a scene and the forecast they are scored against."""
+    return pdm_closed_candidates_batch([scene], [scene_map], scorer_cfg, cfg)[0]
+
+
+def pdm_closed_candidates_batch(
+    scenes: Sequence[ScoringScene],
+    scene_maps: Sequence[SceneMap],
+    scorer_cfg: ScorerConfig,
+    cfg: PDMClosedConfig | None = None,
+) -> list[PDMClosedCandidates]:
+    """`pdm_closed_candidates` of many scenes; in navsim mode their IDM rollouts step together (the
+    same poses as one scene at a time, bit for bit)."""
     cfg = cfg or PDMClosedConfig()
     sim_cfg = scorer_cfg.simulator
     if scorer_cfg.mode == EvalMode.NAVSIM:
-        forecast = navsim_forecast(scene, scorer_cfg.vehicle, scene_map, cfg.num_poses, sim_cfg.dt)
-        obs = forecast.observation
-        proposals = navsim_idm_rollouts(scene, scene_map, forecast, cfg, scorer_cfg.vehicle, sim_cfg.dt)
+        forecasts = [
+            navsim_forecast(sc, scorer_cfg.vehicle, m, cfg.num_poses, sim_cfg.dt)
+            for sc, m in zip(scenes, scene_maps)
+        ]
+        observations = [f.observation for f in forecasts]
+        proposals = navsim_idm_rollouts_batch(
+            scenes, scene_maps, forecasts, cfg, scorer_cfg.vehicle, sim_cfg.dt
+        )
     else:
-        obs = constant_velocity_observation(scene, scene_map, num_steps=cfg.num_poses, dt=sim_cfg.dt)
-        proposals = idm_rollouts(scene, scene_map, obs, cfg, scorer_cfg)
+        observations = [
+            constant_velocity_observation(sc, m, num_steps=cfg.num_poses, dt=sim_cfg.dt)
+            for sc, m in zip(scenes, scene_maps)
+        ]
+        proposals = [
+            idm_rollouts(sc, m, o, cfg, scorer_cfg) for sc, m, o in zip(scenes, scene_maps, observations)
+        ]
     n1 = sim_cfg.num_steps + 1
-    short = ScoringObservation(
+    return [PDMClosedCandidates(p, _first_frames(o, n1)) for p, o in zip(proposals, observations)]
+
+
+def _first_frames(obs: ScoringObservation, n1: int) -> ScoringObservation:
+    """The forecast cut to the scored horizon (n1 frames)."""
+    return ScoringObservation(
         **{
             **obs.__dict__,
             "corners": obs.corners[:n1],
@@ -201,7 +229,6 @@ def pdm_closed_candidates(
             "red_active": obs.red_active[:n1],
         }
     )
-    return PDMClosedCandidates(proposals, short)
 
 
 def select_proposal(

@@ -18,8 +18,13 @@ from superad_eval.geometry import global_to_relative, relative_to_global
 from superad_eval.interpolation import interpolate_history, reference_from_trajectory
 from superad_eval.metric_set import Stage
 from superad_eval.observation import ScoringObservation, log_replay_observation
+from superad_eval.pdm_closed import (
+    PDMClosedCandidates,
+    pdm_closed_candidates_batch,
+    pdm_closed_reference,
+    select_proposal,
+)
 from superad_eval.reference_key import reference_settings_key
-from superad_eval.pdm_closed import pdm_closed_candidates, pdm_closed_reference, select_proposal
 from superad_eval.scene_map import SceneMap
 from superad_eval.scorer import (
     apply_human_filter,
@@ -122,7 +127,8 @@ class SceneEvaluator:
     @property
     def pdm_closed_poses(self) -> np.ndarray:
         """PDM-Closed's trajectory: global rear-axle poses (51, 3) at 0.1 s from t = 0 (the scene's stored
-        `pdm_reference` when it was planned with these settings and scoring EPDMS; planned here on first use otherwise)."""
+        `pdm_reference` when it was planned with these settings and scoring EPDMS; planned here on first
+        use otherwise)."""
         if self.has_stored_reference():
             return self.scene.pdm_reference.poses  # type: ignore[union-attr]
         if self._pdm_closed_poses is None:
@@ -226,16 +232,25 @@ def plan_pdm_closed_batch(evaluators: Sequence[SceneEvaluator]) -> None:
     todo = [ev for ev in evaluators if ev.needs_pdm_planning()]
     if not todo:
         return
-    cands = [pdm_closed_candidates(ev.scene, ev.scene_map, ev.cfg, ev.pdm_cfg) for ev in todo]
+    # Evaluators with the same settings plan together (one batched IDM rollout).
+    cands: dict[int, PDMClosedCandidates] = {}
+    groups: dict[tuple[ScorerConfig, PDMClosedConfig], list[int]] = {}
+    for i, ev in enumerate(todo):
+        groups.setdefault((ev.cfg, ev.pdm_cfg), []).append(i)
+    for (cfg, pdm_cfg), idx in groups.items():
+        batch = pdm_closed_candidates_batch(
+            [todo[i].scene for i in idx], [todo[i].scene_map for i in idx], cfg, pdm_cfg
+        )
+        cands.update(zip(idx, batch))
     n1 = todo[0].cfg.simulator.num_steps + 1
     states = simulate_many(
-        [c.proposals[:, :n1] for c in cands],
+        [cands[i].proposals[:, :n1] for i in range(len(todo))],
         [ev.scene.ego_state for ev in todo],
         todo[0].cfg.simulator,
         todo[0].cfg.vehicle,
     )
-    for ev, cand, st in zip(todo, cands, states):
-        ev.set_pdm_closed_poses(select_proposal(cand, st, ev.scene_map, ev.cfg, ev.protocol))
+    for i, (ev, st) in enumerate(zip(todo, states)):
+        ev.set_pdm_closed_poses(select_proposal(cands[i], st, ev.scene_map, ev.cfg, ev.protocol))
 
 
 def evaluate_batch(
