@@ -32,8 +32,8 @@ import numpy as np
 from report import write_report
 
 import superad_eval.evaluate as evaluate_mod
+import superad_eval.metric_set as metric_set_mod
 import superad_eval.scene_evaluator as scene_evaluator_mod
-import superad_eval.scorer as scorer_mod
 from superad_eval.agents import constant_velocity_trajectory
 from superad_eval.evaluate import BATCH_SCENES, EvaluationSettings, _aggregate, score_scenes
 from superad_eval.handbuilt import demo_scenes
@@ -110,7 +110,7 @@ def run(n_scenes: int, n_agents: int, seed: int, cache: Path | None = None) -> d
         _Timed(scene_evaluator_mod, "simulate_many", "simulation"),
         _Timed(scene_evaluator_mod, "padded_history_comfort", "comfort"),
         _Timed(evaluate_mod, "extended_comfort", "comfort"),
-        _Timed(scorer_mod, "comfort_v1", "comfort"),
+        _Timed(metric_set_mod, "comfort_v1", "comfort"),
     ):
         t0 = time.process_time()
         scores = [sc for c in chunks for sc in evaluate_batch(c, [preds[ev.scene.token] for ev in c])]

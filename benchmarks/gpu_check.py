@@ -15,12 +15,16 @@ Sections, each measured on the same trained model:
 ``--tiny`` runs the same code at the smoke profile on the CPU in seconds (the default test suite runs it,
 so the script cannot rot); its numbers mean nothing. Without ``--tiny`` a CUDA device is required.
 
-    python benchmarks/gpu_check.py --out DIR [--tiny] [--train-budget-s 150] [--data DIR]
+    python benchmarks/gpu_check.py --out DIR [--tiny] [--train-budget-s 150] [--data DIR] [--batch N]
+
+The full profile's batch (64) has never run on a GPU; if it runs out of memory the check halves it until
+it fits and lists the batches that did not in ``train.oom_batch_sizes``.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import platform
@@ -99,7 +103,39 @@ def _plan(model: DrivingModel, batch, steps: int, cfg, device) -> torch.Tensor:
     return scores.chosen
 
 
-def run(out: Path, tiny: bool, train_budget_s: float, data_dir: str | None) -> dict:
+def _train(cfg, device: torch.device, s: dict, train_budget_s: float) -> tuple[DrivingModel, dict]:
+    """A fresh model trained for the short run: phase shares, then plain steps/s and peak memory."""
+    torch.manual_seed(cfg.seed)
+    model = DrivingModel(cfg, anchors_for(cfg)).to(device)
+    apply_memory_format(model, cfg, device)
+    batches = _endless(SceneDataModule(cfg).train_dataloader())
+    phases = profile_steps(cfg, model, batches, s["profile_steps"], device, warmup=s["warmup"])
+    loss = TrainingLoss(cfg)
+    optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.optim.lr)
+    if device.type == "cuda":
+        torch.cuda.reset_peak_memory_stats(device)
+    _sync(device)
+    t0 = time.perf_counter()
+    for _ in range(s["timed_steps"]):
+        train_step(model, loss, optimizer, next(batches).to(device), cfg, device)
+    _sync(device)
+    steps_per_s = s["timed_steps"] / (time.perf_counter() - t0)
+    peak = torch.cuda.max_memory_allocated(device) / 2**30 if device.type == "cuda" else None
+    # The short run goes on until its budget is spent (counting every step taken so far).
+    done = s["warmup"] + s["profile_steps"] + s["timed_steps"]
+    t_train = time.perf_counter()
+    while done < s["max_train_steps"] and time.perf_counter() - t_train < train_budget_s:
+        train_step(model, loss, optimizer, next(batches).to(device), cfg, device)
+        done += 1
+    return model, {
+        "batch_size": cfg.data.batch_size, "num_workers": cfg.data.num_workers,
+        "steps_timed": s["timed_steps"], "steps_per_s": steps_per_s,
+        "samples_per_s": steps_per_s * cfg.data.batch_size, "peak_memory_gib": peak,
+        "phase_share": phases["share"], "_steps_done": done,
+    }  # fmt: skip
+
+
+def run(out: Path, tiny: bool, train_budget_s: float, data_dir: str | None, batch: int | None = None) -> dict:
     start = time.perf_counter()
     if tiny:
         device = torch.device("cpu")
@@ -121,30 +157,26 @@ def run(out: Path, tiny: bool, train_budget_s: float, data_dir: str | None) -> d
         for split in ("navtrain", "navtest"):
             ensure_split(cfg, split, progress=False)
         data_s = time.perf_counter() - start
-        torch.manual_seed(cfg.seed)
-        model = DrivingModel(cfg, anchors_for(cfg)).to(device)
-        apply_memory_format(model, cfg, device)
-        batches = _endless(SceneDataModule(cfg).train_dataloader())
-
-        # Train: phase shares first (synchronised timers), then plain steps/s and peak memory.
-        phases = profile_steps(cfg, model, batches, s["profile_steps"], device, warmup=s["warmup"])
-        loss = TrainingLoss(cfg)
-        optimizer = torch.optim.AdamW(model.parameters(), lr=cfg.optim.lr)
-        if device.type == "cuda":
-            torch.cuda.reset_peak_memory_stats(device)
-        _sync(device)
-        t0 = time.perf_counter()
-        for _ in range(s["timed_steps"]):
-            train_step(model, loss, optimizer, next(batches).to(device), cfg, device)
-        _sync(device)
-        steps_per_s = s["timed_steps"] / (time.perf_counter() - t0)
-        peak = torch.cuda.max_memory_allocated(device) / 2**30 if device.type == "cuda" else None
-        # The short run goes on until its budget is spent (counting every step taken so far).
-        done = s["warmup"] + s["profile_steps"] + s["timed_steps"]
-        t_train = time.perf_counter()
-        while done < s["max_train_steps"] and time.perf_counter() - t_train < train_budget_s:
-            train_step(model, loss, optimizer, next(batches).to(device), cfg, device)
-            done += 1
+        # The profile's batch has never been tried on a GPU: when it does not fit, halve it and say so
+        # in the JSON (train.oom_batch_sizes) rather than fail the whole check.
+        oom: list[int] = []
+        while True:
+            if batch is not None:
+                cfg = load_config(
+                    s["profile"], variant="full", overrides=[*overrides, f"data.batch_size={batch}"]
+                )
+            try:
+                model, train = _train(cfg, device, s, train_budget_s)
+                break
+            except torch.cuda.OutOfMemoryError:
+                oom.append(cfg.data.batch_size)
+            if oom[-1] == 1:
+                raise SystemExit("gpu_check: out of GPU memory at training batch 1")
+            batch = oom[-1] // 2
+            gc.collect()  # the failed attempt's model and activations, before the next one allocates
+            torch.cuda.empty_cache()
+        train["oom_batch_sizes"] = oom
+        done = train.pop("_steps_done")
 
         # Inference at batch 1.
         model.eval()
@@ -174,12 +206,7 @@ def run(out: Path, tiny: bool, train_budget_s: float, data_dir: str | None) -> d
             "channels_last": bool(cfg.trainer.channels_last and device.type == "cuda"),
             "data_build_s": data_s, "wall_s": time.perf_counter() - start,
         },
-        "train": {
-            "batch_size": cfg.data.batch_size, "num_workers": cfg.data.num_workers,
-            "steps_timed": s["timed_steps"], "steps_per_s": steps_per_s,
-            "samples_per_s": steps_per_s * cfg.data.batch_size, "peak_memory_gib": peak,
-            "phase_share": phases["share"],
-        },
+        "train": train,
         "inference": {
             "batch_size": 1,
             "steps_2": {"latency_ms": latency[2], "fps": fps[2]},
@@ -212,8 +239,9 @@ def main() -> None:
     ap.add_argument("--tiny", action="store_true", help="smoke profile on the CPU (a plumbing check)")
     ap.add_argument("--train-budget-s", type=float, default=150.0, help="wall seconds of the short run")
     ap.add_argument("--data", default=None, help="scene cache root to reuse (default: a temporary one)")
+    ap.add_argument("--batch", type=int, default=None, help="training batch (default: the profile's)")
     args = ap.parse_args()
-    result = run(args.out, args.tiny, args.train_budget_s, args.data)
+    result = run(args.out, args.tiny, args.train_budget_s, args.data, args.batch)
     print(json.dumps(result, indent=2))
 
 
