@@ -9,7 +9,7 @@ is given as fractions of the total, which stays comparable across machines.
     python benchmarks/bench_scenes.py --out bench-results [--scenes 40] [--profiles cpu smoke]
         [--baseline-rev REV [--rounds 3]]
 
-Writes OUT/scenes.json and OUT/scenes.md and prints a table. Target: >= 50 scenes/s/core at `cpu`.
+Writes OUT/scenes.json and OUT/scenes.md and prints a table. Target: >= 100 scenes/s/core at `cpu` (issue 17; not met).
 
 With ``--baseline-rev`` (a git revision of this repository) the package source of that revision is
 extracted to a temporary folder and both versions are benchmarked in subprocesses, alternating
@@ -38,7 +38,7 @@ import superad_scenes.generate as generate_mod
 import superad_scenes.targets as targets_mod
 from superad_scenes import generate_scene, profile
 
-TARGET_PER_SECOND = 50.0
+TARGET_PER_SECOND = 100.0
 STAGES = {
     "simulate": (generate_mod, "simulate_scene"),
     "render": (generate_mod, "render_cameras"),
