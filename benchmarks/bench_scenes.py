@@ -9,7 +9,8 @@ is given as fractions of the total, which stays comparable across machines.
     python benchmarks/bench_scenes.py --out bench-results [--scenes 40] [--profiles cpu smoke]
         [--baseline-rev REV [--rounds 3]]
 
-Writes OUT/scenes.json and OUT/scenes.md and prints a table. Target: >= 100 scenes/s/core at `cpu` (issue 17; not met).
+Writes OUT/scenes.json and OUT/scenes.md and prints a table. Target: >= 100 scenes/s/core at `cpu`
+(issue 17; not met yet).
 
 With ``--baseline-rev`` (a git revision of this repository) the package source of that revision is
 extracted to a temporary folder and both versions are benchmarked in subprocesses, alternating
