@@ -20,11 +20,26 @@ geometry (everything else: map queries, collisions, TTC, areas, progress). Times
 so other load on the machine inflates them less than wall time would.
 
     python benchmarks/bench_eval.py --out bench-results [--scenes 60]
+        [--baseline-rev REV [--rounds 3] [--compare-scenes 64]]
+
+With `--baseline-rev` (a git revision of this repository) the superad-eval source of that revision is
+extracted to a temporary folder, and both versions score the same busy demo scenes (`--agents`
+objects, human filter on, constant-velocity agent) in subprocesses, alternating (baseline, current)
+`--rounds` times, per mode (navsim, spec): from scratch (`score_scenes` planning PDM-Closed) and with
+stored references (`attach_pdm_references` first, not timed). The report adds the median scenes/s/core
+of each and their ratio; run it with OMP_NUM_THREADS=1 (one thread per process).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import statistics
+import subprocess
+import sys
+import tarfile
+import tempfile
 import time
 from pathlib import Path
 
@@ -144,6 +159,112 @@ def run(n_scenes: int, n_agents: int, seed: int, cache: Path | None = None) -> d
     }
 
 
+REPO = Path(__file__).resolve().parents[1]
+PACKAGE_SRC = "packages/eval/src"
+MODES = ("navsim", "spec")
+#: Issue 14's targets on busy scenes, one thread: scenes/s/core from scratch and with stored references.
+TARGETS = {"scratch": 200.0, "stored": 1000.0}
+
+
+def throughput(mode: str, n_scenes: int, n_agents: int, seed: int) -> dict[str, float]:
+    """Scenes/s/core (process CPU time) from scratch and with stored references, in `mode`.
+
+    Uses only the public scoring API (and the reference memo, cleared so nothing is pre-planned), so
+    the same function measures any revision of superad-eval."""
+    from superad_eval import ScorerConfig, attach_pdm_references
+
+    cfg = ScorerConfig.for_mode(mode)
+    scenes = demo_scenes(n_scenes, seed=seed, n_agents=n_agents)
+    preds = {t: constant_velocity_trajectory(s) for t, s in scenes.items()}
+    warm = dict(list(scenes.items())[:4])
+    score_scenes(warm, {t: preds[t] for t in warm}, config=cfg)
+    evaluate_mod._REFERENCE_MEMO.clear()
+    t0 = time.process_time()
+    scratch = score_scenes(scenes, preds, config=cfg)
+    t_scratch = time.process_time() - t0
+    stored = attach_pdm_references(demo_scenes(n_scenes, seed=seed, n_agents=n_agents), config=cfg)
+    t0 = time.process_time()
+    again = score_scenes(stored, preds, config=cfg)
+    t_stored = time.process_time() - t0
+    if abs(again.score - scratch.score) > 1e-12:
+        raise SystemExit(f"{mode}: stored-reference score {again.score} != from-scratch {scratch.score}")
+    return {"scratch": n_scenes / t_scratch, "stored": n_scenes / t_stored, "epdms": scratch.score}
+
+
+def _run_child(src: Path | None, args: argparse.Namespace, mode: str) -> dict[str, float]:
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    if src is not None:
+        env["PYTHONPATH"] = os.pathsep.join([str(src), env.get("PYTHONPATH", "")]).rstrip(os.pathsep)
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--child", mode]
+    cmd += [
+        "--compare-scenes",
+        str(args.compare_scenes),
+        "--agents",
+        str(args.agents),
+        "--seed",
+        str(args.seed),
+    ]
+    out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True).stdout
+    return json.loads(out.strip().splitlines()[-1])
+
+
+def compare(args: argparse.Namespace) -> dict[str, object]:
+    """Alternate baseline (`args.baseline_rev`) and current subprocess runs; medians and ratios."""
+    rev = args.baseline_rev
+    runs: dict[str, dict[str, dict[str, list[float]]]] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = Path(tmp) / "base.tar"
+        try:
+            subprocess.run(
+                ["git", "-C", str(REPO), "archive", "-o", str(archive), rev, PACKAGE_SRC],
+                check=True, capture_output=True, text=True,
+            )  # fmt: skip
+        except subprocess.CalledProcessError as e:
+            raise SystemExit(f"--baseline-rev {rev!r}: git archive failed: {e.stderr.strip()}") from e
+        with tarfile.open(archive) as tar:
+            tar.extractall(Path(tmp) / "base", filter="data")
+        base_src = Path(tmp) / "base" / PACKAGE_SRC
+        for mode in MODES:
+            for _ in range(args.rounds):
+                for label, src in (("baseline", base_src), ("current", None)):
+                    got = _run_child(src, args, mode)
+                    for k in ("scratch", "stored", "epdms"):
+                        runs.setdefault(mode, {}).setdefault(label, {}).setdefault(k, []).append(got[k])
+    rows = []
+    for mode in MODES:
+        base, cur = runs[mode]["baseline"], runs[mode]["current"]
+        for k in ("scratch", "stored"):
+            b, c = statistics.median(base[k]), statistics.median(cur[k])
+            rows.append({"mode": mode, "path": k, "baseline": b, "current": c, "speedup": c / b,
+                         "target": TARGETS[k], "baseline_runs": base[k], "current_runs": cur[k]})  # fmt: skip
+    epdms = {
+        m: {"baseline": runs[m]["baseline"]["epdms"][0], "current": runs[m]["current"]["epdms"][0]}
+        for m in MODES
+    }
+    return {"baseline_rev": rev, "rounds": args.rounds, "scenes": args.compare_scenes, "agents": args.agents,
+            "rows": rows, "epdms": epdms}  # fmt: skip
+
+
+def comparison_markdown(c: dict[str, object]) -> str:
+    lines = [
+        "",
+        f"Against {c['baseline_rev']} ({c['scenes']} demo scenes, {c['agents']} objects, human filter on, "
+        f"one thread; median of {c['rounds']} alternating subprocess runs each, scenes/s/core):",
+        "",
+        "| mode | path | baseline | current | speedup | target |",
+        "|---|---|---|---|---|---|",
+    ]
+    for r in c["rows"]:
+        lines.append(
+            f"| {r['mode']} | {r['path']} | {r['baseline']:.1f} | {r['current']:.1f} | "
+            f"{r['speedup']:.2f}x | {r['target']:.0f} |"
+        )
+    lines += ["", "EPDMS of the agent (baseline / current): " + ", ".join(
+        f"{m} {v['baseline']:.6f} / {v['current']:.6f}" for m, v in c["epdms"].items()
+    )]  # fmt: skip
+    return "\n".join(lines) + "\n"
+
+
 def to_markdown(r: dict[str, object]) -> str:
     rows = [
         ("EPDMS scoring, cached PDM-Closed reference", r["epdms_cached_reference"]),
@@ -183,7 +304,7 @@ def to_markdown(r: dict[str, object]) -> str:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--out", type=Path, required=True, help="folder for eval.json and eval.md")
+    parser.add_argument("--out", type=Path, default=None, help="folder for eval.json and eval.md")
     parser.add_argument("--scenes", type=int, default=60, help="number of scenes")
     parser.add_argument("--agents", type=int, default=40, help="objects per scene")
     parser.add_argument("--seed", type=int, default=0, help="scene seed")
@@ -193,9 +314,22 @@ def main() -> None:
         default=None,
         help="score a superad-scenes cache (DIR/scoring) instead of demo scenes",
     )
+    parser.add_argument("--baseline-rev", default=None, help="git revision to compare against (subprocesses)")
+    parser.add_argument("--rounds", type=int, default=3, help="alternating rounds with --baseline-rev")
+    parser.add_argument("--compare-scenes", type=int, default=64, help="scenes per comparison run")
+    parser.add_argument("--child", choices=MODES, default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.child:
+        print(json.dumps(throughput(args.child, args.compare_scenes, args.agents, args.seed)))
+        return
+    if args.out is None:
+        parser.error("--out is required")
     r = run(args.scenes, args.agents, args.seed, args.cache)
-    write_report(args.out, "eval", r, to_markdown(r))
+    md = to_markdown(r)
+    if args.baseline_rev:
+        r["comparison"] = compare(args)
+        md += comparison_markdown(r["comparison"])
+    write_report(args.out, "eval", r, md)
 
 
 if __name__ == "__main__":
