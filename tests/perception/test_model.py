@@ -49,8 +49,8 @@ def test_forward_follows_the_contract_shapes() -> None:
     assert (out.det_boxes[..., 0] >= g.x_min).all() and (out.det_boxes[..., 0] <= g.x_max).all()
     assert (out.map_points.abs() <= cfg.map_range).all()
     assert (out.det_boxes[..., 3:] > 0).all()
-    # sigma starts near sigma_init so early training behaves like plain cross-entropy.
-    assert out.seg_sigma.mean().item() == pytest.approx(cfg.sigma_init, rel=0.05)
+    # Every pixel and class starts exactly at sigma_init (zero-initialised log-sigma weights).
+    assert torch.allclose(out.seg_sigma, torch.full_like(out.seg_sigma, cfg.sigma_init))
 
 
 def test_camera_count_is_free_and_gradients_reach_every_head() -> None:
@@ -62,7 +62,7 @@ def test_camera_count_is_free_and_gradients_reach_every_head() -> None:
     for name in (
         "backbone.stem.0.weight",
         "encoder.queries",
-        "seg_head.sigma.weight",
+        "seg_head.log_sigma.weight",
         "map_head.scale.2.weight",
     ):
         grad = dict(model.named_parameters())[name].grad

@@ -43,12 +43,17 @@ class PerceptionConfig:
     """Dropout in the attention and FFN blocks."""
     min_depth: float = 0.5
     """Reference points closer than this camera depth (metres) count as not visible."""
-    mc_samples: int = 10
-    """T: Monte Carlo logit samples for L_perc and the S_safe read-out (Eq. 1-2)."""
-    sigma_init: float = 0.05
-    """Initial logit std of the segmentation sigma head, so early training matches plain CE."""
-    sigma_min: float = 1e-4
-    """Floor added to softplus(sigma) so the logit std is strictly positive."""
+    mc_samples: int = 16
+    """T: Monte Carlo logit samples for L_perc and the S_safe read-out (Eq. 1-2); 16 keeps the MC
+    gradient on sigma's sign stable from batch to batch (see the README's sigma section)."""
+    sigma_init: float = 1.0
+    """Initial logit std of the segmentation sigma head (every pixel and class): the logit scale, where
+    the MC term of L_perc has a useful gradient on sigma."""
+    sigma_min: float = 1e-3
+    """Lower clamp of sigma (the head predicts log sigma), so the logit std is strictly positive."""
+    sigma_max: float = 20.0
+    """Upper clamp of sigma: beyond a few times the logit margins, a larger sigma no longer changes
+    p-bar, and the clamp keeps exp() away from overflow."""
     num_det_queries: int = 30
     """Detection queries (contracts.md: 30 agents)."""
     num_map_elements: int = 40
@@ -95,9 +100,10 @@ class PerceptionConfig:
             )
         if self.mc_samples < 1:
             raise ValueError(f"PerceptionConfig.mc_samples must be >= 1, got {self.mc_samples}")
-        if not 0 < self.sigma_min < self.sigma_init:
+        if not 0 < self.sigma_min < self.sigma_init < self.sigma_max:
             raise ValueError(
-                f"PerceptionConfig needs 0 < sigma_min < sigma_init, got {self.sigma_min}, {self.sigma_init}"
+                "PerceptionConfig needs 0 < sigma_min < sigma_init < sigma_max, got "
+                f"{self.sigma_min}, {self.sigma_init}, {self.sigma_max}"
             )
         if not self.map_range > 0:
             raise ValueError(f"PerceptionConfig.map_range must be > 0, got {self.map_range}")

@@ -16,26 +16,31 @@ from superad_perception.encoder import sinusoidal_encoding
 _PRIOR_BIAS = -math.log((1 - 0.01) / 0.01)
 
 
-def _inverse_softplus(y: float) -> float:
-    return y + math.log(-math.expm1(-y))
-
-
 class SegmentationHead(nn.Module):
-    """Per-class logit mean mu and std sigma = softplus(.) + sigma_min on the BEV grid, both (B, K, H, W)."""
+    """Per-class logit mean mu and std sigma on the BEV grid, both (B, K, H, W).
+
+    sigma = exp(clamp(s, log sigma_min, log sigma_max)) with s a 1x1 conv output: log sigma is linear in
+    the features, so a step moves sigma by a factor, not by an amount. The previous softplus(s) started
+    at sigma = 0.05 where d L_perc / d sigma is ~1/30 of the gradient on mu and never left it; at
+    sigma_init ~ 1 (the logit scale) the MC term has a gradient that can attenuate a confident wrong
+    pixel (Kendall & Gal 2017). The clamp bounds sigma where a larger value no longer changes p-bar.
+    """
 
     def __init__(self, cfg: PerceptionConfig) -> None:
         super().__init__()
         c, k = cfg.embed_dim, cfg.num_classes
         self.trunk = nn.Sequential(nn.Conv2d(c, c, 3, 1, 1), nn.GroupNorm(1, c), nn.GELU())
         self.mu = nn.Conv2d(c, k, 1)
-        self.sigma = nn.Conv2d(c, k, 1)
-        self.sigma_min = cfg.sigma_min
-        nn.init.zeros_(self.sigma.weight)
-        nn.init.constant_(self.sigma.bias, _inverse_softplus(cfg.sigma_init - cfg.sigma_min))
+        self.log_sigma = nn.Conv2d(c, k, 1)
+        self.log_sigma_min, self.log_sigma_max = math.log(cfg.sigma_min), math.log(cfg.sigma_max)
+        # Zero weights: every pixel starts at sigma_init and the features decide where it moves.
+        nn.init.zeros_(self.log_sigma.weight)
+        nn.init.constant_(self.log_sigma.bias, math.log(cfg.sigma_init))
 
     def forward(self, bev: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         x = self.trunk(bev)
-        return self.mu(x), F.softplus(self.sigma(x)) + self.sigma_min
+        log_sigma = self.log_sigma(x).clamp(self.log_sigma_min, self.log_sigma_max)
+        return self.mu(x), log_sigma.exp()
 
 
 class QueryDecoder(nn.Module):
