@@ -103,8 +103,7 @@ def bench_profile(profile: Profile, reps: int) -> dict[str, float]:
         cases = {
             "none": (ScoringConfig(mode="none"), None, None),
             "seg": (ScoringConfig(mode="seg"), s_map, None),
-            "seg_unc": (ScoringConfig(mode="seg_unc"), s_map, None),
-            "seg_unc_footprint": (ScoringConfig(mode="seg_unc", footprint=True), s_map, None),
+            "seg_footprint": (ScoringConfig(mode="seg", footprint=True), s_map, None),
             "vector_unc": (ScoringConfig(mode="vector_unc"), None, vmap),
         }
         for name, (scfg, smap, vm) in cases.items():
@@ -115,7 +114,7 @@ def bench_profile(profile: Profile, reps: int) -> dict[str, float]:
                 lambda scfg=scfg, ev=ev: score_candidates(candidates, logits, scfg, ev), reps
             )
     row["ratio_20_vs_2"] = row["plan_20step_ms"] / row["plan_2step_ms"]
-    for name in ("none", "seg", "seg_unc", "seg_unc_footprint", "vector_unc"):
+    for name in ("none", "seg", "seg_footprint", "vector_unc"):
         row[f"score_{name}_vs_plan"] = row[f"score_{name}_ms"] / row["plan_2step_ms"]
     return row
 
@@ -124,26 +123,24 @@ def to_markdown(results: dict[str, dict[str, float]]) -> str:
     lines = [
         "# superad-planning benchmark (CPU, 1 thread, batch 1, medians)",
         "",
-        "| profile | params (M) | plan 2-step (ms) | plan 20-step (ms) | 20/2 | score none | seg | seg_unc "
-        "| seg_unc+footprint | vector_unc (ms) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| profile | params (M) | plan 2-step (ms) | plan 20-step (ms) | 20/2 | score none | seg "
+        "| seg+footprint | vector_unc (ms) |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, r in results.items():
         lines.append(
             f"| {name} | {r['params_M']:.2f} | {r['plan_2step_ms']:.1f} | {r['plan_20step_ms']:.1f} | "
             f"{r['ratio_20_vs_2']:.1f}x | {r['score_none_ms']:.2f} | {r['score_seg_ms']:.2f} | "
-            f"{r['score_seg_unc_ms']:.2f} | {r['score_seg_unc_footprint_ms']:.2f} | "
-            f"{r['score_vector_unc_ms']:.2f} |"
+            f"{r['score_seg_footprint_ms']:.2f} | {r['score_vector_unc_ms']:.2f} |"
         )
     lines += ["", "Scoring cost as a fraction of the 2-step planner call (same process):", ""]
     lines += [
-        "| profile | none | seg | seg_unc | seg_unc+footprint | vector_unc |",
-        "|---|---|---|---|---|---|",
+        "| profile | none | seg | seg+footprint | vector_unc |",
+        "|---|---|---|---|---|",
     ]
     for name, r in results.items():
         cells = " | ".join(
-            f"{r[f'score_{m}_vs_plan']:.3f}"
-            for m in ("none", "seg", "seg_unc", "seg_unc_footprint", "vector_unc")
+            f"{r[f'score_{m}_vs_plan']:.3f}" for m in ("none", "seg", "seg_footprint", "vector_unc")
         )
         lines.append(f"| {name} | {cells} |")
     return "\n".join(lines) + "\n"

@@ -5,4 +5,4 @@ variant:
   lane_regularization: true
 planner:
   scoring:
-    mode: seg_unc
+    mode: seg

@@ -50,7 +50,7 @@ def test_smoke_training_is_tracked_in_mlflow(smoke_cache_dir: Path) -> None:
     assert tags["version.torch"] == torch.__version__
     params = run.data.params
     assert params["optim.lr"] == str(cfg.optim.lr) and params["variant.name"] == "full"
-    assert params["planner.scoring.mode"] == "seg_unc"
+    assert params["planner.scoring.mode"] == "seg"
     metrics = run.data.metrics
     for name in ("navtest/EPDMS", "navhard/DAC", "navsafe/NC", "val/EPDMS", "train/loss_epoch", "val/cls"):
         assert name in metrics, name

@@ -95,8 +95,8 @@ def test_config_rejects_bad_values() -> None:
         PlannerConfig(train_max_t=2000)
     with pytest.raises(ValueError, match="mode"):
         ScoringConfig(mode="bogus")  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match="params.seg_unc: .*discard_below"):
-        ScoringConfig(params={"seg_unc": {"discard_below": 1.5}})
+    with pytest.raises(ValueError, match="params.seg: .*discard_below"):
+        ScoringConfig(params={"seg": {"discard_below": 1.5}})
 
 
 def test_tiny_planner_overfits_a_handful_of_experts(grid, trajectories_factory, inputs_factory) -> None:

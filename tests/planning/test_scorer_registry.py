@@ -106,7 +106,7 @@ def test_toy_scorer_runs_through_the_planner(toy_scorer, planner, inputs, grid) 
     assert inside.all(), "the fixture planner's candidates should end on the grid"
     ref = _pixel_values(score_map, ends, grid)
     assert sel.chosen_index.tolist() == ref.argmax(dim=1).tolist()
-    # The planner's own config still selects with its own scorer (seg_unc) when not overridden.
+    # The planner's own config still selects with its own scorer (seg) when not overridden.
     with pytest.raises(ValueError, match="needs a score_fn"):
         planner.plan(inputs, generator=torch.Generator().manual_seed(0))
 
@@ -159,9 +159,7 @@ def test_builtin_scorers_declare_their_evidence() -> None:
     declared = {name: scorer.evidence for name, scorer in SCORERS.items() if not name.startswith("toy_")}
     assert declared == {
         "none": Evidence.NOTHING,
-        "seg": Evidence.DRIVABLE_PROB,
-        "seg_unc": Evidence.S_SAFE,
+        "seg": Evidence.S_SAFE,
         "vector_unc": Evidence.VECTOR_MAP,
     }
-    assert ScoringConfig(mode="seg").scorer().discard_below == 0.5
-    assert ScoringConfig(mode="seg_unc").scorer().discard_below == 0.2
+    assert ScoringConfig(mode="seg").scorer().discard_below == 0.2

@@ -57,7 +57,7 @@ def test_candidate_through_a_non_drivable_pixel_is_discarded() -> None:
     traj = torch.stack([_straight(3.5), _straight(-3.5)])[None]
     logits = torch.tensor([[3.0, -1.0]])  # the left one is far more confident
     res = score_candidates(
-        traj, logits, ScoringConfig(mode="seg_unc"), ScoringEvidence(map_score_fn(_s_safe(p), GRID))
+        traj, logits, ScoringConfig(mode="seg"), ScoringEvidence(map_score_fn(_s_safe(p), GRID))
     )
     assert res.valid.tolist() == [[False, True]]
     assert res.chosen_index.tolist() == [1]
@@ -67,7 +67,7 @@ def test_candidate_through_a_non_drivable_pixel_is_discarded() -> None:
     clean = score_candidates(
         traj,
         logits,
-        ScoringConfig(mode="seg_unc"),
+        ScoringConfig(mode="seg"),
         ScoringEvidence(map_score_fn(_s_safe(_drivable_map()), GRID)),
     )
     assert clean.chosen_index.tolist() == [0]
@@ -85,7 +85,7 @@ def test_raising_uncertainty_along_a_path_lowers_its_score_toward_half() -> None
         rows = slice(_pixel(0.0, 0.0)[0], _pixel(32.0, 0.0)[0] + 1)
         m[0, rows, :] = p_bar
         res = score_candidates(
-            traj, logits, ScoringConfig(mode="seg_unc"), ScoringEvidence(map_score_fn(_s_safe(m), GRID))
+            traj, logits, ScoringConfig(mode="seg"), ScoringEvidence(map_score_fn(_s_safe(m), GRID))
         )
         paths.append(float(res.path_scores[0, 0]))
         scores.append(float(res.scores[0, 0]))
@@ -104,7 +104,7 @@ def test_path_sampling_catches_a_thin_strip_between_waypoints() -> None:
     fn = map_score_fn(s_map, GRID)
     waypoint_only = fn(traj[0, :, :, :2])
     assert float(waypoint_only.min()) > 0.9  # reading only the waypoints would miss it
-    res = score_candidates(traj, torch.zeros(1, 1), ScoringConfig(mode="seg_unc"), ScoringEvidence(fn))
+    res = score_candidates(traj, torch.zeros(1, 1), ScoringConfig(mode="seg"), ScoringEvidence(fn))
     assert float(res.path_scores[0, 0]) < 0.1
     assert not res.valid[0, 0] and res.all_discarded[0]
 
@@ -117,22 +117,23 @@ def test_all_discarded_uses_the_defined_fallback() -> None:
     logits = torch.tensor([[2.0, 0.0, 1.0]])
     fn = map_score_fn(_s_safe(p), GRID)
     best = score_candidates(
-        traj, logits, ScoringConfig(mode="seg_unc", fallback="best_path"), ScoringEvidence(fn)
+        traj, logits, ScoringConfig(mode="seg", fallback="best_path"), ScoringEvidence(fn)
     )
     assert best.all_discarded.tolist() == [True] and best.chosen_index.tolist() == [1]
     conf = score_candidates(
-        traj, logits, ScoringConfig(mode="seg_unc", fallback="confidence"), ScoringEvidence(fn)
+        traj, logits, ScoringConfig(mode="seg", fallback="confidence"), ScoringEvidence(fn)
     )
     assert conf.chosen_index.tolist() == [0]
 
 
-def test_seg_mode_discards_below_half_and_combines_by_product() -> None:
+def test_the_discard_threshold_is_a_scorer_field_and_scores_combine_by_product() -> None:
     p = _drivable_map(0.9)
     p[0, _pixel(8.0, 3.5)[0], _pixel(8.0, 3.5)[1]] = 0.4
     p[0, _pixel(8.0, -3.5)[0], _pixel(8.0, -3.5)[1]] = 0.6
     traj = torch.stack([_straight(3.5), _straight(-3.5)])[None]
     logits = torch.tensor([[0.5, 0.2]])
-    res = score_candidates(traj, logits, ScoringConfig(mode="seg"), ScoringEvidence(map_score_fn(p, GRID)))
+    at_half = ScoringConfig(mode="seg", params={"seg": {"discard_below": 0.5}})
+    res = score_candidates(traj, logits, at_half, ScoringEvidence(map_score_fn(p, GRID)))
     assert res.valid.tolist() == [[False, True]]
     torch.testing.assert_close(res.path_scores[0, 1], torch.tensor(0.6))
     torch.testing.assert_close(res.scores[0, 1], torch.sigmoid(torch.tensor(0.2)) * 0.6)
@@ -144,13 +145,11 @@ def test_log_weighted_combination_orders_like_the_product() -> None:
     m = torch.rand(1, GRID.height, GRID.width, generator=gen) * 0.5 + 0.5
     logits = torch.randn(1, 5, generator=gen)
     fn = map_score_fn(m, GRID)
-    prod = score_candidates(
-        traj, logits, ScoringConfig(mode="seg_unc", safety_weight=2.0), ScoringEvidence(fn)
-    )
+    prod = score_candidates(traj, logits, ScoringConfig(mode="seg", safety_weight=2.0), ScoringEvidence(fn))
     logw = score_candidates(
         traj,
         logits,
-        ScoringConfig(mode="seg_unc", safety_weight=2.0, combination="log_weighted"),
+        ScoringConfig(mode="seg", safety_weight=2.0, combination="log_weighted"),
         ScoringEvidence(fn),
     )
     assert torch.equal(prod.scores.argsort(), logw.scores.argsort())
@@ -163,8 +162,8 @@ def test_footprint_sampling_sees_obstacles_beside_the_rear_axle_path() -> None:
     p[0, :, _pixel(0.0, -1.5)[1]] = 0.0
     traj = _straight(0.0)[None, None]
     fn = map_score_fn(_s_safe(p), GRID)
-    axle_only = path_min_scores(traj, fn, ScoringConfig(mode="seg_unc"))
-    with_box = path_min_scores(traj, fn, ScoringConfig(mode="seg_unc", footprint=True))
+    axle_only = path_min_scores(traj, fn, ScoringConfig(mode="seg"))
+    with_box = path_min_scores(traj, fn, ScoringConfig(mode="seg", footprint=True))
     assert float(axle_only) > 0.9 and float(with_box) < 0.1
 
 
@@ -183,7 +182,7 @@ def test_score_fn_contract_is_enforced() -> None:
     with pytest.raises(ValueError, match=r"\(B, M\)"):
         score_candidates(traj, torch.zeros(1, 1), ScoringConfig(mode="seg"), ScoringEvidence(lambda pts: pts))
     with pytest.raises(ValueError, match="score_fn"):
-        score_candidates(traj, torch.zeros(1, 1), ScoringConfig(mode="seg_unc"))
+        score_candidates(traj, torch.zeros(1, 1), ScoringConfig(mode="seg"))
     with pytest.raises(ValueError, match="confidence_logits"):
         score_candidates(traj, torch.zeros(1, 2), ScoringConfig(mode="none"))
 

@@ -19,6 +19,7 @@ from superad.config import (
     known_profiles,
     known_variants,
     load_config,
+    uses_sigma,
 )
 from superad.config.sizes import DERIVED
 from superad_contracts import NUM_POSES, BEVGrid
@@ -30,9 +31,9 @@ EXPECTED = {
     "bev": (False, False, False, "none"),
     "bev_vector_unc": (False, True, False, "vector_unc"),
     "bev_seg": (False, False, False, "seg"),
-    "bev_seg_unc": (True, False, False, "seg_unc"),
+    "bev_seg_unc": (True, False, False, "seg"),
     "bev_seg_lane": (False, False, True, "seg"),
-    "full": (True, False, True, "seg_unc"),
+    "full": (True, False, True, "seg"),
 }
 
 
@@ -147,9 +148,19 @@ def test_bad_overrides_name_the_key(override: str, needle: str) -> None:
     assert override in str(info.value) or "=" not in override
 
 
+def test_seg_and_seg_unc_rows_differ_in_one_field_only() -> None:
+    """Table 3's confound is gone: "Seg" and "Seg Unc" share the scorer, its discard rule and threshold;
+    their resolved configs differ only in whether sigma is trained and used."""
+    seg = flat_params(load_config("cpu", variant="bev_seg"))
+    seg_unc = flat_params(load_config("cpu", variant="bev_seg_unc"))
+    differ = {k for k in seg.keys() | seg_unc.keys() if seg.get(k) != seg_unc.get(k)} - {"variant.name"}
+    assert differ == {"variant.seg_uncertainty"}
+    seg_cfg, unc_cfg = load_config("cpu", variant="bev_seg"), load_config("cpu", variant="bev_seg_unc")
+    assert seg_cfg.planner.scoring.scorer() == unc_cfg.planner.scoring.scorer()
+    assert (uses_sigma(seg_cfg), uses_sigma(unc_cfg)) == (False, True)
+
+
 def test_variant_contradicting_its_scoring_mode_is_rejected() -> None:
-    with pytest.raises(ConfigError, match="seg_unc' needs variant.seg_uncertainty"):
-        load_config("cpu", variant="full", overrides=["variant.seg_uncertainty=false"])
     with pytest.raises(ConfigError, match="vector_unc' needs variant.vector_map"):
         load_config("cpu", variant="bev_vector_unc", overrides=["variant.vector_map=false"])
 

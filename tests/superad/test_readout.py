@@ -13,13 +13,13 @@ import torch
 from torch.utils.data import DataLoader
 
 import superad.modeling.driving_model as driving_model
-from superad.config import ConfigError, load_config, uses_sigma
+from superad.config import load_config, uses_sigma
 from superad.evaluation.inference import predict_split
 from superad.lightning_module import SuperADModule
 from superad.modeling.driving_model import DrivingModel
 from superad.scene_data.batch import collate_samples
 from superad.scene_data.dataset import TrainingSample
-from superad_perception.uncertainty import uncertainty_maps
+from superad_perception.uncertainty import safe_score, uncertainty_maps
 from superad_planning import SCORERS, CandidateScores, Evidence, ScoringEvidence, register_scorer
 
 VARIANTS = ("bev", "bev_seg", "bev_seg_lane", "bev_seg_unc", "bev_vector_unc", "full")
@@ -146,10 +146,13 @@ def test_a_scorer_registered_here_drives_the_app_by_its_evidence(toy_scorers, sm
     values = out.maps.p_pos[torch.arange(4)[:, None], r, c]
     values = torch.where(inside, values, cfg.planner.scoring.outside_score)
     assert out.selection.chosen_index.tolist() == values.argmax(dim=1).tolist()
-    # The consistency check reads the evidence too: S_safe needs the sigma head.
-    with pytest.raises(ConfigError, match="toy_needs_s_safe' needs variant.seg_uncertainty"):
-        load_config("smoke", variant="bev_seg", overrides=["planner.scoring.mode=toy_needs_s_safe"])
-    load_config("smoke", variant="full", overrides=["planner.scoring.mode=toy_needs_s_safe"])
+    # S_safe evidence is the read-out's S_safe with or without sigma: with the deterministic variant
+    # it is S_safe of softmax(mu), the same map the planner reads.
+    cfg = load_config("smoke", variant="bev_seg", overrides=["planner.scoring.mode=toy_needs_s_safe"])
+    model = DrivingModel(cfg, _anchors(smoke_samples, cfg.planner.num_anchors)).eval()
+    out = model.plan(collate_samples(smoke_samples), torch.Generator().manual_seed(0))
+    torch.testing.assert_close(out.maps.s_safe, safe_score(out.maps.p_pos))
+    torch.testing.assert_close(out.maps.p_bar, torch.softmax(out.perception.seg_mu, 1))
 
 
 def test_the_app_calls_the_readout_in_one_place(repo_root) -> None:

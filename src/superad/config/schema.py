@@ -341,10 +341,6 @@ def check_variant_scoring(cfg: SuperADConfig) -> None:
     """Raise ValueError when the planner's scorer needs evidence from a head the variant does not train."""
     # The scorer declares its evidence; the variant must train the head that evidence comes from.
     mode, evidence = cfg.planner.scoring.mode, cfg.planner.scoring.scorer().evidence
-    if evidence is Evidence.S_SAFE and not uses_sigma(cfg):
-        raise ValueError(
-            f"planner.scoring.mode {mode!r} needs variant.seg_uncertainty: true (its scorer reads S_safe)"
-        )
     if evidence is Evidence.VECTOR_MAP and not cfg.variant.vector_map:
         raise ValueError(
             f"planner.scoring.mode {mode!r} needs variant.vector_map: true (its scorer reads the vector map)"

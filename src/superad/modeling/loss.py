@@ -8,7 +8,7 @@ are the config's lambda names (``perc``, ``focal``, ``dice``, ``det``, ``vector`
 same thing as ``loss.<term>``.
 
 Planning terms are summed over the decoder layers (deep supervision, as DiffusionDrive). With a scorer
-that reads a map (``seg``, ``seg_unc``) the classification and ranking terms use the combined score
+that reads a map (``seg``) the classification and ranking terms use the combined score
 sigmoid(c) * s, where s is each candidate's minimum map score along its path, read from the predicted map
 without gradient: the planner learns to rank candidates the way inference selects them.
 """

@@ -22,13 +22,13 @@ class ScoringConfig:
     fields are shared by every scorer: how paths are sampled and how confidence and path score combine.
     """
 
-    mode: str = "seg_unc"
-    """The registered scorer: `none` (argmax confidence), `seg` (deterministic drivable probability),
-    `seg_unc` (S_safe), `vector_unc` (UncAD-style test against predicted road boundaries), or any scorer
-    registered with `register_scorer`."""
+    mode: str = "seg"
+    """The registered scorer: `none` (argmax confidence), `seg` (S_safe of the segmentation read-out,
+    with sigma when the model uses it), `vector_unc` (UncAD-style test against predicted road
+    boundaries), or any scorer registered with `register_scorer`."""
     params: dict[str, dict[str, Any]] = field(default_factory=dict)
     """Per scorer name, values for that scorer's fields over its registered defaults, e.g.
-    `{seg_unc: {discard_below: 0.3}}` or `{vector_unc: {nll_threshold: 2.0}}`."""
+    `{seg: {discard_below: 0.3}}` or `{vector_unc: {nll_threshold: 2.0}}`."""
     path_step_m: float = 0.25
     """Maximum spacing (metres) of the samples taken along each candidate's path, origin included; a quarter
     of the 1 m cpu pixel so that a one-pixel strip is always hit."""

@@ -4,10 +4,11 @@ One scorer per file, registered by name in `SCORERS`; `ScoringConfig.mode` picks
 `ScoringConfig.params` overrides its fields. Built in:
 
 - `none` (confidence.py): the candidate with the highest confidence.
-- `seg` (seg.py) / `seg_unc` (seg_unc.py): the drivable probability / S_safe map read along each path
-  (and optionally the ego footprint); the path score is the minimum; candidates below the scorer's
-  `discard_below` are discarded, the rest ranked by the combined score (`ScoringConfig.combination`),
-  `ScoringConfig.fallback` choosing when all are discarded (flagged in `all_discarded`).
+- `seg` (seg.py): the S_safe map of the segmentation read-out (with sigma exactly when the model trains
+  it, so "Seg" and "Seg Unc" are one scorer) read along each path (and optionally the ego footprint);
+  the path score is the minimum; candidates below the scorer's `discard_below` are discarded, the rest
+  ranked by the combined score (`ScoringConfig.combination`), `ScoringConfig.fallback` choosing when all
+  are discarded (flagged in `all_discarded`).
 - `vector_unc` (vector_unc.py): UncAD's test against predicted road boundaries; the candidates with the
   fewest violations keep their confidence, the others are discarded.
 
@@ -28,8 +29,7 @@ from superad_planning.scoring.selection import CandidateScores, combine
 
 # The built-in scorers register themselves on import.
 from superad_planning.scoring.confidence import ConfidenceScorer  # noqa: E402  isort: skip
-from superad_planning.scoring.seg import DrivableScorer  # noqa: E402  isort: skip
-from superad_planning.scoring.seg_unc import SafeScorer  # noqa: E402  isort: skip
+from superad_planning.scoring.seg import SegmentationScorer  # noqa: E402  isort: skip
 from superad_planning.scoring.vector_unc import VectorUncScorer, vector_violations  # noqa: E402  isort: skip
 
 __all__ = [
@@ -37,9 +37,8 @@ __all__ = [
     "CandidateScorer",
     "CandidateScores",
     "ConfidenceScorer",
-    "DrivableScorer",
     "Evidence",
-    "SafeScorer",
+    "SegmentationScorer",
     "ScoreFn",
     "ScoringEvidence",
     "VectorMap",

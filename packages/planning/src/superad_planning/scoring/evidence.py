@@ -27,7 +27,8 @@ class Evidence(enum.Enum):
     p-bar, read through `ScoringEvidence.score_fn`."""
     S_SAFE = "s_safe"
     """The uncertainty-aware drivable score S_safe (Eq. 4) of the read-out, read through
-    `ScoringEvidence.score_fn`; meaningful only when the model predicts sigma."""
+    `ScoringEvidence.score_fn`; from the MC p-bar when the model's sigma is used, else from softmax(mu)
+    (then a strictly increasing function of p_pos)."""
     VECTOR_MAP = "vector_map"
     """The vector-map head's output with Laplace scales, as `ScoringEvidence.vector_map`."""
 
