@@ -102,8 +102,8 @@ def bench_profile(profile: Profile, reps: int) -> dict[str, float]:
         )
         cases = {
             "none": (ScoringConfig(mode="none"), None, None),
-            "seg": (ScoringConfig(mode="seg"), s_map, None),
-            "seg_footprint": (ScoringConfig(mode="seg", footprint=True), s_map, None),
+            "seg": (ScoringConfig(mode="seg", footprint="axle"), s_map, None),
+            "seg_footprint": (ScoringConfig(mode="seg", footprint="outline"), s_map, None),
             "vector_unc": (ScoringConfig(mode="vector_unc"), None, vmap),
         }
         for name, (scfg, smap, vm) in cases.items():

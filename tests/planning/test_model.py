@@ -175,8 +175,10 @@ def test_plan_with_a_score_map_never_picks_a_discarded_candidate(planner, inputs
     planner.eval()
     cols_y = grid.y_min + (torch.arange(grid.width) + 0.5) * grid.resolution
     s_safe = torch.where(cols_y > 2.0, 0.02, 0.95).expand(2, grid.height, grid.width).clone()
-    evidence = ScoringEvidence.from_map(s_safe, grid, planner.config.scoring)
-    out, sel = planner.plan(inputs, evidence, generator=torch.Generator().manual_seed(0))
+    # The rear axle's path alone, so the reference is the waypoints' lateral offsets.
+    scoring = replace(planner.config.scoring, footprint="axle")
+    evidence = ScoringEvidence.from_map(s_safe, grid, scoring)
+    out, sel = planner.plan(inputs, evidence, scoring=scoring, generator=torch.Generator().manual_seed(0))
     assert sel.path_scores is not None and sel.valid.shape == (2, planner.config.num_anchors)
     left = out.trajectories[..., 1].amax(-1)  # (B, K) largest lateral offset of each candidate
     assert torch.equal(sel.valid, left < 2.0)

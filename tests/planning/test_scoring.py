@@ -53,11 +53,14 @@ def test_none_mode_reproduces_argmax_confidence() -> None:
 def test_candidate_through_a_non_drivable_pixel_is_discarded() -> None:
     p = _drivable_map()
     r, c = _pixel(10.0, 3.5)
-    p[0, r, c] = 0.001  # one confidently non-drivable pixel on the left candidate's path
+    p[0, r, c] = 0.001  # one confidently non-drivable pixel on the left candidate's axle path
     traj = torch.stack([_straight(3.5), _straight(-3.5)])[None]
     logits = torch.tensor([[3.0, -1.0]])  # the left one is far more confident
     res = score_candidates(
-        traj, logits, ScoringConfig(mode="seg"), ScoringEvidence(map_score_fn(_s_safe(p), GRID))
+        traj,
+        logits,
+        ScoringConfig(mode="seg", footprint="axle"),
+        ScoringEvidence(map_score_fn(_s_safe(p), GRID)),
     )
     assert res.valid.tolist() == [[False, True]]
     assert res.chosen_index.tolist() == [1]
@@ -67,7 +70,7 @@ def test_candidate_through_a_non_drivable_pixel_is_discarded() -> None:
     clean = score_candidates(
         traj,
         logits,
-        ScoringConfig(mode="seg"),
+        ScoringConfig(mode="seg", footprint="axle"),
         ScoringEvidence(map_score_fn(_s_safe(_drivable_map()), GRID)),
     )
     assert clean.chosen_index.tolist() == [0]
@@ -117,11 +120,11 @@ def test_all_discarded_uses_the_defined_fallback() -> None:
     logits = torch.tensor([[2.0, 0.0, 1.0]])
     fn = map_score_fn(_s_safe(p), GRID)
     best = score_candidates(
-        traj, logits, ScoringConfig(mode="seg", fallback="best_path"), ScoringEvidence(fn)
+        traj, logits, ScoringConfig(mode="seg", footprint="axle", fallback="best_path"), ScoringEvidence(fn)
     )
     assert best.all_discarded.tolist() == [True] and best.chosen_index.tolist() == [1]
     conf = score_candidates(
-        traj, logits, ScoringConfig(mode="seg", fallback="confidence"), ScoringEvidence(fn)
+        traj, logits, ScoringConfig(mode="seg", footprint="axle", fallback="confidence"), ScoringEvidence(fn)
     )
     assert conf.chosen_index.tolist() == [0]
 
@@ -132,7 +135,7 @@ def test_the_discard_threshold_is_a_scorer_field_and_scores_combine_by_product()
     p[0, _pixel(8.0, -3.5)[0], _pixel(8.0, -3.5)[1]] = 0.6
     traj = torch.stack([_straight(3.5), _straight(-3.5)])[None]
     logits = torch.tensor([[0.5, 0.2]])
-    at_half = ScoringConfig(mode="seg", params={"seg": {"discard_below": 0.5}})
+    at_half = ScoringConfig(mode="seg", footprint="axle", params={"seg": {"discard_below": 0.5}})
     res = score_candidates(traj, logits, at_half, ScoringEvidence(map_score_fn(p, GRID)))
     assert res.valid.tolist() == [[False, True]]
     torch.testing.assert_close(res.path_scores[0, 1], torch.tensor(0.6))
@@ -145,11 +148,13 @@ def test_log_weighted_combination_orders_like_the_product() -> None:
     m = torch.rand(1, GRID.height, GRID.width, generator=gen) * 0.5 + 0.5
     logits = torch.randn(1, 5, generator=gen)
     fn = map_score_fn(m, GRID)
-    prod = score_candidates(traj, logits, ScoringConfig(mode="seg", safety_weight=2.0), ScoringEvidence(fn))
+    prod = score_candidates(
+        traj, logits, ScoringConfig(mode="seg", footprint="axle", safety_weight=2.0), ScoringEvidence(fn)
+    )
     logw = score_candidates(
         traj,
         logits,
-        ScoringConfig(mode="seg", safety_weight=2.0, combination="log_weighted"),
+        ScoringConfig(mode="seg", footprint="axle", safety_weight=2.0, combination="log_weighted"),
         ScoringEvidence(fn),
     )
     assert torch.equal(prod.scores.argsort(), logw.scores.argsort())
@@ -162,9 +167,37 @@ def test_footprint_sampling_sees_obstacles_beside_the_rear_axle_path() -> None:
     p[0, :, _pixel(0.0, -1.5)[1]] = 0.0
     traj = _straight(0.0)[None, None]
     fn = map_score_fn(_s_safe(p), GRID)
-    axle_only = path_min_scores(traj, fn, ScoringConfig(mode="seg"))
-    with_box = path_min_scores(traj, fn, ScoringConfig(mode="seg", footprint=True))
-    assert float(axle_only) > 0.9 and float(with_box) < 0.1
+    axle_only = path_min_scores(traj, fn, ScoringConfig(mode="seg", footprint="axle"))
+    corners = path_min_scores(traj, fn, ScoringConfig(mode="seg"))
+    outline = path_min_scores(traj, fn, ScoringConfig(mode="seg", footprint="outline"))
+    assert float(axle_only) > 0.9 and float(corners) < 0.1 and float(outline) < 0.1
+
+
+def test_the_default_footprint_is_the_four_corners_dac_judges() -> None:
+    """A single bad pixel under one corner of the box at the end pose (and nowhere near the rear axle's
+    path) discards the path: the score is the min over the swept corners."""
+    cfg = ScoringConfig(mode="seg")
+    traj = _straight(0.0)[None, None]
+    end_x = float(traj[0, 0, -1, 0])
+    front_left = (end_x + cfg.rear_axle_to_center + cfg.footprint_length / 2, cfg.footprint_width / 2)
+    p = _drivable_map(1.0)
+    r, c = _pixel(*front_left)
+    p[0, r, c] = 0.0
+    fn = map_score_fn(_s_safe(p), GRID)
+    assert float(path_min_scores(traj, fn, cfg)) < 0.1
+    assert float(path_min_scores(traj, fn, ScoringConfig(mode="seg", footprint="axle"))) > 0.9
+
+
+def test_off_grid_samples_do_not_cap_a_long_path_by_default() -> None:
+    """The default off-grid rule: samples past the grid never lower the min, so a drivable path that runs
+    off the grid keeps its on-grid score; outside_score = 0.5 (the old rule) caps it at 0.5."""
+    p = _drivable_map(1.0)
+    traj = _straight(0.0, speed=20.0)[None, None]  # ends at x = 80 m, past the grid's far edge
+    assert float(traj[0, 0, -1, 0]) > GRID.x_max
+    fn = map_score_fn(_s_safe(p), GRID, outside_score=ScoringConfig().outside_score)
+    assert float(path_min_scores(traj, fn, ScoringConfig(mode="seg"))) == pytest.approx(1.0, abs=1e-4)
+    capped = map_score_fn(_s_safe(p), GRID, outside_score=0.5)
+    assert float(path_min_scores(traj, capped, ScoringConfig(mode="seg"))) == pytest.approx(0.5, abs=1e-4)
 
 
 def test_off_grid_samples_are_unknown_not_non_drivable() -> None:

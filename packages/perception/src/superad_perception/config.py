@@ -4,7 +4,10 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from superad_contracts import DRIVABLE_CLASSES, NUM_BEV_CLASSES, BEVGrid
+from superad_contracts import BEV_CLASSES, DRIVABLE_CLASSES, NUM_BEV_CLASSES, BEVGrid
+
+#: The BEV classes of agents that move (contracts.md): vehicle and pedestrian.
+DYNAMIC_CLASSES: tuple[int, ...] = (BEV_CLASSES.index("vehicle"), BEV_CLASSES.index("pedestrian"))
 
 
 @dataclass(frozen=True)
@@ -15,8 +18,13 @@ class PerceptionConfig:
     """BEV output grid (seg maps and bev_features live on it); contracts.md defaults."""
     num_classes: int = NUM_BEV_CLASSES
     """K: BEV semantic classes (contracts.md); seg_mu / seg_sigma have K channels."""
-    drivable_classes: tuple[int, ...] = DRIVABLE_CLASSES
-    """Class indices summed into p_pos (default road and centerline)."""
+    drivable_classes: tuple[int, ...] = DRIVABLE_CLASSES + DYNAMIC_CLASSES
+    """Class indices summed into p_pos; the others (background, walkway, static objects) are what the
+    read-out and the planner's S_safe call non-drivable. Default: road and centerline plus the dynamic
+    agents (vehicle, pedestrian), whose t = 0 cells stand on ground a plan may reach once they have
+    moved: counting them non-drivable discarded or penalised ~20 % of navtest expert plans on
+    ground-truth maps (benchmarks/gt_map_discards.py); collisions are NC's, not the map's, business.
+    `[1, 3]` is the static-only ablation."""
     backbone_depth: int = 18
     """ResNet depth of the image trunk: 18 or 34 (BasicBlock layouts [2,2,2,2] / [3,4,6,3])."""
     width_multiplier: float = 0.25

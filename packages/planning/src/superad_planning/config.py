@@ -11,6 +11,7 @@ if TYPE_CHECKING:
 Combination = Literal["product", "log_weighted"]
 Fallback = Literal["best_path", "confidence"]
 MapSampling = Literal["nearest", "bilinear"]
+Footprint = Literal["axle", "corners", "outline"]
 
 
 @dataclass(frozen=True)
@@ -34,8 +35,10 @@ class ScoringConfig:
     of the 1 m cpu pixel so that a one-pixel strip is always hit."""
     max_samples_per_segment: int = 64
     """Upper bound on samples per waypoint segment, so a wild candidate cannot blow up memory."""
-    footprint: bool = False
-    """Also sample the ego rectangle's outline (corners and edge midpoints) at every path sample."""
+    footprint: Footprint = "corners"
+    """Which points of the ego box are read at every path sample: `corners` (the 4 corners, what NAVSIM's
+    drivable-area compliance judges; the path score is the min over the swept corners), `outline`
+    (rear axle, corners and edge midpoints) or `axle` (the rear axle alone)."""
     footprint_length: float = 5.176
     """Ego length (metres), nuPlan Pacifica."""
     footprint_width: float = 2.297
@@ -51,8 +54,11 @@ class ScoringConfig:
     fallback: Fallback = "best_path"
     """When every candidate is discarded: `best_path` picks the highest path score (least unsafe),
     `confidence` picks the highest confidence."""
-    outside_score: float = 0.5
-    """Score of path samples outside the BEV grid in `map_score_fn` (unknown, not non-drivable)."""
+    outside_score: float = 1.0
+    """Score of path samples outside the BEV grid in `map_score_fn`. 1 (default): off-grid samples never
+    lower the path's minimum, so a path is judged on the part the grid sees (every path starts at the
+    ego origin, on the grid) and long paths are not capped; 0.5 reads off-grid as unknown (S_safe at
+    H = 1), which caps every path that leaves the grid at 0.5."""
     map_sampling: MapSampling = "nearest"
     """How `map_score_fn` reads the score map: `nearest` = the pixel containing the sample (a path
     entering a bad pixel sees its full value), `bilinear` = blend of the four nearest pixel centres."""
@@ -65,6 +71,10 @@ class ScoringConfig:
         if self.fallback not in ("best_path", "confidence"):
             raise ValueError(
                 f"ScoringConfig.fallback must be 'best_path' or 'confidence', got {self.fallback!r}"
+            )
+        if self.footprint not in ("axle", "corners", "outline"):
+            raise ValueError(
+                f"ScoringConfig.footprint must be 'axle', 'corners' or 'outline', got {self.footprint!r}"
             )
         if self.map_sampling not in ("nearest", "bilinear"):
             raise ValueError(

@@ -44,14 +44,27 @@ def densify_paths(
     return xy, h
 
 
-def footprint_offsets(length: float, width: float, rear_axle_to_center: float) -> torch.Tensor:
-    """(9, 2) body-frame points: the rear axle itself plus the box's 4 corners and 4 edge midpoints."""
+def footprint_offsets(
+    length: float, width: float, rear_axle_to_center: float, kind: str = "outline"
+) -> torch.Tensor:
+    """(F, 2) body-frame points of the ego box read at every path pose.
+
+    kind "axle": the rear axle (F = 1); "corners": the box's 4 corners, what NAVSIM's drivable-area
+    compliance judges (F = 4); "outline": the rear axle, the 4 corners and the 4 edge midpoints (F = 9).
+    """
     front = rear_axle_to_center + length / 2
     rear = rear_axle_to_center - length / 2
     mid = rear_axle_to_center
     half = width / 2
-    pts = [(0.0, 0.0)]
-    pts += [(x, y) for x in (rear, mid, front) for y in (-half, 0.0, half) if not (x == mid and y == 0.0)]
+    if kind == "axle":
+        pts = [(0.0, 0.0)]
+    elif kind == "corners":
+        pts = [(x, y) for x in (rear, front) for y in (-half, half)]
+    elif kind == "outline":
+        pts = [(0.0, 0.0)]
+        pts += [(x, y) for x in (rear, mid, front) for y in (-half, 0.0, half) if not (x == mid and y == 0.0)]
+    else:
+        raise ValueError(f"footprint_offsets: kind must be 'axle', 'corners' or 'outline', got {kind!r}")
     return torch.tensor(pts, dtype=torch.float32)
 
 

@@ -42,11 +42,12 @@ def map_score_fn(
 
 
 def path_min_scores(trajectories: torch.Tensor, score_fn: ScoreFn, config: ScoringConfig) -> torch.Tensor:
-    """(B, K) minimum of score_fn over dense samples of each candidate path (and footprint if enabled)."""
+    """(B, K) minimum of score_fn over the `config.footprint` points of the ego box placed at dense samples
+    of each candidate path (a swept footprint)."""
     points, headings = densify_paths(trajectories, config.path_step_m, config.max_samples_per_segment)
-    if config.footprint:
+    if config.footprint != "axle":
         offsets = footprint_offsets(
-            config.footprint_length, config.footprint_width, config.rear_axle_to_center
+            config.footprint_length, config.footprint_width, config.rear_axle_to_center, config.footprint
         )
         points = footprint_points(points, headings, offsets)
     b, k, m, _ = points.shape
