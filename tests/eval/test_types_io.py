@@ -50,6 +50,13 @@ def _assert_same(x: ScoringScene, y: ScoringScene) -> None:
                 if p.centerline is not None:
                     np.testing.assert_array_equal(p.centerline, q.centerline)
                 assert p.speed_limit == q.speed_limit or (np.isnan(p.speed_limit) and np.isnan(q.speed_limit))
+        elif name == "lane_graph":
+            assert (va is None) == (vb is None)
+            if va is not None:
+                for f in ("lane_ids", "roadblock_ids", "successors", "predecessors"):
+                    assert getattr(va, f) == getattr(vb, f), f
+                np.testing.assert_array_equal(va.is_connector, vb.is_connector)
+                np.testing.assert_array_equal(va.speed_limits, vb.speed_limits)
         elif name == "human_trajectory":
             assert (va is None) == (vb is None)
             if va is not None:

@@ -72,3 +72,22 @@ def test_plan_off_the_road_scores_dac_zero(scoring: dict) -> None:
     poses = np.array([[1.5 * k, -1.5 * k, -np.pi / 4] for k in range(1, 9)])
     result = score_scenes(scoring, {t: Trajectory(poses) for t in scoring}, protocol="epdms")
     assert result.aggregate["dac"] == 0.0 and result.aggregate["score"] == 0.0
+
+
+def test_lane_graph_follows_the_nuplan_map(scoring: dict) -> None:
+    """Fixture map: lanes 11, 12 (roadblock 10) -> connectors 21, 22 (roadblock connector 20) -> lanes
+    31, 32 (roadblock 30, beyond the 100 m map radius here, so the edges into them are dropped); lane 41
+    (roadblock 40) drives the other way, unconnected."""
+    from superad_navsim.fixture import FIXTURE_SPEED_LIMIT
+
+    scene = next(iter(scoring.values()))
+    g = scene.lane_graph
+    assert g is not None
+    assert g.successors[g.index("lane:11")] == ("lane_connector:21",)
+    assert g.predecessors[g.index("lane_connector:22")] == ("lane:12",)
+    assert "lane:31" not in g.lane_ids and g.successors[g.index("lane_connector:21")] == ()
+    assert g.roadblock_ids[g.index("lane_connector:22")] == "roadblock_connector:20"
+    assert g.roadblock_ids[g.index("lane:12")] == "roadblock:10"
+    assert g.is_connector[g.index("lane_connector:21")] and not g.is_connector[g.index("lane:41")]
+    assert g.successors[g.index("lane:41")] == () and g.predecessors[g.index("lane:41")] == ()
+    np.testing.assert_allclose(g.speed_limits, FIXTURE_SPEED_LIMIT)

@@ -22,7 +22,7 @@ from superad_eval.io import (
 from superad_eval.metric_set import DEFAULT_METRICS, Metric, MetricSet, ProposalContext, Role, Stage
 from superad_eval.results import ResultsTable
 from superad_eval.scene_evaluator import SceneEvaluator, SceneScore
-from superad_eval.types import MapLayer, MapPolygon, PDMReference, ScoringScene, Trajectory
+from superad_eval.types import LaneGraph, MapLayer, MapPolygon, PDMReference, ScoringScene, Trajectory
 
 __version__ = "0.1.0"
 
@@ -54,6 +54,7 @@ __all__ = [
     "score_scenes",
     "stage_two_weights",
     "MapLayer",
+    "LaneGraph",
     "MapPolygon",
     "ScoringScene",
     "Trajectory",

@@ -4,14 +4,17 @@ Both are numpy `.npz` archives read with `allow_pickle=False`, holding a JSON he
 `__meta__` (a uint8 array of UTF-8 bytes) with `format` and `version`. Any unreadable, truncated,
 wrong-format or wrong-version file raises `ValueError` naming the file.
 
-Scoring-scene file (`format = "superad-eval/scoring-scenes"`, version 1): the header lists, per scene,
+Scoring-scene file (`format = "superad-eval/scoring-scenes"`, version 2; version 1 files, which predate
+the lane graph, still load with `lane_graph = None`): the header lists, per scene,
 its scalar and string fields (token, log_name, timestamp_s, stage, parent_token, previous_token,
 scenario_type, route ids, object ids / types, traffic-light ids, map ids / layers / parent ids); the
 arrays of scene i are stored under `"<i>/<field>"` (ego_state, past_ego_states, past_times_s,
 human_trajectory and pdm_reference (poses; absent when None, its mode and settings key then in the
 header as pdm_reference_mode / pdm_reference_key), centerline, object_boxes, object_velocities,
 object_present, traffic_light_red, map_exterior + map_exterior_offsets (concatenated rings, M + 1 offsets),
-map_centerline + map_centerline_offsets (empty span = no centerline), map_speed_limit).
+map_centerline + map_centerline_offsets (empty span = no centerline), map_speed_limit). Version 2 adds
+the lane graph: its ids, roadblock ids, connector flags, successors and predecessors in the header
+(`lane_graph`, null when None) and its speed limits under `"<i>/lane_graph_speed_limit"`.
 
 Predictions file (`format = "superad-eval/predictions"`, version 1): `tokens` (N,) unicode scene
 tokens and `poses` float64 (N, 8, 3) ego-frame `(x, y, heading)` at t = 0.5 .. 4.0 s.
@@ -27,10 +30,12 @@ from pathlib import Path
 import numpy as np
 
 from superad_eval.atomic import atomic_write
-from superad_eval.types import MapPolygon, PDMReference, ScoringScene, Trajectory
+from superad_eval.types import LaneGraph, MapPolygon, PDMReference, ScoringScene, Trajectory
 
 SCENES_FORMAT = "superad-eval/scoring-scenes"
-SCENES_VERSION = 1
+SCENES_VERSION = 2
+#: Scoring-scene versions this reader accepts (1: no lane graph).
+SCENES_READABLE_VERSIONS = (1, 2)
 PREDICTIONS_FORMAT = "superad-eval/predictions"
 PREDICTIONS_VERSION = 1
 _META_KEY = "__meta__"
@@ -48,7 +53,7 @@ def _write_npz(path: Path, arrays: dict[str, np.ndarray]) -> None:
         np.savez(fh, **arrays)
 
 
-def _read_npz(path: Path, fmt: str, version: int) -> tuple[dict, dict[str, np.ndarray]]:
+def _read_npz(path: Path, fmt: str, versions: tuple[int, ...]) -> tuple[dict, dict[str, np.ndarray]]:
     """The header and all arrays of a file, or a ValueError naming the file and what is wrong."""
     path = Path(path)
     if not path.is_file():
@@ -67,8 +72,9 @@ def _read_npz(path: Path, fmt: str, version: int) -> tuple[dict, dict[str, np.nd
     if not isinstance(meta, dict) or meta.get("format") != fmt:
         got = meta.get("format") if isinstance(meta, dict) else None
         raise ValueError(f"{path}: format is {got!r}, expected {fmt!r}")
-    if meta.get("version") != version:
-        raise ValueError(f"{path}: {fmt} version {meta.get('version')!r} unsupported (expected {version})")
+    if meta.get("version") not in versions:
+        want = " or ".join(str(v) for v in versions)
+        raise ValueError(f"{path}: {fmt} version {meta.get('version')!r} unsupported (expected {want})")
     return meta, arrays
 
 
@@ -79,6 +85,19 @@ def _concat(parts: list[np.ndarray | None]) -> tuple[np.ndarray, np.ndarray]:
     flat = [p for p in parts if p is not None and len(p)]
     data = np.concatenate(flat, axis=0) if flat else np.zeros((0, 2))
     return data.astype(np.float64), offsets
+
+
+def _lane_graph_header(graph: LaneGraph | None) -> dict | None:
+    """The JSON part of a lane graph (its speed limits go in an array: JSON has no NaN)."""
+    if graph is None:
+        return None
+    return {
+        "lane_ids": list(graph.lane_ids),
+        "roadblock_ids": list(graph.roadblock_ids),
+        "is_connector": graph.is_connector.tolist(),
+        "successors": [list(r) for r in graph.successors],
+        "predecessors": [list(r) for r in graph.predecessors],
+    }
 
 
 def save_scoring_scenes(
@@ -114,6 +133,7 @@ def save_scoring_scenes(
                 "map_parent_ids": [p.parent_id for p in s.map_polygons],
                 "pdm_reference_mode": None if s.pdm_reference is None else s.pdm_reference.mode,
                 "pdm_reference_key": None if s.pdm_reference is None else s.pdm_reference.settings_key,
+                "lane_graph": _lane_graph_header(s.lane_graph),
             }
         )
         pre = f"{i}/"
@@ -134,6 +154,8 @@ def save_scoring_scenes(
         arrays[pre + "map_exterior"], arrays[pre + "map_exterior_offsets"] = ext, ext_off
         arrays[pre + "map_centerline"], arrays[pre + "map_centerline_offsets"] = cl, cl_off
         arrays[pre + "map_speed_limit"] = np.array([p.speed_limit for p in s.map_polygons], dtype=np.float64)
+        if s.lane_graph is not None:
+            arrays[pre + "lane_graph_speed_limit"] = s.lane_graph.speed_limits
     meta = {"format": SCENES_FORMAT, "version": SCENES_VERSION, "scenes": headers}
     arrays[_META_KEY] = _encode_meta(meta)
     _write_npz(Path(path), arrays)
@@ -178,6 +200,20 @@ def _scene_from_file(path: Path, i: int, h: dict, arrays: dict[str, np.ndarray])
         except (TypeError, ValueError) as exc:
             raise ValueError(f"{path}: scene {h['token']!r}: {exc}") from exc
     tl_route = h["tl_route_lane_ids"]
+    graph = None
+    if h.get("lane_graph") is not None:
+        g = h["lane_graph"]
+        try:
+            graph = LaneGraph(
+                lane_ids=tuple(g["lane_ids"]),
+                roadblock_ids=tuple(g["roadblock_ids"]),
+                is_connector=np.asarray(g["is_connector"], dtype=bool).reshape(-1),
+                successors=tuple(tuple(r) for r in g["successors"]),
+                predecessors=tuple(tuple(r) for r in g["predecessors"]),
+                speed_limits=arr("lane_graph_speed_limit"),
+            )
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{path}: scene {h['token']!r}: {exc}") from exc
     return ScoringScene(
         token=h["token"],
         log_name=h["log_name"],
@@ -202,13 +238,14 @@ def _scene_from_file(path: Path, i: int, h: dict, arrays: dict[str, np.ndarray])
         parent_token=h["parent_token"],
         scenario_type=h["scenario_type"],
         pdm_reference=ref,
+        lane_graph=graph,
     )
 
 
 def load_scoring_scenes(path: str | Path) -> dict[str, ScoringScene]:
     """All scenes of one scoring-scene file, keyed by token (ValueError naming the file if bad)."""
     path = Path(path)
-    meta, arrays = _read_npz(path, SCENES_FORMAT, SCENES_VERSION)
+    meta, arrays = _read_npz(path, SCENES_FORMAT, SCENES_READABLE_VERSIONS)
     out: dict[str, ScoringScene] = {}
     headers = meta.get("scenes")
     if not isinstance(headers, list):
@@ -279,7 +316,7 @@ def save_predictions(path: str | Path, predictions: Mapping[str, Trajectory | np
 def load_predictions(path: str | Path) -> dict[str, Trajectory]:
     """Token -> validated Trajectory from a predictions file (ValueError naming the file and token)."""
     path = Path(path)
-    _, arrays = _read_npz(path, PREDICTIONS_FORMAT, PREDICTIONS_VERSION)
+    _, arrays = _read_npz(path, PREDICTIONS_FORMAT, (PREDICTIONS_VERSION,))
     if "tokens" not in arrays or "poses" not in arrays:
         raise ValueError(f"{path}: predictions file needs arrays 'tokens' and 'poses'")
     tokens, poses = arrays["tokens"], arrays["poses"]

@@ -54,8 +54,11 @@ DRIVABLE_LAYERS = frozenset({MapLayer.ROADBLOCK, MapLayer.INTERSECTION, MapLayer
 LANE_LAYERS = frozenset({MapLayer.LANE, MapLayer.LANE_CONNECTOR})
 
 
-def _as_float_array(value: object, name: str, shape: tuple[int | None, ...], owner: str) -> np.ndarray:
-    """`value` as a finite float64 array whose shape matches `shape` (None = any length)."""
+def _as_float_array(
+    value: object, name: str, shape: tuple[int | None, ...], owner: str, allow_nan: bool = False
+) -> np.ndarray:
+    """`value` as a finite float64 array whose shape matches `shape` (None = any length); with
+    `allow_nan`, NaN (and only NaN) stands for "unknown"."""
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -63,8 +66,9 @@ def _as_float_array(value: object, name: str, shape: tuple[int | None, ...], own
     if arr.ndim != len(shape) or any(s is not None and a != s for a, s in zip(arr.shape, shape)):
         want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
         raise ValueError(f"{owner}: field {name!r} must have shape {want}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        bad = np.argwhere(~np.isfinite(arr))[0].tolist()
+    bad_mask = np.isinf(arr) if allow_nan else ~np.isfinite(arr)
+    if np.any(bad_mask):
+        bad = np.argwhere(bad_mask)[0].tolist()
         raise ValueError(f"{owner}: field {name!r} has a non-finite value at index {bad}")
     arr = arr.copy()
     arr.setflags(write=False)
@@ -148,6 +152,118 @@ class MapPolygon:
         if not (np.isnan(limit) or limit > 0):
             raise ValueError(f"{owner}: field 'speed_limit' must be positive or NaN, got {limit}")
         object.__setattr__(self, "speed_limit", limit)
+
+
+@dataclass(frozen=True, eq=False)
+class LaneGraph:
+    """Lane topology near the ego: which lane / lane connector drives into which, their roadblocks
+    (lanes) or roadblock connectors (lane connectors), and speed limits (what reactive traffic follows).
+
+    `L` lanes and lane connectors, each a `MapPolygon` of a `LANE_LAYERS` layer in the same scene. Edges
+    to lanes outside the scene are dropped when the graph is built, so every successor / predecessor is
+    one of `lane_ids`, and the two directions agree (b in successors of a <=> a in predecessors of b).
+    """
+
+    lane_ids: tuple[str, ...]
+    """(L,) unique map ids of the lanes and lane connectors (the `MapPolygon.id`s)."""
+    roadblock_ids: tuple[str, ...]
+    """(L,) the roadblock holding each lane, or the roadblock connector holding each lane connector."""
+    is_connector: np.ndarray
+    """bool (L,): True for a lane connector (its `roadblock_ids` entry is a roadblock connector)."""
+    successors: tuple[tuple[str, ...], ...]
+    """(L,) per lane, the ids of the lanes / connectors whose start joins its end (driving order)."""
+    predecessors: tuple[tuple[str, ...], ...]
+    """(L,) per lane, the ids of the lanes / connectors whose end joins its start."""
+    speed_limits: np.ndarray
+    """float64 (L,): speed limit in m/s per lane, NaN where the map has none."""
+
+    def __post_init__(self) -> None:
+        owner = "LaneGraph"
+        ids = _as_str_tuple(self.lane_ids, "lane_ids", owner)
+        if len(set(ids)) != len(ids):
+            dup = sorted({i for i in ids if ids.count(i) > 1})
+            raise ValueError(f"{owner}: field 'lane_ids' has duplicate ids {dup[:5]}")
+        n = len(ids)
+        blocks = _as_str_tuple(self.roadblock_ids, "roadblock_ids", owner)
+        if len(blocks) != n:
+            raise ValueError(f"{owner}: field 'roadblock_ids' has {len(blocks)} entries, not {n}")
+        if any(not b for b in blocks):
+            raise ValueError(f"{owner}: field 'roadblock_ids' has an empty id")
+        conn = np.asarray(self.is_connector)
+        if conn.dtype != np.bool_ or conn.shape != (n,):
+            raise ValueError(
+                f"{owner}: field 'is_connector' must be bool of shape ({n},), got {conn.dtype} {conn.shape}"
+            )
+        known = set(ids)
+        edges = {}
+        for name in ("successors", "predecessors"):
+            rows = tuple(getattr(self, name))
+            if len(rows) != n:
+                raise ValueError(f"{owner}: field {name!r} has {len(rows)} entries, not {n}")
+            rows = tuple(_as_str_tuple(r, name, owner) for r in rows)
+            for lane, row in zip(ids, rows):
+                unknown = sorted(set(row) - known)
+                if unknown:
+                    raise ValueError(
+                        f"{owner}: field {name!r} of lane {lane!r} names unknown lanes {unknown[:5]}"
+                    )
+                if len(set(row)) != len(row):
+                    raise ValueError(f"{owner}: field {name!r} of lane {lane!r} repeats an id")
+            edges[name] = rows
+        forward = {(a, b) for a, row in zip(ids, edges["successors"]) for b in row}
+        backward = {(a, b) for b, row in zip(ids, edges["predecessors"]) for a in row}
+        if forward != backward:
+            a, b = sorted(forward ^ backward)[0]
+            raise ValueError(
+                f"{owner}: fields 'successors' and 'predecessors' disagree on the edge {a!r} -> {b!r}"
+            )
+        limits = _as_float_array(
+            np.asarray(self.speed_limits, dtype=np.float64), "speed_limits", (n,), owner, allow_nan=True
+        )
+        if np.any(limits <= 0):
+            raise ValueError(
+                f"{owner}: field 'speed_limits' must be positive or NaN, got {float(limits[limits <= 0][0])}"
+            )
+        conn = conn.copy()
+        conn.setflags(write=False)
+        for name, value in (
+            ("lane_ids", ids),
+            ("roadblock_ids", blocks),
+            ("is_connector", conn),
+            ("successors", edges["successors"]),
+            ("predecessors", edges["predecessors"]),
+            ("speed_limits", limits),
+        ):
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def within(
+        cls,
+        lane_ids: tuple[str, ...],
+        roadblock_ids: tuple[str, ...],
+        is_connector: object,
+        successors: tuple[tuple[str, ...], ...],
+        predecessors: tuple[tuple[str, ...], ...],
+        speed_limits: object,
+    ) -> LaneGraph:
+        """The graph of these lanes with every edge to a lane outside `lane_ids` dropped (a scene keeps
+        only the map near the ego, while a map's edges run on beyond it)."""
+        known = set(lane_ids)
+        return cls(
+            lane_ids=tuple(lane_ids),
+            roadblock_ids=tuple(roadblock_ids),
+            is_connector=np.asarray(is_connector, dtype=bool),
+            successors=tuple(tuple(x for x in row if x in known) for row in successors),
+            predecessors=tuple(tuple(x for x in row if x in known) for row in predecessors),
+            speed_limits=np.asarray(speed_limits, dtype=np.float64),
+        )
+
+    def index(self, lane_id: str) -> int:
+        """Position of `lane_id` in `lane_ids` (KeyError naming it if absent)."""
+        try:
+            return self.lane_ids.index(lane_id)
+        except ValueError:
+            raise KeyError(f"LaneGraph: no lane {lane_id!r}") from None
 
 
 @dataclass(frozen=True, eq=False)
@@ -242,6 +358,9 @@ class ScoringScene:
     """Optional precomputed PDM-Closed trajectory for EPDMS with the mode and settings that planned it
     (NAVSIM's metric-cache `trajectory`; see `superad_eval.attach_pdm_references`). Used only by an
     evaluator with the same settings; None (or other settings): the evaluator plans it on the fly."""
+    lane_graph: LaneGraph | None = None
+    """Lane successors / predecessors, roadblock (connector) membership and speed limits of the scene's
+    lanes and lane connectors; None when the source had none (files written before it was stored)."""
 
     def __post_init__(self) -> None:
         owner = f"ScoringScene {self.token!r}"
@@ -338,6 +457,18 @@ class ScoringScene:
                 f"{owner}: field 'pdm_reference' must be a PDMReference (poses with the mode and settings "
                 f"that planned them), got {type(self.pdm_reference).__name__}"
             )
+        if self.lane_graph is not None:
+            if not isinstance(self.lane_graph, LaneGraph):
+                raise TypeError(
+                    f"{owner}: field 'lane_graph' must be a LaneGraph, got {type(self.lane_graph).__name__}"
+                )
+            lanes = {p.id for p in polys if p.layer in LANE_LAYERS}
+            missing = [i for i in self.lane_graph.lane_ids if i not in lanes]
+            if missing:
+                raise ValueError(
+                    f"{owner}: field 'lane_graph' names lanes {missing[:5]} that are not lane or "
+                    "lane-connector map polygons of the scene"
+                )
         if self.stage not in (1, 2):
             raise ValueError(f"{owner}: field 'stage' must be 1 or 2, got {self.stage!r}")
         if self.stage == 2 and not self.parent_token:

@@ -8,7 +8,16 @@ from __future__ import annotations
 
 import numpy as np
 
-from superad_eval.types import AGENT_TYPES, OBJECT_TYPES, MapLayer, MapPolygon, ScoringScene, Trajectory
+from superad_eval.types import (
+    AGENT_TYPES,
+    LANE_LAYERS,
+    OBJECT_TYPES,
+    LaneGraph,
+    MapLayer,
+    MapPolygon,
+    ScoringScene,
+    Trajectory,
+)
 from superad_navsim.geometry import normalize_angle, rotate_vectors, se2_to_local
 from superad_navsim.nuplan_map import NuPlanMap
 from superad_navsim.route import build_route
@@ -61,6 +70,29 @@ def map_polygons(
                 suffix = f"#{k}" if k else ""
                 out.append(MapPolygon(f"{layer}:{fid}{suffix}", kind, ring(part)))
     return tuple(out)
+
+
+def lane_graph(nmap: NuPlanMap, polygons: tuple[MapPolygon, ...]) -> LaneGraph:
+    """The nuPlan lane graph restricted to the scene's lanes and lane connectors, in our layer-prefixed
+    ids: a lane's roadblock is `roadblock:<fid>`, a connector's `roadblock_connector:<fid>` (edges to
+    lanes outside the scene dropped)."""
+    fids = [p.id.split(":", 1)[1] for p in polygons if p.layer in LANE_LAYERS]
+    lanes = [nmap.lanes[f] for f in fids]
+    return LaneGraph.within(
+        lane_ids=tuple(lane_map_id(nmap, f) for f in fids),
+        roadblock_ids=tuple(
+            ("roadblock_connector:" if lane.is_connector else "roadblock:") + lane.roadblock_id
+            for lane in lanes
+        ),
+        is_connector=[lane.is_connector for lane in lanes],
+        successors=tuple(
+            tuple(lane_map_id(nmap, s) for s in lane.successors if s in nmap.lanes) for lane in lanes
+        ),
+        predecessors=tuple(
+            tuple(lane_map_id(nmap, s) for s in lane.predecessors if s in nmap.lanes) for lane in lanes
+        ),
+        speed_limits=[lane.speed_limit for lane in lanes],
+    )
 
 
 def scene_objects(scene: NavsimScene, first: int, count: int) -> dict[str, object]:
@@ -130,6 +162,7 @@ def to_scoring_scene(scene: NavsimScene, nmap: NuPlanMap, scenario_type: str = "
     for k, f in enumerate(scene.frames[h - 1 :]):
         state = dict(f.traffic_lights)
         red[k] = [state.get(lc, False) for lc in lights]
+    polygons = map_polygons(nmap, float(now.ego_pose[0]), float(now.ego_pose[1]), extra_lanes=tuple(lights))
     return ScoringScene(
         token=scene.token,
         log_name=scene.log_name,
@@ -138,14 +171,13 @@ def to_scoring_scene(scene: NavsimScene, nmap: NuPlanMap, scenario_type: str = "
         past_ego_states=past,
         past_times_s=times,
         human_trajectory=human,
-        map_polygons=map_polygons(
-            nmap, float(now.ego_pose[0]), float(now.ego_pose[1]), extra_lanes=tuple(lights)
-        ),
+        map_polygons=polygons,
         route_lane_ids=tuple(lane_map_id(nmap, i) for i in route.lane_ids),
         centerline=route.centerline,
         traffic_light_lane_ids=tuple(lane_map_id(nmap, lc) for lc in lights),
         traffic_light_red=red,
         previous_token=scene.previous_token,
         scenario_type=scenario_type,
+        lane_graph=lane_graph(nmap, polygons),
         **objects,  # type: ignore[arg-type]
     )

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import shapely
 
-from superad_eval.types import MapLayer, MapPolygon, ScoringScene, Trajectory
+from superad_eval.types import LANE_LAYERS, LaneGraph, MapLayer, MapPolygon, ScoringScene, Trajectory
 from superad_scenes.frames import Frames, ego_box_center
 from superad_scenes.geometry import poses_to_local
 from superad_scenes.roadmap import RoadMap
@@ -44,6 +44,20 @@ def _map_polygons(rmap: RoadMap, centre: np.ndarray) -> tuple[MapPolygon, ...]:
             layer = MapLayer.INTERSECTION if a.kind == "intersection" else MapLayer.CARPARK
             out.append(MapPolygon(a.id, layer, a.outline))
     return tuple(out)
+
+
+def _lane_graph(rmap: RoadMap, polygons: tuple[MapPolygon, ...]) -> LaneGraph:
+    """The successor / predecessor graph of the scene's lanes and connectors (edges leaving the scene
+    dropped); a lane's roadblock is its RoadMap roadblock (a connector's: its roadblock connector)."""
+    lanes = [rmap.lanes[p.id] for p in polygons if p.layer in LANE_LAYERS]
+    return LaneGraph.within(
+        lane_ids=tuple(lane.id for lane in lanes),
+        roadblock_ids=tuple(lane.roadblock_id for lane in lanes),
+        is_connector=[lane.is_connector for lane in lanes],
+        successors=tuple(tuple(lane.successors) for lane in lanes),
+        predecessors=tuple(tuple(lane.predecessors) for lane in lanes),
+        speed_limits=[lane.speed_limit for lane in lanes],
+    )
 
 
 def build_scoring_scene(
@@ -88,6 +102,7 @@ def build_scoring_scene(
     )
     tl_ids = tuple(sorted(frames.red))
     red = np.stack([frames.red[c][sl] for c in tl_ids], axis=1) if tl_ids else np.zeros((f, 0), bool)
+    polygons = _map_polygons(rmap, centre)
     return ScoringScene(
         token=token,
         log_name=log_name,
@@ -96,7 +111,7 @@ def build_scoring_scene(
         past_ego_states=past,
         past_times_s=np.array([-1.5, -1.0, -0.5, 0.0]),
         human_trajectory=human,
-        map_polygons=_map_polygons(rmap, centre),
+        map_polygons=polygons,
         route_lane_ids=tuple(sorted(lane_ids)),
         centerline=centerline,
         object_ids=tuple(frames.ids[i] for i in keep),
@@ -110,4 +125,5 @@ def build_scoring_scene(
         stage=stage,
         parent_token=parent_token,
         scenario_type=scenario_type,
+        lane_graph=_lane_graph(rmap, polygons),
     )
