@@ -126,6 +126,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "40f7b4955faafee8687e",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "cdb9e23c2121485be843",
     },
     "smoke/navtrain/5": {
         "sample.images": "94dfb37d802237b11689",
@@ -166,6 +167,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "8b1953d976896a1df240",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "071b5c982a42991bd970",
     },
     "smoke/navval/1": {
         "sample.images": "31263932941da6af7759",
@@ -206,6 +208,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "47ac536f0feb8708bb3b",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "c4d1789b3a7c6127ff61",
     },
     "smoke/navtest/2": {
         "sample.images": "0cf35b4d8404fd0058e1",
@@ -246,6 +249,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "9fa5d9fda5bcc421f8bc",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "2750086b5604283b50ef",
     },
     "smoke/navtest/7": {
         "sample.images": "d4fc957f790058839b06",
@@ -286,6 +290,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "02c539836911a44653d0",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "9677e0c214d9cb527ecf",
     },
     "smoke/navhard/0": {
         "sample.images": "f7a3e7daf47589eab9ed",
@@ -326,6 +331,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "db356046e41ecf5fe775",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "d02535e761c32bc5e356",
     },
     "smoke/navhard/1": {
         "sample.images": "80e5d902cc4c1f829747",
@@ -366,6 +372,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "db356046e41ecf5fe775",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "d02535e761c32bc5e356",
     },
     "smoke/navhard/2": {
         "sample.images": "f0b03f445bc186c39cbe",
@@ -406,6 +413,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "a87d9a9c0b9d86e48374",
         "scoring.scenario_type": "db356046e41ecf5fe775",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "d02535e761c32bc5e356",
     },
     "smoke/navhard/3": {
         "sample.images": "5a19985d3b5d325871a2",
@@ -446,6 +454,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "a15d248203b04da8984e",
         "scoring.scenario_type": "db356046e41ecf5fe775",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "d02535e761c32bc5e356",
     },
     "smoke/navsafe/0": {
         "sample.images": "3f53f1526ccb140a540c",
@@ -486,6 +495,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "0d43b211607ed18c147f",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "959be00a14a340baa444",
     },
     "smoke/navsafe/3": {
         "sample.images": "3a765eaeecaae2253ced",
@@ -526,6 +536,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "a6f21ef71defa9c4b2d0",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "2750086b5604283b50ef",
     },
     "cpu/navtrain/0": {
         "sample.images": "2a2d3ac3dd7a9f961bc8",
@@ -566,6 +577,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "40f7b4955faafee8687e",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "cdb9e23c2121485be843",
     },
     "cpu/navtrain/5": {
         "sample.images": "8423488cf80f5f19521b",
@@ -606,6 +618,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "8b1953d976896a1df240",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "071b5c982a42991bd970",
     },
     "cpu/navval/1": {
         "sample.images": "40512ea629d368b9fc23",
@@ -646,6 +659,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "47ac536f0feb8708bb3b",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "c4d1789b3a7c6127ff61",
     },
     "cpu/navtest/2": {
         "sample.images": "70abc6bf59044350b639",
@@ -686,6 +700,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "9fa5d9fda5bcc421f8bc",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "2750086b5604283b50ef",
     },
     "cpu/navtest/7": {
         "sample.images": "05764017dd81363f8ad7",
@@ -726,6 +741,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "02c539836911a44653d0",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "9677e0c214d9cb527ecf",
     },
     "cpu/navhard/0": {
         "sample.images": "04602412e5c84a2b2b53",
@@ -766,6 +782,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "db356046e41ecf5fe775",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "d02535e761c32bc5e356",
     },
     "cpu/navhard/1": {
         "sample.images": "db429db3d4cfc1d44b97",
@@ -806,6 +823,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "db356046e41ecf5fe775",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "d02535e761c32bc5e356",
     },
     "cpu/navhard/2": {
         "sample.images": "b18c099dc803edf55ff9",
@@ -846,6 +864,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "a87d9a9c0b9d86e48374",
         "scoring.scenario_type": "db356046e41ecf5fe775",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "d02535e761c32bc5e356",
     },
     "cpu/navhard/3": {
         "sample.images": "ba54226ac2a8211e8bff",
@@ -886,6 +905,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "a15d248203b04da8984e",
         "scoring.scenario_type": "db356046e41ecf5fe775",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "d02535e761c32bc5e356",
     },
     "cpu/navsafe/0": {
         "sample.images": "9be032453ed79434e325",
@@ -926,6 +946,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "0d43b211607ed18c147f",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "959be00a14a340baa444",
     },
     "cpu/navsafe/3": {
         "sample.images": "1012042c2976cfc3b7ed",
@@ -966,6 +987,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "a6f21ef71defa9c4b2d0",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
+        "scoring.lane_graph": "2750086b5604283b50ef",
     },
 }
 
