@@ -22,9 +22,11 @@ from superad.modeling.schedule import warmup_cosine_factor
 from superad.scene_data.batch import Batch
 
 
-def inference_generator(seed: int, batch_index: int) -> torch.Generator:
-    """The CPU generator of the planner's inference noise for one batch: a pure function of (seed, index)."""
-    return torch.Generator().manual_seed(seed * 1_000_003 + batch_index)
+def inference_generator(seed: int, batch_index: int, draw: int = 0) -> torch.Generator:
+    """The CPU generator of the planner's inference noise for one batch: a pure function of (seed, index,
+    draw). ``draw`` > 0 gives further independent noise draws of the same checkpoint
+    (``eval.inference_draws``); draw 0 is the one validation and a single-draw evaluation use."""
+    return torch.Generator().manual_seed(seed * 1_000_003 + batch_index + draw * 1_000_000_007)
 
 
 class SuperADModule(pl.LightningModule):

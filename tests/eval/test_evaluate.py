@@ -398,3 +398,43 @@ def test_repeated_calls_reuse_pdm_closed_references(monkeypatch: pytest.MonkeyPa
     fresh = {t: dataclasses.replace(s) for t, s in scenes.items()}
     score_scenes(fresh, preds)
     assert sorted(planned) == sorted(scenes)
+
+
+def _renamed(scenes: dict[str, object], prefix: str) -> dict[str, object]:
+    """A copy of a two-stage group with every token (and link to one) prefixed: a second, distinct group."""
+
+    def name(token: str) -> str:
+        return f"{prefix}{token}" if token else ""
+
+    return {
+        name(k): dataclasses.replace(
+            s,
+            token=name(s.token),
+            parent_token=name(s.parent_token),
+            previous_token=name(s.previous_token),
+            log_name=f"{prefix}{s.log_name}",
+        )
+        for k, s in scenes.items()
+    }
+
+
+def test_units_are_tokens_one_stage_and_groups_two_stage() -> None:
+    """The bootstrap's test units: a two-stage group is one unit (its combined G), never its tokens."""
+    first, second = _two_stage_scenes(), _renamed(_two_stage_scenes(), "b_")
+    scenes = {**first, **second}
+    preds = {k: straight_trajectory(10.0) for k in scenes}
+    preds["s2n2"] = straight_trajectory(10.0, lateral=-3.0)  # only the first group loses a stage-2 scene
+    res = score_scenes(scenes, preds, split="navhard")
+    assert sorted(res.units) == ["b_orig", "orig"]
+    alone = score_scenes(first, {k: preds[k] for k in first}, split="navhard")
+    assert res.units["orig"]["score"] == pytest.approx(alone.score)
+    assert res.units["b_orig"]["score"] > res.units["orig"]["score"]
+    assert res.score == pytest.approx(np.mean([u["score"] for u in res.units.values()]))
+    for key in V2:
+        assert res.aggregate[key] == pytest.approx(np.nanmean([u[key] for u in res.units.values()]))
+    table = res.unit_table()
+    assert table.columns[0] == "unit" and table.columns[-1] == "EPDMS" and len(table.rows) == 2
+    one = {k: v for k, v in scenes.items() if v.stage == 1}
+    flat = score_scenes(one, {k: preds[k] for k in one}, split="navtest")
+    assert sorted(flat.units) == sorted(one)
+    assert {k: u["score"] for k, u in flat.units.items()} == {k: r.score for k, r in flat.tokens.items()}

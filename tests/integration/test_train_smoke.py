@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 
 import mlflow
+import pandas as pd
 import pytest
 import torch
 from lightning.pytorch.callbacks import Callback
@@ -15,7 +16,9 @@ from mlflow.tracking import MlflowClient
 from superad.config import load_config
 from superad.evaluation.final import load_module
 from superad.modeling.nan_guard import NonFiniteLossError
+from superad.scene_data.cache import open_cache
 from superad.training import run_training
+from superad_eval.evaluate import two_stage_groups
 
 #: The paper's EPDMS columns every eval split must report.
 EPDMS_COLUMNS = ("NC", "DAC", "DDC", "TLC", "EP", "TTC", "LK", "HC", "EC", "EPDMS")
@@ -27,7 +30,8 @@ def _client() -> MlflowClient:
 
 
 def test_smoke_training_is_tracked_in_mlflow(smoke_cache_dir: Path) -> None:
-    cfg = load_config("smoke", variant="full", overrides=[f"data.cache_dir={smoke_cache_dir}"])
+    overrides = [f"data.cache_dir={smoke_cache_dir}", "eval.inference_draws=2"]
+    cfg = load_config("smoke", variant="full", overrides=overrides)
     client = _client()
     parent = client.create_run(client.create_experiment("parent-exp")).info.run_id
     result = run_training(cfg, parent_run_id=parent, run_name="smoke-it", tags={"purpose": "test"})
@@ -80,6 +84,20 @@ def test_smoke_training_is_tracked_in_mlflow(smoke_cache_dir: Path) -> None:
     # The human (expert) row is the protocol's ceiling on every split.
     humans = table[table["method"] == "human"]
     assert (humans["EPDMS"] > 0.5).all()
+
+    # Per-unit scores (the study bootstrap's input), averaged over the 2 inference draws: their mean is
+    # the split's metric; navhard's units are its two-stage groups, the other splits' are tokens.
+    for split in cfg.eval.splits:
+        path = client.download_artifacts(result.run_id, f"units/{split}.csv", str(smoke_cache_dir.parent))
+        units = pd.read_csv(path)
+        assert list(units.columns) == ["unit", *EPDMS_COLUMNS]
+        assert units["EPDMS"].mean() == pytest.approx(result.metrics[f"{split}/EPDMS"])
+        scenes = open_cache(cfg).scoring_scenes(split)
+        if split == "navhard":
+            heads = {g.orig for g in two_stage_groups(scenes, list(scenes))}
+            assert set(units["unit"]) == heads and len(units) < len(scenes)
+        else:
+            assert sorted(units["unit"]) == sorted(scenes)
 
     # The checkpoint alone rebuilds the model (hyperparameters are plain dicts, weights_only loading).
     module = load_module(result.checkpoint)

@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
     datamodule = SceneDataModule(module.cfg)
     datamodule.prepare_data()
     scorer = SplitScorer(module.cfg, datamodule.cache)
-    metrics, table, _ = evaluate_splits(module, datamodule, scorer, splits)
+    metrics, table, _, _ = evaluate_splits(module, datamodule, scorer, splits)
     columns = ["split", "method", *summary_metrics()]  # printed per (split, method) row
     print(format_metrics_table(table.to_dict("records"), [c for c in columns if c in table.columns]))
     if args.out is not None:

@@ -257,6 +257,9 @@ class EvalConfig:
     the model."""
     num_pictures: int = 4
     """Validation scenes rendered to PNG after training (camera, BEV, S_safe, uncertainty, candidates)."""
+    inference_draws: int = 1
+    """Independent draws of the planner's inference noise scored per split after training; the metrics
+    and the per-unit scores are their mean, so a study's comparison is not decided by one noise draw."""
 
     def __post_init__(self) -> None:
         if self.val_split not in EVAL_SPLITS:
@@ -270,6 +273,7 @@ class EvalConfig:
             raise ValueError(f"baselines: unknown baseline {bad[0]!r} (known: {list(known)})")
         _positive("workers", self.workers)
         _non_negative("num_pictures", self.num_pictures)
+        _positive("inference_draws", self.inference_draws)
 
 
 @dataclass

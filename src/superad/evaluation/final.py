@@ -10,9 +10,11 @@ from __future__ import annotations
 import math
 import tempfile
 import time
+import warnings
 from pathlib import Path
 
 import mlflow
+import numpy as np
 import pandas as pd
 import torch
 from mlflow.tracking import MlflowClient
@@ -25,6 +27,7 @@ from superad.lightning_module import SuperADModule
 from superad.scene_data.datamodule import SceneDataModule
 from superad.tracking.mlflow_run import log_results_table, tracking_uri
 from superad.tracking.pictures import render_scene
+from superad_eval.evaluate import EvaluationResult
 
 #: The row label of the trained model in results tables.
 MODEL_ROW = "model"
@@ -43,6 +46,30 @@ def load_module(checkpoint: Path, device: torch.device | str = "cpu") -> SuperAD
     return module
 
 
+#: Artifact folder of a run's per-unit scores: ``units/<split>.csv`` (column ``unit``, then the metrics).
+UNITS_ARTIFACT_DIR = "units"
+
+
+def unit_frame(result: EvaluationResult) -> pd.DataFrame:
+    """The per-unit rows of an evaluation (tokens, or two-stage groups) as a frame: ``unit`` + metrics."""
+    table = result.unit_table()
+    return pd.DataFrame([list(r) for r in table.rows], columns=list(table.columns))
+
+
+def mean_over_draws(frames: list[pd.DataFrame]) -> pd.DataFrame:
+    """Per-unit mean of several draws' unit frames (NaN-skipping: EC is NaN where a token is unpaired)."""
+    units = [tuple(f["unit"]) for f in frames]
+    if any(u != units[0] for u in units):
+        raise ValueError("inference draws scored different units; a split's units cannot depend on the draw")
+    stacked = np.stack([f.drop(columns="unit").to_numpy(dtype=float) for f in frames])
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # an all-NaN column stays NaN
+        mean = np.nanmean(stacked, axis=0)
+    out = pd.DataFrame(mean, columns=[c for c in frames[0].columns if c != "unit"])
+    out.insert(0, "unit", list(units[0]))
+    return out
+
+
 def evaluate_splits(
     module: SuperADModule,
     datamodule: SceneDataModule,
@@ -50,25 +77,41 @@ def evaluate_splits(
     splits: tuple[str, ...],
     *,
     pictures_split: str | None = None,
-) -> tuple[dict[str, float], pd.DataFrame, SplitPredictions | None]:
+) -> tuple[dict[str, float], pd.DataFrame, SplitPredictions | None, dict[str, pd.DataFrame]]:
     """Score the model on ``splits`` of ``datamodule`` with ``scorer``: (metrics ``<split>/<METRIC>``,
     results table, predictions of ``pictures_split`` when it is given, with ``eval.num_pictures``
-    pictures)."""
+    pictures, per-unit scores per split).
+
+    Each split is predicted and scored ``eval.inference_draws`` times with independent inference noise;
+    metrics and per-unit scores are the means over the draws (perception metrics too)."""
     cfg = module.cfg
     metrics: dict[str, float] = {}
     rows: list[dict[str, object]] = []
+    units: dict[str, pd.DataFrame] = {}
     shown: SplitPredictions | None = None
     for split in splits:
         n_pics = cfg.eval.num_pictures if split == pictures_split else 0
-        preds = predict_split(
-            module.model, datamodule.dataset(split), cfg, pictures=n_pics, description=split
-        )
-        if split == pictures_split:
-            shown = preds
-        scores = scorer.score(split, preds.trajectories)
-        for name, value in {**scores, **preds.perception}.items():
-            metrics[f"{split}/{name}"] = float(value)
-        rows.append({"split": split, "method": MODEL_ROW, **scores, **preds.perception})
+        headlines: list[dict[str, float]] = []
+        frames: list[pd.DataFrame] = []
+        for draw in range(cfg.eval.inference_draws):
+            preds = predict_split(
+                module.model,
+                datamodule.dataset(split),
+                cfg,
+                pictures=n_pics if draw == 0 else 0,
+                description=split,
+                draw=draw,
+            )
+            if split == pictures_split and draw == 0:
+                shown = preds
+            result = scorer.evaluate(split, preds.trajectories)
+            headlines.append({**result.headline(), **preds.perception})
+            frames.append(unit_frame(result))
+        scores = {k: float(np.mean([h[k] for h in headlines])) for k in headlines[0]}
+        units[split] = mean_over_draws(frames)
+        for name, value in scores.items():
+            metrics[f"{split}/{name}"] = value
+        rows.append({"split": split, "method": MODEL_ROW, **scores})
         for method, baseline in scorer.baselines(split).items():
             rows.append({"split": split, "method": method, **baseline})
     if pictures_split is not None and shown is None:
@@ -79,7 +122,7 @@ def evaluate_splits(
             pictures=cfg.eval.num_pictures,
             description="pictures",
         )
-    return metrics, pd.DataFrame(rows), shown
+    return metrics, pd.DataFrame(rows), shown, units
 
 
 def evaluate_and_log(
@@ -94,7 +137,7 @@ def evaluate_and_log(
     if cfg.logging.log_checkpoint:
         client.log_artifact(run_id, str(checkpoint), "checkpoints")
     module = load_module(checkpoint)
-    metrics, table, shown = evaluate_splits(
+    metrics, table, shown, units = evaluate_splits(
         module, datamodule, scorer, cfg.eval.splits, pictures_split=cfg.eval.val_split
     )
     finite = {k: v for k, v in metrics.items() if math.isfinite(v)}
@@ -104,6 +147,9 @@ def evaluate_and_log(
         chunk = [mlflow.entities.Metric(k, v, now, 0) for k, v in items[start : start + 500]]
         client.log_batch(run_id, metrics=chunk)
     log_results_table(cfg, run_id, table, "results")
+    for split, frame in units.items():
+        # The per-unit scores a study's paired bootstrap resamples (superad.sweeps.stats).
+        client.log_text(run_id, frame.to_csv(index=False), f"{UNITS_ARTIFACT_DIR}/{split}.csv")
     with tempfile.TemporaryDirectory() as tmp:
         for i, pic in enumerate(shown.pictures if shown else []):
             path = render_scene(pic, Path(tmp) / f"scene_{i:02d}_{pic.token}.png")

@@ -61,11 +61,12 @@ def predict_split(
     pictures: int = 0,
     device: torch.device | str = "cpu",
     description: str = "predict",
+    draw: int = 0,
 ) -> SplitPredictions:
     """Chosen trajectories for every scene of ``dataset`` plus its perception metrics.
 
-    Deterministic given the config: batches come in dataset order and the planner's inference noise is
-    seeded per batch index (``inference_generator``).
+    Deterministic given the config and ``draw``: batches come in dataset order and the planner's inference
+    noise is seeded per batch index and draw (``inference_generator``).
     """
     model.eval()
     loader = DataLoader(
@@ -81,7 +82,7 @@ def predict_split(
     for index, batch in enumerate(tqdm(loader, desc=description, leave=False, disable=None)):
         batch = batch.to(device)
         with autocast(cfg, device):
-            out = model.plan(batch, inference_generator(cfg.seed, index))
+            out = model.plan(batch, inference_generator(cfg.seed, index, draw))
         chosen = out.selection.chosen.float().cpu().numpy()
         for token, traj in zip(batch.token, chosen):
             trajectories[token] = traj.astype(np.float32)

@@ -21,7 +21,7 @@ from superad.config import SuperADConfig
 from superad.scene_data.cache import OpenCache
 from superad_eval.agents import HumanAgent
 from superad_eval.atomic import write_text_atomic
-from superad_eval.evaluate import run_baseline, score_scenes
+from superad_eval.evaluate import EvaluationResult, run_baseline, score_scenes
 
 #: Bumped when what a cached baseline file holds changes.
 BASELINE_CACHE_VERSION = 1
@@ -29,18 +29,25 @@ BASELINE_CACHE_VERSION = 1
 log = logging.getLogger(__name__)
 
 
-def score_predictions(
+def evaluate_predictions(
     cfg: SuperADConfig, cache: OpenCache, split: str, trajectories: Mapping[str, np.ndarray]
-) -> dict[str, float]:
-    """Metrics of predicted trajectories (token -> (8, 3) ego frame) on ``split``; every scene needs one."""
+) -> EvaluationResult:
+    """The full evaluation (aggregate, per-token rows, per-unit rows) of predicted trajectories
+    (token -> (8, 3) ego frame) on ``split``; every scene needs one."""
     scenes = cache.scoring_scenes(split)
     missing = [t for t in scenes if t not in trajectories]
     if missing:
         raise ValueError(f"{split}: {len(missing)} scenes have no prediction, e.g. {missing[:3]}")
-    result = score_scenes(
+    return score_scenes(
         scenes, dict(trajectories), workers=cfg.eval.workers, human_filter=cfg.eval.human_filter, split=None
     )
-    return result.headline()
+
+
+def score_predictions(
+    cfg: SuperADConfig, cache: OpenCache, split: str, trajectories: Mapping[str, np.ndarray]
+) -> dict[str, float]:
+    """Metrics of predicted trajectories (token -> (8, 3) ego frame) on ``split``; every scene needs one."""
+    return evaluate_predictions(cfg, cache, split, trajectories).headline()
 
 
 def baseline_cache_file(cfg: SuperADConfig, cache: OpenCache, split: str, method: str) -> Path:

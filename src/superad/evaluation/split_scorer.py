@@ -12,8 +12,9 @@ from collections.abc import Mapping
 import numpy as np
 
 from superad.config import SuperADConfig
-from superad.evaluation.protocol import baseline_scores, score_predictions
+from superad.evaluation.protocol import baseline_scores, evaluate_predictions, score_predictions
 from superad.scene_data.cache import OpenCache
+from superad_eval.evaluate import EvaluationResult
 
 
 class SplitScorer:
@@ -28,6 +29,11 @@ class SplitScorer:
         """NAVSIM-protocol metrics (``EPDMS``, ``NC``, ...) of the trajectories (token -> (8, 3) ego frame)
         predicted on ``split``; every scene of the split needs one."""
         return score_predictions(self.cfg, self.cache, split, trajectories)
+
+    def evaluate(self, split: str, trajectories: Mapping[str, np.ndarray]) -> EvaluationResult:
+        """The full evaluation of the trajectories predicted on ``split``: the aggregate ``score``
+        gives, plus the per-token and per-unit rows (``units``: tokens, or two-stage groups)."""
+        return evaluate_predictions(self.cfg, self.cache, split, trajectories)
 
     def baselines(self, split: str) -> dict[str, dict[str, float]]:
         """Method -> metrics of the configured baselines and the human on ``split`` (cached per cache)."""

@@ -71,6 +71,11 @@ class EvaluationResult:
     """Two-stage only: 'stage_one', 'stage_two' and 'combined' rows."""
     metric_set: MetricSet = DEFAULT_METRICS
     """The metrics scored (their keys and columns name the aggregates and table columns)."""
+    units: dict[str, dict[str, float]] = field(default_factory=dict)
+    """The independent test units the aggregate averages, keyed by unit id: one-stage, every token (id =
+    token); two-stage, every group (id = its stage-1 token ``orig``, row = the group's combined
+    G = (S1 S2 + S1' S2') / 2). Each row holds the table metric keys and 'score'; ``aggregate`` is their
+    NaN-skipping mean, so a bootstrap over test units resamples these rows (a group as one unit)."""
 
     @property
     def score(self) -> float:
@@ -88,6 +93,18 @@ class EvaluationResult:
         }
         out[self.columns()[-1]] = float(self.score)
         return out
+
+    def unit_table(self) -> ResultsTable:
+        """One row per test unit (see ``units``): 'unit', then the paper's columns (score last)."""
+        cols = ("unit",) + self.columns()
+        table = self.metric_set.table(self.protocol)
+        rows = []
+        for unit, values in self.units.items():
+            row: dict[str, object] = {"unit": unit}
+            row.update({m.column: values.get(m.key, math.nan) for m in table})
+            row[self.columns()[-1]] = values["score"]
+            rows.append(row)
+        return stack_rows(cols, rows)  # type: ignore[arg-type]
 
     def per_scene_table(self) -> ResultsTable:
         """One row per token: token, log, scenario, stage, every sub-metric and the score."""
@@ -403,7 +420,12 @@ def two_stage_groups(scenes: Mapping[str, ScoringScene], tokens: Sequence[str]) 
 
 def _two_stage(
     scenes: Mapping[str, ScoringScene], scores: list[SceneScore], settings: EvaluationSettings
-) -> tuple[dict[str, TokenResult], dict[str, dict[str, float]], dict[str, dict[str, float]]]:
+) -> tuple[
+    dict[str, TokenResult],
+    dict[str, dict[str, float]],
+    dict[str, dict[str, float]],
+    dict[str, dict[str, float]],
+]:
     by_token = {s.token: s for s in scores}
     groups = two_stage_groups(scenes, list(by_token))
     if not groups:
@@ -438,6 +460,7 @@ def _two_stage(
         return vec(head), {k: float(sum(wi * vec(m)[k] for wi, m in zip(w, members))) for k in keys}
 
     s1_rows, s2_rows, combined = [], [], []
+    units: dict[str, dict[str, float]] = {}
     by_type: dict[str, list[dict[str, float]]] = defaultdict(list)
     half = 0
     for g in groups:
@@ -451,6 +474,7 @@ def _two_stage(
         # NAVSIM: G = (S1 S2 + S1' S2') / 2; a group with no prev-side stage-2 scenes has only S1 S2.
         row = {k: sum(s1[k] * s2[k] for s1, s2 in sides) / len(sides) for k in keys}
         combined.append(row)
+        units[g.orig] = row
         by_type[scenes[g.orig].scenario_type].append(row)
     summary = {
         "stage_one": _mean_rows(s1_rows, keys),
@@ -458,7 +482,7 @@ def _two_stage(
         "combined": _mean_rows(combined, keys),
     }
     summary["combined"]["groups_without_prev_side"] = float(half)
-    return tokens, summary, {k: _mean_rows(v, keys) for k, v in by_type.items()}
+    return tokens, summary, {k: _mean_rows(v, keys) for k, v in by_type.items()}, units
 
 
 def _aggregate(
@@ -470,8 +494,10 @@ def _aggregate(
     keys = _table_keys(settings)
     metric_set = settings.scorer.metric_set
     if two_stage:
-        tokens, summary, by_type = _two_stage(scenes, scores, settings)
-        return EvaluationResult(settings.protocol, tokens, summary["combined"], by_type, summary, metric_set)
+        tokens, summary, by_type, units = _two_stage(scenes, scores, settings)
+        return EvaluationResult(
+            settings.protocol, tokens, summary["combined"], by_type, summary, metric_set, units
+        )
     tokens = _one_stage(scenes, scores, settings)
     rows = [{**r.metrics, "score": r.score} for r in tokens.values()]
     by_type: dict[str, list[dict[str, float]]] = defaultdict(list)
@@ -483,6 +509,7 @@ def _aggregate(
         _mean_rows(rows, keys),
         {k: _mean_rows(v, keys) for k, v in by_type.items()},
         metric_set=metric_set,
+        units={r.token: {**r.metrics, "score": r.score} for r in tokens.values()},
     )
 
 
