@@ -7,6 +7,11 @@ description: >-
 profile: cpu
 seeds: [0, 1]
 splits: [navhard, navsafe]
+inference_draws: 3
+claims:
+  - bev_seg_lane > bev_seg on LK  # lane-following regularization keeps the ego in its lane
+  - bev_seg_lane > bev_seg on EPDMS
+  - full > bev_seg_lane on EPDMS
 rows:
   - name: bev
     label: Our BEV Enc

@@ -8,6 +8,14 @@ description: >-
 profile: cpu
 seeds: [0, 1]
 splits: [navhard, navsafe]
+# Each checkpoint is scored with 3 independent draws of the planner's inference noise (their mean).
+inference_draws: 3
+# The paper's claims this table can check, each as a paired difference with a 95 % interval and a verdict.
+claims:
+  - bev_seg_unc > bev on navhard DAC  # a segmentation score map helps where the road is hard
+  - bev_seg_unc > bev on EPDMS
+  - bev_seg_unc > bev_vector_unc on EPDMS
+  - full > bev_seg_unc on EPDMS
 rows:
   - name: bev
     label: Our BEV Enc

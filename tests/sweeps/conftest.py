@@ -25,6 +25,8 @@ table:
   title: Test table
   columns: [DAC, EPDMS]
   paper_source: SUPER-AD Table 3 (NAVSIM)
+claims: ["full > bev on EPDMS", "bev > full on navhard DAC"]
+bootstrap: {replicates: 200}
 """
 
 

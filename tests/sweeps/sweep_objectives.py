@@ -43,6 +43,26 @@ def expected_metric(row: str, seed: int, split: str, metric: str) -> float:
     return ROW_BASE[row] + 0.02 * seed + SPLIT_OFFSET[split] + 0.001 * METRICS.index(metric)
 
 
+#: Test units per split in ``fake_objective``'s per-unit scores.
+N_UNITS = 15
+
+
+def unit_values(row: str, seed: int, split: str, metric: str) -> list[float]:
+    """Per-unit scores around ``expected_metric``: offsets 0.05 * (r - 2), r = (7 u + 3 seed) mod 5, which
+    take every residue 3 times over 15 units, so their mean is the metric exactly."""
+    base = expected_metric(row, seed, split, metric)
+    return [base + 0.05 * ((7 * u + 3 * seed) % 5 - 2) for u in range(N_UNITS)]
+
+
+def unit_csv(row: str, seed: int, split: str) -> str:
+    """The ``units/<split>.csv`` artifact of a fake cell (the layout the final evaluation writes)."""
+    lines = ["unit," + ",".join(METRICS)]
+    columns = [unit_values(row, seed, split, m) for m in METRICS]
+    for u in range(N_UNITS):
+        lines.append(f"{split}-{u:02d}," + ",".join(repr(col[u]) for col in columns))
+    return "\n".join(lines) + "\n"
+
+
 def _log(event: str, request: TrialRequest) -> None:
     line = json.dumps(
         {"event": event, "cell": request.cell, "trial": request.trial_number, "pid": os.getpid()}
@@ -123,6 +143,8 @@ def fake_objective(request: TrialRequest) -> TrialOutcome:
     run = client.create_run(experiment, run_name=request.run_name, tags=tags)
     for key, value in metrics.items():
         client.log_metric(run.info.run_id, key, value)
+    for split in splits:
+        client.log_text(run.info.run_id, unit_csv(row, seed, split), f"units/{split}.csv")
     client.set_terminated(run.info.run_id, "FINISHED")
     _log("done", request)
     return TrialOutcome(run_id=run.info.run_id, metrics=metrics)

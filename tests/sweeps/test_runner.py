@@ -70,6 +70,18 @@ def test_sweep_runs_every_cell_once_and_publishes_the_table(
     artifacts = {a.path for a in client.list_artifacts(result.parent_run_id, "tables")}
     assert {"tables/results.json", "tables/results.csv", "tables/results.md"} <= artifacts
 
+    # Every row has an interval from the cells' per-unit scores; the claims got their verdicts.
+    line = table.loc[("full", "ours", "navhard")]
+    assert line["EPDMS lo"] < line["EPDMS"] < line["EPDMS hi"]
+    claims = pd.read_csv(result.artifacts["claims"]).set_index(["claim", "split"])
+    gap = 100 * (objectives.ROW_BASE["full"] - objectives.ROW_BASE["bev"])
+    for split in ("navhard", "navsafe"):
+        assert claims.loc[("full > bev on EPDMS", split), "diff"] == pytest.approx(gap)
+        assert claims.loc[("full > bev on EPDMS", split), "verdict"] == "reproduced"
+    assert claims.loc[("bev > full on navhard DAC", "navhard"), "verdict"] == "refuted"
+    assert parent.data.tags["superad.claims_artifact"] == "tables/claims.json"
+    assert "**reproduced**" in result.table_text and "**refuted**" in result.table_text
+
     # The report reads the same table back from MLflow, also through the `superad report` command.
     text = report_text("test-grid")
     assert result.table_text in text

@@ -86,6 +86,11 @@ def good(repo_root: Path) -> dict:
         (lambda t: t.update(kind="random"), r"'kind': 'random' is not one of"),
         (lambda t: t.pop("study"), r"study"),
         (lambda t: t.update(study="Ablation Unc"), r"'study': 'Ablation Unc' must be lowercase"),
+        (lambda t: t.update(claims=["full > bev on LK"]), r"'claims.0': .*metric 'LK' is not a table column"),
+        (lambda t: t.update(claims=["x > bev on DAC"]), r"'claims.0': .*unknown row 'x'"),
+        (lambda t: t.update(claims=["full beats bev"]), r"'claims.0': .*not of the form"),
+        (lambda t: t.update(inference_draws=0), r"'inference_draws': must be >= 1"),
+        (lambda t: t.update(bootstrap={"replicates": 5}), r"'bootstrap': bootstrap replicates must be >= 1"),
     ],
 )
 def test_bad_grid_definitions_name_the_file_and_key(tmp_path: Path, good: dict, edit, match: str) -> None:

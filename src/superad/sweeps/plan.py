@@ -29,7 +29,7 @@ RUNTIME_KEYS = (
     "eval.num_pictures",
 )
 #: Keys the runner sets per cell; a user override of one would break the table's meaning.
-RESERVED_KEYS = ("seed", "eval.splits")
+RESERVED_KEYS = ("seed", "eval.splits", "eval.inference_draws")
 
 
 @dataclass(frozen=True)
@@ -184,7 +184,12 @@ def build_plan(spec: StudySpec, options: SweepOptions, *, storage_url: str) -> S
     """Resolve a study: name, overrides and every grid cell's config (loaded now, so errors come early)."""
     profile = options.profile or spec.profile
     splits = "[" + ",".join(spec.splits) + "]"
-    base = (f"eval.splits={splits}", *_runtime_overrides(options), *options.overrides)
+    base = (
+        f"eval.splits={splits}",
+        f"eval.inference_draws={spec.inference_draws}",
+        *_runtime_overrides(options),
+        *options.overrides,
+    )
     name = options.study_name or f"{spec.study}-{profile}"
     cells: list[Cell] = []
     if spec.kind == "grid":

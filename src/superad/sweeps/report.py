@@ -16,9 +16,16 @@ from mlflow.entities import Run
 from mlflow.tracking import MlflowClient
 
 from superad.paths import default_tracking_uri
-from superad.sweeps.results import CellResult, ablation_table, render_table, search_table
+from superad.sweeps.results import CellResult, ablation_table, claims_table, render_table, search_table
 from superad.sweeps.spec import StudySpec, spec_from_mapping
-from superad.sweeps.tracking import PARENT_TAG, SPEC_ARTIFACT, TABLE_TAG, download_artifact
+from superad.sweeps.tracking import (
+    MARKDOWN_ARTIFACT,
+    PARENT_TAG,
+    SPEC_ARTIFACT,
+    TABLE_TAG,
+    download_artifact,
+    load_units,
+)
 from superad.tracking.server import TrackingServerError, check_tracking_server
 
 
@@ -53,9 +60,10 @@ def load_spec(client: MlflowClient, run: Run) -> StudySpec:
     )
 
 
-def load_table(client: MlflowClient, run: Run) -> pd.DataFrame:
-    """The parent run's MLflow table (``tables/results.json``, written by ``MlflowClient.log_table``)."""
-    path = download_artifact(client, run.info.run_id, run.data.tags[TABLE_TAG])
+def load_table(client: MlflowClient, run: Run, tag: str = TABLE_TAG) -> pd.DataFrame:
+    """The parent run's MLflow table named by ``tag`` (default the results, ``tables/results.json``;
+    ``CLAIMS_TAG``: the claims' verdicts), as written by ``MlflowClient.log_table``."""
+    path = download_artifact(client, run.info.run_id, run.data.tags[tag])
     payload = json.loads(path.read_text(encoding="utf-8"))
     return pd.DataFrame(payload["data"], columns=payload["columns"])
 
@@ -66,8 +74,11 @@ def child_runs(client: MlflowClient, run: Run) -> list[Run]:
     return client.search_runs([run.info.experiment_id], filter_string=where, max_results=10000)
 
 
-def partial_table(client: MlflowClient, run: Run, spec: StudySpec) -> tuple[pd.DataFrame, str]:
-    """A table from the finished nested runs (for a study without a published table), and a note."""
+def partial_table(
+    client: MlflowClient, run: Run, spec: StudySpec
+) -> tuple[pd.DataFrame, str, pd.DataFrame | None]:
+    """A table from the finished nested runs (for a study without a published table), a note, and the
+    claims so far (grid; from the runs' per-unit scores)."""
     children = child_runs(client, run)
     if spec.kind == "grid":
         results, seen = [], set()
@@ -77,7 +88,10 @@ def partial_table(client: MlflowClient, run: Run, spec: StudySpec) -> tuple[pd.D
             if None in key or key in seen:
                 continue
             seen.add(key)
-            results.append(CellResult(str(key[0]), int(str(key[1])), child.data.metrics, child.info.run_id))
+            units = load_units(client, child.info.run_id, spec.splits)
+            results.append(
+                CellResult(str(key[0]), int(str(key[1])), child.data.metrics, child.info.run_id, units)
+            )
         complete = [
             r
             for r in results
@@ -86,7 +100,7 @@ def partial_table(client: MlflowClient, run: Run, spec: StudySpec) -> tuple[pd.D
         table = ablation_table(spec, complete)
         total = len(spec.rows) * len(spec.seeds)
         note = f"PARTIAL: {len(complete)}/{total} cells finished; the sweep has not published its table yet."
-        return table, note
+        return table, note, claims_table(spec, complete)
     assert spec.search is not None
     trials = [
         {
@@ -102,9 +116,8 @@ def partial_table(client: MlflowClient, run: Run, spec: StudySpec) -> tuple[pd.D
         }
         for c in children
     ]
-    return search_table(
-        spec, trials
-    ), f"PARTIAL: {len(trials)} finished trial runs; the sweep is not complete."
+    note = f"PARTIAL: {len(trials)} finished trial runs; the sweep is not complete."
+    return search_table(spec, trials), note, None
 
 
 def report_text(
@@ -125,14 +138,19 @@ def report_text(
     run = find_parent_run(client, study, profile)
     spec = load_spec(client, run)
     if run.data.tags.get(TABLE_TAG):
-        table, note = load_table(client, run), ""
+        table, note, claims = load_table(client, run), "", None
     else:
-        table, note = partial_table(client, run, spec)
+        table, note, claims = partial_table(client, run, spec)
     if fmt == "csv":
         return table.to_csv(index=False).rstrip("\n")
     tags = run.data.tags
+    if tags.get(TABLE_TAG):
+        # A complete study: exactly the Markdown the sweep published (table, notes and verdicts).
+        body = download_artifact(client, run.info.run_id, MARKDOWN_ARTIFACT).read_text(encoding="utf-8")
+    else:
+        body = render_table(spec, table, note=note, claims=claims)
     header = (
         f"study {study} (profile {tags.get('superad.profile', '?')}, Optuna study "
         f"{tags.get('superad.optuna_study', '?')}, MLflow parent run {run.info.run_id}, {run.info.status})"
     )
-    return f"{header}\n\n{render_table(spec, table, note=note)}"
+    return f"{header}\n\n{body.rstrip()}"

@@ -11,12 +11,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pandas as pd
 
 from superad.sweeps.spec import StudySpec
+from superad.sweeps.stats import SplitData, align_split, claim_lines, row_estimate
 
 PAPER_SOURCE = "paper"
 """``source`` value of the paper's lines."""
@@ -38,11 +39,48 @@ class CellResult:
     """``<split>/<METRIC>`` -> fraction in [0, 1]."""
     run_id: str = ""
     """MLflow run of the cell's training."""
+    units: Mapping[str, pd.DataFrame] = field(default_factory=dict)
+    """Split -> the cell's per-unit scores (column ``unit``, then metrics as fractions), as logged under
+    ``units/<split>.csv``; empty when the cell's run logged none (then its row has no interval)."""
 
 
 def std_column(metric: str) -> str:
     """Name of the std column of ``metric``."""
     return f"{metric} std"
+
+
+def interval_columns(metric: str) -> tuple[str, str]:
+    """Names of the lower and upper interval columns of ``metric``."""
+    return f"{metric} lo", f"{metric} hi"
+
+
+def split_data(spec: StudySpec, results: Iterable[CellResult]) -> dict[str, SplitData]:
+    """Per split, every row's per-unit scores by seed (cells that logged them), aligned on units."""
+    results = list(results)
+    out = {}
+    for split in spec.splits:
+        by_row: dict[str, dict[int, pd.DataFrame]] = {}
+        for result in results:
+            if split in result.units:
+                by_row.setdefault(result.row, {})[result.seed] = result.units[split]
+        out[split] = align_split(split, by_row)
+    return out
+
+
+def units_note(spec: StudySpec, results: Iterable[CellResult]) -> str:
+    """A line naming the finished cells that logged no per-unit scores (their rows get no interval)."""
+    missing = [f"{r.row}/seed {r.seed}" for r in results if any(s not in r.units for s in spec.splits)]
+    if not missing:
+        return ""
+    return (
+        f"No per-unit scores logged by {len(missing)} cell(s) ({', '.join(missing[:8])}): no interval there."
+    )
+
+
+def claims_table(spec: StudySpec, results: Iterable[CellResult]) -> pd.DataFrame:
+    """One line per (claim, split): paired difference (points), interval, per-unit SD and verdict."""
+    scale = 100.0 if spec.table.percent else 1.0
+    return claim_lines(spec.parsed_claims(), split_data(spec, results), spec.splits, spec.bootstrap, scale)
 
 
 def ablation_table(spec: StudySpec, results: Iterable[CellResult]) -> pd.DataFrame:
@@ -56,10 +94,11 @@ def ablation_table(spec: StudySpec, results: Iterable[CellResult]) -> pd.DataFra
         if result.row in by_row:
             by_row[result.row].append(result)
     scale = 100.0 if spec.table.percent else 1.0
+    data = split_data(spec, [c for cells in by_row.values() for c in cells])
     lines: list[dict[str, object]] = []
     for row in spec.rows:
         cells = sorted(by_row[row.name], key=lambda c: c.seed)
-        for split in spec.splits:
+        for index, split in enumerate(spec.splits):
             line: dict[str, object] = {
                 "row": row.name,
                 "method": row.label,
@@ -72,6 +111,9 @@ def ablation_table(spec: StudySpec, results: Iterable[CellResult]) -> pd.DataFra
                 values = np.array([c.metrics[f"{split}/{metric}"] for c in cells], dtype=float) * scale
                 line[metric] = float(values.mean()) if len(values) else math.nan
                 line[std_column(metric)] = float(values.std(ddof=1)) if len(values) > 1 else math.nan
+                est = row_estimate(data[split], row.name, metric, index, spec.bootstrap, scale)
+                lo, hi = interval_columns(metric)
+                line[lo], line[hi] = est.lo, est.hi
             lines.append(line)
         paper: dict[str, object] = {
             "row": row.name,
@@ -84,10 +126,12 @@ def ablation_table(spec: StudySpec, results: Iterable[CellResult]) -> pd.DataFra
         for metric in spec.table.columns:
             paper[metric] = float(row.paper.get(metric, math.nan))
             paper[std_column(metric)] = math.nan
+            for column in interval_columns(metric):
+                paper[column] = math.nan
         lines.append(paper)
     columns = ["row", "method", "source", "split", "n", "seeds"]
     for metric in spec.table.columns:
-        columns += [metric, std_column(metric)]
+        columns += [metric, std_column(metric), *interval_columns(metric)]
     return pd.DataFrame(lines, columns=columns)
 
 
@@ -144,21 +188,61 @@ def render_ablation(spec: StudySpec, table: pd.DataFrame, *, note: str = "") -> 
         cells = []
         for metric in spec.table.columns:
             mean, std = line[metric], line[std_column(metric)]
+            lo, hi = (line.get(c, math.nan) for c in interval_columns(metric))
             text = _fmt(mean, digits)
-            if ours and isinstance(std, float) and not math.isnan(std):
+            if ours and _finite(lo) and _finite(hi):
+                text += f" [{lo:.{digits}f}, {hi:.{digits}f}]"
+            elif ours and _finite(std):
                 text += f" ± {std:.{digits}f}"
             cells.append(text)
         body.append([f"{line['method']} (`{line['row']}`)", source, *cells])
     parts = [f"### {spec.table.title}", "", _pipe_table(header, body), ""]
     unit = "percent" if spec.table.percent else "raw values"
+    level = f"{100 * spec.bootstrap.level:g} %"
     parts.append(
-        f"Ours: mean ± sample std over seeds {list(spec.seeds)} on our procedural world ({unit}), per split."
+        f"Ours: mean over seeds {list(spec.seeds)} on our procedural world ({unit}), per split, with its "
+        f"{level} interval [lo, hi] from a paired bootstrap over test units (navhard: two-stage groups) "
+        f"and seeds ({spec.bootstrap.replicates} replicates; each cell averages {spec.inference_draws} "
+        "inference-noise draw(s)); ± sample std over seeds where a cell logged no per-unit scores."
     )
     if spec.table.paper_source:
         parts.append(f"Paper: {spec.table.paper_source}")
     if note:
         parts.append(note)
     return "\n".join(parts)
+
+
+def _finite(value: object) -> bool:
+    return isinstance(value, float) and math.isfinite(value)
+
+
+def render_claims(spec: StudySpec, claims: pd.DataFrame) -> str:
+    """Markdown of the claims: the paired difference (first minus second row) with its interval, verdict."""
+    if claims.empty:
+        return ""
+    digits = spec.table.digits
+    header = ["Claim", "Split", "Δ (better − worse)", f"{100 * spec.bootstrap.level:g} % interval"]
+    header += ["per-unit SD", "seeds", "units", "Verdict"]
+    body = []
+    for line in claims.to_dict("records"):
+        interval = f"[{line['lo']:.{digits}f}, {line['hi']:.{digits}f}]" if _finite(line["lo"]) else "–"
+        body.append(
+            [
+                f"`{line['claim']}`",
+                str(line["split"]),
+                _fmt(line["diff"], digits),
+                interval,
+                _fmt(line["sd_unit"], 1),
+                str(line["n_seeds"]),
+                str(line["n_units"]),
+                f"**{line['verdict']}**",
+            ]
+        )
+    note = (
+        "Verdict: reproduced when the interval excludes 0 in the claimed direction, refuted when it excludes "
+        "0 in the other, inconclusive when it contains 0 (no data: a row has no per-unit scores)."
+    )
+    return "\n".join(["#### Claims", "", _pipe_table(header, body), "", note])
 
 
 def render_search(spec: StudySpec, table: pd.DataFrame, *, note: str = "", top: int = 20) -> str:
@@ -179,8 +263,12 @@ def render_search(spec: StudySpec, table: pd.DataFrame, *, note: str = "", top: 
     return "\n".join(parts)
 
 
-def render_table(spec: StudySpec, table: pd.DataFrame, *, note: str = "") -> str:
-    """Markdown of a study's table, grid or search."""
-    if spec.kind == "grid":
-        return render_ablation(spec, table, note=note)
-    return render_search(spec, table, note=note)
+def render_table(
+    spec: StudySpec, table: pd.DataFrame, *, note: str = "", claims: pd.DataFrame | None = None
+) -> str:
+    """Markdown of a study's table, grid or search, followed by the claims' verdicts if there are any."""
+    if spec.kind != "grid":
+        return render_search(spec, table, note=note)
+    text = render_ablation(spec, table, note=note)
+    verdicts = render_claims(spec, claims) if claims is not None else ""
+    return f"{text}\n\n{verdicts}" if verdicts else text

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import optuna
 import pandas as pd
+from mlflow.tracking import MlflowClient
 from tqdm import tqdm
 from tqdm.contrib.logging import logging_redirect_tqdm
 
@@ -24,7 +25,15 @@ from superad.paths import runs_dir
 from superad.sweeps.chart import ablation_chart, search_chart
 from superad.sweeps.objective import Objective, train_and_evaluate
 from superad.sweeps.plan import SweepOptions, SweepPlan, build_plan
-from superad.sweeps.results import CellResult, ablation_table, render_table, search_table, std_column
+from superad.sweeps.results import (
+    CellResult,
+    ablation_table,
+    claims_table,
+    render_table,
+    search_table,
+    std_column,
+    units_note,
+)
 from superad.sweeps.scheduler import (
     CELL_ATTR,
     METRICS_ATTR,
@@ -37,8 +46,16 @@ from superad.sweeps.scheduler import (
 )
 from superad.sweeps.spec import StudySpec
 from superad.sweeps.storage import StudyLock, default_storage_url, make_storage
-from superad.sweeps.tracking import ensure_parent_run, finish_parent, publish_table
+from superad.sweeps.tracking import (
+    ensure_parent_run,
+    experiment_config,
+    finish_parent,
+    load_units,
+    publish_claims,
+    publish_table,
+)
 from superad.sweeps.worker import LOG, SweepWorker, configure_logging, worker_main
+from superad.tracking.mlflow_run import tracking_uri
 
 
 @dataclass
@@ -88,19 +105,18 @@ def prepare(plan: SweepPlan, started_at: dt.datetime) -> tuple[optuna.Study, str
 
 
 def grid_results(study: optuna.Study, plan: SweepPlan) -> list[CellResult]:
-    """Final metrics of every finished planned cell (its first COMPLETE trial)."""
+    """Final metrics and per-unit scores of every finished planned cell (its first COMPLETE trial)."""
     results = []
+    client = MlflowClient(tracking_uri(experiment_config(plan)))
     states = cell_states(study)
     for cell in plan.cells:
         state = states.get(cell.key)
         trial = state.finished("grid") if state else None
         if trial is not None:
             metrics = trial.user_attrs[METRICS_ATTR]
-            results.append(
-                CellResult(
-                    cell.params["row"], cell.params["seed"], metrics, trial.user_attrs.get(RUN_ATTR, "")
-                )
-            )
+            run_id = trial.user_attrs.get(RUN_ATTR, "")
+            units = load_units(client, run_id, plan.spec.splits)
+            results.append(CellResult(cell.params["row"], cell.params["seed"], metrics, run_id, units))
     return results
 
 
@@ -122,11 +138,16 @@ def search_trials(study: optuna.Study) -> list[dict[str, object]]:
     return trials
 
 
-def build_table(study: optuna.Study, plan: SweepPlan) -> pd.DataFrame:
-    """The study's results table from its trials."""
-    if plan.spec.kind == "grid":
-        return ablation_table(plan.spec, grid_results(study, plan))
-    return search_table(plan.spec, search_trials(study))
+def build_table(study: optuna.Study, plan: SweepPlan) -> tuple[pd.DataFrame, pd.DataFrame | None, str]:
+    """The study's results table from its trials, its claims table (grid) and a note on what is missing."""
+    if plan.spec.kind != "grid":
+        return search_table(plan.spec, search_trials(study)), None, ""
+    results = grid_results(study, plan)
+    return (
+        ablation_table(plan.spec, results),
+        claims_table(plan.spec, results),
+        units_note(plan.spec, results),
+    )
 
 
 def summary_metrics(spec: StudySpec, table: pd.DataFrame) -> dict[str, float]:
@@ -150,18 +171,23 @@ def publish(
     study: optuna.Study, plan: SweepPlan, parent_run_id: str
 ) -> tuple[pd.DataFrame, str, dict[str, Path]]:
     """Build the table, write CSV / Markdown / PNG locally and log them on the parent run."""
-    table = build_table(study, plan)
-    text = render_table(plan.spec, table)
+    table, claims, note = build_table(study, plan)
+    text = render_table(plan.spec, table, note=note, claims=claims)
     out = output_dir(plan)
     out.mkdir(parents=True, exist_ok=True)
     paths = {"csv": out / "results.csv", "md": out / "results.md", "png": out / "results.png"}
     table.to_csv(paths["csv"], index=False)
     paths["md"].write_text(text + "\n", encoding="utf-8")
     if plan.spec.kind == "grid":
-        ablation_chart(plan.spec, table, paths["png"])
+        ablation_chart(plan.spec, table, paths["png"], claims=claims)
+        if claims is not None and not claims.empty:
+            paths["claims"] = out / "claims.csv"
+            claims.to_csv(paths["claims"], index=False)
     else:
         search_chart(plan.spec, table, paths["png"])
     publish_table(plan, parent_run_id, table, text, paths["png"], summary_metrics(plan.spec, table))
+    if claims is not None:
+        publish_claims(plan, parent_run_id, claims)
     return table, text, paths
 
 

@@ -16,6 +16,7 @@ from typing import Any, Literal
 
 from superad.config import ConfigError, known_profiles, known_variants
 from superad.config.loading import read_yaml_mapping
+from superad.sweeps.stats import BootstrapSpec, Claim, ClaimError, parse_claim
 from superad_contracts import EVAL_SPLITS
 from superad_contracts.dataclass_tree import from_tree
 from superad_eval import DEFAULT_METRICS
@@ -146,6 +147,13 @@ class StudySpec:
     """Grid rows in table order (grid studies only)."""
     search: SearchSpec | None = None
     """The search (tpe studies only)."""
+    claims: tuple[str, ...] = ()
+    """Claims of the paper the study checks (grid only), each ``<row> > <row> on [<split>] <METRIC>``;
+    the results end with the paired difference, its interval and a verdict per claim and split."""
+    inference_draws: int = 1
+    """Inference-noise draws averaged per checkpoint and split (``eval.inference_draws`` of every cell)."""
+    bootstrap: BootstrapSpec = field(default_factory=BootstrapSpec)
+    """Replicates, level and seed of the paired bootstrap behind the intervals."""
     source: Path | None = None
     """The YAML file this spec was read from (set by the loader)."""
 
@@ -155,6 +163,11 @@ class StudySpec:
             if row.name == name:
                 return row
         raise KeyError(f"study {self.study!r} has no row {name!r} (rows: {[r.name for r in self.rows]})")
+
+    def parsed_claims(self) -> list[Claim]:
+        """The ``claims`` parsed (validated when the spec was loaded)."""
+        names = [r.name for r in self.rows]
+        return [parse_claim(c, names, self.splits, self.table.columns) for c in self.claims]
 
     def grid(self) -> dict[str, list[Any]]:
         """The Optuna grid of a grid study: ``{"row": [...], "seed": [...]}``."""
@@ -207,6 +220,7 @@ def validate_spec(spec: StudySpec) -> None:
     for metric in spec.table.labels:
         _check(metric in spec.table.columns, f"table.labels.{metric}", "labels a metric that is not a column")
     _check(0 <= spec.table.digits <= 6, "table.digits", f"must lie in 0..6, got {spec.table.digits}")
+    _check(spec.inference_draws >= 1, "inference_draws", f"must be >= 1, got {spec.inference_draws}")
     if spec.kind == "grid":
         _validate_grid(spec)
     else:
@@ -233,6 +247,11 @@ def _validate_grid(spec: StudySpec) -> None:
         )
         for metric in row.paper:
             _check(metric in spec.table.columns, f"rows.{i}.paper.{metric}", "is not one of table.columns")
+    for i, text in enumerate(spec.claims):
+        try:
+            parse_claim(text, names, spec.splits, spec.table.columns)
+        except ClaimError as err:
+            raise SweepSpecError(f"'claims.{i}': {err}") from err
 
 
 def _validate_search(spec: StudySpec) -> None:
@@ -240,6 +259,7 @@ def _validate_search(spec: StudySpec) -> None:
     _check(search is not None, "search", "a tpe study needs a search section")
     assert search is not None
     _check(not spec.rows, "rows", "only grid studies have rows")
+    _check(not spec.claims, "claims", "only grid studies check claims")
     _check(len(spec.seeds) == 1, "seeds", f"a search trains one seed per trial, got {list(spec.seeds)}")
     _check(search.n_trials > 0, "search.n_trials", f"must be > 0, got {search.n_trials}")
     _check(len(search.params) > 0, "search.params", "name at least one searched value")

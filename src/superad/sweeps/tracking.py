@@ -33,6 +33,12 @@ TABLE_TAG = "superad.table_artifact"
 """Tag naming the parent run's MLflow table artifact (set when the table is logged)."""
 TABLE_HASH_TAG = "superad.table_hash"
 """Tag holding a hash of the logged table, so a re-finalised unchanged study does not log it again."""
+CLAIMS_TAG = "superad.claims_artifact"
+"""Tag naming the parent run's MLflow table of claim verdicts."""
+CLAIMS_HASH_TAG = "superad.claims_hash"
+"""Tag holding a hash of the logged claims table."""
+MARKDOWN_ARTIFACT = "tables/results.md"
+"""The parent run's Markdown (table, notes, claims' verdicts), printed as is by ``superad report``."""
 SPEC_ARTIFACT = "study.yaml"
 """The study definition as run, logged on the parent run (the report renders with it)."""
 
@@ -129,7 +135,7 @@ def publish_table(
     artifact = "tables/results.json" if not tags.get(TABLE_TAG) else f"tables/results-{digest}.json"
     client.log_table(parent_run_id, data=table, artifact_file=artifact)
     client.log_text(parent_run_id, table.to_csv(index=False), "tables/results.csv")
-    client.log_text(parent_run_id, markdown + "\n", "tables/results.md")
+    client.log_text(parent_run_id, markdown + "\n", MARKDOWN_ARTIFACT)
     client.log_artifact(parent_run_id, str(chart_png), "charts")
     stamp = int(time.time() * 1000)
     batch = [mlflow.entities.Metric(k, v, stamp, 0) for k, v in summary_metrics.items()]
@@ -138,6 +144,43 @@ def publish_table(
     client.set_tag(parent_run_id, TABLE_TAG, artifact)
     client.set_tag(parent_run_id, TABLE_HASH_TAG, digest)
     return artifact
+
+
+def load_units(client: MlflowClient, run_id: str, splits: tuple[str, ...]) -> dict[str, pd.DataFrame]:
+    """A cell run's per-unit scores (``units/<split>.csv``, written by the final evaluation) per split;
+    splits the run logged none for are absent (a run of an older version, or a test objective)."""
+    if not run_id:
+        return {}
+    try:
+        logged = {a.path for a in client.list_artifacts(run_id, "units")}
+    except mlflow.exceptions.MlflowException:
+        return {}
+    out = {}
+    for split in splits:
+        if f"units/{split}.csv" in logged:
+            out[split] = pd.read_csv(download_artifact(client, run_id, f"units/{split}.csv"))
+    return out
+
+
+def publish_claims(plan: SweepPlan, parent_run_id: str, claims: pd.DataFrame) -> None:
+    """Log the claims' verdicts on the parent run: MLflow table ``tables/claims.json`` (+ CSV) and one tag
+    ``superad.verdict.<n>`` per line, so the runs list shows them."""
+    if claims.empty:
+        return
+    client = MlflowClient(tracking_uri(experiment_config(plan)))
+    tags = client.get_run(parent_run_id).data.tags
+    digest = table_hash(claims)
+    if tags.get(CLAIMS_HASH_TAG) == digest:
+        return
+    artifact = "tables/claims.json" if not tags.get(CLAIMS_TAG) else f"tables/claims-{digest}.json"
+    client.log_table(parent_run_id, data=claims, artifact_file=artifact)
+    client.log_text(parent_run_id, claims.to_csv(index=False), "tables/claims.csv")
+    for i, line in enumerate(claims.to_dict("records")):
+        client.set_tag(
+            parent_run_id, f"superad.verdict.{i}", f"{line['claim']} [{line['split']}]: {line['verdict']}"
+        )
+    client.set_tag(parent_run_id, CLAIMS_TAG, artifact)
+    client.set_tag(parent_run_id, CLAIMS_HASH_TAG, digest)
 
 
 def finish_parent(plan: SweepPlan, parent_run_id: str, status: str) -> None:
