@@ -6,7 +6,9 @@ NAVSIM bridge must not pull in navsim or nuplan.
 
 from __future__ import annotations
 
+import importlib.metadata
 import re
+import shutil
 import subprocess
 import tomllib
 import venv
@@ -51,11 +53,22 @@ def test_every_package_folder_is_listed(repo_root: Path) -> None:
 @pytest.mark.parametrize("dist", sorted(LOCAL_FOLDERS))
 def test_package_installs_alone(dist: str, tmp_path: Path, repo_root: Path) -> None:
     env_dir = tmp_path / "venv"
+    try:
+        _install_and_probe(dist, env_dir, tmp_path, repo_root)
+    finally:
+        shutil.rmtree(env_dir, ignore_errors=True)  # a venv with torch is gigabytes
+
+
+def _install_and_probe(dist: str, env_dir: Path, tmp_path: Path, repo_root: Path) -> None:
     venv.EnvBuilder(with_pip=True, clear=True).create(env_dir)
     python = env_dir / "bin" / "python"
     wanted = _local_requirements(repo_root, dist)
     paths = [str(repo_root / "packages" / LOCAL_FOLDERS[d]) for d in wanted]
-    done = subprocess.run([str(python), "-m", "pip", "install", "-q", *paths], capture_output=True, text=True)
+    # Where torch is pulled in, the build this suite runs on (e.g. 2.13.0+cpu), not the CUDA one.
+    constraints = tmp_path / "constraints.txt"
+    constraints.write_text(f"torch=={importlib.metadata.version('torch')}\n")
+    install = [str(python), "-m", "pip", "install", "-q", "-c", str(constraints), *paths]
+    done = subprocess.run(install, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-3000:]
     module = dist.replace("-", "_")
     probe = (
