@@ -6,7 +6,7 @@ CPU time, one process) reading the log and map, and per scene `to_scoring_scene`
 process's `ru_maxrss`. The fixture's JPEGs are smooth gradients, so they decode faster than real camera
 images: treat the decode share as a lower bound.
 
-    python benchmarks/bench_navsim.py --out bench-results [--frames 40]
+    python benchmarks/navsim_scale.py --out bench-results [--frames 40]
 
 Writes OUT/navsim.json and OUT/navsim.md.
 """
