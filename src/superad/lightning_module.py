@@ -38,6 +38,11 @@ class SuperADModule(pl.LightningModule):
         self.cfg: SuperADConfig = config_from_dict(config)
         self.model = DrivingModel(self.cfg, np.asarray(anchors, dtype=np.float32))
         self.training_loss = TrainingLoss(self.cfg)
+        # Sums of batch-size-weighted train losses over the epoch so far, and the weight: the epoch
+        # means are computed here rather than by Lightning so that they survive a mid-epoch resume
+        # (Lightning does not checkpoint its running aggregates).
+        self._epoch_sums: dict[str, float] = {}
+        self._epoch_weight = 0.0
 
     @classmethod
     def from_config(cls, cfg: SuperADConfig, anchors: np.ndarray) -> SuperADModule:
@@ -69,18 +74,50 @@ class SuperADModule(pl.LightningModule):
             check_finite(terms, step=self.global_step)
         total = self.training_loss.total(terms)
         size = len(batch)
-        train = stage == "train"
-        for name, value in {**terms, "loss": total}.items():
+        values = {**terms, "loss": total}
+        if stage == "train":
+            # ``train/<term>_step`` each step; ``train/<term>_epoch`` in ``on_train_epoch_end``.
+            for name, value in values.items():
+                self.log(
+                    f"train/{name}_step",
+                    value.detach(),
+                    on_step=True,
+                    on_epoch=False,
+                    prog_bar=name == "loss",
+                    batch_size=size,
+                )
+                self._epoch_sums[name] = self._epoch_sums.get(name, 0.0) + float(value.detach()) * size
+            self._epoch_weight += size
+            return total, output
+        for name, value in values.items():
             self.log(
                 f"{stage}/{name}",
                 value.detach(),
-                on_step=train,
+                on_step=False,
                 on_epoch=True,
-                prog_bar=name == "loss",
                 batch_size=size,
-                sync_dist=not train,
+                sync_dist=True,
             )
         return total, output
+
+    def on_train_epoch_end(self) -> None:
+        """Log the epoch's batch-size-weighted mean of every train loss term as ``train/<term>_epoch``."""
+        for name, total in self._epoch_sums.items():
+            self.log(f"train/{name}_epoch", total / self._epoch_weight, on_step=False, on_epoch=True)
+
+    def on_train_epoch_start(self) -> None:
+        """Start the epoch's loss sums (kept until here: the epoch-end checkpoint holds them, and a run
+        resumed from it logs the epoch's means again; Lightning skips this hook in a resumed epoch)."""
+        self._epoch_sums, self._epoch_weight = {}, 0.0
+
+    def on_save_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        """Keep the epoch's running loss sums, so a resumed epoch logs the same means."""
+        checkpoint["superad_epoch_losses"] = {"sums": dict(self._epoch_sums), "weight": self._epoch_weight}
+
+    def on_load_checkpoint(self, checkpoint: dict[str, Any]) -> None:
+        """Restore the running loss sums of ``on_save_checkpoint`` (absent in older checkpoints)."""
+        saved = checkpoint.get("superad_epoch_losses", {"sums": {}, "weight": 0.0})
+        self._epoch_sums, self._epoch_weight = dict(saved["sums"]), float(saved["weight"])
 
     def training_step(self, batch: Batch, batch_idx: int) -> torch.Tensor:
         """Weighted total loss; every term logged as ``train/<term>``."""

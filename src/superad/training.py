@@ -12,7 +12,6 @@ and only global rank 0 evaluates and logs artifacts.
 
 from __future__ import annotations
 
-import json
 import logging
 import os
 import warnings
@@ -28,21 +27,25 @@ from lightning.fabric.utilities.exceptions import MisconfigurationException
 from lightning.pytorch.callbacks import Callback, LearningRateMonitor, ModelCheckpoint
 from mlflow.tracking import MlflowClient
 
-from superad.checkpoints import AtomicCheckpointIO
+from superad.checkpoints import AtomicCheckpointIO, read_checkpoint
 from superad.config import ConfigError, SuperADConfig, config_fingerprint
 from superad.evaluation import SplitScorer
 from superad.evaluation.final import evaluate_and_log
 from superad.evaluation.validation import EPDMSValidation
 from superad.lightning_module import SuperADModule
 from superad.modeling.precision import lightning_precision
-from superad.paths import runs_dir
+from superad.resume_state import LAST, ResumeCheckpoint
+from superad.run_folder import ResumeTarget, find_resumable, owner_fields, read_meta, train_root, write_meta
 from superad.scene_data.anchors import anchors_for
 from superad.scene_data.datamodule import SceneDataModule
 from superad.tracking.mlflow_run import RunLogger, create_run, finish_run, reopen_run, tracking_uri
-from superad_eval.atomic import write_text_atomic
+from superad_eval.atomic import atomic_write
 
 # Lightning 2.6 under torch 2.13 warns on every fit (Lightning-AI/pytorch-lightning#21326); it is noise.
 warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*", category=FutureWarning)
+# Lightning cannot see that navtrain's order resumes mid-epoch (``EpochOrder`` through ResumeCheckpoint
+# positions it), so it warns on every mid-epoch resume that results may be unreliable; they are exact.
+warnings.filterwarnings("ignore", message=r".*resuming from a checkpoint that ended before the epoch ended.*")
 
 #: Environment variables through which rank 0 hands its run to the ranks Lightning launches.
 RUN_ID_ENV = "SUPERAD_RUN_ID"
@@ -70,11 +73,8 @@ class TrainResult:
     metrics: dict[str, float] = field(default_factory=dict)
     """Final evaluation, ``<split>/<METRIC>`` for every eval split and sub-metric, plus perception metrics
     (``<split>/mIoU``, ``<split>/ECE``, ...); empty on non-zero DDP ranks."""
-
-
-def train_root() -> Path:
-    """Folder of the run folders: ``<runs>/train``."""
-    return runs_dir() / "train"
+    already_finished: bool = False
+    """``--resume`` named a run that had finished: nothing was trained, ``metrics`` are its logged ones."""
 
 
 def _is_launched_rank() -> bool:
@@ -82,56 +82,26 @@ def _is_launched_rank() -> bool:
     return os.environ.get("LOCAL_RANK", "0") != "0" or os.environ.get("NODE_RANK", "0") != "0"
 
 
-def _write_meta(run_dir: Path, **fields: object) -> None:
-    meta_path = run_dir / "meta.json"
-    meta = json.loads(meta_path.read_text()) if meta_path.exists() else {}
-    meta.update(fields)
-    write_text_atomic(meta_path, json.dumps(meta, indent=2, sort_keys=True))
-
-
-def find_resumable(cfg: SuperADConfig, resume: str | bool) -> tuple[str, Path, Path]:
-    """(run id, run folder, last checkpoint) of the run to resume.
-
-    ``resume`` is a run id, a run folder, or True for the newest unfinished run whose config fingerprint
-    equals ``cfg``'s. Raises FileNotFoundError / ValueError naming what was looked for.
-    """
-    root = train_root()
-    fingerprint = config_fingerprint(cfg)
-    if isinstance(resume, str) and resume:
-        run_dir = Path(resume) if Path(resume).is_dir() else root / resume
-        if not (run_dir / "meta.json").is_file():
-            raise FileNotFoundError(f"--resume {resume!r}: no run folder with meta.json at {run_dir}")
-        candidates = [run_dir]
-    else:
-        candidates = sorted(root.glob("*/meta.json"), key=lambda p: p.stat().st_mtime, reverse=True)
-        candidates = [p.parent for p in candidates]
-        candidates = [
-            d
-            for d in candidates
-            if json.loads((d / "meta.json").read_text()).get("fingerprint") == fingerprint
-            and json.loads((d / "meta.json").read_text()).get("status") != "FINISHED"
-        ]
-        if not candidates:
-            raise FileNotFoundError(
-                f"--resume: no unfinished run of this config (fingerprint {fingerprint}) under {root}"
-            )
-    run_dir = candidates[0]
-    meta = json.loads((run_dir / "meta.json").read_text())
-    if meta.get("fingerprint") != fingerprint:
-        raise ValueError(
-            f"--resume: run {meta.get('run_id')} was trained with another config "
-            f"(fingerprint {meta.get('fingerprint')}, this config {fingerprint}); pass the same config"
-        )
-    last = run_dir / "checkpoints" / "last.ckpt"
-    if not last.is_file():
-        raise FileNotFoundError(f"--resume: run {meta['run_id']} has no checkpoint yet ({last})")
-    return meta["run_id"], run_dir, last
+def _finished_result(cfg: SuperADConfig, target: ResumeTarget) -> TrainResult:
+    """What a finished run produced, read back from its meta.json and MLflow (nothing is retrained)."""
+    run = MlflowClient(tracking_uri(cfg)).get_run(target.run_id)
+    metrics = {k: v for k, v in run.data.metrics.items() if k.split("/")[0] in cfg.eval.splits}
+    best = Path(read_meta(target.run_dir).get("checkpoint") or target.checkpoint)
+    return TrainResult(run_id=target.run_id, checkpoint=best, metrics=metrics, already_finished=True)
 
 
 def build_trainer(
-    cfg: SuperADConfig, run_id: str, run_dir: Path, callbacks: Sequence[Callback], validation: EPDMSValidation
+    cfg: SuperADConfig,
+    run_id: str,
+    run_dir: Path,
+    callbacks: Sequence[Callback],
+    validation: EPDMSValidation,
+    *,
+    resumed: bool = False,
 ) -> tuple[pl.Trainer, ModelCheckpoint]:
-    """The Lightning trainer of a run: MLflow logger bound to ``run_id``, checkpoints in ``run_dir``."""
+    """The Lightning trainer of a run: MLflow logger bound to ``run_id``, checkpoints in ``run_dir``:
+    ``best.ckpt`` by ``val/EPDMS`` and the resume checkpoint ``last.ckpt`` (``ResumeCheckpoint``).
+    ``resumed`` makes the logger skip metric entries the run logged before it was killed."""
     t = cfg.trainer
     checkpoint = ModelCheckpoint(
         dirpath=run_dir / "checkpoints",
@@ -139,16 +109,23 @@ def build_trainer(
         monitor="val/EPDMS",
         mode="max",
         save_top_k=1,
-        save_last=True,
+        save_last=False,
         auto_insert_metric_name=False,
         enable_version_counter=False,
     )
+    # After the best checkpoint in the list (Lightning runs checkpoint callbacks last, in list order),
+    # so last.ckpt holds the best checkpoint's updated state.
+    last = ResumeCheckpoint(run_dir / "checkpoints", t.checkpoint_every_n_steps)
     # Every variant leaves some heads untrained (sigma, vector map or intent), so plain DDP would stop
     # at its unused-parameter check; let DDP find them instead.
     strategy = "ddp_find_unused_parameters_true" if t.strategy == "ddp" else t.strategy
     try:
         trainer = _trainer(
-            cfg, run_id, run_dir, strategy, [validation, checkpoint, LearningRateMonitor("step"), *callbacks]
+            cfg,
+            RunLogger(cfg, run_id, resumed=resumed),
+            run_dir,
+            strategy,
+            [validation, LearningRateMonitor("step"), *callbacks, checkpoint, last],
         )
     except MisconfigurationException as err:
         # An accelerator, device count or strategy this machine cannot run: the user's config to fix.
@@ -159,7 +136,7 @@ def build_trainer(
 
 
 def _trainer(
-    cfg: SuperADConfig, run_id: str, run_dir: Path, strategy: str, callbacks: Sequence[Callback]
+    cfg: SuperADConfig, logger: RunLogger, run_dir: Path, strategy: str, callbacks: Sequence[Callback]
 ) -> pl.Trainer:
     t = cfg.trainer
     return pl.Trainer(
@@ -177,7 +154,7 @@ def _trainer(
         enable_progress_bar=t.progress_bar,
         enable_model_summary=False,
         num_sanity_val_steps=0,
-        logger=RunLogger(cfg, run_id),
+        logger=logger,
         callbacks=list(callbacks),
         plugins=[AtomicCheckpointIO()],
         default_root_dir=run_dir,
@@ -215,39 +192,51 @@ def run_training(
         last = run_dir / "checkpoints" / "last.ckpt"
         ckpt_path = last if resume and last.is_file() else None
     elif resume:
-        run_id, run_dir, ckpt_path = find_resumable(cfg, resume)
+
+        def close_orphan(orphan_id: str, orphan_dir: Path) -> None:
+            finish_run(cfg, orphan_id, "KILLED")
+            write_meta(orphan_dir, status="KILLED")
+
+        target = find_resumable(config_fingerprint(cfg), resume, close_orphan)
+        run_id, run_dir, ckpt_path = target.run_id, target.run_dir, target.checkpoint
+        if target.finished:
+            return _finished_result(cfg, target)
+        read_checkpoint(ckpt_path)  # one line naming the file when it cannot be resumed from
         reopen_run(cfg, run_id)
+        write_meta(run_dir, status="RUNNING", **owner_fields())
     else:
         run_id = create_run(cfg, parent_run_id=parent_run_id, run_name=run_name, tags=tags)
         run_dir = train_root() / run_id
         (run_dir / "checkpoints").mkdir(parents=True, exist_ok=True)
-        _write_meta(
+        write_meta(
             run_dir,
             run_id=run_id,
             fingerprint=config_fingerprint(cfg),
             experiment=cfg.logging.experiment,
             tracking_uri=tracking_uri(cfg),
             status="RUNNING",
+            **owner_fields(),
         )
     try:
         datamodule = SceneDataModule(cfg)
         if not launched:
             datamodule.prepare_data()
-            np.save(run_dir / "anchors.npy", anchors_for(cfg))
+            with atomic_write(run_dir / "anchors.npy") as handle:
+                np.save(handle, anchors_for(cfg))
         anchors = np.load(run_dir / "anchors.npy")
         module = SuperADModule.from_config(cfg, anchors)
         scorer = SplitScorer(cfg, datamodule.cache)
         validation = EPDMSValidation(cfg, scorer)
-        trainer, checkpoint = build_trainer(cfg, run_id, run_dir, callbacks, validation)
+        trainer, checkpoint = build_trainer(
+            cfg, run_id, run_dir, callbacks, validation, resumed=ckpt_path is not None
+        )
         os.environ[RUN_ID_ENV], os.environ[RUN_DIR_ENV] = run_id, str(run_dir)
         try:
             trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
         finally:
             os.environ.pop(RUN_ID_ENV, None)
             os.environ.pop(RUN_DIR_ENV, None)
-        best = Path(
-            checkpoint.best_model_path or checkpoint.last_model_path or run_dir / "checkpoints/last.ckpt"
-        )
+        best = Path(checkpoint.best_model_path or run_dir / "checkpoints" / LAST)
         if not trainer.is_global_zero:
             return TrainResult(run_id=run_id, checkpoint=best)
         metrics = evaluate_and_log(cfg, run_id, best, datamodule, scorer)
@@ -257,13 +246,13 @@ def run_training(
             if isinstance(stop, optuna.TrialPruned):
                 MlflowClient(tracking_uri(cfg)).set_tag(run_id, "superad.pruned", "true")
             finish_run(cfg, run_id, "KILLED")
-            _write_meta(run_dir, status="KILLED")
+            write_meta(run_dir, status="KILLED")
         raise
     except BaseException:
         if not launched:
             finish_run(cfg, run_id, "FAILED")
-            _write_meta(run_dir, status="FAILED")
+            write_meta(run_dir, status="FAILED")
         raise
     finish_run(cfg, run_id, "FINISHED")
-    _write_meta(run_dir, status="FINISHED", checkpoint=str(best))
+    write_meta(run_dir, status="FINISHED", checkpoint=str(best))
     return TrainResult(run_id=run_id, checkpoint=best, metrics=metrics)

@@ -62,10 +62,9 @@ def test_killed_run_resumes_into_the_same_mlflow_run(tmp_path: Path, smoke_cache
     epochs_before = len(client.get_metric_history(run_id, "val/EPDMS"))
     assert 1 <= epochs_before < 4
     # The kill can land between an epoch's validation log and its checkpoint; that epoch is then redone
-    # after the resume (as after any preemption) and its validation appears twice at the same step.
-    resumed_from_epoch = torch.load(last, map_location="cpu", weights_only=False)["epoch"]
-    redone = epochs_before - (resumed_from_epoch + 1)
-    assert redone in (0, 1)
+    # after the resume, with the same values (resume is exact), and the logger does not log it twice.
+    resumed_from_epoch = torch.load(last, map_location="cpu", weights_only=True)["epoch"]
+    assert epochs_before - (resumed_from_epoch + 1) in (0, 1)
 
     done = subprocess.run(_superad(*args, "--resume"), env=env, capture_output=True, text=True, timeout=300)
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
@@ -75,11 +74,10 @@ def test_killed_run_resumes_into_the_same_mlflow_run(tmp_path: Path, smoke_cache
     assert resumed.info.status == "FINISHED"
     assert "navtest/EPDMS" in resumed.data.metrics
     # The resumed half logged the later epochs into the same run: one validation per epoch at 4 distinct
-    # steps (only an epoch lost to the kill is logged twice; nothing restarted from scratch), and step
-    # metrics past the kill.
+    # steps (nothing restarted from scratch, nothing logged twice), and step metrics past the kill.
     history = client.get_metric_history(run_id, "val/EPDMS")
     assert len({m.step for m in history}) == 4
-    assert len(history) == 4 + redone
+    assert len(history) == 4
     steps_after = {m.step for m in client.get_metric_history(run_id, "train/loss_step")}
     assert max(steps_after) > max(steps_before)
     # Only one run exists: the resume did not open a second one.

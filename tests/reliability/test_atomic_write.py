@@ -95,3 +95,25 @@ def test_scene_cache_files_are_staged_beside_them(tmp_path: Path, monkeypatch: p
     # shard, its scoring file, the manifest
     assert staged == [out, out / "scoring", out]
     assert len(SceneCache(out, config=scenes)) == 2
+
+
+def test_a_new_mlflow_store_appears_whole(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A kill while MLflow builds a new sqlite store's tables left a half-made store that every later
+    run failed on (``table ... already exists``); now the store only appears once it is complete."""
+    from mlflow.tracking import MlflowClient
+
+    from superad.tracking.sqlite_store import ensure_sqlite_store
+
+    store = tmp_path / "store" / "mlflow.db"
+
+    def killed_halfway(self: MlflowClient, *args: object, **kwargs: object) -> None:
+        raise KeyboardInterrupt  # as a SIGINT would, in the middle of building the tables
+
+    with monkeypatch.context() as patch:
+        patch.setattr(MlflowClient, "search_experiments", killed_halfway)
+        with pytest.raises(KeyboardInterrupt):
+            ensure_sqlite_store(f"sqlite:///{store}")
+    assert list(store.parent.iterdir()) == []
+    ensure_sqlite_store(f"sqlite:///{store}")
+    assert [e.name for e in MlflowClient(f"sqlite:///{store}").search_experiments()] == ["Default"]
+    assert [p.name for p in store.parent.iterdir()] == ["mlflow.db"]

@@ -48,7 +48,9 @@ def run(args: argparse.Namespace) -> int:
     cfg = config_from_args(args, extra)
     start = time.perf_counter()
     result = run_training(cfg, run_name=args.run_name, resume=args.resume)
-    if not result.metrics:
+    if result.already_finished:
+        print(f"run {result.run_id} already finished; nothing to resume (its logged results follow)")
+    elif not result.metrics:
         return 0  # a DDP rank other than 0: rank 0 reports
     rows = []
     metrics = summary_metrics()

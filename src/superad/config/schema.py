@@ -220,6 +220,9 @@ class TrainerConfig:
     """Run validation (navval EPDMS, ``val/EPDMS``) every this many epochs."""
     log_every_n_steps: int = 10
     """Step-level metric logging interval."""
+    checkpoint_every_n_steps: int = 100
+    """Write the resume checkpoint ``last.ckpt`` every this many optimiser steps inside an epoch (it is
+    written at every epoch's end as well); 0: at epoch ends only. A kill loses at most this many steps."""
     threads: int = 0
     """torch intra-op threads per process; 0 leaves torch's default."""
     deterministic: bool = False
@@ -234,6 +237,7 @@ class TrainerConfig:
         _positive("val_every_n_epochs", self.val_every_n_epochs)
         _positive("log_every_n_steps", self.log_every_n_steps)
         _non_negative("threads", self.threads)
+        _non_negative("checkpoint_every_n_steps", self.checkpoint_every_n_steps)
         if self.max_steps == 0 or self.max_steps < -1:
             raise ValueError(f"max_steps must be -1 or > 0, got {self.max_steps}")
         if self.precision not in ("32-true", "32", "16-mixed", "bf16-mixed", "64-true"):

@@ -15,6 +15,7 @@ from superad.config import SuperADConfig
 from superad.scene_data.batch import collate_samples
 from superad.scene_data.cache import OpenCache, ensure_cache, open_cache
 from superad.scene_data.dataset import SceneDataset
+from superad.scene_data.order import EpochOrder
 
 
 class SceneDataModule(pl.LightningDataModule):
@@ -24,6 +25,8 @@ class SceneDataModule(pl.LightningDataModule):
         super().__init__()
         self.cfg = cfg
         self._cache: OpenCache | None = None
+        self._resume: tuple[int, int] | None = None
+        self._order: EpochOrder | None = None
 
     def prepare_data(self) -> None:
         """Build the cache if it is missing (progress bar; a lock makes concurrent callers wait)."""
@@ -46,17 +49,39 @@ class SceneDataModule(pl.LightningDataModule):
         """The torch Dataset of one split."""
         return SceneDataset(self.cache, split, self.cfg)
 
+    def resume_at(self, epoch: int, batches_done: int) -> None:
+        """Continue navtrain's order at ``epoch`` after its first ``batches_done`` batches (per rank).
+
+        Lightning may build the train loader before a checkpoint is restored (the optimiser schedule
+        asks for the number of steps), so a loader that exists already is positioned too.
+        """
+        self._resume = (epoch, batches_done)
+        if self._order is not None:
+            self._position(self._order)
+
+    def _position(self, order: EpochOrder) -> None:
+        if self._resume is not None:
+            epoch, batches_done = self._resume
+            world = self.trainer.world_size if self.trainer is not None else 1
+            order.resume_at(epoch, min(order.n, batches_done * self.cfg.data.batch_size * world))
+
     def train_dataloader(self) -> DataLoader:
-        """Shuffled navtrain batches (the seed fixes the order); the last partial batch is dropped."""
+        """Shuffled navtrain batches, the order a pure function of (seed, epoch) (``EpochOrder``); the
+        last partial batch is dropped. The loader draws its worker seeds from its own generator, never
+        from the global one, so that resuming leaves the training's random draws as they were."""
+        dataset = self.dataset("navtrain")
+        self._order = order = EpochOrder(len(dataset), self.cfg.seed)
+        self._position(order)
         return DataLoader(
-            self.dataset("navtrain"),
+            dataset,
             batch_size=self.cfg.data.batch_size,
-            shuffle=True,
-            drop_last=len(self.dataset("navtrain")) > self.cfg.data.batch_size,
+            sampler=order,
+            drop_last=len(dataset) > self.cfg.data.batch_size,
             num_workers=self.cfg.data.num_workers,
             collate_fn=collate_samples,
             persistent_workers=self.cfg.data.num_workers > 0,
             pin_memory=self.cfg.data.pin_memory and torch.cuda.is_available(),
+            generator=torch.Generator().manual_seed(self.cfg.seed),
         )
 
     def val_dataloader(self) -> DataLoader:
@@ -67,4 +92,5 @@ class SceneDataModule(pl.LightningDataModule):
             shuffle=False,
             num_workers=self.cfg.data.num_workers,
             collate_fn=collate_samples,
+            generator=torch.Generator().manual_seed(self.cfg.seed),
         )

@@ -9,17 +9,19 @@ from __future__ import annotations
 
 import importlib.metadata
 import subprocess
+from collections import Counter
 from collections.abc import Mapping
-from pathlib import Path
 
 import mlflow
 import pandas as pd
 from lightning.pytorch.loggers import MLFlowLogger
+from lightning.pytorch.utilities import rank_zero_only
 from mlflow.tracking import MlflowClient
 
 from superad.config import SuperADConfig, config_fingerprint, config_to_yaml, flat_params
 from superad.paths import REPO_ROOT, default_tracking_uri, runs_dir
 from superad.tracking.server import check_tracking_server
+from superad.tracking.sqlite_store import ensure_sqlite_store
 
 #: Distributions whose versions are recorded as run tags.
 VERSIONED_DISTRIBUTIONS = (
@@ -37,10 +39,10 @@ VERSIONED_DISTRIBUTIONS = (
 
 
 def tracking_uri(cfg: SuperADConfig) -> str:
-    """The config's tracking URI, else ``$MLFLOW_TRACKING_URI``, else ``sqlite:///<runs>/mlflow.db``."""
+    """The config's tracking URI, else ``$MLFLOW_TRACKING_URI``, else ``sqlite:///<runs>/mlflow.db``
+    (a missing sqlite store is created whole first: ``ensure_sqlite_store``)."""
     uri = cfg.logging.tracking_uri or default_tracking_uri()
-    if uri.startswith("sqlite:///"):
-        Path(uri[len("sqlite:///") :]).parent.mkdir(parents=True, exist_ok=True)
+    ensure_sqlite_store(uri)
     return uri
 
 
@@ -156,15 +158,47 @@ class RunLogger(MLFlowLogger):
 
     Lightning's ``finalize`` marks the run FINISHED at the end of ``fit``; the test evaluation and the
     artifacts come after that, so the run is closed by ``finish_run`` instead.
+
+    A resumed run (``resumed=True``) redoes the steps between its checkpoint and the kill, and logs
+    them again with the same values (resume is exact); the logger drops each (metric, step) entry the
+    run already holds, as often as it holds it, so MLflow keeps one history per metric.
     """
 
-    def __init__(self, cfg: SuperADConfig, run_id: str) -> None:
+    def __init__(self, cfg: SuperADConfig, run_id: str, *, resumed: bool = False) -> None:
         super().__init__(
             experiment_name=cfg.logging.experiment,
             tracking_uri=tracking_uri(cfg),
             run_id=run_id,
             log_model=False,
         )
+        self._already_logged: Counter[tuple[str, int]] | None = None if not resumed else Counter()
+        self._history_loaded = False
+
+    def _logged_before(self) -> Counter[tuple[str, int]]:
+        assert self._already_logged is not None
+        if not self._history_loaded:
+            client = self.experiment
+            for key in client.get_run(self.run_id).data.metrics:
+                for metric in client.get_metric_history(self.run_id, key):
+                    self._already_logged[(key, metric.step)] += 1
+            self._history_loaded = True
+        return self._already_logged
+
+    @rank_zero_only
+    def log_metrics(self, metrics: Mapping[str, float], step: int | None = None) -> None:
+        """Log ``metrics`` at ``step``, less the entries a resumed run logged before its kill."""
+        if self._already_logged is not None:
+            logged = self._logged_before()
+            fresh = {}
+            for key, value in metrics.items():
+                if logged[(key, step or 0)] > 0:
+                    logged[(key, step or 0)] -= 1
+                else:
+                    fresh[key] = value
+            metrics = fresh
+            if not metrics:
+                return
+        super().log_metrics(metrics, step)
 
     def finalize(self, status: str = "success") -> None:
         """Leave the run open (see the class docstring)."""
