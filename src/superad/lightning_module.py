@@ -74,30 +74,23 @@ class SuperADModule(pl.LightningModule):
             check_finite(terms, step=self.global_step)
         total = self.training_loss.total(terms)
         size = len(batch)
-        values = {**terms, "loss": total}
-        if stage == "train":
-            # ``train/<term>_step`` each step; ``train/<term>_epoch`` in ``on_train_epoch_end``.
-            for name, value in values.items():
-                self.log(
-                    f"train/{name}_step",
-                    value.detach(),
-                    on_step=True,
-                    on_epoch=False,
-                    prog_bar=name == "loss",
-                    batch_size=size,
-                )
-                self._epoch_sums[name] = self._epoch_sums.get(name, 0.0) + float(value.detach()) * size
-            self._epoch_weight += size
-            return total, output
-        for name, value in values.items():
+        train = stage == "train"
+        # Train terms as ``train/<term>_step`` each step (their epoch means come from
+        # ``on_train_epoch_end``); validation terms as ``val/<term>`` epoch means.
+        for name, value in {**terms, "loss": total}.items():
             self.log(
-                f"{stage}/{name}",
+                f"train/{name}_step" if train else f"{stage}/{name}",
                 value.detach(),
-                on_step=False,
-                on_epoch=True,
+                on_step=train,
+                on_epoch=not train,
+                prog_bar=train and name == "loss",
                 batch_size=size,
-                sync_dist=True,
+                sync_dist=not train,
             )
+            if train:
+                self._epoch_sums[name] = self._epoch_sums.get(name, 0.0) + float(value.detach()) * size
+        if train:
+            self._epoch_weight += size
         return total, output
 
     def on_train_epoch_end(self) -> None:
