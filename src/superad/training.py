@@ -84,7 +84,10 @@ def _is_launched_rank() -> bool:
 
 def _finished_result(cfg: SuperADConfig, target: ResumeTarget) -> TrainResult:
     """What a finished run produced, read back from its meta.json and MLflow (nothing is retrained)."""
-    run = MlflowClient(tracking_uri(cfg)).get_run(target.run_id)
+    client = MlflowClient(tracking_uri(cfg))
+    run = client.get_run(target.run_id)
+    if run.info.status != "FINISHED":  # killed after its meta.json said FINISHED, before MLflow did
+        client.set_terminated(target.run_id, "FINISHED")
     metrics = {k: v for k, v in run.data.metrics.items() if k.split("/")[0] in cfg.eval.splits}
     best = Path(read_meta(target.run_dir).get("checkpoint") or target.checkpoint)
     return TrainResult(run_id=target.run_id, checkpoint=best, metrics=metrics, already_finished=True)
@@ -253,6 +256,8 @@ def run_training(
             finish_run(cfg, run_id, "FAILED")
             write_meta(run_dir, status="FAILED")
         raise
-    finish_run(cfg, run_id, "FINISHED")
+    # meta.json first: a kill between the two leaves a run that --resume reports finished (and closes
+    # in MLflow), never one it would evaluate and log a second time.
     write_meta(run_dir, status="FINISHED", checkpoint=str(best))
+    finish_run(cfg, run_id, "FINISHED")
     return TrainResult(run_id=run_id, checkpoint=best, metrics=metrics)

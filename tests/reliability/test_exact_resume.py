@@ -154,7 +154,7 @@ def test_five_random_kills_resume_to_the_uninterrupted_run(tmp_path: Path, smoke
 
     killed = tmp_path / "killed"
     rng = random.Random(16)
-    kills = 0
+    kills, finished = 0, False
     for _ in range(5):
         command = train_command(*args, *(["--resume"] if _resumable(killed) else []))
         proc = subprocess.Popen(
@@ -167,12 +167,14 @@ def test_five_random_kills_resume_to_the_uninterrupted_run(tmp_path: Path, smoke
             proc.wait(timeout=30)
             kills += 1
         else:
-            break  # it finished before its kill came
+            finished = True  # it finished before its kill came
+            break
         finally:
             if proc.poll() is None:
                 proc.kill()
-    done = train([*args, *(["--resume"] if _resumable(killed) else [])], killed)
-    assert done.returncode == 0, done.stderr[-3000:]
+    if not finished:
+        done = train([*args, *(["--resume"] if _resumable(killed) else [])], killed)
+        assert done.returncode == 0, done.stderr[-3000:]
     assert kills >= 3
     status = runs_by_status(killed)
     (run_id,) = status["FINISHED"]

@@ -15,14 +15,20 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from collections.abc import Mapping
 from pathlib import Path
+from typing import TypeVar
 
 from superad_eval.agents import agent_names, make_agent
 from superad_eval.config import EvalMode, Protocol, ScorerConfig
-from superad_eval.evaluate import EvaluationResult, run_baseline, score_scenes
+from superad_eval.evaluate import TWO_STAGE_SPLITS, EvaluationResult, run_baseline, score_scenes
 from superad_eval.handbuilt import demo_scenes
 from superad_eval.io import load_predictions, load_scoring_dir, save_scoring_scenes
 from superad_eval.results import ResultsTable
+
+T = TypeVar("T")
+#: Split names ``--split`` accepts, besides NAVSIM's ``*_two_stage`` ones.
+KNOWN_SPLITS = ("navtrain", "navval", "navtest", "navhard", "navsafe")
 
 
 def _common(p: argparse.ArgumentParser) -> None:
@@ -76,6 +82,35 @@ def _import_agents(module: str) -> None:
         raise ValueError(f"--import {module}: {exc}") from exc
 
 
+def _check_split(split: str | None) -> None:
+    """A typo in --split would silently pick the one-stage aggregation: refuse names nobody uses."""
+    if split is None or split in KNOWN_SPLITS or split in TWO_STAGE_SPLITS or split.endswith("_two_stage"):
+        return
+    raise ValueError(
+        f"--split {split!r}: unknown split (known: {', '.join(KNOWN_SPLITS)}, or a NAVSIM *_two_stage split)"
+    )
+
+
+def _covering(
+    predictions: Mapping[str, T], scenes: Mapping[str, object], args: argparse.Namespace
+) -> Mapping[str, T]:
+    """The predictions, once they cover every scene (or --allow-missing says a part will do)."""
+    if not predictions:
+        raise ValueError(f"{args.predictions}: holds no predictions")
+    missing = [t for t in scenes if t not in predictions]
+    if missing and not args.allow_missing:
+        raise ValueError(
+            f"{args.predictions}: {len(missing)} of {len(scenes)} scenes have no prediction (e.g. "
+            f"{missing[:3]}); pass --allow-missing to score only the {len(scenes) - len(missing)} predicted"
+        )
+    if missing:
+        sys.stderr.write(
+            f"superad-eval: warning: scoring {len(scenes) - len(missing)} of {len(scenes)} scenes; "
+            f"{len(missing)} have no prediction\n"
+        )
+    return predictions
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the `superad-eval` console script; returns the exit status."""
     parser = argparse.ArgumentParser(prog="superad-eval", description=__doc__.split("\n")[0])
@@ -84,6 +119,11 @@ def main(argv: list[str] | None = None) -> int:
     _common(p_score)
     p_score.add_argument(
         "--predictions", required=True, type=Path, help="predictions .npz (token -> 8 poses)"
+    )
+    p_score.add_argument(
+        "--allow-missing",
+        action="store_true",
+        help="score only the scenes that have a prediction (default: every scene needs one)",
     )
     p_base = sub.add_parser("baseline", help="score a baseline agent")
     _common(p_base)
@@ -126,8 +166,10 @@ def main(argv: list[str] | None = None) -> int:
             progress=not args.quiet,
             config=ScorerConfig.for_mode(args.mode),
         )
+        _check_split(args.split)
         if args.command == "score":
-            result = score_scenes(scenes, load_predictions(args.predictions), **common)  # type: ignore[arg-type]
+            predictions = _covering(load_predictions(args.predictions), scenes, args)
+            result = score_scenes(scenes, predictions, **common)  # type: ignore[arg-type]
         else:
             result = run_baseline(args.agent, scenes, **common)  # type: ignore[arg-type]
     except (ValueError, FileNotFoundError, KeyError) as exc:
