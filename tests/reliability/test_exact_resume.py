@@ -154,28 +154,33 @@ def test_five_random_kills_resume_to_the_uninterrupted_run(tmp_path: Path, smoke
 
     killed = tmp_path / "killed"
     rng = random.Random(16)
-    kills, finished = 0, False
+    kills = 0
     for _ in range(5):
+        if runs_by_status(killed).get("FINISHED"):
+            break  # a kill landed after the run had finished (while the process was exiting)
         command = train_command(*args, *(["--resume"] if _resumable(killed) else []))
         proc = subprocess.Popen(
             command, env=store_env(killed), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
         )
         try:
-            proc.wait(timeout=rng.uniform(0.2, 1.0) * wall)
+            proc.wait(timeout=rng.uniform(0.15, 0.7) * wall)
         except subprocess.TimeoutExpired:
             proc.send_signal(signal.SIGKILL)
             proc.wait(timeout=30)
             kills += 1
         else:
-            finished = True  # it finished before its kill came
-            break
+            break  # it finished before its kill came
         finally:
             if proc.poll() is None:
                 proc.kill()
-    if not finished:
+    if not runs_by_status(killed).get("FINISHED"):
         done = train([*args, *(["--resume"] if _resumable(killed) else [])], killed)
         assert done.returncode == 0, done.stderr[-3000:]
     assert kills >= 3
+    if runs_by_status(killed).get("RUNNING"):
+        # Runs killed before their first checkpoint (later attempts started afresh): --resume closes them.
+        closing = train([*args, "--resume"], killed)
+        assert closing.returncode == 2 and "stopped before their first checkpoint" in closing.stderr
     status = runs_by_status(killed)
     (run_id,) = status["FINISHED"]
     assert set(status) <= {"FINISHED", "KILLED"}  # orphans of kills before a first checkpoint are closed
