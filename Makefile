@@ -24,10 +24,16 @@ help: ## List the targets with one line each
 
 setup: $(STAMP) ## Create .venv and install every local package editable, with test extras (idempotent)
 
+# pip's output goes to $(VENV)/setup.log and is shown only when it fails; `make setup V=1` shows it all.
+V          ?= 0
+QUIET_LOG  := $(if $(filter 1,$(V)),,> $(VENV)/setup.log 2>&1 || { cat $(VENV)/setup.log >&2; exit 1; })
+
 $(STAMP): $(PYPROJECTS)
 	@test -x $(PY) || python3 -m venv $(VENV)
-	@$(PY) -c "import torch" 2>/dev/null || $(PIP) install "$(TORCH_SPEC)"
-	$(PIP) install $(LOCAL_PKGS) -e '.[test,dev]'
+	@$(PY) -c "import torch" 2>/dev/null || { echo "setup: installing $(TORCH_SPEC)"; \
+	  $(PIP) install "$(TORCH_SPEC)" $(QUIET_LOG); }
+	@echo "setup: installing the local packages editable (make setup V=1 shows pip's output)"
+	@$(PIP) install $(LOCAL_PKGS) -e '.[test,dev]' $(QUIET_LOG)
 	@touch $(STAMP)
 
 test: setup ## Run the default test suite (everything not marked slow)
@@ -71,7 +77,7 @@ train: setup ## Train VARIANT (default full) at PROFILE, evaluate it, log to MLf
 	$(SUPERAD) train --config $(PROFILE) --variant $(VARIANT) $(ARGS)
 
 evaluate: setup ## Score CHECKPOINT=path.ckpt on SPLIT (default: the run's eval splits) with the NAVSIM protocol
-	@test -n "$(CHECKPOINT)" || { echo "make evaluate: set CHECKPOINT=path/to/last.ckpt (written by make train)" >&2; exit 2; }
+	@test -n "$(CHECKPOINT)" || { echo "make evaluate: set CHECKPOINT=runs/train/<run_id>/checkpoints/best.ckpt (written by make train)" >&2; exit 2; }
 	$(SUPERAD) evaluate --checkpoint $(CHECKPOINT) $(if $(SPLIT),--split $(SPLIT))
 
 ablation-unc: setup ## Main job: Table 3 (uncertainty ablation) at PROFILE with WORKERS, logged to MLflow
@@ -90,6 +96,7 @@ mlflow-ui: setup ## Serve the MLflow runs on http://127.0.0.1:5000
 
 dashboard: setup ## Start optuna-dashboard on the study storage (http://127.0.0.1:8080)
 	@mkdir -p $(RUNS_DIR)
+	@$(PY) -m superad.sweeps.storage $(OPTUNA_URI)
 	$(VENV)/bin/optuna-dashboard $(OPTUNA_URI) --host 127.0.0.1 --port 8080
 
 clean: ## Remove caches and build outputs (keeps .venv, runs/ and data/)

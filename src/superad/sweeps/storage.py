@@ -85,6 +85,31 @@ def make_storage(url: str, *, heartbeat_interval: int, grace_period: int) -> opt
             raise _driver_missing(url, err) from err
 
 
+def prepare_dashboard(url: str) -> str:
+    """Create the Optuna schema of ``url`` when it has none (optuna-dashboard on an empty file dies with
+    ``no such table: version_info``); returns one line saying which studies it holds."""
+    try:
+        storage = optuna.storages.RDBStorage(url, engine_kwargs=_engine_kwargs(url))
+    except ImportError as err:
+        raise _driver_missing(url, err) from err
+    names = [s.study_name for s in storage.get_all_studies()]
+    if not names:
+        return f"{safe_url(url)}: no study yet (run `make ablation-unc` or `superad sweep ...` first)"
+    return f"{safe_url(url)}: {len(names)} studies ({', '.join(sorted(names))})"
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m superad.sweeps.storage URL``: prepare a storage for ``make dashboard``."""
+    import sys
+
+    args = sys.argv[1:] if argv is None else argv
+    if len(args) != 1:
+        print("usage: python -m superad.sweeps.storage STORAGE_URL", file=sys.stderr)
+        return 2
+    print(prepare_dashboard(args[0]))
+    return 0
+
+
 def worker_identity() -> str:
     """``host:pid:random`` naming one worker process (trial user attr and lock holder)."""
     return f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
@@ -200,3 +225,7 @@ class StudyLock:
     def dispose(self) -> None:
         """Close the lock's database connections."""
         self._engine.dispose()
+
+
+if __name__ == "__main__":  # pragma: no cover - `make dashboard`
+    raise SystemExit(main())
