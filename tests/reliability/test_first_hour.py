@@ -48,3 +48,11 @@ def test_setup_is_quiet_unless_asked(repo_root: Path) -> None:
     installs = [line for line in quiet.splitlines() if "pip install" in line]
     assert installs and all("> .venv/setup.log 2>&1 || { cat .venv/setup.log" in line for line in installs)
     assert [line for line in loud.splitlines() if "pip install" in line and "setup.log" in line] == []
+
+
+def test_printed_tables_show_a_dash_for_a_metric_without_data() -> None:
+    """``superad train`` / ``evaluate`` printed ``nan`` (EC of navsafe) where the READMEs show a dash."""
+    from superad.commands.common import format_metrics_table
+
+    text = format_metrics_table([{"split": "navsafe", "EC": float("nan"), "NC": 0.5}], ["split", "NC", "EC"])
+    assert text.splitlines()[-1].split() == ["navsafe", "50.00", "–"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 from collections.abc import Mapping
 from typing import TYPE_CHECKING
 
@@ -45,7 +46,9 @@ def format_metrics_table(rows: list[Mapping[str, object]], columns: list[str]) -
 
     def cell(value: object) -> str:
         if isinstance(value, float):
-            return f"{100 * value:.2f}"
+            # NaN is a metric without data (EC where no scene has a previous frame): a dash, as in the
+            # READMEs' tables.
+            return "–" if math.isnan(value) else f"{100 * value:.2f}"
         return str(value)
 
     body = [[cell(row.get(c, "")) for c in columns] for row in rows]
