@@ -56,3 +56,15 @@ def test_printed_tables_show_a_dash_for_a_metric_without_data() -> None:
 
     text = format_metrics_table([{"split": "navsafe", "EC": float("nan"), "NC": 0.5}], ["split", "NC", "EC"])
     assert text.splitlines()[-1].split() == ["navsafe", "50.00", "–"]
+
+
+def test_a_finished_trial_says_what_its_value_is(repo_root: Path) -> None:
+    """The sweep log's ``value 0.0726`` did not say of what."""
+    from superad.sweeps.plan import SweepOptions, build_plan
+    from superad.sweeps.spec import load_study_spec
+    from superad.sweeps.storage import default_storage_url
+    from superad.sweeps.worker import objective_label
+
+    spec = load_study_spec(repo_root / "sweeps" / "ablation_unc.yaml")
+    plan = build_plan(spec, SweepOptions(profile="smoke"), storage_url=default_storage_url())
+    assert objective_label(plan) == f"mean EPDMS over {'+'.join(spec.splits)}"

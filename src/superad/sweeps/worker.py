@@ -79,6 +79,15 @@ def required_metrics(plan: SweepPlan) -> list[str]:
     return [plan.spec.search.metric]
 
 
+def objective_label(plan: SweepPlan) -> str:
+    """What ``objective_value`` is, for log lines: the search metric, or ``mean <metric> over <splits>``."""
+    if plan.spec.kind == "tpe":
+        assert plan.spec.search is not None
+        return plan.spec.search.metric
+    metric = "EPDMS" if "EPDMS" in plan.spec.table.columns else plan.spec.table.columns[0]
+    return f"mean {metric} over {'+'.join(plan.spec.splits)}"
+
+
 def objective_value(plan: SweepPlan, metrics: dict[str, float]) -> float:
     """The trial's Optuna value: the search metric, or a grid cell's EPDMS averaged over the splits."""
     if plan.spec.kind == "tpe":
@@ -241,8 +250,9 @@ class SweepWorker:
             if not self._finish(trial, claim, attrs, value=value):
                 return None
         LOG.info(
-            "[%s] trial %d %s: done in %.0f s, value %.4f (run %s)",
-            name, trial.number, claim.cell, time.monotonic() - start, value, outcome.run_id,
+            "[%s] trial %d %s: done in %.0f s, %s = %.4f (run %s)",
+            name, trial.number, claim.cell, time.monotonic() - start, objective_label(self.plan), value,
+            outcome.run_id,
         )  # fmt: skip
         return None
 
