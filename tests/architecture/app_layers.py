@@ -18,7 +18,17 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("data", ("superad.scene_data",)),
     ("modeling", ("superad.modeling", "superad.lightning_module")),
     ("evaluation", ("superad.evaluation",)),
-    ("training", ("superad.training", "superad.commands", "superad.sweeps", "superad.cli")),
+    (
+        "training",
+        (
+            "superad.training",
+            "superad.resume_state",
+            "superad.run_folder",
+            "superad.commands",
+            "superad.sweeps",
+            "superad.cli",
+        ),
+    ),
 )
 
 

@@ -11,6 +11,7 @@ import hashlib
 import importlib.metadata
 import json
 import os
+import socket
 import tempfile
 import time
 from pathlib import Path
@@ -21,6 +22,7 @@ import pandas as pd
 from mlflow.tracking import MlflowClient
 
 from superad.config import SuperADConfig, load_config
+from superad.run_folder import owner_alive, read_meta, train_root, write_meta
 from superad.sweeps.plan import SweepPlan
 from superad.sweeps.scheduler import PARENT_ATTR, SweepStateError
 from superad.sweeps.storage import safe_url
@@ -54,6 +56,27 @@ def experiment_config(plan: SweepPlan) -> SuperADConfig:
     )
 
 
+def close_dead_trial_runs(client: MlflowClient, parent_run_id: str) -> list[str]:
+    """Mark KILLED the nested trial runs of a parent that are RUNNING but whose process is gone (a
+    SIGKILLed worker leaves its run RUNNING forever; the scheduler re-runs its cell as a new trial).
+    Returns their ids. Runs whose owner is alive, or unknown (another host), are left alone."""
+    parent = client.get_run(parent_run_id)
+    children = client.search_runs(
+        [parent.info.experiment_id],
+        filter_string=f"tags.mlflow.parentRunId = '{parent_run_id}' and attributes.status = 'RUNNING'",
+    )
+    closed = []
+    for run in children:
+        run_dir = train_root() / run.info.run_id
+        meta = read_meta(run_dir)
+        if not meta or owner_alive(meta) or meta.get("host") != socket.gethostname():
+            continue
+        client.set_terminated(run.info.run_id, "KILLED")
+        write_meta(run_dir, status="KILLED")
+        closed.append(run.info.run_id)
+    return closed
+
+
 def ensure_parent_run(plan: SweepPlan, study: optuna.Study) -> str:
     """The study's parent run id: the stored one (marked RUNNING again) or a new one. Hold the study lock."""
     cfg = experiment_config(plan)
@@ -71,6 +94,7 @@ def ensure_parent_run(plan: SweepPlan, study: optuna.Study) -> str:
                 "(set MLFLOW_TRACKING_URI to the store it was started with, or pass --study-name)"
             ) from err
         client.update_run(stored, status="RUNNING")
+        close_dead_trial_runs(client, stored)
         return stored
     experiment_id = ensure_experiment(client, cfg)
     sha, dirty = git_commit()
