@@ -97,6 +97,8 @@ def _covering(
     """The predictions, once they cover every scene (or --allow-missing says a part will do)."""
     if not predictions:
         raise ValueError(f"{args.predictions}: holds no predictions")
+    if any(t not in scenes for t in predictions):
+        return predictions  # score_scenes names the unknown tokens: the likelier mistake (wrong --scenes)
     missing = [t for t in scenes if t not in predictions]
     if missing and not args.allow_missing:
         raise ValueError(
