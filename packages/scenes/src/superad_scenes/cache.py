@@ -170,6 +170,13 @@ def cache_splits(root: str | Path) -> list[str]:
     return [s for s in SPLITS if (root / s / MANIFEST).is_file()]
 
 
+def find_split_dirs(root: str | Path) -> list[Path]:
+    """Every split folder below ``root`` at any depth, sorted: the app keeps its caches as
+    ``<data>/scenes/<profile>-<hash>-seed<seed>/n<size>/<split>/``, so tools given ``data/scenes`` find
+    them there."""
+    return sorted(p.parent for p in Path(root).rglob(MANIFEST) if p.parent.name in SPLITS)
+
+
 class SceneCache:
     """Torch-free reader of one split's cache folder: ``len``, ``[i] -> SceneSample``, ``tokens``,
     ``config``, ``metadata``, ``scoring_scenes()``.
@@ -192,7 +199,14 @@ class SceneCache:
         self.max_shards = max_shards
         """Decoded shards kept in memory."""
         path = Path(path)
-        if split is not None:
+        if split is not None and not (path / split / MANIFEST).is_file():
+            # A root in the app's layout holds <profile>-<hash>-seed<seed>/n<size>/<split> folders.
+            nested = [p for p in find_split_dirs(path) if p.name == split]
+            if len(nested) > 1:
+                listed = ", ".join(str(p.relative_to(path)) for p in nested[:8])
+                raise ValueError(f"{path}: several {split} caches; pass one folder: {listed}")
+            path = nested[0] if nested else path / split
+        elif split is not None:
             path = path / split
         elif not (path / MANIFEST).is_file():
             found = cache_splits(path)
@@ -201,6 +215,10 @@ class SceneCache:
             elif found:
                 raise ValueError(f"{path}: holds several splits {found}; pass split=")
         manifest_path = path / MANIFEST
+        if not manifest_path.is_file() and split is None and (nested := find_split_dirs(path)):
+            listed = ", ".join(str(p.relative_to(path)) for p in nested[:8])
+            more = f" and {len(nested) - 8} more" if len(nested) > 8 else ""
+            raise ValueError(f"{path}: a folder of caches; pass one split folder: {listed}{more}")
         if not manifest_path.is_file():
             raise FileNotFoundError(
                 f"{manifest_path}: no scene cache manifest (build one with superad-scenes build)"

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from superad_contracts import SPLITS
 from superad_contracts.dataclass_tree import from_tree
-from superad_scenes.cache import SceneCache, build_cache, cache_splits, default_root
+from superad_scenes.cache import SceneCache, build_cache, cache_splits, default_root, find_split_dirs
 from superad_scenes.config import PROFILES, SceneConfig, profile
 
 
@@ -62,14 +62,17 @@ def cmd_show(args: argparse.Namespace) -> int:
 
 def cmd_stats(args: argparse.Namespace) -> int:
     root = Path(args.root)
-    splits = cache_splits(root) if args.split is None else [args.split]
-    if not splits:
+    folders = [root / s for s in (cache_splits(root) if args.split is None else [args.split])]
+    if not folders:  # the app's layout: <profile>-<hash>-seed<seed>/n<size>/<split> below the root
+        folders = [p for p in find_split_dirs(root) if args.split in (None, p.name)]
+    if not folders:
         print(f"superad-scenes: no scene caches under {root}", file=sys.stderr)
         return 1
-    for split in splits:
-        cache = SceneCache(root, split=split)
+    for folder in folders:
+        cache = SceneCache(folder)
         md = cache.metadata
-        print(f"{split}: {len(cache)} scenes (config {cache.config.profile}, seed {cache.seed})")
+        label = folder.relative_to(root) if folder.parent != root else folder.name
+        print(f"{label}: {len(cache)} scenes (config {cache.config.profile}, seed {cache.seed})")
         for key in ("scenario_type", "weather", "role"):
             counts = Counter(m.get(key) for m in md)
             print(
