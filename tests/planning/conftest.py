@@ -56,12 +56,36 @@ def planner(tiny_config: PlannerConfig, grid: BEVGrid, anchors: np.ndarray) -> D
     return DiffusionPlanner(tiny_config, grid, anchors)
 
 
-def make_inputs(config: PlannerConfig, grid: BEVGrid, batch: int = 2, seed: int = 0) -> PlannerInputs:
+def ego_status_of(trajectories: torch.Tensor) -> torch.Tensor:
+    """(B, 8) ego status a synthetic constant-speed, constant-yaw-rate future (B, 8, 3) starts from.
+
+    Command "straight", velocity (v, 0) with v the first segment's length over 0.5 s, acceleration
+    (0, v * yaw rate) with the yaw rate from the first heading.
+    """
+    speed = trajectories[:, 0, :2].norm(dim=-1) / 0.5
+    yaw_rate = trajectories[:, 0, 2] / 0.5
+    status = torch.zeros(trajectories.shape[0], 8)
+    status[:, 1] = 1.0
+    status[:, 4] = speed
+    status[:, 7] = speed * yaw_rate
+    return status
+
+
+def make_inputs(
+    config: PlannerConfig,
+    grid: BEVGrid,
+    batch: int = 2,
+    seed: int = 0,
+    ego_status: torch.Tensor | None = None,
+) -> PlannerInputs:
+    """Random perception tensors; the ego status is random unless given (then it must be (batch, 8))."""
     gen = torch.Generator().manual_seed(seed)
     return PlannerInputs(
         bev_features=torch.randn(batch, config.feature_channels, grid.height, grid.width, generator=gen),
         agent_queries=torch.randn(batch, 30, config.feature_channels, generator=gen),
-        ego_status=torch.randn(batch, config.ego_status_dim, generator=gen),
+        ego_status=(
+            torch.randn(batch, config.ego_status_dim, generator=gen) if ego_status is None else ego_status
+        ),
     )
 
 
@@ -80,3 +104,9 @@ def trajectories_factory():
 def inputs_factory():
     """The make_inputs builder."""
     return make_inputs
+
+
+@pytest.fixture
+def ego_status_factory():
+    """The ego_status_of builder."""
+    return ego_status_of

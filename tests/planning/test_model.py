@@ -99,7 +99,9 @@ def test_config_rejects_bad_values() -> None:
         ScoringConfig(params={"seg": {"discard_below": 1.5}})
 
 
-def test_tiny_planner_overfits_a_handful_of_experts(grid, trajectories_factory, inputs_factory) -> None:
+def test_tiny_planner_overfits_a_handful_of_experts(
+    grid, trajectories_factory, inputs_factory, ego_status_factory
+) -> None:
     """Four fixed scenes, 160 Adam steps of a one-layer decoder: the selected candidate must become the
     positive one and its 2-step inference must land near the expert (from ~9 m; the floor is the t = 8
     start noise, ~1 m, which so short a training only partly learns to cancel)."""
@@ -119,7 +121,7 @@ def test_tiny_planner_overfits_a_handful_of_experts(grid, trajectories_factory, 
     )
     experts = torch.from_numpy(trajectories_factory(4, seed=3))
     model = DiffusionPlanner(config, grid, fit_anchors(trajectories_factory(100, seed=4), 8))
-    inputs = inputs_factory(config, grid, batch=4, seed=1)
+    inputs = inputs_factory(config, grid, batch=4, seed=1, ego_status=ego_status_factory(experts))
     positive = positive_candidate_index(model.anchors, experts)
     opt = torch.optim.Adam(model.parameters(), lr=5e-3)
     gen = torch.Generator().manual_seed(0)

@@ -5,6 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
+from superad_planning.kinematics import KinematicConfig
+
 if TYPE_CHECKING:
     from superad_planning.scoring import CandidateScorer
 
@@ -170,6 +172,8 @@ class PlannerConfig:
     """Initial sigmoid of the confidence head (bias -log((1 - p) / p)), as in DiffusionDrive."""
     scoring: ScoringConfig = field(default_factory=ScoringConfig)
     """Candidate scoring and selection used by `DiffusionPlanner.plan`."""
+    kinematics: KinematicConfig = field(default_factory=KinematicConfig)
+    """How every decoder proposal becomes an ego-anchored, jerk-bounded plan (kinematics.py)."""
 
     def __post_init__(self) -> None:
         positive = (
@@ -184,6 +188,11 @@ class PlannerConfig:
         for name in (*positive, "ffn_dim", "num_layers", "point_embed_dim", "inference_steps", "train_max_t"):
             if getattr(self, name) < 1:
                 raise ValueError(f"PlannerConfig.{name} must be >= 1, got {getattr(self, name)}")
+        if self.kinematics.enabled and self.ego_status_dim < 8:
+            raise ValueError(
+                "PlannerConfig.kinematics.enabled needs the contract's ego status (velocity at 4:6, "
+                f"acceleration at 6:8), but ego_status_dim is {self.ego_status_dim}"
+            )
         if self.d_model % self.num_heads:
             raise ValueError(
                 f"PlannerConfig.d_model ({self.d_model}) must be divisible by num_heads ({self.num_heads})"

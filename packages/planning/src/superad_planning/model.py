@@ -21,6 +21,7 @@ from superad_planning.anchors import anchors_hash, load_anchors
 from superad_planning.config import PlannerConfig, ScoringConfig
 from superad_planning.decoder import CascadeLayer, LayerPrediction
 from superad_planning.embeddings import TimeEmbedding, TrajectoryEmbedding
+from superad_planning.kinematics import KinematicProjection
 from superad_planning.scheduler import TruncatedDDIM
 from superad_planning.scoring import CandidateScores, ScoringEvidence, score_candidates
 
@@ -89,6 +90,9 @@ class DiffusionPlanner(nn.Module):
         self.traj_embed = TrajectoryEmbedding(config.num_poses, config.point_embed_dim, d)
         self.time_embed = TimeEmbedding(d)
         self.layers = nn.ModuleList(CascadeLayer(config) for _ in range(config.num_layers))
+        self.kinematics = (
+            KinematicProjection(config.num_poses, config.kinematics) if config.kinematics.enabled else None
+        )
         if grid.height % config.bev_pool or grid.width % config.bev_pool:
             raise ValueError(
                 f"PlannerConfig.bev_pool {config.bev_pool} must divide the grid size "
@@ -130,8 +134,9 @@ class DiffusionPlanner(nn.Module):
 
     def _context(
         self, inputs: PlannerInputs
-    ) -> tuple[list[torch.Tensor], torch.Tensor, torch.Tensor | None, torch.Tensor]:
-        """Per-layer BEV value maps (B, d, H', W'), agent keys (B, A+1, d), padding mask, ego (B, 1, d)."""
+    ) -> tuple[list[torch.Tensor], torch.Tensor, torch.Tensor | None, torch.Tensor, torch.Tensor]:
+        """Per-layer BEV value maps (B, d, H', W'), agent keys (B, A+1, d), padding mask, ego (B, 1, d),
+        and the raw ego status (B, 8) the kinematic projection starts from."""
         self._check_inputs(inputs)
         bev = inputs.bev_features
         if self.config.bev_pool > 1:
@@ -149,16 +154,20 @@ class DiffusionPlanner(nn.Module):
             real = torch.cat([inputs.agent_mask, inputs.agent_mask.new_ones(b, 1)], dim=1)
             pad = ~real
         ego = self.ego_proj(inputs.ego_status).unsqueeze(1)
-        return values, agents, pad, ego
+        return values, agents, pad, ego, inputs.ego_status
 
     def decode(self, points_xy: torch.Tensor, t: torch.Tensor, context: tuple) -> list[LayerPrediction]:
         """Run the cascade on candidate waypoints (B, K, T, 2) metres at timesteps t (B,)."""
-        values, agents, pad, ego = context
+        values, agents, pad, ego, ego_status = context
         q = self.traj_embed(points_xy)
         time_emb = self.time_embed(t)
         preds: list[LayerPrediction] = []
         for layer, value in zip(self.layers, values):
             q, pred = layer(q, points_xy, value, self.grid, agents, pad, ego, time_emb)
+            if self.kinematics is not None:
+                # The decoder's waypoints are a proposal; the candidate is the ego-anchored smooth plan
+                # nearest it (its heading head is then unused: headings follow the plan's velocity).
+                pred.trajectories = self.kinematics(pred.trajectories[..., :2], ego_status)
             preds.append(pred)
             # Later layers sample the BEV where the previous layer put the waypoints, without
             # back-propagating through that choice (as DiffusionDrive).

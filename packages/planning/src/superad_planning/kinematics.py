@@ -1,0 +1,182 @@
+"""Ego-anchored, kinematically smooth candidates: the car's own rollout plus integrated, bounded jerk.
+
+A candidate must start where and how fast the car is: at t = 0 its position is the rear axle (origin),
+its velocity is (v0, 0) along the ego heading and its acceleration is the ego's (a0 along, a_lat
+across). Every candidate is therefore
+
+    p(t) = r(t) + o(t),
+
+r the ego's kinematic rollout (constant longitudinal acceleration a0 and constant curvature
+kappa0 = a_lat / v0^2, speed clamped at 0: a braking car stops rather than reverses), and o an offset
+made of piecewise-constant jerk j_m (x, y) over the T pose intervals, integrated three times from zero.
+o and its first two derivatives vanish at t = 0, so the plan's start matches the ego state to second
+order whatever the decoder predicts. The decoder still predicts a free (x, y) proposal (the diffusion
+denoises waypoints, as DiffusionDrive); `KinematicProjection` fits the jerks to the proposal's offset
+from the rollout by ridge least squares (a fixed linear map, so gradients reach every candidate), bounds
+each jerk component with `jerk_limit * tanh(j / jerk_limit)`, and integrates. Headings are the
+direction of the plan's own velocity (consistent with the path by construction), held where the plan's
+forward speed drops below `heading_min_speed` (a stopped car keeps its heading).
+
+Shapes: ego_status (B, 8) as contracts.md (command 4, velocity (vx, vy), acceleration (ax, ay), ego
+frame); proposals (B, K, T, 2) metres; plans (B, K, T, 3) (x, y metres, heading radians) at
+t = dt, 2 dt, ..., T dt.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+#: ego_status columns (contracts.md): velocity (vx, vy) then acceleration (ax, ay).
+VELOCITY = slice(4, 6)
+ACCELERATION = slice(6, 8)
+
+
+@dataclass(frozen=True)
+class KinematicConfig:
+    """How candidates are anchored to the ego state and kept smooth (see the module docstring)."""
+
+    enabled: bool = True
+    """Project every decoder proposal onto the ego-anchored jerk-integrated plans; False keeps the raw
+    proposal with the decoder's own heading head (the pre-kinematic planner, for comparison)."""
+    dt: float = 0.5
+    """Seconds between poses (contracts.md: 8 poses at 0.5 s)."""
+    jerk_limit: float = 6.0
+    """Bound (m/s^3) on each jerk component (x and y of the ego frame). The world's expert changes its
+    acceleration by up to 1.5 m/s^2 per 0.5 s step (jerk_max 3 m/s^3 applied per step), which a C2 plan
+    follows with ~6 m/s^3; a tighter bound makes hard braking unreachable."""
+    ridge: float = 0.05
+    """Ridge weight on the jerks in the fit (units: m^2 per (m/s^3)^2); trades following the proposal
+    against smoothness; with it the world's expert futures are fitted to a mean error of a few
+    centimetres (tests/superad/test_plan_start.py)."""
+    curvature_speed_floor: float = 1.0
+    """Speed (m/s) below which the rollout's curvature a_lat / v0^2 uses this speed instead: lateral
+    acceleration says little about curvature when the car barely moves."""
+    max_curvature: float = 0.2
+    """Bound (1/m) on the rollout's curvature (a 5 m radius), so a noisy a_lat cannot spin it."""
+    heading_min_speed: float = 0.5
+    """Forward speed (m/s) below which a pose keeps the previous pose's heading."""
+    substeps: int = 10
+    """Integration substeps per pose interval for the rollout (midpoint rule)."""
+
+    def __post_init__(self) -> None:
+        for name in ("dt", "jerk_limit", "curvature_speed_floor", "max_curvature"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"KinematicConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.ridge < 0 or self.heading_min_speed < 0:
+            raise ValueError(
+                f"KinematicConfig.ridge and heading_min_speed must be >= 0, got {self.ridge}, "
+                f"{self.heading_min_speed}"
+            )
+        if self.substeps < 1:
+            raise ValueError(f"KinematicConfig.substeps must be >= 1, got {self.substeps}")
+
+
+def jerk_response(num_poses: int, dt: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """(G, H), each (T, T): position and velocity at t_k = k dt from unit jerk over interval m.
+
+    Interval m spans [(m - 1) dt, m dt]; after it ends the jerk has left acceleration dt, velocity
+    dt^2 / 2 and position dt^3 / 6, which then grow as a constant-acceleration motion.
+    """
+    k = torch.arange(1, num_poses + 1, dtype=torch.float64)[:, None]
+    m = torch.arange(1, num_poses + 1, dtype=torch.float64)[None, :]
+    after = (k - m) * dt  # time since interval m ended; < 0 where it has not ended by t_k
+    pos = dt**3 / 6 + dt**2 / 2 * after + dt * after**2 / 2
+    vel = dt**2 / 2 + dt * after
+    started = after >= 0
+    return torch.where(started, pos, 0.0), torch.where(started, vel, 0.0)
+
+
+def ego_rollout(
+    ego_status: torch.Tensor, num_poses: int, config: KinematicConfig
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The ego's own motion: (positions (B, T, 2), velocities (B, T, 2)) at t = dt .. T dt, ego frame.
+
+    Constant acceleration a0 = ax along the heading (speed clamped at 0) and constant curvature
+    kappa0 = ay / max(v0, floor)^2 (bounded), integrated with the midpoint rule in `substeps` steps.
+    """
+    if ego_status.dim() != 2 or ego_status.shape[1] < ACCELERATION.stop:
+        raise ValueError(f"ego_rollout: ego_status must be (B, 8), got {tuple(ego_status.shape)}")
+    status = ego_status.to(torch.float32)
+    v0 = status[:, VELOCITY].norm(dim=-1)
+    a0 = status[:, ACCELERATION.start]
+    a_lat = status[:, ACCELERATION.start + 1]
+    c = config
+    kappa = (a_lat / v0.clamp_min(c.curvature_speed_floor) ** 2).clamp(-c.max_curvature, c.max_curvature)
+    n = num_poses * c.substeps
+    h = c.dt / c.substeps
+    t_mid = (torch.arange(n, dtype=status.dtype, device=status.device) + 0.5) * h  # (n,)
+    speed_mid = (v0[:, None] + a0[:, None] * t_mid).clamp_min(0.0)  # (B, n)
+    # Heading advances by v * kappa; its value at each midpoint is the arc length so far times kappa.
+    arc_end = torch.cumsum(speed_mid * h, dim=1)
+    arc_mid = arc_end - speed_mid * h / 2
+    yaw_mid = kappa[:, None] * arc_mid
+    step = torch.stack([torch.cos(yaw_mid), torch.sin(yaw_mid)], dim=-1) * (speed_mid * h)[..., None]
+    pos = torch.cumsum(step, dim=1)
+    ends = torch.arange(1, num_poses + 1, device=status.device) * c.substeps - 1
+    t_end = ends.to(status.dtype).add(1) * h
+    speed_end = (v0[:, None] + a0[:, None] * t_end).clamp_min(0.0)
+    yaw_end = kappa[:, None] * arc_end[:, ends]
+    vel = torch.stack([torch.cos(yaw_end), torch.sin(yaw_end)], dim=-1) * speed_end[..., None]
+    return pos[:, ends], vel
+
+
+class KinematicProjection(nn.Module):
+    """Proposals (B, K, T, 2) + ego_status (B, 8) -> ego-anchored smooth plans (B, K, T, 3); no weights."""
+
+    def __init__(self, num_poses: int, config: KinematicConfig) -> None:
+        super().__init__()
+        self.config = config
+        self.num_poses = num_poses
+        g, h = jerk_response(num_poses, config.dt)
+        fit = torch.linalg.solve(g.T @ g + config.ridge * torch.eye(num_poses, dtype=g.dtype), g.T)
+        # Buffers (not parameters): fixed maps, moved with the module, never trained.
+        self.register_buffer("position_response", g.float(), persistent=False)
+        self.register_buffer("velocity_response", h.float(), persistent=False)
+        self.register_buffer("jerk_fit", fit.float(), persistent=False)
+
+    def jerks(self, proposals: torch.Tensor, ego_status: torch.Tensor) -> torch.Tensor:
+        """(B, K, T, 2) bounded jerks (m/s^3, ego x / y) that best move the rollout onto the proposals."""
+        self._check(proposals, ego_status)
+        rollout, _ = ego_rollout(ego_status, self.num_poses, self.config)
+        offset = proposals.float() - rollout[:, None]
+        raw = torch.einsum("mk,bnkc->bnmc", self.jerk_fit, offset)
+        limit = self.config.jerk_limit
+        return limit * torch.tanh(raw / limit)
+
+    def integrate(self, jerks: torch.Tensor, ego_status: torch.Tensor) -> torch.Tensor:
+        """Plans (B, K, T, 3) from jerks (B, K, T, 2) on top of the ego rollout."""
+        rollout, rollout_vel = ego_rollout(ego_status, self.num_poses, self.config)
+        xy = rollout[:, None] + torch.einsum("km,bnmc->bnkc", self.position_response, jerks)
+        vel = rollout_vel[:, None] + torch.einsum("km,bnmc->bnkc", self.velocity_response, jerks)
+        return torch.cat([xy, self._headings(vel)], dim=-1)
+
+    def forward(self, proposals: torch.Tensor, ego_status: torch.Tensor) -> torch.Tensor:
+        """Plans (B, K, T, 3): ego-anchored, jerk-bounded, headings along the velocity."""
+        return self.integrate(self.jerks(proposals, ego_status), ego_status)
+
+    def _headings(self, vel: torch.Tensor) -> torch.Tensor:
+        """(B, K, T, 1) heading of each pose's velocity, the previous one kept below heading_min_speed."""
+        heading = torch.atan2(vel[..., 1], vel[..., 0])
+        prev = torch.zeros_like(heading[..., 0])  # the ego's own heading at t = 0
+        out = []
+        for k in range(heading.shape[-1]):
+            direction = torch.stack([torch.cos(prev), torch.sin(prev)], dim=-1)
+            forward = (vel[..., k, :] * direction).sum(-1)
+            prev = torch.where(forward >= self.config.heading_min_speed, heading[..., k], prev)
+            out.append(prev)
+        return torch.stack(out, dim=-1)[..., None]
+
+    def _check(self, proposals: torch.Tensor, ego_status: torch.Tensor) -> None:
+        if proposals.dim() != 4 or proposals.shape[2:] != (self.num_poses, 2):
+            raise ValueError(
+                f"KinematicProjection: proposals must be (B, K, {self.num_poses}, 2), "
+                f"got {tuple(proposals.shape)}"
+            )
+        if ego_status.dim() != 2 or ego_status.shape[0] != proposals.shape[0]:
+            raise ValueError(
+                f"KinematicProjection: ego_status must be ({proposals.shape[0]}, 8), "
+                f"got {tuple(ego_status.shape)}"
+            )
