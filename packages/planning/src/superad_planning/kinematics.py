@@ -15,7 +15,8 @@ denoises waypoints, as DiffusionDrive); `KinematicProjection` fits the jerks to 
 from the rollout by ridge least squares (a fixed linear map, so gradients reach every candidate), bounds
 each jerk component with `jerk_limit * tanh(j / jerk_limit)`, and integrates. Headings are the
 direction of the plan's own velocity (consistent with the path by construction), held where the plan's
-forward speed drops below `heading_min_speed` (a stopped car keeps its heading).
+forward speed drops below `heading_min_speed` (a stopped car keeps its heading), and a pose that would
+lie behind the previous one stays at the previous one (a braking plan stops instead of reversing).
 
 Shapes: ego_status (B, 8) as contracts.md (command 4, velocity (vx, vy), acceleration (ax, ay), ego
 frame); proposals (B, K, T, 2) metres; plans (B, K, T, 3) (x, y metres, heading radians) at
@@ -151,7 +152,8 @@ class KinematicProjection(nn.Module):
         rollout, rollout_vel = ego_rollout(ego_status, self.num_poses, self.config)
         xy = rollout[:, None] + torch.einsum("km,bnmc->bnkc", self.position_response, jerks)
         vel = rollout_vel[:, None] + torch.einsum("km,bnmc->bnkc", self.velocity_response, jerks)
-        return torch.cat([xy, self._headings(vel)], dim=-1)
+        heading = self._headings(vel)
+        return torch.cat([self._no_reversing(xy, heading[..., 0]), heading], dim=-1)
 
     def forward(self, proposals: torch.Tensor, ego_status: torch.Tensor) -> torch.Tensor:
         """Plans (B, K, T, 3): ego-anchored, jerk-bounded, headings along the velocity."""
@@ -168,6 +170,24 @@ class KinematicProjection(nn.Module):
             prev = torch.where(forward >= self.config.heading_min_speed, heading[..., k], prev)
             out.append(prev)
         return torch.stack(out, dim=-1)[..., None]
+
+    @staticmethod
+    def _no_reversing(xy: torch.Tensor, heading: torch.Tensor) -> torch.Tensor:
+        """(B, K, T, 2) poses where a pose behind the previous one (along its heading) stays there.
+
+        A jerk-integrated plan cannot stop exactly (its acceleration would have to jump to 0), so a plan
+        braking to a standstill overshoots into reversing; the car stops at its furthest point instead.
+        """
+        prev = torch.zeros_like(xy[..., 0, :])
+        prev_heading = torch.zeros_like(heading[..., 0])
+        out = []
+        for k in range(xy.shape[-2]):
+            direction = torch.stack([torch.cos(prev_heading), torch.sin(prev_heading)], dim=-1)
+            ahead = ((xy[..., k, :] - prev) * direction).sum(-1, keepdim=True) > 0
+            prev = torch.where(ahead, xy[..., k, :], prev)
+            prev_heading = heading[..., k]
+            out.append(prev)
+        return torch.stack(out, dim=-2)
 
     def _check(self, proposals: torch.Tensor, ego_status: torch.Tensor) -> None:
         if proposals.dim() != 4 or proposals.shape[2:] != (self.num_poses, 2):
