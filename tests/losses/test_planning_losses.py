@@ -164,3 +164,21 @@ def test_shape_errors_name_the_argument() -> None:
             torch.zeros(64, 64),
             GRID,
         )
+
+
+def test_soft_traj_loss_is_the_anchor_softmax_weighted_l1() -> None:
+    """Three candidates whose anchors sit 0, 2 and 4 m from the expert: weights e^0, e^-1, e^-2 (tau 2)."""
+    from superad_losses.planning import soft_traj_loss
+
+    expert = torch.zeros(1, 8, 3)
+    anchors = torch.zeros(3, 8, 3)
+    anchors[1, :, 1], anchors[2, :, 1] = 2.0, 4.0
+    candidates = torch.zeros(1, 3, 8, 3)
+    candidates[0, 0, :, 0], candidates[0, 1, :, 0], candidates[0, 2, :, 0] = 3.0, 6.0, 9.0
+    w = torch.tensor([1.0, math.exp(-1.0), math.exp(-2.0)])
+    w = w / w.sum()
+    l1 = torch.tensor([3.0, 6.0, 9.0]) / 3  # mean over (8, 3): only x is off
+    expected = float((w * l1).sum())
+    assert float(soft_traj_loss(candidates, expert, anchors, 2.0)) == pytest.approx(expected, rel=1e-6)
+    with pytest.raises(ValueError, match="temperature"):
+        soft_traj_loss(candidates, expert, anchors, 0.0)

@@ -11,13 +11,14 @@ from superad.modeling.driving_model import DrivingModel
 from superad.modeling.loss import TERMS, TrainingLoss, active_terms
 from superad.scene_data.batch import Batch, collate_samples
 
+_PLAN = ("cls", "traj", "traj_all", "rank", "comfort")
 EXPECTED_TERMS = {
-    "bev": ("perc", "focal", "dice", "det", "cls", "traj", "rank"),
-    "bev_vector_unc": ("perc", "focal", "dice", "det", "vector", "cls", "traj", "rank"),
-    "bev_seg": ("perc", "focal", "dice", "det", "cls", "traj", "rank"),
-    "bev_seg_unc": ("perc", "focal", "dice", "det", "cls", "traj", "rank"),
-    "bev_seg_lane": ("perc", "focal", "dice", "det", "cls", "traj", "rank", "intent", "center"),
-    "full": ("perc", "focal", "dice", "det", "cls", "traj", "rank", "intent", "center"),
+    "bev": ("perc", "focal", "dice", "det", *_PLAN),
+    "bev_vector_unc": ("perc", "focal", "dice", "det", "vector", *_PLAN),
+    "bev_seg": ("perc", "focal", "dice", "det", *_PLAN),
+    "bev_seg_unc": ("perc", "focal", "dice", "det", *_PLAN),
+    "bev_seg_lane": ("perc", "focal", "dice", "det", *_PLAN, "intent", "center"),
+    "full": ("perc", "focal", "dice", "det", *_PLAN, "intent", "center"),
 }
 
 
@@ -56,3 +57,25 @@ def test_total_is_the_weighted_sum_and_every_term_gets_gradient(variant: str, sm
     # The planner and the perception trunk both learn from the total.
     assert model.planner.layers[0].parameters().__next__().grad is not None
     assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.perception.backbone.parameters())
+
+
+@pytest.mark.parametrize("traj_all", [2.0, 0.0])
+def test_a_gradient_reaches_every_candidate(traj_all: float, smoke_batch: dict) -> None:
+    """With L_traj_all every candidate's poses (every layer) get a gradient from the total; without it
+    only the positive and the selected candidate do (cls and rank reach the confidence logits only)."""
+    cfg = load_config("smoke", variant="full", overrides=[f"loss.traj_all={traj_all}"])
+    experts = smoke_batch["trajectory"].numpy()
+    shift = np.linspace(-3.0, 3.0, cfg.planner.num_anchors)
+    anchors = np.stack([experts[i % 4] + [0.0, s, 0.0] for i, s in enumerate(shift)]).astype(np.float32)
+    torch.manual_seed(0)
+    model, loss_fn = DrivingModel(cfg, anchors), TrainingLoss(cfg)
+    out = model(smoke_batch)
+    for layer in out.planner.layers:
+        layer.trajectories.retain_grad()
+    loss_fn.total(loss_fn(out, smoke_batch, model)).backward()
+    for layer in out.planner.layers:
+        reached = layer.trajectories.grad.abs().sum(dim=(2, 3)) > 0  # (B, K)
+        if traj_all > 0:
+            assert bool(reached.all()), reached
+        else:
+            assert int(reached.sum(dim=1).max()) <= 2, reached

@@ -133,6 +133,23 @@ class DataConfig:
         _positive("decoded_shards", self.decoded_shards)
 
 
+#: The loss terms, in the order they are computed and logged (each has its lambda in LossConfig).
+TERM_NAMES = (
+    "perc",
+    "focal",
+    "dice",
+    "det",
+    "vector",
+    "cls",
+    "traj",
+    "traj_all",
+    "rank",
+    "comfort",
+    "intent",
+    "center",
+)
+
+
 @dataclass
 class LossConfig:
     """The lambda weights of L_total = L_BEV + L_lane + L_planning (paper Sec. 3.4); 0 skips a term."""
@@ -154,14 +171,23 @@ class LossConfig:
     """lambda_traj: regression loss of the selected candidate against the expert."""
     rank: float = 0.5
     """lambda_rank: ranking loss among the candidates' scores."""
+    traj_all: float = 2.0
+    """lambda_traj_all: regression of every candidate onto the expert, weighted by softmax(-anchor
+    distance / ``traj_all_temperature``) (superad_losses.planning.soft_traj_loss)."""
+    traj_all_temperature: float = 2.0
+    """Temperature (metres of mean anchor-to-expert distance) of the ``traj_all`` weights."""
+    comfort: float = 1.0
+    """lambda_comfort: squared excess over the comfort limits of the candidate inference would select
+    (argmax of the combined score), with the car's past step prepended (superad_losses.comfort)."""
     intent: float = 0.5
     """lambda_intent: lane-following intent loss L_intent (only with ``lane_regularization``)."""
     center: float = 0.1
     """lambda_center: centerline-distance loss L_center (only with ``lane_regularization``)."""
 
     def __post_init__(self) -> None:
-        for name in ("perc", "focal", "dice", "det", "vector", "cls", "traj", "rank", "intent", "center"):
+        for name in TERM_NAMES:
             _non_negative(name, getattr(self, name))
+        _positive("traj_all_temperature", self.traj_all_temperature)
 
 
 @dataclass

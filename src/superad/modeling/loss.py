@@ -4,13 +4,15 @@ Not the sweep ``Objective`` (``superad.sweeps.objective``: what a trial maximise
 optimiser minimises. ``TrainingLoss(output, batch, model)`` returns the unweighted terms that this
 variant trains (a term whose lambda is 0 is not computed); ``total`` weighs and sums them. Term names
 are the config's lambda names (``perc``, ``focal``, ``dice``, ``det``, ``vector``, ``cls``, ``traj``,
-``rank``, ``intent``, ``center``), so the logged ``train/<term>`` and the NaN guard's message name the
-same thing as ``loss.<term>``.
+``traj_all``, ``rank``, ``comfort``, ``intent``, ``center``), so the logged ``train/<term>`` and the NaN
+guard's message name the same thing as ``loss.<term>``.
 
 Planning terms are summed over the decoder layers (deep supervision, as DiffusionDrive). With a scorer
 that reads a map (``seg``) the classification and ranking terms use the combined score
 sigmoid(c) * s, where s is each candidate's minimum map score along its path, read from the predicted map
-without gradient: the planner learns to rank candidates the way inference selects them.
+without gradient: the planner learns to rank candidates the way inference selects them. Every candidate
+is regressed (``traj_all``, weighted by its anchor's nearness to the expert), and the candidate that
+inference would select (argmax of that combined score) pays the comfort term on the last layer.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ import torch
 from torch import nn
 
 from superad.config import SuperADConfig, uses_sigma
+from superad.config.schema import TERM_NAMES
 from superad.modeling.driving_model import DrivingModel, DrivingOutput
 from superad.scene_data.batch import Batch
 from superad_losses import (
@@ -29,18 +32,21 @@ from superad_losses import (
     VectorMapTargets,
     bev_loss,
 )
+from superad_losses.comfort import comfort_loss
 from superad_losses.planning import (
     center_loss,
     cls_loss,
+    combined_logits,
     intent_loss,
     positive_candidate_index,
     rank_loss,
+    soft_traj_loss,
     traj_loss,
 )
 from superad_planning.scoring import path_min_scores
 
 #: Every term, in the order they are computed and logged.
-TERMS = ("perc", "focal", "dice", "det", "vector", "cls", "traj", "rank", "intent", "center")
+TERMS = TERM_NAMES
 #: superad_losses.bev_loss names -> our lambda names (its "map" terms are our "vector").
 _BEV_NAMES = {"map": "vector", "map_nll": "vector_nll", "map_cls": "vector_cls"}
 
@@ -125,6 +131,13 @@ class TrainingLoss(nn.Module):
                 add("cls", cls_loss(logits, positive, path, weight))
             if "traj" in self.terms:
                 add("traj", traj_loss(trajectories, expert, positive))
+            if "traj_all" in self.terms:
+                add(
+                    "traj_all",
+                    soft_traj_loss(
+                        trajectories, expert, model.planner.anchors, self.cfg.loss.traj_all_temperature
+                    ),
+                )
             if "rank" in self.terms:
                 add("rank", rank_loss(logits, trajectories, expert, path, weight))
             chosen_xy = trajectories[rows, positive][..., :2]
@@ -140,4 +153,12 @@ class TrainingLoss(nn.Module):
                         chosen_xy, expert[..., :2], lane_follow, batch.centerline_distance, self.grid
                     ),
                 )
+        if "comfort" in self.terms:
+            # After the loop `path` holds the last layer's path scores, the ones inference selects with.
+            last = output.planner.layers[-1]
+            with torch.no_grad():
+                selected = combined_logits(last.confidence_logits, path, weight).argmax(dim=1)
+            sums["comfort"] = comfort_loss(
+                last.trajectories[rows, selected], batch["ego_status"], self.cfg.planner.kinematics.dt
+            )
         return {name: sums[name] for name in TERMS if name in sums}

@@ -9,6 +9,10 @@ summed by the caller.
   positive. The combined score is sigmoid(c) * s**w (ScoringConfig's `product` rule; s = path score in
   [0, 1] from the score map, w = safety weight); with no path scores it is sigmoid(c).
 - L_traj: mean L1 between the positive candidate's (T, 3) poses and the expert's.
+- L_traj_all: every candidate regressed onto the expert, candidate k weighted by softmax_k(-d_k / tau)
+  with d_k its anchor's mean xy distance to the expert: the positive dominates, its neighbours still
+  learn (DiffusionDrive regresses only the positive, so the others never learn the scene), and far modes
+  keep their identity.
 - L_rank: RankNet-style pairwise logistic loss on the combined logits z. With d_k the mean xy distance of
   candidate k's prediction to the expert (no gradient), every pair (i, j) with d_j - d_i > margin
   contributes softplus(z_j - z_i); L_rank is their mean (0 without such pairs).
@@ -92,6 +96,30 @@ def traj_loss(trajectories: torch.Tensor, expert: torch.Tensor, positive: torch.
     if chosen.shape != expert.shape:
         raise ValueError(f"traj_loss: candidate poses {tuple(chosen.shape)} != expert {tuple(expert.shape)}")
     return (chosen - expert.to(chosen)).abs().mean()
+
+
+def soft_traj_loss(
+    trajectories: torch.Tensor, expert: torch.Tensor, anchors: torch.Tensor, temperature_m: float = 2.0
+) -> torch.Tensor:
+    """L_traj_all: sum_k softmax_k(-d_k / tau) * mean L1 over (T, 3) of candidate k (B, K, T, 3) vs expert.
+
+    d_k = mean_t ||anchor_k,t,xy - expert_t,xy|| with anchors (K, T, 3) or (B, K, T, 3); averaged over B.
+    """
+    _check_candidates(trajectories, expert, "soft_traj_loss")
+    if not temperature_m > 0:
+        raise ValueError(f"soft_traj_loss: temperature_m must be > 0, got {temperature_m}")
+    if anchors.dim() == 3:
+        anchors = anchors.unsqueeze(0).expand(expert.shape[0], -1, -1, -1)
+    if anchors.shape[:3] != trajectories.shape[:3]:
+        raise ValueError(
+            f"soft_traj_loss: anchors {tuple(anchors.shape)} do not match candidates "
+            f"{tuple(trajectories.shape)}"
+        )
+    with torch.no_grad():
+        dist = (anchors[..., :2] - expert[:, None, :, :2].to(anchors)).norm(dim=-1).mean(-1)
+        weight = torch.softmax(-dist / temperature_m, dim=1).to(trajectories)
+    per_candidate = (trajectories - expert[:, None].to(trajectories)).abs().mean(dim=(2, 3))
+    return (weight * per_candidate).sum(dim=1).mean()
 
 
 def rank_loss(
