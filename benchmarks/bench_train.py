@@ -32,7 +32,6 @@ from report import write_report
 from step_profile import PHASES, profile_steps
 
 from superad.config import load_config
-from superad.lightning_module import inference_generator
 from superad.modeling.driving_model import DrivingModel
 from superad.modeling.loss import TrainingLoss
 from superad.scene_data.batch import collate_samples
@@ -159,7 +158,7 @@ def main() -> None:
         chosen = {}
 
         def infer(model=model, cfg=cfg, chosen=chosen) -> None:
-            out = model.plan(batch, inference_generator(cfg.seed, 0))
+            out = model.plan(batch)
             chosen.update(zip(batch.token, out.selection.chosen.numpy()))
 
         infer()

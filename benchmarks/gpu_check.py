@@ -39,7 +39,6 @@ from step_profile import profile_steps, train_step
 
 from superad.config import load_config
 from superad.evaluation.inference import predict_split
-from superad.lightning_module import inference_generator
 from superad.modeling.driving_model import DrivingModel
 from superad.modeling.loss import TrainingLoss
 from superad.modeling.precision import apply_memory_format, autocast
@@ -89,15 +88,14 @@ def _endless(loader):
 
 @torch.no_grad()
 def _plan(model: DrivingModel, batch, steps: int, cfg, device) -> torch.Tensor:
-    """``DrivingModel.plan`` with the denoising steps given (read-out, the scorer's evidence, seeded
-    noise)."""
+    """``DrivingModel.plan`` with the denoising steps given (read-out, the scorer's evidence, the
+    planner's own inference noise)."""
     with autocast(cfg, device):
         perception = model.perceive(batch)
         maps = model.read_out(perception)
         _, scores = model.planner.plan(
             model.planner_inputs(batch, perception),
             model.evidence(perception, maps),
-            generator=inference_generator(cfg.seed, 0),
             steps=steps,
         )
     return scores.chosen

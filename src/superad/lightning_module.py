@@ -22,13 +22,6 @@ from superad.modeling.schedule import warmup_cosine_factor
 from superad.scene_data.batch import Batch
 
 
-def inference_generator(seed: int, batch_index: int, draw: int = 0) -> torch.Generator:
-    """The CPU generator of the planner's inference noise for one batch: a pure function of (seed, index,
-    draw). ``draw`` > 0 gives further independent noise draws of the same checkpoint
-    (``eval.inference_draws``); draw 0 is the one validation and a single-draw evaluation use."""
-    return torch.Generator().manual_seed(seed * 1_000_003 + batch_index + draw * 1_000_000_007)
-
-
 class SuperADModule(pl.LightningModule):
     """Trains ``DrivingModel`` on the SUPER-AD training loss; validation returns the chosen trajectories."""
 
@@ -121,9 +114,9 @@ class SuperADModule(pl.LightningModule):
     def validation_step(self, batch: Batch, batch_idx: int) -> dict[str, Any]:
         """Validation losses, plus the chosen trajectories for the EPDMS callback."""
         _, output = self._step(batch, "val")
-        _, selection = self.model.select(
-            batch, output.perception, output.maps, inference_generator(self.cfg.seed, batch_idx)
-        )
+        # The planner's own inference noise (planner.inference_noise_seed): a token's plan does not depend
+        # on its batch or position.
+        _, selection = self.model.select(batch, output.perception, output.maps)
         return {"token": list(batch.token), "trajectory": selection.chosen.detach().cpu()}
 
     def configure_optimizers(self) -> dict[str, Any]:

@@ -186,3 +186,23 @@ def test_plan_with_a_score_map_never_picks_a_discarded_candidate(planner, inputs
     assert torch.equal(sel.valid, left < 2.0)
     assert sel.valid.any(dim=1).all(), "the fixture planner should have some candidates right of y = 2"
     assert sel.valid[torch.arange(2), sel.chosen_index].all()
+
+
+def test_inference_noise_belongs_to_the_model_not_the_call(tiny_config, grid, anchors, inputs) -> None:
+    """Without a generator every call, and every sample whatever its batch, starts from the same noise;
+    another inference_noise_seed gives another draw; the noise is not saved with the weights."""
+    torch.manual_seed(0)
+    planner = DiffusionPlanner(tiny_config, grid, anchors).eval()
+    a = planner.forward_infer(inputs).trajectories
+    torch.testing.assert_close(planner.forward_infer(inputs).trajectories, a, atol=0, rtol=0)
+    single = replace(
+        inputs,
+        bev_features=inputs.bev_features[1:],
+        agent_queries=inputs.agent_queries[1:],
+        ego_status=inputs.ego_status[1:],
+    )
+    torch.testing.assert_close(planner.forward_infer(single).trajectories[0], a[1], atol=1e-5, rtol=0)
+    other = DiffusionPlanner(replace(tiny_config, inference_noise_seed=1), grid, anchors).eval()
+    other.load_state_dict(planner.state_dict())
+    assert "inference_noise" not in planner.state_dict()
+    assert not torch.allclose(other.forward_infer(inputs).trajectories, a)

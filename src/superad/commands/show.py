@@ -27,7 +27,6 @@ def run(args: argparse.Namespace) -> int:
     """Run the model on the one scene and write the picture."""
     from superad.evaluation.final import load_module
     from superad.evaluation.inference import picture_of
-    from superad.lightning_module import inference_generator
     from superad.scene_data.batch import collate_samples
     from superad.scene_data.datamodule import SceneDataModule
     from superad.tracking.pictures import render_scene
@@ -47,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
             )
         index = args.index
     batch = collate_samples([dataset[index]])
-    out = module.model.plan(batch, inference_generator(module.cfg.seed, 0))
+    out = module.model.plan(batch)
     pic = picture_of(module.cfg, batch, out, 0)
     path = render_scene(pic, args.out or Path(f"show-{pic.token}.png"))
     print(f"wrote {path}")

@@ -11,7 +11,6 @@ from tqdm import tqdm
 
 from superad.config import SuperADConfig
 from superad.evaluation.perception_metrics import PerceptionMetrics
-from superad.lightning_module import inference_generator
 from superad.modeling.driving_model import DrivingModel, DrivingOutput
 from superad.modeling.precision import autocast
 from superad.scene_data.batch import Batch, collate_samples
@@ -65,8 +64,9 @@ def predict_split(
 ) -> SplitPredictions:
     """Chosen trajectories for every scene of ``dataset`` plus its perception metrics.
 
-    Deterministic given the config and ``draw``: batches come in dataset order and the planner's inference
-    noise is seeded per batch index and draw (``inference_generator``).
+    Deterministic given the config and ``draw``: batches come in dataset order and the planner starts
+    every sample from its own fixed inference noise of that draw (``planner.inference_noise_seed``; draw
+    0 is the one validation uses), so a token's plan depends neither on its batch nor on its position.
     """
     model.eval()
     loader = DataLoader(
@@ -79,10 +79,10 @@ def predict_split(
     metrics = PerceptionMetrics(cfg)
     trajectories: dict[str, np.ndarray] = {}
     shots: list[ScenePicture] = []
-    for index, batch in enumerate(tqdm(loader, desc=description, leave=False, disable=None)):
+    for batch in tqdm(loader, desc=description, leave=False, disable=None):
         batch = batch.to(device)
         with autocast(cfg, device):
-            out = model.plan(batch, inference_generator(cfg.seed, index, draw))
+            out = model.plan(batch, draw=draw)
         chosen = out.selection.chosen.float().cpu().numpy()
         for token, traj in zip(batch.token, chosen):
             trajectories[token] = traj.astype(np.float32)

@@ -113,17 +113,24 @@ class DrivingModel(nn.Module):
         perception: PerceptionOutput,
         maps: UncertaintyMaps | None,
         generator: torch.Generator | None = None,
+        draw: int = 0,
     ) -> tuple[PlannerOutput, CandidateScores]:
-        """Truncated DDIM from the anchors and candidate selection by the configured scorer."""
+        """Truncated DDIM from the anchors and candidate selection by the configured scorer; the start
+        noise is the planner's own of ``draw`` unless a ``generator`` draws it afresh."""
         return self.planner.plan(
-            self.planner_inputs(batch, perception), self.evidence(perception, maps), generator=generator
+            self.planner_inputs(batch, perception),
+            self.evidence(perception, maps),
+            generator=generator,
+            draw=draw,
         )
 
     @torch.no_grad()
-    def plan(self, batch: Batch, generator: torch.Generator | None = None) -> DrivingOutput:
+    def plan(
+        self, batch: Batch, generator: torch.Generator | None = None, draw: int = 0
+    ) -> DrivingOutput:
         """Inference: perception, the read-out, then ``select``; ``selection.chosen`` is the driven
         trajectory (B, 8, 3) and ``maps`` the read-out that metrics and pictures use."""
         perception = self.perceive(batch)
         maps = self.read_out(perception)
-        planner, selection = self.select(batch, perception, maps, generator)
+        planner, selection = self.select(batch, perception, maps, generator, draw)
         return DrivingOutput(perception, planner, selection, maps)

@@ -158,6 +158,10 @@ class PlannerConfig:
     """Training noises the anchors at t ~ UniformInt[0, train_max_t)."""
     inference_start_t: int = 8
     """Inference starts from the anchors noised at this timestep."""
+    inference_noise_seed: int = 0
+    """Seed of the one (K, T, 2) noise draw the model keeps for inference: every call, sample and frame
+    starts from the same noised anchors, so the plan is a smooth function of the input and two frames
+    of one log differ only as their inputs do. A generator passed to `forward_infer` draws afresh."""
     inference_steps: int = 2
     """Denoising steps at inference (2 truncated; the benchmark compares 20)."""
     inference_horizon: int = 20

@@ -82,6 +82,13 @@ class DiffusionPlanner(nn.Module):
         self.scheduler = TruncatedDDIM(config)
         d = config.d_model
         self.register_buffer("anchors", torch.as_tensor(np.asarray(anchors, dtype=np.float32)))
+        noise_gen = torch.Generator().manual_seed(config.inference_noise_seed)
+        # Not persistent: a function of the config, so an evaluation can vary the seed of trained weights.
+        self.register_buffer(
+            "inference_noise",
+            torch.randn((config.num_anchors, config.num_poses, 2), generator=noise_gen),
+            persistent=False,
+        )
         self.bev_proj = nn.Conv2d(config.feature_channels, d, 1)
         self.agent_proj = nn.Linear(config.feature_channels, d)
         # A learned always-present key, so a sample with no real agent still has a defined attention.
@@ -193,14 +200,38 @@ class DiffusionPlanner(nn.Module):
         preds = self.decode(points, t, context)
         return _output(preds, points, t)
 
+    def noise_of_draw(self, draw: int) -> torch.Tensor:
+        """(K, T, 2) the model's inference noise of `draw`: 0 is `inference_noise`, each later draw an
+        independent fixed draw (for scoring one checkpoint under several noises)."""
+        if draw < 0:
+            raise ValueError(f"DiffusionPlanner.noise_of_draw: draw must be >= 0, got {draw}")
+        if draw == 0:
+            return self.inference_noise
+        gen = torch.Generator().manual_seed(self.config.inference_noise_seed + 1_000_003 * draw)
+        return torch.randn(self.inference_noise.shape, generator=gen).to(self.inference_noise)
+
     def forward_infer(
-        self, inputs: PlannerInputs, generator: torch.Generator | None = None, steps: int | None = None
+        self,
+        inputs: PlannerInputs,
+        generator: torch.Generator | None = None,
+        steps: int | None = None,
+        *,
+        draw: int = 0,
     ) -> PlannerOutput:
-        """Truncated DDIM from the anchors noised at inference_start_t; `steps` overrides the config."""
+        """Truncated DDIM from the anchors noised at inference_start_t; `steps` overrides the config.
+
+        The start noise is the model's own of `draw` (`noise_of_draw`, the same for every sample and call)
+        unless a `generator` is given, which then draws (B, K, T, 2) fresh noise.
+        """
+        if generator is not None and draw:
+            raise ValueError("DiffusionPlanner.forward_infer: pass a generator or a draw, not both")
         context = self._context(inputs)
         b = inputs.bev_features.shape[0]
         x0 = self._anchor_batch(b)
-        noise = torch.randn(x0.shape, generator=generator).to(x0)
+        if generator is None:
+            noise = self.noise_of_draw(draw).unsqueeze(0).expand_as(x0)
+        else:
+            noise = torch.randn(x0.shape, generator=generator).to(x0)
         x = self.scheduler.truncated_start(x0, noise)
         timesteps = self.scheduler.inference_timesteps(steps)
         preds: list[LayerPrediction] = []
@@ -231,6 +262,7 @@ class DiffusionPlanner(nn.Module):
         scoring: ScoringConfig | None = None,
         generator: torch.Generator | None = None,
         steps: int | None = None,
+        draw: int = 0,
     ) -> tuple[PlannerOutput, CandidateScores]:
         """Inference plus candidate selection by the scorer of `scoring` (default: config.scoring).
 
@@ -238,7 +270,7 @@ class DiffusionPlanner(nn.Module):
         scoring)` for a (B, H, W) S_safe or drivable-probability map on the planner's grid).
         """
         scoring = scoring or self.config.scoring
-        out = self.forward_infer(inputs, generator, steps)
+        out = self.forward_infer(inputs, generator, steps, draw=draw)
         scores = score_candidates(out.trajectories, out.confidence_logits, scoring, evidence)
         return out, scores
 
