@@ -12,7 +12,6 @@ from superad_eval.types import Trajectory
 from superad_planning.kinematics import KinematicProjection
 from superad_scenes.generate import generate_scene
 
-
 #: navhard logs of the smoke world whose two stage-1 frames are used. Log 1 is left out: its current
 #: frame turns right at 0.98 rad/s once projected (the yaw-rate limit is 0.95), so its plan fails HC
 #: and EC with it, whatever the noise; that is comfort, not frame-to-frame consistency.
