@@ -64,7 +64,7 @@ def test_a_gradient_reaches_every_candidate(traj_all: float, smoke_batch: dict) 
     """With L_traj_all every candidate's poses (every layer) get a gradient from the total; without it
     only the positive and the selected candidate do (cls and rank reach the confidence logits only)."""
     cfg = load_config("smoke", variant="full", overrides=[f"loss.traj_all={traj_all}"])
-    experts = smoke_batch["trajectory"].numpy()
+    experts = smoke_batch.trajectory.numpy()
     shift = np.linspace(-3.0, 3.0, cfg.planner.num_anchors)
     anchors = np.stack([experts[i % 4] + [0.0, s, 0.0] for i, s in enumerate(shift)]).astype(np.float32)
     torch.manual_seed(0)

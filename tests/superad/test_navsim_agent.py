@@ -25,7 +25,7 @@ from superad.evaluation.navsim_agent import (
     agent_input_batch,
     lidar_to_ego_of_log,
 )
-from superad.lightning_module import SuperADModule, inference_generator
+from superad.lightning_module import SuperADModule
 from superad.scene_data.batch import collate_samples
 from superad.scene_data.navsim_source import sample_config_of
 from superad_navsim import NavsimPaths, NuPlanMap, SceneFilter, load_scenes, to_scene_sample
@@ -97,9 +97,7 @@ def test_planner_drives_the_model_as_predict_does(
     got = planner.plan(_agent_input(navsim_root, frame))
     sample = to_scene_sample(scene, fixture_map, "navtest", sample_config_of(cfg))
     with torch.no_grad():
-        want = module.model.plan(
-            collate_samples([sample]), inference_generator(cfg.seed, 0)
-        ).selection.chosen[0]
+        want = module.model.plan(collate_samples([sample])).selection.chosen[0]
     assert got.shape == (8, 3) and np.isfinite(got).all()
     assert np.allclose(got, want.numpy(), atol=1e-5)
 

@@ -24,8 +24,8 @@ def test_the_expert_futures_are_nearly_reachable_plans() -> None:
     the jerk bound and the ridge keep the planner able to drive as the expert does."""
     cfg = load_config("smoke", variant="full")
     batch = collate_samples(_scenes(10))
-    expert = batch["trajectory"]
-    plan = KinematicProjection(8, cfg.planner.kinematics)(expert[:, None, :, :2], batch["ego_status"])[:, 0]
+    expert = batch.trajectory
+    plan = KinematicProjection(8, cfg.planner.kinematics)(expert[:, None, :, :2], batch.ego_status)[:, 0]
     err = (plan[..., :2] - expert[..., :2]).norm(dim=-1)
     assert float(err.mean()) < 0.15, err.mean(dim=1)
     assert float((plan[..., 2] - expert[..., 2]).abs().mean()) < 0.05
@@ -39,12 +39,12 @@ def test_every_candidate_starts_at_the_ego_speed_on_a_small_cache() -> None:
     cfg = load_config("smoke", variant="full")
     samples = _scenes(6)
     batch = collate_samples(samples)
-    experts = batch["trajectory"].numpy()
+    experts = batch.trajectory.numpy()
     anchors = np.stack([experts[i % len(samples)] for i in range(cfg.planner.num_anchors)])
     torch.manual_seed(0)
     model = DrivingModel(cfg, anchors).eval()
     out = model.plan(batch, generator=torch.Generator().manual_seed(0))
-    ego = batch["ego_status"].double()
+    ego = batch.ego_status.double()
     v0 = ego[:, 4:6].norm(dim=-1)
     a0 = ego[:, 6]
     expected = (v0 + a0 * DT / 2).clamp_min(0.0)

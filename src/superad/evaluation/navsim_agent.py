@@ -25,7 +25,6 @@ from typing import Any
 import numpy as np
 import torch
 
-from superad.lightning_module import inference_generator
 from superad.scene_data.batch import Batch, collate_samples
 from superad.scene_data.navsim_source import sample_config_of
 from superad_contracts import AGENT_BOX_DIM, NUM_POSES, POSE_DIM, SceneSample
@@ -104,15 +103,13 @@ class CheckpointPlanner:
         self.config = sample_config_of(self.module.cfg)
         self.lidar_to_ego = np.asarray(lidar_to_ego, dtype=np.float64)
         self.device = device
-        self.calls = 0
 
     @torch.no_grad()
     def plan(self, agent_input: Any) -> np.ndarray:
         """float32 (8, 3): the chosen trajectory (x, y, heading at 0.5 .. 4 s) in the current ego frame."""
         batch = agent_input_batch(agent_input, self.config, self.lidar_to_ego).to(self.device)
-        # Seeded per call, as predict_split seeds per batch, so a run of the agent is reproducible.
-        out = self.module.model.plan(batch, inference_generator(self.module.cfg.seed, self.calls))
-        self.calls += 1
+        # The planner's own fixed inference noise, as predict_split: the plan depends on the input only.
+        out = self.module.model.plan(batch)
         return out.selection.chosen[0].float().cpu().numpy().astype(np.float32)
 
 

@@ -159,6 +159,6 @@ class TrainingLoss(nn.Module):
             with torch.no_grad():
                 selected = combined_logits(last.confidence_logits, path, weight).argmax(dim=1)
             sums["comfort"] = comfort_loss(
-                last.trajectories[rows, selected], batch["ego_status"], self.cfg.planner.kinematics.dt
+                last.trajectories[rows, selected], batch.ego_status, self.cfg.planner.kinematics.dt
             )
         return {name: sums[name] for name in TERMS if name in sums}
