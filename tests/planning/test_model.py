@@ -206,3 +206,14 @@ def test_inference_noise_belongs_to_the_model_not_the_call(tiny_config, grid, an
     other.load_state_dict(planner.state_dict())
     assert "inference_noise" not in planner.state_dict()
     assert not torch.allclose(other.forward_infer(inputs).trajectories, a)
+
+
+def test_inference_draws_are_fixed_per_model_and_independent(planner, inputs) -> None:
+    """Draw d is the same on every call; draws differ from each other; a generator and a draw clash."""
+    planner.eval()
+    d1 = planner.forward_infer(inputs, draw=1).trajectories
+    torch.testing.assert_close(planner.forward_infer(inputs, draw=1).trajectories, d1, atol=0, rtol=0)
+    assert not torch.allclose(planner.forward_infer(inputs).trajectories, d1)
+    assert not torch.allclose(planner.noise_of_draw(1), planner.noise_of_draw(2))
+    with pytest.raises(ValueError, match="not both"):
+        planner.forward_infer(inputs, torch.Generator().manual_seed(0), draw=1)

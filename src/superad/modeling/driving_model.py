@@ -125,9 +125,7 @@ class DrivingModel(nn.Module):
         )
 
     @torch.no_grad()
-    def plan(
-        self, batch: Batch, generator: torch.Generator | None = None, draw: int = 0
-    ) -> DrivingOutput:
+    def plan(self, batch: Batch, generator: torch.Generator | None = None, draw: int = 0) -> DrivingOutput:
         """Inference: perception, the read-out, then ``select``; ``selection.chosen`` is the driven
         trajectory (B, 8, 3) and ``maps`` the read-out that metrics and pictures use."""
         perception = self.perceive(batch)
