@@ -358,7 +358,68 @@ def write_fixture(root: str | Path, config: FixtureConfig | None = None) -> Path
     logs.mkdir(parents=True, exist_ok=True)
     with (logs / f"{FIXTURE_LOG}.pkl").open("wb") as fh:
         pickle.dump(frames, fh, protocol=pickle.HIGHEST_PROTOCOL)
+    if cfg.num_frames >= 20:
+        write_synthetic_scenes(root, world, cfg, t0_us)
     return root
+
+
+#: Lateral offsets (m, local y) of the fixture's stage-2 scenes from the stage-1 final pose.
+SYNTHETIC_OFFSETS = (0.0, 0.5)
+#: Where write_fixture puts them (NAVSIM's synthetic_scenes_path).
+SYNTHETIC_DIR = "synthetic_scenes"
+
+
+def write_synthetic_scenes(root: Path, world: _World, cfg: FixtureConfig, t0_us: int) -> None:
+    """Stage-2 pickles following the navhard (4 + 8 frames) stage-1 scene of frames 0..11: each starts
+    at frame 11's time, offset sideways by SYNTHETIC_OFFSETS, and drives on along lane 11 (no objects)."""
+    out = root / SYNTHETIC_DIR / FIXTURE_SPLIT
+    out.mkdir(parents=True, exist_ok=True)
+    for j, dy in enumerate(SYNTHETIC_OFFSETS):
+        frames = []
+        for i in range(12):
+            k = 8 + i  # the original frame at the same time
+            ego = world.pose(-90.0 + cfg.ego_speed * 0.5 * k, dy, 0.0)
+            frames.append(
+                {
+                    "token": _token("synthetic", j, i),
+                    "timestamp": t0_us + 500_000 * k,
+                    "roadblock_ids": ["10", "20", "30"],
+                    "traffic_lights": [(21, True), (22, False)],
+                    "annotations": {
+                        "boxes": np.zeros((0, 7), dtype=np.float32),
+                        "names": [],
+                        "velocity_3d": np.zeros((0, 3), dtype=np.float32),
+                        "instance_tokens": [],
+                        "track_tokens": [],
+                    },
+                    "ego_status": {
+                        "ego_pose": ego.astype(np.float64),
+                        "ego_velocity": np.array([cfg.ego_speed, 0.0], dtype=np.float32),
+                        "ego_acceleration": np.zeros(2, dtype=np.float32),
+                        "driving_command": np.array([0, 1, 0, 0]),
+                        "in_global_frame": True,
+                    },
+                    "lidar_path": None,
+                    "camera_dict": {},
+                }
+            )
+        scene = {
+            "scene_metadata": {
+                "log_name": FIXTURE_LOG,
+                "scene_token": frames[3]["token"],
+                "map_name": FIXTURE_LOCATION,
+                "initial_token": frames[3]["token"],
+                "num_history_frames": 4,
+                "num_future_frames": 8,
+                "corresponding_original_scene": _token(FIXTURE_LOG, 11),
+                "corresponding_original_initial_token": _token(FIXTURE_LOG, 11),
+            },
+            "frames": frames,
+            "extended_traffic_light_data": None,
+            "extended_detections_tracks": None,
+        }
+        with (out / f"{frames[3]['token']}.pkl").open("wb") as fh:
+            pickle.dump(scene, fh, protocol=pickle.HIGHEST_PROTOCOL)
 
 
 def fixture_local_pose(

@@ -136,6 +136,10 @@ def to_scene_sample(
     metadata: dict | None = None,
 ) -> SceneSample:
     """The SceneSample of a NAVSIM scene (it needs 8 future frames: test splits ship them too)."""
+    if scene.stage != 1:
+        raise ValueError(
+            f"scene {scene.token}: stage-2 synthetic scenes have no cameras read here (ScoringScene only)"
+        )
     cfg = config or SampleConfig()
     trajectory = expert_trajectory(scene)
     now = scene.current
@@ -152,6 +156,8 @@ def to_scene_sample(
         "map_location": scene.map_location,
         "timestamp": now.timestamp_us * 1e-6,
         "previous_token": scene.previous_token,
+        "stage": scene.stage,
+        "parent_token": scene.parent_token,
         "scene_token": now.scene_token,
         "cameras": list(cfg.cameras),
         "has_annotations": now.has_annotations,

@@ -32,9 +32,9 @@ class SceneFilter:
     tokens: tuple[str, ...] | None = None
     """Only scenes whose current-frame token is listed, when set."""
     include_synthetic_scenes: bool = False
-    """Stage-2 synthetic scenes are requested (not read by this package yet: see the README)."""
+    """Stage-2 synthetic scenes are requested (`synthetic.load_synthetic_scenes` reads them)."""
     synthetic_scene_tokens: tuple[str, ...] | None = None
-    """Synthetic scene tokens (kept for reporting)."""
+    """Only these synthetic scenes (their initial token) when set."""
     reactive_synthetic_initial_tokens: tuple[str, ...] | None = None
     """navhard two-stage: reactive stage-2 tokens (kept for reporting)."""
     non_reactive_synthetic_initial_tokens: tuple[str, ...] | None = None

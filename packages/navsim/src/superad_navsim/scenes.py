@@ -66,6 +66,10 @@ class NavsimScene:
     """The log's frame 0.5 s before the current one ('' for the first frame), for EC pairing."""
     sensor_dir: Path
     """`sensor_blobs/<log_split>`, the root of the cameras' `data_path`."""
+    stage: int = 1
+    """1 for an original scene, 2 for a NAVSIM v2 synthetic (stage-2) scene."""
+    parent_token: str = ""
+    """Stage 2 only: the stage-1 scene token whose final frame the synthetic scene re-simulates."""
 
     @property
     def current(self) -> LogFrame:

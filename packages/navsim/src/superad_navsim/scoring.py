@@ -177,6 +177,8 @@ def to_scoring_scene(scene: NavsimScene, nmap: NuPlanMap, scenario_type: str = "
         traffic_light_lane_ids=tuple(lane_map_id(nmap, lc) for lc in lights),
         traffic_light_red=red,
         previous_token=scene.previous_token,
+        stage=scene.stage,
+        parent_token=scene.parent_token,
         scenario_type=scenario_type,
         lane_graph=lane_graph(nmap, polygons),
         **objects,  # type: ignore[arg-type]
