@@ -133,6 +133,27 @@ def test_dead_worker_trial_is_detected_and_rerun_without_duplicates(
     assert all(states[c] == ["COMPLETE"] for c in CELLS[1:])
 
 
+def test_grace_wait_names_the_trial_its_worker_and_the_grace_period(
+    grid_file: Path, objectives: ModuleType, fast_options: dict, caplog: pytest.LogCaptureFixture
+) -> None:
+    """While a dead worker's trial is still RUNNING the sweep says which trial, whose, and how long."""
+    spec = load_study_spec(grid_file)
+    options = SweepOptions(**fast_options)
+    plan = build_plan(spec, options, storage_url=default_storage_url())
+    study, _ = prepare(plan, dt.datetime.now())
+    with StudyLock(plan.storage_url, plan.study_name):
+        ghost = claim_next(study, plan, worker="ghost:1:dead", started_at=dt.datetime.now())
+
+    with caplog.at_level("INFO", logger="superad"):
+        result = run_sweep(spec, options, objective=objectives.fake_objective)
+
+    assert result.complete, result.problems
+    waits = [r.getMessage() for r in caplog.records if "waiting for" in r.getMessage()]
+    assert len(waits) == 1, waits  # one line for the whole wait, not one per poll
+    assert f"trial {ghost.trial.number} {CELLS[0]} on ghost:1:dead" in waits[0]
+    assert f"{fast_options['grace_period']} s after its last heartbeat" in waits[0]
+
+
 def test_result_of_a_trial_declared_dead_is_dropped_and_the_cell_rerun(
     grid_file: Path,
     objectives: ModuleType,

@@ -78,6 +78,8 @@ class Claim:
     """Config variant of the claimed trial."""
     overrides: tuple[str, ...] = ()
     """Dotted overrides of the claimed trial."""
+    waiting_for: tuple[str, ...] = ()
+    """Under WAIT: the trials being waited for, each as ``trial N CELL on WORKER``."""
 
 
 @dataclass
@@ -286,7 +288,7 @@ def claim_next(study: optuna.Study, plan: SweepPlan, *, worker: str, started_at:
         if kind == "tpe" and len(live) < plan.n_trials:
             fresh_search = True
         elif any(s.pending for s in states.values()):
-            return Claim(ClaimStatus.WAIT)
+            return Claim(ClaimStatus.WAIT, waiting_for=_running_trials(states))
         elif any(not s.finished(kind) for s in states.values() if kind == "tpe" or s.key in _grid_keys(plan)):
             return Claim(ClaimStatus.BLOCKED)
         else:
@@ -322,6 +324,16 @@ def claim_next(study: optuna.Study, plan: SweepPlan, *, worker: str, started_at:
     trial.set_user_attr(CELL_ATTR, key)
     trial.set_user_attr(FINGERPRINT_ATTR, config_digest(plan.profile, search.variant, overrides))
     return Claim(ClaimStatus.CLAIMED, trial, key, search.variant, overrides)
+
+
+def _running_trials(states: dict[str, CellState]) -> tuple[str, ...]:
+    """The RUNNING trials of all cells, named with the worker that claimed each."""
+    return tuple(
+        f"trial {t.number} {s.key} on {t.user_attrs.get(WORKER_ATTR, '?')}"
+        for s in states.values()
+        for t in s.trials
+        if t.state == TrialState.RUNNING
+    )
 
 
 def _grid_keys(plan: SweepPlan) -> set[str]:

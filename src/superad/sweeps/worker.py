@@ -169,6 +169,7 @@ class SweepWorker:
     def run(self) -> WorkerReport:
         """Loop: claim, run, report; returns when the study is done or nothing is left for this worker."""
         report = WorkerReport(self.identity)
+        announced: tuple[str, ...] | None = None
         try:
             while not (self.stop is not None and self.stop.is_set()):
                 with self.lock:
@@ -178,8 +179,12 @@ class SweepWorker:
                 if claim.status in (ClaimStatus.DONE, ClaimStatus.BLOCKED):
                     break
                 if claim.status is ClaimStatus.WAIT:
+                    if claim.waiting_for != announced:
+                        self._log_wait(claim.waiting_for)
+                        announced = claim.waiting_for
                     time.sleep(self.plan.options.poll_interval)
                     continue
+                announced = None
                 error = self._execute(claim)
                 if self.after_trial is not None:
                     self.after_trial()
@@ -194,6 +199,16 @@ class SweepWorker:
         finally:
             self.lock.dispose()
         return report
+
+    def _log_wait(self, waiting_for: tuple[str, ...]) -> None:
+        # Said once per change of the waited-for set, so a long wait is one line, not one per poll.
+        opts = self.plan.options
+        LOG.info(
+            "[%s] nothing to claim; waiting for %s to finish (a trial whose worker stops beating is "
+            "re-queued %d s after its last heartbeat; polling every %g s)",
+            self.plan.study_name, ", ".join(waiting_for) or "running trials", opts.grace_period,
+            opts.poll_interval,
+        )  # fmt: skip
 
     def _request(self, claim: Claim, trial: optuna.Trial) -> TrialRequest:
         spec = self.plan.spec
