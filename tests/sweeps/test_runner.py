@@ -138,6 +138,9 @@ def test_grace_wait_names_the_trial_its_worker_and_the_grace_period(
 ) -> None:
     """While a dead worker's trial is still RUNNING the sweep says which trial, whose, and how long."""
     spec = load_study_spec(grid_file)
+    # A grace period longer than the other cells take, even on a loaded machine: with the fixture's 2 s
+    # the ghost's trial could be re-queued before the sweep runs out of work, and then nothing waits.
+    fast_options = {**fast_options, "grace_period": 10}
     options = SweepOptions(**fast_options)
     plan = build_plan(spec, options, storage_url=default_storage_url())
     study, _ = prepare(plan, dt.datetime.now())
