@@ -38,12 +38,12 @@ import os
 import statistics
 import subprocess
 import sys
-import tarfile
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
+from baseline_rev import extract_package_sources
 from report import write_report
 
 import superad_eval.evaluate as evaluate_mod
@@ -159,7 +159,6 @@ def run(n_scenes: int, n_agents: int, seed: int, cache: Path | None = None) -> d
     }
 
 
-REPO = Path(__file__).resolve().parents[1]
 PACKAGE_SRC = "packages/eval/src"
 MODES = ("navsim", "spec")
 #: Issue 14's targets on busy scenes, one thread: scenes/s/core from scratch and with stored references.
@@ -213,17 +212,7 @@ def compare(args: argparse.Namespace) -> dict[str, object]:
     rev = args.baseline_rev
     runs: dict[str, dict[str, dict[str, list[float]]]] = {}
     with tempfile.TemporaryDirectory() as tmp:
-        archive = Path(tmp) / "base.tar"
-        try:
-            subprocess.run(
-                ["git", "-C", str(REPO), "archive", "-o", str(archive), rev, PACKAGE_SRC],
-                check=True, capture_output=True, text=True,
-            )  # fmt: skip
-        except subprocess.CalledProcessError as e:
-            raise SystemExit(f"--baseline-rev {rev!r}: git archive failed: {e.stderr.strip()}") from e
-        with tarfile.open(archive) as tar:
-            tar.extractall(Path(tmp) / "base", filter="data")
-        base_src = Path(tmp) / "base" / PACKAGE_SRC
+        base_src = extract_package_sources(rev, PACKAGE_SRC, Path(tmp))
         for mode in MODES:
             for _ in range(args.rounds):
                 for label, src in (("baseline", base_src), ("current", None)):

@@ -27,12 +27,12 @@ import platform
 import statistics
 import subprocess
 import sys
-import tarfile
 import tempfile
 import time
 from collections import defaultdict
 from pathlib import Path
 
+from baseline_rev import extract_package_sources
 from report import write_report
 
 import superad_scenes.generate as generate_mod
@@ -105,7 +105,6 @@ def bench_profile(name: str, scenes: int) -> dict:
     }
 
 
-REPO = Path(__file__).resolve().parents[1]
 PACKAGE_SRC = "packages/scenes/src"
 
 
@@ -122,17 +121,7 @@ def _run_child(src: Path | None, scenes: int, profiles: list[str], out: Path) ->
 def compare(rev: str, scenes: int, profiles: list[str], rounds: int) -> list[dict]:
     """Alternate baseline (``rev``) and current runs; median scenes/s/core per profile and their ratio."""
     with tempfile.TemporaryDirectory() as tmp:
-        archive = Path(tmp) / "base.tar"
-        try:
-            subprocess.run(
-                ["git", "-C", str(REPO), "archive", "-o", str(archive), rev, PACKAGE_SRC],
-                check=True, capture_output=True, text=True,
-            )  # fmt: skip
-        except subprocess.CalledProcessError as e:
-            raise SystemExit(f"--baseline-rev {rev!r}: git archive failed: {e.stderr.strip()}") from e
-        with tarfile.open(archive) as tar:
-            tar.extractall(Path(tmp) / "base", filter="data")
-        base_src = Path(tmp) / "base" / PACKAGE_SRC
+        base_src = extract_package_sources(rev, PACKAGE_SRC, Path(tmp))
         runs: dict[str, dict[str, list[float]]] = {"baseline": {}, "current": {}}
         for r in range(rounds):
             for label, src in (("baseline", base_src), ("current", None)):
