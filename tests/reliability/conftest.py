@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -16,3 +18,25 @@ def smoke_args(smoke_cache_dir: Path) -> list[str]:  # noqa: F811
         "--config", "smoke", "--variant", "bev", "trainer.max_epochs=1", "eval.splits=[navtest]",
         "eval.num_pictures=0", f"data.cache_dir={smoke_cache_dir}",
     ]  # fmt: skip
+
+
+@pytest.fixture
+def spy_mkstemp(monkeypatch: pytest.MonkeyPatch) -> Callable[[], list[Path]]:
+    """Call it to start recording the folder of every ``tempfile.mkstemp`` file; returns the live list.
+
+    A function rather than a plain fixture so a test can start recording after its own set-up.
+    """
+
+    def start() -> list[Path]:
+        staged: list[Path] = []
+        real = tempfile.mkstemp
+
+        def spy(*args: object, **kwargs: object) -> tuple[int, str]:
+            fd, name = real(*args, **kwargs)
+            staged.append(Path(name).parent)
+            return fd, name
+
+        monkeypatch.setattr(tempfile, "mkstemp", spy)
+        return staged
+
+    return start

@@ -6,6 +6,7 @@ import errno
 import os
 import stat
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -54,17 +55,11 @@ def test_an_unwritable_folder_names_the_file(tmp_path: Path, monkeypatch: pytest
     assert raised.value.errno == errno.EROFS and raised.value.filename == str(tmp_path / "results.md")
 
 
-def test_writers_stage_their_file_in_its_own_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_writers_stage_their_file_in_its_own_folder(
+    tmp_path: Path, spy_mkstemp: Callable[[], list[Path]]
+) -> None:
     """Scoring scenes, results tables: every temporary file is created beside its destination."""
-    staged: list[Path] = []
-    real = tempfile.mkstemp
-
-    def spy(*args: object, **kwargs: object) -> tuple[int, str]:
-        fd, name = real(*args, **kwargs)
-        staged.append(Path(name).parent)
-        return fd, name
-
-    monkeypatch.setattr(tempfile, "mkstemp", spy)
+    staged = spy_mkstemp()
     table = ResultsTable(columns=("method", "EPDMS"), rows=(("cv", 0.25),))
     table.to_csv(tmp_path / "tables" / "a.csv")
     table.to_markdown(tmp_path / "tables" / "a.md")
@@ -77,19 +72,13 @@ def test_writers_stage_their_file_in_its_own_folder(tmp_path: Path, monkeypatch:
     assert _litter(tmp_path / "tables") == []
 
 
-def test_scene_cache_files_are_staged_beside_them(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_scene_cache_files_are_staged_beside_them(
+    tmp_path: Path, spy_mkstemp: Callable[[], list[Path]]
+) -> None:
     from superad.config import load_config
     from superad_scenes.cache import SceneCache, build_cache
 
-    staged: list[Path] = []
-    real = tempfile.mkstemp
-
-    def spy(*args: object, **kwargs: object) -> tuple[int, str]:
-        fd, name = real(*args, **kwargs)
-        staged.append(Path(name).parent)
-        return fd, name
-
-    monkeypatch.setattr(tempfile, "mkstemp", spy)
+    staged = spy_mkstemp()
     scenes = load_config("smoke", variant="bev").scenes
     out = build_cache(tmp_path, "navtest", 2, config=scenes, progress=False)
     # shard, its scoring file, the manifest

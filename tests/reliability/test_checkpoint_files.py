@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 import errno
-import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import pytest
@@ -81,22 +81,16 @@ def test_a_bad_checkpoint_is_one_line_naming_the_file(
     assert "weights_only" not in err  # never the advice to unpickle an untrusted file
 
 
-def test_checkpoints_are_staged_in_their_own_folder(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_checkpoints_are_staged_in_their_own_folder(
+    tmp_path: Path, spy_mkstemp: Callable[[], list[Path]]
+) -> None:
     """The trainer's checkpoint IO creates its temporary file beside the checkpoint, never in /tmp."""
     from superad.evaluation.validation import EPDMSValidation
     from superad.training import build_trainer
 
     cfg = load_config("smoke", variant="bev")
     trainer, _ = build_trainer(cfg, "run", tmp_path, [], EPDMSValidation(cfg, None))
-    staged: list[Path] = []
-    real = tempfile.mkstemp
-
-    def spy(*args: object, **kwargs: object) -> tuple[int, str]:
-        fd, name = real(*args, **kwargs)
-        staged.append(Path(name).parent)
-        return fd, name
-
-    monkeypatch.setattr(tempfile, "mkstemp", spy)
+    staged = spy_mkstemp()
     target = tmp_path / "checkpoints" / "last.ckpt"
     trainer.strategy.checkpoint_io.save_checkpoint({"epoch": 1}, target)
     assert staged == [target.parent]
