@@ -14,9 +14,12 @@ ROAD, WALKWAY, CENTERLINE, STATIC, VEHICLE, PEDESTRIAN = 1, 2, 3, 4, 5, 6
 
 
 def _fill(raster: np.ndarray, grid: BEVGrid, rings: list[np.ndarray], value: int) -> None:
-    pts = [np.round(grid.ego_to_cv(r) * 16).astype(np.int32) for r in rings if len(r) >= 3]
-    if pts:
-        cv2.fillPoly(raster, pts, int(value), lineType=cv2.LINE_8, shift=4)
+    # One fillPoly call per ring: given several contours, fillPoly fills by parity, so where two rings
+    # overlap (a crosswalk over its roadblock, two boxes) the overlap would come out as a hole.
+    for ring in rings:
+        if len(ring) >= 3:
+            pts = np.round(grid.ego_to_cv(ring) * 16).astype(np.int32)
+            cv2.fillPoly(raster, [pts], int(value), lineType=cv2.LINE_8, shift=4)
 
 
 def _box_rings(boxes: np.ndarray) -> list[np.ndarray]:
