@@ -83,20 +83,21 @@ def render(results: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
-def replace_readme_copy(readme: str, bench_md: str) -> str:
-    """The README text with the block between BEGIN and END replaced by ``bench_md``."""
-    if readme.count(BEGIN) != 1 or readme.count(END) != 1:
-        raise ValueError(f"README must hold the markers {BEGIN!r} and {END!r} once each")
-    head, rest = readme.split(BEGIN)
-    _, tail = rest.split(END)
-    return f"{head}{BEGIN}\n{bench_md}{END}{tail}"
+def replace_readme_copy(readme: str, bench_md: str, begin: str = BEGIN, end: str = END) -> str:
+    """The README text with the block between ``begin`` and ``end`` (bench.md's markers unless given)
+    replaced by ``bench_md``."""
+    if readme.count(begin) != 1 or readme.count(end) != 1:
+        raise ValueError(f"README must hold the markers {begin!r} and {end!r} once each")
+    head, rest = readme.split(begin)
+    _, tail = rest.split(end)
+    return f"{head}{begin}\n{bench_md}{end}{tail}"
 
 
-def readme_copy(readme: str) -> str:
-    """The bench.md copy quoted in the README (between the markers)."""
-    if readme.count(BEGIN) != 1 or readme.count(END) != 1:
-        raise ValueError(f"README must hold the markers {BEGIN!r} and {END!r} once each")
-    return readme.split(BEGIN)[1].split(END)[0].removeprefix("\n")
+def readme_copy(readme: str, begin: str = BEGIN, end: str = END) -> str:
+    """The copy quoted in the README between ``begin`` and ``end`` (bench.md's markers unless given)."""
+    if readme.count(begin) != 1 or readme.count(end) != 1:
+        raise ValueError(f"README must hold the markers {begin!r} and {end!r} once each")
+    return readme.split(begin)[1].split(end)[0].removeprefix("\n")
 
 
 def main() -> None:

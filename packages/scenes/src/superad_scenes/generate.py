@@ -199,25 +199,78 @@ def _simulate_navhard(info: SlotInfo, seed: int, cfg: SceneConfig) -> SimulatedS
     return SimulatedScene(ep, frames, info, t0, num_future, render_rng)
 
 
+@dataclass(frozen=True)
+class _Identity:
+    """A token's names in its split: its own token, log, timestamp and two-stage links."""
+
+    token: str
+    """The scene token."""
+    log_name: str
+    """Synthetic log name (one per world group)."""
+    timestamp: float
+    """Timestamp (s) of the current frame."""
+    parent: str
+    """Stage-2: the stage-1 token it follows ('' otherwise)."""
+    previous: str
+    """The token 0.5 s earlier in the same log ('' where none is kept)."""
+
+
+def _identity(split: str, seed: int, info: SlotInfo, t0: float) -> _Identity:
+    group_token = {r: scene_token(split, seed, info.group, r, 0) for r in ("previous", "stage1")}
+    partner = scene_token(split, seed, info.group, "stage2_prev", info.member)
+    return _Identity(
+        token=scene_token(split, seed, info.group, info.role, info.member),
+        log_name=f"{split}-log-{info.group:06d}",
+        timestamp=1.0e6 + 1000.0 * info.group + t0,
+        parent={"stage2": group_token["stage1"], "stage2_prev": group_token["previous"]}.get(info.role, ""),
+        previous={"stage1": group_token["previous"], "stage2": partner}.get(info.role, ""),
+    )
+
+
+def _scoring_scene(sim: SimulatedScene, ident: _Identity) -> ScoringScene:
+    return build_scoring_scene(
+        token=ident.token, log_name=ident.log_name, timestamp_s=ident.timestamp, rmap=sim.episode.map,
+        frames=sim.frames, t0_index=3, num_future=sim.num_future,
+        stage=2 if sim.slot.role.startswith("stage2") else 1, parent_token=ident.parent,
+        previous_token=ident.previous, scenario_type=sim.episode.scenario,
+    )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ExpertScene:
+    """A token's scoring inputs and its expert's own plan, without sensors (for scoring the expert)."""
+
+    scoring: ScoringScene
+    """What superad-eval scores (stage-2 scenes have no human trajectory, as in NAVSIM)."""
+    trajectory: np.ndarray
+    """float32 ``(8, 3)``: the expert's next 8 rear-axle poses in the t = 0 ego frame (the sample's
+    ``trajectory``, also on stage-2 scenes, where the expert drives on from the follow-up's start)."""
+    lane_follow: np.ndarray
+    """bool ``(8,)``: M_gt of those poses (the sample's ``lane_follow``)."""
+
+
+def expert_scene(split: str, index: int, seed: int, config: SceneConfig) -> ExpertScene:
+    """The token's scoring scene and expert plan, byte-equal to ``generate_scene``'s, without rendering."""
+    sim = simulate_scene(split, index, seed, config)
+    frames = sim.frames
+    future = frames.ego[4:12]
+    return ExpertScene(
+        _scoring_scene(sim, _identity(split, seed, sim.slot, sim.t0)),
+        poses_to_local(future[:, :3], frames.ego[3, :3]).astype(np.float32),
+        frames.ego_follow[4:12].copy(),
+    )
+
+
 def generate_scene(
     split: str, index: int, seed: int, config: SceneConfig
 ) -> tuple[SceneSample, ScoringScene]:
     """The model sample and the scoring inputs of one scene token (pure: same inputs, same bytes)."""
     cfg = config
     sim = simulate_scene(split, index, seed, cfg)
-    ep, frames, info, t0, num_future, render_rng = (
-        sim.episode, sim.frames, sim.slot, sim.t0, sim.num_future, sim.render_rng,
-    )  # fmt: skip
+    ep, frames, info, t0, render_rng = sim.episode, sim.frames, sim.slot, sim.t0, sim.render_rng
     k0 = 3
     pose = frames.ego[k0, :3]
-
-    group_token = {r: scene_token(split, seed, info.group, r, 0) for r in ("previous", "stage1")}
-    token = scene_token(split, seed, info.group, info.role, info.member)
-    partner = scene_token(split, seed, info.group, "stage2_prev", info.member)
-    log_name = f"{split}-log-{info.group:06d}"
-    timestamp = 1.0e6 + 1000.0 * info.group + t0
-    parent = {"stage2": group_token["stage1"], "stage2_prev": group_token["previous"]}.get(info.role, "")
-    previous = {"stage1": group_token["previous"], "stage2": partner}.get(info.role, "")
+    ident = _identity(split, seed, info, t0)
 
     # Sensors.
     objects = _objects_at(frames, k0)
@@ -244,11 +297,11 @@ def generate_scene(
         "scenario_type": ep.scenario,
         "weather": ep.weather,
         "severity": round(float(ep.severity), 4),
-        "log_name": log_name,
-        "timestamp": timestamp,
+        "log_name": ident.log_name,
+        "timestamp": ident.timestamp,
         "stage": stage,
-        "parent_token": parent,
-        "previous_token": previous,
+        "parent_token": ident.parent,
+        "previous_token": ident.previous,
         "role": info.role,
         "index": int(index),
         "seed": int(seed),
@@ -256,7 +309,7 @@ def generate_scene(
         **{k: v if not isinstance(v, np.generic) else v.item() for k, v in ep.info.items()},
     }
     sample = SceneSample(
-        token=token,
+        token=ident.token,
         split=split,
         images=images,
         intrinsics=np.stack([c.K for c in cams]).astype(np.float32),
@@ -273,12 +326,7 @@ def generate_scene(
         ego_status=status,
         metadata=metadata,
     ).validate(cfg.max_agents)
-    scoring = build_scoring_scene(
-        token=token, log_name=log_name, timestamp_s=timestamp, rmap=ep.map, frames=frames, t0_index=k0,
-        num_future=num_future, stage=2 if info.role.startswith("stage2") else 1, parent_token=parent,
-        previous_token=previous, scenario_type=ep.scenario,
-    )  # fmt: skip
-    return sample, scoring
+    return sample, _scoring_scene(sim, ident)
 
 
 def generate_sample(split: str, index: int, seed: int, config: SceneConfig) -> SceneSample:

@@ -1,0 +1,38 @@
+"""docs/results/expert.md (benchmarks/expert_score.py) and the scenes README's copy of it; the table
+renders every split's row from scored results."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(REPO / "benchmarks"))
+
+import collect  # noqa: E402
+import expert_score  # noqa: E402
+
+
+def test_scenes_readme_quotes_expert_md_verbatim() -> None:
+    doc = (REPO / "docs" / "results" / "expert.md").read_text()
+    readme = (REPO / "packages" / "scenes" / "README.md").read_text()
+    quoted = collect.readme_copy(readme, expert_score.README_BEGIN, expert_score.README_END)
+    assert quoted == doc, "the scenes README's copy of docs/results/expert.md is stale: rerun expert_score.py"
+    assert "Command: `python benchmarks/expert_score.py" in doc
+
+
+def test_expert_md_covers_every_split() -> None:
+    doc = (REPO / "docs" / "results" / "expert.md").read_text()
+    for split in expert_score.DEFAULT_COUNTS:
+        assert f"| {split} | " in doc
+
+
+def test_scored_rows_match_a_hand_count(tmp_path: Path) -> None:
+    scenes = expert_score.build_split("navtest", 4, 0, "smoke", workers=1)
+    row = expert_score.score_split("navtest", scenes, workers=1)
+    follow = [bool(v) for e in scenes for v in e.lane_follow]
+    assert math.isclose(row.mgt_zero, follow.count(False) / len(follow))
+    assert row.tokens == row.units == 4 and 0.0 <= row.metrics["EPDMS"] <= 1.0
+    text = expert_score.markdown([row], "smoke", 0)
+    assert f"| navtest | 4 | {100 * row.metrics['NC']:.1f} |" in text
