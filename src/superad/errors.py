@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import errno
 import os
+import sys
 
 #: Set to 1 to print tracebacks instead of one-line errors (same as ``--debug``).
 DEBUG_ENV = "SUPERAD_DEBUG"
@@ -38,13 +39,20 @@ def debug_requested(flag: bool = False) -> bool:
     return flag or os.environ.get(DEBUG_ENV, "") not in ("", "0")
 
 
-def _user_error_types() -> tuple[type[BaseException], ...]:
-    # Imported here: these modules are loaded anyway once a command has run far enough to raise them.
-    from superad.checkpoints import CheckpointError
-    from superad.config import ConfigError
-    from superad.tracking.server import TrackingServerError
+#: (module, class) of the project's own user-error types.
+_USER_ERRORS = (
+    ("superad_contracts.dataclass_tree", "ConfigError"),
+    ("superad.checkpoints", "CheckpointError"),
+    ("superad.tracking.server", "TrackingServerError"),
+)
 
-    return (ConfigError, CheckpointError, TrackingServerError, ValueError, LookupError)
+
+def _user_error_types() -> tuple[type[BaseException], ...]:
+    # Only the loaded modules are asked: an error can only have been raised by a module that is loaded,
+    # and importing superad.checkpoints to test a config error would load torch (seconds) for nothing.
+    loaded = (sys.modules.get(module) for module, _ in _USER_ERRORS)
+    ours = tuple(getattr(mod, name) for mod, (_, name) in zip(loaded, _USER_ERRORS) if mod is not None)
+    return (*ours, ValueError, LookupError)
 
 
 def describe(err: BaseException) -> tuple[str, int]:

@@ -22,11 +22,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Fit, save, print the anchors' hash and endpoints."""
+    cfg = config_from_args(args)
+    # Imported after the config is checked: a config error must not wait for torch.
     from superad.scene_data.anchors import anchors_for
     from superad.scene_data.cache import ensure_cache
     from superad_planning.anchors import save_anchors
 
-    cfg = config_from_args(args)
     ensure_cache(cfg)
     anchors = anchors_for(cfg)
     out = args.out or Path(f"anchors-{cfg.profile}.npz")

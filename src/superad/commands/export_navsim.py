@@ -39,10 +39,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Regenerate the tokens (same bytes as the cache) and write them."""
+    cfg = config_from_args(args)
+    # Imported after the config is checked: a config error must not wait for torch.
     from superad.scene_data.navsim_export import export_navsim
     from superad_navsim.export import ExportConfig
 
-    cfg = config_from_args(args)
     root = export_navsim(
         args.out,
         args.split,

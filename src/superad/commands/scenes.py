@@ -20,9 +20,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Build what is missing, then list every split with its size and folder."""
+    cfg = config_from_args(args)
+    # Imported after the config is checked: a config error must not wait for torch.
     from superad.scene_data.cache import ensure_cache, needed_splits, open_cache, split_dir
 
-    cfg = config_from_args(args)
     ensure_cache(cfg)
     cache = open_cache(cfg)
     for split in needed_splits(cfg):

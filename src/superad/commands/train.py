@@ -39,13 +39,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Train and print the evaluation summary."""
-    from superad.training import run_training
-
     extra = []
     for key, value in (("devices", args.devices), ("num_nodes", args.num_nodes), ("strategy", args.strategy)):
         if value is not None:
             extra.append(f"trainer.{key}={value}")
     cfg = config_from_args(args, extra)
+    # Imported after the config is checked: torch and Lightning take seconds, a config error must not.
+    from superad.training import run_training
+
     start = time.perf_counter()
     result = run_training(cfg, run_name=args.run_name, resume=args.resume)
     if result.already_finished:

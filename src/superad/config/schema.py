@@ -15,8 +15,8 @@ from superad_contracts import EVAL_SPLITS, SPLITS
 from superad_eval.agents import HumanAgent, agent_names
 from superad_perception.config import PerceptionConfig
 from superad_planning.config import PlannerConfig
-from superad_planning.scoring import Evidence
-from superad_scenes import SceneConfig
+from superad_planning.scoring.evidence import Evidence
+from superad_scenes.config import SceneConfig
 
 #: Default ``eval.baselines``: superad-eval agent names.
 BASELINES = ("constant_velocity", "pdm_closed")

@@ -22,13 +22,17 @@ import re
 from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TypeVar
+from typing import TYPE_CHECKING, TypeVar
 
 import numpy as np
 
 from superad_eval.config import EvaluationSettings, PDMClosedConfig, Protocol, ScorerConfig
-from superad_eval.scene_evaluator import SceneEvaluator
 from superad_eval.types import TRAJECTORY_INTERVAL_S, TRAJECTORY_POSES, ScoringScene, Trajectory
+
+# The evaluator (scipy, shapely) is imported where PDM-Closed plans: the registry and its names are read
+# by config checks (`superad.config`), which must not pay for scipy.
+if TYPE_CHECKING:
+    from superad_eval.scene_evaluator import SceneEvaluator
 
 
 class Agent(ABC):
@@ -147,6 +151,8 @@ class PDMClosedAgent(Agent):
 
     def plan(self, scene: ScoringScene) -> Trajectory:
         """Plan PDM-Closed on `scene` (or read the scene's stored EPDMS reference)."""
+        from superad_eval.scene_evaluator import SceneEvaluator
+
         return SceneEvaluator(
             scene, self.protocol, False, self.scorer, self.pdm_closed
         ).pdm_closed_trajectory()

@@ -5,8 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Literal
 
-from superad_planning.kinematics import KinematicConfig
-
 if TYPE_CHECKING:
     from superad_planning.scoring import CandidateScorer
 
@@ -14,6 +12,46 @@ Combination = Literal["product", "log_weighted"]
 Fallback = Literal["best_path", "confidence"]
 MapSampling = Literal["nearest", "bilinear"]
 Footprint = Literal["axle", "corners", "outline"]
+
+
+@dataclass(frozen=True)
+class KinematicConfig:
+    """How candidates are anchored to the ego state and kept smooth (see `superad_planning.kinematics`)."""
+
+    enabled: bool = True
+    """Project every decoder proposal onto the ego-anchored jerk-integrated plans; False keeps the raw
+    proposal with the decoder's own heading head (the pre-kinematic planner, for comparison)."""
+    dt: float = 0.5
+    """Seconds between poses (contracts.md: 8 poses at 0.5 s)."""
+    jerk_limit: float = 6.0
+    """Bound (m/s^3) on each jerk component (x and y of the ego frame). The world's expert changes its
+    acceleration by up to 1.5 m/s^2 per 0.5 s step (jerk_max 3 m/s^3 applied per step), which a C2 plan
+    follows with ~6 m/s^3; a tighter bound makes hard braking unreachable."""
+    ridge: float = 0.05
+    """Ridge weight on the jerks in the fit (units: m^2 per (m/s^3)^2); trades following the proposal
+    against smoothness; with it the world's expert futures are fitted to a mean error of a few
+    centimetres (tests/superad/test_plan_start.py)."""
+    curvature_speed_floor: float = 1.0
+    """Speed (m/s) below which the rollout's curvature a_lat / v0^2 uses this speed instead: lateral
+    acceleration says little about curvature when the car barely moves."""
+    max_curvature: float = 0.2
+    """Bound (1/m) on the rollout's curvature (a 5 m radius), so a noisy a_lat cannot spin it."""
+    heading_min_speed: float = 0.5
+    """Forward speed (m/s) below which a pose keeps the previous pose's heading."""
+    substeps: int = 10
+    """Integration substeps per pose interval for the rollout (midpoint rule)."""
+
+    def __post_init__(self) -> None:
+        for name in ("dt", "jerk_limit", "curvature_speed_floor", "max_curvature"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"KinematicConfig.{name} must be > 0, got {getattr(self, name)}")
+        if self.ridge < 0 or self.heading_min_speed < 0:
+            raise ValueError(
+                f"KinematicConfig.ridge and heading_min_speed must be >= 0, got {self.ridge}, "
+                f"{self.heading_min_speed}"
+            )
+        if self.substeps < 1:
+            raise ValueError(f"KinematicConfig.substeps must be >= 1, got {self.substeps}")
 
 
 @dataclass(frozen=True)

@@ -1,31 +1,33 @@
-"""Procedural driving world with NAVSIM's data contract: maps, traffic, expert, rendered cameras."""
+"""Procedural driving world with NAVSIM's data contract: maps, traffic, expert, rendered cameras.
+
+The names below are imported on first use (``superad_contracts.lazy``), so reading `SceneConfig` does not
+load the renderer. The grid, tables and SceneSample live in superad_contracts; they are re-exported
+because this package's API hands them out (SceneConfig.bev, SceneCache items).
+"""
 
 from __future__ import annotations
 
-# The grid, tables and SceneSample live in superad_contracts; they are re-exported here because this
-# package's API hands them out (SceneConfig.bev, SceneCache items).
-from superad_contracts import AGENT_LABELS, BEV_CLASSES, COMMANDS, MAP_LABELS, SPLITS, BEVGrid, SceneSample
-from superad_scenes.cache import SceneCache, build_cache
-from superad_scenes.config import FORMAT_VERSION, CameraSpec, DegradationConfig, SceneConfig, profile
-from superad_scenes.generate import generate_sample, generate_scene
+from superad_contracts.lazy import lazy_exports
 
 __version__ = "0.1.0"
 
-__all__ = [
-    "AGENT_LABELS",
-    "BEV_CLASSES",
-    "COMMANDS",
-    "FORMAT_VERSION",
-    "MAP_LABELS",
-    "SPLITS",
-    "BEVGrid",
-    "CameraSpec",
-    "DegradationConfig",
-    "SceneConfig",
-    "SceneCache",
-    "SceneSample",
-    "build_cache",
-    "generate_sample",
-    "generate_scene",
-    "profile",
-]
+_EXPORTS = {
+    "AGENT_LABELS": "superad_contracts",
+    "BEV_CLASSES": "superad_contracts",
+    "COMMANDS": "superad_contracts",
+    "FORMAT_VERSION": "superad_scenes.config",
+    "MAP_LABELS": "superad_contracts",
+    "SPLITS": "superad_contracts",
+    "BEVGrid": "superad_contracts",
+    "CameraSpec": "superad_scenes.config",
+    "DegradationConfig": "superad_scenes.config",
+    "SceneConfig": "superad_scenes.config",
+    "SceneCache": "superad_scenes.cache",
+    "SceneSample": "superad_contracts",
+    "build_cache": "superad_scenes.cache",
+    "generate_sample": "superad_scenes.generate",
+    "generate_scene": "superad_scenes.generate",
+    "profile": "superad_scenes.config",
+}
+__all__ = list(_EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

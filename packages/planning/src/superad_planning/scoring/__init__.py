@@ -14,10 +14,15 @@ One scorer per file, registered by name in `SCORERS`; `ScoringConfig.mode` picks
 
 Add a scorer: a file with a frozen dataclass carrying `name`, `evidence` and `score()` (`CandidateScorer`),
 decorated with `@register_scorer`, imported below (or from any module of yours).
+
+The registry and the built-in scorers are imported with this package, so `SCORERS` is full whichever
+module of it is imported first; they import no torch (it is imported inside `score()`), so a
+`ScoringConfig` is checked without torch. The tensor code (paths, selection, the vector-map
+violations) is imported on first use of its names (``superad_contracts.lazy``).
 """
 
-from superad_planning.scoring.evidence import Evidence, ScoreFn, ScoringEvidence, VectorMap
-from superad_planning.scoring.paths import map_score_fn, path_min_scores
+from superad_contracts.lazy import lazy_exports
+from superad_planning.scoring.evidence import Evidence, ScoringEvidence, VectorMap
 from superad_planning.scoring.registry import (
     SCORERS,
     CandidateScorer,
@@ -25,12 +30,21 @@ from superad_planning.scoring.registry import (
     register_scorer,
     score_candidates,
 )
-from superad_planning.scoring.selection import CandidateScores, combine
 
 # The built-in scorers register themselves on import.
 from superad_planning.scoring.confidence import ConfidenceScorer  # noqa: E402  isort: skip
 from superad_planning.scoring.seg import SegmentationScorer  # noqa: E402  isort: skip
-from superad_planning.scoring.vector_unc import VectorUncScorer, vector_violations  # noqa: E402  isort: skip
+from superad_planning.scoring.vector_unc import VectorUncScorer  # noqa: E402  isort: skip
+
+_LAZY = {
+    "CandidateScores": "superad_planning.scoring.selection",
+    "ScoreFn": "superad_planning.scoring.paths",
+    "combine": "superad_planning.scoring.selection",
+    "map_score_fn": "superad_planning.scoring.paths",
+    "path_min_scores": "superad_planning.scoring.paths",
+    "vector_violations": "superad_planning.scoring.boundaries",
+}
+__getattr__, __dir__ = lazy_exports(__name__, _LAZY)
 
 __all__ = [
     "SCORERS",

@@ -3,14 +3,18 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
-
-import torch
+from typing import TYPE_CHECKING, ClassVar
 
 from superad_planning.config import ScoringConfig
 from superad_planning.scoring.evidence import Evidence, ScoringEvidence
 from superad_planning.scoring.registry import register_scorer
-from superad_planning.scoring.selection import CandidateScores, confidence_only, gather
+
+# torch and the tensor helpers are imported inside score(): the registry is filled when the scoring
+# package loads, and ScoringConfig checks its mode against it, so registering must not import torch.
+if TYPE_CHECKING:
+    import torch
+
+    from superad_planning.scoring.selection import CandidateScores
 
 
 @register_scorer
@@ -29,6 +33,10 @@ class ConfidenceScorer:
         config: ScoringConfig,
     ) -> CandidateScores:
         """The most confident candidate; scores are the combination with a path score of 1."""
+        import torch
+
+        from superad_planning.scoring.selection import CandidateScores, confidence_only, gather
+
         scores = confidence_only(confidence_logits, config)
         index = confidence_logits.argmax(dim=1)
         empty = torch.zeros(confidence_logits.shape[0], dtype=torch.bool, device=trajectories.device)

@@ -9,12 +9,17 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import torch
-
-from superad_contracts import BEVGrid
 from superad_planning.config import ScoringConfig
-from superad_planning.scoring.paths import ScoreFn, map_score_fn
+
+# torch only in annotations: the scorer registry (read when a ScoringConfig is checked) imports this
+# module, and a config must be checkable without importing torch.
+if TYPE_CHECKING:
+    import torch
+
+    from superad_contracts import BEVGrid
+    from superad_planning.scoring.paths import ScoreFn
 
 
 class Evidence(enum.Enum):
@@ -75,6 +80,8 @@ class ScoringEvidence:
     def from_map(cls, score_map: torch.Tensor, grid: BEVGrid, config: ScoringConfig) -> ScoringEvidence:
         """Map evidence from a (B, H, W) map in [0, 1] on `grid`, read with `config.outside_score` and
         `config.map_sampling`, exactly as inference reads it."""
+        from superad_planning.scoring.paths import map_score_fn
+
         return cls(score_fn=map_score_fn(score_map, grid, config.outside_score, config.map_sampling))
 
     def need_score_fn(self, scorer_name: str, evidence: Evidence) -> ScoreFn:

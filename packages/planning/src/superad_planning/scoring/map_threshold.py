@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import ClassVar
-
-import torch
+from typing import TYPE_CHECKING, ClassVar
 
 from superad_planning.config import ScoringConfig
 from superad_planning.scoring.evidence import Evidence, ScoringEvidence
-from superad_planning.scoring.paths import path_min_scores
-from superad_planning.scoring.selection import CandidateScores, select_above_threshold
+
+# torch and the tensor helpers are imported inside score(): the registry is filled when the scoring
+# package loads, and ScoringConfig checks its mode against it, so registering must not import torch.
+if TYPE_CHECKING:
+    import torch
+
+    from superad_planning.scoring.selection import CandidateScores
 
 
 @dataclass(frozen=True)
@@ -42,5 +45,8 @@ class MapThresholdScorer:
         config: ScoringConfig,
     ) -> CandidateScores:
         """Select by the thresholded minimum of the evidence map along each candidate's path."""
+        from superad_planning.scoring.paths import path_min_scores
+        from superad_planning.scoring.selection import select_above_threshold
+
         path = path_min_scores(trajectories, evidence.need_score_fn(self.name, self.evidence), config)
         return select_above_threshold(trajectories, confidence_logits, path, self.discard_below, config)

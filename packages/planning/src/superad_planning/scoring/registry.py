@@ -10,13 +10,17 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping
-from typing import Any, ClassVar, Protocol, TypeVar, runtime_checkable
-
-import torch
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeVar, runtime_checkable
 
 from superad_planning.config import ScoringConfig
 from superad_planning.scoring.evidence import Evidence, ScoringEvidence
-from superad_planning.scoring.selection import CandidateScores
+
+# torch only in annotations: ScoringConfig validation reads this registry, and a config must be
+# checkable without importing torch (the CLI's bad-config errors come in well under a second).
+if TYPE_CHECKING:
+    import torch
+
+    from superad_planning.scoring.selection import CandidateScores
 
 
 @runtime_checkable
