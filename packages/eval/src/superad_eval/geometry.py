@@ -68,11 +68,20 @@ def ego_corners(states: np.ndarray, vehicle: VehicleParameters) -> np.ndarray:
     )
 
 
-def _axes(corners: np.ndarray) -> np.ndarray:
-    """The two edge normals (..., 2, 2) of rectangles given by their 4 corners (..., 4, 2)."""
-    e0 = corners[..., 1, :] - corners[..., 0, :]
-    e1 = corners[..., 2, :] - corners[..., 1, :]
-    return np.stack([e0, e1], axis=-2)
+def _max4(v: np.ndarray) -> np.ndarray:
+    """Maximum over a last axis of length 4 (elementwise ufuncs: small-axis reductions are slow)."""
+    return np.maximum(np.maximum(v[..., 0], v[..., 1]), np.maximum(v[..., 2], v[..., 3]))
+
+
+def _min4(v: np.ndarray) -> np.ndarray:
+    """Minimum over a last axis of length 4."""
+    return np.minimum(np.minimum(v[..., 0], v[..., 1]), np.minimum(v[..., 2], v[..., 3]))
+
+
+def box_bounds(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Axis-aligned bounds (lo, hi), each (..., 2), of boxes given by their 4 corners (..., 4, 2)."""
+    c = np.moveaxis(corners, -2, -1)  # (..., 2, 4)
+    return _min4(c), _max4(c)
 
 
 def rectangles_intersect(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -80,16 +89,21 @@ def rectangles_intersect(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
     Separating-axis test on the four edge directions: two convex polygons are disjoint exactly when
     their projections on one of these axes are disjoint, so this equals shapely's `intersects` for
-    rectangles (touching counts), without building GEOS geometries.
+    rectangles (touching counts), without building GEOS geometries. Each projection is x * ax + y * ay,
+    written out (no einsum, no small-axis reductions) for speed.
     """
     a, b = np.broadcast_arrays(a, b)
-    axes = np.concatenate([_axes(a), _axes(b)], axis=-2)  # (..., 4, 2)
-    pa = np.einsum("...kd,...jd->...kj", axes, a)  # (..., 4 axes, 4 corners)
-    pb = np.einsum("...kd,...jd->...kj", axes, b)
+    # The two edge directions of each rectangle: (..., 4 axes, 1, 2), against its 4 corners (..., 1, 4, 2).
+    axes = np.stack([a[..., 1, :] - a[..., 0, :], a[..., 2, :] - a[..., 1, :],
+                     b[..., 1, :] - b[..., 0, :], b[..., 2, :] - b[..., 1, :]], axis=-2)  # fmt: skip
+    ax, ay = axes[..., :, None, 0], axes[..., :, None, 1]
+    pa = ax * a[..., None, :, 0] + ay * a[..., None, :, 1]  # (..., 4 axes, 4 corners)
+    pb = ax * b[..., None, :, 0] + ay * b[..., None, :, 1]
+    pa_lo, pa_hi, pb_lo, pb_hi = _min4(pa), _max4(pa), _min4(pb), _max4(pb)
     # Relative slack so that rounding on exactly touching boxes does not flip the answer.
-    eps = 1e-9 * (1.0 + np.abs(pa).max(axis=-1))
-    separated = (pa.max(axis=-1) < pb.min(axis=-1) - eps) | (pb.max(axis=-1) < pa.min(axis=-1) - eps)
-    return ~separated.any(axis=-1)
+    eps = 1e-9 * (1.0 + np.maximum(np.abs(pa_lo), np.abs(pa_hi)))
+    separated = (pa_hi < pb_lo - eps) | (pb_hi < pa_lo - eps)  # (..., 4 axes)
+    return ~(separated[..., 0] | separated[..., 1] | separated[..., 2] | separated[..., 3])
 
 
 def relative_angle(

@@ -13,7 +13,7 @@ are accumulated (so the built-in scores are bit-identical to the hand-written fo
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from enum import StrEnum
 from typing import TYPE_CHECKING
 
@@ -26,15 +26,20 @@ from superad_eval.metrics import (
     drivable_area_compliance,
     driving_direction_compliance,
     lane_keeping,
+    lane_keeping_batch,
     no_at_fault_collision,
+    no_at_fault_collision_batch,
     time_to_collision,
+    time_to_collision_batch,
     traffic_light_compliance,
+    traffic_light_compliance_batch,
 )
+from superad_eval.scene_map import AreaFlags
 
 if TYPE_CHECKING:
     from superad_eval.config import ScorerConfig
-    from superad_eval.observation import ScoringObservation
-    from superad_eval.scene_map import AreaFlags, SceneMap
+    from superad_eval.observation import ObjectBatch, ScoringObservation
+    from superad_eval.scene_map import SceneMap
 
 
 class Role(StrEnum):
@@ -80,6 +85,43 @@ class ProposalContext:
     """Scorer thresholds, simulator and vehicle constants."""
     protocol: Protocol
     """The protocol being scored."""
+
+
+@dataclass(frozen=True)
+class ProposalBatch:
+    """The proposals of several scenes scored together: row p of every array belongs to scene
+    `scene_of[p]` (rows grouped by scene). Built-in metrics read it whole (`batched_metric`); any other
+    row is computed per scene on `scene(i)`."""
+
+    states: np.ndarray
+    """float64 (P, T, 11): every scene's simulated proposals, concatenated (as `ProposalContext.states`)."""
+    geometry: EgoGeometry
+    """Ego boxes of all rows."""
+    flags: AreaFlags
+    """Area flags of all rows, each on its own scene's map."""
+    scene_of: np.ndarray
+    """int (P,): scene index of each row."""
+    offsets: np.ndarray
+    """int (S + 1,): scene i owns rows offsets[i]:offsets[i + 1]."""
+    scene_maps: tuple[SceneMap, ...]
+    """(S,) map indexes."""
+    observations: tuple[ScoringObservation, ...]
+    """(S,) observations (equal frame counts)."""
+    objects: ObjectBatch
+    """The observations' objects padded to one count, for the batched overlap queries."""
+    config: ScorerConfig
+    """Scorer thresholds, simulator and vehicle constants."""
+    protocol: Protocol
+    """The protocol being scored."""
+
+    def scene(self, i: int) -> ProposalContext:
+        """Scene i's rows as the `ProposalContext` a per-scene metric function takes."""
+        sl = slice(int(self.offsets[i]), int(self.offsets[i + 1]))
+        geo = EgoGeometry(*(getattr(self.geometry, f.name)[sl] for f in fields(EgoGeometry)))
+        flags = AreaFlags(*(getattr(self.flags, f.name)[sl] for f in fields(AreaFlags)))
+        return ProposalContext(
+            self.states[sl], geo, flags, self.scene_maps[i], self.observations[i], self.config, self.protocol
+        )
 
 
 #: Keys the scorer and the aggregation use for their own values beside the metrics.
@@ -273,6 +315,57 @@ def _lk(ctx: ProposalContext) -> np.ndarray:
 
 def _c(ctx: ProposalContext) -> np.ndarray:
     return comfort_v1(ctx.states, ctx.config.simulator.dt)
+
+
+def _nc_batch(b: ProposalBatch) -> np.ndarray:
+    return no_at_fault_collision_batch(b.geometry, b.flags, b.scene_of, b.observations, b.objects, b.config)
+
+
+def _dac_batch(b: ProposalBatch) -> np.ndarray:
+    return drivable_area_compliance(b.flags)
+
+
+def _ddc_v2_batch(b: ProposalBatch) -> np.ndarray:
+    return driving_direction_compliance(b.geometry, b.flags, b.config, exclude_intersections=True)
+
+
+def _ddc_v1_batch(b: ProposalBatch) -> np.ndarray:
+    return driving_direction_compliance(b.geometry, b.flags, b.config, exclude_intersections=False)
+
+
+def _tlc_batch(b: ProposalBatch) -> np.ndarray:
+    return traffic_light_compliance_batch(b.geometry, b.scene_of, b.observations)
+
+
+def _ttc_batch(b: ProposalBatch) -> np.ndarray:
+    return time_to_collision_batch(b.geometry, b.flags, b.scene_of, b.observations, b.objects, b.config)
+
+
+def _lk_batch(b: ProposalBatch) -> np.ndarray:
+    return lane_keeping_batch(b.geometry, b.flags, b.scene_maps, b.scene_of, b.config)
+
+
+def _c_batch(b: ProposalBatch) -> np.ndarray:
+    return comfort_v1(b.states, b.config.simulator.dt)  # row by row: scenes do not interact
+
+
+#: The built-in per-proposal functions and their whole-batch equivalents (the same values row by row;
+#: tests/eval/test_scoring_golden.py); a row whose function is not here is computed scene by scene.
+_BATCHED: Mapping[ProposalMetric, Callable[[ProposalBatch], np.ndarray]] = {
+    _nc: _nc_batch,
+    _dac: _dac_batch,
+    _ddc_v2: _ddc_v2_batch,
+    _ddc_v1: _ddc_v1_batch,
+    _tlc: _tlc_batch,
+    _ttc: _ttc_batch,
+    _lk: _lk_batch,
+    _c: _c_batch,
+}
+
+
+def batched_metric(compute: ProposalMetric) -> Callable[[ProposalBatch], np.ndarray] | None:
+    """The whole-batch form of a built-in per-proposal function, None for any other function."""
+    return _BATCHED.get(compute)
 
 
 _BOTH = frozenset(Protocol)

@@ -1,22 +1,31 @@
 """Per-proposal sub-metrics of NAVSIM's PDMScorer: NC, DAC, DDC, TLC, TTC, LK and raw progress (spec §5).
 
 Inputs are simulated states (P, T, 11) of P proposals, the scene's `SceneMap` and a
-`ScoringObservation`; outputs are (P,) arrays. Overlap candidates are found in numpy (separating
-axes on rectangles); only the rare actual contacts go through per-event logic, which has to be
-sequential because non-at-fault contacts make a track ignored for the rest of the horizon.
+`ScoringObservation`; outputs are (P,) arrays. The `*_batch` forms take the proposals of many scenes
+at once (row p belongs to scene `scene_of[p]`, rows grouped by scene), so a batch of scenes costs one
+set of numpy calls instead of one per scene; the one-scene functions are a batch of one. Overlap
+candidates are found in numpy (separating axes on rectangles); only the rare actual contacts go
+through per-event logic, which has to be sequential because non-at-fault contacts make a track
+ignored for the rest of the horizon.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import shapely
 
 from superad_eval.config import ScorerConfig
-from superad_eval.geometry import ego_centers, ego_corners, rectangles_intersect, relative_angle
-from superad_eval.observation import ScoringObservation, red_light_hits
-from superad_eval.scene_map import AreaFlags, SceneMap
+from superad_eval.geometry import box_bounds, ego_centers, ego_corners, rectangles_intersect, relative_angle
+from superad_eval.observation import ObjectBatch, ScoringObservation
+from superad_eval.scene_map import (
+    AreaFlags,
+    SceneMap,
+    centerline_distance_batch,
+    centerline_progress_batch,
+)
 from superad_eval.simulation import HEADING, VX, VY
 
 
@@ -51,50 +60,87 @@ def ego_geometry(states: np.ndarray, cfg: ScorerConfig) -> EgoGeometry:
     )
 
 
-def _overlaps(ego_corners: np.ndarray, obs: ScoringObservation, frames: np.ndarray) -> np.ndarray:
-    """bool (P, S, N): ego boxes (P, S, 4, 2) overlap object boxes of obs frames `frames` (S,).
+def _offsets(scene_of: np.ndarray, n_scenes: int) -> np.ndarray:
+    """int (S + 1,): scene i owns the rows offsets[i]:offsets[i + 1] (rows are grouped by scene)."""
+    if len(scene_of) > 1 and np.any(np.diff(scene_of) < 0):
+        raise ValueError("proposal batch: rows must be grouped by scene (scene_of non-decreasing)")
+    return np.searchsorted(scene_of, np.arange(n_scenes + 1))
+
+
+def overlaps_batch(
+    ego_corners: np.ndarray, scene_of: np.ndarray, objects: ObjectBatch, frames: np.ndarray
+) -> np.ndarray:
+    """bool (P, S, N): ego boxes (P, S, 4, 2) overlap the object boxes of frames `frames` (S,) of their
+    own scene (`objects` of scene `scene_of[p]`, N its padded object count).
 
     Two cheap rejections precede the exact separating-axis test: object circles against the box
-    spanned by all proposals at that step, then against each proposal's circumcircle.
+    spanned by all proposals of that scene at that step, then against each proposal's circumcircle.
     """
     p, s_len = ego_corners.shape[:2]
-    n = obs.corners.shape[1]
+    n_sc, _, n = objects.present.shape
     out = np.zeros((p, s_len, n), dtype=bool)
     if n == 0 or p == 0:
         return out
-    oc = obs.centers[frames]  # (S, N, 2)
-    orad = obs.radius[frames] + 1e-6
-    lo = ego_corners.min(axis=(0, 2))[:, None]  # (S, 1, 2)
-    hi = ego_corners.max(axis=(0, 2))[:, None]
+    offsets = _offsets(scene_of, n_sc)
+    counts = np.diff(offsets)
+    oc = objects.centers[:, frames]  # (Sc, S, N, 2)
+    orad = objects.radius[:, frames] + 1e-6
+    lo = np.full((n_sc, s_len, 2), np.inf)
+    hi = np.full((n_sc, s_len, 2), -np.inf)
+    has = counts > 0
+    box_lo, box_hi = box_bounds(ego_corners)  # (P, S, 2)
+    lo[has] = np.minimum.reduceat(box_lo, offsets[:-1][has], axis=0)
+    hi[has] = np.maximum.reduceat(box_hi, offsets[:-1][has], axis=0)
     near = (
-        obs.present[frames]
-        & np.all(oc >= lo - orad[..., None], axis=-1)
-        & np.all(oc <= hi + orad[..., None], axis=-1)
+        objects.present[:, frames]
+        & np.all(oc >= lo[:, :, None] - orad[..., None], axis=-1)
+        & np.all(oc <= hi[:, :, None] + orad[..., None], axis=-1)
     )
-    si, ni = np.nonzero(near)
-    if len(si) == 0:
+    sc, si, ni = np.nonzero(near)
+    if len(sc) == 0:
         return out
-    ec = 0.5 * (ego_corners[:, si, 0] + ego_corners[:, si, 2])  # (P, M, 2): rectangle centre
-    er = 0.5 * np.sqrt(np.sum((ego_corners[:, si, 0] - ego_corners[:, si, 2]) ** 2, axis=-1))
-    d2 = np.sum((ec - oc[si, ni][None]) ** 2, axis=-1)
-    reach = er + orad[si, ni][None]
-    pi, mi = np.nonzero(d2 <= reach * reach)
-    if len(pi):
-        hit = rectangles_intersect(ego_corners[pi, si[mi]], obs.corners[frames[si[mi]], ni[mi]])
-        out[pi[hit], si[mi][hit], ni[mi][hit]] = True
+    # Every near (scene, step, object) against every proposal of that scene.
+    cnt = counts[sc]
+    rep = np.repeat(np.arange(len(sc)), cnt)
+    pid = offsets[sc][rep] + np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    sc, si, ni = sc[rep], si[rep], ni[rep]
+    a0, a2 = ego_corners[pid, si, 0], ego_corners[pid, si, 2]
+    ec = 0.5 * (a0 + a2)  # rectangle centre
+    er = 0.5 * np.sqrt(np.sum((a0 - a2) ** 2, axis=-1))
+    d2 = np.sum((ec - oc[sc, si, ni]) ** 2, axis=-1)
+    reach = er + orad[sc, si, ni]
+    keep = np.flatnonzero(d2 <= reach * reach)
+    if len(keep):
+        pid, sc, si, ni = pid[keep], sc[keep], si[keep], ni[keep]
+        hit = rectangles_intersect(ego_corners[pid, si], objects.corners[sc, frames[si], ni])
+        out[pid[hit], si[hit], ni[hit]] = True
     return out
 
 
-def no_at_fault_collision(
-    geo: EgoGeometry, flags: AreaFlags, obs: ScoringObservation, cfg: ScorerConfig
+def _overlaps(ego_corners: np.ndarray, obs: ScoringObservation, frames: np.ndarray) -> np.ndarray:
+    """bool (P, S, N): `overlaps_batch` of one scene's proposals against its observation `obs`."""
+    return overlaps_batch(
+        ego_corners, np.zeros(len(ego_corners), dtype=np.int64), ObjectBatch.of([obs]), frames
+    )
+
+
+def no_at_fault_collision_batch(
+    geo: EgoGeometry,
+    flags: AreaFlags,
+    scene_of: np.ndarray,
+    observations: Sequence[ScoringObservation],
+    objects: ObjectBatch,
+    cfg: ScorerConfig,
 ) -> np.ndarray:
-    """NC (P,) in {0, 0.5, 1}, with nuPlan's collision typing and per-proposal ignore lists (§5.1)."""
+    """NC (P,) in {0, 0.5, 1} of proposals of several scenes (row p against `observations[scene_of[p]]`),
+    with nuPlan's collision typing and per-proposal ignore lists (§5.1)."""
     p, t = geo.speed.shape
     nc = np.ones(p)
-    hits = _overlaps(geo.corners, obs, np.arange(t))
+    hits = overlaps_batch(geo.corners, scene_of, objects, np.arange(t))
     stop_v = cfg.collision_stopped_speed
     behind = np.deg2rad(cfg.behind_angle_deg)
-    for pi in range(p):
+    for pi in np.flatnonzero(hits.any(axis=(1, 2))):
+        obs = observations[scene_of[pi]]
         ignored: set[int] = set()
         ts, ns = np.nonzero(hits[pi])
         for ti, ni in zip(ts, ns):  # row-major order: ascending time
@@ -124,21 +170,40 @@ def no_at_fault_collision(
     return nc
 
 
-def time_to_collision(
+def _one_scene(p: int) -> np.ndarray:
+    return np.zeros(p, dtype=np.int64)
+
+
+def no_at_fault_collision(
     geo: EgoGeometry, flags: AreaFlags, obs: ScoringObservation, cfg: ScorerConfig
 ) -> np.ndarray:
-    """TTC (P,) in {0, 1}: constant-velocity projections 0, 0.3, 0.6, 0.9 s ahead must stay clear (§5.6).
+    """NC (P,) of one scene's proposals (`no_at_fault_collision_batch`)."""
+    return no_at_fault_collision_batch(
+        geo, flags, _one_scene(len(geo.speed)), [obs], ObjectBatch.of([obs]), cfg
+    )
+
+
+def time_to_collision_batch(
+    geo: EgoGeometry,
+    flags: AreaFlags,
+    scene_of: np.ndarray,
+    observations: Sequence[ScoringObservation],
+    objects: ObjectBatch,
+    cfg: ScorerConfig,
+) -> np.ndarray:
+    """TTC (P,) in {0, 1} of proposals of several scenes: constant-velocity projections 0, 0.3, 0.6,
+    0.9 s ahead must stay clear (§5.6).
 
     Evaluated for steps t whose furthest projection still has an observation frame (t <= 31 for the
     41-frame EPDMS observation; all 41 steps for v1's 51-frame one).
     """
     p, t_ego = geo.speed.shape
     offsets = np.array(cfg.ttc_offsets)
-    t_obs = obs.present.shape[0]
+    t_obs = objects.present.shape[1]
     n_eval = min(t_ego, t_obs - int(offsets.max()))
     dt = cfg.simulator.dt
     ttc = np.ones(p)
-    if n_eval <= 0 or obs.present.shape[1] == 0:
+    if n_eval <= 0 or objects.present.shape[2] == 0:
         return ttc
     ts = np.arange(n_eval)
     u = np.stack([np.cos(geo.heading[:, ts]), np.sin(geo.heading[:, ts])], axis=-1)  # (P, S, 2)
@@ -146,11 +211,12 @@ def time_to_collision(
     shift = (geo.speed[:, None, ts] * (offsets[:, None] * dt))[..., None] * u[:, None]  # (P, K, S, 2)
     projected = geo.corners[:, None, ts] + shift[:, :, :, None]  # (P, K, S, 4, 2)
     frames = (ts[None, :] + offsets[:, None]).reshape(-1)
-    hits_k = _overlaps(projected.reshape(p, -1, 4, 2), obs, frames).reshape(p, len(offsets), n_eval, -1)
-    hits_arr = hits_k.transpose(0, 2, 1, 3)  # (P, S, K, N): time-major as NAVSIM iterates
+    hits_k = overlaps_batch(projected.reshape(p, -1, 4, 2), scene_of, objects, frames)
+    hits_arr = hits_k.reshape(p, len(offsets), n_eval, -1).transpose(0, 2, 1, 3)  # (P, S, K, N): time-major
     ahead = np.deg2rad(cfg.ahead_angle_deg)
     behind = np.deg2rad(cfg.behind_angle_deg)
-    for pi in range(p):
+    for pi in np.flatnonzero(hits_arr.any(axis=(1, 2, 3))):
+        obs = observations[scene_of[pi]]
         ignored: set[int] = set()
         for ti, ki, ni in zip(*np.nonzero(hits_arr[pi])):
             if ni in ignored or geo.speed[pi, ti] < cfg.stopped_speed_threshold:
@@ -168,6 +234,13 @@ def time_to_collision(
                 break
             ignored.add(ni)
     return ttc
+
+
+def time_to_collision(
+    geo: EgoGeometry, flags: AreaFlags, obs: ScoringObservation, cfg: ScorerConfig
+) -> np.ndarray:
+    """TTC (P,) of one scene's proposals (`time_to_collision_batch`)."""
+    return time_to_collision_batch(geo, flags, _one_scene(len(geo.speed)), [obs], ObjectBatch.of([obs]), cfg)
 
 
 def drivable_area_compliance(flags: AreaFlags) -> np.ndarray:
@@ -197,39 +270,78 @@ def driving_direction_compliance(
     )
 
 
-def traffic_light_compliance(geo: EgoGeometry, obs: ScoringObservation) -> np.ndarray:
-    """TLC (P,): 0 if the ego box touches a red on-route lane connector at any step (§5.4)."""
-    if len(obs.red_geoms) == 0:
-        return np.ones(geo.speed.shape[0])
-    hits = red_light_hits(obs, geo.polygons())
+def traffic_light_compliance_batch(
+    geo: EgoGeometry, scene_of: np.ndarray, observations: Sequence[ScoringObservation]
+) -> np.ndarray:
+    """TLC (P,) of proposals of several scenes: 0 if the ego box touches a red on-route lane connector
+    of its scene at a step where it is red (§5.4).
+
+    Only (proposal, step) pairs whose bounding box meets the connector's go to shapely (disjoint boxes
+    cannot intersect), so ego polygons are built for those alone.
+    """
+    p, t = geo.speed.shape
+    hits = np.zeros((p, t), dtype=bool)
+    lo, hi = box_bounds(geo.corners)  # (P, T, 2)
+    for si, obs in enumerate(observations):
+        if len(obs.red_geoms) == 0:
+            continue
+        rows = np.flatnonzero(scene_of == si)
+        for r, geom in enumerate(obs.red_geoms):
+            steps = np.flatnonzero(obs.red_active[:, r])
+            if not len(steps):
+                continue
+            x0, y0, x1, y1 = shapely.bounds(geom)
+            lo_r, hi_r = lo[rows][:, steps], hi[rows][:, steps]
+            near = (lo_r[..., 0] <= x1) & (hi_r[..., 0] >= x0) & (lo_r[..., 1] <= y1) & (hi_r[..., 1] >= y0)
+            pi, ti = np.nonzero(near)
+            if len(pi):
+                boxes = shapely.polygons(geo.corners[rows[pi], steps[ti]])
+                hits[rows[pi], steps[ti]] |= shapely.intersects(boxes, geom)
     return np.where(hits.any(axis=1), 0.0, 1.0)
 
 
-def lane_keeping(geo: EgoGeometry, flags: AreaFlags, scene_map: SceneMap, cfg: ScorerConfig) -> np.ndarray:
-    """LK (P,): 0 if the centre stays > 0.5 m off the centerline for 20 consecutive non-intersection steps.
+def traffic_light_compliance(geo: EgoGeometry, obs: ScoringObservation) -> np.ndarray:
+    """TLC (P,) of one scene's proposals (`traffic_light_compliance_batch`)."""
+    return traffic_light_compliance_batch(geo, _one_scene(len(geo.speed)), [obs])
 
-    Intersection steps are skipped without resetting the counter (NAVSIM's quirk), so they are simply
-    removed from the sequence before measuring runs.
+
+def lane_keeping_batch(
+    geo: EgoGeometry,
+    flags: AreaFlags,
+    scene_maps: Sequence[SceneMap],
+    scene_of: np.ndarray,
+    cfg: ScorerConfig,
+) -> np.ndarray:
+    """LK (P,) of proposals of several scenes: 0 if the centre stays > 0.5 m off its scene's centerline
+    for 20 consecutive non-intersection steps.
+
+    Intersection steps are skipped without resetting the counter (NAVSIM's quirk): the run at step t
+    counts the off-lane steps outside intersections since the last on-lane step outside them.
     """
-    dev = scene_map.centerline_distance(geo.centers)  # (P, T)
+    dev = centerline_distance_batch(scene_maps, scene_of, geo.centers)  # (P, T)
     over = dev > cfg.lane_keeping_deviation_limit
-    lk = np.ones(over.shape[0])
-    need = cfg.lk_steps
-    for pi in range(over.shape[0]):
-        seq = over[pi][~flags.center_in_intersection[pi]]
-        run = best = 0
-        for v in seq:
-            run = run + 1 if v else 0
-            best = max(best, run)
-        if best >= need:
-            lk[pi] = 0.0
-    return lk
+    counted = ~flags.center_in_intersection
+    run_total = np.cumsum(over & counted, axis=1)
+    at_reset = np.maximum.accumulate(np.where(~over & counted, run_total, 0), axis=1)
+    best = (run_total - at_reset).max(axis=1, initial=0)
+    return np.where(best >= cfg.lk_steps, 0.0, 1.0)
+
+
+def lane_keeping(geo: EgoGeometry, flags: AreaFlags, scene_map: SceneMap, cfg: ScorerConfig) -> np.ndarray:
+    """LK (P,) of one scene's proposals (`lane_keeping_batch`)."""
+    return lane_keeping_batch(geo, flags, [scene_map], _one_scene(len(geo.speed)), cfg)
+
+
+def raw_progress_batch(geo: EgoGeometry, scene_maps: Sequence[SceneMap], scene_of: np.ndarray) -> np.ndarray:
+    """Progress (P,) in m along each proposal's scene centerline from the first to the last box centre,
+    floored at 0."""
+    ends = centerline_progress_batch(scene_maps, scene_of, geo.centers[:, [0, -1]])
+    return np.maximum(0.0, ends[:, 1] - ends[:, 0])
 
 
 def raw_progress(geo: EgoGeometry, scene_map: SceneMap) -> np.ndarray:
-    """Progress (P,) in m along the centerline from the first to the last box centre, floored at 0."""
-    ends = scene_map.progress(geo.centers[:, [0, -1]])
-    return np.maximum(0.0, ends[:, 1] - ends[:, 0])
+    """Progress (P,) of one scene's proposals (`raw_progress_batch`)."""
+    return raw_progress_batch(geo, [scene_map], _one_scene(len(geo.speed)))
 
 
 def normalised_progress(

@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import shapely
 
 from superad_eval.config import VehicleParameters
 from superad_eval.geometry import box_corners, ego_corners, rectangles_intersect
@@ -38,6 +38,38 @@ class ScoringObservation:
     """(R,) shapely polygons of on-route lane connectors that are red in some frame."""
     red_active: np.ndarray
     """bool (T, R): whether red light r is red in frame t."""
+
+
+@dataclass(frozen=True)
+class ObjectBatch:
+    """The objects of several scenes' observations padded to one count N (padding is never present),
+    so overlap queries for proposals of many scenes run as one numpy computation."""
+
+    corners: np.ndarray
+    """float64 (S, T, N, 4, 2): `ScoringObservation.corners` per scene."""
+    centers: np.ndarray
+    """float64 (S, T, N, 2)."""
+    radius: np.ndarray
+    """float64 (S, T, N)."""
+    present: np.ndarray
+    """bool (S, T, N): False for padding."""
+
+    @classmethod
+    def of(cls, observations: Sequence[ScoringObservation]) -> ObjectBatch:
+        """Stack `observations` (same frame count T, ValueError otherwise)."""
+        frames = {o.present.shape[0] for o in observations}
+        if len(frames) != 1:
+            raise ValueError(f"ObjectBatch: observations with different frame counts {sorted(frames)}")
+        t = frames.pop()
+        s, n = len(observations), max(o.present.shape[1] for o in observations)
+        out = cls(
+            np.zeros((s, t, n, 4, 2)), np.zeros((s, t, n, 2)), np.zeros((s, t, n)), np.zeros((s, t, n), bool)
+        )
+        for i, o in enumerate(observations):
+            k = o.present.shape[1]
+            out.corners[i, :, :k], out.centers[i, :, :k] = o.corners, o.centers
+            out.radius[i, :, :k], out.present[i, :, :k] = o.radius, o.present
+        return out
 
 
 def _red_lights(
@@ -114,14 +146,3 @@ def constant_velocity_observation(
     )
     red = _red_lights(scene, scene_map, np.zeros(len(t), dtype=np.int64))
     return _from_observation(obs, red)
-
-
-def red_light_hits(obs: ScoringObservation, ego_polys: np.ndarray) -> np.ndarray:
-    """bool (P, T): the ego polygon (P, T) intersects a red lane connector that is red at t."""
-    p, t = ego_polys.shape
-    hits = np.zeros((p, t), dtype=bool)
-    for r, geom in enumerate(obs.red_geoms):
-        steps = np.flatnonzero(obs.red_active[:, r])
-        if len(steps):
-            hits[:, steps] |= shapely.intersects(ego_polys[:, steps], geom)
-    return hits

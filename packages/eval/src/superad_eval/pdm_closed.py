@@ -22,7 +22,7 @@ from superad_eval.pdm_navsim import navsim_forecast
 from superad_eval.pdm_navsim_rollouts import navsim_idm_rollouts_batch
 from superad_eval.polyline import Polyline
 from superad_eval.scene_map import SceneMap
-from superad_eval.scorer import score_proposals
+from superad_eval.scorer import complete_metrics, proposal_metrics_batch
 from superad_eval.simulation import simulate
 from superad_eval.types import LANE_LAYERS, ScoringScene
 
@@ -231,6 +231,25 @@ def _first_frames(obs: ScoringObservation, n1: int) -> ScoringObservation:
     )
 
 
+def select_proposals_batch(
+    candidates: Sequence[PDMClosedCandidates],
+    states: Sequence[np.ndarray],
+    scene_maps: Sequence[SceneMap],
+    scorer_cfg: ScorerConfig,
+    protocol: Protocol = Protocol.EPDMS,
+) -> list[np.ndarray]:
+    """Per scene, the best-scoring proposal's poses (num_poses + 1, 3) given its simulated states
+    (15, 41, 11); ties go to the first (centerline, slowest). The metrics of all scenes' proposals are
+    computed in one batch; EP is normalised within each scene, as NAVSIM's per-scene call does."""
+    observations = [c.observation for c in candidates]
+    raws = proposal_metrics_batch(states, scene_maps, observations, scorer_cfg, protocol)
+    out = []
+    for cand, raw in zip(candidates, raws):
+        scores = complete_metrics(raw, scorer_cfg, protocol)["pdm_score"]
+        out.append(cand.proposals[int(np.argmax(scores))])
+    return out
+
+
 def select_proposal(
     candidates: PDMClosedCandidates,
     states: np.ndarray,
@@ -238,10 +257,8 @@ def select_proposal(
     scorer_cfg: ScorerConfig,
     protocol: Protocol = Protocol.EPDMS,
 ) -> np.ndarray:
-    """The best-scoring proposal's poses (num_poses + 1, 3), given its simulated states (15, 41, 11);
-    ties go to the first (centerline, slowest)."""
-    scores = score_proposals(states, scene_map, candidates.observation, scorer_cfg, protocol)["pdm_score"]
-    return candidates.proposals[int(np.argmax(scores))]
+    """`select_proposals_batch` of one scene."""
+    return select_proposals_batch([candidates], [states], [scene_map], scorer_cfg, protocol)[0]
 
 
 def pdm_closed_reference(

@@ -22,7 +22,7 @@ from superad_eval.pdm_closed import (
     PDMClosedCandidates,
     pdm_closed_candidates_batch,
     pdm_closed_reference,
-    select_proposal,
+    select_proposals_batch,
 )
 from superad_eval.reference_key import reference_settings_key
 from superad_eval.scene_map import SceneMap
@@ -31,6 +31,7 @@ from superad_eval.scorer import (
     complete_metrics,
     padded_history_comfort,
     proposal_metrics,
+    proposal_metrics_batch,
 )
 from superad_eval.simulation import simulate, simulate_many
 from superad_eval.types import TRAJECTORY_POSES, ScoringScene, Trajectory
@@ -192,13 +193,17 @@ class SceneEvaluator:
         human filter. EC is not included (it needs the neighbouring frame)."""
         return self._finish(trajectory, self._simulate(self._references(trajectory)))
 
-    def _finish(self, trajectory: Trajectory, states: np.ndarray) -> SceneScore:
-        """Score simulated states (2 or 3, 41, 11) of `_references(trajectory)`.
+    def _finish(
+        self, trajectory: Trajectory, states: np.ndarray, raw_all: dict[str, np.ndarray] | None = None
+    ) -> SceneScore:
+        """Score simulated states (2 or 3, 41, 11) of `_references(trajectory)`, whose `proposal_metrics`
+        `raw_all` a batch may have computed already.
 
         PDM-Closed, the prediction and the human are measured in one batch; EP is then normalised within
         {PDM-Closed, prediction} and for the human alone, exactly as NAVSIM's separate calls do.
         """
-        raw_all = proposal_metrics(states, self.scene_map, self.observation, self.cfg, self.protocol)
+        if raw_all is None:
+            raw_all = proposal_metrics(states, self.scene_map, self.observation, self.cfg, self.protocol)
         if len(states) == 3:
             self._human_metrics = self._human_from(states, raw_all)
         pair = {k: v[:2] for k, v in raw_all.items()}
@@ -249,8 +254,16 @@ def plan_pdm_closed_batch(evaluators: Sequence[SceneEvaluator]) -> None:
         todo[0].cfg.simulator,
         todo[0].cfg.vehicle,
     )
-    for i, (ev, st) in enumerate(zip(todo, states)):
-        ev.set_pdm_closed_poses(select_proposal(cands[i], st, ev.scene_map, ev.cfg, ev.protocol))
+    # Candidates of evaluators with the same settings and protocol are scored in one batch.
+    by_setting: dict[tuple[ScorerConfig, Protocol], list[int]] = {}
+    for i, ev in enumerate(todo):
+        by_setting.setdefault((ev.cfg, ev.protocol), []).append(i)
+    for (cfg, protocol), idx in by_setting.items():
+        chosen = select_proposals_batch(
+            [cands[i] for i in idx], [states[i] for i in idx], [todo[i].scene_map for i in idx], cfg, protocol
+        )
+        for i, poses in zip(idx, chosen):
+            todo[i].set_pdm_closed_poses(poses)
 
 
 def evaluate_batch(
@@ -270,4 +283,18 @@ def evaluate_batch(
     plan_pdm_closed_batch(evaluators)
     refs = [ev._references(t) for ev, t in zip(evaluators, trajectories)]
     states = simulate_many(refs, [ev.scene.ego_state for ev in evaluators], cfg.simulator, cfg.vehicle)
-    return [ev._finish(t, st) for ev, t, st in zip(evaluators, trajectories, states)]
+    raw: list[dict[str, np.ndarray]] = [{} for _ in evaluators]
+    by_protocol: dict[Protocol, list[int]] = {}
+    for i, ev in enumerate(evaluators):
+        by_protocol.setdefault(ev.protocol, []).append(i)
+    for protocol, idx in by_protocol.items():
+        got = proposal_metrics_batch(
+            [states[i] for i in idx],
+            [evaluators[i].scene_map for i in idx],
+            [evaluators[i].observation for i in idx],
+            cfg,
+            protocol,
+        )
+        for i, m in zip(idx, got):
+            raw[i] = m
+    return [ev._finish(t, st, m) for ev, t, st, m in zip(evaluators, trajectories, states, raw)]

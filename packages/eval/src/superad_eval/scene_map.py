@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -72,43 +73,102 @@ class SceneMap:
 
     def points_in_polygons(self, xy: np.ndarray) -> np.ndarray:
         """bool (M, G): point m lies strictly inside polygon g (boundary excluded, like
-        `shapely.vectorized.contains`); xy (M, 2).
-
-        A numpy bounding-box test leaves only nearby points for the prepared-polygon `contains_xy`.
-        """
-        out = np.zeros((len(xy), len(self.geoms)), dtype=bool)
-        if len(self.geoms) == 0 or len(xy) == 0:
-            return out
-        x, y = xy[:, 0], xy[:, 1]
-        for g, (x0, y0, x1, y1) in enumerate(self.bounds):
-            near = np.flatnonzero((x > x0) & (x < x1) & (y > y0) & (y < y1))
-            if len(near):
-                out[near, g] = shapely.contains_xy(self.geoms[g], x[near], y[near])
-        return out
+        `shapely.vectorized.contains`); xy (M, 2)."""
+        return _points_in_polygons([self], np.zeros(1, dtype=np.int64), xy[None])[0]
 
     def area_flags(self, corners: np.ndarray, centers: np.ndarray, rear_axles: np.ndarray) -> AreaFlags:
         """Ego-area flags from corners (P, T, 4, 2), box centres (P, T, 2) and rear axles (P, T, 2)."""
-        p, t = centers.shape[:2]
-        g = len(self.geoms)
-        pts = np.concatenate([corners, centers[:, :, None], rear_axles[:, :, None]], axis=2).reshape(-1, 2)
-        inside = self.points_in_polygons(pts).reshape(p, t, 6, g)
-        corner_in = inside[:, :, :4]  # (P, T, 4, G)
-        lane_counts = corner_in[..., self.lane_mask].sum(axis=2)  # (P, T, n_lanes)
-        multiple = ((lane_counts > 0).sum(axis=-1) > 1) & ~(lane_counts == 4).any(axis=-1)
-        corner_drivable = corner_in[..., self.drivable_mask].any(axis=-1)  # (P, T, 4)
-        non_drivable = ~corner_drivable.all(axis=-1)
-        center_in = inside[:, :, 4]
-        oncoming = ~center_in[..., self.route_lane_mask].any(axis=-1)
-        center_isec = center_in[..., self.intersection_mask].any(axis=-1)
-        rear_isec = inside[:, :, 5][..., self.intersection_mask].any(axis=-1)
-        return AreaFlags(multiple, non_drivable, oncoming, center_isec, rear_isec)
+        return area_flags_batch([self], np.zeros(len(centers), dtype=np.int64), corners, centers, rear_axles)
 
     def progress(self, xy: np.ndarray) -> np.ndarray:
         """Arc length (...,) of the nearest centerline point to each point xy (..., 2)."""
-        flat = xy.reshape(-1, 2)
-        return shapely.line_locate_point(self.centerline, shapely.points(flat)).reshape(xy.shape[:-1])
+        return centerline_progress_batch([self], np.zeros(1, dtype=np.int64), xy[None])[0]
 
     def centerline_distance(self, xy: np.ndarray) -> np.ndarray:
         """Euclidean distance (...,) from points xy (..., 2) to the centerline polyline."""
-        flat = xy.reshape(-1, 2)
-        return shapely.distance(self.centerline, shapely.points(flat)).reshape(xy.shape[:-1])
+        return centerline_distance_batch([self], np.zeros(1, dtype=np.int64), xy[None])[0]
+
+
+def _centerlines(
+    maps: Sequence[SceneMap], scene_of: np.ndarray, xy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each point's own centerline and the points, as shapely arrays shaped like xy (P, ..., 2) less
+    its last axis."""
+    lines = np.array([m.centerline for m in maps], dtype=object)[scene_of]
+    lines = np.broadcast_to(lines.reshape((-1,) + (1,) * (xy.ndim - 2)), xy.shape[:-1])
+    return lines, shapely.points(xy)
+
+
+def centerline_progress_batch(maps: Sequence[SceneMap], scene_of: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """`SceneMap.progress` of points xy (P, ..., 2), row p measured on `maps[scene_of[p]]`."""
+    return shapely.line_locate_point(*_centerlines(maps, scene_of, xy))
+
+
+def centerline_distance_batch(maps: Sequence[SceneMap], scene_of: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """`SceneMap.centerline_distance` of points xy (P, ..., 2), row p measured on `maps[scene_of[p]]`."""
+    return shapely.distance(*_centerlines(maps, scene_of, xy))
+
+
+def _padded(maps: Sequence[SceneMap], values: Callable[[SceneMap], np.ndarray], fill: object) -> np.ndarray:
+    """(S, G_max, ...) stack of a per-polygon array of every map, padded with `fill`."""
+    g_max = max(len(m.geoms) for m in maps)
+    first = values(maps[0])
+    out = np.full((len(maps), g_max) + first.shape[1:], fill, dtype=first.dtype)
+    for i, m in enumerate(maps):
+        out[i, : len(m.geoms)] = values(m)
+    return out
+
+
+def _points_in_polygons(maps: Sequence[SceneMap], scene_of: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """bool (P, M, G_max): point xy[p, m] lies strictly inside polygon g of map `scene_of[p]` (padding
+    polygons contain nothing); xy (P, M, 2).
+
+    A numpy bounding-box test (strict, as the interior is) leaves only nearby (point, polygon) pairs,
+    which go to the prepared polygons' `contains_xy` in one call for every map.
+    """
+    g_max = max(len(m.geoms) for m in maps)
+    out = np.zeros(xy.shape[:2] + (g_max,), dtype=bool)
+    if g_max == 0 or xy.shape[1] == 0:
+        return out
+    bounds = _padded(maps, lambda m: m.bounds, np.nan)[scene_of]  # (P, G, 4); NaN compares False
+    x, y = xy[..., 0, None], xy[..., 1, None]  # (P, M, 1)
+    b = bounds[:, None]  # (P, 1, G, 4)
+    near = (x > b[..., 0]) & (x < b[..., 2]) & (y > b[..., 1]) & (y < b[..., 3])
+    pi, mi, gi = np.nonzero(near)
+    if len(pi):
+        geoms = _padded(maps, lambda m: m.geoms, None)
+        out[pi, mi, gi] = shapely.contains_xy(geoms[scene_of[pi], gi], xy[pi, mi, 0], xy[pi, mi, 1])
+    return out
+
+
+def area_flags_batch(
+    maps: Sequence[SceneMap],
+    scene_of: np.ndarray,
+    corners: np.ndarray,
+    centers: np.ndarray,
+    rear_axles: np.ndarray,
+) -> AreaFlags:
+    """`SceneMap.area_flags` of proposals from several scenes at once: proposal p (corners (P, T, 4, 2),
+    centres and rear axles (P, T, 2)) is measured on `maps[scene_of[p]]`."""
+    p, t = centers.shape[:2]
+    pts = np.concatenate([corners, centers[:, :, None], rear_axles[:, :, None]], axis=2).reshape(p, -1, 2)
+    inside = _points_in_polygons(maps, scene_of, pts).reshape(p, t, 6, -1)
+    g = inside.shape[-1]
+
+    def mask(name: str) -> np.ndarray:  # (P, 1, G): the polygon class of each proposal's own map
+        if g == 0:
+            return np.zeros((p, 1, 0), dtype=bool)
+        return _padded(maps, lambda m: getattr(m, name), False)[scene_of][:, None]
+
+    lane, drivable = mask("lane_mask"), mask("drivable_mask")
+    route, isec = mask("route_lane_mask"), mask("intersection_mask")
+    corner_in = inside[:, :, :4]  # (P, T, 4, G)
+    lane_counts = (corner_in & lane[:, :, None]).sum(axis=2)  # (P, T, G): 0 off the lanes
+    multiple = ((lane_counts > 0).sum(axis=-1) > 1) & ~(lane_counts == 4).any(axis=-1)
+    corner_drivable = (corner_in & drivable[:, :, None]).any(axis=-1)  # (P, T, 4)
+    non_drivable = ~corner_drivable.all(axis=-1)
+    center_in = inside[:, :, 4]
+    oncoming = ~(center_in & route).any(axis=-1)
+    center_isec = (center_in & isec).any(axis=-1)
+    rear_isec = (inside[:, :, 5] & isec).any(axis=-1)
+    return AreaFlags(multiple, non_drivable, oncoming, center_isec, rear_isec)

@@ -8,14 +8,57 @@ metrics exist, how they combine and which the human filter covers is `ScorerConf
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from superad_eval.comfort import history_comfort
 from superad_eval.config import Protocol, ScorerConfig
-from superad_eval.metric_set import MetricSet, ProposalContext, Stage
-from superad_eval.metrics import ego_geometry, normalised_progress, raw_progress
-from superad_eval.observation import ScoringObservation
-from superad_eval.scene_map import SceneMap
+from superad_eval.metric_set import MetricSet, ProposalBatch, Stage, batched_metric
+from superad_eval.metrics import ego_geometry, normalised_progress, raw_progress_batch
+from superad_eval.observation import ObjectBatch, ScoringObservation
+from superad_eval.scene_map import SceneMap, area_flags_batch
+
+
+def proposal_metrics_batch(
+    states: Sequence[np.ndarray],
+    scene_maps: Sequence[SceneMap],
+    observations: Sequence[ScoringObservation],
+    cfg: ScorerConfig,
+    protocol: Protocol,
+) -> list[dict[str, np.ndarray]]:
+    """`proposal_metrics` of several scenes (states (P_i, T, 11) of scene i, one T) in one pass: the
+    built-in metrics run once on all rows (`metric_set.batched_metric`), any other row scene by scene.
+    The values are those of one scene at a time (each row only meets its own scene's map and objects)."""
+    counts = [len(s) for s in states]
+    if not counts:
+        return []
+    scene_of = np.repeat(np.arange(len(counts)), counts)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    all_states = np.concatenate(states)
+    geo = ego_geometry(all_states, cfg)
+    flags = area_flags_batch(scene_maps, scene_of, geo.corners, geo.centers, geo.rear_axles)
+    batch = ProposalBatch(
+        all_states, geo, flags, scene_of, offsets, tuple(scene_maps), tuple(observations),
+        ObjectBatch.of(observations), cfg, protocol,
+    )  # fmt: skip
+    out: dict[str, np.ndarray] = {}
+    for row in cfg.metric_set.of(protocol):
+        if row.compute is None:
+            continue
+        whole = batched_metric(row.compute)
+        if whole is not None:
+            out[row.key] = np.asarray(whole(batch), dtype=np.float64)
+            continue
+        parts = []
+        for i, n in enumerate(counts):
+            v = np.asarray(row.compute(batch.scene(i)), dtype=np.float64)
+            if v.shape != (n,):
+                raise ValueError(f"metric {row.key!r}: compute returned shape {v.shape}, want ({n},)")
+            parts.append(v)
+        out[row.key] = np.concatenate(parts)
+    out["progress"] = raw_progress_batch(geo, scene_maps, scene_of)
+    return [{k: v[offsets[i] : offsets[i + 1]] for k, v in out.items()} for i in range(len(counts))]
 
 
 def proposal_metrics(
@@ -30,19 +73,7 @@ def proposal_metrics(
     Keys: every PROPOSAL row of the protocol (built in: nc dac ddc ttc, plus tlc lk (v2) or c (v1)) and
     `progress` (raw, m). EP and HC are added by `complete_metrics`.
     """
-    geo = ego_geometry(states, cfg)
-    flags = scene_map.area_flags(geo.corners, geo.centers, geo.rear_axles)
-    ctx = ProposalContext(states, geo, flags, scene_map, obs, cfg, protocol)
-    out: dict[str, np.ndarray] = {}
-    for row in cfg.metric_set.of(protocol):
-        if row.compute is not None:
-            out[row.key] = np.asarray(row.compute(ctx), dtype=np.float64)
-            if out[row.key].shape != (len(states),):
-                raise ValueError(
-                    f"metric {row.key!r}: compute returned shape {out[row.key].shape}, want ({len(states)},)"
-                )
-    out["progress"] = raw_progress(geo, scene_map)
-    return out
+    return proposal_metrics_batch([states], [scene_map], [obs], cfg, protocol)[0]
 
 
 def complete_metrics(
