@@ -23,6 +23,7 @@ from superad_eval.comfort import comfort_v1
 from superad_eval.config import Protocol
 from superad_eval.metrics import (
     EgoGeometry,
+    SceneRows,
     drivable_area_compliance,
     driving_direction_compliance,
     lane_keeping,
@@ -38,7 +39,7 @@ from superad_eval.scene_map import AreaFlags
 
 if TYPE_CHECKING:
     from superad_eval.config import ScorerConfig
-    from superad_eval.observation import ObjectBatch, ScoringObservation
+    from superad_eval.observation import ScoringObservation
     from superad_eval.scene_map import SceneMap
 
 
@@ -99,16 +100,12 @@ class ProposalBatch:
     """Ego boxes of all rows."""
     flags: AreaFlags
     """Area flags of all rows, each on its own scene's map."""
-    scene_of: np.ndarray
-    """int (P,): scene index of each row."""
+    rows: SceneRows
+    """Each row's scene (`rows.scene_of`) and the scenes' observations."""
     offsets: np.ndarray
     """int (S + 1,): scene i owns rows offsets[i]:offsets[i + 1]."""
     scene_maps: tuple[SceneMap, ...]
     """(S,) map indexes."""
-    observations: tuple[ScoringObservation, ...]
-    """(S,) observations (equal frame counts)."""
-    objects: ObjectBatch
-    """The observations' objects padded to one count, for the batched overlap queries."""
     config: ScorerConfig
     """Scorer thresholds, simulator and vehicle constants."""
     protocol: Protocol
@@ -120,7 +117,13 @@ class ProposalBatch:
         geo = EgoGeometry(*(getattr(self.geometry, f.name)[sl] for f in fields(EgoGeometry)))
         flags = AreaFlags(*(getattr(self.flags, f.name)[sl] for f in fields(AreaFlags)))
         return ProposalContext(
-            self.states[sl], geo, flags, self.scene_maps[i], self.observations[i], self.config, self.protocol
+            self.states[sl],
+            geo,
+            flags,
+            self.scene_maps[i],
+            self.rows.observations[i],
+            self.config,
+            self.protocol,
         )
 
 
@@ -318,7 +321,7 @@ def _c(ctx: ProposalContext) -> np.ndarray:
 
 
 def _nc_batch(b: ProposalBatch) -> np.ndarray:
-    return no_at_fault_collision_batch(b.geometry, b.flags, b.scene_of, b.observations, b.objects, b.config)
+    return no_at_fault_collision_batch(b.geometry, b.flags, b.rows, b.config)
 
 
 def _dac_batch(b: ProposalBatch) -> np.ndarray:
@@ -334,15 +337,15 @@ def _ddc_v1_batch(b: ProposalBatch) -> np.ndarray:
 
 
 def _tlc_batch(b: ProposalBatch) -> np.ndarray:
-    return traffic_light_compliance_batch(b.geometry, b.scene_of, b.observations)
+    return traffic_light_compliance_batch(b.geometry, b.rows)
 
 
 def _ttc_batch(b: ProposalBatch) -> np.ndarray:
-    return time_to_collision_batch(b.geometry, b.flags, b.scene_of, b.observations, b.objects, b.config)
+    return time_to_collision_batch(b.geometry, b.flags, b.rows, b.config)
 
 
 def _lk_batch(b: ProposalBatch) -> np.ndarray:
-    return lane_keeping_batch(b.geometry, b.flags, b.scene_maps, b.scene_of, b.config)
+    return lane_keeping_batch(b.geometry, b.flags, b.scene_maps, b.rows.scene_of, b.config)
 
 
 def _c_batch(b: ProposalBatch) -> np.ndarray:

@@ -117,6 +117,28 @@ def overlaps_batch(
     return out
 
 
+@dataclass(frozen=True)
+class SceneRows:
+    """Which scene each row of a proposal batch belongs to, and those scenes' observations."""
+
+    scene_of: np.ndarray
+    """int (P,): scene index of each row (rows grouped by scene)."""
+    observations: tuple[ScoringObservation, ...]
+    """(S,) the scenes' observations (equal frame counts)."""
+    objects: ObjectBatch
+    """Their objects padded to one count, for `overlaps_batch`."""
+
+    @classmethod
+    def of(cls, scene_of: np.ndarray, observations: Sequence[ScoringObservation]) -> SceneRows:
+        """Rows `scene_of` of scenes observed as `observations`."""
+        return cls(np.asarray(scene_of), tuple(observations), ObjectBatch.of(observations))
+
+    @classmethod
+    def one(cls, p: int, obs: ScoringObservation) -> SceneRows:
+        """P rows of a single scene."""
+        return cls.of(np.zeros(p, dtype=np.int64), [obs])
+
+
 def _overlaps(ego_corners: np.ndarray, obs: ScoringObservation, frames: np.ndarray) -> np.ndarray:
     """bool (P, S, N): `overlaps_batch` of one scene's proposals against its observation `obs`."""
     return overlaps_batch(
@@ -125,22 +147,17 @@ def _overlaps(ego_corners: np.ndarray, obs: ScoringObservation, frames: np.ndarr
 
 
 def no_at_fault_collision_batch(
-    geo: EgoGeometry,
-    flags: AreaFlags,
-    scene_of: np.ndarray,
-    observations: Sequence[ScoringObservation],
-    objects: ObjectBatch,
-    cfg: ScorerConfig,
+    geo: EgoGeometry, flags: AreaFlags, rows: SceneRows, cfg: ScorerConfig
 ) -> np.ndarray:
-    """NC (P,) in {0, 0.5, 1} of proposals of several scenes (row p against `observations[scene_of[p]]`),
+    """NC (P,) in {0, 0.5, 1} of proposals of several scenes (row p against its scene's observation),
     with nuPlan's collision typing and per-proposal ignore lists (§5.1)."""
     p, t = geo.speed.shape
     nc = np.ones(p)
-    hits = overlaps_batch(geo.corners, scene_of, objects, np.arange(t))
+    hits = overlaps_batch(geo.corners, rows.scene_of, rows.objects, np.arange(t))
     stop_v = cfg.collision_stopped_speed
     behind = np.deg2rad(cfg.behind_angle_deg)
     for pi in np.flatnonzero(hits.any(axis=(1, 2))):
-        obs = observations[scene_of[pi]]
+        obs = rows.observations[rows.scene_of[pi]]
         ignored: set[int] = set()
         ts, ns = np.nonzero(hits[pi])
         for ti, ni in zip(ts, ns):  # row-major order: ascending time
@@ -178,18 +195,11 @@ def no_at_fault_collision(
     geo: EgoGeometry, flags: AreaFlags, obs: ScoringObservation, cfg: ScorerConfig
 ) -> np.ndarray:
     """NC (P,) of one scene's proposals (`no_at_fault_collision_batch`)."""
-    return no_at_fault_collision_batch(
-        geo, flags, _one_scene(len(geo.speed)), [obs], ObjectBatch.of([obs]), cfg
-    )
+    return no_at_fault_collision_batch(geo, flags, SceneRows.one(len(geo.speed), obs), cfg)
 
 
 def time_to_collision_batch(
-    geo: EgoGeometry,
-    flags: AreaFlags,
-    scene_of: np.ndarray,
-    observations: Sequence[ScoringObservation],
-    objects: ObjectBatch,
-    cfg: ScorerConfig,
+    geo: EgoGeometry, flags: AreaFlags, rows: SceneRows, cfg: ScorerConfig
 ) -> np.ndarray:
     """TTC (P,) in {0, 1} of proposals of several scenes: constant-velocity projections 0, 0.3, 0.6,
     0.9 s ahead must stay clear (§5.6).
@@ -199,11 +209,11 @@ def time_to_collision_batch(
     """
     p, t_ego = geo.speed.shape
     offsets = np.array(cfg.ttc_offsets)
-    t_obs = objects.present.shape[1]
+    t_obs = rows.objects.present.shape[1]
     n_eval = min(t_ego, t_obs - int(offsets.max()))
     dt = cfg.simulator.dt
     ttc = np.ones(p)
-    if n_eval <= 0 or objects.present.shape[2] == 0:
+    if n_eval <= 0 or rows.objects.present.shape[2] == 0:
         return ttc
     ts = np.arange(n_eval)
     u = np.stack([np.cos(geo.heading[:, ts]), np.sin(geo.heading[:, ts])], axis=-1)  # (P, S, 2)
@@ -211,12 +221,12 @@ def time_to_collision_batch(
     shift = (geo.speed[:, None, ts] * (offsets[:, None] * dt))[..., None] * u[:, None]  # (P, K, S, 2)
     projected = geo.corners[:, None, ts] + shift[:, :, :, None]  # (P, K, S, 4, 2)
     frames = (ts[None, :] + offsets[:, None]).reshape(-1)
-    hits_k = overlaps_batch(projected.reshape(p, -1, 4, 2), scene_of, objects, frames)
+    hits_k = overlaps_batch(projected.reshape(p, -1, 4, 2), rows.scene_of, rows.objects, frames)
     hits_arr = hits_k.reshape(p, len(offsets), n_eval, -1).transpose(0, 2, 1, 3)  # (P, S, K, N): time-major
     ahead = np.deg2rad(cfg.ahead_angle_deg)
     behind = np.deg2rad(cfg.behind_angle_deg)
     for pi in np.flatnonzero(hits_arr.any(axis=(1, 2, 3))):
-        obs = observations[scene_of[pi]]
+        obs = rows.observations[rows.scene_of[pi]]
         ignored: set[int] = set()
         for ti, ki, ni in zip(*np.nonzero(hits_arr[pi])):
             if ni in ignored or geo.speed[pi, ti] < cfg.stopped_speed_threshold:
@@ -240,7 +250,7 @@ def time_to_collision(
     geo: EgoGeometry, flags: AreaFlags, obs: ScoringObservation, cfg: ScorerConfig
 ) -> np.ndarray:
     """TTC (P,) of one scene's proposals (`time_to_collision_batch`)."""
-    return time_to_collision_batch(geo, flags, _one_scene(len(geo.speed)), [obs], ObjectBatch.of([obs]), cfg)
+    return time_to_collision_batch(geo, flags, SceneRows.one(len(geo.speed), obs), cfg)
 
 
 def drivable_area_compliance(flags: AreaFlags) -> np.ndarray:
@@ -270,9 +280,7 @@ def driving_direction_compliance(
     )
 
 
-def traffic_light_compliance_batch(
-    geo: EgoGeometry, scene_of: np.ndarray, observations: Sequence[ScoringObservation]
-) -> np.ndarray:
+def traffic_light_compliance_batch(geo: EgoGeometry, rows: SceneRows) -> np.ndarray:
     """TLC (P,) of proposals of several scenes: 0 if the ego box touches a red on-route lane connector
     of its scene at a step where it is red (§5.4).
 
@@ -282,27 +290,27 @@ def traffic_light_compliance_batch(
     p, t = geo.speed.shape
     hits = np.zeros((p, t), dtype=bool)
     lo, hi = box_bounds(geo.corners)  # (P, T, 2)
-    for si, obs in enumerate(observations):
+    for si, obs in enumerate(rows.observations):
         if len(obs.red_geoms) == 0:
             continue
-        rows = np.flatnonzero(scene_of == si)
+        mine = np.flatnonzero(rows.scene_of == si)
         for r, geom in enumerate(obs.red_geoms):
             steps = np.flatnonzero(obs.red_active[:, r])
             if not len(steps):
                 continue
             x0, y0, x1, y1 = shapely.bounds(geom)
-            lo_r, hi_r = lo[rows][:, steps], hi[rows][:, steps]
+            lo_r, hi_r = lo[mine][:, steps], hi[mine][:, steps]
             near = (lo_r[..., 0] <= x1) & (hi_r[..., 0] >= x0) & (lo_r[..., 1] <= y1) & (hi_r[..., 1] >= y0)
             pi, ti = np.nonzero(near)
             if len(pi):
-                boxes = shapely.polygons(geo.corners[rows[pi], steps[ti]])
-                hits[rows[pi], steps[ti]] |= shapely.intersects(boxes, geom)
+                boxes = shapely.polygons(geo.corners[mine[pi], steps[ti]])
+                hits[mine[pi], steps[ti]] |= shapely.intersects(boxes, geom)
     return np.where(hits.any(axis=1), 0.0, 1.0)
 
 
 def traffic_light_compliance(geo: EgoGeometry, obs: ScoringObservation) -> np.ndarray:
     """TLC (P,) of one scene's proposals (`traffic_light_compliance_batch`)."""
-    return traffic_light_compliance_batch(geo, _one_scene(len(geo.speed)), [obs])
+    return traffic_light_compliance_batch(geo, SceneRows.one(len(geo.speed), obs))
 
 
 def lane_keeping_batch(

@@ -15,8 +15,8 @@ import numpy as np
 from superad_eval.comfort import history_comfort
 from superad_eval.config import Protocol, ScorerConfig
 from superad_eval.metric_set import MetricSet, ProposalBatch, Stage, batched_metric
-from superad_eval.metrics import ego_geometry, normalised_progress, raw_progress_batch
-from superad_eval.observation import ObjectBatch, ScoringObservation
+from superad_eval.metrics import SceneRows, ego_geometry, normalised_progress, raw_progress_batch
+from superad_eval.observation import ScoringObservation
 from superad_eval.scene_map import SceneMap, area_flags_batch
 
 
@@ -38,10 +38,8 @@ def proposal_metrics_batch(
     all_states = np.concatenate(states)
     geo = ego_geometry(all_states, cfg)
     flags = area_flags_batch(scene_maps, scene_of, geo.corners, geo.centers, geo.rear_axles)
-    batch = ProposalBatch(
-        all_states, geo, flags, scene_of, offsets, tuple(scene_maps), tuple(observations),
-        ObjectBatch.of(observations), cfg, protocol,
-    )  # fmt: skip
+    rows = SceneRows.of(scene_of, observations)
+    batch = ProposalBatch(all_states, geo, flags, rows, offsets, tuple(scene_maps), cfg, protocol)
     out: dict[str, np.ndarray] = {}
     for row in cfg.metric_set.of(protocol):
         if row.compute is None:
