@@ -2,7 +2,7 @@
 
 Lightning's own writer stages a checkpoint in the system temp folder and moves it across filesystems,
 so a full disk or a kill can leave ``last.ckpt`` truncated; ``AtomicCheckpointIO`` writes through
-``superad_eval.atomic.atomic_write`` instead. ``read_checkpoint`` loads with torch's ``weights_only``
+``superad_contracts.atomic.atomic_write`` instead. ``read_checkpoint`` loads with torch's ``weights_only``
 unpickler only and turns every way a file can be wrong (missing, a folder, truncated, not a torch
 checkpoint, not ours) into a ``CheckpointError`` naming the file, never suggesting to unpickle it.
 """
@@ -18,7 +18,7 @@ from typing import Any
 import torch
 from lightning.fabric.plugins.io.torch_io import TorchCheckpointIO
 
-from superad_eval.atomic import atomic_write
+from superad_contracts.atomic import atomic_write
 
 #: Keys every checkpoint that ``superad train`` writes holds (Lightning's, plus our hyperparameters).
 REQUIRED_KEYS = ("state_dict", "hyper_parameters")

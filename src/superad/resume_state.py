@@ -25,7 +25,7 @@ import numpy as np
 import torch
 from lightning.pytorch.callbacks import Checkpoint
 
-from superad_eval.atomic import write_bytes_atomic
+from superad_contracts.atomic import write_bytes_atomic
 
 #: File name of the resume checkpoint inside ``<run>/checkpoints/``.
 LAST = "last.ckpt"

@@ -18,7 +18,7 @@ from pathlib import Path
 
 from superad.paths import runs_dir
 from superad.resume_state import LAST
-from superad_eval.atomic import write_text_atomic
+from superad_contracts.atomic import write_text_atomic
 
 
 def train_root() -> Path:

@@ -39,7 +39,7 @@ from superad.run_folder import ResumeTarget, find_resumable, owner_fields, read_
 from superad.scene_data.anchors import anchors_for
 from superad.scene_data.datamodule import SceneDataModule
 from superad.tracking.mlflow_run import RunLogger, create_run, finish_run, reopen_run, tracking_uri
-from superad_eval.atomic import atomic_write
+from superad_contracts.atomic import atomic_write
 
 # Lightning 2.6 under torch 2.13 warns on every fit (Lightning-AI/pytorch-lightning#21326); it is noise.
 warnings.filterwarnings("ignore", message=r".*isinstance\(treespec, LeafSpec\).*", category=FutureWarning)

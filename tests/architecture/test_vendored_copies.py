@@ -11,6 +11,7 @@ import pytest
 #: (the copy in superad-eval, the original in superad-contracts), relative to the repository root.
 COPIES = [
     ("packages/eval/src/superad_eval/lazy.py", "packages/contracts/src/superad_contracts/lazy.py"),
+    ("packages/eval/src/superad_eval/atomic.py", "packages/contracts/src/superad_contracts/atomic.py"),
 ]
 
 

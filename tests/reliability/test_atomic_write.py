@@ -9,6 +9,7 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from superad_eval.atomic import atomic_write, write_text_atomic
@@ -42,6 +43,29 @@ def test_a_write_that_runs_out_of_space_keeps_the_previous_file(tmp_path: Path) 
     assert raised.value.errno == errno.ENOSPC
     assert raised.value.filename == str(target)  # the file meant, not the temporary one
     assert target.read_text() == '{"EPDMS": 0.5}'
+    assert _litter(tmp_path) == []
+
+
+def test_a_failed_anchor_write_keeps_the_previous_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """``save_anchors`` wrote the npz in place: a full disk halfway left a truncated anchor file."""
+    from superad_planning.anchors import load_anchors, save_anchors
+
+    path = tmp_path / "anchors-cpu.npz"
+    good = np.arange(2 * 8 * 3, dtype=np.float32).reshape(2, 8, 3)
+    digest = save_anchors(path, good)
+
+    def full_disk_halfway(file: object, *args: object, **kwargs: object) -> None:
+        file.write(b"PK\x03\x04 the first bytes of an archive")  # type: ignore[attr-defined]
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(np, "savez", full_disk_halfway)
+    with pytest.raises(OSError) as raised:
+        save_anchors(path, good + 1.0)
+    assert raised.value.errno == errno.ENOSPC and raised.value.filename == str(path)
+    anchors, stored = load_anchors(path)
+    assert stored == digest and np.array_equal(anchors, good)
     assert _litter(tmp_path) == []
 
 

@@ -19,8 +19,8 @@ import numpy as np
 
 from superad.config import SuperADConfig
 from superad.scene_data.cache import OpenCache
+from superad_contracts.atomic import write_text_atomic
 from superad_eval.agents import HumanAgent
-from superad_eval.atomic import write_text_atomic
 from superad_eval.evaluate import EvaluationResult, run_baseline, score_scenes
 
 #: Bumped when what a cached baseline file holds changes.

@@ -1,15 +1,8 @@
-"""Atomic file writes: a temporary file in the destination's own folder, flushed, then renamed over it.
+"""Atomic file writes: the same code as ``superad_contracts.atomic`` (see there), for superad-eval's own
+writers (scoring scenes, baseline JSON, results tables).
 
-Every file the project writes (scene shards and manifests, scoring scenes, baseline JSON, results
-tables, run metadata, checkpoints) goes through ``atomic_write``, so a reader sees either the previous
-complete file or the new complete file, never a prefix. The temporary file lives in the same folder
-because ``os.replace`` is atomic only within one filesystem (a temp file in ``/tmp`` would be copied
-across filesystems and could be left truncated by a full disk or a kill).
-
-A failed write (full disk, read-only folder, a kill) leaves the previous file untouched and removes the
-temporary file; the ``OSError`` raised names the destination, not the temporary file.
-
-This module lives in superad-eval because it is the package every other one may import.
+superad-eval installs alone, with no other local package, so it carries its own copy;
+tests/architecture/test_vendored_copies.py keeps the two equal.
 """
 
 from __future__ import annotations

@@ -12,6 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
+from superad_contracts.atomic import atomic_write
+
 
 def _check_trajectories(trajectories: np.ndarray, what: str) -> np.ndarray:
     arr = np.asarray(trajectories)
@@ -104,14 +106,15 @@ def anchors_hash(anchors: np.ndarray) -> str:
 
 
 def save_anchors(path: str | Path, anchors: np.ndarray) -> str:
-    """Write anchors (K, T, 3) and their hash to an npz; returns the hash."""
+    """Write anchors (K, T, 3) and their hash to an npz, atomically (a failed write keeps the previous
+    file); returns the hash."""
     arr = np.asarray(anchors, dtype=np.float32)
     if arr.ndim != 3 or arr.shape[2] != 3:
         raise ValueError(f"save_anchors: expected anchors (K, T, 3), got shape {arr.shape}")
     digest = anchors_hash(arr)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("wb") as fh:
+    with atomic_write(path) as fh:
         np.savez(fh, anchors=arr, sha256=np.array(digest))
     return digest
 

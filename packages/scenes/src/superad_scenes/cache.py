@@ -28,8 +28,8 @@ import numpy as np
 from tqdm import tqdm
 
 from superad_contracts import ARRAY_FIELDS, SPLITS, SceneSample
+from superad_contracts.atomic import write_bytes_atomic
 from superad_contracts.dataclass_tree import from_tree, to_tree
-from superad_eval.atomic import write_bytes_atomic
 from superad_eval.io import load_scoring_dir, save_scoring_scenes
 from superad_eval.types import ScoringScene
 from superad_scenes.config import FORMAT_VERSION, SceneConfig
