@@ -80,6 +80,7 @@ def agent_input_batch(agent_input: Any, config: SampleConfig, lidar_to_ego: np.n
         intrinsics=np.stack(Ks).astype(np.float32),
         cam_to_ego=np.stack(extr).astype(np.float32),
         bev_semantic=np.zeros(c.bev.shape, np.int64),
+        bev_visibility=np.full(c.bev.shape, np.nan, np.float32),
         agent_boxes=np.zeros((a, AGENT_BOX_DIM), np.float32),
         agent_mask=np.zeros(a, bool),
         agent_labels=np.zeros(a, np.int64),

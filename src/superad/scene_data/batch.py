@@ -37,6 +37,10 @@ class Batch:
     """float32 ``(B, N, 4, 4)``: camera frame (x right, y down, z forward; OpenCV) to ego frame."""
     bev_semantic: torch.Tensor
     """int64 ``(B, H, W)``: BEV class per pixel (superad-contracts ``BEV_CLASSES``)."""
+    bev_visibility: torch.Tensor
+    """float32 ``(B, H, W)`` in [0, 1] (NaN = unknown): how well the cameras show each BEV pixel. A
+    target-side label for the uncertainty report's strata; the model never reads it
+    (tests/superad/test_visibility_not_an_input.py)."""
     agent_boxes: torch.Tensor
     """float32 ``(B, A, 5)``: agent boxes (x, y, heading, length, width); zero rows past the mask."""
     agent_mask: torch.Tensor

@@ -15,6 +15,7 @@ ARRAY_FIELDS: dict[str, np.dtype] = {
     "intrinsics": np.dtype(np.float32),
     "cam_to_ego": np.dtype(np.float32),
     "bev_semantic": np.dtype(np.int64),
+    "bev_visibility": np.dtype(np.float32),
     "agent_boxes": np.dtype(np.float32),
     "agent_mask": np.dtype(np.bool_),
     "agent_labels": np.dtype(np.int64),
@@ -47,6 +48,10 @@ class SceneSample:
     """float32 ``(N, 4, 4)``: camera frame (x right, y down, z forward; OpenCV) to ego frame."""
     bev_semantic: np.ndarray
     """int64 ``(H, W)``: BEV class per pixel (``BEV_CLASSES``), grid of docs/contracts.md."""
+    bev_visibility: np.ndarray
+    """float32 ``(H, W)`` in [0, 1]: how well the cameras show each BEV pixel (0 = occluded or out of
+    view, 1 = clear line of sight in clear air); a target-side label for analysis, never a model input.
+    NaN where the source has no such label (real logs)."""
     agent_boxes: np.ndarray
     """float32 ``(30, 5)``: (x, y, heading, length, width) in the ego frame; zero rows past the mask."""
     agent_mask: np.ndarray
@@ -82,6 +87,7 @@ class SceneSample:
             "intrinsics": (n, 3, 3),
             "cam_to_ego": (n, 4, 4),
             "bev_semantic": (None, None),
+            "bev_visibility": self.bev_semantic.shape,
             "agent_boxes": (max_agents, AGENT_BOX_DIM),
             "agent_mask": (max_agents,),
             "agent_labels": (max_agents,),
@@ -96,6 +102,11 @@ class SceneSample:
             got = getattr(self, name).shape
             if len(got) != len(shape) or any(s is not None and s != g for s, g in zip(shape, got)):
                 raise ValueError(f"SceneSample.{name} has shape {got}, expected {shape} (None = any)")
+        vis = self.bev_visibility[~np.isnan(self.bev_visibility)]
+        if vis.size and (vis.min() < 0.0 or vis.max() > 1.0):
+            raise ValueError(
+                f"SceneSample.bev_visibility must lie in [0, 1] (or be NaN), got [{vis.min()}, {vis.max()}]"
+            )
         return self
 
     def arrays(self) -> dict[str, np.ndarray]:

@@ -170,6 +170,8 @@ def to_scene_sample(
         intrinsics=intrinsics,
         cam_to_ego=cam_to_ego,
         bev_semantic=bev_semantic(nmap, pose, cfg.bev, boxes, names, cfg.centerline_width),
+        # Real logs carry no visibility label: NaN says unknown (SceneSample.bev_visibility).
+        bev_visibility=np.full(cfg.bev.shape, np.nan, np.float32),
         agent_boxes=a_boxes,
         agent_mask=a_mask,
         agent_labels=a_labels,

@@ -68,6 +68,14 @@ class DegradationConfig:
     """Severity range for navhard (always degraded)."""
     safe_severity: tuple[float, float] = (0.0, 0.8)
     """Severity range for navsafe (clear weather allowed)."""
+    ambiguous_fraction: float = 0.5
+    """Share of scenes (every split) whose road edges are soft and whose markings are worn."""
+    marking_wear: tuple[float, float] = (0.2, 0.9)
+    """Wear range of an ambiguous scene's painted markings: the share of dashes missing, and how far
+    every line's paint fades towards the asphalt (``superad_scenes.ambiguity``)."""
+    edge_softness_m: tuple[float, float] = (0.3, 1.5)
+    """Range of an ambiguous scene's road-edge softness (metres): the Gaussian sigma over which asphalt,
+    walkway and terrain blend into each other."""
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,11 @@
 """Image degradations with a severity in [0, 1]: fog, rain, night, glare, plus motion blur, sensor noise
-and partial lens occlusion. Depth-dependent terms make long range harder than short range."""
+and partial lens occlusion. Depth-dependent terms make long range harder than short range.
+
+``degrade_with_clarity`` also returns each pixel's *clarity* in [0, 1]: the share of the clean scene's
+contrast that the degradations leave in that pixel (the factor that multiplies the scene radiance J in
+each step's formula, times the share of the dynamic range a veil leaves, times what a lens blob leaves).
+Clarity is the sensor half of the BEV visibility target (``superad_scenes.visibility``); blur and noise
+do not enter it, since they hide fine texture but leave a surface's class readable at this resolution."""
 
 from __future__ import annotations
 
@@ -18,6 +24,16 @@ def _haze(img: np.ndarray, depth: np.ndarray, beta: float, airlight: np.ndarray)
     return img * t + airlight * (1.0 - t)
 
 
+def _transmission(depth: np.ndarray, beta: float) -> np.ndarray:
+    """Koschmieder's t = exp(-beta d) ``(H, W)``: the share of the scene's contrast the haze keeps."""
+    return np.exp(-beta * np.minimum(depth, 1e4)).astype(np.float32)
+
+
+#: Share of the 0..255 range a glare veil may take before the pixel saturates and keeps no detail: the
+#: veil adds up to 255 * severity grey levels on top of a scene of about 60..200.
+GLARE_SATURATION = 0.6
+
+
 def degrade(
     images: np.ndarray,
     depths: np.ndarray,
@@ -27,22 +43,41 @@ def degrade(
     rng: np.random.Generator,
 ) -> np.ndarray:
     """Apply the weather and sensor effects to clean float images ``(N, H, W, 3)``; returns uint8."""
+    return degrade_with_clarity(images, depths, weather, severity, speed, rng)[0]
+
+
+def degrade_with_clarity(
+    images: np.ndarray,
+    depths: np.ndarray,
+    weather: str,
+    severity: float,
+    speed: float,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Degraded uint8 images ``(N, H, W, 3)`` and float32 clarity ``(N, H, W)`` in [0, 1] (module
+    docstring) of clean float images ``(N, H, W, 3)`` with per-pixel depth ``(N, H, W)`` (inf = sky)."""
     if not 0.0 <= severity <= 1.0:
         raise ValueError(f"degradation severity must be in [0, 1], got {severity}")
     out = np.empty(images.shape, np.uint8)
     n, h, w, _ = images.shape
+    clarity = np.empty((n, h, w), np.float32)
     scale = w / 128.0
     for i in range(n):
         img = images[i]
         d = depths[i]
         img = _haze(img, d, CLEAR_EXTINCTION, np.array([200.0, 205.0, 215.0], np.float32))
+        kept = _transmission(d, CLEAR_EXTINCTION)
         sev = severity
         if weather == "fog":
             grey = np.float32(rng.uniform(170, 215))
-            img = _haze(img, d, 0.005 + 0.07 * sev, np.array([grey, grey, grey + 5], np.float32))
+            beta = 0.005 + 0.07 * sev
+            img = _haze(img, d, beta, np.array([grey, grey, grey + 5], np.float32))
+            kept *= _transmission(d, beta)
         elif weather == "rain":
-            img = _haze(img, d, 0.01 + 0.06 * sev, np.array([140.0, 145.0, 150.0], np.float32))
+            beta = 0.01 + 0.06 * sev
+            img = _haze(img, d, beta, np.array([140.0, 145.0, 150.0], np.float32))
             img = img * (1.0 - 0.25 * sev)
+            kept *= _transmission(d, beta) * np.float32(1.0 - 0.25 * sev)
             streaks = np.zeros((h, w), np.float32)
             for _ in range(int(120 * sev * scale * scale)):
                 x, y = rng.uniform(0, w), rng.uniform(0, h)
@@ -61,6 +96,8 @@ def degrade(
                 patch = img[roi]
                 if patch.size:
                     img[roi] = cv2.GaussianBlur(patch, (0, 0), r / 1.5) * 0.9 + 20
+                    # A drop smears everything under it into one blob: little of the scene survives.
+                    kept[roi] *= 0.25
         elif weather == "night":
             gain = 1.0 - 0.9 * math.sqrt(sev)
             # Headlight pool: bright near the ground ahead, falling off with distance.
@@ -68,6 +105,7 @@ def degrade(
             lit = gain + (1 - gain) * 0.8 * falloff
             img = img * lit[..., None]
             img = img * np.array([0.9, 0.95, 1.1], np.float32)
+            kept *= lit.astype(np.float32)
         elif weather == "glare":
             cx = rng.uniform(0.1, 0.9) * w
             cy = rng.uniform(0.1, 0.45) * h
@@ -76,6 +114,10 @@ def degrade(
             veil = np.exp(-r2)[..., None] * 255.0 * sev
             img = img * (1.0 - 0.5 * sev * np.exp(-r2)[..., None]) + veil
             img = _haze(img, d, 0.02 * sev, np.array([235.0, 230.0, 215.0], np.float32))
+            # The veil washes out the middle of the glare: where it takes GLARE_SATURATION of the range
+            # the pixel is blank.
+            headroom = np.clip(1.0 - veil[..., 0] / (255.0 * GLARE_SATURATION), 0.0, 1.0)
+            kept *= (1.0 - 0.5 * sev * np.exp(-r2)) * _transmission(d, 0.02 * sev) * headroom
         elif weather != "clear":
             raise ValueError(f"unknown weather {weather!r}")
         if sev > 0 and speed > 1.0:
@@ -92,12 +134,15 @@ def degrade(
                 (int(rng.uniform(0.08, 0.25) * w * sev + 2), int(rng.uniform(0.1, 0.3) * h * sev + 2)),
                 float(rng.uniform(0, 180)), 0, 360, 1.0, -1,
             )  # fmt: skip
-            mask = cv2.GaussianBlur(mask, (0, 0), max(1.0, 2.0 * scale))[..., None]
-            img = img * (1 - 0.85 * mask) + 25.0 * mask
+            mask = cv2.GaussianBlur(mask, (0, 0), max(1.0, 2.0 * scale))
+            # Opaque dirt: the blob's core shows nothing of the scene.
+            img = img * (1 - mask[..., None]) + 25.0 * mask[..., None]
+            kept *= 1.0 - mask
         sigma = 2.0 + (14.0 * sev if weather == "night" else 6.0 * sev)
         img = img + rng.normal(0.0, sigma, img.shape).astype(np.float32)
         out[i] = np.clip(img, 0, 255).astype(np.uint8)
-    return out
+        clarity[i] = np.clip(kept, 0.0, 1.0)
+    return out, clarity
 
 
 def _detail(image: np.ndarray) -> np.ndarray:

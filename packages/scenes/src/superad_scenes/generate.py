@@ -11,15 +11,17 @@ import numpy as np
 
 from superad_contracts import SPLITS, SceneSample
 from superad_eval.types import ScoringScene
+from superad_scenes.ambiguity import Ambiguity, draw_ambiguity
 from superad_scenes.camera import camera_rig
 from superad_scenes.config import SceneConfig
-from superad_scenes.degrade import degrade
+from superad_scenes.degrade import degrade_with_clarity
 from superad_scenes.frames import FRAME_DT, Frames, extract_frames
 from superad_scenes.geometry import poses_to_local
 from superad_scenes.render import render_cameras
 from superad_scenes.scenarios import Episode, branch, build_episode, run_episode
 from superad_scenes.scoring import build_scoring_scene
 from superad_scenes.traffic import Simulation
+from superad_scenes.visibility import bev_visibility
 
 _SPLIT_IDS = {s: i for i, s in enumerate(SPLITS)}
 
@@ -75,6 +77,13 @@ def _rngs(split: str, seed: int, group: int) -> tuple[np.random.Generator, np.ra
     ss = np.random.SeedSequence([int(seed) & 0xFFFFFFFF, _SPLIT_IDS[split], int(group)])
     world, render = ss.spawn(2)
     return np.random.default_rng(world), np.random.default_rng(render)
+
+
+def _ambiguity(split: str, seed: int, group: int, cfg: SceneConfig) -> Ambiguity:
+    """The world group's boundary ambiguity, from its own stream (the third child of the group's seed
+    sequence), so that drawing it shifts neither the world's nor the renderer's draws."""
+    ss = np.random.SeedSequence([int(seed) & 0xFFFFFFFF, _SPLIT_IDS[split], int(group)])
+    return draw_ambiguity(np.random.default_rng(ss.spawn(3)[2]), cfg.degradation)
 
 
 def _objects_at(frames: Frames, k: int) -> list[tuple[str, str, np.ndarray, float, float, float]]:
@@ -274,18 +283,27 @@ def generate_scene(
 
     # Sensors.
     objects = _objects_at(frames, k0)
-    clean, depth, _ = render_cameras(cfg, ep.map, pose, objects, render_rng)
-    images = degrade(clean, depth, ep.weather, ep.severity, float(frames.ego[k0, 3]), render_rng)
+    ambiguity = _ambiguity(split, seed, info.group, cfg)
+    clean, depth, _ = render_cameras(cfg, ep.map, pose, objects, render_rng, ambiguity=ambiguity)
+    images, clarity = degrade_with_clarity(
+        clean, depth, ep.weather, ep.severity, float(frames.ego[k0, 3]), render_rng
+    )
     cams = camera_rig(cfg)
 
     # Targets.
-    from superad_scenes.targets import agent_targets, bev_semantic, map_elements
+    from superad_scenes.targets import CENTERLINE, agent_targets, bev_semantic, map_elements, road_surface
 
     boxes_ego = np.zeros((len(frames.ids), 5))
     if frames.ids:
         boxes_ego[:, :3] = poses_to_local(frames.boxes[k0, :, :3], pose)
         boxes_ego[:, 3:] = frames.boxes[k0, :, 3:]
     bev = bev_semantic(ep.map, pose, cfg.bev, boxes_ego, frames.types)
+    # Occluders are the boxes the renderer drew: those within its range.
+    drawn = np.hypot(boxes_ego[:, 0], boxes_ego[:, 1]) <= cfg.render_range
+    occluders = np.concatenate([boxes_ego, np.asarray(frames.heights, np.float64)[:, None]], axis=1)[drawn]
+    visibility = bev_visibility(
+        cfg.bev, cams, clarity, occluders, road_surface(ep.map, pose, cfg.bev), bev == CENTERLINE, ambiguity
+    )
     a_boxes, a_mask, a_labels = agent_targets(boxes_ego, frames.types, cfg.bev, cfg.max_agents)
     polylines, m_labels, m_mask = map_elements(ep.map, pose, cfg.map_range, cfg.map_elements, cfg.map_points)
     future = frames.ego[k0 + 1 : k0 + 9]
@@ -306,6 +324,7 @@ def generate_scene(
         "index": int(index),
         "seed": int(seed),
         "cameras": [c.name for c in cfg.cameras],
+        **ambiguity.tags(),
         **{k: v if not isinstance(v, np.generic) else v.item() for k, v in ep.info.items()},
     }
     sample = SceneSample(
@@ -315,6 +334,7 @@ def generate_scene(
         intrinsics=np.stack([c.K for c in cams]).astype(np.float32),
         cam_to_ego=np.stack([c.cam_to_ego for c in cams]).astype(np.float32),
         bev_semantic=bev,
+        bev_visibility=visibility,
         agent_boxes=a_boxes,
         agent_mask=a_mask,
         agent_labels=a_labels,

@@ -13,6 +13,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from superad_scenes.ambiguity import CRISP, Ambiguity
 from superad_scenes.camera import CameraModel, camera_rig
 from superad_scenes.config import SceneConfig
 from superad_scenes.geometry import arc_lengths, offset_polyline, resample_step, to_local
@@ -171,8 +172,20 @@ def draw_palette(rng: np.random.Generator) -> Palette:
     )
 
 
-def ground_texture(rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Palette) -> np.ndarray:
-    """The ground as seen from above in the ego frame of ``pose``: float32 RGB ``(rows, cols, 3)``."""
+def _faded(paint: tuple[float, ...], asphalt: tuple[float, ...], wear: float) -> tuple[float, ...]:
+    """Paint colour worn ``wear`` of the way towards the asphalt under it."""
+    if wear == 0.0:
+        return paint
+    return tuple(float(p + (a - p) * wear) for p, a in zip(paint, asphalt))
+
+
+def ground_texture(
+    rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Palette, ambiguity: Ambiguity = CRISP
+) -> np.ndarray:
+    """The ground as seen from above in the ego frame of ``pose``: float32 RGB ``(rows, cols, 3)``.
+
+    ``ambiguity`` softens the surfaces' edges (a blur before any paint goes on) and wears the markings
+    (dashes missing, paint faded)."""
     img = np.empty((grid.rows, grid.cols, 3), np.float32)
     # Broadcasting one prepared row is ~10x faster than broadcasting the 3-tuple over every texel (same
     # float32 values: both round each component once).
@@ -185,6 +198,10 @@ def ground_texture(rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Pale
     blocks = _local_many([rb.outline for rb in rmap.roadblocks.values()], pose)
     _poly(img, blocks + carparks, grid, pal.road)
     _poly(img, _local_many([a.outline for a in rmap.areas if a.kind == "intersection"], pose), grid, pal.road)
+    if ambiguity.edge_softness_m > 0.0:
+        img = cv2.GaussianBlur(img, (0, 0), ambiguity.edge_softness_m / grid.resolution)
+    wear = ambiguity.marking_wear
+    marking, yellow_paint = _faded(pal.marking, pal.road, wear), _faded(pal.yellow, pal.road, wear)
     near = _near_box(grid)
     # Paving joints on walkways: short dark lines across them, so walkways differ in texture, not colour.
     joints = []
@@ -218,10 +235,14 @@ def ground_texture(rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Pale
             p = lane.path.pose1(lane.length - STOP_LINE_BACK + 0.6)
             n = np.array([-math.sin(p[2]), math.cos(p[2])]) * lane.width / 2
             stops.append(loc(np.stack([np.array(p[:2]) + n, np.array(p[:2]) - n])))
-    _lines(img, dashed, grid, pal.marking, 0.15)
-    _lines(img, solid, grid, pal.marking, 0.15)
-    _lines(img, yellow, grid, pal.yellow, 0.12)
-    _lines(img, stops, grid, pal.marking, 0.4)
+    if wear > 0.0 and dashed:
+        # Worn away: each dash is missing with probability ``wear`` (its own seeded draw).
+        keep = np.random.default_rng(ambiguity.seed).random(len(dashed)) >= wear
+        dashed = [d for d, k in zip(dashed, keep) if k]
+    _lines(img, dashed, grid, marking, 0.15)
+    _lines(img, solid, grid, marking, 0.15)
+    _lines(img, yellow, grid, yellow_paint, 0.12)
+    _lines(img, stops, grid, marking, 0.4)
     stripes = []
     for a in rmap.areas:
         if a.kind == "crosswalk" and a.axis is not None:
@@ -241,7 +262,7 @@ def ground_texture(rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Pale
                     stripes.append(
                         np.stack([pts[k] - across, pts[k] + across, pts[k + 1] + across, pts[k + 1] - across])
                     )
-    _poly(img, stripes, grid, pal.marking)
+    _poly(img, stripes, grid, marking)
     return img
 
 
@@ -431,13 +452,15 @@ def render_cameras(
     objects: list[tuple[str, str, np.ndarray, float, float, float]],
     rng: np.random.Generator,
     palette: Palette | None = None,
+    ambiguity: Ambiguity = CRISP,
 ) -> tuple[np.ndarray, np.ndarray, Palette]:
     """Clean images float32 ``(N, H, W, 3)`` in 0..255 and depth ``(N, H, W)`` (inf = sky) for the ego at
     global rear-axle ``pose``. ``objects``: (token, kind, global (x, y, heading), length, width, height).
-    ``palette`` replaces the random surface colours (tests render label colours this way)."""
+    ``palette`` replaces the random surface colours (tests render label colours this way);
+    ``ambiguity`` softens the ground's edges and wears its markings (``ground_texture``)."""
     look = rig_lookup(cfg)
     pal = draw_palette(rng) if palette is None else palette
-    tex = ground_texture(rmap, pose, look.grid, pal)
+    tex = ground_texture(rmap, pose, look.grid, pal, ambiguity)
     # Texture noise is looked up at the same ground coordinates (a wrapped fixed tile at a random offset),
     # so it stays attached to the ground but costs only the image pixels.
     tile = _noise_tile(256)

@@ -31,6 +31,20 @@ def _box_rings(boxes: np.ndarray) -> list[np.ndarray]:
     return list(c)
 
 
+def _road_rings(rmap: RoadMap, pose: np.ndarray) -> list[np.ndarray]:
+    """Ego-frame outlines of the road surface: roadblocks, intersections, carparks, crosswalks."""
+    road = [to_local(rb.outline, pose) for rb in rmap.roadblocks.values()]
+    road += [to_local(a.outline, pose) for a in rmap.areas if a.kind in ("intersection", "carpark", "crosswalk")]
+    return road
+
+
+def road_surface(rmap: RoadMap, pose: np.ndarray, grid: BEVGrid) -> np.ndarray:
+    """bool ``(H, W)``: the road class's surface before anything paints over it (centerlines, objects)."""
+    r = np.zeros(grid.shape, np.uint8)
+    _fill(r, grid, _road_rings(rmap, pose), 1)
+    return r.astype(bool)
+
+
 def bev_semantic(
     rmap: RoadMap, pose: np.ndarray, grid: BEVGrid, boxes_ego: np.ndarray, types: list[str]
 ) -> np.ndarray:
@@ -40,9 +54,7 @@ def bev_semantic(
     """
     r = np.zeros(grid.shape, np.uint8)
     loc = lambda ring: to_local(ring, pose)  # noqa: E731
-    road = [loc(rb.outline) for rb in rmap.roadblocks.values()]
-    road += [loc(a.outline) for a in rmap.areas if a.kind in ("intersection", "carpark", "crosswalk")]
-    _fill(r, grid, road, ROAD)
+    _fill(r, grid, _road_rings(rmap, pose), ROAD)
     _fill(r, grid, [loc(a.outline) for a in rmap.areas if a.kind == "walkway"], WALKWAY)
     thick = max(1, int(round(0.5 / grid.resolution)))
     lines = [
