@@ -128,7 +128,7 @@ def test_severity_lowers_contrast_more_with_distance(weather: str) -> None:
     bands = (0.0, 12.0, 25.0, 90.0)
 
     def transfer(sev: float) -> np.ndarray:
-        out = degrade(images, depth, weather, sev, 0.0, np.random.default_rng(1))
+        out, _ = degrade(images, depth, weather, sev, 0.0, np.random.default_rng(1))
         return np.nanmean(
             [contrast_by_distance(images[i], out[i], depth[i], bands) for i in range(len(out))], 0
         )

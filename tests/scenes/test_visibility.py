@@ -10,7 +10,7 @@ from superad_contracts import BEVGrid
 from superad_scenes import generate_sample, profile
 from superad_scenes.ambiguity import CRISP, Ambiguity
 from superad_scenes.camera import camera_rig
-from superad_scenes.degrade import degrade_with_clarity
+from superad_scenes.degrade import degrade
 from superad_scenes.generate import simulate_scene
 from superad_scenes.render import ground_texture, render_cameras, rig_lookup
 from superad_scenes.targets import ROAD, VEHICLE, bev_semantic, road_surface
@@ -64,7 +64,9 @@ def test_cells_behind_a_car_keep_their_labels_but_are_unseen() -> None:
     hidden = hidden.reshape(grid.shape)
     assert hidden.sum() > 40, "the car should hide a wedge of the grid"
     agree = (with_car == 0) == (hidden | (open_view == 0))
-    assert agree.mean() > 0.995, f"occlusion disagrees with the brute-force reference on {(~agree).sum()} cells"
+    assert agree.mean() > 0.995, (
+        f"occlusion disagrees with the brute-force reference on {(~agree).sum()} cells"
+    )
     assert np.all(with_car[(open_view > 0) & ~hidden & agree] == open_view[(open_view > 0) & ~hidden & agree])
 
     # The truth is still there: hidden cells have the labels they have without the car (road among them),
@@ -97,7 +99,7 @@ def test_visibility_falls_with_severity_and_with_range(weather: str) -> None:
     none = np.zeros(CFG.bev.shape, bool)
     maps = []
     for sev in (0.0, 0.25, 0.5, 0.75, 1.0):
-        _, clarity = degrade_with_clarity(images, depth, weather, sev, 0.0, np.random.default_rng(3))
+        _, clarity = degrade(images, depth, weather, sev, 0.0, np.random.default_rng(3))
         maps.append(bev_visibility(CFG.bev, CAMS, clarity, np.zeros((0, 6)), road, none))
     maps = np.stack(maps)
     seen = maps[0] > 0
@@ -119,12 +121,12 @@ def test_visibility_falls_with_severity_and_with_range(weather: str) -> None:
 
 def test_glare_blanks_the_pixels_under_its_veil() -> None:
     images, depth, _ = _clean_render()
-    out, clarity = degrade_with_clarity(images, depth, "glare", 1.0, 0.0, np.random.default_rng(4))
+    out, clarity = degrade(images, depth, "glare", 1.0, 0.0, np.random.default_rng(4))
     blank = clarity < 0.05
     assert blank.any(), "a full-severity glare must blank part of the image"
     # Blank means washed out: those pixels are near white whatever the scene under them.
     assert out[blank].mean() > 200
-    _, calm = degrade_with_clarity(images, depth, "glare", 0.2, 0.0, np.random.default_rng(4))
+    _, calm = degrade(images, depth, "glare", 0.2, 0.0, np.random.default_rng(4))
     assert calm[np.isfinite(depth)].min() > 0.25  # a mild glare dims the ground but blanks none of it
 
 
@@ -167,7 +169,7 @@ def test_worn_markings_lose_paint_and_soft_edges_blur_the_kerb() -> None:
     paint = lambda tex: (np.abs(tex - np.array(pal.marking)).max(-1) < 1.0).sum()  # noqa: E731
     assert paint(crisp) > 100 and paint(worn) == 0
     # Blurred edges: many texels lie between the surface colours, which a crisp texture never has.
-    mixed = lambda tex: (np.abs(tex - np.array(pal.road)).max(-1) > 2.0)  # noqa: E731
+    mixed = lambda tex: np.abs(tex - np.array(pal.road)).max(-1) > 2.0  # noqa: E731
     between = lambda tex: (mixed(tex) & (np.abs(tex - np.array(pal.terrain)).max(-1) > 2.0)  # noqa: E731
                            & (np.abs(tex - np.array(pal.walkway)).max(-1) > 2.0)).mean()  # fmt: skip
     assert between(soft) > between(crisp) + 0.01

@@ -23,7 +23,9 @@ class _GuardedBatch(Batch):
 
 
 def _guarded(batch: Batch) -> _GuardedBatch:
-    return _GuardedBatch(**{f.name: object.__getattribute__(batch, f.name) for f in dataclasses.fields(batch)})
+    return _GuardedBatch(
+        **{f.name: object.__getattribute__(batch, f.name) for f in dataclasses.fields(batch)}
+    )
 
 
 @pytest.mark.parametrize("variant", ["full", "bev_vector_unc"])

@@ -34,7 +34,10 @@ class Ambiguity:
 
     def tags(self) -> dict[str, float]:
         """The scene metadata entries that record it."""
-        return {"marking_wear": round(self.marking_wear, 4), "edge_softness_m": round(self.edge_softness_m, 4)}
+        return {
+            "marking_wear": round(self.marking_wear, 4),
+            "edge_softness_m": round(self.edge_softness_m, 4),
+        }
 
 
 #: A scene with crisp edges and fresh paint.

@@ -1,7 +1,7 @@
 """Image degradations with a severity in [0, 1]: fog, rain, night, glare, plus motion blur, sensor noise
 and partial lens occlusion. Depth-dependent terms make long range harder than short range.
 
-``degrade_with_clarity`` also returns each pixel's *clarity* in [0, 1]: the share of the clean scene's
+``degrade`` returns the images and each pixel's *clarity* in [0, 1]: the share of the clean scene's
 contrast that the degradations leave in that pixel (the factor that multiplies the scene radiance J in
 each step's formula, times the share of the dynamic range a veil leaves, times what a lens blob leaves).
 Clarity is the sensor half of the BEV visibility target (``superad_scenes.visibility``); blur and noise
@@ -35,18 +35,6 @@ GLARE_SATURATION = 0.6
 
 
 def degrade(
-    images: np.ndarray,
-    depths: np.ndarray,
-    weather: str,
-    severity: float,
-    speed: float,
-    rng: np.random.Generator,
-) -> np.ndarray:
-    """Apply the weather and sensor effects to clean float images ``(N, H, W, 3)``; returns uint8."""
-    return degrade_with_clarity(images, depths, weather, severity, speed, rng)[0]
-
-
-def degrade_with_clarity(
     images: np.ndarray,
     depths: np.ndarray,
     weather: str,

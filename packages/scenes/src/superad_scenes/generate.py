@@ -14,7 +14,7 @@ from superad_eval.types import ScoringScene
 from superad_scenes.ambiguity import Ambiguity, draw_ambiguity
 from superad_scenes.camera import camera_rig
 from superad_scenes.config import SceneConfig
-from superad_scenes.degrade import degrade_with_clarity
+from superad_scenes.degrade import degrade
 from superad_scenes.frames import FRAME_DT, Frames, extract_frames
 from superad_scenes.geometry import poses_to_local
 from superad_scenes.render import render_cameras
@@ -285,7 +285,7 @@ def generate_scene(
     objects = _objects_at(frames, k0)
     ambiguity = _ambiguity(split, seed, info.group, cfg)
     clean, depth, _ = render_cameras(cfg, ep.map, pose, objects, render_rng, ambiguity=ambiguity)
-    images, clarity = degrade_with_clarity(
+    images, clarity = degrade(
         clean, depth, ep.weather, ep.severity, float(frames.ego[k0, 3]), render_rng
     )
     cams = camera_rig(cfg)

@@ -34,7 +34,9 @@ def _box_rings(boxes: np.ndarray) -> list[np.ndarray]:
 def _road_rings(rmap: RoadMap, pose: np.ndarray) -> list[np.ndarray]:
     """Ego-frame outlines of the road surface: roadblocks, intersections, carparks, crosswalks."""
     road = [to_local(rb.outline, pose) for rb in rmap.roadblocks.values()]
-    road += [to_local(a.outline, pose) for a in rmap.areas if a.kind in ("intersection", "carpark", "crosswalk")]
+    road += [
+        to_local(a.outline, pose) for a in rmap.areas if a.kind in ("intersection", "carpark", "crosswalk")
+    ]
     return road
 
 

@@ -6,7 +6,7 @@ Three factors, multiplied:
   pixel that sees the ground within the render range, and the ray from the camera to it passes through
   no object box (vehicles, pedestrians, cones, barriers: every box the renderer draws). A box never hides
   its own footprint, so a car's cells stay visible while the road behind it does not.
-- **clarity** of that pixel (``degrade.degrade_with_clarity``): what fog, rain, night, glare and lens dirt
+- **clarity** of that pixel (``degrade.degrade``): what fog, rain, night, glare and lens dirt
   leave of the scene's contrast; it falls with severity and with range.
 - **boundary ambiguity** (``ambiguity.Ambiguity``): cells within a soft road edge's blur of the edge are
   at most half visible at the edge itself, and centerline cells lose half the markings' wear.
@@ -59,9 +59,7 @@ def _blocked(cam_xyz: np.ndarray, points: np.ndarray, boxes: np.ndarray) -> np.n
     return np.any(hit & ~inside, axis=0)
 
 
-def camera_visibility(
-    grid: BEVGrid, cam: CameraModel, clarity: np.ndarray, boxes: np.ndarray
-) -> np.ndarray:
+def camera_visibility(grid: BEVGrid, cam: CameraModel, clarity: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     """float32 ``(H, W)``: line of sight times clarity of each BEV cell in one camera (module docstring).
 
     ``clarity``: float32 ``(H_img, W_img)`` of this camera; ``boxes``: ``(K, 6)`` (x, y, heading, length,
