@@ -163,8 +163,9 @@ def test_log_weighted_combination_orders_like_the_product() -> None:
 
 def test_footprint_sampling_sees_obstacles_beside_the_rear_axle_path() -> None:
     p = _drivable_map()
-    # A non-drivable column 1 m to the right of the path: the ego box (2.3 m wide) overlaps it.
-    p[0, :, _pixel(0.0, -1.5)[1]] = 0.0
+    # A non-drivable column y in [-1, 0) beside the path: the ego box (2.3 m wide, 1.8 m after the
+    # default 0.25 m margin) overlaps it.
+    p[0, :, _pixel(0.0, -0.5)[1]] = 0.0
     traj = _straight(0.0)[None, None]
     fn = map_score_fn(_s_safe(p), GRID)
     axle_only = path_min_scores(traj, fn, ScoringConfig(mode="seg", footprint="axle"))
@@ -175,8 +176,8 @@ def test_footprint_sampling_sees_obstacles_beside_the_rear_axle_path() -> None:
 
 def test_the_default_footprint_is_the_four_corners_dac_judges() -> None:
     """A single bad pixel under one corner of the box at the end pose (and nowhere near the rear axle's
-    path) discards the path: the score is the min over the swept corners."""
-    cfg = ScoringConfig(mode="seg")
+    path) discards the path: the score is the min over the swept corners (the exact box, margin 0)."""
+    cfg = ScoringConfig(mode="seg", footprint_margin=0.0)
     traj = _straight(0.0)[None, None]
     end_x = float(traj[0, 0, -1, 0])
     front_left = (end_x + cfg.rear_axle_to_center + cfg.footprint_length / 2, cfg.footprint_width / 2)
@@ -186,6 +187,24 @@ def test_the_default_footprint_is_the_four_corners_dac_judges() -> None:
     fn = map_score_fn(_s_safe(p), GRID)
     assert float(path_min_scores(traj, fn, cfg)) < 0.1
     assert float(path_min_scores(traj, fn, ScoringConfig(mode="seg", footprint="axle"))) > 0.9
+
+
+def test_the_footprint_margin_pulls_the_corners_in() -> None:
+    """The path ends at x = 16 m, so the exact box's front-left corner is at (20.05, 1.15): in pixel
+    x [20, 21), y [1, 2), which is made non-drivable. Pulled in by 0.25 m the corner sweeps y = 0.90 < 1
+    and x <= 19.80 < 20, so it never enters that pixel."""
+    traj = _straight(0.0)[None, None]
+    exact = ScoringConfig(mode="seg", footprint_margin=0.0)
+    front = float(traj[0, 0, -1, 0]) + exact.rear_axle_to_center + exact.footprint_length / 2
+    left = exact.footprint_width / 2
+    assert (int(front), int(left)) == (20, 1)
+    p = _drivable_map(1.0)
+    p[0, _pixel(front, left)[0], _pixel(front, left)[1]] = 0.0
+    fn = map_score_fn(_s_safe(p), GRID)
+    assert float(path_min_scores(traj, fn, exact)) < 0.1
+    assert float(path_min_scores(traj, fn, ScoringConfig(mode="seg", footprint_margin=0.25))) > 0.9
+    with pytest.raises(ValueError, match="footprint_margin"):
+        ScoringConfig(mode="seg", footprint_margin=1.2)
 
 
 def test_off_grid_samples_do_not_cap_a_long_path_by_default() -> None:

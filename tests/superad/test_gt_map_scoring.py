@@ -3,6 +3,8 @@ the grid, is neither discarded nor capped under the configured rules (hand-built
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import torch
 
 from superad.config import load_config
@@ -60,3 +62,32 @@ def test_an_expert_running_off_the_grid_is_not_capped_but_one_leaving_the_road_i
     drift = fast.clone()
     drift[:, 1] = torch.linspace(1.0, 8.0, 8)  # y = 4 at x = 32 m: corners at 5.15
     assert _path_score(semantic, drift, cfg, cfg.perception.drivable_classes) < 0.1
+
+
+def _road_raster(cfg, half_width: float) -> torch.Tensor:
+    """A straight road |y| < half_width rasterised as the scenes raster does: a pixel is road when its
+    centre is inside, so the painted edge (at a whole metre here) sits inside the true one."""
+    g = cfg.perception.grid
+    y = g.y_min + (torch.arange(g.width) + 0.5) * g.resolution
+    semantic = torch.full((g.height, g.width), WALKWAY)
+    semantic[:, y.abs() < half_width] = ROAD
+    return semantic
+
+
+def test_an_expert_hugging_the_kerb_stays_but_one_over_it_is_discarded() -> None:
+    """True road edge at y = 5.4 m, painted edge at 5 m (1 m pixels). An expert 4 m left of the axis has
+    its left corners at 5.15 m: on the road, in a walkway pixel. The footprint margin keeps it; a plan
+    whose corners overhang the true edge by 0.55 m is still discarded."""
+    cfg = load_config("cpu", variant="full")
+    scoring = cfg.planner.scoring
+    semantic = _road_raster(cfg, 5.4)
+    threshold = scoring.scorer().discard_below
+    hugging = _straight(8.0)
+    hugging[:, 1] = 4.0
+    assert 4.0 + scoring.footprint_width / 2 < 5.4  # the true box is on the road
+    assert _path_score(semantic, hugging, cfg, cfg.perception.drivable_classes) > 0.99
+    exact = replace(cfg, planner=replace(cfg.planner, scoring=replace(scoring, footprint_margin=0.0)))
+    assert _path_score(semantic, hugging, exact, exact.perception.drivable_classes) < threshold
+    over = _straight(8.0)
+    over[:, 1] = 4.8  # corners at 5.95 m
+    assert _path_score(semantic, over, cfg, cfg.perception.drivable_classes) < threshold

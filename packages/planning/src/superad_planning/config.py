@@ -85,6 +85,13 @@ class ScoringConfig:
     """Ego width (metres), nuPlan Pacifica."""
     rear_axle_to_center: float = 1.461
     """Distance (metres) from the rear axle (ego origin) forward to the box centre."""
+    footprint_margin: float = 0.25
+    """Metres by which the box's corners and edge points are pulled in (on both axes) before the map is
+    read: a raster paints a pixel from its centre, so its edges sit up to half a pixel from the true road
+    edge, and an expert whose corner passes within that of a kerb or a cone reads the neighbouring
+    non-drivable pixel. 0.25 m is the smallest margin that keeps navtest expert plans on ground-truth
+    maps under 2 % discards at the cpu profile's 1 m pixels (benchmarks/gt_map_discards.py); 0 reads the
+    exact box. Ignored by `axle`."""
     combination: Combination = "product"
     """How confidence sigmoid(c) and path score s (min along the path) combine: `product` gives
     sigmoid(c) * s**safety_weight; `log_weighted` gives log sigmoid(c) + safety_weight * log s (same order
@@ -128,6 +135,11 @@ class ScoringConfig:
             )
         if self.safety_weight < 0:
             raise ValueError(f"ScoringConfig.safety_weight must be >= 0, got {self.safety_weight}")
+        if not 0.0 <= self.footprint_margin < min(self.footprint_length, self.footprint_width) / 2:
+            raise ValueError(
+                f"ScoringConfig.footprint_margin must lie in [0, half the box's smaller side "
+                f"{min(self.footprint_length, self.footprint_width) / 2}), got {self.footprint_margin}"
+            )
         if not 0.0 <= self.outside_score <= 1.0:
             raise ValueError(f"ScoringConfig.outside_score must lie in [0, 1], got {self.outside_score}")
         # Imported here: the scoring package imports this module for the config types.

@@ -43,11 +43,15 @@ def map_score_fn(
 
 def path_min_scores(trajectories: torch.Tensor, score_fn: ScoreFn, config: ScoringConfig) -> torch.Tensor:
     """(B, K) minimum of score_fn over the `config.footprint` points of the ego box placed at dense samples
-    of each candidate path (a swept footprint)."""
+    of each candidate path (a swept footprint), the box shrunk by `config.footprint_margin` on every side."""
     points, headings = densify_paths(trajectories, config.path_step_m, config.max_samples_per_segment)
     if config.footprint != "axle":
+        margin = 2 * config.footprint_margin
         offsets = footprint_offsets(
-            config.footprint_length, config.footprint_width, config.rear_axle_to_center, config.footprint
+            config.footprint_length - margin,
+            config.footprint_width - margin,
+            config.rear_axle_to_center,
+            config.footprint,
         )
         points = footprint_points(points, headings, offsets)
     b, k, m, _ = points.shape
