@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import TypeVar
 
 from superad_eval.agents import agent_names, make_agent
-from superad_eval.config import EvalMode, Protocol, ScorerConfig
+from superad_eval.config import EvalMode, Protocol, ScorerConfig, Traffic
 from superad_eval.evaluate import TWO_STAGE_SPLITS, EvaluationResult, run_baseline, score_scenes
 from superad_eval.handbuilt import demo_scenes
 from superad_eval.io import load_predictions, load_scoring_dir, save_scoring_scenes
@@ -49,6 +49,13 @@ def _common(p: argparse.ArgumentParser) -> None:
         choices=[x.value for x in EvalMode],
         default=EvalMode.NAVSIM.value,
         help="navsim: NAVSIM's official code path (default); spec: the mathematically intended one",
+    )
+    p.add_argument(
+        "--traffic",
+        choices=[x.value for x in Traffic],
+        default=Traffic.AUTO.value,
+        help="reactive: vehicles are IDM agents reacting to the ego (EPDMS only); log-replay: logged tracks; "
+        "auto (default): NAVSIM v2's choice, reactive for two-stage EPDMS, log replay otherwise",
     )
     p.add_argument(
         "--no-human-filter", action="store_true", help="report raw v2 sub-metrics (no human filter)"
@@ -166,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
             human_filter=not args.no_human_filter,
             split=args.split,
             progress=not args.quiet,
-            config=ScorerConfig.for_mode(args.mode),
+            config=ScorerConfig.for_mode(args.mode, traffic=Traffic(args.traffic)),
         )
         _check_split(args.split)
         if args.command == "score":

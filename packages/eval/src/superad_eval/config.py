@@ -27,6 +27,19 @@ class Protocol(StrEnum):
     """v1 (branch v1.1): NC DAC multipliers; EP TTC C weighted 5 5 2 (DDC reported, weight 0)."""
 
 
+class Traffic(StrEnum):
+    """How the other vehicles move while a plan is scored (NAVSIM's traffic agents policy)."""
+
+    AUTO = "auto"
+    """NAVSIM v2's choice per evaluation: REACTIVE for a two-stage (navhard) EPDMS evaluation, LOG_REPLAY
+    for one-stage and v1 PDMS (`ScorerConfig.resolve_traffic`); a lone `SceneEvaluator` uses log replay."""
+    REACTIVE = "reactive"
+    """Vehicles become IDM agents on the lane graph that react to the simulated ego
+    (`superad_eval.idm_traffic`); pedestrians, bicycles and static objects stay log replay. EPDMS only."""
+    LOG_REPLAY = "log-replay"
+    """Every object replays its logged track (NAVSIM `non_reactive`)."""
+
+
 class EvalMode(StrEnum):
     """Which code path a quirk follows: NAVSIM's official one or the mathematically intended one."""
 
@@ -106,6 +119,38 @@ class SimulatorConfig:
         object.__setattr__(self, "mode", _as_mode(self.mode, "SimulatorConfig.mode"))
 
 
+@dataclass(frozen=True)
+class ReactiveTrafficConfig:
+    """Constants of the reactive IDM traffic agents (NAVSIM `navsim_IDM_traffic_agents.yaml`)."""
+
+    target_velocity: float = 10.0
+    """Desired free-road speed, m/s, for an agent whose lane has no speed limit."""
+    min_gap: float = 1.0
+    """IDM minimum gap to the leader, m (also the lower clamp of the gap)."""
+    headway_time: float = 1.5
+    """IDM desired time headway, s; it also stretches each agent's occupancy ahead by speed * headway."""
+    accel_max: float = 1.0
+    """IDM maximum acceleration, m/s^2 (the Euler step clips the IDM acceleration to it)."""
+    decel_max: float = 2.0
+    """IDM comfortable deceleration, m/s^2 (the Euler step clips the IDM deceleration to it)."""
+    acceleration_exponent: float = 4.0
+    """IDM free-road exponent (nuPlan hard-codes 4)."""
+    minimum_path_length: float = 20.0
+    """Route extension (spec mode): successors are appended while less than this plus target speed *
+    headway of path is left, m."""
+    radius: float = 100.0
+    """Agents whose box centre is farther than this from the ego box centre are dropped for good, m."""
+    snap_threshold: float = 3.0
+    """A vehicle farther than this from its lane centerline is not made an IDM agent, m."""
+    parked_speed: float = 0.1
+    """An un-snapped vehicle slower than this (m/s) and outside every lane and intersection is kept
+    standing at its t = 0 box (NAVSIM `add_open_loop_parked_vehicles`)."""
+    add_parked_vehicles: bool = True
+    """Keep un-snapped parked / off-centerline vehicles at their t = 0 box (else they vanish after t = 0)."""
+    dt: float = 0.1
+    """Propagation step, s (NAVSIM's fixed `tspan`)."""
+
+
 def _default_metric_set() -> MetricSet:
     # Imported on use: the metric table binds the metric functions, and those take a ScorerConfig.
     from superad_eval.metric_set import DEFAULT_METRICS
@@ -155,9 +200,36 @@ class ScorerConfig:
     PDM-Closed details) or SPEC. The velocity fit follows `simulator.mode`; `for_mode` sets both."""
     metric_set: MetricSet = field(default_factory=_default_metric_set)
     """The metrics scored, their roles and weights (`superad_eval.metric_set.DEFAULT_METRICS`: NAVSIM's)."""
+    traffic: Traffic = field(default=Traffic.AUTO, metadata={"reference_key": False})
+    """How other vehicles move while a plan is scored: AUTO (NAVSIM v2: reactive for two-stage EPDMS, log
+    replay otherwise), REACTIVE or LOG_REPLAY. PDM-Closed's reference does not depend on it."""
+    reactive: ReactiveTrafficConfig = field(
+        default_factory=ReactiveTrafficConfig, metadata={"reference_key": False}
+    )
+    """IDM constants of the reactive traffic agents (used when `traffic` resolves to REACTIVE)."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "mode", _as_mode(self.mode, "ScorerConfig.mode"))
+        try:
+            object.__setattr__(self, "traffic", Traffic(self.traffic))
+        except ValueError as exc:
+            raise ValueError(
+                f"ScorerConfig.traffic is {self.traffic!r}, not one of {[t.value for t in Traffic]}"
+            ) from exc
+
+    def resolve_traffic(self, protocol: Protocol | str, two_stage: bool) -> ScorerConfig:
+        """This config with `traffic` AUTO replaced by NAVSIM v2's choice for the evaluation (REACTIVE for
+        a two-stage EPDMS evaluation, else LOG_REPLAY); REACTIVE with PDMS raises ValueError (NAVSIM v1
+        has no reactive agents, and v1's TTC looks past the simulated horizon)."""
+        protocol = Protocol(protocol)
+        if self.traffic == Traffic.AUTO:
+            reactive = two_stage and protocol == Protocol.EPDMS
+            return replace(self, traffic=Traffic.REACTIVE if reactive else Traffic.LOG_REPLAY)
+        if self.traffic == Traffic.REACTIVE and protocol == Protocol.PDMS:
+            raise ValueError(
+                "traffic 'reactive' needs the EPDMS protocol (NAVSIM v1 PDMS is log replay only)"
+            )
+        return self
 
     @classmethod
     def for_mode(cls, mode: EvalMode | str, **overrides: object) -> ScorerConfig:

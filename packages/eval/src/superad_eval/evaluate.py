@@ -208,7 +208,8 @@ _REFERENCE_MEMO: weakref.WeakKeyDictionary[ScoringScene, dict[tuple[object, ...]
 
 
 def _memo_key(settings: EvaluationSettings) -> tuple[object, ...]:
-    return (settings.scorer, settings.pdm_closed)
+    # The settings key leaves out the traffic policy: reactive and log-replay runs share one reference.
+    return (reference_settings_key(settings.scorer, settings.pdm_closed),)
 
 
 def _usable_reference(scene: ScoringScene, settings: EvaluationSettings) -> bool:
@@ -556,6 +557,14 @@ def _is_two_stage(split: str | None, scenes: Mapping[str, ScoringScene], tokens:
     return split in TWO_STAGE_SPLITS
 
 
+def _settings(
+    protocol: Protocol | str, human_filter: bool, config: ScorerConfig | None, two_stage: bool
+) -> EvaluationSettings:
+    """The evaluation's settings with the traffic policy resolved (AUTO: reactive for two-stage EPDMS)."""
+    scorer = (config or ScorerConfig()).resolve_traffic(protocol, two_stage)
+    return EvaluationSettings(Protocol(protocol), human_filter, scorer)
+
+
 def score_scenes(
     scenes: Mapping[str, ScoringScene],
     predictions: Mapping[str, Trajectory | np.ndarray],
@@ -571,8 +580,9 @@ def score_scenes(
 
     Every prediction token must be a scene token (ValueError naming the unknown ones); scenes without
     a prediction are not scored. `split` picks the aggregation (navhard: two-stage; None or navsafe:
-    two-stage iff a stage-2 scene is scored; anything else: one-stage). `workers` > 1 scores in that
-    many processes.
+    two-stage iff a stage-2 scene is scored; anything else: one-stage) and, with `config.traffic` AUTO
+    (the default), the traffic: reactive IDM agents for a two-stage EPDMS evaluation, log replay
+    otherwise (NAVSIM v2). `workers` > 1 scores in that many processes.
     """
     unknown = [t for t in predictions if t not in scenes]
     if unknown:
@@ -585,10 +595,11 @@ def score_scenes(
             trajs[t] = p if isinstance(p, Trajectory) else Trajectory.from_array(p)
         except (TypeError, ValueError) as exc:
             raise ValueError(f"prediction for token {t!r}: {exc}") from exc
-    settings = EvaluationSettings(Protocol(protocol), human_filter, config or ScorerConfig())
+    two_stage = _is_two_stage(split, scenes, list(trajs))
+    settings = _settings(protocol, human_filter, config, two_stage)
     jobs = [(scenes[t], trajs[t]) for t in trajs]
     scores = _run_jobs(jobs, None, settings, workers, progress)
-    return _aggregate(scenes, scores, settings, _is_two_stage(split, scenes, list(trajs)))
+    return _aggregate(scenes, scores, settings, two_stage)
 
 
 def run_baseline(
@@ -604,11 +615,12 @@ def run_baseline(
 ) -> EvaluationResult:
     """Score an agent on every scene: a registered name (`agents.agent_names()`: built in
     'constant_velocity', 'human', 'pdm_closed'; ValueError listing them for another) or an `Agent`."""
-    settings = EvaluationSettings(Protocol(protocol), human_filter, config or ScorerConfig())
+    two_stage = _is_two_stage(split, scenes, list(scenes))
+    settings = _settings(protocol, human_filter, config, two_stage)
     if isinstance(agent, str):
         agent = make_agent(agent, settings)
     elif not isinstance(agent, Agent):
         raise TypeError(f"run_baseline: agent must be a name or an Agent, got {type(agent).__name__}")
     jobs: list[tuple[ScoringScene, Trajectory | None]] = [(s, None) for s in scenes.values()]
     scores = _run_jobs(jobs, agent, settings, workers, progress)
-    return _aggregate(scenes, scores, settings, _is_two_stage(split, scenes, list(scenes)))
+    return _aggregate(scenes, scores, settings, two_stage)

@@ -72,9 +72,16 @@ class ObjectBatch:
         return out
 
 
-def _red_lights(
+def frames_of_steps(num_steps: int, dt: float) -> np.ndarray:
+    """int (num_steps + 1,): the 2 Hz frame each scoring step holds from (step k: floor(k dt / 0.5))."""
+    return np.floor(np.arange(num_steps + 1) * dt / FRAME_INTERVAL_S + 1e-9).astype(np.int64)
+
+
+def red_lights(
     scene: ScoringScene, scene_map: SceneMap, frame_of_step: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
+    """Polygons (R,) of the on-route lane connectors red in some step and whether each is red per step
+    (S, R); `frame_of_step` (S,) picks the light frame of every step (frames past the last reuse it)."""
     route = set(scene.route_lane_ids if scene.tl_route_lane_ids is None else scene.tl_route_lane_ids)
     cols = [k for k, lid in enumerate(scene.traffic_light_lane_ids) if lid in route]
     red = scene.traffic_light_red
@@ -87,7 +94,8 @@ def _red_lights(
     return geoms, active[:, used]
 
 
-def _from_observation(obs: Observation, red: tuple[np.ndarray, np.ndarray]) -> ScoringObservation:
+def to_scoring_observation(obs: Observation, red: tuple[np.ndarray, np.ndarray]) -> ScoringObservation:
+    """The scorer's view of interpolated objects plus `red_lights` output."""
     b = obs.boxes
     corners = box_corners(b[..., 0], b[..., 1], b[..., 2], b[..., 3] / 2, b[..., 4] / 2)
     return ScoringObservation(
@@ -117,9 +125,7 @@ def log_replay_observation(
     floor(k dt / 0.5)).
     """
     obs = interpolate_objects(scene, num_steps, dt)
-    steps = np.arange(num_steps + 1)
-    frame_of_step = np.floor(steps * dt / FRAME_INTERVAL_S + 1e-9).astype(np.int64)
-    so = _from_observation(obs, _red_lights(scene, scene_map, frame_of_step))
+    so = to_scoring_observation(obs, red_lights(scene, scene_map, frames_of_steps(num_steps, dt)))
     ego0 = ego_corners(scene.ego_state[None, :3], vehicle)[0]
     overlap0 = so.present[0] & rectangles_intersect(so.corners[0], ego0[None])
     if overlap0.any():
@@ -144,5 +150,5 @@ def constant_velocity_observation(
     obs = Observation(
         boxes, np.repeat(vel0[None], len(t), axis=0), present, vel0.copy(), is_agent, scene.object_ids
     )
-    red = _red_lights(scene, scene_map, np.zeros(len(t), dtype=np.int64))
-    return _from_observation(obs, red)
+    red = red_lights(scene, scene_map, np.zeros(len(t), dtype=np.int64))
+    return to_scoring_observation(obs, red)

@@ -20,7 +20,9 @@ def _encode(value: object) -> str:
     if isinstance(value, Enum):
         return f"{type(value).__name__}.{value.value}"
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
-        inner = ",".join(f"{f.name}={_encode(getattr(value, f.name))}" for f in dataclasses.fields(value))
+        # Fields marked `reference_key: False` (scoring-time traffic) do not change what PDM-Closed plans.
+        fields = [f for f in dataclasses.fields(value) if f.metadata.get("reference_key", True)]
+        inner = ",".join(f"{f.name}={_encode(getattr(value, f.name))}" for f in fields)
         return f"{type(value).__name__}({inner})"
     if isinstance(value, (tuple, list)):
         return "(" + ",".join(_encode(v) for v in value) + ")"

@@ -2,7 +2,9 @@
 
 A `SceneEvaluator` holds everything of a scene that does not depend on the prediction (map index,
 log-replay observation, ego history, PDM-Closed reference, the human's own metrics), so several
-trajectories for the same scene reuse it.
+trajectories for the same scene reuse it. Under reactive traffic (`ScorerConfig.traffic`) the observation
+does depend on the plan: PDM-Closed and the prediction are scored against the traffic reacting to the
+prediction, the human against the traffic reacting to the human (NAVSIM `pdm_score`).
 """
 
 from __future__ import annotations
@@ -13,9 +15,14 @@ from functools import cached_property
 
 import numpy as np
 
-from superad_eval.config import PDMClosedConfig, Protocol, ScorerConfig
+from superad_eval.config import PDMClosedConfig, Protocol, ScorerConfig, Traffic
 from superad_eval.geometry import global_to_relative, relative_to_global
-from superad_eval.interpolation import interpolate_history, reference_from_trajectory
+from superad_eval.interpolation import (
+    Observation,
+    interpolate_history,
+    interpolate_objects,
+    reference_from_trajectory,
+)
 from superad_eval.metric_set import Stage
 from superad_eval.observation import ScoringObservation, log_replay_observation
 from superad_eval.pdm_closed import (
@@ -24,6 +31,7 @@ from superad_eval.pdm_closed import (
     pdm_closed_reference,
     select_proposals_batch,
 )
+from superad_eval.reactive_observation import reactive_observation
 from superad_eval.reference_key import reference_settings_key
 from superad_eval.scene_map import SceneMap
 from superad_eval.scorer import (
@@ -83,6 +91,13 @@ class SceneEvaluator:
         self.pdm_cfg = pdm_config or PDMClosedConfig()
         self._pdm_closed_poses: np.ndarray | None = None
         self._human_metrics: dict[str, float] | None = None
+        # A lone evaluator has no two-stage context: AUTO is log replay (score_scenes resolves it first).
+        self.reactive = self.cfg.traffic == Traffic.REACTIVE
+        if self.reactive and self.protocol != Protocol.EPDMS:
+            raise ValueError(
+                f"scene {scene.token!r}: traffic 'reactive' needs the EPDMS protocol, not "
+                f"{self.protocol.value}"
+            )
 
     @cached_property
     def scene_map(self) -> SceneMap:
@@ -95,6 +110,39 @@ class SceneEvaluator:
         sim = self.cfg.simulator
         steps = sim.num_steps + (10 if self.protocol == Protocol.PDMS else 0)
         return log_replay_observation(self.scene, self.scene_map, self.cfg.vehicle, steps, sim.dt)
+
+    @cached_property
+    def log_objects(self) -> Observation:
+        """The logged objects on the scoring grid (reactive traffic's frame 0 and non-vehicle objects)."""
+        sim = self.cfg.simulator
+        return interpolate_objects(self.scene, sim.num_steps, sim.dt)
+
+    def observation_for(self, states: np.ndarray) -> ScoringObservation:
+        """What a plan with simulated states (41, 11) is scored against: the log replay, or under reactive
+        traffic the vehicles reacting to these states."""
+        if not self.reactive:
+            return self.observation
+        return reactive_observation(self.scene, self.scene_map, states, self.cfg, self.log_objects)
+
+    def metric_rows(self, states: np.ndarray) -> list[tuple[np.ndarray, ScoringObservation]]:
+        """The simulated states (P, 41, 11) of `_references` (or the human alone) split by the traffic each
+        is scored against: all in the log replay, or under reactive traffic PDM-Closed and the prediction
+        in the prediction's traffic and the human (third row) in its own (NAVSIM `pdm_score`)."""
+        if not self.reactive:
+            return [(states, self.observation)]
+        driver = min(1, len(states) - 1)
+        rows = [(states[:2], self.observation_for(states[driver]))]
+        if len(states) == 3:
+            rows.append((states[2:], self.observation_for(states[2])))
+        return rows
+
+    def _raw_metrics(self, states: np.ndarray) -> dict[str, np.ndarray]:
+        """`proposal_metrics` of every row of `states`, each against its traffic (`metric_rows`)."""
+        parts = [
+            proposal_metrics(st, self.scene_map, obs, self.cfg, self.protocol)
+            for st, obs in self.metric_rows(states)
+        ]
+        return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
 
     @cached_property
     def history(self) -> np.ndarray:
@@ -167,7 +215,7 @@ class SceneEvaluator:
         """The human trajectory scored alone (single proposal, no history), as the filter needs."""
         if self._human_metrics is None:
             states = self._simulate(self._human_reference()[None])
-            raw = proposal_metrics(states, self.scene_map, self.observation, self.cfg, self.protocol)
+            raw = self._raw_metrics(states)
             self._human_metrics = self._human_from(states, raw)
         return self._human_metrics
 
@@ -203,7 +251,7 @@ class SceneEvaluator:
         {PDM-Closed, prediction} and for the human alone, exactly as NAVSIM's separate calls do.
         """
         if raw_all is None:
-            raw_all = proposal_metrics(states, self.scene_map, self.observation, self.cfg, self.protocol)
+            raw_all = self._raw_metrics(states)
         if len(states) == 3:
             self._human_metrics = self._human_from(states, raw_all)
         pair = {k: v[:2] for k, v in raw_all.items()}
@@ -288,13 +336,16 @@ def evaluate_batch(
     for i, ev in enumerate(evaluators):
         by_protocol.setdefault(ev.protocol, []).append(i)
     for protocol, idx in by_protocol.items():
+        # One batch row per (states, traffic) part: a scene under reactive traffic has two (see metric_rows).
+        parts = [(i, st, obs) for i in idx for st, obs in evaluators[i].metric_rows(states[i])]
         got = proposal_metrics_batch(
-            [states[i] for i in idx],
-            [evaluators[i].scene_map for i in idx],
-            [evaluators[i].observation for i in idx],
+            [st for _, st, _ in parts],
+            [evaluators[i].scene_map for i, _, _ in parts],
+            [obs for _, _, obs in parts],
             cfg,
             protocol,
         )
-        for i, m in zip(idx, got):
-            raw[i] = m
+        for i in idx:
+            mine = [m for (j, _, _), m in zip(parts, got) if j == i]
+            raw[i] = {k: np.concatenate([m[k] for m in mine]) for k in mine[0]}
     return [ev._finish(t, st, m) for ev, t, st, m in zip(evaluators, trajectories, states, raw)]

@@ -1,0 +1,358 @@
+"""NAVSIM v2's reactive traffic: the scene's t = 0 vehicles as IDM agents on their lanes, driven by a
+simulated ego (NAVSIM `NavsimIDMTrafficAgents` over nuPlan's `IDMAgentManager`, restated; the facts used
+are listed in the package README, "Reactive traffic").
+
+`simulate_idm_traffic(scene, ego_states, ...)` returns the vehicles' boxes for the scoring frames 1..T:
+each step (0.1 s) every agent looks along the rest of its path, takes the nearest object whose occupancy
+crosses that corridor (the ego box, another agent's footprint stretched by speed * headway, in spec mode
+a red light's stop line) as its leader, or the path end when there is none, and advances by one
+forward-Euler IDM step. Agents are updated one after another within a step, in object order, each
+seeing the footprints the earlier ones already moved to (as nuPlan's loop over its agent dict).
+
+Modes: `navsim` follows NAVSIM's code as it runs. Its metric cache carries no traffic-light status, so
+its agents never extend their route beyond the lane they start on (the lane end acts as a stopped
+leader) and ignore red lights. `spec` follows nuPlan's IDM agents as designed: successors are appended
+(straightest first, skipping red connectors), red connectors on the route put a stop line at their
+entry, heading errors are wrapped, and a path keeps its last vertex.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import shapely
+
+from superad_eval.config import EvalMode, ReactiveTrafficConfig, VehicleParameters
+from superad_eval.geometry import box_corners, ego_centers, ego_corners, wrap_angle
+from superad_eval.lane_paths import Lane, LanePath, lane_curvature, scene_lanes, starting_lane
+from superad_eval.simulation import HEADING, VX, VY
+from superad_eval.types import FRAME_INTERVAL_S, MapLayer, ScoringScene
+
+#: nuPlan's IDMAgent keeps at most this many route segments.
+MAX_ROUTE_SEGMENTS = 5
+#: Depth of the stop-line strip put across the entry of a red lane connector (spec mode), m.
+STOP_LINE_DEPTH = 0.5
+
+
+def idm_step(
+    velocity: float,
+    gap: float,
+    lead_velocity: float,
+    target_velocity: float,
+    cfg: ReactiveTrafficConfig,
+) -> tuple[float, float]:
+    """One forward-Euler IDM step of `cfg.dt` (nuPlan `solve_forward_euler_idm_policy` then `propagate`):
+    (distance advanced, new velocity). `gap` is the leader's distance minus its rear length, clamped
+    below at `min_gap`; the IDM acceleration is clipped to [-decel_max, accel_max] and the new speed to
+    >= 0. The distance uses the speed before the step."""
+    s_star = (
+        cfg.min_gap
+        + velocity * cfg.headway_time
+        + velocity * (velocity - lead_velocity) / (2.0 * np.sqrt(cfg.accel_max * cfg.decel_max))
+    )
+    s_alpha = max(gap, cfg.min_gap)
+    accel = cfg.accel_max * (
+        1.0 - (velocity / target_velocity) ** cfg.acceleration_exponent - (s_star / s_alpha) ** 2
+    )
+    accel = min(max(accel, -cfg.decel_max), cfg.accel_max)
+    return cfg.dt * velocity, max(velocity + cfg.dt * accel, 0.0)
+
+
+def _box_polygon(pose: np.ndarray, length: float, width: float) -> shapely.Polygon:
+    c = box_corners(pose[0], pose[1], pose[2], length / 2.0, width / 2.0)
+    return shapely.polygons(c)
+
+
+def _corridor(points: np.ndarray, half_width: float) -> shapely.Geometry:
+    return shapely.buffer(shapely.linestrings(points), half_width, cap_style="flat")
+
+
+@dataclass
+class _Agent:
+    """One IDM agent (mutable: progress and speed change every step)."""
+
+    column: int
+    """Index of the vehicle in the scene's objects."""
+    length: float
+    width: float
+    route: list[Lane]
+    path: LanePath
+    progress: float
+    """Arc length of the box centre along `path` (may run past its end; poses use the clamped value)."""
+    velocity: float
+    target_velocity: float
+    footprint: shapely.Geometry = field(repr=False)
+    """Its entry in the occupancy map: the snapped box at first, then the projected footprint."""
+    _pose: np.ndarray | None = field(default=None, repr=False)
+
+    def pose(self) -> np.ndarray:
+        """Box-centre pose (3,) at the clamped progress (cached: every other agent asks for it each step)."""
+        if self._pose is None:
+            self._pose = self.path.poses(self.path.clamp(self.progress))
+        return self._pose
+
+    def moved(self) -> None:
+        """Forget the cached pose after `progress` or `path` changed."""
+        self._pose = None
+
+    def box(self) -> shapely.Polygon:
+        return _box_polygon(self.pose(), self.length, self.width)
+
+    def projected_footprint(self, headway_time: float) -> shapely.Geometry:
+        """nuPlan's `projected_footprint`: the path from half a length behind to half a length plus
+        speed * headway ahead, buffered by half the width (flat caps), united with the box."""
+        a = self.path.clamp(self.progress - self.length / 2.0)
+        b = self.path.clamp(self.progress + self.length / 2.0 + self.velocity * headway_time)
+        return shapely.union(_corridor(self.path.between(a, b), self.width / 2.0), self.box())
+
+
+@dataclass(frozen=True)
+class IDMTraffic:
+    """The simulated vehicles over T + 1 frames (frame 0 = t = 0, then one per step), global frame."""
+
+    columns: np.ndarray
+    """int (V,): scene object index of every t = 0 vehicle (the columns below follow this order)."""
+    boxes: np.ndarray
+    """float64 (T + 1, V, 5): (x, y, heading, length, width) per frame; frame 0 is the logged t = 0 box."""
+    velocities: np.ndarray
+    """float64 (T + 1, V, 2): global (vx, vy), m/s."""
+    present: np.ndarray
+    """bool (T + 1, V): frame 0 all True; later, an active IDM agent or a kept parked vehicle."""
+    is_idm: np.ndarray
+    """bool (V,): the vehicle became an IDM agent."""
+
+
+class _Manager:
+    """nuPlan's IDMAgentManager over one scene: agents, the occupancy map and the stepping."""
+
+    def __init__(
+        self,
+        scene: ScoringScene,
+        cfg: ReactiveTrafficConfig,
+        vehicle: VehicleParameters,
+        mode: EvalMode,
+    ) -> None:
+        self.scene, self.cfg, self.vehicle, self.mode = scene, cfg, vehicle, mode
+        self.spec = mode == EvalMode.SPEC
+        self.lanes = scene_lanes(scene)
+        self.intersections = [p for p in scene.map_polygons if p.layer == MapLayer.INTERSECTION]
+        graph = scene.lane_graph
+        if self.spec and graph is None:
+            raise ValueError(
+                f"ScoringScene {scene.token!r}: reactive traffic in spec mode follows lane successors, "
+                "but the scene has no lane_graph"
+            )
+        self.successors = {} if graph is None else dict(zip(graph.lane_ids, graph.successors))
+        self.light_cols = {lid: k for k, lid in enumerate(scene.traffic_light_lane_ids)}
+        self.vehicle_cols = np.flatnonzero(
+            np.array([t == "vehicle" for t in scene.object_types], dtype=bool) & scene.object_present[0]
+        )
+        self.agents: dict[int, _Agent] = {}
+        self.parked: dict[int, shapely.Polygon] = {}
+        self._build()
+        self.initial_agents = frozenset(self.agents)
+
+    # -- construction (nuPlan `build_idm_agents_on_map_rails`, NAVSIM's snap threshold) ------------------
+
+    def _build(self) -> None:
+        scene, cfg = self.scene, self.cfg
+        boxes0, vel0 = scene.object_boxes[0], scene.object_velocities[0]
+        taken = [shapely.polygons(ego_corners(scene.ego_state[None, :3], self.vehicle)[0])]
+        for col in self.vehicle_cols:
+            box = boxes0[col]
+            start = starting_lane(box[:2], float(box[2]), self.lanes, self.intersections, self.spec)
+            speed = float(np.hypot(*vel0[col]))
+            deviation = None
+            if start is not None:
+                lane, s = start
+                _, on_path = lane.nearest_pose(box[:2])
+                deviation = float(np.hypot(*(on_path[:2] - box[:2])))
+            if start is None or deviation > cfg.snap_threshold:
+                self._maybe_parked(col, speed, deviation)
+                continue
+            snapped = _box_polygon(on_path, box[3], box[4])
+            if any(shapely.intersects(snapped, g) for g in taken):
+                continue  # NAVSIM drops it: neither agent nor parked (it is on a lane, near its centerline)
+            taken.append(snapped)
+            limit = lane.speed_limit
+            self.agents[col] = _Agent(
+                column=int(col),
+                length=float(box[3]),
+                width=float(box[4]),
+                route=[lane],
+                path=lane.path(drop_last=not self.spec),
+                progress=s,
+                velocity=speed,
+                target_velocity=limit if np.isfinite(limit) and limit > 0 else cfg.target_velocity,
+                footprint=snapped,
+            )
+
+    def _maybe_parked(self, col: int, speed: float, deviation: float | None) -> None:
+        """NAVSIM `add_open_loop_parked_vehicles`: a vehicle that is no agent stays at its t = 0 box if it
+        stands still outside every lane and intersection, or sits farther than the snap threshold from
+        its lane's centerline."""
+        if not self.cfg.add_parked_vehicles:
+            return
+        box = self.scene.object_boxes[0, col]
+        x, y = float(box[0]), float(box[1])
+        in_lanes = any(
+            shapely.contains_xy(ln.polygon, x, y) for ln in self.lanes.values() if not ln.is_connector
+        ) or any(shapely.contains_xy(shapely.polygons(p.exterior), x, y) for p in self.intersections)
+        stationary_off_road = speed < self.cfg.parked_speed and not in_lanes
+        off_centerline = deviation is not None and deviation > self.cfg.snap_threshold
+        if stationary_off_road or off_centerline:
+            self.parked[int(col)] = _box_polygon(box[:3], box[3], box[4])
+
+    # -- one step (nuPlan `propagate_agents`) --------------------------------------------------------
+
+    def _red(self, step: int) -> set[str]:
+        """Lane connectors red at `step` (2 Hz frames held zero-order, the last frame reused)."""
+        red = self.scene.traffic_light_red
+        frame = min(int(np.floor(step * self.cfg.dt / FRAME_INTERVAL_S + 1e-9)), red.shape[0] - 1)
+        return {lid for lid, k in self.light_cols.items() if red[frame, k]}
+
+    def _plan_route(self, agent: _Agent, red: set[str]) -> None:
+        """nuPlan's `plan_route` (spec mode): while less than minimum_path_length + target speed *
+        headway of path is left, append the straightest successor that is not red (a connector with a
+        light needs it not red), restarting the path at the agent's position."""
+        cfg = self.cfg
+        while agent.path.end - agent.progress < (
+            cfg.minimum_path_length + agent.target_velocity * cfg.headway_time
+        ):
+            nxt = [
+                self.lanes[i]
+                for i in self.successors.get(agent.route[-1].id, ())
+                if i in self.lanes and i not in red
+            ]
+            if not nxt:
+                return
+            new = nxt[int(np.argmin([lane_curvature(ln) for ln in nxt]))]
+            agent.route = (agent.route + [new])[-MAX_ROUTE_SEGMENTS:]
+            pts, hds = agent.path.to_go(agent.path.clamp(agent.progress))
+            agent.path = LanePath(
+                np.concatenate([pts, new.baseline.points]), np.concatenate([hds, new.headings]), False
+            )
+            agent.progress = 0.0
+            agent.moved()
+
+    def _stop_lines(self, agent: _Agent, red: set[str]) -> list[shapely.Geometry]:
+        """A strip STOP_LINE_DEPTH deep across the entry of every red connector on the agent's route (the
+        map has no stop-line polygons; nuPlan uses the connector's stop lines)."""
+        out = []
+        for lane in agent.route:
+            if lane.id in red and lane.is_connector:
+                p0 = lane.baseline.interpolate(np.array(0.0))
+                strip = box_corners(
+                    p0[0] + 0.5 * STOP_LINE_DEPTH * np.cos(p0[2]),
+                    p0[1] + 0.5 * STOP_LINE_DEPTH * np.sin(p0[2]),
+                    p0[2],
+                    0.5 * STOP_LINE_DEPTH,
+                    50.0,
+                )
+                out.append(shapely.intersection(lane.polygon, shapely.polygons(strip)))
+        return out
+
+    def step(self, step: int, ego_state: np.ndarray) -> None:
+        """Advance every agent by one step against the ego's state (11,) at the previous step."""
+        cfg = self.cfg
+        ego_box = shapely.polygons(ego_corners(ego_state[None, :3], self.vehicle)[0])
+        ego_center = ego_centers(ego_state[None, :3], self.vehicle)[0]
+        for col in [c for c, a in self.agents.items() if np.hypot(*(a.pose()[:2] - ego_center)) > cfg.radius]:
+            del self.agents[col]
+        red = self._red(step) if self.spec else set()
+        ego_speed = float(np.hypot(ego_state[VX], ego_state[VY]))
+        for col, agent in self.agents.items():
+            stops: list[shapely.Geometry] = []
+            if self.spec:
+                self._plan_route(agent, red)
+                stops = self._stop_lines(agent, red)
+            heading = float(agent.pose()[2])
+            line = shapely.linestrings(agent.path.to_go(agent.path.clamp(agent.progress))[0])
+            # Leader candidates: (geometry, speed along its own heading, its heading).
+            others: list[tuple[shapely.Geometry, float, float]] = [
+                (ego_box, ego_speed, float(ego_state[HEADING]))
+            ]
+            others += [
+                (a.footprint, a.velocity, float(a.pose()[2])) for c, a in self.agents.items() if c != col
+            ]
+            others += [(g, 0.0, heading) for g in stops]
+            geoms = np.array([g for g, _, _ in others], dtype=object)
+            # The flat-capped corridor lies inside the round one (distance <= half width), so only the
+            # geometries that close to the line can touch it: the buffer is built only when one is.
+            near = np.flatnonzero(shapely.dwithin(geoms, line, agent.width / 2.0))
+            hit = near
+            if len(near):
+                corridor = shapely.buffer(line, agent.width / 2.0, cap_style="flat")
+                hit = near[shapely.intersects(geoms[near], corridor)]
+            if len(hit):
+                dist = shapely.distance(agent.footprint, geoms[hit])
+                k = int(hit[int(np.argmin(dist))])
+                gap = float(dist.min())
+                lead_speed = others[k][1] * np.cos(wrap_angle(others[k][2] - heading))
+            else:
+                # Free road: the path end is a stopped leader; the gap counts from the box front.
+                gap = agent.path.end - agent.progress - agent.length / 2.0
+                lead_speed = 0.0
+            limit = agent.route[-1].speed_limit  # nuPlan: the last route segment's limit, when it has one
+            if np.isfinite(limit) and limit > 0:
+                agent.target_velocity = float(limit)
+            advance, agent.velocity = idm_step(agent.velocity, gap, lead_speed, agent.target_velocity, cfg)
+            agent.progress += advance
+            agent.moved()
+            agent.footprint = agent.projected_footprint(cfg.headway_time)
+
+    def frame(self) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
+        """Boxes (5,) and global velocities (2,) of the agents and of the kept parked vehicles, by column."""
+        boxes: dict[int, np.ndarray] = {}
+        vels: dict[int, np.ndarray] = {}
+        agent_boxes = []
+        for col, a in self.agents.items():
+            pose = a.pose()
+            boxes[col] = np.array([pose[0], pose[1], pose[2], a.length, a.width])
+            vels[col] = a.velocity * np.array([np.cos(pose[2]), np.sin(pose[2])])
+            agent_boxes.append(_box_polygon(pose, a.length, a.width))
+        live = np.array(agent_boxes, dtype=object)
+        for col, poly in self.parked.items():
+            if col in self.agents:
+                continue
+            if len(live) and shapely.intersects(live, poly).any():
+                continue  # NAVSIM keeps a parked vehicle only while no agent box overlaps it
+            boxes[col] = self.scene.object_boxes[0, col].copy()
+            vels[col] = self.scene.object_velocities[0, col].copy()
+        return boxes, vels
+
+
+def simulate_idm_traffic(
+    scene: ScoringScene,
+    ego_states: np.ndarray,
+    cfg: ReactiveTrafficConfig,
+    vehicle: VehicleParameters,
+    mode: EvalMode | str = EvalMode.NAVSIM,
+) -> IDMTraffic:
+    """The t = 0 vehicles of `scene` driven as IDM agents for len(ego_states) - 1 steps of `cfg.dt`.
+
+    `ego_states` (T + 1, 11) are the simulated ego states (global rear-axle pose, ego-frame velocity) at
+    t = 0, dt, ...; step k moves the agents against the ego state of step k - 1 (NAVSIM pairs them so).
+    """
+    states = np.asarray(ego_states, dtype=np.float64)
+    if states.ndim != 2 or states.shape[1] < 5:
+        raise ValueError(f"simulate_idm_traffic: ego_states must be (T + 1, 11), got {states.shape}")
+    manager = _Manager(scene, cfg, vehicle, EvalMode(mode))
+    cols = manager.vehicle_cols
+    n_frames = len(states)
+    boxes = np.zeros((n_frames, len(cols), 5))
+    vels = np.zeros((n_frames, len(cols), 2))
+    present = np.zeros((n_frames, len(cols)), dtype=bool)
+    boxes[0] = scene.object_boxes[0, cols]
+    vels[0] = scene.object_velocities[0, cols]
+    present[0] = True
+    where = {int(c): j for j, c in enumerate(cols)}
+    for k in range(1, n_frames):
+        manager.step(k, states[k - 1])
+        b, v = manager.frame()
+        for col, box in b.items():
+            j = where[col]
+            boxes[k, j], vels[k, j], present[k, j] = box, v[col], True
+    is_idm = np.array([int(c) in manager.initial_agents for c in cols], dtype=bool)
+    return IDMTraffic(cols, boxes, vels, present, is_idm)

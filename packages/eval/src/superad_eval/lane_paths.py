@@ -1,0 +1,184 @@
+"""Lane centerlines as the paths reactive IDM agents drive along (nuPlan's baseline paths, restated).
+
+A `LanePath` is nuPlan's `InterpolatedPath`: vertices that carry their own headings, with (x, y) and the
+unwrapped heading interpolated linearly in arc length. `starting_lane` is nuPlan's `get_starting_segment`
+(which lane a vehicle is on and how far along it), `lane_curvature` its three-point curvature estimate.
+Everything is in the global frame (metres, radians).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import shapely
+
+from superad_eval.geometry import wrap_angle
+from superad_eval.pdm_navsim import vertex_headings
+from superad_eval.polyline import Polyline
+from superad_eval.types import MapLayer, MapPolygon, ScoringScene
+
+#: nuPlan's `distance_for_heading_estimation`: the heading of a projected pose looks this far ahead, m.
+HEADING_LOOKAHEAD = 0.5
+#: nuPlan's `distance_for_curvature_estimation`: spacing of the three curvature points, m.
+CURVATURE_SPACING = 2.0
+
+
+class LanePath:
+    """Vertices (K, 2) with headings (K,) and arc lengths (K,) from 0; poses interpolate linearly."""
+
+    def __init__(self, points: np.ndarray, headings: np.ndarray, drop_last: bool) -> None:
+        """nuPlan's `create_path_from_se2`: a vertex followed by one at the same arc length is dropped;
+        with `drop_last` the final vertex is dropped too (nuPlan zips the vertices with their K - 1
+        progress differences, so the last one never survives)."""
+        pts = np.asarray(points, dtype=np.float64)
+        hd = np.asarray(headings, dtype=np.float64)
+        s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
+        keep = np.concatenate([~np.isclose(np.diff(s), 0.0), [not drop_last]])
+        if keep.sum() < 2:
+            raise ValueError(f"LanePath: needs two distinct vertices, got {keep.sum()} of {len(pts)}")
+        self.points = pts[keep]
+        self.headings = np.unwrap(hd[keep])
+        self.s = s[keep] - s[keep][0]
+
+    @property
+    def end(self) -> float:
+        """Arc length of the last vertex, m (the path starts at 0)."""
+        return float(self.s[-1])
+
+    def clamp(self, progress: float) -> float:
+        """`progress` clipped to [0, end]."""
+        return float(min(max(progress, 0.0), self.end))
+
+    def poses(self, progress: np.ndarray) -> np.ndarray:
+        """Poses (..., 3) at arc lengths (...,) inside [0, end]; heading wrapped to (-pi, pi]."""
+        q = np.asarray(progress, dtype=np.float64)
+        x = np.interp(q, self.s, self.points[:, 0])
+        y = np.interp(q, self.s, self.points[:, 1])
+        h = wrap_angle(np.interp(q, self.s, self.headings))
+        return np.stack([x, y, h], axis=-1)
+
+    def to_go(self, progress: float) -> tuple[np.ndarray, np.ndarray]:
+        """nuPlan's `trim_path_up_to_progress`: the pose at `progress` then every vertex beyond it (the last
+        two vertices when none is); points (M, 2) and headings (M,)."""
+        after = np.flatnonzero(self.s > progress)
+        if len(after) == 0:
+            return self.points[-2:], self.headings[-2:]
+        p0 = self.poses(progress)
+        pts = np.concatenate([p0[None, :2], self.points[after[0] :]])
+        return pts, np.concatenate([[p0[2]], self.headings[after[0] :]])
+
+    def between(self, start: float, end: float) -> np.ndarray:
+        """nuPlan's `trim_path` points (M, 2): the poses at `start` and `end` around the vertices strictly
+        between them (the last / first two vertices when the interval sits on an end)."""
+        front = np.flatnonzero(self.s > start)
+        if len(front) == 0:
+            return self.points[-2:]
+        tail = np.flatnonzero(self.s < end)
+        if len(tail) == 0:
+            return self.points[:2]
+        ends = self.poses(np.array([start, end]))[:, :2]
+        return np.concatenate([ends[:1], self.points[front[0] : tail[-1] + 1], ends[1:]])
+
+
+@dataclass(frozen=True)
+class Lane:
+    """One lane or lane connector an agent can drive on."""
+
+    id: str
+    """Map id."""
+    polygon: shapely.Polygon
+    """Its outline."""
+    baseline: Polyline
+    """Its centerline, in driving order."""
+    headings: np.ndarray
+    """float64 (K,): nuPlan's discrete-path vertex headings (towards the next vertex, the last repeated)."""
+    speed_limit: float
+    """m/s; NaN where the map has none."""
+    is_connector: bool
+    """A lane connector (inside an intersection)."""
+
+    def path(self, drop_last: bool) -> LanePath:
+        """The centerline as an agent path."""
+        return LanePath(self.baseline.points, self.headings, drop_last)
+
+    def nearest_pose(self, xy: np.ndarray) -> tuple[float, np.ndarray]:
+        """nuPlan's `get_nearest_arc_length_from_position` and `get_nearest_pose_from_position`: the arc
+        length of the projection of xy (2,) and the pose there, its heading from the point
+        HEADING_LOOKAHEAD further on (or behind, at the end of the line)."""
+        s = float(self.baseline.project(xy))
+        p1 = self.baseline.interpolate(np.array(s))[:2]
+        p2 = self.baseline.interpolate(np.array(s + HEADING_LOOKAHEAD))[:2]
+        if np.array_equal(p1, p2):
+            p0 = self.baseline.interpolate(np.array(s - HEADING_LOOKAHEAD))[:2]
+            heading = np.arctan2(p1[1] - p0[1], p1[0] - p0[0])
+        else:
+            heading = np.arctan2(p2[1] - p1[1], p2[0] - p1[0])
+        return s, np.array([p1[0], p1[1], heading])
+
+
+def scene_lanes(scene: ScoringScene) -> dict[str, Lane]:
+    """Every lane and lane connector of the scene by id; a lane without a centerline raises ValueError."""
+    out: dict[str, Lane] = {}
+    for p in scene.map_polygons:
+        if p.layer not in (MapLayer.LANE, MapLayer.LANE_CONNECTOR):
+            continue
+        if p.centerline is None:
+            raise ValueError(
+                f"ScoringScene {scene.token!r}: lane {p.id!r} has no centerline (reactive traffic "
+                "drives on it)"
+            )
+        line = Polyline(p.centerline)
+        out[p.id] = Lane(
+            p.id,
+            shapely.polygons(p.exterior),
+            line,
+            vertex_headings(line.points),
+            p.speed_limit,
+            p.layer == MapLayer.LANE_CONNECTOR,
+        )
+    return out
+
+
+def starting_lane(
+    xy: np.ndarray,
+    heading: float,
+    lanes: dict[str, Lane],
+    intersections: list[MapPolygon],
+    wrap_heading_error: bool,
+) -> tuple[Lane, float] | None:
+    """nuPlan's `get_starting_segment`: the lanes whose polygon holds xy (2,), or, when none does but an
+    intersection does, the lane connectors holding it; of those the one whose projected pose has the least
+    absolute heading error (nuPlan subtracts the raw headings; `wrap_heading_error` wraps the difference),
+    and the arc length of the projection. None when no lane qualifies."""
+    x, y = float(xy[0]), float(xy[1])
+    on = [ln for ln in lanes.values() if not ln.is_connector and shapely.contains_xy(ln.polygon, x, y)]
+    if not on:
+        in_isec = any(shapely.contains_xy(shapely.polygons(p.exterior), x, y) for p in intersections)
+        if not in_isec:
+            return None
+        on = [ln for ln in lanes.values() if ln.is_connector and shapely.contains_xy(ln.polygon, x, y)]
+    if not on:
+        return None
+    best, best_err, best_s = None, np.inf, 0.0
+    for ln in on:
+        s, pose = ln.nearest_pose(np.array([x, y]))
+        err = pose[2] - heading
+        err = abs(float(wrap_angle(err))) if wrap_heading_error else abs(float(err))
+        if err < best_err:
+            best, best_err, best_s = ln, err, s
+    return (best, best_s) if best is not None else None
+
+
+def lane_curvature(lane: Lane) -> float:
+    """|curvature| at the start of the centerline from three points CURVATURE_SPACING apart (nuPlan's
+    `estimate_curvature_along_path` at arc length 0; a short line uses its start, middle and end), 1/m."""
+    length = lane.baseline.length
+    if length < 2.0 * CURVATURE_SPACING:
+        s = np.array([0.0, length / 2.0, length])
+    else:
+        s = np.array([0.0, CURVATURE_SPACING, 2.0 * CURVATURE_SPACING])
+    a, b, c = lane.baseline.interpolate(s)[:, :2]
+    cross = (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    sides = np.linalg.norm(b - a) * np.linalg.norm(c - b) * np.linalg.norm(c - a)
+    return 0.0 if sides == 0.0 else float(abs(2.0 * cross / sides))
