@@ -13,6 +13,7 @@ from typing import Literal
 from superad.config.sizes import SharedSizes
 from superad_contracts import EVAL_SPLITS, SPLITS
 from superad_eval.agents import HumanAgent, agent_names
+from superad_eval.config import Traffic
 from superad_perception.config import PerceptionConfig
 from superad_planning.config import PlannerConfig
 from superad_planning.scoring.evidence import Evidence
@@ -282,6 +283,10 @@ class EvalConfig:
     """Processes for the EPDMS scorer."""
     human_filter: bool = True
     """NAVSIM v2's false-positive (human) filter on multiplier metrics."""
+    traffic: str = Traffic.AUTO.value
+    """How other vehicles move while plans are scored (superad-eval ``ScorerConfig.traffic``): ``auto``
+    (NAVSIM v2: reactive IDM agents for two-stage navhard, log replay for one-stage splits),
+    ``reactive`` or ``log-replay``."""
     baselines: tuple[str, ...] = BASELINES
     """Reference planners (registered superad-eval agent names) scored once per cache and shown beside
     the model."""
@@ -301,6 +306,8 @@ class EvalConfig:
         bad = [b for b in self.baselines if b not in known]
         if bad:
             raise ValueError(f"baselines: unknown baseline {bad[0]!r} (known: {list(known)})")
+        if self.traffic not in {t.value for t in Traffic}:
+            raise ValueError(f"traffic must be one of {[t.value for t in Traffic]}, got {self.traffic!r}")
         _positive("workers", self.workers)
         _non_negative("num_pictures", self.num_pictures)
         _positive("inference_draws", self.inference_draws)

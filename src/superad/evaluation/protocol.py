@@ -21,10 +21,11 @@ from superad.config import SuperADConfig
 from superad.scene_data.cache import OpenCache
 from superad_contracts.atomic import write_text_atomic
 from superad_eval.agents import HumanAgent
+from superad_eval.config import ScorerConfig
 from superad_eval.evaluate import EvaluationResult, run_baseline, score_scenes
 
-#: Bumped when what a cached baseline file holds changes.
-BASELINE_CACHE_VERSION = 1
+#: Bumped when what a cached baseline file holds changes (2: two-stage scores default to reactive traffic).
+BASELINE_CACHE_VERSION = 2
 
 log = logging.getLogger(__name__)
 
@@ -39,8 +40,18 @@ def evaluate_predictions(
     if missing:
         raise ValueError(f"{split}: {len(missing)} scenes have no prediction, e.g. {missing[:3]}")
     return score_scenes(
-        scenes, dict(trajectories), workers=cfg.eval.workers, human_filter=cfg.eval.human_filter, split=None
+        scenes,
+        dict(trajectories),
+        workers=cfg.eval.workers,
+        human_filter=cfg.eval.human_filter,
+        split=None,
+        config=scorer_config(cfg),
     )
+
+
+def scorer_config(cfg: SuperADConfig) -> ScorerConfig:
+    """superad-eval's scorer settings for this run (the ``eval.traffic`` policy; NAVSIM's defaults else)."""
+    return ScorerConfig(traffic=cfg.eval.traffic)
 
 
 def score_predictions(
@@ -52,7 +63,7 @@ def score_predictions(
 
 def baseline_cache_file(cfg: SuperADConfig, cache: OpenCache, split: str, method: str) -> Path:
     """Where a baseline's metrics on ``split`` of this cache are kept (next to the cache)."""
-    tag = f"hf{int(cfg.eval.human_filter)}-v{BASELINE_CACHE_VERSION}"
+    tag = f"hf{int(cfg.eval.human_filter)}-{cfg.eval.traffic}-v{BASELINE_CACHE_VERSION}"
     return cache.path.parent / f"{cache.path.name}.baselines" / f"{split}-{method}-{tag}.json"
 
 
@@ -89,6 +100,7 @@ def _score_baseline(cfg: SuperADConfig, cache: OpenCache, split: str, method: st
         workers=cfg.eval.workers,
         human_filter=cfg.eval.human_filter,
         split=None,
+        config=scorer_config(cfg),
     )
     return result.headline()
 

@@ -30,11 +30,14 @@ class LanePath:
     def __init__(self, points: np.ndarray, headings: np.ndarray, drop_last: bool) -> None:
         """nuPlan's `create_path_from_se2`: a vertex followed by one at the same arc length is dropped;
         with `drop_last` the final vertex is dropped too (nuPlan zips the vertices with their K - 1
-        progress differences, so the last one never survives)."""
+        progress differences, so the last one never survives) unless that left a single vertex (nuPlan
+        would fail on such a two-point line; it is kept whole here)."""
         pts = np.asarray(points, dtype=np.float64)
         hd = np.asarray(headings, dtype=np.float64)
         s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(pts, axis=0).T))])
-        keep = np.concatenate([~np.isclose(np.diff(s), 0.0), [not drop_last]])
+        keep = np.concatenate([~np.isclose(np.diff(s), 0.0), [True]])
+        if drop_last and keep.sum() > 2:
+            keep[-1] = False
         if keep.sum() < 2:
             raise ValueError(f"LanePath: needs two distinct vertices, got {keep.sum()} of {len(pts)}")
         self.points = pts[keep]
