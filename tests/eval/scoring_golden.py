@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from superad_eval import ScorerConfig, run_baseline, score_scenes
+from superad_eval import ScorerConfig, Traffic, run_baseline, score_scenes
 from superad_eval.agents import constant_velocity_trajectory
 from superad_eval.handbuilt import demo_scenes, traffic_scene
 from superad_eval.types import ScoringScene, Trajectory
@@ -109,7 +109,8 @@ def golden_outputs() -> dict[str, object]:
     result: dict[str, object] = {}
     refs: dict[str, dict[str, list[list[float]]]] = {}
     for mode, protocol, hf, structure in _settings():
-        cfg = ScorerConfig.for_mode(mode)
+        # Pinned before reactive traffic existed: log replay also for two-stage (now reactive by default).
+        cfg = ScorerConfig.for_mode(mode, traffic=Traffic.LOG_REPLAY)
         use = scenes if structure == "two_stage" else (v1 if protocol == "pdms" else one)
         split = "navhard" if structure == "two_stage" else "navtest"
         kw = dict(protocol=protocol, human_filter=hf, split=split, config=cfg)
