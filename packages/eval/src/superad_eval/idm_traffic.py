@@ -18,6 +18,7 @@ entry, heading errors are wrapped, and a path keeps its last vertex.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -49,7 +50,7 @@ def idm_step(
     s_star = (
         cfg.min_gap
         + velocity * cfg.headway_time
-        + velocity * (velocity - lead_velocity) / (2.0 * np.sqrt(cfg.accel_max * cfg.decel_max))
+        + velocity * (velocity - lead_velocity) / (2.0 * math.sqrt(cfg.accel_max * cfg.decel_max))
     )
     s_alpha = max(gap, cfg.min_gap)
     accel = cfg.accel_max * (
@@ -85,6 +86,7 @@ class _Agent:
     footprint: shapely.Geometry = field(repr=False)
     """Its entry in the occupancy map: the snapped box at first, then the projected footprint."""
     _pose: np.ndarray | None = field(default=None, repr=False)
+    _box: shapely.Polygon | None = field(default=None, repr=False)
 
     def pose(self) -> np.ndarray:
         """Box-centre pose (3,) at the clamped progress (cached: every other agent asks for it each step)."""
@@ -93,11 +95,15 @@ class _Agent:
         return self._pose
 
     def moved(self) -> None:
-        """Forget the cached pose after `progress` or `path` changed."""
+        """Forget the cached pose and box after `progress` or `path` changed."""
         self._pose = None
+        self._box = None
 
     def box(self) -> shapely.Polygon:
-        return _box_polygon(self.pose(), self.length, self.width)
+        """The box polygon at `pose()` (cached with it)."""
+        if self._box is None:
+            self._box = _box_polygon(self.pose(), self.length, self.width)
+        return self._box
 
     def projected_footprint(self, headway_time: float) -> shapely.Geometry:
         """nuPlan's `projected_footprint`: the path from half a length behind to half a length plus
@@ -278,12 +284,20 @@ class _Manager:
             ]
             others += [(g, 0.0, heading) for g in stops]
             geoms = np.array([g for g, _, _ in others], dtype=object)
-            # The flat-capped corridor lies inside the round one (distance <= half width), so only the
-            # geometries that close to the line can touch it: the buffer is built only when one is.
-            near = np.flatnonzero(shapely.dwithin(geoms, line, agent.width / 2.0))
+            # Only geometries whose bounding box meets the line's grown by half the width can touch the
+            # corridor: the buffer is built only when one does.
+            half = agent.width / 2.0
+            x0, y0, x1, y1 = shapely.bounds(line)
+            gb = shapely.bounds(geoms)
+            near = np.flatnonzero(
+                (gb[:, 0] <= x1 + half)
+                & (gb[:, 2] >= x0 - half)
+                & (gb[:, 1] <= y1 + half)
+                & (gb[:, 3] >= y0 - half)
+            )
             hit = near
             if len(near):
-                corridor = shapely.buffer(line, agent.width / 2.0, cap_style="flat")
+                corridor = shapely.buffer(line, half, cap_style="flat")
                 hit = near[shapely.intersects(geoms[near], corridor)]
             if len(hit):
                 dist = shapely.distance(agent.footprint, geoms[hit])
@@ -311,7 +325,7 @@ class _Manager:
             pose = a.pose()
             boxes[col] = np.array([pose[0], pose[1], pose[2], a.length, a.width])
             vels[col] = a.velocity * np.array([np.cos(pose[2]), np.sin(pose[2])])
-            agent_boxes.append(_box_polygon(pose, a.length, a.width))
+            agent_boxes.append(a.box())
         live = np.array(agent_boxes, dtype=object)
         for col, poly in self.parked.items():
             if col in self.agents:
