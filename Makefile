@@ -69,6 +69,8 @@ CHECKPOINT ?=
 RUNS_DIR   ?= $(if $(SUPERAD_RUNS_DIR),$(SUPERAD_RUNS_DIR),$(CURDIR)/runs)
 MLFLOW_URI ?= $(if $(MLFLOW_TRACKING_URI),$(MLFLOW_TRACKING_URI),sqlite:///$(RUNS_DIR)/mlflow.db)
 OPTUNA_URI ?= sqlite:///$(RUNS_DIR)/optuna.db
+# A finished study writes docs/results/<study>-<profile>.md (+ .png) and refreshes the README's copy of it.
+RESULTS    := --docs docs/results --readme README.md
 
 scenes: setup ## Build the scene caches of PROFILE (navtrain, navval and every eval split) under data/
 	$(SUPERAD) scenes --config $(PROFILE)
@@ -81,13 +83,13 @@ evaluate: setup ## Score CHECKPOINT=path.ckpt on SPLIT (default: the run's eval 
 	$(SUPERAD) evaluate --checkpoint $(CHECKPOINT) $(if $(SPLIT),--split $(SPLIT))
 
 ablation-unc: setup ## Main job: Table 3 (uncertainty ablation) at PROFILE with WORKERS, logged to MLflow
-	$(SUPERAD) sweep sweeps/ablation_unc.yaml --profile $(PROFILE) --workers $(WORKERS)
+	$(SUPERAD) sweep sweeps/ablation_unc.yaml --profile $(PROFILE) --workers $(WORKERS) $(RESULTS)
 
 ablation-lane: setup ## Table 4 (lane-regularization ablation) at PROFILE with WORKERS
-	$(SUPERAD) sweep sweeps/ablation_lane.yaml --profile $(PROFILE) --workers $(WORKERS)
+	$(SUPERAD) sweep sweeps/ablation_lane.yaml --profile $(PROFILE) --workers $(WORKERS) $(RESULTS)
 
 sweep-lambda: setup ## TPE search over the loss weights at PROFILE with WORKERS (pruned on val/EPDMS)
-	$(SUPERAD) sweep sweeps/lambda_search.yaml --profile $(PROFILE) --workers $(WORKERS)
+	$(SUPERAD) sweep sweeps/lambda_search.yaml --profile $(PROFILE) --workers $(WORKERS) $(RESULTS)
 
 mlflow-ui: setup ## Serve the MLflow runs on http://127.0.0.1:5000
 	@mkdir -p $(RUNS_DIR)

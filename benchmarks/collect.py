@@ -14,6 +14,8 @@ import argparse
 import json
 from pathlib import Path
 
+from superad import readme_copies
+
 #: (report name, section title), in the order bench.md shows them.
 SECTIONS = (
     ("scenes", "World generation (superad-scenes)"),
@@ -22,8 +24,9 @@ SECTIONS = (
     ("planning", "Planning (superad-planning)"),
     ("eval", "EPDMS scoring (superad-eval)"),
 )
-BEGIN = "<!-- bench.md: BEGIN (a copy of docs/results/bench.md, written by `make bench`) -->"
-END = "<!-- bench.md: END -->"
+NAME = "bench.md"
+BEGIN = readme_copies.begin_marker(NAME, "make bench")
+END = readme_copies.end_marker(NAME)
 
 
 def _demote(markdown: str) -> str:
@@ -83,21 +86,15 @@ def render(results: Path) -> str:
     return "\n".join(lines) + "\n"
 
 
-def replace_readme_copy(readme: str, bench_md: str, begin: str = BEGIN, end: str = END) -> str:
-    """The README text with the block between ``begin`` and ``end`` (bench.md's markers unless given)
-    replaced by ``bench_md``."""
-    if readme.count(begin) != 1 or readme.count(end) != 1:
-        raise ValueError(f"README must hold the markers {begin!r} and {end!r} once each")
-    head, rest = readme.split(begin)
-    _, tail = rest.split(end)
-    return f"{head}{begin}\n{bench_md}{end}{tail}"
+def replace_readme_copy(readme: str, bench_md: str, name: str = NAME) -> str:
+    """The README text with its quoted copy of ``docs/results/<name>`` (bench.md unless given) replaced by
+    ``bench_md`` (markers: ``superad.readme_copies``)."""
+    return readme_copies.replace_readme_copy(readme, name, bench_md)
 
 
-def readme_copy(readme: str, begin: str = BEGIN, end: str = END) -> str:
-    """The copy quoted in the README between ``begin`` and ``end`` (bench.md's markers unless given)."""
-    if readme.count(begin) != 1 or readme.count(end) != 1:
-        raise ValueError(f"README must hold the markers {begin!r} and {end!r} once each")
-    return readme.split(begin)[1].split(end)[0].removeprefix("\n")
+def readme_copy(readme: str, name: str = NAME) -> str:
+    """The copy of ``docs/results/<name>`` (bench.md unless given) quoted in the README."""
+    return readme_copies.readme_copy(readme, name)
 
 
 def main() -> None:

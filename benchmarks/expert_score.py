@@ -32,11 +32,8 @@ from superad_scenes.generate import ExpertScene, expert_scene, navhard_group_siz
 
 #: Tokens scored per split by default (navhard: 32 two-stage groups of 8 tokens at the default config).
 DEFAULT_COUNTS = {"navtrain": 512, "navval": 128, "navtest": 512, "navhard": 256, "navsafe": 256}
-#: Markers around the scenes README's copy of docs/results/expert.md.
-README_BEGIN = (
-    "<!-- expert.md: BEGIN (a copy of docs/results/expert.md, written by benchmarks/expert_score.py) -->"
-)
-README_END = "<!-- expert.md: END -->"
+#: The results file the scenes README quotes (between ``superad.readme_copies`` markers).
+README_NAME = "expert.md"
 #: Columns of the table, in order (superad-eval's EPDMS column names), after the split and its count.
 METRICS = ("NC", "DAC", "DDC", "TLC", "EP", "TTC", "LK", "HC", "EC", "EPDMS")
 
@@ -162,9 +159,7 @@ def main() -> None:
         args.doc.write_text(text + "\n" + command + "\n")
         if args.readme is not None:
             doc = args.doc.read_text()
-            args.readme.write_text(
-                replace_readme_copy(args.readme.read_text(), doc, README_BEGIN, README_END)
-            )
+            args.readme.write_text(replace_readme_copy(args.readme.read_text(), doc, README_NAME))
 
 
 if __name__ == "__main__":

@@ -17,7 +17,7 @@ import expert_score  # noqa: E402
 def test_scenes_readme_quotes_expert_md_verbatim() -> None:
     doc = (REPO / "docs" / "results" / "expert.md").read_text()
     readme = (REPO / "packages" / "scenes" / "README.md").read_text()
-    quoted = collect.readme_copy(readme, expert_score.README_BEGIN, expert_score.README_END)
+    quoted = collect.readme_copy(readme, expert_score.README_NAME)
     assert quoted == doc, "the scenes README's copy of docs/results/expert.md is stale: rerun expert_score.py"
     assert "Command: `python benchmarks/expert_score.py" in doc
 

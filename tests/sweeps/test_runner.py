@@ -276,3 +276,31 @@ def test_sweep_command_reports_bad_input_in_one_line(tmp_path: Path, capsys: pyt
     assert err.startswith("superad sweep: error: ") and str(bad) in err and len(err.splitlines()) == 1
     assert main(["sweep", str(tmp_path / "missing.yaml")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_finished_study_writes_its_results_file_and_refreshes_the_readme_copy(
+    grid_file: Path, objectives: ModuleType, fast_options: dict, tmp_path: Path
+) -> None:
+    from superad.readme_copies import begin_marker, end_marker, readme_copy
+
+    docs, readme = tmp_path / "docs" / "results", tmp_path / "README.md"
+    name = "test-grid-smoke.md"
+    readme.write_text(f"intro\n{begin_marker(name, 'make x')}\nstale table\n{end_marker(name)}\nrest\n")
+    options = SweepOptions(**fast_options, docs_dir=docs, readme=readme)
+    result = run_sweep(load_study_spec(grid_file), options, objective=objectives.fake_objective)
+
+    assert result.complete, result.problems
+    body = (docs / name).read_text()
+    assert body.startswith("Written by `superad sweep ")
+    assert "--profile smoke --workers 1`" in body and "this invocation ran 4 of the 4 cells" in body
+    assert result.table_text.strip() in body  # the study's table, intervals and verdicts, verbatim
+    assert "reproduced" in body
+    assert (docs / "test-grid-smoke.png").read_bytes() == result.artifacts["png"].read_bytes()
+    text = readme.read_text()
+    assert readme_copy(text, name) == body
+    assert text.startswith("intro\n") and text.endswith(f"{end_marker(name)}\nrest\n")
+
+
+def test_readme_refresh_needs_the_docs_folder(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="docs_dir"):
+        SweepOptions(readme=tmp_path / "README.md")

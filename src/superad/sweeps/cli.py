@@ -54,6 +54,19 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     )
     sweep.add_argument("--fail-fast", action="store_true", help="stop all workers at the first failed trial")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar (log lines only)")
+    sweep.add_argument(
+        "--docs",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="also write the finished study's table to DIR/<study name>.md (+ .png), e.g. docs/results",
+    )
+    sweep.add_argument(
+        "--readme",
+        type=Path,
+        default=None,
+        help="refresh this README's quoted copy of DIR/<study name>.md (needs --docs)",
+    )
     sweep.set_defaults(func=_run_sweep)
 
     report = subparsers.add_parser(
@@ -104,6 +117,8 @@ def _sweep(args: argparse.Namespace) -> int:
         grace_period=args.grace_period,
         progress=not args.no_progress,
         fail_fast=args.fail_fast,
+        docs_dir=args.docs,
+        readme=args.readme,
     )
     result = run_sweep(spec, options)
     if result.table_text:

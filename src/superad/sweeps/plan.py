@@ -11,6 +11,7 @@ import hashlib
 import json
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from superad.config import config_to_dict, load_config
@@ -62,6 +63,12 @@ class SweepOptions:
     """Show a tqdm progress bar over the study's cells."""
     fail_fast: bool = False
     """Stop every worker of this invocation at the first failed trial (default: run the other cells)."""
+    docs_dir: Path | None = None
+    """Folder the finished study's Markdown and chart are also written to, as ``<study name>.md`` / ``.png``
+    (``make ablation-unc`` passes ``docs/results``); None writes them under ``<runs>/sweeps`` only."""
+    readme: Path | None = None
+    """README whose quoted copy of ``<docs_dir>/<study name>.md`` is refreshed (``superad.readme_copies``
+    markers); a README without that study's markers is left alone. Needs ``docs_dir``."""
 
     def __post_init__(self) -> None:
         if self.workers < 1:
@@ -74,6 +81,8 @@ class SweepOptions:
             raise ValueError(f"max_retries must be >= 0, got {self.max_retries}")
         if self.poll_interval <= 0:
             raise ValueError(f"poll_interval must be > 0, got {self.poll_interval}")
+        if self.readme is not None and self.docs_dir is None:
+            raise ValueError("readme: refreshing a README's copy needs docs_dir (the file it copies)")
         for text in self.overrides:
             key = parse_override(text)[0]
             if key in RESERVED_KEYS:

@@ -23,6 +23,7 @@ from tqdm.contrib.logging import logging_redirect_tqdm
 
 from superad.paths import runs_dir
 from superad.sweeps.chart import ablation_chart, search_chart
+from superad.sweeps.docs import write_results_doc
 from superad.sweeps.objective import Objective, train_and_evaluate
 from superad.sweeps.plan import SweepOptions, SweepPlan, build_plan
 from superad.sweeps.results import (
@@ -168,9 +169,10 @@ def summary_metrics(spec: StudySpec, table: pd.DataFrame) -> dict[str, float]:
 
 
 def publish(
-    study: optuna.Study, plan: SweepPlan, parent_run_id: str
+    study: optuna.Study, plan: SweepPlan, parent_run_id: str, wall_s: float = 0.0, cells_run: int = 0
 ) -> tuple[pd.DataFrame, str, dict[str, Path]]:
-    """Build the table, write CSV / Markdown / PNG locally and log them on the parent run."""
+    """Build the table, write CSV / Markdown / PNG locally and log them on the parent run; with
+    ``options.docs_dir`` also the repository's results file (and its README copy)."""
     table, claims, note = build_table(study, plan)
     text = render_table(plan.spec, table, note=note, claims=claims)
     out = output_dir(plan)
@@ -188,6 +190,7 @@ def publish(
     publish_table(plan, parent_run_id, table, text, paths["png"], summary_metrics(plan.spec, table))
     if claims is not None:
         publish_claims(plan, parent_run_id, claims)
+    paths.update(write_results_doc(plan, text, paths["png"], wall_s, cells_run))
     return table, text, paths
 
 
@@ -266,6 +269,7 @@ def run_sweep(
     started_at = dt.datetime.now()
     study, parent = prepare(plan, started_at)
     progress = _Progress(plan, study)
+    done_before = progress.bar.n
     LOG.info(
         "[%s] %d cells, %d done; storage %s; %d worker(s)",
         plan.study_name, progress.bar.total, progress.bar.n, plan.storage_url, options.workers,
@@ -296,7 +300,9 @@ def run_sweep(
         lock = StudyLock(plan.storage_url, plan.study_name)
         try:
             with lock:
-                result.table, result.table_text, result.artifacts = publish(study, plan, parent)
+                result.table, result.table_text, result.artifacts = publish(
+                    study, plan, parent, time.monotonic() - t0, summary.done - done_before
+                )
         finally:
             lock.dispose()
         result.complete = True

@@ -1,0 +1,47 @@
+"""The README's result tables are verbatim copies of the files the commands write (docs/results/*.md)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from superad import readme_copies
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_every_quoted_copy_equals_its_results_file() -> None:
+    readme = (REPO / "README.md").read_text()
+    names = readme_copies.quoted_names(readme)
+    # bench.md (make bench) and the two ablation studies (make ablation-unc / ablation-lane).
+    assert {"bench.md", "ablation-unc-cpu.md", "ablation-lane-cpu.md"} <= set(names)
+    for name in names:
+        path = REPO / "docs" / "results" / name
+        assert path.is_file(), f"README quotes docs/results/{name}, which does not exist"
+        assert readme_copies.readme_copy(readme, name) == path.read_text(), (
+            f"README's copy of docs/results/{name} is stale: rerun the command its marker names"
+        )
+
+
+def test_replace_then_read_back_and_other_copies_untouched() -> None:
+    begin, end = readme_copies.begin_marker, readme_copies.end_marker
+    readme = (
+        f"intro\n{begin('a.md', 'make a')}\nold a\n{end('a.md')}\n"
+        f"mid\n{begin('b.md', 'make b')}\nold b\n{end('b.md')}\nend\n"
+    )
+    assert readme_copies.quoted_names(readme) == ["a.md", "b.md"]
+    new = readme_copies.replace_readme_copy(readme, "a.md", "| new |\n")
+    assert readme_copies.readme_copy(new, "a.md") == "| new |\n"
+    assert readme_copies.readme_copy(new, "b.md") == "old b\n"
+    assert new.startswith("intro\n<!-- a.md: BEGIN") and new.endswith("old b\n<!-- b.md: END -->\nend\n")
+    # Without a trailing newline the END marker still starts its own line.
+    assert readme_copies.readme_copy(readme_copies.replace_readme_copy(new, "b.md", "x"), "b.md") == "x\n"
+
+
+def test_missing_or_repeated_markers_are_named() -> None:
+    with pytest.raises(ValueError, match="'c.md'"):
+        readme_copies.readme_copy("no markers here\n", "c.md")
+    twice = f"{readme_copies.begin_marker('a.md', 'x')}\n{readme_copies.end_marker('a.md')}\n" * 2
+    with pytest.raises(ValueError, match="found 2 and 2"):
+        readme_copies.readme_copy(twice, "a.md")
