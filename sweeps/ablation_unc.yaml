@@ -8,6 +8,18 @@ description: >-
 profile: cpu
 seeds: [0, 1]
 splits: [navhard, navsafe]
+# Sizes per profile, from the power estimate printed before the study starts (`superad sweep <file>
+# --power-only --profile P` prints it alone). cpu: 64 navhard groups (512 tokens) and 512 navsafe tokens
+# at 3 seeds resolve a ~9-point EPDMS difference (MDE 8.8 on navhard, 2.8 on navsafe, at 80 % power);
+# the training budget stays the cpu profile's (1200 scenes, 3 epochs), so 12 cells fit 60 min on 2 cores.
+# full (GPUs): 512 navhard groups and 4096 navsafe tokens at 5 seeds resolve 3.1 and 1.0 points.
+profiles:
+  cpu:
+    seeds: [0, 1, 2]
+    overrides: [data.splits.navhard=512, data.splits.navsafe=512]
+  full:
+    seeds: [0, 1, 2, 3, 4]
+    overrides: [data.splits.navhard=4096, data.splits.navsafe=4096]
 # Each checkpoint is scored with 3 independent draws of the planner's inference noise (their mean).
 inference_draws: 3
 # The paper's claims this table can check, each as a paired difference with a 95 % interval and a verdict.

@@ -67,6 +67,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=None,
         help="refresh this README's quoted copy of DIR/<study name>.md (needs --docs)",
     )
+    sweep.add_argument(
+        "--power-only",
+        action="store_true",
+        help="print the power estimate of the study at --profile (from its power: assumptions) and exit",
+    )
     sweep.set_defaults(func=_run_sweep)
 
     report = subparsers.add_parser(
@@ -120,6 +125,13 @@ def _sweep(args: argparse.Namespace) -> int:
         docs_dir=args.docs,
         readme=args.readme,
     )
+    if args.power_only:
+        from superad.sweeps.plan import build_plan
+        from superad.sweeps.preflight import power_text
+
+        text = power_text(build_plan(spec, options, storage_url=""))
+        print(text or f"{spec.study}: no claims, nothing to estimate")
+        return 0
     result = run_sweep(spec, options)
     if result.table_text:
         print(result.table_text)

@@ -192,6 +192,7 @@ def _runtime_overrides(options: SweepOptions) -> tuple[str, ...]:
 def build_plan(spec: StudySpec, options: SweepOptions, *, storage_url: str) -> SweepPlan:
     """Resolve a study: name, overrides and every grid cell's config (loaded now, so errors come early)."""
     profile = options.profile or spec.profile
+    spec = spec.for_profile(profile)
     splits = "[" + ",".join(spec.splits) + "]"
     base = (
         f"eval.splits={splits}",

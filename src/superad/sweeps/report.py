@@ -136,7 +136,7 @@ def report_text(
         raise ReportError(str(err)) from None
     client = MlflowClient(uri)
     run = find_parent_run(client, study, profile)
-    spec = load_spec(client, run)
+    spec = load_spec(client, run).for_profile(run.data.params.get("profile"))
     if run.data.tags.get(TABLE_TAG):
         table, note, claims = load_table(client, run), "", None
     else:

@@ -26,6 +26,7 @@ from superad.sweeps.chart import ablation_chart, search_chart
 from superad.sweeps.docs import write_results_doc
 from superad.sweeps.objective import Objective, train_and_evaluate
 from superad.sweeps.plan import SweepOptions, SweepPlan, build_plan
+from superad.sweeps.preflight import power_text
 from superad.sweeps.results import (
     CellResult,
     ablation_table,
@@ -81,6 +82,8 @@ class SweepResult:
     """Why the study is not complete (failed cells, cells still running elsewhere)."""
     wall_s: float = 0.0
     """Wall time of this invocation in seconds."""
+    power_text: str = ""
+    """The power estimate printed before training (grid studies with claims)."""
 
 
 def output_dir(plan: SweepPlan) -> Path:
@@ -268,6 +271,9 @@ def run_sweep(
     plan = build_plan(spec, options, storage_url=options.storage or default_storage_url())
     started_at = dt.datetime.now()
     study, parent = prepare(plan, started_at)
+    power = power_text(plan, grid_results(study, plan)) if plan.spec.kind == "grid" else ""
+    if power:
+        print(power + "\n", flush=True)  # before any training: what this study can resolve
     progress = _Progress(plan, study)
     done_before = progress.bar.n
     LOG.info(
@@ -292,7 +298,12 @@ def run_sweep(
     progress.close()
     summary = summarize(study, plan)
     result = SweepResult(
-        plan.study_name, parent, complete=False, summary=summary, wall_s=time.monotonic() - t0
+        plan.study_name,
+        parent,
+        complete=False,
+        summary=summary,
+        wall_s=time.monotonic() - t0,
+        power_text=power,
     )
     if summary.done == summary.total and not summary.failed:
         # Every invocation on the study gets here at the end; the lock and the table hash make the first

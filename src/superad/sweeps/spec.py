@@ -8,6 +8,7 @@ code: profile, seeds, evaluation splits, the table's rows and columns and the pa
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import re
 from dataclasses import dataclass, field
@@ -124,6 +125,41 @@ class SearchSpec:
 
 
 @dataclass
+class ProfileSizes:
+    """A study's sizes at one config profile: how many seeds, and the overrides that set the test-set
+    sizes and the training budget (``data.splits.navhard=512``): the cpu study is powered, smoke fast."""
+
+    seeds: tuple[int, ...] = ()
+    """Training seeds at this profile; empty keeps the study's ``seeds``."""
+    overrides: tuple[str, ...] = ()
+    """Dotted config overrides at this profile, applied after the study's ``overrides``."""
+
+
+@dataclass
+class PowerSpec:
+    """What the power estimate printed before a study assumes when no finished cells give a pilot.
+
+    The defaults are issue 18's measurements of EPDMS on the cpu profile, scoring candidates with the map
+    versus confidence alone with the same weights (SE of the paired mean x sqrt(n)): navtest 2.7 x sqrt(128),
+    navhard 8.7 x sqrt(8) per two-stage group, navsafe 2.8 x sqrt(64); between two trained variants the
+    measured per-unit SDs were 23-34 points, so other splits take 34.
+    """
+
+    paired_sd: dict[str, float] = field(
+        default_factory=lambda: {"navtest": 31.0, "navhard": 25.0, "navsafe": 23.0}
+    )
+    """Per-unit SD (points) of the paired difference between two rows, per split (a unit is a token, a
+    two-stage group on navhard), used for every claimed metric until a pilot exists."""
+    default_sd: float = 34.0
+    """Per-unit paired SD (points) of a split missing from ``paired_sd``."""
+    unit_share: float = 1.0
+    """Share of the per-unit variance that is the unit's own (the same at every seed); the rest is seed x
+    unit noise, which more seeds average out. 1.0 is the conservative choice: seeds do not help."""
+    power: float = 0.8
+    """Power at which the minimum detectable effect is quoted (the interval's level is the bootstrap's)."""
+
+
+@dataclass
 class StudySpec:
     """One study: an ablation grid (rows x seeds) or a TPE search, with its evaluation and its table."""
 
@@ -154,8 +190,25 @@ class StudySpec:
     """Inference-noise draws averaged per checkpoint and split (``eval.inference_draws`` of every cell)."""
     bootstrap: BootstrapSpec = field(default_factory=BootstrapSpec)
     """Replicates, level and seed of the paired bootstrap behind the intervals."""
+    profiles: dict[str, ProfileSizes] = field(default_factory=dict)
+    """Sizes per config profile (seeds, test-set sizes, training budget); a profile not listed runs the
+    study's ``seeds`` and ``overrides`` as they are."""
+    power: PowerSpec = field(default_factory=PowerSpec)
+    """Assumptions of the power estimate printed before the study starts."""
     source: Path | None = None
     """The YAML file this spec was read from (set by the loader)."""
+
+    def for_profile(self, profile: str | None) -> StudySpec:
+        """This study at ``profile``: its ``profiles`` entry's seeds and overrides in effect (and removed)."""
+        sizes = self.profiles.get(profile or "")
+        if sizes is None:
+            return dataclasses.replace(self, profiles={})
+        return dataclasses.replace(
+            self,
+            seeds=sizes.seeds or self.seeds,
+            overrides=(*self.overrides, *sizes.overrides),
+            profiles={},
+        )
 
     def row(self, name: str) -> RowSpec:
         """The row called ``name``."""
@@ -221,6 +274,23 @@ def validate_spec(spec: StudySpec) -> None:
         _check(metric in spec.table.columns, f"table.labels.{metric}", "labels a metric that is not a column")
     _check(0 <= spec.table.digits <= 6, "table.digits", f"must lie in 0..6, got {spec.table.digits}")
     _check(spec.inference_draws >= 1, "inference_draws", f"must be >= 1, got {spec.inference_draws}")
+    for name, sizes in spec.profiles.items():
+        _check(name in known_profiles(), f"profiles.{name}", f"unknown profile {name!r} ({known_profiles()})")
+        _check(len(set(sizes.seeds)) == len(sizes.seeds), f"profiles.{name}.seeds", "repeated seed")
+        if spec.kind == "grid" and sizes.seeds:
+            _check(len(sizes.seeds) >= 2, f"profiles.{name}.seeds", "an ablation runs every row at 2+ seeds")
+        if spec.kind == "tpe" and sizes.seeds:
+            _check(len(sizes.seeds) == 1, f"profiles.{name}.seeds", "a search trains one seed per trial")
+    for split, sd in spec.power.paired_sd.items():
+        _check(split in EVAL_SPLITS, f"power.paired_sd.{split}", f"unknown split {split!r}")
+        _check(sd > 0, f"power.paired_sd.{split}", f"must be > 0, got {sd}")
+    _check(spec.power.default_sd > 0, "power.default_sd", f"must be > 0, got {spec.power.default_sd}")
+    _check(
+        0 <= spec.power.unit_share <= 1,
+        "power.unit_share",
+        f"must lie in [0, 1], got {spec.power.unit_share}",
+    )
+    _check(0.5 <= spec.power.power < 1, "power.power", f"must lie in [0.5, 1), got {spec.power.power}")
     if spec.kind == "grid":
         _validate_grid(spec)
     else:
