@@ -144,3 +144,30 @@ def test_reserved_overrides_are_refused() -> None:
         SweepOptions(overrides=("seed=3",))
     with pytest.raises(ValueError, match="workers must be >= 1"):
         SweepOptions(workers=0)
+
+
+def test_profiles_set_the_seeds_and_sizes_of_the_default_ablation(repo_root: Path) -> None:
+    """Issue 18's floor for `make ablation-unc` at cpu: >= 3 seeds, >= 64 navhard groups (8 tokens each),
+    >= 512 navsafe tokens; smoke keeps the study's own two seeds and tiny splits."""
+    from superad.config import load_config
+
+    spec = load_study_spec(repo_root / "sweeps" / "ablation_unc.yaml")
+    cpu = build_plan(spec, SweepOptions(profile="cpu"), storage_url="sqlite:///x.db")
+    assert len(cpu.spec.seeds) >= 3 and len(cpu.cells) == 4 * len(cpu.spec.seeds)
+    cfg = load_config("cpu", variant=cpu.cells[0].variant, overrides=cpu.cells[0].overrides)
+    assert cfg.data.splits.navhard >= 64 * 8 and cfg.data.splits.navsafe >= 512
+    smoke = build_plan(spec, SweepOptions(profile="smoke"), storage_url="sqlite:///x.db")
+    assert smoke.spec.seeds == spec.seeds and not any("data.splits" in o for o in smoke.cells[0].overrides)
+
+
+def test_bad_profile_sizes_are_named(tmp_path: Path, good: dict) -> None:
+    good["profiles"] = {"huge": {"seeds": [0, 1]}}
+    with pytest.raises(SweepSpecError, match="'profiles.huge': unknown profile"):
+        load_study_spec(_write(tmp_path, good))
+    good["profiles"] = {"cpu": {"seeds": [0]}}
+    with pytest.raises(SweepSpecError, match="'profiles.cpu.seeds': an ablation runs every row at 2"):
+        load_study_spec(_write(tmp_path, good))
+    good["profiles"] = {}
+    good["power"] = {"unit_share": 1.5}
+    with pytest.raises(SweepSpecError, match="'power.unit_share'"):
+        load_study_spec(_write(tmp_path, good))
