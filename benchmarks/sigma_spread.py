@@ -77,7 +77,7 @@ def measure(cfg, model: DrivingModel, samples: list[TrainingSample]) -> dict[str
         perception = model.perceive(batch)
         maps = model.read_out(perception)
         p_det = positive_prob(torch.softmax(perception.seg_mu, 1), cfg.perception.drivable_classes)
-        target = is_drivable(batch["bev_semantic"], cfg.perception.drivable_classes)
+        target = is_drivable(batch.bev_semantic, cfg.perception.drivable_classes)
         sig.append(perception.seg_sigma.flatten())
         mean_sig.append(perception.seg_sigma.mean(1).flatten())
         h_mc.append(maps.entropy.flatten())

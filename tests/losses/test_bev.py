@@ -62,3 +62,30 @@ def test_every_loss_dataclass_field_has_a_docstring(repo_root) -> None:
                     assert isinstance(nxt, ast.Expr) and isinstance(nxt.value, ast.Constant), (
                         f"{name}: {cls.name}.{node.target.id} has no docstring"
                     )
+
+
+def test_seg_class_weights_weigh_the_focal_and_dice_terms_per_class() -> None:
+    """Brute force: focal = mean over pixels of w_y (1 - p_y)^gamma (-log p_y); Dice = the w-weighted mean
+    (weights normalised) of the per-class Dice terms; L_perc is unweighted."""
+    mu, sigma, sem, boxes, logits, gt, mask = _batch(torch.Generator().manual_seed(0))
+    weights = (1.0, 2.0, 2.0, 3.0, 10.0, 7.0, 0.0)
+    w = BEVLossWeights(seg_class_weights=weights)
+    terms = bev_loss(
+        *_typed(mu, sigma, sem, boxes, logits, gt, mask), w, generator=torch.Generator().manual_seed(1)
+    )
+    plain = bev_loss(
+        *_typed(mu, sigma, sem, boxes, logits, gt, mask), generator=torch.Generator().manual_seed(1)
+    )
+    p = torch.softmax(mu, 1)
+    p_y = p.gather(1, sem[:, None]).squeeze(1)
+    wt = torch.tensor(weights)
+    torch.testing.assert_close(terms["focal"], (wt[sem] * (1 - p_y) ** 2 * -p_y.log()).mean())
+    onehot = F.one_hot(sem, 7).movedim(-1, 1).float()
+    inter, denom = (p * onehot).sum((0, 2, 3)), p.sum((0, 2, 3)) + onehot.sum((0, 2, 3))
+    per_class = 1 - (2 * inter + 1) / (denom + 1)
+    torch.testing.assert_close(terms["dice"], (per_class * wt / wt.sum()).sum())
+    torch.testing.assert_close(terms["perc"], plain["perc"])
+    with pytest.raises(ValueError, match="seg_class_weights"):
+        bev_loss(
+            *_typed(mu, sigma, sem, boxes, logits, gt, mask), BEVLossWeights(seg_class_weights=(1.0, 2.0))
+        )

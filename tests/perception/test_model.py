@@ -186,3 +186,20 @@ def test_bev_cells_no_camera_sees_do_not_depend_on_the_images() -> None:
     assert (qx[:3] < -1).all()
     torch.testing.assert_close(bev_a[:, :, :3], bev_b[:, :, :3])
     assert (bev_a[:, :, 8:] - bev_b[:, :, 8:]).abs().max() > 1e-3
+
+
+def test_the_stride_4_level_and_finer_queries_get_gradient() -> None:
+    """feature_levels (0, 1, 2) and bev_query_stride 1: the stride-4 stage and its neck are used (their
+    gradient is non-zero; a block's conv1 starts behind a zero-initialised bn2, so bn2 is what moves first),
+    the queries sit on the output grid and the outputs keep the contract shapes."""
+    torch.manual_seed(0)
+    cfg = dataclasses.replace(SMOKE, feature_levels=(0, 1, 2), bev_query_stride=1, points_per_anchor=2)
+    model = BEVPerception(cfg)
+    assert model.backbone.strides == (4, 8, 16)
+    assert model.encoder.queries.shape[0] == cfg.grid.height * cfg.grid.width
+    out = model(*_smoke_inputs(batch=1))
+    assert tuple(out.seg_mu.shape) == (1, 7, cfg.grid.height, cfg.grid.width)
+    out.seg_mu.float().square().mean().backward()
+    params = dict(model.named_parameters())
+    for name in ("backbone.neck.0.0.weight", "backbone.stages.0.0.bn2.weight", "encoder.queries"):
+        assert params[name].grad is not None and params[name].grad.abs().sum() > 0, name

@@ -7,7 +7,10 @@ brute-force point-in-polygon reference (shapely) at the pixel centres.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
+import pytest
 import shapely
 
 from superad_contracts import BEVGrid
@@ -47,3 +50,26 @@ def test_junction_crosswalks_are_road_in_the_raster() -> None:
     rows = slice(int(-grid.x_min), int(30 - grid.x_min))  # x in [0, 30) m
     cols = slice(int(-1.5 - grid.y_min), int(1.5 - grid.y_min))  # |y| < 1.5 m: the ego's lane
     assert (s.bev_semantic[rows, cols] != 0).all(), s.bev_semantic[rows, cols]
+
+
+def test_centerline_width_sets_how_wide_the_centerlines_are_painted() -> None:
+    """A straight lane centerline along x at y = 0.3 m: painted one pixel wide at the default 0.5 m, at
+    least two pixels wide (and never outside |y - 0.3| <= width) at 2 m."""
+    from types import SimpleNamespace
+
+    from superad_scenes.targets import CENTERLINE, bev_semantic
+
+    grid = BEVGrid()
+    line = np.stack([np.linspace(-20.0, 60.0, 81), np.full(81, 0.3)], axis=1)
+    rmap = SimpleNamespace(roadblocks={}, areas=[], lanes={"l": SimpleNamespace(centerline=line)})
+    pose = np.zeros(3)
+    rows = slice(8, 56)  # well inside the grid along x
+    centres_y = grid.pixel_centers()[0, :, 1]
+    for width, at_least in ((0.5, 1), (2.0, 2)):
+        raster = bev_semantic(rmap, pose, grid, np.zeros((0, 5)), [], centerline_width=width)
+        painted = raster[rows] == CENTERLINE
+        per_row = painted.sum(axis=1)
+        assert (per_row >= at_least).all() and (per_row <= at_least + 1).all(), (width, per_row)
+        assert (np.abs(centres_y[painted.any(axis=0)] - 0.3) <= width).all()
+    with pytest.raises(ValueError, match="centerline_width"):
+        dataclasses.replace(profile("cpu"), centerline_width=0.0)

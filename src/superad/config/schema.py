@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from superad.config.sizes import SharedSizes
-from superad_contracts import EVAL_SPLITS, SPLITS
+from superad_contracts import EVAL_SPLITS, NUM_BEV_CLASSES, SPLITS
 from superad_eval.agents import HumanAgent, agent_names
 from superad_eval.config import Traffic
 from superad_perception.config import PerceptionConfig
@@ -161,6 +161,9 @@ class LossConfig:
     """lambda_focal: focal loss on the BEV segmentation."""
     dice: float = 1.0
     """lambda_dice: dice loss on the BEV segmentation."""
+    seg_class_weights: tuple[float, ...] = ()
+    """Per BEV class (7 values, >= 0): weights of the focal (alpha) and Dice terms, for rare classes such
+    as vehicles; () = all ones. L_perc stays unweighted, so sigma's likelihood is not distorted."""
     det: float = 1.0
     """lambda_det: 3D (BEV box) detection loss, Hungarian-matched."""
     vector: float = 1.0
@@ -188,6 +191,13 @@ class LossConfig:
     def __post_init__(self) -> None:
         for name in TERM_NAMES:
             _non_negative(name, getattr(self, name))
+        if self.seg_class_weights and (
+            len(self.seg_class_weights) != NUM_BEV_CLASSES or min(self.seg_class_weights) < 0
+        ):
+            raise ValueError(
+                f"loss.seg_class_weights must be {NUM_BEV_CLASSES} values >= 0 (one per BEV class), got "
+                f"{self.seg_class_weights}"
+            )
         _positive("traj_all_temperature", self.traj_all_temperature)
 
 

@@ -85,6 +85,7 @@ class TrainingLoss(nn.Module):
             dice=w.dice if "dice" in self.terms else 0.0,
             det=w.det if "det" in self.terms else 0.0,
             map=w.vector if "vector" in self.terms else 0.0,
+            seg_class_weights=tuple(w.seg_class_weights),
         )
         pred = BEVPrediction(
             seg_mu=p.seg_mu,

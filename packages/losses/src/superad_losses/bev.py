@@ -35,6 +35,9 @@ class BEVLossWeights:
     """Weight of the vector-map Laplace NLL + class loss (the Vector Unc baseline); 0 = off."""
     focal_gamma: float = 2.0
     """Focusing exponent of the segmentation focal loss."""
+    seg_class_weights: tuple[float, ...] = ()
+    """Per-class weights (K values, >= 0) of the segmentation focal (alpha) and Dice terms, so rare
+    classes (vehicle: ~1 % of cpu-profile pixels) are not drowned by background; () = all ones."""
     det_box: float = 1.0
     """Weight of the L1 box term inside L_det (the existence BCE has weight 1)."""
 
@@ -71,10 +74,20 @@ def bev_loss(
             generator=generator,
             valid=valid,
         )
+    class_weights = None
+    if w.seg_class_weights:
+        if len(w.seg_class_weights) != seg_mu.shape[1] or min(w.seg_class_weights) < 0:
+            raise ValueError(
+                f"bev_loss: seg_class_weights must be {seg_mu.shape[1]} values >= 0 (one per class), "
+                f"got {w.seg_class_weights}"
+            )
+        class_weights = seg_mu.new_tensor(w.seg_class_weights)
     if w.focal:
-        terms["focal"] = softmax_focal_loss(seg_mu, bev_semantic, gamma=w.focal_gamma, valid=valid)
+        terms["focal"] = softmax_focal_loss(
+            seg_mu, bev_semantic, gamma=w.focal_gamma, alpha=class_weights, valid=valid
+        )
     if w.dice:
-        terms["dice"] = dice_loss(seg_mu, bev_semantic, valid=valid)
+        terms["dice"] = dice_loss(seg_mu, bev_semantic, valid=valid, class_weights=class_weights)
     if w.det:
         det = detection_loss(
             pred.det_boxes, pred.det_logits, target.agent_boxes, target.agent_mask, box_weight=w.det_box

@@ -92,6 +92,9 @@ class SceneConfig:
     """H_img in pixels."""
     bev: BEVGrid = field(default_factory=BEVGrid)
     """BEV grid of the semantic target (docs/contracts.md)."""
+    centerline_width: float = 0.5
+    """Width (metres) of the lane centerlines painted into the BEV target, at least one pixel: a line
+    one pixel wide is too thin for a model whose BEV queries are several pixels apart to learn."""
     num_history: int = 4
     """History frames at 2 Hz including t = 0 (t = -1.5 .. 0 s)."""
     num_future: int = 10
@@ -126,6 +129,8 @@ class SceneConfig:
             raise ValueError("SceneConfig.num_future and num_future_safe must be >= 8 (4 s at 2 Hz)")
         if self.map_points < 2 or self.map_elements < 1 or self.max_agents < 1:
             raise ValueError("SceneConfig needs map_points >= 2, map_elements >= 1, max_agents >= 1")
+        if not self.centerline_width > 0:
+            raise ValueError(f"SceneConfig.centerline_width must be > 0 metres, got {self.centerline_width}")
         if self.stage2_per_scene < 1:
             raise ValueError(f"SceneConfig.stage2_per_scene must be >= 1, got {self.stage2_per_scene}")
 

@@ -297,7 +297,7 @@ def generate_scene(
     if frames.ids:
         boxes_ego[:, :3] = poses_to_local(frames.boxes[k0, :, :3], pose)
         boxes_ego[:, 3:] = frames.boxes[k0, :, 3:]
-    bev = bev_semantic(ep.map, pose, cfg.bev, boxes_ego, frames.types)
+    bev = bev_semantic(ep.map, pose, cfg.bev, boxes_ego, frames.types, cfg.centerline_width)
     # Occluders are the boxes the renderer drew: those within its range.
     drawn = np.hypot(boxes_ego[:, 0], boxes_ego[:, 1]) <= cfg.render_range
     occluders = np.concatenate([boxes_ego, np.asarray(frames.heights, np.float64)[:, None]], axis=1)[drawn]

@@ -48,17 +48,23 @@ def road_surface(rmap: RoadMap, pose: np.ndarray, grid: BEVGrid) -> np.ndarray:
 
 
 def bev_semantic(
-    rmap: RoadMap, pose: np.ndarray, grid: BEVGrid, boxes_ego: np.ndarray, types: list[str]
+    rmap: RoadMap,
+    pose: np.ndarray,
+    grid: BEVGrid,
+    boxes_ego: np.ndarray,
+    types: list[str],
+    centerline_width: float = 0.5,
 ) -> np.ndarray:
     """int64 ``(H, W)`` raster of the 7 classes (later classes paint over earlier) around global ``pose``.
 
-    ``boxes_ego``: ``(N, 5)`` object boxes (x, y, heading, length, width) in the ego frame at t = 0.
+    ``boxes_ego``: ``(N, 5)`` object boxes (x, y, heading, length, width) in the ego frame at t = 0;
+    ``centerline_width``: metres the lane centerlines are painted with (at least one pixel).
     """
     r = np.zeros(grid.shape, np.uint8)
     loc = lambda ring: to_local(ring, pose)  # noqa: E731
     _fill(r, grid, _road_rings(rmap, pose), ROAD)
     _fill(r, grid, [loc(a.outline) for a in rmap.areas if a.kind == "walkway"], WALKWAY)
-    thick = max(1, int(round(0.5 / grid.resolution)))
+    thick = max(1, int(round(centerline_width / grid.resolution)))
     lines = [
         np.round(grid.ego_to_cv(loc(lane.centerline)) * 16).astype(np.int32) for lane in rmap.lanes.values()
     ]
