@@ -203,6 +203,10 @@ class MetricSet:
     """Rows in column order."""
 
     def __post_init__(self) -> None:
+        # The per-protocol rows, looked up for every scored scene: computed once (not a field, so
+        # equality, hashing and the reference settings key see only `metrics`).
+        by_protocol = {p: tuple(m for m in self.metrics if p in m.protocols) for p in Protocol}
+        object.__setattr__(self, "_by_protocol", by_protocol)
         for p in Protocol:
             rows = self.of(p)
             if not rows:
@@ -221,7 +225,7 @@ class MetricSet:
 
     def of(self, protocol: Protocol) -> tuple[Metric, ...]:
         """The rows `protocol` scores, in column order."""
-        return tuple(m for m in self.metrics if protocol in m.protocols)
+        return self._by_protocol[Protocol(protocol)]  # type: ignore[attr-defined]
 
     def stage_row(self, protocol: Protocol, stage: Stage) -> Metric | None:
         """The protocol's row computed at `stage` (PROGRESS, HISTORY, FRAME_PAIR), if it has one."""

@@ -19,6 +19,7 @@ class Polyline:
         self.seg_len = np.linalg.norm(seg, axis=1)
         self.seg_heading = np.arctan2(seg[:, 1], seg[:, 0])
         self.s = np.concatenate([[0.0], np.cumsum(self.seg_len)])
+        self._seg_start, self._seg_vec, self._seg_len_sq = pts[:-1], seg, self.seg_len**2
 
     @property
     def length(self) -> float:
@@ -34,16 +35,21 @@ class Polyline:
         return np.concatenate([xy, self.seg_heading[i][..., None]], axis=-1)
 
     def _nearest(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Nearest segment index, its parameter in [0, 1] and the distance, for points xy (..., 2)."""
-        p = np.asarray(xy, dtype=np.float64)[..., None, :]  # (..., 1, 2)
-        a = self.points[:-1]
-        d = self.points[1:] - a
-        t = np.clip(np.einsum("...kd,kd->...k", p - a, d) / (self.seg_len**2), 0.0, 1.0)
-        foot = a + t[..., None] * d
-        dist2 = np.sum((p - foot) ** 2, axis=-1)
+        """Nearest segment index, its parameter in [0, 1] and the distance, for points xy (..., 2).
+
+        Written with elementwise products and plain indexing (no einsum / take_along_axis): this runs
+        for every path of every PDM-Closed scene, where their per-call overhead dominated."""
+        p = np.asarray(xy, dtype=np.float64)
+        shape = p.shape[:-1]
+        px, py = p.reshape(-1, 1, 2)[..., 0], p.reshape(-1, 1, 2)[..., 1]  # (M, 1)
+        a, d = self._seg_start, self._seg_vec  # (K, 2)
+        t = np.clip(((px - a[:, 0]) * d[:, 0] + (py - a[:, 1]) * d[:, 1]) / self._seg_len_sq, 0.0, 1.0)
+        off_x = px - (a[:, 0] + t * d[:, 0])  # point minus its foot on segment k, (M, K)
+        off_y = py - (a[:, 1] + t * d[:, 1])
+        dist2 = off_x * off_x + off_y * off_y
         k = np.argmin(dist2, axis=-1)
-        tk = np.take_along_axis(t, k[..., None], axis=-1)[..., 0]
-        return k, tk, np.sqrt(np.take_along_axis(dist2, k[..., None], axis=-1)[..., 0])
+        rows = np.arange(len(k))
+        return k.reshape(shape), t[rows, k].reshape(shape), np.sqrt(dist2[rows, k]).reshape(shape)
 
     def project(self, xy: np.ndarray) -> np.ndarray:
         """Arc length (...,) of the nearest polyline point to each xy (..., 2)."""
