@@ -31,6 +31,7 @@ from superad.checkpoints import AtomicCheckpointIO, read_checkpoint
 from superad.config import ConfigError, SuperADConfig, config_fingerprint
 from superad.evaluation import SplitScorer
 from superad.evaluation.final import evaluate_and_log
+from superad.evaluation.uncertainty_output import UNCERTAINTY_DIR
 from superad.evaluation.validation import EPDMSValidation
 from superad.lightning_module import SuperADModule
 from superad.modeling.precision import lightning_precision
@@ -242,7 +243,7 @@ def run_training(
         best = Path(checkpoint.best_model_path or run_dir / "checkpoints" / LAST)
         if not trainer.is_global_zero:
             return TrainResult(run_id=run_id, checkpoint=best)
-        metrics = evaluate_and_log(cfg, run_id, best, datamodule, scorer)
+        metrics = evaluate_and_log(cfg, run_id, best, datamodule, scorer, run_dir / UNCERTAINTY_DIR)
     except (KeyboardInterrupt, optuna.TrialPruned) as stop:
         # Ctrl-C, or a sweep's pruner stopping the trial: a stopped run, not a failed one.
         if not launched:

@@ -7,13 +7,10 @@ of a few validation scenes, and the best checkpoint as artifacts.
 
 from __future__ import annotations
 
-import math
 import tempfile
-import time
 import warnings
 from pathlib import Path
 
-import mlflow
 import numpy as np
 import pandas as pd
 import torch
@@ -23,9 +20,11 @@ from superad.checkpoints import read_checkpoint
 from superad.config import SuperADConfig
 from superad.evaluation.inference import SplitPredictions, predict_split
 from superad.evaluation.split_scorer import SplitScorer
+from superad.evaluation.uncertainty_output import log_report, write_report
+from superad.evaluation.uncertainty_report import UncertaintyResult
 from superad.lightning_module import SuperADModule
 from superad.scene_data.datamodule import SceneDataModule
-from superad.tracking.mlflow_run import log_results_table, tracking_uri
+from superad.tracking.mlflow_run import log_final_metrics, log_results_table, tracking_uri
 from superad.tracking.pictures import render_scene
 from superad_eval.evaluate import EvaluationResult
 
@@ -77,17 +76,25 @@ def evaluate_splits(
     splits: tuple[str, ...],
     *,
     pictures_split: str | None = None,
-) -> tuple[dict[str, float], pd.DataFrame, SplitPredictions | None, dict[str, pd.DataFrame]]:
+) -> tuple[
+    dict[str, float],
+    pd.DataFrame,
+    SplitPredictions | None,
+    dict[str, pd.DataFrame],
+    dict[str, UncertaintyResult],
+]:
     """Score the model on ``splits`` of ``datamodule`` with ``scorer``: (metrics ``<split>/<METRIC>``,
     results table, predictions of ``pictures_split`` when it is given, with ``eval.num_pictures``
-    pictures, per-unit scores per split).
+    pictures, per-unit scores per split, the uncertainty-quality report per split).
 
     Each split is predicted and scored ``eval.inference_draws`` times with independent inference noise;
-    metrics and per-unit scores are the means over the draws (perception metrics too)."""
+    metrics and per-unit scores are the means over the draws (perception metrics too). The uncertainty
+    report comes from draw 0: perception and its read-out do not depend on the planner's draw."""
     cfg = module.cfg
     metrics: dict[str, float] = {}
     rows: list[dict[str, object]] = []
     units: dict[str, pd.DataFrame] = {}
+    reports: dict[str, UncertaintyResult] = {}
     shown: SplitPredictions | None = None
     for split in splits:
         n_pics = cfg.eval.num_pictures if split == pictures_split else 0
@@ -101,7 +108,10 @@ def evaluate_splits(
                 pictures=n_pics if draw == 0 else 0,
                 description=split,
                 draw=draw,
+                uncertainty_scenes=cfg.eval.num_pictures if draw == 0 else None,
             )
+            if draw == 0 and preds.uncertainty is not None:
+                reports[split] = preds.uncertainty
             if split == pictures_split and draw == 0:
                 shown = preds
             result = scorer.evaluate(split, preds.trajectories)
@@ -122,13 +132,34 @@ def evaluate_splits(
             pictures=cfg.eval.num_pictures,
             description="pictures",
         )
-    return metrics, pd.DataFrame(rows), shown, units
+    return metrics, pd.DataFrame(rows), shown, units, reports
+
+
+def write_and_log_reports(
+    cfg: SuperADConfig, run_id: str, reports: dict[str, UncertaintyResult], folder: Path
+) -> dict[str, list[Path]]:
+    """Write every split's uncertainty report under ``folder`` and log it to the run (files, table,
+    headline metrics); returns the files per split."""
+    client = MlflowClient(tracking_uri(cfg))
+    grid = cfg.perception.grid
+    extent = (grid.x_min, grid.x_max, grid.y_min, grid.y_max)
+    written: dict[str, list[Path]] = {}
+    for split, result in reports.items():
+        written[split] = write_report(result, split, folder, extent)
+        log_report(client, run_id, split, written[split], result)
+    return written
 
 
 def evaluate_and_log(
-    cfg: SuperADConfig, run_id: str, checkpoint: Path, datamodule: SceneDataModule, scorer: SplitScorer
+    cfg: SuperADConfig,
+    run_id: str,
+    checkpoint: Path,
+    datamodule: SceneDataModule,
+    scorer: SplitScorer,
+    report_dir: Path | None = None,
 ) -> dict[str, float]:
-    """Log ``checkpoint``, then evaluate it on ``cfg.eval.splits`` and log metrics, table and pictures.
+    """Log ``checkpoint``, then evaluate it on ``cfg.eval.splits`` and log metrics, table, pictures and
+    the uncertainty reports (also written under ``report_dir`` when given, else a temporary folder).
 
     The checkpoint goes first so that an evaluation that fails (a read-only or full disk, a bad cache)
     never loses the trained model.
@@ -137,15 +168,10 @@ def evaluate_and_log(
     if cfg.logging.log_checkpoint:
         client.log_artifact(run_id, str(checkpoint), "checkpoints")
     module = load_module(checkpoint)
-    metrics, table, shown, units = evaluate_splits(
+    metrics, table, shown, units, reports = evaluate_splits(
         module, datamodule, scorer, cfg.eval.splits, pictures_split=cfg.eval.val_split
     )
-    finite = {k: v for k, v in metrics.items() if math.isfinite(v)}
-    items = sorted(finite.items())
-    now = int(time.time() * 1000)
-    for start in range(0, len(items), 500):
-        chunk = [mlflow.entities.Metric(k, v, now, 0) for k, v in items[start : start + 500]]
-        client.log_batch(run_id, metrics=chunk)
+    log_final_metrics(cfg, run_id, metrics)
     log_results_table(cfg, run_id, table, "results")
     for split, frame in units.items():
         # The per-unit scores a study's paired bootstrap resamples (superad.sweeps.stats).
@@ -154,4 +180,7 @@ def evaluate_and_log(
         for i, pic in enumerate(shown.pictures if shown else []):
             path = render_scene(pic, Path(tmp) / f"scene_{i:02d}_{pic.token}.png")
             client.log_artifact(run_id, str(path), "pictures")
+        write_and_log_reports(
+            cfg, run_id, reports, report_dir if report_dir is not None else Path(tmp) / "unc"
+        )
     return metrics

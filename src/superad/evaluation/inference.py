@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -11,10 +13,12 @@ from tqdm import tqdm
 
 from superad.config import SuperADConfig
 from superad.evaluation.perception_metrics import PerceptionMetrics
+from superad.evaluation.uncertainty_report import UncertaintyReport, UncertaintyResult
 from superad.modeling.driving_model import DrivingModel, DrivingOutput
 from superad.modeling.precision import autocast
 from superad.scene_data.batch import Batch, collate_samples
 from superad.tracking.pictures import ScenePicture
+from superad_contracts import SceneSample
 
 
 @dataclass
@@ -27,6 +31,14 @@ class SplitPredictions:
     """Perception metrics of the split (``PerceptionMetrics.compute``)."""
     pictures: list[ScenePicture] = field(default_factory=list)
     """Pictures of the first scenes, as many as asked for."""
+    uncertainty: UncertaintyResult | None = None
+    """The split's uncertainty-quality report, when asked for."""
+
+
+def collate_with_severity(samples: Sequence[SceneSample]) -> tuple[Batch, list[float]]:
+    """The batch and each scene's degradation severity (metadata ``severity``; NaN where absent, as for
+    real logs): the report's strata need it, the model's Batch does not carry metadata."""
+    return collate_samples(samples), [float(s.metadata.get("severity", math.nan)) for s in samples]
 
 
 def picture_of(cfg: SuperADConfig, batch: Batch, out: DrivingOutput, i: int) -> ScenePicture:
@@ -61,8 +73,10 @@ def predict_split(
     device: torch.device | str = "cpu",
     description: str = "predict",
     draw: int = 0,
+    uncertainty_scenes: int | None = None,
 ) -> SplitPredictions:
-    """Chosen trajectories for every scene of ``dataset`` plus its perception metrics.
+    """Chosen trajectories for every scene of ``dataset`` plus its perception metrics, and with
+    ``uncertainty_scenes`` set the uncertainty-quality report keeping that many scenes' maps.
 
     Deterministic given the config and ``draw``: batches come in dataset order and the planner starts
     every sample from its own fixed inference noise of that draw (``planner.inference_noise_seed``; draw
@@ -74,12 +88,17 @@ def predict_split(
         batch_size=cfg.data.eval_batch_size,
         shuffle=False,
         num_workers=cfg.data.num_workers,
-        collate_fn=collate_samples,
+        collate_fn=collate_with_severity,
     )
     metrics = PerceptionMetrics(cfg)
+    report = (
+        None
+        if uncertainty_scenes is None
+        else UncertaintyReport(cfg.perception.grid, cfg.perception.drivable_classes, uncertainty_scenes)
+    )
     trajectories: dict[str, np.ndarray] = {}
     shots: list[ScenePicture] = []
-    for batch in tqdm(loader, desc=description, leave=False, disable=None):
+    for batch, severity in tqdm(loader, desc=description, leave=False, disable=None):
         batch = batch.to(device)
         with autocast(cfg, device):
             out = model.plan(batch, draw=draw)
@@ -87,7 +106,20 @@ def predict_split(
         for token, traj in zip(batch.token, chosen):
             trajectories[token] = traj.astype(np.float32)
         metrics.update(out.maps, batch.bev_semantic)
+        if report is not None:
+            p = out.perception
+            report.update(
+                out.maps.p_pos,
+                p.seg_mu,
+                p.seg_sigma,
+                batch.bev_semantic,
+                batch.bev_visibility,
+                severity,
+                batch.token,
+            )
         for i in range(len(batch)):
             if len(shots) < pictures:
                 shots.append(picture_of(cfg, batch, out, i))
-    return SplitPredictions(trajectories, metrics.compute(), shots)
+    return SplitPredictions(
+        trajectories, metrics.compute(), shots, report.compute() if report is not None else None
+    )

@@ -8,7 +8,9 @@ same code path serves fresh runs, nested child runs of a sweep (tag ``mlflow.par
 from __future__ import annotations
 
 import importlib.metadata
+import math
 import subprocess
+import time
 from collections import Counter
 from collections.abc import Mapping
 
@@ -144,6 +146,17 @@ def reopen_run(cfg: SuperADConfig, run_id: str) -> None:
 def finish_run(cfg: SuperADConfig, run_id: str, status: str) -> None:
     """Terminate the run with ``FINISHED``, ``FAILED`` or ``KILLED``."""
     MlflowClient(tracking_uri(cfg)).set_terminated(run_id, status)
+
+
+def log_final_metrics(cfg: SuperADConfig, run_id: str, metrics: Mapping[str, float]) -> None:
+    """Log the finite values of ``metrics`` at step 0 (NaN marks a metric without data; MLflow stores
+    none), in batches under MLflow's 1000-entry limit."""
+    client = MlflowClient(tracking_uri(cfg))
+    items = sorted((k, v) for k, v in metrics.items() if math.isfinite(v))
+    now = int(time.time() * 1000)
+    for start in range(0, len(items), 500):
+        chunk = [mlflow.entities.Metric(k, v, now, 0) for k, v in items[start : start + 500]]
+        client.log_batch(run_id, metrics=chunk)
 
 
 def log_results_table(cfg: SuperADConfig, run_id: str, table: pd.DataFrame, name: str) -> None:
