@@ -71,7 +71,9 @@ def test_stratified_auroc_ece_and_sigma_match_brute_force() -> None:
         ("severity", table.severity, SEVERITY_BINS),
     ):
         for name, lo, hi in bins:
-            masks[(stratum, name)] = values == 0 if name in ("unseen", "clear") else (values > lo) & (values <= hi)
+            masks[(stratum, name)] = (
+                values == 0 if name in ("unseen", "clear") else (values > lo) & (values <= hi)
+            )
     assert len(frame) == len(masks)
     for row in frame.itertuples(index=False):
         m = masks[(row.stratum, row.bin)]
@@ -114,6 +116,8 @@ def test_report_signals_follow_their_definitions() -> None:
     centres = grid.pixel_centers()
     np.testing.assert_allclose(px.range_m[:16], np.hypot(centres[..., 0], centres[..., 1]).ravel())
     assert [s.token for s in report.scenes] == ["a"]
-    np.testing.assert_array_equal(report.scenes[0].error, (p_pos[0] > 0.5).numpy() != np.isin(target[0], (1, 3)))
+    np.testing.assert_array_equal(
+        report.scenes[0].error, (p_pos[0] > 0.5).numpy() != np.isin(target[0], (1, 3))
+    )
     with pytest.raises(ValueError, match="severities"):
         report.update(p_pos, mu, sigma, target, vis, [0.0], ["a", "b"])
