@@ -62,15 +62,16 @@ class SceneDataModule(pl.LightningDataModule):
     def _position(self, order: EpochOrder) -> None:
         if self._resume is not None:
             epoch, batches_done = self._resume
-            world = self.trainer.world_size if self.trainer is not None else 1
-            order.resume_at(epoch, min(order.n, batches_done * self.cfg.data.batch_size * world))
+            order.resume_at(epoch, min(order.share, batches_done * self.cfg.data.batch_size))
 
     def train_dataloader(self) -> DataLoader:
         """Shuffled navtrain batches, the order a pure function of (seed, epoch) (``EpochOrder``); the
         last partial batch is dropped. The loader draws its worker seeds from its own generator, never
         from the global one, so that resuming leaves the training's random draws as they were."""
         dataset = self.dataset("navtrain")
-        self._order = order = EpochOrder(len(dataset), self.cfg.seed)
+        # Each DDP rank deals itself its share of the order (see EpochOrder for why not Lightning).
+        rank, world = (self.trainer.global_rank, self.trainer.world_size) if self.trainer else (0, 1)
+        self._order = order = EpochOrder(len(dataset), self.cfg.seed, rank, world)
         self._position(order)
         return DataLoader(
             dataset,
