@@ -1,14 +1,17 @@
-"""The package README quotes docs/results/eval_traffic.md (written by benchmarks/eval_traffic.py) verbatim."""
+"""The package README quotes docs/results/eval_traffic{,_spec}.md (benchmarks/eval_traffic.py) verbatim."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
+
 REPO = Path(__file__).resolve().parents[2]
 
 
-def test_readme_quotes_the_traffic_measurement() -> None:
-    md = (REPO / "docs" / "results" / "eval_traffic.md").read_text().splitlines()
+@pytest.mark.parametrize("name", ["eval_traffic", "eval_traffic_spec"])
+def test_readme_quotes_the_traffic_measurement(name: str) -> None:
+    md = (REPO / "docs" / "results" / f"{name}.md").read_text().splitlines()
     readme = (REPO / "packages" / "eval" / "README.md").read_text().splitlines()
     quoted = [line for line in md if line.startswith(("|", "pdm_closed:", "constant_velocity:"))]
     assert len(quoted) >= 6
