@@ -37,7 +37,7 @@ from superad.modeling.loss import TrainingLoss
 from superad.scene_data.batch import collate_samples
 from superad.scene_data.cache import ensure_split, open_cache
 from superad.scene_data.datamodule import SceneDataModule
-from superad.scene_data.dataset import TrainingSample
+from superad.scene_data.dataset import training_sample
 from superad_eval.evaluate import score_scenes
 from superad_planning.anchors import fit_anchors
 from superad_scenes.generate import generate_scene
@@ -55,14 +55,10 @@ def _best(fn, repeats: int) -> float:
 
 
 def _batch(cfg, n: int) -> tuple[dict, dict]:
-    from superad_planning.centerline import centerline_distance_map
-
     samples, scenes = [], {}
     for i in range(n):
         sample, scene = generate_scene("navtrain", i, cfg.data.scene_seed, cfg.scenes)
-        dist = centerline_distance_map(sample.bev_semantic, cfg.scenes.bev.resolution)
-        fields = {k: getattr(sample, k) for k in sample.__dataclass_fields__}
-        samples.append(TrainingSample(**fields, centerline_distance=dist))
+        samples.append(training_sample(sample, scene, cfg))
         scenes[scene.token] = scene
     return collate_samples(samples), scenes
 

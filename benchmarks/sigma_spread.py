@@ -26,21 +26,18 @@ from superad.modeling.driving_model import DrivingModel
 from superad.modeling.loss import TrainingLoss
 from superad.modeling.schedule import warmup_cosine_factor
 from superad.scene_data.batch import collate_samples
-from superad.scene_data.dataset import TrainingSample
+from superad.scene_data.dataset import TrainingSample, training_sample
 from superad_perception.metrics import auroc, is_drivable
 from superad_perception.uncertainty import group_entropy, positive_prob
 from superad_planning.anchors import fit_anchors
-from superad_planning.centerline import centerline_distance_map
 from superad_scenes.generate import generate_scene
 
 
 def _samples(cfg, split: str, n: int) -> list[TrainingSample]:
     out = []
     for i in range(n):
-        sample, _ = generate_scene(split, i, cfg.data.scene_seed, cfg.scenes)
-        dist = centerline_distance_map(sample.bev_semantic, cfg.scenes.bev.resolution)
-        fields = {k: getattr(sample, k) for k in sample.__dataclass_fields__}
-        out.append(TrainingSample(**fields, centerline_distance=dist))
+        sample, scene = generate_scene(split, i, cfg.data.scene_seed, cfg.scenes)
+        out.append(training_sample(sample, scene, cfg))
     return out
 
 

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 import torch
 
-from superad_contracts import BEVGrid
 from superad_losses.planning import (
     center_loss,
     cls_loss,
@@ -17,20 +16,9 @@ from superad_losses.planning import (
     matched_lane_follow,
     positive_candidate_index,
     rank_loss,
+    segment_distance,
     traj_loss,
 )
-
-GRID = BEVGrid(-16.0, 48.0, -32.0, 32.0, 1.0)  # cpu grid: 64 x 64
-
-
-def _line_map(col: int) -> torch.Tensor:
-    """Distance (metres) to a centerline along column `col` (constant y), i.e. |c - col| per pixel."""
-    cols = torch.arange(64, dtype=torch.float32)
-    return (cols - col).abs().expand(64, 64).clone()
-
-
-def _col_centre_y(col: int) -> float:
-    return GRID.y_min + col + 0.5
 
 
 def test_positive_is_the_anchor_nearest_the_expert() -> None:
@@ -104,49 +92,84 @@ def test_intent_loss_zero_when_masks_agree_after_nearest_matching() -> None:
     assert matched_lane_follow(pred, expert[..., :2], follow).tolist() == follow[:, perm].float().tolist()
 
 
-def test_center_loss_zero_on_line_grows_with_distance_and_points_toward_it() -> None:
-    col = 36
-    maps = _line_map(col)[None]
-    y0 = _col_centre_y(col)
-    expert = torch.zeros(1, 8, 3)
+def _segments(*polylines: np.ndarray) -> tuple[torch.Tensor, torch.Tensor]:
+    """(1, S, 2, 2) segments of the polylines, padded with 3 zero rows, and their (1, S) mask."""
+    segs = [np.stack([p[:-1], p[1:]], axis=1) for p in polylines]
+    real = np.concatenate(segs) if segs else np.zeros((0, 2, 2))
+    out = np.concatenate([real, np.zeros((3, 2, 2))])
+    mask = np.arange(len(out)) < len(real)
+    return torch.tensor(out[None], dtype=torch.float32), torch.tensor(mask[None])
+
+
+#: A hand-built centerline: straight along x at y = 1.5, then a bend to the left (a lane change shape).
+BEND = np.array([[-10.0, 1.5], [10.0, 1.5], [20.0, 4.0], [30.0, 5.0]])
+
+
+def test_segment_distance_equals_shapely_on_a_hand_built_centerline() -> None:
+    shapely = pytest.importorskip("shapely.geometry")
+    segs, mask = _segments(BEND, np.array([[0.0, -6.0], [25.0, -6.0]]))
+    pts = torch.tensor(
+        np.random.default_rng(0).uniform([-15, -12], [40, 12], (1, 300, 2)), dtype=torch.float32
+    )
+    got = segment_distance(pts, segs, mask)[0].numpy()
+    lines = shapely.MultiLineString([BEND.tolist(), [[0.0, -6.0], [25.0, -6.0]]])
+    want = np.array([lines.distance(shapely.Point(*p)) for p in pts[0].tolist()])
+    np.testing.assert_allclose(got, want, atol=1e-4)
+
+
+def test_center_loss_over_candidates_equals_a_brute_force_mean() -> None:
+    """Two candidates (B=1, K=2, T=8) against BEND: L_center is the mean over every (k, t) whose nearest
+    expert pose follows its lane of the point-to-polyline distance, computed here with a Python loop."""
+    shapely = pytest.importorskip("shapely.geometry")
+    segs, mask = _segments(BEND)
+    expert = torch.zeros(1, 8, 2)
+    expert[0, :, 0] = torch.arange(1, 9) * 3.0
+    expert[0, :, 1] = 1.5
+    follow = torch.tensor([[True] * 5 + [False] * 3])  # the expert leaves the lane after 15 m
+    pred = torch.zeros(1, 2, 8, 2)
+    pred[0, 0, :, 0] = torch.arange(1, 9) * 3.0
+    pred[0, 0, :, 1] = 2.5  # 1 m left of the line
+    pred[0, 1, :, 0] = torch.arange(1, 9) * 2.0
+    pred[0, 1, :, 1] = torch.linspace(-1.0, 3.0, 8)
+    line = shapely.LineString(BEND.tolist())
+    total, count = 0.0, 0
+    for k in range(2):
+        for t in range(8):
+            p = pred[0, k, t].numpy()
+            nearest = int(np.argmin(np.linalg.norm(expert[0].numpy() - p, axis=1)))
+            if follow[0, nearest]:
+                total += line.distance(shapely.Point(*p))
+                count += 1
+    loss = center_loss(pred, expert, follow, segs, mask)
+    assert float(loss) == pytest.approx(total / count, abs=1e-5)
+    pred.requires_grad_(True)
+    center_loss(pred, expert, follow, segs, mask).backward()
+    # On the straight part the gradient points straight at the line (-y for candidate 0, 1 m to the left).
+    assert (pred.grad[0, 0, :3, 1] > 0).all() and pred.grad[0, 0, :3, 0].abs().max() < 1e-6
+    assert pred.grad[0, 0, 6:].abs().max() == 0  # poses matched to expert poses that leave the lane
+
+
+def test_center_loss_skips_samples_without_centerlines_and_non_following_poses() -> None:
+    segs, mask = _segments(BEND)
+    segs, mask = torch.cat([segs, torch.zeros_like(segs)]), torch.cat([mask, torch.zeros_like(mask)])
+    expert = torch.zeros(2, 8, 2)
+    expert[:, :, 0] = torch.arange(1, 9) * 1.0
+    pred = expert.clone()
+    pred[..., 1] = 3.5  # 2 m from the straight part
+    follow = torch.ones(2, 8, dtype=torch.bool)  # sample 1 has no centerline: skipped, not inf / NaN
+    assert float(center_loss(pred, expert, follow, segs, mask)) == pytest.approx(2.0, abs=1e-5)
+    assert float(center_loss(pred, expert, torch.zeros_like(follow), segs, mask)) == 0.0
+
+
+def test_intent_loss_over_candidates_matches_each_pose_to_its_nearest_expert_pose() -> None:
+    expert = torch.zeros(1, 8, 2)
     expert[0, :, 0] = torch.arange(1, 9) * 2.0
-    expert[0, :, 1] = y0
-    follow = torch.ones(1, 8, dtype=torch.bool)
-    values = []
-    for offset in (0.0, 0.5, 1.0, 2.0, 3.5):
-        pred = expert[..., :2].clone()
-        pred[..., 1] += offset
-        values.append(float(center_loss(pred, expert[..., :2], follow, maps, GRID)))
-    assert values[0] == pytest.approx(0.0, abs=1e-6)
-    np.testing.assert_allclose(values, [0.0, 0.5, 1.0, 2.0, 3.5], atol=1e-5)
-    for offset in (-2.3, 1.7):
-        pred = expert[..., :2].clone()
-        pred[..., 1] += offset
-        pred.requires_grad_(True)
-        center_loss(pred, expert[..., :2], follow, maps, GRID).backward()
-        step = -pred.grad[0, :, 1]
-        assert (torch.sign(step) == -math.copysign(1.0, offset)).all()
-        assert pred.grad[0, :, 0].abs().max() < 1e-6
-
-
-def test_center_loss_respects_the_follow_mask_and_missing_centerlines() -> None:
-    maps = torch.stack([_line_map(36), torch.full((64, 64), float("nan"))])
-    expert = torch.zeros(2, 8, 3)
-    expert[:, :, 0] = torch.arange(1, 9) * 2.0
-    pred = expert[..., :2].clone()
-    pred[..., 1] = _col_centre_y(36) + 2.0
-    expert_xy = pred.clone()
-    follow = torch.zeros(2, 8, dtype=torch.bool)
-    follow[0, :4] = True
-    follow[1] = True  # no centerline in sample 1: skipped, not NaN
-    loss = center_loss(pred, expert_xy, follow, maps, GRID)
-    assert float(loss) == pytest.approx(2.0, abs=1e-5)
-    none = center_loss(pred, expert_xy, torch.zeros_like(follow), maps, GRID)
-    assert float(none) == 0.0
-    partly = maps.clone()
-    partly[0, 0, 0] = float("nan")
-    with pytest.raises(ValueError, match="partly"):
-        center_loss(pred, expert_xy, follow, partly, GRID)
+    follow = torch.tensor([[True] * 4 + [False] * 4])
+    pred = expert[:, None].repeat(1, 2, 1, 1)
+    pred[0, 1] = expert[0, 0]  # candidate 1 stays at the first expert pose: every match says "follow"
+    logits = torch.full((1, 2, 8), 20.0)  # M_pred = 1 everywhere
+    # candidate 0 is wrong at its 4 non-following poses, candidate 1 never: 4 / 16.
+    assert float(intent_loss(pred, logits, expert, follow)) == pytest.approx(4 / 16, abs=1e-6)
 
 
 def test_shape_errors_name_the_argument() -> None:
@@ -156,13 +179,13 @@ def test_shape_errors_name_the_argument() -> None:
         intent_loss(
             torch.zeros(1, 8, 2), torch.zeros(1, 8), torch.zeros(1, 8, 2), torch.zeros(1, 7, dtype=torch.bool)
         )
-    with pytest.raises(ValueError, match="distance_maps"):
+    with pytest.raises(ValueError, match="segments"):
         center_loss(
             torch.zeros(1, 8, 2),
             torch.zeros(1, 8, 2),
             torch.zeros(1, 8, dtype=torch.bool),
-            torch.zeros(64, 64),
-            GRID,
+            torch.zeros(1, 5, 2),
+            torch.zeros(1, 5, dtype=torch.bool),
         )
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 import torch
 
@@ -14,7 +13,7 @@ from superad_losses.planning import (
     rank_loss,
     traj_loss,
 )
-from superad_planning import ScoringConfig, centerline_distance_map, map_score_fn, path_min_scores
+from superad_planning import ScoringConfig, map_score_fn, path_min_scores
 
 
 def _decoder_grad_norm(planner) -> float:
@@ -33,10 +32,9 @@ def test_each_loss_reaches_the_decoder(name, planner, inputs, grid, trajectories
     lane_follow = torch.tensor([[True] * 8, [True] * 4 + [False] * 4])
     out = planner.forward_train(inputs, torch.Generator().manual_seed(0))
     pos = positive_candidate_index(planner.anchors, expert)
-    chosen = out.trajectories[torch.arange(2), pos]
-    sem = np.zeros((grid.height, grid.width), np.int64)
-    sem[:, grid.width // 2 + 2] = 3  # a centerline along x, 4 m to the left
-    dist = torch.from_numpy(np.stack([centerline_distance_map(sem, grid.resolution)] * 2))
+    # A centerline along x, 4 m to the left, as one long segment.
+    segments = torch.tensor([[[[grid.x_min, 4.0], [grid.x_max, 4.0]]]] * 2)
+    segment_mask = torch.ones(2, 1, dtype=torch.bool)
     s_map = torch.rand(2, grid.height, grid.width, generator=torch.Generator().manual_seed(1)) * 0.5 + 0.5
     path = path_min_scores(out.trajectories.detach(), map_score_fn(s_map, grid), ScoringConfig())
     losses = {
@@ -44,9 +42,11 @@ def test_each_loss_reaches_the_decoder(name, planner, inputs, grid, trajectories
         "traj": lambda: traj_loss(out.trajectories, expert, pos),
         "rank": lambda: rank_loss(out.confidence_logits, out.trajectories, expert, path),
         "intent": lambda: intent_loss(
-            chosen[..., :2], out.intent_logits[torch.arange(2), pos], expert[..., :2], lane_follow
+            out.trajectories[..., :2], out.intent_logits, expert[..., :2], lane_follow
         ),
-        "center": lambda: center_loss(chosen[..., :2], expert[..., :2], lane_follow, dist, grid),
+        "center": lambda: center_loss(
+            out.trajectories[..., :2], expert[..., :2], lane_follow, segments, segment_mask
+        ),
     }
     loss = losses[name]()
     assert torch.isfinite(loss) and float(loss.detach()) > 0

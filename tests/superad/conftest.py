@@ -5,8 +5,7 @@ from __future__ import annotations
 import pytest
 
 from superad.config import load_config
-from superad.scene_data.dataset import TrainingSample
-from superad_planning.centerline import centerline_distance_map
+from superad.scene_data.dataset import TrainingSample, training_sample
 from superad_scenes.generate import generate_scene
 
 
@@ -16,8 +15,6 @@ def smoke_samples() -> list[TrainingSample]:
     cfg = load_config("smoke", variant="full")
     samples = []
     for i in range(4):
-        sample, _ = generate_scene("navtrain", i, 0, cfg.scenes)
-        dist = centerline_distance_map(sample.bev_semantic, cfg.scenes.bev.resolution)
-        fields = {k: getattr(sample, k) for k in sample.__dataclass_fields__}
-        samples.append(TrainingSample(**fields, centerline_distance=dist))
+        sample, scene = generate_scene("navtrain", i, 0, cfg.scenes)
+        samples.append(training_sample(sample, scene, cfg))
     return samples

@@ -61,9 +61,13 @@ def test_total_is_the_weighted_sum_and_every_term_gets_gradient(variant: str, sm
 
 @pytest.mark.parametrize("traj_all", [2.0, 0.0])
 def test_a_gradient_reaches_every_candidate(traj_all: float, smoke_batch: dict) -> None:
-    """With L_traj_all every candidate's poses (every layer) get a gradient from the total; without it
-    only the positive and the selected candidate do (cls and rank reach the confidence logits only)."""
-    cfg = load_config("smoke", variant="full", overrides=[f"loss.traj_all={traj_all}"])
+    """With L_traj_all or L_center (both over every candidate) every candidate's poses (every layer) get a
+    gradient from the total; without them only the positive and the selected candidate do (cls and rank
+    reach the confidence logits only; L_intent matches poses without gradient)."""
+    center = 0.1 if traj_all > 0 else 0.0
+    cfg = load_config(
+        "smoke", variant="full", overrides=[f"loss.traj_all={traj_all}", f"loss.center={center}"]
+    )
     experts = smoke_batch.trajectory.numpy()
     shift = np.linspace(-3.0, 3.0, cfg.planner.num_anchors)
     anchors = np.stack([experts[i % 4] + [0.0, s, 0.0] for i, s in enumerate(shift)]).astype(np.float32)
@@ -79,3 +83,26 @@ def test_a_gradient_reaches_every_candidate(traj_all: float, smoke_batch: dict) 
             assert bool(reached.all()), reached
         else:
             assert int(reached.sum(dim=1).max()) <= 2, reached
+
+
+def test_l_center_reaches_every_candidate(smoke_batch: dict) -> None:
+    """L_center is applied over the candidates (paper Eq. 6 for every predicted trajectory): alone among
+    the pose losses it gives every candidate a gradient."""
+    cfg = load_config(
+        "smoke", variant="full", overrides=["loss.traj_all=0.0", "loss.traj=0.0", "loss.center=1.0"]
+    )
+    torch.manual_seed(0)
+    experts = smoke_batch.trajectory.numpy()
+    shift = np.linspace(-3.0, 3.0, cfg.planner.num_anchors)
+    anchors = np.stack([experts[i % 4] + [0.0, s, 0.0] for i, s in enumerate(shift)]).astype(np.float32)
+    model, loss_fn = DrivingModel(cfg, anchors), TrainingLoss(cfg)
+    out = model(smoke_batch)
+    for layer in out.planner.layers:
+        layer.trajectories.retain_grad()
+    terms = loss_fn(out, smoke_batch, model)
+    assert float(terms["center"]) > 0
+    terms["center"].backward()
+    follows = smoke_batch.lane_follow.any(dim=1) & smoke_batch.centerline_segment_mask.any(dim=1)
+    for layer in out.planner.layers:
+        reached = layer.trajectories.grad[..., :2].abs().sum(dim=(2, 3)) > 0  # (B, K)
+        assert bool(reached[follows].all()), reached

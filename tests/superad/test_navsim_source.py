@@ -10,6 +10,7 @@ import pytest
 
 from superad.config import load_config
 from superad.scene_data.cache import ensure_cache, open_cache
+from superad.scene_data.centerlines import MAX_SEGMENTS
 from superad.scene_data.dataset import SceneDataset
 from superad.scene_data.navsim_source import NavsimCache, sample_config_of
 from superad_navsim.fixture import FIXTURE_SPLIT, write_fixture
@@ -43,9 +44,9 @@ def test_samples_have_the_profile_shapes_and_match_the_scoring_scenes(navsim_cfg
     scoring = cache.scoring_scenes("navtest")[tokens[1]]
     assert np.allclose(scoring.human_trajectory.poses, sample.trajectory, atol=1e-5)
     assert np.allclose(cache.trajectories("navtrain")[1], sample.trajectory)
-    # The dataset the loaders use adds the centerline distance on the same grid.
+    # The dataset the loaders use adds the vector centerlines of the scoring scene.
     item = SceneDataset(cache, "navtrain", navsim_cfg)[0]
-    assert item.centerline_distance.shape == (32, 32)
+    assert item.centerline_segments.shape == (MAX_SEGMENTS, 2, 2) and item.centerline_segment_mask.any()
     # Loader workers get a pickled copy that re-reads the download.
     clone = pickle.loads(pickle.dumps(cache))
     assert clone.tokens("navtrain") == tokens

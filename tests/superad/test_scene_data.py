@@ -13,6 +13,7 @@ import torch
 from superad.config import load_config
 from superad.scene_data.batch import EXTRA_FIELDS, Batch, collate_samples, images_to_float
 from superad.scene_data.cache import cache_root, ensure_split, needed_splits, open_cache, split_dir
+from superad.scene_data.centerlines import MAX_SEGMENTS, point_segment_distance
 from superad.scene_data.dataset import SceneDataset
 from superad_contracts import ARRAY_FIELDS
 
@@ -83,11 +84,12 @@ def test_dataset_and_batch_follow_the_contract(tmp_path: Path) -> None:
         assert getattr(batch, name).numpy().dtype == dtype and np.array_equal(getattr(batch, name), expected)
     assert batch.bev_semantic.shape == (2, h, w) and batch.bev_semantic.dtype == torch.int64
     assert batch.trajectory.shape == (2, 8, 3) and batch.ego_status.shape == (2, 8)
-    # The L_center target is the distance to the nearest centerline pixel: 0 on the centerline.
-    dist = batch.centerline_distance[0].numpy()
-    on_line = batch.bev_semantic[0].numpy() == 3
-    if on_line.any():
-        assert np.all(dist[on_line] == 0) and np.all(dist[~on_line] > 0)
+    # The L_center target: the scoring scene's lane centerlines as ego-frame segments, nearest first. The
+    # expert drives on a lane, so the nearest segment passes close to its first pose.
+    segs, mask = batch.centerline_segments[0].numpy(), batch.centerline_segment_mask[0].numpy()
+    assert segs.shape == (MAX_SEGMENTS, 2, 2) and mask.any() and not segs[~mask].any()
+    first = batch.trajectory[0, 0, :2].numpy()[None]
+    assert point_segment_distance(first, segs[mask]).min() < 2.0
     images = images_to_float(batch.images)
     n, hi, wi = len(cfg.scenes.cameras), cfg.scenes.image_height, cfg.scenes.image_width
     assert images.shape == (2, n, 3, hi, wi) and 0.0 <= float(images.min()) <= float(images.max()) <= 1.0
@@ -102,7 +104,7 @@ def test_lightning_moves_a_batch_with_its_to(tmp_path: Path) -> None:
     ensure_split(cfg, "navtrain", progress=False)
     cache = open_cache(cfg)
     batch = collate_samples([cache.sample("navtrain", 0), cache.sample("navtrain", 1)])
-    assert batch.centerline_distance is None and len(batch) == 2
+    assert batch.centerline_segments is None and len(batch) == 2
     moved = pl.LightningModule().transfer_batch_to_device(batch, torch.device("meta"), 0)
     assert isinstance(moved, Batch) and moved.token == batch.token
     for name in ARRAY_FIELDS:

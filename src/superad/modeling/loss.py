@@ -70,7 +70,6 @@ class TrainingLoss(nn.Module):
         self.terms = active_terms(cfg)
         if not self.terms:
             raise ValueError("loss: every lambda is 0 (or switched off by the variant); nothing to train")
-        self.grid = cfg.perception.grid
 
     def forward(self, output: DrivingOutput, batch: Batch, model: DrivingModel) -> dict[str, torch.Tensor]:
         """Unweighted active terms (scalars) of one batch, plus diagnostics named ``<term>_<part>``.
@@ -141,17 +140,22 @@ class TrainingLoss(nn.Module):
                 )
             if "rank" in self.terms:
                 add("rank", rank_loss(logits, trajectories, expert, path, weight))
-            chosen_xy = trajectories[rows, positive][..., :2]
+            # Eq. 5-6 over every candidate: each predicted pose is matched to its nearest expert pose, so a
+            # mode that overtakes is judged by the expert poses it is near, not by the positive's.
+            cand_xy = trajectories[..., :2]
             if "intent" in self.terms:
-                add(
-                    "intent",
-                    intent_loss(chosen_xy, layer.intent_logits[rows, positive], expert[..., :2], lane_follow),
-                )
+                add("intent", intent_loss(cand_xy, layer.intent_logits, expert[..., :2], lane_follow))
             if "center" in self.terms:
+                if batch.centerline_segments is None or batch.centerline_segment_mask is None:
+                    raise ValueError("L_center needs the batch's centerline_segments (scene_data.dataset)")
                 add(
                     "center",
                     center_loss(
-                        chosen_xy, expert[..., :2], lane_follow, batch.centerline_distance, self.grid
+                        cand_xy,
+                        expert[..., :2],
+                        lane_follow,
+                        batch.centerline_segments,
+                        batch.centerline_segment_mask,
                     ),
                 )
         if "comfort" in self.terms:

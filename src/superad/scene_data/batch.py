@@ -60,9 +60,11 @@ class Batch:
     ego_status: torch.Tensor
     """float32 ``(B, 8)``: command one-hot (left, straight, right, unknown), velocity (2), acceleration
     (2)."""
-    centerline_distance: torch.Tensor | None = None
-    """float32 ``(B, H, W)``: metres from each BEV pixel centre to the nearest centerline pixel (the
-    L_center target; all NaN where a raster has no centerline), or None when the samples carry none."""
+    centerline_segments: torch.Tensor | None = None
+    """float32 ``(B, S, 2, 2)``: ego-frame (start, end) segments of the map's vector lane centerlines near
+    the grid, nearest first (the L_center target), or None when the samples carry none."""
+    centerline_segment_mask: torch.Tensor | None = None
+    """bool ``(B, S)``: which rows of ``centerline_segments`` are real."""
 
     def __len__(self) -> int:
         """B, the number of scenes."""
@@ -79,7 +81,7 @@ class Batch:
 
 
 #: Batch fields filled from a training sample's extra arrays (``scene_data.dataset.TrainingSample``).
-EXTRA_FIELDS = ("centerline_distance",)
+EXTRA_FIELDS = ("centerline_segments", "centerline_segment_mask")
 
 
 def collate_samples(samples: Sequence[SceneSample]) -> Batch:

@@ -17,10 +17,10 @@ summed by the caller.
   candidate k's prediction to the expert (no gradient), every pair (i, j) with d_j - d_i > margin
   contributes softplus(z_j - z_i); L_rank is their mean (0 without such pairs).
 - L_intent (Eq. 5): mean over predicted poses of |sigmoid(M_pred(t)) - M_gt(pi(t))|, pi(t) the nearest
-  expert pose to predicted pose t.
+  expert pose to predicted pose t; the caller passes every candidate's poses (B, K, T, 2).
 - L_center (Eq. 6): mean, over predicted poses whose matched expert pose follows its lane, of the
-  distance to the nearest centerline pixel, read bilinearly from a distance-transform map so the gradient
-  reaches the points.
+  distance in metres to the nearest segment of the map's vector lane centerlines (exact point-to-segment
+  distance, so the gradient points at the line); the caller passes every candidate.
 """
 
 from __future__ import annotations
@@ -28,7 +28,6 @@ from __future__ import annotations
 import torch
 import torch.nn.functional as F
 
-from superad_contracts import BEVGrid
 from superad_losses.focal import sigmoid_focal_loss
 from superad_losses.reduction import masked_reduce
 
@@ -178,39 +177,46 @@ def intent_loss(
     return (torch.sigmoid(intent_logits) - target).abs().mean()
 
 
-def sample_distance_map(distance_maps: torch.Tensor, points_xy: torch.Tensor, grid: BEVGrid) -> torch.Tensor:
-    """Bilinear read of (B, H, W) maps on `grid` at ego points (B, N, 2) -> (B, N).
-
-    Off-grid points read the nearest border pixel.
-    """
-    coords = torch.stack(grid.sampling_axes(points_xy), dim=-1).unsqueeze(1).to(distance_maps.dtype)
-    out = F.grid_sample(
-        distance_maps.unsqueeze(1), coords, mode="bilinear", padding_mode="border", align_corners=False
-    )
-    return out[:, 0, 0]
+def segment_distance(
+    points: torch.Tensor, segments: torch.Tensor, segment_mask: torch.Tensor
+) -> torch.Tensor:
+    """(B, N) metres from each point (B, N, 2) to the nearest real segment (B, S, 2, 2) (start, end; mask
+    (B, S)); +inf where a sample has no segment. Differentiable in the points (the projection's clamp makes
+    the gradient point to the nearest point of the nearest segment)."""
+    a, b = segments[:, None, :, 0], segments[:, None, :, 1]  # (B, 1, S, 2)
+    ab = b - a
+    ap = points[:, :, None] - a  # (B, N, S, 2)
+    t = ((ap * ab).sum(-1) / (ab * ab).sum(-1).clamp_min(1e-12)).clamp(0.0, 1.0)
+    gap = ap - t[..., None] * ab
+    # sqrt(x + eps): finite gradient for a point exactly on a segment.
+    dist = ((gap * gap).sum(-1) + 1e-12).sqrt()
+    dist = dist.masked_fill(~segment_mask[:, None, :], float("inf"))
+    return dist.min(dim=-1).values
 
 
 def center_loss(
     pred_xy: torch.Tensor,
     expert_xy: torch.Tensor,
     lane_follow: torch.Tensor,
-    distance_maps: torch.Tensor,
-    grid: BEVGrid,
+    segments: torch.Tensor,
+    segment_mask: torch.Tensor,
 ) -> torch.Tensor:
-    """L_center (Eq. 6): mean centerline distance (metres) of predicted poses (B, ..., T, 2) that must follow
-    the lane (matched expert flag), from `centerline_distance_map` rasters (B, H, W) on `grid`.
+    """L_center (Eq. 6): mean distance (metres) to the nearest vector lane centerline of the predicted poses
+    (B, ..., T, 2), e.g. every candidate (B, K, T, 2), whose matched expert pose follows its lane.
 
-    Samples whose map is all NaN (no centerline in the raster) contribute nothing.
+    segments (B, S, 2, 2) ego-frame centerline segments with mask (B, S) (``centerline_segments``); a sample
+    without a segment contributes nothing (no lane to follow).
     """
     b = pred_xy.shape[0]
-    if distance_maps.dim() != 3 or distance_maps.shape[0] != b:
-        raise ValueError(f"center_loss: distance_maps must be ({b}, H, W), got {tuple(distance_maps.shape)}")
+    if segments.dim() != 4 or segments.shape[0] != b or segments.shape[2:] != (2, 2):
+        raise ValueError(f"center_loss: segments must be ({b}, S, 2, 2), got {tuple(segments.shape)}")
+    if segment_mask.shape != segments.shape[:2]:
+        raise ValueError(
+            f"center_loss: segment_mask {tuple(segment_mask.shape)} != segments {tuple(segments.shape[:2])}"
+        )
     follow = matched_lane_follow(pred_xy, expert_xy, lane_follow).reshape(b, -1)
-    finite = torch.isfinite(distance_maps).flatten(1)
-    has_line = finite.all(dim=1)
-    if bool((finite.any(dim=1) & ~has_line).any()):
-        raise ValueError("center_loss: a distance map is partly non-finite (expected all finite or all NaN)")
-    maps = torch.where(has_line[:, None, None], distance_maps, torch.zeros_like(distance_maps))
-    dist = sample_distance_map(maps, pred_xy.reshape(b, -1, 2), grid)
+    has_line = segment_mask.any(dim=1)
+    dist = segment_distance(pred_xy.reshape(b, -1, 2), segments.to(pred_xy), segment_mask)
+    dist = torch.where(has_line[:, None], dist, torch.zeros_like(dist))
     weight = follow * has_line[:, None].to(follow.dtype)
     return masked_reduce(dist, weight, "mean")
