@@ -21,6 +21,7 @@ _EXPORTS = {
     "BEVGrid": "superad_contracts",
     "CameraSpec": "superad_scenes.config",
     "DegradationConfig": "superad_scenes.config",
+    "DegradationOverride": "superad_scenes.config",
     "SceneConfig": "superad_scenes.config",
     "SceneCache": "superad_scenes.cache",
     "SceneSample": "superad_contracts",

@@ -79,6 +79,32 @@ class DegradationConfig:
 
 
 @dataclass(frozen=True)
+class DegradationOverride:
+    """One degradation type at one severity forced on every scene of a build: the robustness copies of a
+    split (sweeps/robustness.yaml). The world (map, traffic, expert, tokens) is drawn exactly as without
+    it; only the images and the visibility target change."""
+
+    kind: str
+    """Degradation type, one of WEATHERS (``clear`` renders every scene clean)."""
+    severity: float
+    """Severity in [0, 1]. At 0 every kind renders as ``clear``: ``degrade`` keeps a small base term per
+    kind at any positive severity (fog's and rain's minimum extinction, night's tint), so a curve's
+    first step from 0 includes it."""
+
+    def __post_init__(self) -> None:
+        if self.kind not in WEATHERS:
+            raise ValueError(f"DegradationOverride.kind must be one of {WEATHERS}, got {self.kind!r}")
+        if not 0.0 <= self.severity <= 1.0:
+            raise ValueError(f"DegradationOverride.severity must be in [0, 1], got {self.severity}")
+
+    def weather(self) -> tuple[str, float]:
+        """The (weather, severity) pair the scenes are rendered with."""
+        if self.severity == 0.0:
+            return "clear", 0.0
+        return self.kind, float(self.severity)
+
+
+@dataclass(frozen=True)
 class SceneConfig:
     """Everything that decides a generated scene besides (split, index, seed)."""
 
@@ -117,6 +143,9 @@ class SceneConfig:
     """Weather and severity draws."""
     stage2_per_scene: int = 3
     """navhard: stage-2 follow-ups per stage-1 scene."""
+    degradation_override: DegradationOverride | None = None
+    """Robustness copies only: force one degradation type and severity on every scene (None: the
+    per-split draws of ``degradation``)."""
 
     def __post_init__(self) -> None:
         if not 1 <= len(self.cameras) <= 8:
@@ -136,7 +165,11 @@ class SceneConfig:
 
     def config_hash(self) -> str:
         """Stable short hash of every field plus FORMAT_VERSION (the cache manifest key)."""
-        payload = json.dumps({"version": FORMAT_VERSION, "config": to_tree(self)}, sort_keys=True)
+        tree = to_tree(self)
+        # Without an override the hash stays what it was before the field existed: existing caches stay valid.
+        if tree.get("degradation_override") is None:
+            tree.pop("degradation_override", None)
+        payload = json.dumps({"version": FORMAT_VERSION, "config": tree}, sort_keys=True)
         return hashlib.sha256(payload.encode()).hexdigest()[:16]
 
 
@@ -176,6 +209,7 @@ __all__ = [
     "WEATHERS",
     "CameraSpec",
     "DegradationConfig",
+    "DegradationOverride",
     "SceneConfig",
     "front_cameras",
     "profile",

@@ -263,6 +263,9 @@ def build_episode(
     else:
         scenario = scenario or EVERYDAY_TYPES[int(rng.integers(len(EVERYDAY_TYPES)))]
     weather, severity = _weather(split, cfg, rng)
+    if cfg.degradation_override is not None:
+        # Drawn first all the same, so the world rng (and with it the world) is the same as without it.
+        weather, severity = cfg.degradation_override.weather()
     density = float(rng.uniform(0.4, 1.0)) if split != "navhard" else float(rng.uniform(1.0, 1.6))
     setup = _SETUPS.get(scenario)
     if setup is None:
