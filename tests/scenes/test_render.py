@@ -138,7 +138,12 @@ def test_severity_lowers_contrast_more_with_distance(weather: str) -> None:
     assert np.all(strong < clear), (
         f"{weather}: severity 0.9 keeps as much detail as clear ({strong} vs {clear})"
     )
-    assert np.all(strong <= mild + 0.02), f"{weather}: more severity, more detail ({strong} vs {mild})"
+    # Only where the mild setting left detail to lose: a band it already emptied (transfer about 0, which
+    # scene noise makes slightly negative either way) cannot fall further.
+    kept = mild > 0.1
+    assert kept[0] and np.all(strong[kept] <= mild[kept] + 0.02), (
+        f"{weather}: more severity, more detail ({strong} vs {mild})"
+    )
     if weather in ("fog", "rain", "night"):
         assert strong[-1] < strong[0] - 0.1, f"{weather}: far range should lose more than near ({strong})"
     # Clear weather keeps most near detail, and even clear air loses a little far away.

@@ -41,10 +41,10 @@ def test_overlapping_rings_are_filled_as_their_union() -> None:
 
 
 def test_junction_crosswalks_are_road_in_the_raster() -> None:
-    """navtest scene 61 (cpu) drives straight through a junction over two crosswalks that overlap
-    their roadblocks: no pixel of the ego's lane strip ahead is background."""
+    """navtest scene 51 (cpu) drives straight towards a junction over a crosswalk that overlaps its
+    roadblock within 30 m: no pixel of the ego's lane strip ahead is background."""
     cfg = profile("cpu")
-    s = generate_scene("navtest", 61, 0, cfg)[0]
+    s = generate_scene("navtest", 51, 0, cfg)[0]
     assert s.metadata["scenario_type"] == "junction_straight"
     grid = cfg.bev
     rows = slice(int(-grid.x_min), int(30 - grid.x_min))  # x in [0, 30) m

@@ -62,9 +62,11 @@ def slot(split: str, index: int, cfg: SceneConfig) -> SlotInfo:
 
 
 #: Start of a stage-2 follow-up (global s): near the stage-1 plan's 4 s endpoint; its prev side is 0.5 s
-#: earlier. The branch leaves the base world 1.5 s before the prev side, so both have full histories.
+#: earlier. The branch leaves the base world 1 s before the prev side's 1.5 s history starts, so the speed
+#: change it applies has settled into a jerk-limited response before any history frame, and the sideways
+#: ease spreads over 3 s (a step change inside the history is a comfort failure no planner can undo).
 STAGE2_START = 4.0
-STAGE2_BRANCH = STAGE2_START - 0.5 - 1.5
+STAGE2_BRANCH = STAGE2_START - 0.5 - 1.5 - 1.0
 
 
 def scene_token(split: str, seed: int, group: int, role: str, member: int) -> str:

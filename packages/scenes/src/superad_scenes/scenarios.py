@@ -14,9 +14,11 @@ from superad_scenes.geometry import FastPath
 from superad_scenes.network import ALL_RED_S, ROAD_EGO_S, YELLOW_S, NetworkSpec, build_network
 from superad_scenes.roadmap import RoadMap
 from superad_scenes.traffic import (
+    EGO_FRONT,
     EGO_HEIGHT,
     EGO_LENGTH,
     EGO_WIDTH,
+    OVERTAKE_GAP,
     STOP_LINE_BACK,
     MapIndex,
     Pedestrian,
@@ -34,6 +36,7 @@ T_START = -3.0
 EVERYDAY_TYPES = (
     "lane_follow", "curve", "overtake", "construction", "merge", "diverge", "parked_cars",
     "crosswalk", "junction_straight", "junction_left", "junction_right", "stop_at_red",
+    "overtake_stopped",
 )  # fmt: skip
 HARD_TYPES = ("unprotected_left", "dense_traffic", "merge", "construction", "junction_right", "diverge")
 SAFE_TYPES = (
@@ -281,14 +284,45 @@ def build_episode(
 # -- everyday scenarios --------------------------------------------------------------------------
 
 
-def _road_scene(rng, density, spec: NetworkSpec, overtake=False, clear_ahead: float = 0.0):
+def _road_scene(
+    rng,
+    density,
+    spec: NetworkSpec,
+    overtake=False,
+    clear_ahead: float = 0.0,
+    slow_leader: float | None = None,
+):
+    """The ego on a forward lane of a road; ``slow_leader`` (a speed factor of the ego's desired speed,
+    0 = stopped) puts a slow vehicle ahead in its lane, timed so that the ego reaches it and changes
+    lanes to pass (M_gt 0 for a reason) around t = 0, with the lane it passes in kept clear."""
     rmap = build_network(spec, rng)
     b = _Builder(rmap, rng)
     lane_id = _ego_lane_road(rmap, rng)
+    if spec.construction and rmap.blockages and rng.random() < 0.8:
+        # Mostly in the closed lane, so the expert has to leave it (M_gt 0 for a reason).
+        lane_id = sorted(rmap.blockages)[0]
+    if slow_leader is not None:
+        # Pass on the left where there is a left lane (the expert tries the left first).
+        passable = [lid for lid in rmap.lanes if lid.startswith("lane_fA") and rmap.lanes[lid].left_neighbor]
+        lane_id = passable[int(rng.integers(len(passable)))] if passable else lane_id
     v = rmap.lanes[lane_id].speed_limit * float(rng.uniform(0.6, 0.95))
     s = ROAD_EGO_S - v * (0.0 - T_START)
-    b.ego(lane_id, s, v, allow_overtake=overtake)
+    ego = b.ego(lane_id, s, v, allow_overtake=overtake or slow_leader is not None)
     clear = [(lane_id, s - 14.0 - v, s + 14.0 + v * 1.5 + clear_ahead)]
+    if slow_leader is not None:
+        v_slow = ego.v0 * slow_leader
+        # The pass starts when the gap falls below OVERTAKE_GAP; aim for a start in [-0.5, 1.5] s at the
+        # mean of the ego's current and desired speeds (it speeds up towards v0 until it sees the leader).
+        t_pass = float(rng.uniform(-0.5, 1.5))
+        closing = 0.5 * (v + ego.v0) - v_slow
+        dims = (4.6, 1.9, 1.6) if slow_leader == 0.0 else _vehicle_dims(rng)
+        ahead = EGO_FRONT + dims[0] / 2 + OVERTAKE_GAP + closing * (t_pass - T_START)
+        b.vehicle(lane_id, s + ahead, v=v_slow, v0=v_slow, dims=dims)
+        clear[0] = (lane_id, s - 14.0 - v, s + ahead + 60.0)
+        lane = rmap.lanes[lane_id]
+        for side in (lane.left_neighbor, lane.right_neighbor):
+            if side is not None:
+                clear.append((side, s - 40.0, s + ahead + 40.0))
     b.traffic(density, clear)
     b.walkers(density, 0.6)
     return rmap, b, clear
@@ -310,15 +344,12 @@ def _setup_road(kind: str):
             spec = _road_spec(rng, shoulder=2.5, parked_cars=int(rng.integers(3, 9)))
         elif kind == "crosswalk":
             spec = _road_spec(rng, crosswalk=True)
-        elif kind == "overtake":
+        elif kind in ("overtake", "overtake_stopped"):
             spec = _road_spec(rng, lanes_forward=int(rng.integers(2, 4)))
         else:
             spec = _road_spec(rng)
-        rmap, b, clear = _road_scene(rng, density, spec, overtake=kind in ("overtake", "lane_follow"))
-        if kind == "overtake":
-            ego = b.vehicles[0]
-            lane = ego.route.lane_ids[0]
-            b.vehicle(lane, ego.s + 28.0 + float(rng.uniform(0, 10)), v0=ego.v0 * 0.4, v=ego.v0 * 0.4)
+        slow = {"overtake": float(rng.uniform(0.25, 0.5)), "overtake_stopped": 0.0}.get(kind)
+        rmap, b, clear = _road_scene(rng, density, spec, overtake=kind == "lane_follow", slow_leader=slow)
         return rmap, b, {"layout": "road", "lanes": spec.lanes_forward, "two_way": spec.lanes_backward > 0}
 
     return setup
@@ -539,6 +570,7 @@ _SETUPS = {
     "lane_follow": _setup_road("lane_follow"),
     "curve": _setup_road("curve"),
     "overtake": _setup_road("overtake"),
+    "overtake_stopped": _setup_road("overtake_stopped"),
     "construction": _setup_road("construction"),
     "merge": _setup_road("merge"),
     "diverge": _setup_road("diverge"),
@@ -567,6 +599,14 @@ def run_episode(ep: Episode, rng: np.random.Generator, until: float) -> Simulati
     ep.vehicles = sim.vehicles
     sim.run(until)
     return sim
+
+
+BRANCH_BRAKE = 1.5
+"""Deceleration (m/s^2) a sped-up stage-2 ego must need at most to match its leader's speed in time."""
+DRIFT_PER_SPEED = 0.08
+"""Stage-2 sideways ease (m) allowed per m/s of ego speed: a car moves sideways only by driving, so a
+slow ego eased as far as a fast one would swing its heading (yaw acceleration) beyond any comfort bound;
+0.08 s keeps the heading change of a 3 s ease near 0.05 rad at any speed."""
 
 
 def branch(
@@ -603,9 +643,18 @@ def branch(
             # Stay inside the lane: pushing into a neighbour lane puts the ego on top of traffic that
             # does not expect it there.
             lane = sim.map.lanes[route.lane_ids[route.lane_at(s)]]
-            limit = max(0.0, (lane.width - EGO_WIDTH) / 2 - 0.1)
+            limit = min(max(0.0, (lane.width - EGO_WIDTH) / 2 - 0.1), DRIFT_PER_SPEED * clone.v)
             clone.drift = (t_start, t_start - t_branch, 4.0, side * amount * limit)
         vehicles.append(clone)
     out = Simulation(sim.map, vehicles, sim.pedestrians, t_branch, sim.rng, sim.index)
+    ego = next((v for v in vehicles if v.is_ego), None)
+    if ego is not None and speed_scale > 1.0:
+        # A faster follow-up only up to the speed from which the ego can still match its leader (or stop
+        # for what is ahead) at a comfortable deceleration: beyond it the follow-up starts with an
+        # emergency stop in its own history, which no planner can make comfortable.
+        gap, v_lead = out._lead(vehicles.index(ego), out._occupancy(), out._crosswalk_busy())
+        room = max(gap - ego.min_gap, 0.0)
+        v_safe = v_lead + math.sqrt(2.0 * BRANCH_BRAKE * room) if gap < math.inf else math.inf
+        ego.v = max(ego.v / speed_scale, min(ego.v, v_safe))
     out.run(until)
     return out

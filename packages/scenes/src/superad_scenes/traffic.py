@@ -32,6 +32,16 @@ EGO_REAR_TO_CENTER = 1.461
 
 STOP_LINE_BACK = 5.5
 """Distance (m) before a signalised connector's start where vehicles stop (clear of the crosswalk)."""
+EGO_BLOCK_TIME = 4.0
+"""Seconds ahead (at its speed, plus 10 m) at which the expert starts to leave a lane closed ahead."""
+EGO_LANE_CHANGE_LENGTH = 35.0
+"""Distance (m) the expert covers at least while it changes lanes (the duration grows at low speed)."""
+OVERTAKE_GAP = 35.0
+"""Bumper gap (m) under which a vehicle allowed to overtake changes lanes around a slow leader."""
+EGO_LIGHT_BRAKE = 3.0
+"""Deceleration (m/s^2) the expert accepts to stop for a light it cannot clear before red."""
+YELLOW_CLEAR_MARGIN = 2.0
+"""Extra distance (m) past the connector's end the expert's rear bumper must reach before red."""
 LANE_FOLLOW_TOL = 0.3
 """Lateral offset (m) under which a pose counts as following its lane centerline (M_gt)."""
 
@@ -334,6 +344,19 @@ def _inside(ring: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     return _inside_edges(_ring_edges(ring), xs, ys)
 
 
+def stopping_distance(v: float, a: float, b: float, jerk: float) -> float:
+    """Distance (m) to stop from speed ``v`` and acceleration ``a`` when the deceleration may only ramp to
+    ``b`` at ``jerk`` m/s^3 (0 = at once); the ramp's distance is exact, the stop after it at ``b``."""
+    if v <= 0.0:
+        return 0.0
+    ramp = max(a + b, 0.0) / jerk if jerk > 0 else 0.0
+    v1 = v + a * ramp - 0.5 * jerk * ramp * ramp
+    d1 = v * ramp + 0.5 * a * ramp * ramp - jerk * ramp**3 / 6.0
+    if v1 <= 0.0:
+        return max(d1, 0.0)  # stops during the ramp: d1 overestimates, which errs on the side of going
+    return d1 + v1 * v1 / (2.0 * b)
+
+
 def idm_accel(v: float, v0: float, gap: float, dv: float, veh: Vehicle) -> float:
     """Intelligent Driver Model acceleration for free speed v0, bumper gap and approach rate dv."""
     v0 = max(v0, 0.1)
@@ -464,7 +487,10 @@ class Simulation:
                 status = light.status1(self.t)
                 stop = start - STOP_LINE_BACK
                 gap = stop - front
-                if gap > -0.5 and status != GREEN:
+                if gap > -0.5 and veh.is_ego:
+                    if self._ego_stops_for_light(veh, lid, light, gap, status) and gap < best_gap:
+                        best_gap, best_v = max(gap, 0.0), 0.0
+                elif gap > -0.5 and status != GREEN:
                     stop_here = status == RED
                     if status == YELLOW:
                         stop_here = self._stop_on_yellow(veh, lid, light, gap)
@@ -487,6 +513,27 @@ class Simulation:
             clear = (gap + STOP_LINE_BACK) / max(veh.v, 0.5) + (conn.length + veh.length) / max(v_turn, 0.5)
             veh.yellow_plan[key] = clear > remaining and gap > veh.v**2 / (2 * 3.0)
         return veh.yellow_plan[key]
+
+    def _ego_stops_for_light(self, veh: Vehicle, lid: str, light, gap: float, status: int) -> bool:
+        """The expert's light rule, decided again every step (a go must not survive a later stop, e.g. for
+        a yield, nor a stage-2 branch's new speed): stop at red; on green or yellow go only if its rear
+        bumper leaves the connector before red, slowing to the speed the connector's curve allows, or if
+        a jerk-limited stop at ``EGO_LIGHT_BRAKE`` no longer fits before the stop line. The scorer fails
+        a plan whose box touches a red connector at any time, so the expert (who knows the fixed cycle)
+        does not enter a connector that will turn red under it, and starts slowing on a late green rather
+        than meeting the yellow in a dilemma zone."""
+        if status == RED:
+            return True
+        remaining = light.green + light.yellow - (self.t + light.offset) % light.cycle
+        conn = self.map.lanes[lid]
+        v = max(veh.v, 0.0)
+        v_turn = min(v, math.sqrt(2.0 / max(conn.path.max_curvature(), 1e-6)))
+        to_entry = gap + STOP_LINE_BACK
+        through = conn.length + veh.length + YELLOW_CLEAR_MARGIN
+        t_clear = to_entry / max(0.5 * (v + v_turn), 0.5) + through / max(v_turn, 0.5)
+        if t_clear <= remaining:
+            return False
+        return stopping_distance(v, veh.a, EGO_LIGHT_BRAKE, veh.jerk_max) < gap
 
     def _yield_gap(self, veh: Vehicle, k: int, occ) -> float:
         """Left turn: gap to the conflict point if oncoming traffic will reach it first."""
@@ -608,9 +655,16 @@ class Simulation:
             h = path._h[k]
             best_v = max(0.0, float(vel[j, 0] * math.cos(h) + vel[j, 1] * math.sin(h)))
         if entering.any():
-            g = float(np.min(np.where(entering, gap, np.inf)))
+            masked = np.where(entering, gap, np.inf)
+            k, j = np.unravel_index(int(np.argmin(masked)), masked.shape)
+            g = float(masked[k, j])
             if g < best_gap:
-                best_gap, best_v = g, 0.0
+                # Follow what enters at its speed along the ego's path (a merging or cutting-in car keeps
+                # moving; a crossing pedestrian or car has none along it): treating every entering actor
+                # as stopped braked the expert at over 4 m/s^2 behind cars merging ahead of it.
+                m = min(max(bisect.bisect_right(path._s, float(s_abs[k, j])) - 1, 0), len(path._h) - 1)
+                h = path._h[m]
+                best_gap, best_v = g, max(0.0, float(vel[j, 0] * math.cos(h) + vel[j, 1] * math.sin(h)))
         return max(best_gap, 0.0), best_v
 
     # -- lane changes ---------------------------------------------------------------------------
@@ -640,6 +694,10 @@ class Simulation:
                     free = False
             if not free:
                 continue
+            if veh.is_ego:
+                # A car moves sideways only by driving: a slow expert (creeping past a closed lane) takes
+                # longer, so its heading and yaw acceleration stay what a real lane change has.
+                duration = max(duration, EGO_LANE_CHANGE_LENGTH / max(veh.v, 0.5))
             self._force_change(veh, target, duration)
             return True
         return False
@@ -660,8 +718,11 @@ class Simulation:
         route = veh.route
         k = route.lane_at(veh.s)
         lid = route.lane_ids[k]
+        # The expert leaves a closed lane at a distance that scales with its speed (about 4 s ahead),
+        # traffic 70 m before it.
+        reach = EGO_BLOCK_TIME * veh.v + 10.0 if veh.is_ego else 70.0
         blocked = any(
-            route.starts[k] + b0 - (veh.s + veh.front) < 70.0 and route.starts[k] + b1 > veh.s
+            route.starts[k] + b0 - (veh.s + veh.front) < reach and route.starts[k] + b1 > veh.s
             for b0, b1 in self.map.blockages.get(lid, ())
         )
         if blocked:
@@ -677,8 +738,11 @@ class Simulation:
             return
         if veh.allow_overtake and veh.v > 3.0:
             gap, v_lead = self._lead(i, occ, [0] * len(self.index.crosswalks), horizon=40.0)
-            if gap < 35.0 and v_lead < 0.6 * veh.v0:
-                self._try_lane_change(veh, occ, "left", 4.5)
+            if gap < OVERTAKE_GAP and v_lead < 0.6 * veh.v0:
+                # The expert passes on the right where no left lane is free (as drivers on multi-lane
+                # roads do); traffic keeps to passing on the left.
+                if not self._try_lane_change(veh, occ, "left", 4.5) and veh.is_ego:
+                    self._try_lane_change(veh, occ, "right", 4.5)
 
     # -- stepping -------------------------------------------------------------------------------
     def record(self) -> None:
@@ -741,6 +805,7 @@ __all__ = [
     "EGO_REAR_TO_CENTER",
     "EGO_WIDTH",
     "LANE_FOLLOW_TOL",
+    "OVERTAKE_GAP",
     "MapIndex",
     "Pedestrian",
     "Route",
