@@ -130,13 +130,18 @@ def test_scene_sample_round_trip(exported) -> None:
         assert np.array_equal(got.agent_mask, want.agent_mask)
         assert np.array_equal(got.agent_labels, want.agent_labels)
         np.testing.assert_allclose(got.agent_boxes, want.agent_boxes, atol=1e-5)
-        assert np.array_equal(got.lane_follow, want.lane_follow)
+        # The world's M_gt is stricter than the NAVSIM reader's (0.3 m from the lane the expert is driving
+        # to, from the first moment of a lane change; the reader: 0.5 m from any lane covering the pose),
+        # so every pose the world calls lane following, the reader must too.
+        assert np.all(got.lane_follow[want.lane_follow]), (got.lane_follow, want.lane_follow)
 
 
 def test_a_connector_joining_two_lanes_is_refused(exported, tmp_path: Path) -> None:
     from superad.scene_data.navsim_export import export_scene
 
-    scene = export_scene("navtest", 0, 0, profile("smoke"))
+    # The first navtest scene whose map has a lane connector (junctions and lane-count transitions).
+    scenes = (export_scene("navtest", i, 0, profile("smoke")) for i in range(12))
+    scene = next(sc for sc in scenes if any(lane.is_connector for lane in sc.lanes))
     conn = next(lane for lane in scene.lanes if lane.is_connector)
     bad = ExportLane(**{**conn.__dict__, "predecessors": conn.predecessors * 2})
     lanes = tuple(bad if lane is conn else lane for lane in scene.lanes)
