@@ -91,11 +91,13 @@ def overlaps_batch(
     box_lo, box_hi = box_bounds(ego_corners)  # (P, S, 2)
     lo[has] = np.minimum.reduceat(box_lo, offsets[:-1][has], axis=0)
     hi[has] = np.maximum.reduceat(box_hi, offsets[:-1][has], axis=0)
-    near = (
-        objects.present[:, frames]
-        & np.all(oc >= lo[:, :, None] - orad[..., None], axis=-1)
-        & np.all(oc <= hi[:, :, None] + orad[..., None], axis=-1)
-    )
+    # x and y written out (a reduction over a length-2 axis costs more than the comparisons).
+    ox, oy = oc[..., 0], oc[..., 1]  # (Sc, S, N)
+    near = objects.present[:, frames]
+    near &= ox >= lo[:, :, None, 0] - orad
+    near &= oy >= lo[:, :, None, 1] - orad
+    near &= ox <= hi[:, :, None, 0] + orad
+    near &= oy <= hi[:, :, None, 1] + orad
     sc, si, ni = np.nonzero(near)
     if len(sc) == 0:
         return out
@@ -106,8 +108,10 @@ def overlaps_batch(
     sc, si, ni = sc[rep], si[rep], ni[rep]
     a0, a2 = ego_corners[pid, si, 0], ego_corners[pid, si, 2]
     ec = 0.5 * (a0 + a2)  # rectangle centre
-    er = 0.5 * np.sqrt(np.sum((a0 - a2) ** 2, axis=-1))
-    d2 = np.sum((ec - oc[sc, si, ni]) ** 2, axis=-1)
+    diag = a0 - a2
+    er = 0.5 * np.sqrt(diag[:, 0] ** 2 + diag[:, 1] ** 2)
+    rel = ec - oc[sc, si, ni]
+    d2 = rel[:, 0] ** 2 + rel[:, 1] ** 2
     reach = er + orad[sc, si, ni]
     keep = np.flatnonzero(d2 <= reach * reach)
     if len(keep):

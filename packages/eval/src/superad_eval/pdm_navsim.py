@@ -199,9 +199,12 @@ def navsim_starting_lane(
 
 def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Distance (...,) from points p (..., 2) to segments a-b (..., 2)."""
+    # x and y written out: reductions over a length-2 axis cost more than the arithmetic here.
     d = b - a
-    t = np.clip(np.sum((p - a) * d, axis=-1) / np.maximum(np.sum(d * d, axis=-1), 1e-300), 0.0, 1.0)
-    return np.hypot(*np.moveaxis(a + t[..., None] * d - p, -1, 0))
+    pa = p - a
+    num = pa[..., 0] * d[..., 0] + pa[..., 1] * d[..., 1]
+    t = np.clip(num / np.maximum(d[..., 0] * d[..., 0] + d[..., 1] * d[..., 1], 1e-300), 0.0, 1.0)
+    return np.hypot(a[..., 0] + t * d[..., 0] - p[..., 0], a[..., 1] + t * d[..., 1] - p[..., 1])
 
 
 def rectangle_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
