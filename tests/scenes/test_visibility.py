@@ -173,3 +173,27 @@ def test_worn_markings_lose_paint_and_soft_edges_blur_the_kerb() -> None:
     between = lambda tex: (mixed(tex) & (np.abs(tex - np.array(pal.terrain)).max(-1) > 2.0)  # noqa: E731
                            & (np.abs(tex - np.array(pal.walkway)).max(-1) > 2.0)).mean()  # fmt: skip
     assert between(soft) > between(crisp) + 0.01
+
+
+def test_box_culling_keeps_every_box_that_hides_a_cell() -> None:
+    """``_boxes_near_rays`` drops only boxes that hide nothing: on random boxes around random fans of
+    rays, the occlusion with the kept boxes equals the occlusion with all of them, and a box placed on a
+    ray is kept."""
+    from superad_scenes.visibility import _blocked, _boxes_near_rays
+
+    rng = np.random.default_rng(3)
+    cam = np.array([1.5, 0.0, 1.6])
+    dropped = 0
+    for _ in range(20):
+        pts = rng.uniform([0.0, -20.0], [40.0, 20.0], size=(rng.integers(1, 60), 2))
+        boxes = np.column_stack(
+            [rng.uniform(-60, 60, (40, 2)), rng.uniform(-np.pi, np.pi, 40), rng.uniform(0.4, 12, (40, 2)),
+             rng.uniform(0.3, 3.0, 40)]
+        )  # fmt: skip
+        on_ray = np.r_[(cam[:2] + pts[0]) / 2, 0.3, 1.0, 1.0, 1.5]  # halfway to the first cell: hides it
+        boxes = np.vstack([boxes, on_ray])
+        kept = _boxes_near_rays(cam[:2], pts, boxes)
+        dropped += len(boxes) - len(kept)
+        assert any(np.array_equal(k, on_ray) for k in kept)
+        np.testing.assert_array_equal(_blocked(cam, pts, kept), _blocked(cam, pts, boxes))
+    assert dropped > 0  # the culling does cull

@@ -59,6 +59,18 @@ def _blocked(cam_xyz: np.ndarray, points: np.ndarray, boxes: np.ndarray) -> np.n
     return np.any(hit & ~inside, axis=0)
 
 
+def _boxes_near_rays(cam_xy: np.ndarray, points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """The rows of ``boxes`` ``(K, 6)`` whose bounding circle overlaps the bounding box of the rays from
+    ``cam_xy`` (2,) to ``points`` ``(P, 2)`` (ego frame): the only boxes that can hide any of them. A box
+    left out could not have hit any ray, so ``_blocked`` gives the same answer on the rows kept."""
+    lo = np.minimum(points.min(axis=0), cam_xy)
+    hi = np.maximum(points.max(axis=0), cam_xy)
+    # The margin only keeps more boxes than needed (never fewer), whatever the rounding.
+    r = np.hypot(boxes[:, 3], boxes[:, 4])[:, None] / 2 + 1e-3
+    near = np.all((boxes[:, :2] + r >= lo) & (boxes[:, :2] - r <= hi), axis=1)
+    return boxes[near]
+
+
 def camera_visibility(grid: BEVGrid, cam: CameraModel, clarity: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     """float32 ``(H, W)``: line of sight times clarity of each BEV cell in one camera (module docstring).
 
@@ -81,9 +93,14 @@ def camera_visibility(grid: BEVGrid, cam: CameraModel, clarity: np.ndarray, boxe
     seen = cam.ground[rows, cols]
     value = np.where(seen, clarity[rows, cols], 0.0).astype(np.float32)
     idx = np.flatnonzero(ok)
-    if len(boxes):
+    # Only cells that would be seen can be hidden: the slab test is per (box, cell), so testing fewer
+    # cells or boxes leaves every other cell's answer bit-identical.
+    live = np.flatnonzero(value > 0.0)
+    if len(boxes) and len(live):
         cam_xyz = cam.cam_to_ego[:3, 3].astype(np.float64)
-        value[_blocked(cam_xyz, centres[idx], np.asarray(boxes, np.float64))] = 0.0
+        pts = centres[idx[live]]
+        boxes = _boxes_near_rays(cam_xyz[:2], pts, np.asarray(boxes, np.float64))
+        value[live[_blocked(cam_xyz, pts, boxes)]] = 0.0
     out[idx] = value
     return out.reshape(grid.shape)
 
