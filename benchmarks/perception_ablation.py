@@ -13,12 +13,11 @@ invocation, or rerun the baseline row beside a change.
 
 from __future__ import annotations
 
-import argparse
 import time
 
 import torch
 from report import write_report
-from sigma_spread import _samples, train
+from sigma_spread import _samples, short_training_parser, train
 
 from superad.config import load_config
 from superad.evaluation.perception_metrics import PerceptionMetrics
@@ -64,17 +63,8 @@ def measure(cfg, model, samples) -> dict[str, float]:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--out", required=True)
-    ap.add_argument("--profile", default="cpu")
-    ap.add_argument("--variant", default="full")
+    ap = short_training_parser(__doc__.splitlines()[0], "perception_ablation")
     ap.add_argument("--rows", nargs="+", default=list(ROWS), choices=list(ROWS))
-    ap.add_argument("--steps", type=int, default=150)
-    ap.add_argument("--train-scenes", type=int, default=600)
-    ap.add_argument("--eval-scenes", type=int, default=64)
-    ap.add_argument("--splits", nargs="+", default=["navtest", "navhard"])
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--name", default="perception_ablation", help="report file name (OUT/<name>.json, .md)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     base_cfg = load_config(args.profile, variant=args.variant)

@@ -93,8 +93,10 @@ def measure(cfg, model: DrivingModel, samples: list[TrainingSample]) -> dict[str
     return out
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+def short_training_parser(description: str, name: str) -> argparse.ArgumentParser:
+    """The arguments of a short in-process training and its held-out measurement (this script's and
+    perception_ablation's)."""
+    ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--out", required=True)
     ap.add_argument("--profile", default="cpu")
     ap.add_argument("--variant", default="full")
@@ -103,8 +105,12 @@ def main() -> None:
     ap.add_argument("--eval-scenes", type=int, default=64)
     ap.add_argument("--splits", nargs="+", default=["navtest", "navhard"])
     ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--name", default="sigma_spread", help="report file name (OUT/<name>.json, .md)")
-    args = ap.parse_args()
+    ap.add_argument("--name", default=name, help="report file name (OUT/<name>.json, .md)")
+    return ap
+
+
+def main() -> None:
+    args = short_training_parser(__doc__.splitlines()[0], "sigma_spread").parse_args()
     torch.set_num_threads(args.threads)
     cfg = load_config(args.profile, variant=args.variant)
     torch.manual_seed(cfg.seed)
