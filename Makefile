@@ -15,7 +15,7 @@ LOCAL_PKGS := -e . -e ./packages/contracts -e ./packages/eval -e ./packages/scen
               -e ./packages/perception -e ./packages/planning -e ./packages/navsim
 
 .PHONY: help setup test test-slow lint format bench scenes train evaluate ablation-unc \
-        ablation-lane sweep-lambda mlflow-ui dashboard clean
+        ablation-lane robustness sweep-lambda mlflow-ui dashboard clean
 
 help: ## List the targets with one line each
 	@echo "SUPER-AD lab. Usage: make <target> [PROFILE=smoke|cpu|full] [WORKERS=N]"
@@ -89,6 +89,9 @@ ablation-unc: setup ## Main job: Table 3 (uncertainty ablation) at PROFILE with 
 
 ablation-lane: setup ## Table 4 (lane-regularization ablation) at PROFILE with WORKERS
 	$(SUPERAD) sweep sweeps/ablation_lane.yaml --profile $(PROFILE) --workers $(WORKERS) $(RESULTS)
+
+robustness: setup ## Robustness curves of the ablation-unc checkpoints at PROFILE (run make ablation-unc first)
+	$(SUPERAD) robustness sweeps/robustness.yaml --profile $(PROFILE) --docs docs/results
 
 sweep-lambda: setup ## TPE search over the loss weights at PROFILE with WORKERS (pruned on val/EPDMS)
 	$(SUPERAD) sweep sweeps/lambda_search.yaml --profile $(PROFILE) --workers $(WORKERS) $(RESULTS)

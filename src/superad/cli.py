@@ -12,7 +12,7 @@ import argparse
 import sys
 from collections.abc import Sequence
 
-from superad.commands import anchors, evaluate, export_navsim, predict, scenes, show, train
+from superad.commands import anchors, evaluate, export_navsim, predict, robustness, scenes, show, train
 from superad.errors import DEBUG_ENV, debug_requested, describe
 
 
@@ -28,7 +28,7 @@ def build_parser() -> argparse.ArgumentParser:
         help=f"print the full traceback of an error instead of one line (or set {DEBUG_ENV}=1)",
     )
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for command in (train, evaluate, predict, anchors, show, scenes, export_navsim):
+    for command in (train, evaluate, predict, anchors, show, scenes, export_navsim, robustness):
         command.register(subparsers)
     from superad.sweeps.cli import register as register_sweeps
 

@@ -10,10 +10,10 @@ import pytest
 
 TARGETS = [
     "help", "setup", "test", "test-slow", "lint", "format", "bench", "scenes", "train", "evaluate",
-    "ablation-unc", "ablation-lane", "sweep-lambda", "mlflow-ui", "dashboard", "clean",
+    "ablation-unc", "ablation-lane", "robustness", "sweep-lambda", "mlflow-ui", "dashboard", "clean",
 ]  # fmt: skip
-JOB_TARGETS = ["scenes", "train", "evaluate", "ablation-unc", "ablation-lane", "sweep-lambda", "mlflow-ui",
-               "dashboard", "bench", "test", "test-slow", "lint"]  # fmt: skip
+JOB_TARGETS = ["scenes", "train", "evaluate", "ablation-unc", "ablation-lane", "robustness", "sweep-lambda",
+               "mlflow-ui", "dashboard", "bench", "test", "test-slow", "lint"]  # fmt: skip
 
 
 def _make(repo_root: Path, *args: str) -> str:

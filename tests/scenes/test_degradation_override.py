@@ -20,7 +20,9 @@ def _equal(a: object, b: object) -> bool:
     """Exact equality over nested dataclasses, containers and arrays (an independent walk, no hashing)."""
     if isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
         a, b = np.asarray(a), np.asarray(b)
-        return a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
+        return (
+            a.shape == b.shape and a.dtype == b.dtype and np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
+        )
     if dataclasses.is_dataclass(a) and not isinstance(a, type):
         return type(a) is type(b) and all(
             _equal(getattr(a, f.name), getattr(b, f.name)) for f in dataclasses.fields(a)
@@ -82,7 +84,11 @@ def test_default_config_hash_is_unchanged_and_override_changes_it() -> None:
     cfg = profile("smoke")
     assert cfg.degradation_override is None
     assert dataclasses.replace(cfg, degradation_override=None).config_hash() == cfg.config_hash()
-    hashes = {_with("fog", 0.2).config_hash(), _with("fog", 0.8).config_hash(), _with("rain", 0.2).config_hash()}
+    hashes = {
+        _with("fog", 0.2).config_hash(),
+        _with("fog", 0.8).config_hash(),
+        _with("rain", 0.2).config_hash(),
+    }
     assert len(hashes) == 3 and cfg.config_hash() not in hashes
 
 
