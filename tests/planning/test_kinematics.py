@@ -77,9 +77,21 @@ def test_any_proposal_starts_at_the_ego_state() -> None:
     proposals = torch.randn(64, 5, 8, 2, generator=gen) * 20
     plans = KinematicProjection(8, cfg)(proposals, ego)
     rollout, _ = ego_rollout(ego, 8, cfg)
-    reach = math.sqrt(2) * cfg.jerk_limit * DT**3 / 6
+    reach = math.hypot(cfg.forward_jerk_limit, cfg.jerk_limit) * DT**3 / 6
     assert float((plans[:, :, 0, :2] - rollout[:, None, 0]).norm(dim=-1).max()) <= reach + 1e-5
     assert torch.isfinite(plans).all()
+
+
+def test_forward_and_lateral_jerks_have_their_own_bounds() -> None:
+    """Wild proposals saturate both bounds: forward jerks reach forward_jerk_limit and lateral ones
+    jerk_limit, never more."""
+    gen = torch.Generator().manual_seed(1)
+    cfg = KinematicConfig(forward_jerk_limit=2.0, jerk_limit=5.0)
+    ego = torch.zeros(8, 8)
+    ego[:, 4] = 10.0
+    jerks = KinematicProjection(8, cfg).jerks(torch.randn(8, 5, 8, 2, generator=gen) * 30, ego)
+    forward, lateral = jerks[..., 0].abs().max(), jerks[..., 1].abs().max()
+    assert 1.9 < float(forward) <= 2.0 and 4.5 < float(lateral) <= 5.0
 
 
 def test_a_stopped_car_keeps_its_heading_and_a_standstill_stays_put() -> None:
@@ -101,7 +113,8 @@ def test_gradients_reach_the_proposals() -> None:
 
 
 @pytest.mark.parametrize(
-    "field, value", [("jerk_limit", 0.0), ("ridge", -1.0), ("substeps", 0), ("dt", -0.5)]
+    "field, value",
+    [("jerk_limit", 0.0), ("forward_jerk_limit", -1.0), ("ridge", -1.0), ("substeps", 0), ("dt", -0.5)],
 )
 def test_bad_config_is_refused(field: str, value: float) -> None:
     with pytest.raises(ValueError, match=field):

@@ -217,3 +217,35 @@ def test_inference_draws_are_fixed_per_model_and_independent(planner, inputs) ->
     assert not torch.allclose(planner.noise_of_draw(1), planner.noise_of_draw(2))
     with pytest.raises(ValueError, match="not both"):
         planner.forward_infer(inputs, torch.Generator().manual_seed(0), draw=1)
+
+
+def test_noise_scale_zero_starts_from_the_anchors_and_makes_every_draw_alike(
+    tiny_config, grid, anchors, inputs
+) -> None:
+    """At inference_noise_scale 0 the start is the anchors scaled by sqrt(alpha_bar) at the start
+    timestep (no noise), so draws and generators give one plan; at 0.5 the start sits halfway between
+    that and the full-noise start of the same draw."""
+    torch.manual_seed(0)
+    full = DiffusionPlanner(tiny_config, grid, anchors).eval()
+    quiet = DiffusionPlanner(replace(tiny_config, inference_noise_scale=0.0), grid, anchors).eval()
+    half = DiffusionPlanner(replace(tiny_config, inference_noise_scale=0.5), grid, anchors).eval()
+    quiet.load_state_dict(full.state_dict())
+    half.load_state_dict(full.state_dict())
+    a = quiet.forward_infer(inputs).trajectories
+    torch.testing.assert_close(quiet.forward_infer(inputs, draw=2).trajectories, a, atol=0, rtol=0)
+    gen = torch.Generator().manual_seed(3)
+    torch.testing.assert_close(quiet.forward_infer(inputs, gen).trajectories, a, atol=0, rtol=0)
+    assert not torch.allclose(full.forward_infer(inputs).trajectories, a)
+
+    # One step: the decoder's input is the start itself (metres).
+    starts = {
+        s: p.forward_infer(inputs, steps=1).start_points for s, p in ((0, quiet), (0.5, half), (1, full))
+    }
+    x0 = full.scheduler.normalizer.normalize(full.anchors[..., :2])
+    alpha_bar = full.scheduler.alphas_cumprod[tiny_config.inference_start_t]
+    anchored = full.scheduler.normalizer.denormalize((alpha_bar.sqrt() * x0).clamp(-1, 1))
+    torch.testing.assert_close(starts[0], anchored.expand_as(starts[0]), atol=1e-5, rtol=0)
+    torch.testing.assert_close(starts[0.5], (starts[0] + starts[1]) / 2, atol=1e-4, rtol=0)
+    assert float((starts[1] - starts[0]).abs().max()) > 0.1
+    with pytest.raises(ValueError, match="inference_noise_scale"):
+        replace(tiny_config, inference_noise_scale=-0.1)

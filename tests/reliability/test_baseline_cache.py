@@ -80,3 +80,29 @@ def test_an_unwritable_cache_is_scored_without_keeping_it(
     assert 0.0 <= scores["constant_velocity"]["EPDMS"] <= 1.0
     assert "cannot keep baselines there" in caplog.text
     assert not protocol.baseline_cache_file(cfg, cache, "navtest", "constant_velocity").exists()
+
+
+def test_two_sizes_of_a_split_keep_their_own_baseline_scores(cfg: SuperADConfig) -> None:
+    """One cache root serves navtest at 2 and at 3 scenes: each size is scored on its own scenes, so the
+    second never reads the first's cached scores."""
+    cache = open_cache(cfg)
+    small = protocol.baseline_scores(cfg, cache, "navtest")
+    bigger_cfg = load_config(
+        "smoke",
+        variant="bev",
+        overrides=[
+            f"data.cache_dir={cfg.data.cache_dir}",
+            "data.splits.navtest=3",
+            "eval.baselines=[constant_velocity]",
+        ],
+    )
+    ensure_split(bigger_cfg, "navtest", progress=False)
+    bigger_cache = open_cache(bigger_cfg)
+    assert bigger_cache.path == cache.path
+    a = protocol.baseline_cache_file(cfg, cache, "navtest", "constant_velocity")
+    b = protocol.baseline_cache_file(bigger_cfg, bigger_cache, "navtest", "constant_velocity")
+    assert a != b
+    bigger = protocol.baseline_scores(bigger_cfg, bigger_cache, "navtest")
+    direct = protocol._score_baseline(bigger_cfg, bigger_cache, "navtest", "constant_velocity")
+    assert _same(bigger["constant_velocity"], direct)
+    assert _same(protocol.baseline_scores(cfg, open_cache(cfg), "navtest"), small)

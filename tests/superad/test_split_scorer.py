@@ -34,7 +34,7 @@ def test_the_logged_future_scores_as_the_human_baseline(scorer: SplitScorer) -> 
     assert scorer.score("navval", human) == pytest.approx(baselines["human"], nan_ok=True)
     # The second call reads the per-cache file, and must read back the same numbers.
     assert scorer.baselines("navval")["human"] == pytest.approx(baselines["human"], nan_ok=True)
-    files = list(Path(f"{scorer.cache.path}.baselines").glob("navval-human-*.json"))
+    files = list(Path(f"{scorer.cache.path}.baselines").glob("navval-n*-human-*.json"))
     assert len(files) == 1
 
 

@@ -33,6 +33,8 @@ class SplitPredictions:
     """Pictures of the first scenes, as many as asked for."""
     uncertainty: UncertaintyResult | None = None
     """The split's uncertainty-quality report, when asked for."""
+    chosen_index: dict[str, int] = field(default_factory=dict)
+    """Token -> index of the chosen candidate (which anchor the plan came from)."""
 
 
 def collate_with_severity(samples: Sequence[SceneSample]) -> tuple[Batch, list[float]]:
@@ -74,6 +76,7 @@ def predict_split(
     description: str = "predict",
     draw: int = 0,
     uncertainty_scenes: int | None = None,
+    steps: int | None = None,
 ) -> SplitPredictions:
     """Chosen trajectories for every scene of ``dataset`` plus its perception metrics, and with
     ``uncertainty_scenes`` set the uncertainty-quality report keeping that many scenes' maps.
@@ -81,6 +84,7 @@ def predict_split(
     Deterministic given the config and ``draw``: batches come in dataset order and the planner starts
     every sample from its own fixed inference noise of that draw (``planner.inference_noise_seed``; draw
     0 is the one validation uses), so a token's plan depends neither on its batch nor on its position.
+    ``steps`` overrides the config's number of DDIM steps (``planner.inference_steps``).
     """
     model.eval()
     loader = DataLoader(
@@ -97,14 +101,16 @@ def predict_split(
         else UncertaintyReport(cfg.perception.grid, cfg.perception.drivable_classes, uncertainty_scenes)
     )
     trajectories: dict[str, np.ndarray] = {}
+    chosen_index: dict[str, int] = {}
     shots: list[ScenePicture] = []
     for batch, severity in tqdm(loader, desc=description, leave=False, disable=None):
         batch = batch.to(device)
         with autocast(cfg, device):
-            out = model.plan(batch, draw=draw)
+            out = model.plan(batch, draw=draw, steps=steps)
         chosen = out.selection.chosen.float().cpu().numpy()
-        for token, traj in zip(batch.token, chosen):
+        for token, traj, index in zip(batch.token, chosen, out.selection.chosen_index.tolist()):
             trajectories[token] = traj.astype(np.float32)
+            chosen_index[token] = int(index)
         metrics.update(out.maps, batch.bev_semantic)
         if report is not None:
             p = out.perception
@@ -121,5 +127,9 @@ def predict_split(
             if len(shots) < pictures:
                 shots.append(picture_of(cfg, batch, out, i))
     return SplitPredictions(
-        trajectories, metrics.compute(), shots, report.compute() if report is not None else None
+        trajectories,
+        metrics.compute(),
+        shots,
+        report.compute() if report is not None else None,
+        chosen_index=chosen_index,
     )

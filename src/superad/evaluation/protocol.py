@@ -62,9 +62,13 @@ def score_predictions(
 
 
 def baseline_cache_file(cfg: SuperADConfig, cache: OpenCache, split: str, method: str) -> Path:
-    """Where a baseline's metrics on ``split`` of this cache are kept (next to the cache)."""
+    """Where a baseline's metrics on ``split`` of this cache are kept (next to the cache).
+
+    The name holds the split's number of scenes: one cache root serves every size of a split
+    (``n<size>/<split>``), and a 512-token navtest must not read the scores of the 128-token one."""
     tag = f"hf{int(cfg.eval.human_filter)}-{cfg.eval.traffic}-v{BASELINE_CACHE_VERSION}"
-    return cache.path.parent / f"{cache.path.name}.baselines" / f"{split}-{method}-{tag}.json"
+    n = len(cache.scoring_scenes(split))
+    return cache.path.parent / f"{cache.path.name}.baselines" / f"{split}-n{n}-{method}-{tag}.json"
 
 
 def baseline_methods(cfg: SuperADConfig, cache: OpenCache, split: str) -> tuple[str, ...]:

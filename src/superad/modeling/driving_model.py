@@ -114,21 +114,30 @@ class DrivingModel(nn.Module):
         maps: UncertaintyMaps | None,
         generator: torch.Generator | None = None,
         draw: int = 0,
+        steps: int | None = None,
     ) -> tuple[PlannerOutput, CandidateScores]:
         """Truncated DDIM from the anchors and candidate selection by the configured scorer; the start
-        noise is the planner's own of ``draw`` unless a ``generator`` draws it afresh."""
+        noise is the planner's own of ``draw`` unless a ``generator`` draws it afresh; ``steps``
+        overrides ``planner.inference_steps``."""
         return self.planner.plan(
             self.planner_inputs(batch, perception),
             self.evidence(perception, maps),
             generator=generator,
+            steps=steps,
             draw=draw,
         )
 
     @torch.no_grad()
-    def plan(self, batch: Batch, generator: torch.Generator | None = None, draw: int = 0) -> DrivingOutput:
+    def plan(
+        self,
+        batch: Batch,
+        generator: torch.Generator | None = None,
+        draw: int = 0,
+        steps: int | None = None,
+    ) -> DrivingOutput:
         """Inference: perception, the read-out, then ``select``; ``selection.chosen`` is the driven
         trajectory (B, 8, 3) and ``maps`` the read-out that metrics and pictures use."""
         perception = self.perceive(batch)
         maps = self.read_out(perception)
-        planner, selection = self.select(batch, perception, maps, generator, draw)
+        planner, selection = self.select(batch, perception, maps, generator, draw, steps)
         return DrivingOutput(perception, planner, selection, maps)

@@ -135,11 +135,21 @@ def extended_comfort(
     against previous[s:], s = round(gap / dt) (36 samples for the usual 0.5 s).
     """
     th = thresholds or ExtendedComfortThresholds()
+    rms = extended_comfort_rms(current, previous, time_gap, dt)
+    ok = rms[0] <= th.acceleration and rms[1] <= th.jerk and rms[2] <= th.yaw_rate and rms[3] <= th.yaw_accel
+    return 1.0 if ok else 0.0
+
+
+def extended_comfort_rms(
+    current: np.ndarray, previous: np.ndarray, time_gap: float, dt: float = 0.1
+) -> tuple[float, float, float, float]:
+    """The four RMS differences EC thresholds (acceleration m/s^2, jerk m/s^3, yaw rate rad/s, yaw
+    acceleration rad/s^2) over the overlap of two frames' simulated states (n, 11); see
+    `extended_comfort`. Diagnostics read them to say which term fails."""
     if not 0.0 < time_gap < 0.55:
         raise ValueError(f"extended_comfort: time gap {time_gap} s between frames is outside (0, 0.55)")
     s = int(round(time_gap / dt))
     n = current.shape[0]
     both = _ec_features(np.stack([current[: n - s], previous[s:]]), dt)
-    rms = [float(np.sqrt(np.mean((f[0] - f[1]) ** 2))) for f in both]
-    ok = rms[0] <= th.acceleration and rms[1] <= th.jerk and rms[2] <= th.yaw_rate and rms[3] <= th.yaw_accel
-    return 1.0 if ok else 0.0
+    acc, jerk, yaw_rate, yaw_acc = (float(np.sqrt(np.mean((f[0] - f[1]) ** 2))) for f in both)
+    return acc, jerk, yaw_rate, yaw_acc

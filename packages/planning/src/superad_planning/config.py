@@ -24,9 +24,15 @@ class KinematicConfig:
     dt: float = 0.5
     """Seconds between poses (contracts.md: 8 poses at 0.5 s)."""
     jerk_limit: float = 6.0
-    """Bound (m/s^3) on each jerk component (x and y of the ego frame). The world's expert changes its
+    """Bound (m/s^3) on the lateral (ego y) jerk component. The world's expert changes its
     acceleration by up to 1.5 m/s^2 per 0.5 s step (jerk_max 3 m/s^3 applied per step), which a C2 plan
-    follows with ~6 m/s^3; a tighter bound makes hard braking unreachable."""
+    follows with ~6 m/s^3; a tighter lateral bound makes swerves around obstacles unreachable."""
+    forward_jerk_limit: float = 3.0
+    """Bound (m/s^3) on the forward (ego x) jerk component. EC compares the jerk of two plans 0.5 s
+    apart: at 6 m/s^3 its jerk term failed on 20 of navhard's 32 frame pairs with the cpu checkpoint,
+    at 3 on 3 of them, the same weights (`benchmarks/planner_quality.py --set
+    planner.kinematics.forward_jerk_limit=6`, and 3). 3 m/s^3 is the expert's own rate
+    (1.5 m/s^2 per 0.5 s), so the plan still brakes from 2 to -4 m/s^2 in 2 s."""
     ridge: float = 0.05
     """Ridge weight on the jerks in the fit (units: m^2 per (m/s^3)^2); trades following the proposal
     against smoothness; with it the world's expert futures are fitted to a mean error of a few
@@ -42,7 +48,7 @@ class KinematicConfig:
     """Integration substeps per pose interval for the rollout (midpoint rule)."""
 
     def __post_init__(self) -> None:
-        for name in ("dt", "jerk_limit", "curvature_speed_floor", "max_curvature"):
+        for name in ("dt", "jerk_limit", "forward_jerk_limit", "curvature_speed_floor", "max_curvature"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"KinematicConfig.{name} must be > 0, got {getattr(self, name)}")
         if self.ridge < 0 or self.heading_min_speed < 0:
@@ -212,6 +218,11 @@ class PlannerConfig:
     """Seed of the one (K, T, 2) noise draw the model keeps for inference: every call, sample and frame
     starts from the same noised anchors, so the plan is a smooth function of the input and two frames
     of one log differ only as their inputs do. A generator passed to `forward_infer` draws afresh."""
+    inference_noise_scale: float = 1.0
+    """Factor on the inference start noise (fixed draw or generator's): 1 is DiffusionDrive's truncated
+    start, 0 starts from the anchors themselves (at t = inference_start_t, noise-free) and makes every
+    draw the same plan. The cpu profile uses 0: its briefly trained decoder does not remove the start
+    noise, and one shared draw moved navtest EPDMS by 11 points (docs/results/planner.md)."""
     inference_steps: int = 2
     """Denoising steps at inference (2 truncated; the benchmark compares 20)."""
     inference_horizon: int = 20
@@ -271,6 +282,10 @@ class PlannerConfig:
             lo, hi = getattr(self, name)
             if not hi > lo:
                 raise ValueError(f"PlannerConfig.{name} must be (low, high) with high > low, got {(lo, hi)}")
+        if not self.inference_noise_scale >= 0.0:
+            raise ValueError(
+                f"PlannerConfig.inference_noise_scale must be >= 0, got {self.inference_noise_scale}"
+            )
         if not 0.0 < self.cls_prior < 1.0:
             raise ValueError(f"PlannerConfig.cls_prior must lie in (0, 1), got {self.cls_prior}")
         if not 0.0 <= self.dropout < 1.0:

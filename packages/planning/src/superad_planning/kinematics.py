@@ -13,7 +13,8 @@ o and its first two derivatives vanish at t = 0, so the plan's start matches the
 order whatever the decoder predicts. The decoder still predicts a free (x, y) proposal (the diffusion
 denoises waypoints, as DiffusionDrive); `KinematicProjection` fits the jerks to the proposal's offset
 from the rollout by ridge least squares (a fixed linear map, so gradients reach every candidate), bounds
-each jerk component with `jerk_limit * tanh(j / jerk_limit)`, and integrates. Headings are the
+each jerk component with `limit * tanh(j / limit)` (`forward_jerk_limit` along x, `jerk_limit` along y),
+and integrates. Headings are the
 direction of the plan's own velocity (consistent with the path by construction), held where the plan's
 forward speed drops below `heading_min_speed` (a stopped car keeps its heading), and a pose that would
 lie behind the previous one stays at the previous one (a braking plan stops instead of reversing).
@@ -106,7 +107,8 @@ class KinematicProjection(nn.Module):
         rollout, _ = ego_rollout(ego_status, self.num_poses, self.config)
         offset = proposals.float() - rollout[:, None]
         raw = torch.einsum("mk,bnkc->bnmc", self.jerk_fit, offset)
-        limit = self.config.jerk_limit
+        c = self.config
+        limit = torch.tensor([c.forward_jerk_limit, c.jerk_limit], dtype=raw.dtype, device=raw.device)
         return limit * torch.tanh(raw / limit)
 
     def integrate(self, jerks: torch.Tensor, ego_status: torch.Tensor) -> torch.Tensor:

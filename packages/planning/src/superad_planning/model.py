@@ -221,7 +221,8 @@ class DiffusionPlanner(nn.Module):
         """Truncated DDIM from the anchors noised at inference_start_t; `steps` overrides the config.
 
         The start noise is the model's own of `draw` (`noise_of_draw`, the same for every sample and call)
-        unless a `generator` is given, which then draws (B, K, T, 2) fresh noise.
+        unless a `generator` is given, which then draws (B, K, T, 2) fresh noise; either is scaled by
+        `config.inference_noise_scale` (0: the noise-free start, every draw alike).
         """
         if generator is not None and draw:
             raise ValueError("DiffusionPlanner.forward_infer: pass a generator or a draw, not both")
@@ -232,7 +233,7 @@ class DiffusionPlanner(nn.Module):
             noise = self.noise_of_draw(draw).unsqueeze(0).expand_as(x0)
         else:
             noise = torch.randn(x0.shape, generator=generator).to(x0)
-        x = self.scheduler.truncated_start(x0, noise)
+        x = self.scheduler.truncated_start(x0, noise * self.config.inference_noise_scale)
         timesteps = self.scheduler.inference_timesteps(steps)
         preds: list[LayerPrediction] = []
         points = x
