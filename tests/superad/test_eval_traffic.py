@@ -33,7 +33,8 @@ def test_override_is_passed_to_the_scorer(monkeypatch: pytest.MonkeyPatch) -> No
 
 
 def test_baseline_files_are_kept_per_traffic_policy(tmp_path) -> None:
-    cache = SimpleNamespace(path=tmp_path / "cache")
+    # The file name also holds the split's number of scenes (here none).
+    cache = SimpleNamespace(path=tmp_path / "cache", scoring_scenes=lambda split: {})
     paths = {
         t: protocol.baseline_cache_file(
             load_config("smoke", variant="bev", overrides=[f"eval.traffic={t}"]), cache, "navhard", "m"
