@@ -13,7 +13,7 @@ data:
   eval_batch_size: 32
 planner:
   # The 3-epoch decoder does not remove DiffusionDrive's start noise: one shared draw moved navtest
-  # EPDMS by 11 points, and the noise-free start scored best (docs/results/planner.md).
+  # EPDMS by up to 15 points, and the noise-free start scored best (docs/results/planner.md).
   inference_noise_scale: 0.0
 optim:
   lr: 1.0e-3

@@ -222,7 +222,7 @@ class PlannerConfig:
     """Factor on the inference start noise (fixed draw or generator's): 1 is DiffusionDrive's truncated
     start, 0 starts from the anchors themselves (at t = inference_start_t, noise-free) and makes every
     draw the same plan. The cpu profile uses 0: its briefly trained decoder does not remove the start
-    noise, and one shared draw moved navtest EPDMS by 11 points (docs/results/planner.md)."""
+    noise, and one shared draw moved navtest EPDMS by up to 15 points (docs/results/planner.md)."""
     inference_steps: int = 2
     """Denoising steps at inference (2 truncated; the benchmark compares 20)."""
     inference_horizon: int = 20
