@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
+import os
 from pathlib import Path
 
 import pytest
+from mlflow.tracking import MlflowClient
 
 from superad.config import load_config
-from superad.sweeps.robustness import degraded_config, load_spec
+from superad.run_folder import train_root
+from superad.sweeps.robustness import degraded_config, load_spec, study_checkpoints
 
 STUDY = Path(__file__).resolve().parents[2] / "sweeps" / "robustness.yaml"
 
@@ -49,3 +53,26 @@ def test_degraded_config_changes_only_the_scene_override() -> None:
         cfg.eval,
         cfg.seed,
     )
+
+
+def test_study_checkpoints_pick_each_rows_lowest_finished_seed(tmp_path: Path) -> None:
+    client = MlflowClient(os.environ["MLFLOW_TRACKING_URI"])
+    exp = client.create_experiment("robustness-lookup")
+    tags = {"superad.sweep": "parent", "superad.study": "ablation-unc", "superad.profile": "smoke"}
+    parent = client.create_run(exp, run_name="ablation-unc-smoke", tags=tags).info.run_id
+    made: dict[tuple[str, int], Path] = {}
+    for row, seed, status in [("bev", 1, "FINISHED"), ("bev", 0, "FINISHED"), ("full", 0, "FAILED"),
+                              ("full", 2, "FINISHED")]:  # fmt: skip
+        child = client.create_run(exp, tags={"mlflow.parentRunId": parent, "superad.param.row": row,
+                                             "superad.param.seed": str(seed)}).info.run_id  # fmt: skip
+        client.set_terminated(child, status)
+        ckpt = train_root() / child / "checkpoints" / "best.ckpt"
+        ckpt.parent.mkdir(parents=True)
+        ckpt.write_bytes(b"x")
+        made[(row, seed)] = ckpt
+    cfg = load_config("smoke", variant="full")
+    spec = dataclasses.replace(load_spec(STUDY), rows=("bev", "full"), seed=None)
+    assert study_checkpoints(cfg, spec, "smoke") == {"bev": made[("bev", 0)], "full": made[("full", 2)]}
+    # seed 0 of `full` failed: asking for it is an error naming the row, not a silent other seed.
+    with pytest.raises(ValueError, match="row 'full'"):
+        study_checkpoints(cfg, dataclasses.replace(spec, seed=0), "smoke")
