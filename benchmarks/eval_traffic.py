@@ -6,7 +6,8 @@ the sub-metric aggregates, the tokens whose score differs, and the per-scene sco
 one process; PDM-Closed references planned once beforehand and stored, so both policies time the
 scoring alone) with the reactive / log-replay ratio.
 
-    python benchmarks/eval_traffic.py --out bench-results --cache data/scenes/<profile>/navhard [--mode navsim]
+    python benchmarks/eval_traffic.py --out bench-results \
+        --cache data/scenes/<profile>/navhard [--mode navsim]
 """
 
 from __future__ import annotations
@@ -40,7 +41,8 @@ def main() -> None:
         f"# Reactive vs log-replay traffic ({len(scenes)} scenes: {stages.count(1)} stage 1, "
         f"{stages.count(2)} stage 2; {args.mode} mode, two-stage aggregation)",
         "",
-        "| agent | traffic | " + " | ".join("EPDMS" if c == "score" else c.upper() for c in COLUMNS)
+        "| agent | traffic | "
+        + " | ".join("EPDMS" if c == "score" else c.upper() for c in COLUMNS)
         + " | ms/scene |",
         "|---|---|" + "---|" * (len(COLUMNS) + 1),
     ]

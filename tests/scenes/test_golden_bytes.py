@@ -127,7 +127,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "7ba914ed2c55e746c8e9",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "cdb9e23c2121485be843"
+        "scoring.lane_graph": "cdb9e23c2121485be843",
     },
     "smoke/navtrain/5": {
         "sample.images": "a184dcb2e28ef3005017",
@@ -169,7 +169,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "2c46a548a136acbad3ff",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "25602e27ba832e49ff08"
+        "scoring.lane_graph": "25602e27ba832e49ff08",
     },
     "smoke/navval/1": {
         "sample.images": "1915054c151feb5d887c",
@@ -211,7 +211,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "47ac536f0feb8708bb3b",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "c4d1789b3a7c6127ff61"
+        "scoring.lane_graph": "c4d1789b3a7c6127ff61",
     },
     "smoke/navtest/2": {
         "sample.images": "85070bd9a512dfdef94b",
@@ -253,7 +253,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "691fdab569cd671ddaf9",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "2750086b5604283b50ef"
+        "scoring.lane_graph": "2750086b5604283b50ef",
     },
     "smoke/navtest/7": {
         "sample.images": "f892c9eace9392c452d4",
@@ -295,7 +295,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "02c539836911a44653d0",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "9677e0c214d9cb527ecf"
+        "scoring.lane_graph": "9677e0c214d9cb527ecf",
     },
     "smoke/navhard/0": {
         "sample.images": "e04e99c37c5a18b412c4",
@@ -337,7 +337,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "db356046e41ecf5fe775",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "d02535e761c32bc5e356"
+        "scoring.lane_graph": "d02535e761c32bc5e356",
     },
     "smoke/navhard/1": {
         "sample.images": "9ec47ca8f136b31f44c9",
@@ -379,7 +379,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "db356046e41ecf5fe775",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "d02535e761c32bc5e356"
+        "scoring.lane_graph": "d02535e761c32bc5e356",
     },
     "smoke/navhard/2": {
         "sample.images": "ec9eb7e3c7dd838dc32d",
@@ -421,7 +421,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "a87d9a9c0b9d86e48374",
         "scoring.scenario_type": "db356046e41ecf5fe775",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "d02535e761c32bc5e356"
+        "scoring.lane_graph": "d02535e761c32bc5e356",
     },
     "smoke/navhard/3": {
         "sample.images": "156b84dd20c4bdd947a0",
@@ -463,7 +463,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "a15d248203b04da8984e",
         "scoring.scenario_type": "db356046e41ecf5fe775",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "d02535e761c32bc5e356"
+        "scoring.lane_graph": "d02535e761c32bc5e356",
     },
     "smoke/navsafe/0": {
         "sample.images": "92633d037c0434245ebc",
@@ -505,7 +505,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "0d43b211607ed18c147f",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "959be00a14a340baa444"
+        "scoring.lane_graph": "959be00a14a340baa444",
     },
     "smoke/navsafe/3": {
         "sample.images": "3a765eaeecaae2253ced",
@@ -547,7 +547,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "a6f21ef71defa9c4b2d0",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "2750086b5604283b50ef"
+        "scoring.lane_graph": "2750086b5604283b50ef",
     },
     "cpu/navtrain/0": {
         "sample.images": "2a2d3ac3dd7a9f961bc8",
@@ -589,7 +589,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "7ba914ed2c55e746c8e9",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "cdb9e23c2121485be843"
+        "scoring.lane_graph": "cdb9e23c2121485be843",
     },
     "cpu/navtrain/5": {
         "sample.images": "8ead96176dc0697555dd",
@@ -631,7 +631,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "2c46a548a136acbad3ff",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "25602e27ba832e49ff08"
+        "scoring.lane_graph": "25602e27ba832e49ff08",
     },
     "cpu/navval/1": {
         "sample.images": "ccf419506fe6779b53a9",
@@ -673,7 +673,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "47ac536f0feb8708bb3b",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "c4d1789b3a7c6127ff61"
+        "scoring.lane_graph": "c4d1789b3a7c6127ff61",
     },
     "cpu/navtest/2": {
         "sample.images": "ef7eb64b3cc4b4f1f459",
@@ -715,7 +715,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "691fdab569cd671ddaf9",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "2750086b5604283b50ef"
+        "scoring.lane_graph": "2750086b5604283b50ef",
     },
     "cpu/navtest/7": {
         "sample.images": "402ce5242731a0c20aca",
@@ -757,7 +757,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "02c539836911a44653d0",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "9677e0c214d9cb527ecf"
+        "scoring.lane_graph": "9677e0c214d9cb527ecf",
     },
     "cpu/navhard/0": {
         "sample.images": "798d738ec550062e522e",
@@ -799,7 +799,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "db356046e41ecf5fe775",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "d02535e761c32bc5e356"
+        "scoring.lane_graph": "d02535e761c32bc5e356",
     },
     "cpu/navhard/1": {
         "sample.images": "aec7ef1a4ad370426c0c",
@@ -841,7 +841,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "db356046e41ecf5fe775",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "d02535e761c32bc5e356"
+        "scoring.lane_graph": "d02535e761c32bc5e356",
     },
     "cpu/navhard/2": {
         "sample.images": "a7f9165d97a812539d56",
@@ -883,7 +883,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "a87d9a9c0b9d86e48374",
         "scoring.scenario_type": "db356046e41ecf5fe775",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "d02535e761c32bc5e356"
+        "scoring.lane_graph": "d02535e761c32bc5e356",
     },
     "cpu/navhard/3": {
         "sample.images": "65d7c2ffbadfab279362",
@@ -925,7 +925,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "a15d248203b04da8984e",
         "scoring.scenario_type": "db356046e41ecf5fe775",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "d02535e761c32bc5e356"
+        "scoring.lane_graph": "d02535e761c32bc5e356",
     },
     "cpu/navsafe/0": {
         "sample.images": "1e944aca6ae0952fedec",
@@ -967,7 +967,7 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "0d43b211607ed18c147f",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "959be00a14a340baa444"
+        "scoring.lane_graph": "959be00a14a340baa444",
     },
     "cpu/navsafe/3": {
         "sample.images": "1012042c2976cfc3b7ed",
@@ -1009,8 +1009,8 @@ GOLDEN: dict[str, dict[str, str]] = {
         "scoring.parent_token": "ccaa6cb4e9b55132d885",
         "scoring.scenario_type": "a6f21ef71defa9c4b2d0",
         "scoring.pdm_reference": "99bf08d8dc95c6aeb2d6",
-        "scoring.lane_graph": "2750086b5604283b50ef"
-    }
+        "scoring.lane_graph": "2750086b5604283b50ef",
+    },
 }
 
 

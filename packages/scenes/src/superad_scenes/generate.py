@@ -287,9 +287,7 @@ def generate_scene(
     objects = _objects_at(frames, k0)
     ambiguity = _ambiguity(split, seed, info.group, cfg)
     clean, depth, _ = render_cameras(cfg, ep.map, pose, objects, render_rng, ambiguity=ambiguity)
-    images, clarity = degrade(
-        clean, depth, ep.weather, ep.severity, float(frames.ego[k0, 3]), render_rng
-    )
+    images, clarity = degrade(clean, depth, ep.weather, ep.severity, float(frames.ego[k0, 3]), render_rng)
     cams = camera_rig(cfg)
 
     # Targets.
