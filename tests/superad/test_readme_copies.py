@@ -16,12 +16,31 @@ def test_every_quoted_copy_equals_its_results_file() -> None:
     names = readme_copies.quoted_names(readme)
     # bench.md (make bench) and the two ablation studies (make ablation-unc / ablation-lane).
     assert {"bench.md", "ablation-unc-cpu.md", "ablation-lane-cpu.md"} <= set(names)
-    for name in names:
-        path = REPO / "docs" / "results" / name
-        assert path.is_file(), f"README quotes docs/results/{name}, which does not exist"
-        assert readme_copies.readme_copy(readme, name) == path.read_text(), (
-            f"README's copy of docs/results/{name} is stale: rerun the command its marker names"
+    _assert_copies_current(REPO / "README.md")
+
+
+#: Every README that may quote a results file: the root one, the app's and each package's.
+READMES = [
+    REPO / "README.md",
+    REPO / "src" / "superad" / "README.md",
+    *sorted(REPO.glob("packages/*/README.md")),
+]
+
+
+def _assert_copies_current(path: Path) -> None:
+    readme = path.read_text()
+    for name in readme_copies.quoted_names(readme):
+        results = REPO / "docs" / "results" / name
+        where = path.relative_to(REPO)
+        assert results.is_file(), f"{where} quotes docs/results/{name}, which does not exist"
+        assert readme_copies.readme_copy(readme, name) == results.read_text(), (
+            f"{where}'s copy of docs/results/{name} is stale: rerun the command its marker names"
         )
+
+
+@pytest.mark.parametrize("path", READMES, ids=lambda p: str(p.relative_to(REPO)))
+def test_every_readme_quotes_current_copies(path: Path) -> None:
+    _assert_copies_current(path)
 
 
 def test_replace_then_read_back_and_other_copies_untouched() -> None:
