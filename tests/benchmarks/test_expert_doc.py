@@ -1,4 +1,4 @@
-"""docs/results/expert.md (benchmarks/expert_score.py) and the scenes README's copy of it; the table
+"""docs/results/expert.md (benchmarks/expert_score.py) names its command; the table
 renders every split's row from scored results."""
 
 from __future__ import annotations
@@ -10,15 +10,12 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "benchmarks"))
 
-import collect  # noqa: E402
 import expert_score  # noqa: E402
 
 
-def test_scenes_readme_quotes_expert_md_verbatim() -> None:
+def test_expert_md_names_its_command() -> None:
+    # The scenes README's copy of this file is checked by tests/superad/test_readme_copies.py.
     doc = (REPO / "docs" / "results" / "expert.md").read_text()
-    readme = (REPO / "packages" / "scenes" / "README.md").read_text()
-    quoted = collect.readme_copy(readme, expert_score.README_NAME)
-    assert quoted == doc, "the scenes README's copy of docs/results/expert.md is stale: rerun expert_score.py"
     assert "Command: `python benchmarks/expert_score.py" in doc
 
 

@@ -1,5 +1,5 @@
-"""benchmarks/planner_quality.py: the planning README quotes docs/results/planner.md verbatim, that file
-names the command that wrote it, and the failure counts count what they say."""
+"""benchmarks/planner_quality.py: docs/results/planner.md names the command that wrote it, and the
+failure counts count what they say."""
 
 from __future__ import annotations
 
@@ -13,16 +13,13 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 
 import planner_quality  # noqa: E402
 
-from superad import readme_copies  # noqa: E402
 from superad_eval.config import Protocol  # noqa: E402
 from superad_eval.metric_set import DEFAULT_METRICS  # noqa: E402
 
 
-def test_planning_readme_quotes_planner_md_verbatim() -> None:
+def test_planner_md_names_its_command() -> None:
+    # The planning README's copy of this file is checked by tests/superad/test_readme_copies.py.
     report = (REPO / "docs" / "results" / "planner.md").read_text()
-    readme = (REPO / "packages" / "planning" / "README.md").read_text()
-    quoted = readme_copies.readme_copy(readme, planner_quality.NAME)
-    assert quoted == report, "the planning README's copy of docs/results/planner.md is stale: rerun it"
     assert "Command: `python benchmarks/planner_quality.py --checkpoint" in report
 
 

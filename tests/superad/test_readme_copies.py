@@ -1,4 +1,4 @@
-"""The README's result tables are verbatim copies of the files the commands write (docs/results/*.md)."""
+"""The READMEs' result tables are verbatim copies of the files the commands write (docs/results/*.md)."""
 
 from __future__ import annotations
 
@@ -11,15 +11,16 @@ from superad import readme_copies
 REPO = Path(__file__).resolve().parents[2]
 
 
-def test_every_quoted_copy_equals_its_results_file() -> None:
-    readme = (REPO / "README.md").read_text()
-    names = readme_copies.quoted_names(readme)
-    # bench.md (make bench) and the two ablation studies (make ablation-unc / ablation-lane).
-    assert {"bench.md", "ablation-unc-cpu.md", "ablation-lane-cpu.md"} <= set(names)
-    _assert_copies_current(REPO / "README.md")
-
-
-#: Every README that may quote a results file: the root one, the app's and each package's.
+#: Every README that may quote a results file (the root one, the app's and each package's), with the
+#: copies it must hold: bench.md (make bench), the two ablation studies (make ablation-unc /
+#: ablation-lane), the expert's scores (benchmarks/expert_score.py), the planner's quality
+#: (benchmarks/planner_quality.py) and the perception levers (benchmarks/perception_ablation.py).
+REQUIRED = {
+    "README.md": {"bench.md", "ablation-unc-cpu.md", "ablation-lane-cpu.md"},
+    "packages/scenes/README.md": {"expert.md"},
+    "packages/planning/README.md": {"planner.md"},
+    "packages/perception/README.md": {"perception_ablation.md"},
+}
 READMES = [
     REPO / "README.md",
     REPO / "src" / "superad" / "README.md",
@@ -27,20 +28,18 @@ READMES = [
 ]
 
 
-def _assert_copies_current(path: Path) -> None:
+@pytest.mark.parametrize("path", READMES, ids=lambda p: str(p.relative_to(REPO)))
+def test_every_readme_quotes_current_copies(path: Path) -> None:
     readme = path.read_text()
-    for name in readme_copies.quoted_names(readme):
+    where = str(path.relative_to(REPO))
+    names = readme_copies.quoted_names(readme)
+    assert REQUIRED.get(where, set()) <= set(names), f"{where} lacks a copy of {REQUIRED[where] - set(names)}"
+    for name in names:
         results = REPO / "docs" / "results" / name
-        where = path.relative_to(REPO)
         assert results.is_file(), f"{where} quotes docs/results/{name}, which does not exist"
         assert readme_copies.readme_copy(readme, name) == results.read_text(), (
             f"{where}'s copy of docs/results/{name} is stale: rerun the command its marker names"
         )
-
-
-@pytest.mark.parametrize("path", READMES, ids=lambda p: str(p.relative_to(REPO)))
-def test_every_readme_quotes_current_copies(path: Path) -> None:
-    _assert_copies_current(path)
 
 
 def test_replace_then_read_back_and_other_copies_untouched() -> None:
