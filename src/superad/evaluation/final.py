@@ -7,8 +7,10 @@ of a few validation scenes, and the best checkpoint as artifacts.
 
 from __future__ import annotations
 
+import hashlib
 import tempfile
 import warnings
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -69,6 +71,17 @@ def mean_over_draws(frames: list[pd.DataFrame]) -> pd.DataFrame:
     return out
 
 
+def plans_fingerprint(trajectories: Mapping[str, np.ndarray]) -> str:
+    """A digest of a split's plans (token -> (8, 3) ego-frame poses): equal digests mean the very same
+    tokens, dtypes, shapes and bytes, so the scorer's result for one stands for the other."""
+    digest = hashlib.sha256()
+    for token in sorted(trajectories):
+        plan = np.ascontiguousarray(trajectories[token])
+        digest.update(f"{token}|{plan.dtype.str}|{plan.shape}|".encode())
+        digest.update(plan.tobytes())
+    return digest.hexdigest()
+
+
 def evaluate_splits(
     module: SuperADModule,
     datamodule: SceneDataModule,
@@ -88,7 +101,8 @@ def evaluate_splits(
     pictures, per-unit scores per split, the uncertainty-quality report per split).
 
     Each split is predicted and scored ``eval.inference_draws`` times with independent inference noise;
-    metrics and per-unit scores are the means over the draws (perception metrics too). The uncertainty
+    metrics and per-unit scores are the means over the draws (perception metrics too). A draw whose plans
+    equal an earlier draw's (noise-free inference) reuses that draw's scores. The uncertainty
     report comes from draw 0: perception and its read-out do not depend on the planner's draw."""
     cfg = module.cfg
     metrics: dict[str, float] = {}
@@ -100,6 +114,7 @@ def evaluate_splits(
         n_pics = cfg.eval.num_pictures if split == pictures_split else 0
         headlines: list[dict[str, float]] = []
         frames: list[pd.DataFrame] = []
+        scored: dict[str, EvaluationResult] = {}
         for draw in range(cfg.eval.inference_draws):
             preds = predict_split(
                 module.model,
@@ -114,7 +129,13 @@ def evaluate_splits(
                 reports[split] = preds.uncertainty
             if split == pictures_split and draw == 0:
                 shown = preds
-            result = scorer.evaluate(split, preds.trajectories)
+            # Noise-free inference (planner.inference_noise_scale 0) repeats the same plans in every
+            # draw; the scorer is a pure function of the plans, so an identical draw reuses the result
+            # instead of paying for a second reactive two-stage scoring of the split.
+            key = plans_fingerprint(preds.trajectories)
+            if key not in scored:
+                scored[key] = scorer.evaluate(split, preds.trajectories)
+            result = scored[key]
             headlines.append({**result.headline(), **preds.perception})
             frames.append(unit_frame(result))
         scores = {k: float(np.mean([h[k] for h in headlines])) for k in headlines[0]}
