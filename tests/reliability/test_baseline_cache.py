@@ -5,8 +5,11 @@ from __future__ import annotations
 
 import builtins
 import errno
+import fcntl
 import json
 import logging
+import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -106,3 +109,37 @@ def test_two_sizes_of_a_split_keep_their_own_baseline_scores(cfg: SuperADConfig)
     direct = protocol._score_baseline(bigger_cfg, bigger_cache, "navtest", "constant_velocity")
     assert _same(bigger["constant_velocity"], direct)
     assert _same(protocol.baseline_scores(cfg, open_cache(cfg), "navtest"), small)
+
+
+def test_a_baseline_another_worker_holds_is_waited_for_after_the_free_ones(
+    cfg: SuperADConfig, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """While another worker scores the first baseline (it holds that lock), this one scores the second
+    instead of waiting, then takes the first from the file the other worker wrote."""
+    cache = open_cache(cfg)
+    first, second = protocol.baseline_methods(cfg, cache, "navtest")
+    scored: list[str] = []
+    real = protocol._score_baseline
+    monkeypatch.setattr(
+        protocol, "_score_baseline", lambda c, k, s, m: (scored.append(m), real(c, k, s, m))[1]
+    )
+    path = protocol.baseline_cache_file(cfg, cache, "navtest", first)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    result: dict[str, object] = {}
+    with open(path.with_suffix(".lock"), "w") as other_worker:
+        fcntl.flock(other_worker, fcntl.LOCK_EX)
+        thread = threading.Thread(
+            target=lambda: result.update(protocol.baseline_scores(cfg, cache, "navtest"))
+        )
+        thread.start()
+        deadline = time.monotonic() + 60
+        while second not in scored and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert scored == [second], "the free baseline must be scored while the other one is locked"
+        held = real(cfg, cache, "navtest", first)
+        path.write_text(json.dumps(held, sort_keys=True), encoding="utf-8")
+    thread.join(timeout=60)
+    assert not thread.is_alive()
+    assert scored == [second], "the locked baseline is read from the other worker's file, not rescored"
+    assert list(result) == [first, second]
+    assert _same(result[first], held)

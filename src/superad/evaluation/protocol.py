@@ -114,33 +114,52 @@ def baseline_scores(cfg: SuperADConfig, cache: OpenCache, split: str) -> dict[st
 
     A cached file is read without locking (read-only data folders work). A missing or corrupt one is
     scored under a lock file, so concurrent callers (sweep workers) score it once; where the folder is
-    not writable the scores are computed and used without being kept.
+    not writable the scores are computed and used without being kept. A method whose lock another
+    caller holds is waited for last, after the free ones: two workers that start together score
+    different baselines side by side instead of one waiting while the other scores them all.
     """
+    methods = baseline_methods(cfg, cache, split)
     out: dict[str, dict[str, float]] = {}
-    for method in baseline_methods(cfg, cache, split):
-        path = baseline_cache_file(cfg, cache, split, method)
-        cached = read_baseline_file(path)
-        if cached is not None:
-            out[method] = cached
-            continue
+    busy: list[str] = []
+    for method in methods:
+        scores = _baseline(cfg, cache, split, method, wait=False)
+        if scores is None:
+            busy.append(method)
+        else:
+            out[method] = scores
+    for method in busy:
+        out[method] = _baseline(cfg, cache, split, method, wait=True)  # type: ignore[assignment]
+    return {method: out[method] for method in methods}
+
+
+def _baseline(
+    cfg: SuperADConfig, cache: OpenCache, split: str, method: str, *, wait: bool
+) -> dict[str, float] | None:
+    """One baseline's metrics: cached, or scored under its lock; None when ``wait`` is off and another
+    caller holds the lock."""
+    path = baseline_cache_file(cfg, cache, split, method)
+    cached = read_baseline_file(path)
+    if cached is not None:
+        return cached
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        lock = open(path.with_suffix(".lock"), "w")
+    except OSError as err:
+        reason = err.strerror or err
+        log.warning(
+            "%s: cannot keep baselines there (%s); scoring %s for this run only",
+            path.parent,
+            reason,
+            method,
+        )
+        return _score_baseline(cfg, cache, split, method)
+    with lock:
         try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            lock = open(path.with_suffix(".lock"), "w")
-        except OSError as err:
-            reason = err.strerror or err
-            log.warning(
-                "%s: cannot keep baselines there (%s); scoring %s for this run only",
-                path.parent,
-                reason,
-                method,
-            )
-            out[method] = _score_baseline(cfg, cache, split, method)
-            continue
-        with lock:
-            fcntl.flock(lock, fcntl.LOCK_EX)
-            cached = read_baseline_file(path)  # another worker may have written it while we waited
-            if cached is None:
-                cached = _score_baseline(cfg, cache, split, method)
-                write_text_atomic(path, json.dumps(cached, indent=2, sort_keys=True))
-            out[method] = cached
-    return out
+            fcntl.flock(lock, fcntl.LOCK_EX if wait else fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return None
+        cached = read_baseline_file(path)  # another worker may have written it while we waited
+        if cached is None:
+            cached = _score_baseline(cfg, cache, split, method)
+            write_text_atomic(path, json.dumps(cached, indent=2, sort_keys=True))
+        return cached
