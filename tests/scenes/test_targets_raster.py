@@ -73,3 +73,22 @@ def test_centerline_width_sets_how_wide_the_centerlines_are_painted() -> None:
         assert (np.abs(centres_y[painted.any(axis=0)] - 0.3) <= width).all()
     with pytest.raises(ValueError, match="centerline_width"):
         dataclasses.replace(profile("cpu"), centerline_width=0.0)
+
+
+def test_one_pass_road_surface_is_the_raster_before_anything_paints_over_the_road() -> None:
+    """bev_semantic_and_road's road mask is road_surface's (its own fill of the road rings), and every
+    cell the raster labels ROAD lies on it."""
+    from superad_scenes.generate import simulate_scene
+    from superad_scenes.targets import bev_semantic, bev_semantic_and_road, road_surface
+
+    cfg = profile("cpu")
+    for index in range(3):
+        sim = simulate_scene("navtest", index, 1, cfg)
+        pose = sim.frames.ego[3, :3]
+        boxes = np.zeros((0, 5))
+        sem, road = bev_semantic_and_road(sim.episode.map, pose, cfg.bev, boxes, [], cfg.centerline_width)
+        np.testing.assert_array_equal(road, road_surface(sim.episode.map, pose, cfg.bev))
+        np.testing.assert_array_equal(
+            sem, bev_semantic(sim.episode.map, pose, cfg.bev, boxes, [], cfg.centerline_width)
+        )
+        assert road.any() and (road[sem == ROAD]).all()

@@ -197,3 +197,21 @@ def test_box_culling_keeps_every_box_that_hides_a_cell() -> None:
         assert any(np.array_equal(k, on_ray) for k in kept)
         np.testing.assert_array_equal(_blocked(cam, pts, kept), _blocked(cam, pts, boxes))
     assert dropped > 0  # the culling does cull
+
+
+def test_stored_cell_rays_serve_only_their_own_grid_and_camera() -> None:
+    """camera_visibility keeps each (grid, camera)'s cell-to-pixel lookup between calls: interleaved calls
+    over two grids and every camera, each with its own clarity map, equal the same calls made with the
+    store emptied before each one."""
+    from superad_scenes import visibility as vis
+
+    grids = (CFG.bev, profile("smoke").bev)
+    smoke_like = BEVGrid(-8.0, 24.0, -16.0, 16.0, 0.5)
+    rng = np.random.default_rng(5)
+    calls = [(g, cam, rng.uniform(0.1, 1.0, (CFG.image_height, CFG.image_width)).astype(np.float32))
+             for _ in range(2) for g in (*grids, smoke_like) for cam in CAMS]  # fmt: skip
+    stored = [vis.camera_visibility(g, cam, cl, CAR) for g, cam, cl in calls]
+    for (g, cam, cl), got in zip(calls, stored):
+        vis._CELL_RAYS.clear()
+        np.testing.assert_array_equal(got, vis.camera_visibility(g, cam, cl, CAR))
+    assert any(v.any() for v in stored)

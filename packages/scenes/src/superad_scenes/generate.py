@@ -291,19 +291,17 @@ def generate_scene(
     cams = camera_rig(cfg)
 
     # Targets.
-    from superad_scenes.targets import CENTERLINE, agent_targets, bev_semantic, map_elements, road_surface
+    from superad_scenes.targets import CENTERLINE, agent_targets, bev_semantic_and_road, map_elements
 
     boxes_ego = np.zeros((len(frames.ids), 5))
     if frames.ids:
         boxes_ego[:, :3] = poses_to_local(frames.boxes[k0, :, :3], pose)
         boxes_ego[:, 3:] = frames.boxes[k0, :, 3:]
-    bev = bev_semantic(ep.map, pose, cfg.bev, boxes_ego, frames.types, cfg.centerline_width)
+    bev, road = bev_semantic_and_road(ep.map, pose, cfg.bev, boxes_ego, frames.types, cfg.centerline_width)
     # Occluders are the boxes the renderer drew: those within its range.
     drawn = np.hypot(boxes_ego[:, 0], boxes_ego[:, 1]) <= cfg.render_range
     occluders = np.concatenate([boxes_ego, np.asarray(frames.heights, np.float64)[:, None]], axis=1)[drawn]
-    visibility = bev_visibility(
-        cfg.bev, cams, clarity, occluders, road_surface(ep.map, pose, cfg.bev), bev == CENTERLINE, ambiguity
-    )
+    visibility = bev_visibility(cfg.bev, cams, clarity, occluders, road, bev == CENTERLINE, ambiguity)
     a_boxes, a_mask, a_labels = agent_targets(boxes_ego, frames.types, cfg.bev, cfg.max_agents)
     polylines, m_labels, m_mask = map_elements(ep.map, pose, cfg.map_range, cfg.map_elements, cfg.map_points)
     future = frames.ego[k0 + 1 : k0 + 9]

@@ -13,13 +13,22 @@ from superad_scenes.roadmap import RoadMap
 ROAD, WALKWAY, CENTERLINE, STATIC, VEHICLE, PEDESTRIAN = 1, 2, 3, 4, 5, 6
 
 
+def _cv_points(grid: BEVGrid, rings: list[np.ndarray]) -> list[np.ndarray]:
+    """Each ego-frame ring ``(n, 2)`` as cv2 fixed-point (shift 4) int32 drawing coordinates.
+
+    The rings go through the conversion as one array: it is elementwise, so every point gets the bits it
+    would get alone, for one set of numpy calls instead of one per ring."""
+    if not rings:
+        return []
+    pts = np.round(grid.ego_to_cv(np.concatenate(rings)) * 16).astype(np.int32)
+    return np.split(pts, np.cumsum([len(r) for r in rings])[:-1])
+
+
 def _fill(raster: np.ndarray, grid: BEVGrid, rings: list[np.ndarray], value: int) -> None:
     # One fillPoly call per ring: given several contours, fillPoly fills by parity, so where two rings
     # overlap (a crosswalk over its roadblock, two boxes) the overlap would come out as a hole.
-    for ring in rings:
-        if len(ring) >= 3:
-            pts = np.round(grid.ego_to_cv(ring) * 16).astype(np.int32)
-            cv2.fillPoly(raster, [pts], int(value), lineType=cv2.LINE_8, shift=4)
+    for pts in _cv_points(grid, [ring for ring in rings if len(ring) >= 3]):
+        cv2.fillPoly(raster, [pts], int(value), lineType=cv2.LINE_8, shift=4)
 
 
 def _box_rings(boxes: np.ndarray) -> list[np.ndarray]:
@@ -31,13 +40,18 @@ def _box_rings(boxes: np.ndarray) -> list[np.ndarray]:
     return list(c)
 
 
+def _to_local_all(outlines: list[np.ndarray], pose: np.ndarray) -> list[np.ndarray]:
+    """``to_local`` of each global ring, computed on them concatenated (elementwise: the same bits)."""
+    if not outlines:
+        return []
+    return np.split(to_local(np.concatenate(outlines), pose), np.cumsum([len(o) for o in outlines])[:-1])
+
+
 def _road_rings(rmap: RoadMap, pose: np.ndarray) -> list[np.ndarray]:
     """Ego-frame outlines of the road surface: roadblocks, intersections, carparks, crosswalks."""
-    road = [to_local(rb.outline, pose) for rb in rmap.roadblocks.values()]
-    road += [
-        to_local(a.outline, pose) for a in rmap.areas if a.kind in ("intersection", "carpark", "crosswalk")
-    ]
-    return road
+    road = [rb.outline for rb in rmap.roadblocks.values()]
+    road += [a.outline for a in rmap.areas if a.kind in ("intersection", "carpark", "crosswalk")]
+    return _to_local_all(road, pose)
 
 
 def road_surface(rmap: RoadMap, pose: np.ndarray, grid: BEVGrid) -> np.ndarray:
@@ -60,15 +74,27 @@ def bev_semantic(
     ``boxes_ego``: ``(N, 5)`` object boxes (x, y, heading, length, width) in the ego frame at t = 0;
     ``centerline_width``: metres the lane centerlines are painted with (at least one pixel).
     """
+    return bev_semantic_and_road(rmap, pose, grid, boxes_ego, types, centerline_width)[0]
+
+
+def bev_semantic_and_road(
+    rmap: RoadMap,
+    pose: np.ndarray,
+    grid: BEVGrid,
+    boxes_ego: np.ndarray,
+    types: list[str],
+    centerline_width: float = 0.5,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(bev_semantic(...), road_surface(rmap, pose, grid))`` from one pass over the map: the road class
+    is painted first, onto an empty raster, so the raster at that point is the road surface."""
     r = np.zeros(grid.shape, np.uint8)
-    loc = lambda ring: to_local(ring, pose)  # noqa: E731
     _fill(r, grid, _road_rings(rmap, pose), ROAD)
-    _fill(r, grid, [loc(a.outline) for a in rmap.areas if a.kind == "walkway"], WALKWAY)
+    road = r.astype(bool)
+    walkways = [a.outline for a in rmap.areas if a.kind == "walkway"]
+    _fill(r, grid, _to_local_all(walkways, pose), WALKWAY)
     thick = max(1, int(round(centerline_width / grid.resolution)))
-    lines = [
-        np.round(grid.ego_to_cv(loc(lane.centerline)) * 16).astype(np.int32) for lane in rmap.lanes.values()
-    ]
-    cv2.polylines(r, lines, False, CENTERLINE, thick, cv2.LINE_8, shift=4)
+    centerlines = _to_local_all([lane.centerline for lane in rmap.lanes.values()], pose)
+    cv2.polylines(r, _cv_points(grid, centerlines), False, CENTERLINE, thick, cv2.LINE_8, shift=4)
     types_arr = np.array(types)
     for cls, kinds in (
         (STATIC, ("traffic_cone", "barrier")),
@@ -77,7 +103,7 @@ def bev_semantic(
     ):
         m = np.isin(types_arr, kinds) if len(types_arr) else np.zeros(0, bool)
         _fill(r, grid, _box_rings(boxes_ego[m]), cls)
-    return r.astype(np.int64)
+    return r.astype(np.int64), road
 
 
 def agent_targets(

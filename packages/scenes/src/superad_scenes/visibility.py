@@ -17,6 +17,8 @@ labels never depend on it: an occluded cell keeps its true class and gets visibi
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
@@ -71,37 +73,72 @@ def _boxes_near_rays(cam_xy: np.ndarray, points: np.ndarray, boxes: np.ndarray) 
     return boxes[near]
 
 
+@dataclass(frozen=True)
+class _CellRays:
+    """Where one camera's image sees each BEV cell: fixed per (grid, camera), so built once per process."""
+
+    cam: CameraModel
+    """The camera it was built for (held so that its ``id`` stays unique while cached)."""
+    centres: np.ndarray
+    """float64 ``(H * W, 2)`` ego (x, y) of every cell centre."""
+    idx: np.ndarray
+    """int64 ``(M,)``: the cells whose centre projects into the image (in front, inside the frame)."""
+    rows: np.ndarray
+    """int64 ``(M,)``: image row of each of those cells."""
+    cols: np.ndarray
+    """int64 ``(M,)``: image column of each of those cells."""
+    seen: np.ndarray
+    """bool ``(M,)``: that pixel sees the ground within the render range."""
+
+
+#: (grid, id(camera), image shape) -> its _CellRays. The rig is cached per config (camera.camera_rig), so
+#: a few entries serve a whole run; the entry holds its camera, so the id cannot be reused while stored.
+_CELL_RAYS: dict[tuple[BEVGrid, int, tuple[int, int]], _CellRays] = {}
+_CELL_RAYS_MAX = 16
+
+
+def _cell_rays(grid: BEVGrid, cam: CameraModel, image_shape: tuple[int, int]) -> _CellRays:
+    key = (grid, id(cam), image_shape)
+    hit = _CELL_RAYS.get(key)
+    if hit is not None and hit.cam is cam:
+        return hit
+    centres = grid.pixel_centers().reshape(-1, 2)
+    p = np.concatenate([centres, np.zeros((len(centres), 1))], axis=1)
+    pc = p @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]
+    z = pc[:, 2]
+    h, w = image_shape
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = pc[:, 0] / z * float(cam.K[0, 0]) + float(cam.K[0, 2])
+        v = pc[:, 1] / z * float(cam.K[1, 1]) + float(cam.K[1, 2])
+    ok = (z > 0.2) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
+    cols, rows = u[ok].astype(np.int64), v[ok].astype(np.int64)
+    # The pixel must see the ground (not sky, not past the render range, where the image is haze).
+    rays = _CellRays(cam, centres, np.flatnonzero(ok), rows, cols, cam.ground[rows, cols])
+    if len(_CELL_RAYS) >= _CELL_RAYS_MAX:
+        _CELL_RAYS.clear()
+    _CELL_RAYS[key] = rays
+    return rays
+
+
 def camera_visibility(grid: BEVGrid, cam: CameraModel, clarity: np.ndarray, boxes: np.ndarray) -> np.ndarray:
     """float32 ``(H, W)``: line of sight times clarity of each BEV cell in one camera (module docstring).
 
     ``clarity``: float32 ``(H_img, W_img)`` of this camera; ``boxes``: ``(K, 6)`` (x, y, heading, length,
     width, height) in the ego frame."""
-    centres = grid.pixel_centers().reshape(-1, 2)
-    p = np.concatenate([centres, np.zeros((len(centres), 1))], axis=1)
-    pc = p @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]
-    z = pc[:, 2]
-    h, w = clarity.shape
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = pc[:, 0] / z * float(cam.K[0, 0]) + float(cam.K[0, 2])
-        v = pc[:, 1] / z * float(cam.K[1, 1]) + float(cam.K[1, 2])
-    ok = (z > 0.2) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
-    out = np.zeros(len(centres), np.float32)
-    if not ok.any():
+    rays = _cell_rays(grid, cam, clarity.shape)
+    out = np.zeros(len(rays.centres), np.float32)
+    if not len(rays.idx):
         return out.reshape(grid.shape)
-    cols, rows = u[ok].astype(np.int64), v[ok].astype(np.int64)
-    # The pixel must see the ground (not sky, not past the render range, where the image is haze).
-    seen = cam.ground[rows, cols]
-    value = np.where(seen, clarity[rows, cols], 0.0).astype(np.float32)
-    idx = np.flatnonzero(ok)
+    value = np.where(rays.seen, clarity[rays.rows, rays.cols], 0.0).astype(np.float32)
     # Only cells that would be seen can be hidden: the slab test is per (box, cell), so testing fewer
     # cells or boxes leaves every other cell's answer bit-identical.
     live = np.flatnonzero(value > 0.0)
     if len(boxes) and len(live):
         cam_xyz = cam.cam_to_ego[:3, 3].astype(np.float64)
-        pts = centres[idx[live]]
+        pts = rays.centres[rays.idx[live]]
         boxes = _boxes_near_rays(cam_xyz[:2], pts, np.asarray(boxes, np.float64))
         value[live[_blocked(cam_xyz, pts, boxes)]] = 0.0
-    out[idx] = value
+    out[rays.idx] = value
     return out.reshape(grid.shape)
 
 
