@@ -126,12 +126,20 @@ def agent_targets(
     return boxes, mask, labels
 
 
-def _clip_lines(lines, box) -> list[np.ndarray]:
+def _ragged(make, rings: list[np.ndarray]) -> np.ndarray:
+    """``make`` (shapely.linestrings or shapely.linearrings) of each ``(n, 2)`` ring: one call on the
+    rings concatenated, with the ring index of each row as shapely's ``indices``."""
+    index = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+    return make(np.concatenate(rings), indices=index)
+
+
+def _clip_lines(lines: list[np.ndarray], box) -> list[np.ndarray]:
+    """The pieces longer than 1 m of each polyline ``(n, 2)`` inside ``box``, in order."""
+    lines = [line for line in lines if len(line) >= 2]
+    if not lines:
+        return []
     out = []
-    for line in lines:
-        if len(line) < 2:
-            continue
-        geom = shapely.intersection(shapely.LineString(line), box)
+    for geom in shapely.intersection(_ragged(shapely.linestrings, lines), box):
         parts = getattr(geom, "geoms", [geom])
         for p in parts:
             if p.geom_type == "LineString" and p.length > 1.0:
@@ -148,29 +156,30 @@ def map_elements(
     lane dividers are the painted lines between lanes (dashed lane lines and the two-way centre line).
     Elements are clipped to the ego-centred square of half-size ``half_range`` and sorted nearest first.
     """
-    polys = [shapely.Polygon(to_local(rb.outline, pose)) for rb in rmap.roadblocks.values()]
-    polys += [
-        shapely.Polygon(to_local(a.outline, pose))
-        for a in rmap.areas
-        if a.kind in ("intersection", "carpark")
-    ]
+    # Each shapely call below runs on every geometry at once: the same GEOS operation per geometry as
+    # one call each, without the per-object Python overhead.
+    outlines = [rb.outline for rb in rmap.roadblocks.values()]
+    outlines += [a.outline for a in rmap.areas if a.kind in ("intersection", "carpark")]
     box = shapely.box(-half_range, -half_range, half_range, half_range)
-    near = [p.buffer(0.05) for p in polys if p.intersects(box)]
     boundaries = []
-    if near:
-        surface = shapely.union_all(near)
-        rings = []
-        for g in getattr(surface, "geoms", [surface]):
-            rings.append(np.asarray(g.exterior.coords))
-            rings += [np.asarray(i.coords) for i in g.interiors]
-        boundaries = _clip_lines(rings, box)
+    if outlines:
+        polys = shapely.polygons(_ragged(shapely.linearrings, _to_local_all(outlines, pose)))
+        # quad_segs=16 is Polygon.buffer's default (shapely.buffer's own is 8).
+        near = shapely.buffer(polys[shapely.intersects(polys, box)], 0.05, quad_segs=16)
+        if len(near):
+            surface = shapely.union_all(near)
+            rings = []
+            for g in getattr(surface, "geoms", [surface]):
+                rings.append(np.asarray(g.exterior.coords))
+                rings += [np.asarray(i.coords) for i in g.interiors]
+            boundaries = _clip_lines(rings, box)
     dividers = []
     for lane in rmap.lanes.values():
         if lane.is_connector:
             continue
         if lane.left_marking == "dashed" or (lane.left_marking == "double" and lane.direction == "forward"):
-            dividers.append(to_local(lane.left_boundary, pose))
-    dividers = _clip_lines(dividers, box)
+            dividers.append(lane.left_boundary)
+    dividers = _clip_lines(_to_local_all(dividers, pose), box)
     elems = [(e, 0) for e in boundaries] + [(e, 1) for e in dividers]
     elems.sort(key=lambda el: float(np.min(np.hypot(el[0][:, 0], el[0][:, 1]))))
     elems = elems[:num]
