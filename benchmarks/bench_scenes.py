@@ -44,20 +44,10 @@ STAGES = {
     "simulate": (generate_mod, "simulate_scene"),
     "render": (generate_mod, "render_cameras"),
     "degrade": (generate_mod, "degrade"),
-    # generate_scene paints the BEV raster and the road surface in one pass since bev_semantic_and_road;
-    # older revisions (--baseline-rev) call bev_semantic (and road_surface, then counted in "other").
-    "bev": (targets_mod, ("bev_semantic_and_road", "bev_semantic")),
+    "bev": (targets_mod, "bev_semantic"),
     "map_vectors": (targets_mod, "map_elements"),
     "scoring_scene": (generate_mod, "build_scoring_scene"),
 }
-
-
-def _present(module, names: str | tuple[str, ...]) -> str:
-    """The first of ``names`` that ``module`` defines (a stage's function may be renamed across revisions)."""
-    for name in (names,) if isinstance(names, str) else names:
-        if hasattr(module, name):
-            return name
-    raise AttributeError(f"{module.__name__} defines none of {names}")
 
 
 class StageTimer:
@@ -65,13 +55,12 @@ class StageTimer:
 
     def __init__(self) -> None:
         self.totals: dict[str, float] = defaultdict(float)
-        self._orig: dict[str, tuple[object, str, object]] = {}
+        self._orig: dict[str, object] = {}
 
     def __enter__(self) -> StageTimer:
-        for stage, (module, names) in STAGES.items():
-            name = _present(module, names)
+        for stage, (module, name) in STAGES.items():
             orig = getattr(module, name)
-            self._orig[stage] = (module, name, orig)
+            self._orig[stage] = orig
 
             def timed(*args, __orig=orig, __stage=stage, **kwargs):
                 t = time.process_time()
@@ -84,8 +73,8 @@ class StageTimer:
         return self
 
     def __exit__(self, *exc) -> None:
-        for module, name, orig in self._orig.values():
-            setattr(module, name, orig)
+        for stage, (module, name) in STAGES.items():
+            setattr(module, name, self._orig[stage])
 
 
 def bench_profile(name: str, scenes: int) -> dict:

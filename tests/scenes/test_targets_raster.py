@@ -76,19 +76,19 @@ def test_centerline_width_sets_how_wide_the_centerlines_are_painted() -> None:
 
 
 def test_one_pass_road_surface_is_the_raster_before_anything_paints_over_the_road() -> None:
-    """bev_semantic_and_road's road mask is road_surface's (its own fill of the road rings), and every
-    cell the raster labels ROAD lies on it."""
+    """bev_semantic's road_out is road_surface's mask (its own fill of the road rings), every cell the
+    raster labels ROAD lies on it, and asking for it leaves the raster as it was."""
     from superad_scenes.generate import simulate_scene
-    from superad_scenes.targets import bev_semantic, bev_semantic_and_road, road_surface
+    from superad_scenes.targets import bev_semantic, road_surface
 
     cfg = profile("cpu")
     for index in range(3):
         sim = simulate_scene("navtest", index, 1, cfg)
-        pose = sim.frames.ego[3, :3]
-        boxes = np.zeros((0, 5))
-        sem, road = bev_semantic_and_road(sim.episode.map, pose, cfg.bev, boxes, [], cfg.centerline_width)
-        np.testing.assert_array_equal(road, road_surface(sim.episode.map, pose, cfg.bev))
-        np.testing.assert_array_equal(
-            sem, bev_semantic(sim.episode.map, pose, cfg.bev, boxes, [], cfg.centerline_width)
-        )
-        assert road.any() and (road[sem == ROAD]).all()
+        rmap, pose, boxes = sim.episode.map, sim.frames.ego[3, :3], np.zeros((0, 5))
+        road = np.zeros(cfg.bev.shape, bool)
+        sem = bev_semantic(rmap, pose, cfg.bev, boxes, [], cfg.centerline_width, road_out=road)
+        np.testing.assert_array_equal(road, road_surface(rmap, pose, cfg.bev))
+        np.testing.assert_array_equal(sem, bev_semantic(rmap, pose, cfg.bev, boxes, [], cfg.centerline_width))
+        assert road.any() and road[sem == ROAD].all()
+    with pytest.raises(ValueError, match="road_out"):
+        bev_semantic(rmap, pose, cfg.bev, boxes, [], road_out=np.zeros((3, 3), bool))

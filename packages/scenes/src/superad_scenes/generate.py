@@ -291,13 +291,14 @@ def generate_scene(
     cams = camera_rig(cfg)
 
     # Targets.
-    from superad_scenes.targets import CENTERLINE, agent_targets, bev_semantic_and_road, map_elements
+    from superad_scenes.targets import CENTERLINE, agent_targets, bev_semantic, map_elements
 
     boxes_ego = np.zeros((len(frames.ids), 5))
     if frames.ids:
         boxes_ego[:, :3] = poses_to_local(frames.boxes[k0, :, :3], pose)
         boxes_ego[:, 3:] = frames.boxes[k0, :, 3:]
-    bev, road = bev_semantic_and_road(ep.map, pose, cfg.bev, boxes_ego, frames.types, cfg.centerline_width)
+    road = np.zeros(cfg.bev.shape, bool)
+    bev = bev_semantic(ep.map, pose, cfg.bev, boxes_ego, frames.types, cfg.centerline_width, road_out=road)
     # Occluders are the boxes the renderer drew: those within its range.
     drawn = np.hypot(boxes_ego[:, 0], boxes_ego[:, 1]) <= cfg.render_range
     occluders = np.concatenate([boxes_ego, np.asarray(frames.heights, np.float64)[:, None]], axis=1)[drawn]

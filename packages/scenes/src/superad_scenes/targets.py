@@ -68,28 +68,23 @@ def bev_semantic(
     boxes_ego: np.ndarray,
     types: list[str],
     centerline_width: float = 0.5,
+    road_out: np.ndarray | None = None,
 ) -> np.ndarray:
     """int64 ``(H, W)`` raster of the 7 classes (later classes paint over earlier) around global ``pose``.
 
     ``boxes_ego``: ``(N, 5)`` object boxes (x, y, heading, length, width) in the ego frame at t = 0;
-    ``centerline_width``: metres the lane centerlines are painted with (at least one pixel).
+    ``centerline_width``: metres the lane centerlines are painted with (at least one pixel);
+    ``road_out``: optional bool ``(H, W)`` array that receives ``road_surface(rmap, pose, grid)`` from the
+    same pass (the road class is painted first, onto an empty raster, so the raster then is that surface).
     """
-    return bev_semantic_and_road(rmap, pose, grid, boxes_ego, types, centerline_width)[0]
-
-
-def bev_semantic_and_road(
-    rmap: RoadMap,
-    pose: np.ndarray,
-    grid: BEVGrid,
-    boxes_ego: np.ndarray,
-    types: list[str],
-    centerline_width: float = 0.5,
-) -> tuple[np.ndarray, np.ndarray]:
-    """``(bev_semantic(...), road_surface(rmap, pose, grid))`` from one pass over the map: the road class
-    is painted first, onto an empty raster, so the raster at that point is the road surface."""
     r = np.zeros(grid.shape, np.uint8)
     _fill(r, grid, _road_rings(rmap, pose), ROAD)
-    road = r.astype(bool)
+    if road_out is not None:
+        if road_out.shape != grid.shape or road_out.dtype != bool:
+            raise ValueError(
+                f"bev_semantic: road_out must be bool {grid.shape}, got {road_out.dtype} {road_out.shape}"
+            )
+        road_out[...] = r.astype(bool)
     walkways = [a.outline for a in rmap.areas if a.kind == "walkway"]
     _fill(r, grid, _to_local_all(walkways, pose), WALKWAY)
     thick = max(1, int(round(centerline_width / grid.resolution)))
@@ -103,7 +98,7 @@ def bev_semantic_and_road(
     ):
         m = np.isin(types_arr, kinds) if len(types_arr) else np.zeros(0, bool)
         _fill(r, grid, _box_rings(boxes_ego[m]), cls)
-    return r.astype(np.int64), road
+    return r.astype(np.int64)
 
 
 def agent_targets(
