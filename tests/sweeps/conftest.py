@@ -40,6 +40,7 @@ def objectives(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> ModuleType:
         "SWEEP_TEST_HANG_CELL",
         "SWEEP_TEST_FAIL_CELL",
         "SWEEP_TEST_DECLARE_DEAD_CELL",
+        "SWEEP_TEST_INTERRUPT_CELL",
     ):
         monkeypatch.delenv(name, raising=False)
     module = importlib.import_module("sweep_objectives")

@@ -216,3 +216,58 @@ def trial_states(study_name: str = "test-grid-smoke") -> dict[str, list[str]]:
     storage = make_storage(default_storage_url(), heartbeat_interval=1, grace_period=2)
     study = optuna.load_study(study_name=study_name, storage=storage)
     return {key: [state for _, state in trials] for key, trials in cell_trial_numbers(study).items()}
+
+
+def _git_head(repo: Path) -> str:
+    import subprocess
+
+    return subprocess.run(
+        ["git", "-C", str(repo), "rev-parse", "HEAD"], capture_output=True, text=True, check=True
+    ).stdout.strip()
+
+
+def checkpoint_objective(request: TrialRequest) -> TrialOutcome:
+    """Like ``fake_objective``, but leaves what a real cell leaves for reuse, from the calls a real one
+    makes: ``create_run`` (params, ``config.yaml``, tags; the git commit is the test's code repository,
+    ``superad.sweeps.reuse.code_repo()``), a run folder with a tiny superad checkpoint, ``anchors.npy``
+    and a FINISHED ``meta.json``. With ``request.reuse`` it "trains" nothing: it links the source's
+    files in (``adopt_checkpoint``). Logs ``train`` or ``reuse`` events; ``SWEEP_TEST_INTERRUPT_CELL``
+    raises KeyboardInterrupt for that cell once (Ctrl-C in the middle of it)."""
+    import numpy as np
+    import torch
+
+    from superad.config import config_to_dict
+    from superad.run_folder import train_root, write_meta
+    from superad.sweeps import reuse
+    from superad.tracking.mlflow_run import create_run, finish_run
+
+    cfg = request.config()
+    row, seed = str(request.params["row"]), int(request.params["seed"])
+    tags = dict(request.tags)
+    if request.reuse is None:
+        tags.update({"superad.git_commit": _git_head(reuse.code_repo()), "superad.git_dirty": "false"})
+    run_id = create_run(cfg, parent_run_id=request.parent_run_id, run_name=request.run_name, tags=tags)
+    run_dir = train_root() / run_id
+    (run_dir / "checkpoints").mkdir(parents=True)
+    if os.environ.get("SWEEP_TEST_INTERRUPT_CELL") == request.cell and not _already(request.cell):
+        _log("interrupt", request)
+        finish_run(cfg, run_id, "KILLED")
+        raise KeyboardInterrupt
+    if request.reuse is None:
+        _log("train", request)
+        checkpoint = run_dir / "checkpoints" / "best.ckpt"
+        weights = {"w": torch.full((2,), float(seed)), "row": torch.tensor(list(row.encode()))}
+        torch.save({"state_dict": weights, "hyper_parameters": {"config": config_to_dict(cfg)}}, checkpoint)
+        np.save(run_dir / "anchors.npy", np.full((2, 8, 3), float(seed)))
+    else:
+        _log("reuse", request)
+        checkpoint, _ = reuse.adopt_checkpoint(request.reuse, run_dir)
+    write_meta(run_dir, run_id=run_id, status="FINISHED", checkpoint=str(checkpoint))
+    metrics = {f"{s}/{m}": expected_metric(row, seed, s, m) for s in cfg.eval.splits for m in METRICS}
+    client = MlflowClient(default_tracking_uri())
+    for key, value in metrics.items():
+        client.log_metric(run_id, key, value)
+    for split in cfg.eval.splits:
+        client.log_text(run_id, unit_csv(row, seed, split), f"units/{split}.csv")
+    finish_run(cfg, run_id, "FINISHED")
+    return TrialOutcome(run_id=run_id, metrics=metrics)

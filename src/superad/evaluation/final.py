@@ -19,7 +19,7 @@ import torch
 from mlflow.tracking import MlflowClient
 
 from superad.checkpoints import read_checkpoint
-from superad.config import SuperADConfig
+from superad.config import SuperADConfig, config_to_dict
 from superad.evaluation.inference import SplitPredictions, predict_split
 from superad.evaluation.split_scorer import SplitScorer
 from superad.evaluation.uncertainty_output import log_report, write_report
@@ -34,13 +34,21 @@ from superad_eval.evaluate import EvaluationResult
 MODEL_ROW = "model"
 
 
-def load_module(checkpoint: Path, device: torch.device | str = "cpu") -> SuperADModule:
+def load_module(
+    checkpoint: Path, device: torch.device | str = "cpu", cfg: SuperADConfig | None = None
+) -> SuperADModule:
     """A trained module from a checkpoint (its hyperparameters hold the config and anchors).
 
-    Raises FileNotFoundError or ``CheckpointError`` naming the file when it cannot be used.
+    ``cfg`` replaces the checkpoint's config (a sweep cell that reuses another cell's checkpoint is
+    evaluated with its own evaluation settings; its training identity equals the checkpoint's, so the
+    model built is the same). Raises FileNotFoundError or ``CheckpointError`` naming the file when it
+    cannot be used.
     """
     content = read_checkpoint(checkpoint, map_location=device)
-    module = SuperADModule(**content["hyper_parameters"])
+    hyper = dict(content["hyper_parameters"])
+    if cfg is not None:
+        hyper["config"] = config_to_dict(cfg)
+    module = SuperADModule(**hyper)
     module.load_state_dict(content["state_dict"])
     module.to(device)
     module.eval()
@@ -178,9 +186,12 @@ def evaluate_and_log(
     datamodule: SceneDataModule,
     scorer: SplitScorer,
     report_dir: Path | None = None,
+    *,
+    own_config: bool = False,
 ) -> dict[str, float]:
     """Log ``checkpoint``, then evaluate it on ``cfg.eval.splits`` and log metrics, table, pictures and
     the uncertainty reports (also written under ``report_dir`` when given, else a temporary folder).
+    ``own_config`` evaluates under ``cfg`` rather than the checkpoint's config (``load_module``).
 
     The checkpoint goes first so that an evaluation that fails (a read-only or full disk, a bad cache)
     never loses the trained model.
@@ -188,7 +199,7 @@ def evaluate_and_log(
     client = MlflowClient(tracking_uri(cfg))
     if cfg.logging.log_checkpoint:
         client.log_artifact(run_id, str(checkpoint), "checkpoints")
-    module = load_module(checkpoint)
+    module = load_module(checkpoint, cfg=cfg if own_config else None)
     metrics, table, shown, units, reports = evaluate_splits(
         module, datamodule, scorer, cfg.eval.splits, pictures_split=cfg.eval.val_split
     )

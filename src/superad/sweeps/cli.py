@@ -55,6 +55,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     sweep.add_argument("--fail-fast", action="store_true", help="stop all workers at the first failed trial")
     sweep.add_argument("--no-progress", action="store_true", help="no progress bar (log lines only)")
     sweep.add_argument(
+        "--no-reuse",
+        action="store_true",
+        help="train every cell, even one whose training identity equals a finished cell's (of any study)",
+    )
+    sweep.add_argument(
         "--docs",
         type=Path,
         default=None,
@@ -124,6 +129,7 @@ def _sweep(args: argparse.Namespace) -> int:
         fail_fast=args.fail_fast,
         docs_dir=args.docs,
         readme=args.readme,
+        reuse=not args.no_reuse,
     )
     if args.power_only:
         from superad.sweeps.plan import build_plan

@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from superad.config import SuperADConfig
+    from superad.sweeps.reuse import ReusedCheckpoint
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,9 @@ class TrialRequest:
     """Tags for the trial's MLflow run (study, cell, row, seed, trial number)."""
     callbacks: Sequence[Any] = ()
     """Lightning callbacks for the fit (the Optuna pruning callback in a search); not picklable."""
+    reuse: ReusedCheckpoint | None = None
+    """A finished cell with this cell's training identity (``superad.sweeps.reuse``): the objective must
+    not train but evaluate that checkpoint (``tags`` already name the source); None: train."""
 
     def config(self) -> SuperADConfig:
         """The trial's run config."""
@@ -66,7 +70,12 @@ Objective = Callable[[TrialRequest], TrialOutcome]
 
 
 def train_and_evaluate(request: TrialRequest) -> TrialOutcome:
-    """The real objective: ``run_training`` on the request's config, nested under the parent run."""
+    """The real objective: ``run_training`` on the request's config, nested under the parent run; with
+    ``request.reuse``, only the evaluation of that checkpoint (``evaluate_reused``)."""
+    if request.reuse is not None:
+        from superad.sweeps.reuse_eval import evaluate_reused
+
+        return evaluate_reused(request, request.reuse)
     from superad.training import run_training
 
     result = run_training(

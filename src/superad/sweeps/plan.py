@@ -69,6 +69,10 @@ class SweepOptions:
     readme: Path | None = None
     """README whose quoted copy of ``<docs_dir>/<study name>.md`` is refreshed (``superad.readme_copies``
     markers); a README without that study's markers is left alone. Needs ``docs_dir``."""
+    reuse: bool = True
+    """Let a grid cell whose training identity equals a finished cell's (any study, same MLflow store) take
+    that checkpoint and only evaluate it (``superad.sweeps.reuse``); False (``--no-reuse``) trains every
+    cell."""
 
     def __post_init__(self) -> None:
         if self.workers < 1:
@@ -133,6 +137,12 @@ class SweepPlan:
             return len(self.cells)
         assert self.spec.search is not None
         return self.options.n_trials or self.spec.search.n_trials
+
+    @property
+    def reuse(self) -> bool:
+        """Whether cells may reuse finished cells' checkpoints: a grid study, with neither ``--no-reuse``
+        nor ``reuse: false`` in its file."""
+        return self.spec.kind == "grid" and self.options.reuse and self.spec.reuse
 
     def cell(self, key: str) -> Cell:
         """The grid cell with ``key``."""

@@ -36,6 +36,7 @@ from superad.sweeps.results import (
     std_column,
     units_note,
 )
+from superad.sweeps.reuse import CheckpointIndex, reuse_text
 from superad.sweeps.scheduler import (
     CELL_ATTR,
     METRICS_ATTR,
@@ -106,6 +107,14 @@ def prepare(plan: SweepPlan, started_at: dt.datetime) -> tuple[optuna.Study, str
     finally:
         lock.dispose()
     return study, parent
+
+
+def startup_reuse(plan: SweepPlan, study: optuna.Study) -> str:
+    """What the study will reuse (``superad.sweeps.reuse.reuse_text``), for its unfinished cells."""
+    states = cell_states(study)
+    unfinished = [c.key for c in plan.cells if not (c.key in states and states[c.key].finished("grid"))]
+    index = CheckpointIndex(tracking_uri(experiment_config(plan))) if plan.reuse else None
+    return reuse_text(plan, unfinished, index)
 
 
 def grid_results(study: optuna.Study, plan: SweepPlan) -> list[CellResult]:
@@ -274,6 +283,8 @@ def run_sweep(
     power = power_text(plan, grid_results(study, plan)) if plan.spec.kind == "grid" else ""
     if power:
         print(power + "\n", flush=True)  # before any training: what this study can resolve
+    if plan.spec.kind == "grid":
+        print(startup_reuse(plan, study) + "\n", flush=True)
     progress = _Progress(plan, study)
     done_before = progress.bar.n
     LOG.info(

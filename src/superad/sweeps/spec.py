@@ -195,6 +195,9 @@ class StudySpec:
     study's ``seeds`` and ``overrides`` as they are."""
     power: PowerSpec = field(default_factory=PowerSpec)
     """Assumptions of the power estimate printed before the study starts."""
+    reuse: bool = True
+    """Grid cells whose training identity equals a finished cell's (of any study) evaluate that cell's
+    checkpoint instead of training (``superad.sweeps.reuse``); false trains every cell."""
     source: Path | None = None
     """The YAML file this spec was read from (set by the loader)."""
 

@@ -19,8 +19,10 @@ from multiprocessing.synchronize import Event
 import optuna
 from optuna.trial import TrialState
 
+from superad.config import load_config
 from superad.sweeps.objective import Objective, TrialOutcome, TrialRequest
 from superad.sweeps.plan import SweepPlan
+from superad.sweeps.reuse import REUSE_DECLINED_TAG, CheckpointIndex, ReusedCheckpoint, verify
 from superad.sweeps.scheduler import (
     ERROR_ATTR,
     METRICS_ATTR,
@@ -31,6 +33,8 @@ from superad.sweeps.scheduler import (
     open_study,
 )
 from superad.sweeps.storage import StudyLock, make_storage, worker_identity
+from superad.sweeps.tracking import experiment_config
+from superad.tracking.mlflow_run import tracking_uri
 
 LOG = logging.getLogger("superad.sweeps")
 
@@ -165,6 +169,7 @@ class SweepWorker:
         )
         self.study = open_study(plan, self.storage, create=False)
         self.lock = StudyLock(plan.storage_url, plan.study_name)
+        self._index: CheckpointIndex | None = None
 
     def run(self) -> WorkerReport:
         """Loop: claim, run, report; returns when the study is done or nothing is left for this worker."""
@@ -210,7 +215,24 @@ class SweepWorker:
             opts.poll_interval,
         )  # fmt: skip
 
-    def _request(self, claim: Claim, trial: optuna.Trial) -> TrialRequest:
+    def _reuse(self, claim: Claim) -> tuple[ReusedCheckpoint | None, str]:
+        """The finished cell whose checkpoint this cell takes (checked now), or None and why it trains."""
+        if not self.plan.reuse:
+            return None, ""
+        if self._index is None:
+            self._index = CheckpointIndex(tracking_uri(experiment_config(self.plan)))
+        cfg = load_config(self.plan.profile, variant=claim.variant, overrides=claim.overrides)
+        decision = self._index.decide(cfg)
+        if decision.source is None:
+            return None, decision.reason
+        problem = verify(decision.source, cfg)
+        if problem:
+            return None, f"{decision.source.describe()} matches but {problem}"
+        return decision.source, ""
+
+    def _request(
+        self, claim: Claim, trial: optuna.Trial, reuse: ReusedCheckpoint | None = None, declined: str = ""
+    ) -> TrialRequest:
         spec = self.plan.spec
         callbacks = []
         if spec.kind == "tpe" and spec.search is not None and spec.search.prune_metric is not None:
@@ -224,6 +246,10 @@ class SweepWorker:
             "superad.cell": claim.cell,
             **{f"superad.param.{k}": str(v) for k, v in trial.params.items()},
         }
+        if reuse is not None:
+            tags.update(reuse.tags())
+        elif declined:
+            tags[REUSE_DECLINED_TAG] = declined[:5000]
         return TrialRequest(
             study=self.plan.study_name,
             trial_number=trial.number,
@@ -236,18 +262,35 @@ class SweepWorker:
             run_name=_run_name(self.plan.study_name, trial.number, claim.cell),
             tags=tags,
             callbacks=tuple(callbacks),
+            reuse=reuse,
         )
+
+    def _announce(self, claim: Claim, trial: optuna.Trial) -> TrialRequest:
+        """The trial's request, with the reuse decided now, and its start logged."""
+        name = self.plan.study_name
+        reuse, declined = self._reuse(claim)
+        if reuse is not None:
+            LOG.info(
+                "[%s] trial %d %s: started (%s), evaluation only: reuses the checkpoint of %s",
+                name, trial.number, claim.cell, self.identity, reuse.describe(),
+            )  # fmt: skip
+        else:
+            LOG.info("[%s] trial %d %s: started (%s)", name, trial.number, claim.cell, self.identity)
+            if declined:
+                LOG.warning(
+                    "[%s] trial %d %s: trains, not reusing: %s", name, trial.number, claim.cell, declined
+                )
+        return self._request(claim, trial, reuse, declined)
 
     def _execute(self, claim: Claim) -> str | None:
         """Run a claimed trial to its end; the error text when the objective raised, else None."""
         trial = claim.trial
         assert trial is not None
         name = self.plan.study_name
-        request = self._request(claim, trial)
-        LOG.info("[%s] trial %d %s: started (%s)", name, trial.number, claim.cell, self.identity)
         start = time.monotonic()
         with Heartbeat(self.storage, trial._trial_id, self.plan.options.heartbeat_interval):
             try:
+                request = self._announce(claim, trial)
                 outcome = self.objective(request)
                 value = _check_outcome(self.plan, request, outcome)
             except optuna.TrialPruned as pruned:
