@@ -60,9 +60,21 @@ def idm_step(
     return cfg.dt * velocity, max(velocity + cfg.dt * accel, 0.0)
 
 
-def _box_polygon(pose: np.ndarray, length: float, width: float) -> shapely.Polygon:
-    c = box_corners(pose[0], pose[1], pose[2], length / 2.0, width / 2.0)
-    return shapely.polygons(c)
+def _box_polygon(x: float, y: float, h: float, length: float, width: float) -> shapely.Polygon:
+    """The box polygon with `box_corners`' corners (FL, RL, RR, FR), built from floats: the same float
+    operations in the same order per corner, so bit-identical to it and without its array overhead."""
+    c, s = float(np.cos(h)), float(np.sin(h))
+    hl, hw = length / 2.0, width / 2.0
+    return shapely.polygons(
+        np.array(
+            [
+                [x + c * hl - s * hw, y + s * hl + c * hw],
+                [x + c * -hl - s * hw, y + s * -hl + c * hw],
+                [x + c * -hl - s * -hw, y + s * -hl + c * -hw],
+                [x + c * hl - s * -hw, y + s * hl + c * -hw],
+            ]
+        )
+    )
 
 
 def _corridor(points: np.ndarray, half_width: float) -> shapely.Geometry:
@@ -85,13 +97,14 @@ class _Agent:
     target_velocity: float
     footprint: shapely.Geometry = field(repr=False)
     """Its entry in the occupancy map: the snapped box at first, then the projected footprint."""
-    _pose: np.ndarray | None = field(default=None, repr=False)
+    _pose: tuple[float, float, float] | None = field(default=None, repr=False)
     _box: shapely.Polygon | None = field(default=None, repr=False)
 
-    def pose(self) -> np.ndarray:
-        """Box-centre pose (3,) at the clamped progress (cached: every other agent asks for it each step)."""
+    def pose(self) -> tuple[float, float, float]:
+        """Box-centre pose (x, y, heading) at the clamped progress (cached: every other agent asks for it
+        each step)."""
         if self._pose is None:
-            self._pose = self.path.poses(self.path.clamp(self.progress))
+            self._pose = self.path.pose_at(self.path.clamp(self.progress))
         return self._pose
 
     def moved(self) -> None:
@@ -102,7 +115,7 @@ class _Agent:
     def box(self) -> shapely.Polygon:
         """The box polygon at `pose()` (cached with it)."""
         if self._box is None:
-            self._box = _box_polygon(self.pose(), self.length, self.width)
+            self._box = _box_polygon(*self.pose(), self.length, self.width)
         return self._box
 
     def projected_footprint(self, headway_time: float) -> shapely.Geometry:
@@ -177,7 +190,7 @@ class _Manager:
             if start is None or deviation > cfg.snap_threshold:
                 self._maybe_parked(col, speed, deviation)
                 continue
-            snapped = _box_polygon(on_path, box[3], box[4])
+            snapped = _box_polygon(*on_path.tolist(), float(box[3]), float(box[4]))
             if any(shapely.intersects(snapped, g) for g in taken):
                 continue  # NAVSIM drops it: neither agent nor parked (it is on a lane, near its centerline)
             taken.append(snapped)
@@ -208,7 +221,7 @@ class _Manager:
         stationary_off_road = speed < self.cfg.parked_speed and not in_lanes
         off_centerline = deviation is not None and deviation > self.cfg.snap_threshold
         if stationary_off_road or off_centerline:
-            self.parked[int(col)] = _box_polygon(box[:3], box[3], box[4])
+            self.parked[int(col)] = _box_polygon(*box.tolist())
 
     # -- one step (nuPlan `propagate_agents`) --------------------------------------------------------
 
@@ -264,46 +277,63 @@ class _Manager:
         cfg = self.cfg
         ego_box = shapely.polygons(ego_corners(ego_state[None, :3], self.vehicle)[0])
         ego_center = ego_centers(ego_state[None, :3], self.vehicle)[0]
-        for col in [c for c, a in self.agents.items() if np.hypot(*(a.pose()[:2] - ego_center)) > cfg.radius]:
-            del self.agents[col]
+        if self.agents:
+            xy = np.array([a.pose()[:2] for a in self.agents.values()])
+            far = np.hypot(xy[:, 0] - ego_center[0], xy[:, 1] - ego_center[1]) > cfg.radius
+            for col in [c for c, f in zip(list(self.agents), far) if f]:
+                del self.agents[col]
         red = self._red(step) if self.spec else set()
         ego_speed = float(np.hypot(ego_state[VX], ego_state[VY]))
-        for col, agent in self.agents.items():
+        ego_heading = float(ego_state[HEADING])
+        agents = list(self.agents.values())
+        n = len(agents)
+        # The occupancy map as arrays, row 0 the ego and row 1 + j agent j, updated in place as agents
+        # move (each agent sees the footprints of the ones before it already moved): geometries, their
+        # bounds, speeds and headings (the leader's speed is taken along its own heading).
+        geoms = np.empty(n + 1, dtype=object)
+        geoms[0] = ego_box
+        geoms[1:] = [a.footprint for a in agents]
+        bounds = shapely.bounds(geoms)
+        speeds = [ego_speed] + [a.velocity for a in agents]
+        headings = [ego_heading] + [a.pose()[2] for a in agents]
+        for i, agent in enumerate(agents):
             stops: list[shapely.Geometry] = []
             if self.spec:
                 self._plan_route(agent, red)
                 stops = self._stop_lines(agent, red)
-            heading = float(agent.pose()[2])
-            line = shapely.linestrings(agent.path.to_go(agent.path.clamp(agent.progress))[0])
-            # Leader candidates: (geometry, speed along its own heading, its heading).
-            others: list[tuple[shapely.Geometry, float, float]] = [
-                (ego_box, ego_speed, float(ego_state[HEADING]))
-            ]
-            others += [
-                (a.footprint, a.velocity, float(a.pose()[2])) for c, a in self.agents.items() if c != col
-            ]
-            others += [(g, 0.0, heading) for g in stops]
-            geoms = np.array([g for g, _, _ in others], dtype=object)
+            pose = agent.pose()
+            heading = pose[2]
+            line = shapely.linestrings(agent.path.to_go(agent.path.clamp(agent.progress), pose)[0])
+            # Leader candidates in the order ego, the other agents, the stop lines (ties go to the first).
+            others = np.delete(np.arange(n + 1), i + 1)
+            cand = geoms[others]
+            cb = bounds[others]
+            if stops:
+                cand = np.concatenate([cand, np.array(stops, dtype=object)])
+                cb = np.concatenate([cb, shapely.bounds(np.array(stops, dtype=object))])
             # Only geometries whose bounding box meets the line's grown by half the width can touch the
             # corridor: the buffer is built only when one does.
             half = agent.width / 2.0
             x0, y0, x1, y1 = shapely.bounds(line)
-            gb = shapely.bounds(geoms)
             near = np.flatnonzero(
-                (gb[:, 0] <= x1 + half)
-                & (gb[:, 2] >= x0 - half)
-                & (gb[:, 1] <= y1 + half)
-                & (gb[:, 3] >= y0 - half)
+                (cb[:, 0] <= x1 + half)
+                & (cb[:, 2] >= x0 - half)
+                & (cb[:, 1] <= y1 + half)
+                & (cb[:, 3] >= y0 - half)
             )
             hit = near
             if len(near):
                 corridor = shapely.buffer(line, half, cap_style="flat")
-                hit = near[shapely.intersects(geoms[near], corridor)]
+                hit = near[shapely.intersects(cand[near], corridor)]
             if len(hit):
-                dist = shapely.distance(agent.footprint, geoms[hit])
+                dist = shapely.distance(agent.footprint, cand[hit])
                 k = int(hit[int(np.argmin(dist))])
                 gap = float(dist.min())
-                lead_speed = others[k][1] * np.cos(wrap_angle(others[k][2] - heading))
+                if k < n:
+                    lead_v, lead_h = speeds[others[k]], headings[others[k]]
+                else:
+                    lead_v, lead_h = 0.0, heading
+                lead_speed = lead_v * np.cos(wrap_angle(lead_h - heading))
             else:
                 # Free road: the path end is a stopped leader; the gap counts from the box front.
                 gap = agent.path.end - agent.progress - agent.length / 2.0
@@ -315,6 +345,10 @@ class _Manager:
             agent.progress += advance
             agent.moved()
             agent.footprint = agent.projected_footprint(cfg.headway_time)
+            geoms[i + 1] = agent.footprint
+            bounds[i + 1] = shapely.bounds(agent.footprint)
+            speeds[i + 1] = agent.velocity
+            headings[i + 1] = agent.pose()[2]
 
     def frame(self) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
         """Boxes (5,) and global velocities (2,) of the agents and of the kept parked vehicles, by column."""

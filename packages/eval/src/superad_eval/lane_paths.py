@@ -8,6 +8,8 @@ Everything is in the global frame (metres, radians).
 
 from __future__ import annotations
 
+import bisect
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -43,6 +45,12 @@ class LanePath:
         self.points = pts[keep]
         self.headings = np.unwrap(hd[keep])
         self.s = s[keep] - s[keep][0]
+        # Python-float copies for `pose_at`: agents ask for one pose at a time, where np.interp's call
+        # overhead is most of the cost.
+        self._s = self.s.tolist()
+        self._x = self.points[:, 0].tolist()
+        self._y = self.points[:, 1].tolist()
+        self._h = self.headings.tolist()
 
     @property
     def end(self) -> float:
@@ -61,27 +69,62 @@ class LanePath:
         h = wrap_angle(np.interp(q, self.s, self.headings))
         return np.stack([x, y, h], axis=-1)
 
-    def to_go(self, progress: float) -> tuple[np.ndarray, np.ndarray]:
+    def _interp(self, q: float, f: list[float]) -> float:
+        """np.interp(q, s, f) for one float, with the same float operations (binary search for the
+        segment, the vertex value on an exact hit, slope * (q - s_j) + f_j inside), so bit-identical."""
+        s = self._s
+        j = bisect.bisect_right(s, q) - 1
+        if j < 0:
+            return f[0]
+        if j >= len(s) - 1:
+            return f[-1]
+        if s[j] == q:
+            return f[j]
+        slope = (f[j + 1] - f[j]) / (s[j + 1] - s[j])
+        return slope * (q - s[j]) + f[j]
+
+    def pose_at(self, progress: float) -> tuple[float, float, float]:
+        """`poses` of one arc length inside [0, end] as floats (x, y, heading), bit-identical to it."""
+        h = self._interp(progress, self._h)
+        return (
+            self._interp(progress, self._x),
+            self._interp(progress, self._y),
+            (h + math.pi) % (2.0 * math.pi) - math.pi,  # wrap_angle's operations, on floats
+        )
+
+    def to_go(
+        self, progress: float, pose: tuple[float, float, float] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """nuPlan's `trim_path_up_to_progress`: the pose at `progress` then every vertex beyond it (the last
-        two vertices when none is); points (M, 2) and headings (M,)."""
-        after = np.flatnonzero(self.s > progress)
-        if len(after) == 0:
+        two vertices when none is); points (M, 2) and headings (M,). `pose` is `pose_at(progress)` when
+        the caller has it."""
+        after = bisect.bisect_right(self._s, progress)  # the first vertex with s > progress
+        if after == len(self._s):
             return self.points[-2:], self.headings[-2:]
-        p0 = self.poses(progress)
-        pts = np.concatenate([p0[None, :2], self.points[after[0] :]])
-        return pts, np.concatenate([[p0[2]], self.headings[after[0] :]])
+        x, y, h = self.pose_at(progress) if pose is None else pose
+        pts = np.empty((len(self._s) - after + 1, 2))
+        pts[0] = x, y
+        pts[1:] = self.points[after:]
+        hds = np.empty(len(pts))
+        hds[0] = h
+        hds[1:] = self.headings[after:]
+        return pts, hds
 
     def between(self, start: float, end: float) -> np.ndarray:
         """nuPlan's `trim_path` points (M, 2): the poses at `start` and `end` around the vertices strictly
         between them (the last / first two vertices when the interval sits on an end)."""
-        front = np.flatnonzero(self.s > start)
-        if len(front) == 0:
+        front = bisect.bisect_right(self._s, start)  # the first vertex with s > start
+        if front == len(self._s):
             return self.points[-2:]
-        tail = np.flatnonzero(self.s < end)
-        if len(tail) == 0:
+        tail = bisect.bisect_left(self._s, end)  # one past the last vertex with s < end
+        if tail == 0:
             return self.points[:2]
-        ends = self.poses(np.array([start, end]))[:, :2]
-        return np.concatenate([ends[:1], self.points[front[0] : tail[-1] + 1], ends[1:]])
+        inner = self.points[front:tail]
+        out = np.empty((len(inner) + 2, 2))
+        out[0] = self._interp(start, self._x), self._interp(start, self._y)
+        out[1:-1] = inner
+        out[-1] = self._interp(end, self._x), self._interp(end, self._y)
+        return out
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,116 @@
+"""Every number of reactive-traffic scoring on a fixed set of (scene, plan) pairs, as pinned in
+`data/reactive_golden.json` before the reactive traffic was rewritten for speed.
+
+Reactive IDM traffic (`superad_eval.idm_traffic`) is rewritten for speed under a hard rule: no number may
+change, to the last bit. `golden_outputs()` scores, with `Traffic.REACTIVE`, six scenes copied from a
+generated navhard cache (`data/reactive_scenes.npz`: stage-1 intersection worlds with 35-42 vehicles,
+a straight road with 34, stage-2 scenes without a human trajectory, a median one; they carry the lane
+graph, so spec mode runs on them too) and four busy hand-built demo scenes (navsim mode only: they have
+no lane graph), each with four plans (constant velocity, the human's, PDM-Closed, a seeded perturbed
+plan). Per token it keeps every metric, score and simulated-state summary, plus a SHA-256 digest of the
+IDM traffic itself (boxes, velocities, presence) driven by the plan's simulated states, so that a
+change that moves an agent by one ulp fails even where no metric notices.
+
+The JSON was written by this module (`python -m tests.eval.reactive_golden`) with superad-eval as of
+bce5058; regenerate it only for a change meant to move reactive scores, and say so in the commit.
+`python -m tests.eval.reactive_golden --scenes DIR --num N --out FILE` writes the same record for the
+first N tokens of another scoring cache (a wider differential check than the test's).
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import sys
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from superad_eval import ScorerConfig, Traffic, run_baseline, score_scenes
+from superad_eval.agents import constant_velocity_trajectory
+from superad_eval.handbuilt import demo_scenes
+from superad_eval.idm_traffic import simulate_idm_traffic
+from superad_eval.io import load_scoring_dir, load_scoring_scenes
+from superad_eval.types import ScoringScene
+from tests.eval.scoring_golden import perturbed_plan
+
+DATA = Path(__file__).with_name("data")
+GOLDEN = DATA / "reactive_golden.json"
+SCENES = DATA / "reactive_scenes.npz"
+
+
+def golden_scenes() -> dict[str, ScoringScene]:
+    """The cached navhard scenes of `data/reactive_scenes.npz` and four 44-object demo scenes."""
+    return load_scoring_scenes(SCENES) | demo_scenes(4, seed=11, n_agents=44)
+
+
+def _f(x: float) -> float | str:
+    return "nan" if math.isnan(x) else float(x)
+
+
+def _traffic_digest(scene: ScoringScene, states: np.ndarray, cfg: ScorerConfig) -> str:
+    t = simulate_idm_traffic(scene, states, cfg.reactive, cfg.vehicle, cfg.mode)
+    h = hashlib.sha256()
+    for a in (t.columns.astype(np.int64), t.boxes, t.velocities, t.present, t.is_idm):
+        h.update(np.ascontiguousarray(a).tobytes())
+    return h.hexdigest()
+
+
+def golden_outputs(scenes: Mapping[str, ScoringScene]) -> dict[str, object]:
+    """{mode: {plan: {token: numbers}}} for navsim and spec (spec: the scenes with a lane graph)."""
+    rng = np.random.default_rng(5)
+    wild = {t: perturbed_plan(s, rng) for t, s in scenes.items()}
+    cv = {t: constant_velocity_trajectory(s) for t, s in scenes.items()}
+    result: dict[str, object] = {}
+    for mode in ("navsim", "spec"):
+        cfg = ScorerConfig.for_mode(mode, traffic=Traffic.REACTIVE)
+        use = {t: s for t, s in scenes.items() if mode == "navsim" or s.lane_graph is not None}
+        with_human = {t: s for t, s in use.items() if s.human_trajectory is not None}
+        kw = dict(split="navtest", config=cfg)
+        runs = {
+            "constant_velocity": score_scenes(use, {t: cv[t] for t in use}, **kw),
+            "perturbed": score_scenes(use, {t: wild[t] for t in use}, **kw),
+            "human": run_baseline("human", with_human, **kw),
+            "pdm_closed": run_baseline("pdm_closed", use, **kw),
+        }
+        result[mode] = {
+            plan: {
+                t: {
+                    "score": _f(tr.score),
+                    "metrics": {k: _f(v) for k, v in tr.metrics.items()},
+                    "raw": {k: _f(v) for k, v in tr.raw.raw_metrics.items()},
+                    "human": None
+                    if tr.raw.human_metrics is None
+                    else {k: _f(v) for k, v in tr.raw.human_metrics.items()},
+                    "progress": _f(tr.raw.progress),
+                    "states_sum": _f(float(np.sum(tr.raw.states))),
+                    "traffic": _traffic_digest(use[t], tr.raw.states, cfg),
+                }
+                for t, tr in r.tokens.items()
+            }
+            for plan, r in runs.items()
+        }
+    return result
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenes", help="a scoring cache to pin instead of the test's scenes")
+    ap.add_argument("--num", type=int, default=64, help="with --scenes: its first N tokens (sorted)")
+    ap.add_argument("--out", type=Path, default=GOLDEN)
+    args = ap.parse_args(argv)
+    if args.scenes:
+        every = load_scoring_dir(args.scenes)
+        scenes = {t: every[t] for t in sorted(every)[: args.num]}
+    else:
+        scenes = golden_scenes()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(golden_outputs(scenes), sort_keys=True) + "\n")
+    print(f"wrote {args.out}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
