@@ -169,3 +169,48 @@ def test_scalar_light_status_matches_array_status(seed: int) -> None:
         ts = np.concatenate([np.round(np.arange(-3.0, 12.0, 0.5), 6), rng.uniform(-100, 100, 200)])
         ts = np.concatenate([ts, [light.green - light.offset, light.cycle - light.offset, -light.offset]])
         assert [light.status1(float(t)) for t in ts] == [int(light.status(float(t))) for t in ts]
+
+
+def ref_offset_polyline(points, offset):
+    from superad_scenes.geometry import vertex_headings
+
+    h = vertex_headings(points)
+    normal = np.stack([-np.sin(h), np.cos(h)], axis=1)
+    return points + normal * np.broadcast_to(np.asarray(offset, dtype=np.float64), h.shape)[:, None]
+
+
+def ref_bezier(p0, h0, p1, h1, n=16):
+    from superad_scenes.geometry import wrap_angle
+
+    d = np.linalg.norm(p1 - p0)
+    turn = abs(float(wrap_angle(h1 - h0)))
+    k = d * (0.35 if turn < 0.3 else 0.5)
+    c0 = p0 + k * np.array([np.cos(h0), np.sin(h0)])
+    c1 = p1 - k * np.array([np.cos(h1), np.sin(h1)])
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    return (1 - t) ** 3 * p0 + 3 * (1 - t) ** 2 * t * c0 + 3 * (1 - t) * t**2 * c1 + t**3 * p1
+
+
+def test_offset_polyline_with_shared_normals_and_constant_offsets_matches_reference() -> None:
+    from superad_scenes.geometry import offset_polyline, vertex_normals
+
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        pts = np.cumsum(rng.normal(size=(int(rng.integers(2, 40)), 2)) * rng.uniform(0.1, 20.0), axis=0)
+        normals = vertex_normals(pts)
+        for off in (float(rng.normal() * 5), np.float32(rng.normal()), int(rng.integers(-3, 4)),
+                    rng.normal(size=len(pts)) * 3):  # fmt: skip
+            ref = ref_offset_polyline(pts, off)
+            assert _same(offset_polyline(pts, off), ref)
+            assert _same(offset_polyline(pts, off, normals), ref)
+
+
+def test_junction_bezier_from_cached_weights_matches_reference() -> None:
+    from superad_scenes.network import _bezier
+
+    rng = np.random.default_rng(12)
+    for _ in range(300):
+        p0, p1 = rng.uniform(-60, 60, 2), rng.uniform(-60, 60, 2)
+        h0, h1 = rng.uniform(-4, 4, 2)
+        n = int(rng.choice([2, 5, 16]))
+        assert _same(_bezier(p0, h0, p1, h1, n), ref_bezier(p0, h0, p1, h1, n))

@@ -28,11 +28,26 @@ def vertex_headings(points: np.ndarray) -> np.ndarray:
     return np.arctan2(d[:, 1], d[:, 0])
 
 
-def offset_polyline(points: np.ndarray, offset: np.ndarray | float) -> np.ndarray:
-    """Shift a polyline sideways by ``offset`` (metres, positive = left of travel), per vertex or constant."""
+def vertex_normals(points: np.ndarray) -> np.ndarray:
+    """Unit left normals ``(n, 2)`` of a polyline ``(n, 2)`` at its vertices (from ``vertex_headings``)."""
     h = vertex_headings(points)
-    normal = np.stack([-np.sin(h), np.cos(h)], axis=1)
-    return points + normal * np.broadcast_to(np.asarray(offset, dtype=np.float64), h.shape)[:, None]
+    return np.stack([-np.sin(h), np.cos(h)], axis=1)
+
+
+def offset_polyline(
+    points: np.ndarray, offset: np.ndarray | float, normals: np.ndarray | None = None
+) -> np.ndarray:
+    """Shift a polyline sideways by ``offset`` (metres, positive = left of travel), per vertex or constant.
+
+    ``normals``: ``vertex_normals(points)`` if the caller already has them (a road offsets one reference
+    line many times); computed here otherwise."""
+    if normals is None:
+        normals = vertex_normals(points)
+    if np.ndim(offset) == 0:
+        # A constant offset multiplies every normal by the same float64: the products a broadcast
+        # (n, 1) column of it would give, without building the column.
+        return points + normals * float(offset)
+    return points + normals * np.broadcast_to(np.asarray(offset, dtype=np.float64), len(normals))[:, None]
 
 
 def resample(points: np.ndarray, num: int) -> np.ndarray:

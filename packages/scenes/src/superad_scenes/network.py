@@ -8,10 +8,11 @@ road centre. All geometry is global (metres).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
-from superad_scenes.geometry import Path, arc_lengths, offset_polyline, wrap_angle
+from superad_scenes.geometry import Path, arc_lengths, offset_polyline, vertex_normals, wrap_angle
 from superad_scenes.roadmap import Area, Lane, Roadblock, RoadMap, StaticObject, TrafficLight
 
 #: Network layouts the generator can build.
@@ -84,9 +85,12 @@ def _ref_line(curvature: tuple[float, float]) -> np.ndarray:
     return xy
 
 
-def _strip(ref: np.ndarray, left: float, right: float) -> np.ndarray:
-    """Polygon ring of the band between lateral offsets ``right < left`` of a polyline."""
-    return np.concatenate([offset_polyline(ref, left), offset_polyline(ref, right)[::-1]])
+def _strip(ref: np.ndarray, left: float, right: float, normals: np.ndarray | None = None) -> np.ndarray:
+    """Polygon ring of the band between lateral offsets ``right < left`` of a polyline (``normals``: its
+    ``vertex_normals`` where the caller has them)."""
+    if normals is None:
+        normals = vertex_normals(ref)
+    return np.concatenate([offset_polyline(ref, left, normals), offset_polyline(ref, right, normals)[::-1]])
 
 
 def _smoothstep(u: np.ndarray) -> np.ndarray:
@@ -113,6 +117,8 @@ def build_road(spec: NetworkSpec, rng: np.random.Generator) -> RoadMap:
     """A long road along a curved reference line with an optional lane-count transition."""
     w = spec.lane_width
     ref = _ref_line(spec.curvature)
+    # Every lane, kerb and walkway is an offset of the reference line: its normals are computed once.
+    ref_n = vertex_normals(ref)
     s_ref = arc_lengths(ref)
     lanes: dict[str, Lane] = {}
     roadblocks: dict[str, Roadblock] = {}
@@ -142,7 +148,7 @@ def build_road(spec: NetworkSpec, rng: np.random.Generator) -> RoadMap:
 
     def lane_line(offset: np.ndarray | float, a: float, b: float) -> np.ndarray:
         # Offset the whole reference then cut, so adjoining pieces share their end vertices exactly.
-        return offset_polyline(ref, offset)[mask(a, b)]
+        return offset_polyline(ref, offset, ref_n)[mask(a, b)]
 
     fwd_ids: dict[str, list[str]] = {}
     for a, b, n, tag in sections:
@@ -195,30 +201,32 @@ def build_road(spec: NetworkSpec, rng: np.random.Generator) -> RoadMap:
         for k in range(spec.lanes_backward):
             lid = f"lane_b{k}"
             lanes[lid] = Lane(
-                lid, offset_polyline(ref, (k + 0.5) * w)[::-1].copy(), w, spec.speed_limit, "rb_b",
+                lid, offset_polyline(ref, (k + 0.5) * w, ref_n)[::-1].copy(), w, spec.speed_limit, "rb_b",
                 direction="backward", left_marking="double" if k == 0 else "dashed",
             )  # fmt: skip
             bwd_ids.append(lid)
         _set_neighbors(lanes, bwd_ids)
         lanes[bwd_ids[0]].left_marking = "double"
-        roadblocks["rb_b"] = Roadblock("rb_b", bwd_ids, _strip(ref, spec.lanes_backward * w + KERB, 0.0))
+        roadblocks["rb_b"] = Roadblock(
+            "rb_b", bwd_ids, _strip(ref, spec.lanes_backward * w + KERB, 0.0, ref_n)
+        )
 
     # Kerb offsets per side (left = beyond the oncoming lanes, right = beyond the forward lanes).
     n_right = max(n_a, n_b)
     right_kerb = left_edge - n_right * w - KERB
     left_kerb = (spec.lanes_backward * w if two_way else left_edge) + KERB
     if spec.shoulder > 0:
-        areas.append(Area("carpark_r", "carpark", _strip(ref, right_kerb, right_kerb - spec.shoulder)))
+        areas.append(Area("carpark_r", "carpark", _strip(ref, right_kerb, right_kerb - spec.shoulder, ref_n)))
         right_kerb -= spec.shoulder
     gap = 0.3
     ww = spec.walkway_width
     areas.append(
-        Area("walk_r", "walkway", _strip(ref, right_kerb - gap, right_kerb - gap - ww),
-             offset_polyline(ref, right_kerb - gap - ww / 2))
+        Area("walk_r", "walkway", _strip(ref, right_kerb - gap, right_kerb - gap - ww, ref_n),
+             offset_polyline(ref, right_kerb - gap - ww / 2, ref_n))
     )  # fmt: skip
     areas.append(
-        Area("walk_l", "walkway", _strip(ref, left_kerb + gap + ww, left_kerb + gap),
-             offset_polyline(ref, left_kerb + gap + ww / 2))
+        Area("walk_l", "walkway", _strip(ref, left_kerb + gap + ww, left_kerb + gap, ref_n),
+             offset_polyline(ref, left_kerb + gap + ww / 2, ref_n))
     )  # fmt: skip
     ref_path = Path(ref)
     if spec.crosswalk:
@@ -260,14 +268,26 @@ def build_road(spec: NetworkSpec, rng: np.random.Generator) -> RoadMap:
     return RoadMap(lanes, roadblocks, areas, statics, {}, layout, blockages)
 
 
+@lru_cache(maxsize=4)
+def _bernstein3(n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The cubic Bernstein weights ``(n, 1)`` at n even steps of t in [0, 1], each computed as _bezier's
+    expression groups it (``3 * (1 - t) ** 2 * t`` is ``((3 * (1 - t) ** 2) * t)``), so a curve built
+    from them has the bits of the expression written out. Read-only: shared by every call."""
+    t = np.linspace(0.0, 1.0, n)[:, None]
+    weights = ((1 - t) ** 3, 3 * (1 - t) ** 2 * t, 3 * (1 - t) * t**2, t**3)
+    for b in weights:
+        b.flags.writeable = False
+    return weights
+
+
 def _bezier(p0, h0, p1, h1, n: int = 16) -> np.ndarray:
     d = np.linalg.norm(p1 - p0)
     turn = abs(float(wrap_angle(h1 - h0)))
     k = d * (0.35 if turn < 0.3 else 0.5)
     c0 = p0 + k * np.array([np.cos(h0), np.sin(h0)])
     c1 = p1 - k * np.array([np.cos(h1), np.sin(h1)])
-    t = np.linspace(0.0, 1.0, n)[:, None]
-    return (1 - t) ** 3 * p0 + 3 * (1 - t) ** 2 * t * c0 + 3 * (1 - t) * t**2 * c1 + t**3 * p1
+    b0, b1, b2, b3 = _bernstein3(n)
+    return b0 * p0 + b1 * c0 + b2 * c1 + b3 * p1
 
 
 def build_junction(spec: NetworkSpec, rng: np.random.Generator) -> RoadMap:
@@ -289,13 +309,16 @@ def build_junction(spec: NetworkSpec, rng: np.random.Generator) -> RoadMap:
         u = np.array([np.cos(th), np.sin(th)])
         ref = np.array([u * radius, u * (radius + JUNCTION_ARM)])
         ref = np.linspace(ref[0], ref[1], 9)
+        ref_n = vertex_normals(ref)
         outs, ins = [], []
         for k in range(n):
             oid, iid = f"lane_a{a}_out{k}", f"lane_a{a}_in{k}"
-            lanes[oid] = Lane(oid, offset_polyline(ref, -(k + 0.5) * w), w, spec.speed_limit, f"rb_a{a}_out")
+            lanes[oid] = Lane(
+                oid, offset_polyline(ref, -(k + 0.5) * w, ref_n), w, spec.speed_limit, f"rb_a{a}_out"
+            )
             lanes[iid] = Lane(
-                iid, offset_polyline(ref, (k + 0.5) * w)[::-1].copy(), w, spec.speed_limit, f"rb_a{a}_in",
-                direction="backward",
+                iid, offset_polyline(ref, (k + 0.5) * w, ref_n)[::-1].copy(), w, spec.speed_limit,
+                f"rb_a{a}_in", direction="backward",
             )  # fmt: skip
             outs.append(oid)
             ins.append(iid)
@@ -303,16 +326,18 @@ def build_junction(spec: NetworkSpec, rng: np.random.Generator) -> RoadMap:
         _set_neighbors(lanes, ins)
         lanes[outs[0]].left_marking = lanes[ins[0]].left_marking = "double"
         arm_out[a], arm_in[a] = outs, ins
-        roadblocks[f"rb_a{a}_out"] = Roadblock(f"rb_a{a}_out", outs, _strip(ref, 0.0, -half - KERB))
-        roadblocks[f"rb_a{a}_in"] = Roadblock(f"rb_a{a}_in", ins, _strip(ref, half + KERB, 0.0)[::-1].copy())
+        roadblocks[f"rb_a{a}_out"] = Roadblock(f"rb_a{a}_out", outs, _strip(ref, 0.0, -half - KERB, ref_n))
+        roadblocks[f"rb_a{a}_in"] = Roadblock(
+            f"rb_a{a}_in", ins, _strip(ref, half + KERB, 0.0, ref_n)[::-1].copy()
+        )
         ww = spec.walkway_width
         areas.append(
-            Area(f"walk_a{a}_r", "walkway", _strip(ref, -half - KERB - gap, -half - KERB - gap - ww),
-                 offset_polyline(ref, -half - KERB - gap - ww / 2))
+            Area(f"walk_a{a}_r", "walkway", _strip(ref, -half - KERB - gap, -half - KERB - gap - ww, ref_n),
+                 offset_polyline(ref, -half - KERB - gap - ww / 2, ref_n))
         )  # fmt: skip
         areas.append(
-            Area(f"walk_a{a}_l", "walkway", _strip(ref, half + KERB + gap + ww, half + KERB + gap),
-                 offset_polyline(ref, half + KERB + gap + ww / 2))
+            Area(f"walk_a{a}_l", "walkway", _strip(ref, half + KERB + gap + ww, half + KERB + gap, ref_n),
+                 offset_polyline(ref, half + KERB + gap + ww / 2, ref_n))
         )  # fmt: skip
         # Crosswalk across the arm, just outside the intersection box.
         cw = np.array([u * (radius + 0.5), u * (radius + 4.5)])

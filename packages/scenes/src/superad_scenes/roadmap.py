@@ -12,7 +12,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from superad_scenes.geometry import FastPath, offset_polyline
+from superad_scenes.geometry import FastPath, offset_polyline, vertex_normals
 
 #: Traffic light states (values of ``TrafficLight.status``), nuPlan's order.
 GREEN, YELLOW, RED = 0, 1, 2
@@ -58,14 +58,19 @@ class Lane:
         return FastPath(self.centerline)
 
     @cached_property
+    def _normals(self) -> np.ndarray:
+        """``vertex_normals`` of the centerline ``(n, 2)``, shared by both boundaries."""
+        return vertex_normals(self.centerline)
+
+    @cached_property
     def left_boundary(self) -> np.ndarray:
         """Left boundary polyline ``(n, 2)``."""
-        return offset_polyline(self.centerline, self.width / 2)
+        return offset_polyline(self.centerline, self.width / 2, self._normals)
 
     @cached_property
     def right_boundary(self) -> np.ndarray:
         """Right boundary polyline ``(n, 2)``."""
-        return offset_polyline(self.centerline, -self.width / 2)
+        return offset_polyline(self.centerline, -self.width / 2, self._normals)
 
     @cached_property
     def outline(self) -> np.ndarray:
