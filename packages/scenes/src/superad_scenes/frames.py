@@ -47,22 +47,24 @@ class Frames:
     """Connector id -> bool ``(F,)`` red per frame."""
 
 
-def _vehicle_states(veh: Vehicle, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+def _vehicle_states(veh: Vehicle, times: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
     """(poses (F, 3), speed (F,), accel (F,), log entries) of a vehicle's reference point at times."""
     by_t = {round(e[0], 6): e for e in veh.log}
-    poses, speeds, accels, entries = [], [], [], []
+    drift = veh.drift
+    rows, entries = [], []
     for t in times:
-        e = by_t.get(round(float(t), 6))
+        e = by_t.get(round(t, 6))
         if e is None:
             raise ValueError(f"vehicle {veh.id} has no log entry at t={t}")
         _, route, s, v, a, lat0, lat_t0, lat_dur, _ = e
-        d, rate = lateral_offset(lat0, lat_t0, lat_dur, veh.drift, float(t))
+        d, rate = lateral_offset(lat0, lat_t0, lat_dur, drift, t)
         x, y, h = route.path.pose1(s, d)
-        poses.append((x, y, h + math.atan2(rate, max(v, 1.0))))
-        speeds.append(v)
-        accels.append(a)
+        rows.append((x, y, h + math.atan2(rate, max(v, 1.0)), v, a))
         entries.append((route, s, d))
-    return np.array(poses), np.array(speeds), np.array(accels), entries
+    # One array for the five columns; the poses are copied out contiguous, the layout of an array of
+    # their own, for the numpy calls (cos, sin, unwrap) made on them.
+    table = np.array(rows, dtype=np.float64).reshape(-1, 5)
+    return np.ascontiguousarray(table[:, :3]), table[:, 3], table[:, 4], entries
 
 
 def _command(rmap: RoadMap, route, s: float) -> int:
@@ -82,8 +84,9 @@ def extract_frames(
     """Sample the logs at ``times`` (each must be a simulated step)."""
     times = np.asarray(times, dtype=np.float64)
     f = len(times)
+    t_list = times.tolist()
     ego = vehicles[0]
-    poses, v, a, entries = _vehicle_states(ego, times)
+    poses, v, a, entries = _vehicle_states(ego, t_list)
     # Lateral acceleration from the heading rate (v * yaw rate), differentiated over the 2 Hz frames.
     yaw = np.unwrap(poses[:, 2])
     yaw_rate = np.gradient(yaw, times) if f > 1 else np.zeros(f)
@@ -99,14 +102,14 @@ def extract_frames(
 
     ids, types, heights, boxes, vels = [], [], [], [], []
     for veh in vehicles[1:]:
-        p, sp, _, _ = _vehicle_states(veh, times)
+        p, sp, _, _ = _vehicle_states(veh, t_list)
         ids.append(veh.id)
         types.append("vehicle")
         heights.append(veh.height)
         boxes.append(np.column_stack([p, np.full(f, veh.length), np.full(f, veh.width)]))
         vels.append(np.column_stack([sp * np.cos(p[:, 2]), sp * np.sin(p[:, 2])]))
     for ped in pedestrians:
-        st = np.array([ped.state(float(t)) for t in times])
+        st = np.array([ped.state(t) for t in t_list])
         ids.append(ped.id)
         types.append("pedestrian")
         heights.append(ped.height)
