@@ -214,3 +214,29 @@ def test_junction_bezier_from_cached_weights_matches_reference() -> None:
         h0, h1 = rng.uniform(-4, 4, 2)
         n = int(rng.choice([2, 5, 16]))
         assert _same(_bezier(p0, h0, p1, h1, n), ref_bezier(p0, h0, p1, h1, n))
+
+
+def test_arc_lengths_and_path_tables_match_the_norm_formulation() -> None:
+    """arc_lengths and Path's arc lengths / segment headings (np.linalg.norm written out as one sqrt of
+    x * x + y * y) equal the norm-based originals, with and without repeated vertices to drop."""
+    from superad_scenes.geometry import Path, arc_lengths
+
+    rng = np.random.default_rng(13)
+    for _ in range(300):
+        pts = np.cumsum(rng.normal(size=(int(rng.integers(2, 50)), 2)) * rng.uniform(1e-3, 30.0), axis=0)
+        if rng.random() < 0.4:  # repeated and near-repeated vertices, which Path drops
+            k = int(rng.integers(1, len(pts)))
+            pts = np.insert(pts, k, pts[k - 1] + rng.choice([0.0, 1e-8]), axis=0)
+        ref_s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+        assert _same(arc_lengths(pts), ref_s)
+        assert _same(arc_lengths(pts.astype(np.float32)), np.concatenate(
+            [[0.0], np.cumsum(np.linalg.norm(np.diff(pts.astype(np.float32), axis=0), axis=1))]))  # fmt: skip
+        keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-6])
+        kept = pts[keep]
+        if len(kept) < 2:
+            continue
+        path = Path(pts)
+        d = np.diff(kept, axis=0)
+        assert _same(path.points, kept)
+        assert _same(path.s, np.concatenate([[0.0], np.cumsum(np.linalg.norm(d, axis=1))]))
+        assert _same(path.seg_heading, np.arctan2(d[:, 1], d[:, 0]))

@@ -13,9 +13,21 @@ def wrap_angle(a: np.ndarray | float) -> np.ndarray | float:
     return (np.asarray(a) + np.pi) % (2 * np.pi) - np.pi
 
 
+def segment_lengths(d: np.ndarray) -> np.ndarray:
+    """Lengths ``(m,)`` of segment vectors ``d (m, 2)``: ``np.linalg.norm(d, axis=1)`` written out.
+
+    The norm's reduction over an axis of two is the one addition x * x + y * y before the square root,
+    so the values are bit-identical, without the reduction machinery (this runs for every lane, route
+    and path)."""
+    if not np.issubdtype(d.dtype, np.inexact):
+        d = d.astype(np.float64)  # as np.linalg.norm converts integer input
+    x, y = d[:, 0], d[:, 1]
+    return np.sqrt(x * x + y * y)
+
+
 def arc_lengths(points: np.ndarray) -> np.ndarray:
     """Cumulative arc length ``(n,)`` of a polyline ``(n, 2)``, starting at 0."""
-    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    seg = segment_lengths(np.diff(points, axis=0))
     return np.concatenate([[0.0], np.cumsum(seg)])
 
 
@@ -105,14 +117,19 @@ class Path:
 
     def __init__(self, points: np.ndarray) -> None:
         pts = np.asarray(points, dtype=np.float64)
-        keep = np.concatenate([[True], np.linalg.norm(np.diff(pts, axis=0), axis=1) > 1e-6])
-        self.points = pts[keep]
+        d = np.diff(pts, axis=0)
+        seg = segment_lengths(d)
+        keep = seg > 1e-6
+        self.points = pts.copy() if keep.all() else pts[np.concatenate([[True], keep])]
         """Vertices ``(n, 2)`` in the global frame."""
+        if not keep.all():
+            # Only when a vertex was dropped do the segments differ from those just measured.
+            d = np.diff(self.points, axis=0)
+            seg = segment_lengths(d)
         if len(self.points) < 2:
             raise ValueError("Path needs at least two distinct points")
-        self.s = arc_lengths(self.points)
-        """Cumulative arc length ``(n,)``."""
-        d = np.diff(self.points, axis=0)
+        self.s = np.concatenate([[0.0], np.cumsum(seg)])
+        """Cumulative arc length ``(n,)`` (``arc_lengths(points)``)."""
         self.seg_heading = np.arctan2(d[:, 1], d[:, 0])
         """Heading of each segment ``(n-1,)``."""
         self.vertex_heading = np.unwrap(vertex_headings(self.points))
