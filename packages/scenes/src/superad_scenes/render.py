@@ -57,6 +57,10 @@ class RigLookup:
     """(map_x, map_y) float32 ``(H, W)`` per camera."""
     cameras: tuple[CameraModel, ...]
     """The camera models."""
+    texels: np.ndarray
+    """int64 ``(K,)``: flat indices (row * cols + col), sorted, of every texel the grids read: the 2 x 2
+    bilinear neighbourhood of each ground pixel's sample point. The rest of the texture never reaches an
+    image, so the renderer paints these texels only."""
 
 
 @lru_cache(maxsize=4)
@@ -67,12 +71,19 @@ def _lookup(cfg: SceneConfig) -> RigLookup:
     x_min, x_max = float(np.floor(xy[:, 0].min())) - 1, float(np.ceil(xy[:, 0].max())) + 1
     y_min, y_max = float(np.floor(xy[:, 1].min())) - 1, float(np.ceil(xy[:, 1].max())) + 1
     grid = TextureGrid(x_min, y_min, res, int((x_max - x_min) / res), int((y_max - y_min) / res))
-    maps = []
+    maps, read = [], []
     for c in cams:
         g = np.where(c.ground[..., None], c.ground_xy, -1e6)
         cv = grid.to_cv(g.astype(np.float64)).astype(np.float32)
         maps.append((np.ascontiguousarray(cv[..., 0]), np.ascontiguousarray(cv[..., 1])))
-    return RigLookup(grid, tuple(maps), cams)
+        col = np.floor(cv[..., 0][c.ground].astype(np.float64)).astype(np.int64)
+        row = np.floor(cv[..., 1][c.ground].astype(np.float64)).astype(np.int64)
+        for dr in (0, 1):
+            for dc in (0, 1):
+                r, k = row + dr, col + dc
+                ok = (r >= 0) & (r < grid.rows) & (k >= 0) & (k < grid.cols)
+                read.append(r[ok] * grid.cols + k[ok])
+    return RigLookup(grid, tuple(maps), cams, np.unique(np.concatenate(read)))
 
 
 def rig_lookup(cfg: SceneConfig) -> RigLookup:
@@ -125,9 +136,28 @@ def _lines(img: np.ndarray, lines: list[np.ndarray], grid: TextureGrid, color, w
     """Draw many polylines in one cv2 call."""
     if not lines:
         return
-    thick = max(1, int(round(width_m / grid.resolution)))
     pts = _fixed_point(grid, [p for p in lines if len(p) >= 2])
-    cv2.polylines(img, pts, False, color, thick, cv2.LINE_8, shift=3)
+    cv2.polylines(img, pts, False, color, _thickness(grid, width_m), cv2.LINE_8, shift=3)
+
+
+def _segment_lines(img: np.ndarray, segments: np.ndarray, grid: TextureGrid, color, width_m: float) -> None:
+    """Draw straight segments ``(K, 2, 2)`` (ego start, end) in one cv2 call, converted in one array op."""
+    if len(segments) == 0:
+        return
+    pts = np.round(grid.to_cv(segments) * 8).astype(np.int32)
+    cv2.polylines(img, pts, False, color, _thickness(grid, width_m), cv2.LINE_8, shift=3)
+
+
+def _quads(img: np.ndarray, quads: np.ndarray, grid: TextureGrid, color) -> None:
+    """Fill quadrilaterals ``(K, 4, 2)`` (ego) in one cv2.fillPoly call, converted in one array op."""
+    if len(quads):
+        cv2.fillPoly(
+            img, np.round(grid.to_cv(quads) * 8).astype(np.int32), color, lineType=cv2.LINE_8, shift=3
+        )
+
+
+def _thickness(grid: TextureGrid, width_m: float) -> int:
+    return max(1, int(round(width_m / grid.resolution)))
 
 
 @dataclass(frozen=True)
@@ -179,43 +209,51 @@ def _faded(paint: tuple[float, ...], asphalt: tuple[float, ...], wear: float) ->
     return tuple(float(p + (a - p) * wear) for p, a in zip(paint, asphalt))
 
 
-def ground_texture(
-    rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Palette, ambiguity: Ambiguity = CRISP
-) -> np.ndarray:
-    """The ground as seen from above in the ego frame of ``pose``: float32 RGB ``(rows, cols, 3)``.
+#: Paint indices of ``paint_layer``; 0 is no paint.
+JOINT, MARKING, YELLOW = 1, 2, 3
 
-    ``ambiguity`` softens the surfaces' edges (a blur before any paint goes on) and wears the markings
-    (dashes missing, paint faded)."""
+
+def _surfaces(rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Palette) -> np.ndarray:
+    """Terrain, walkways and roads in the ego frame of ``pose``: float32 RGB ``(rows, cols, 3)``."""
     img = np.empty((grid.rows, grid.cols, 3), np.float32)
     # Broadcasting one prepared row is ~10x faster than broadcasting the 3-tuple over every texel (same
     # float32 values: both round each component once).
     row = np.empty((grid.cols, 3), np.float32)
     row[:] = pal.terrain
     img[:] = row
-    loc = lambda ring: to_local(ring, pose)  # noqa: E731
     carparks = _local_many([a.outline for a in rmap.areas if a.kind == "carpark"], pose)
     _poly(img, _local_many([a.outline for a in rmap.areas if a.kind == "walkway"], pose), grid, pal.walkway)
     blocks = _local_many([rb.outline for rb in rmap.roadblocks.values()], pose)
     _poly(img, blocks + carparks, grid, pal.road)
     _poly(img, _local_many([a.outline for a in rmap.areas if a.kind == "intersection"], pose), grid, pal.road)
-    if ambiguity.edge_softness_m > 0.0:
-        img = cv2.GaussianBlur(img, (0, 0), ambiguity.edge_softness_m / grid.resolution)
-    wear = ambiguity.marking_wear
-    marking, yellow_paint = _faded(pal.marking, pal.road, wear), _faded(pal.yellow, pal.road, wear)
+    return img
+
+
+def paint_layer(
+    rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, ambiguity: Ambiguity = CRISP
+) -> np.ndarray:
+    """uint8 ``(rows, cols)``: the paint index of each texel in the ego frame of ``pose`` (walkway joints,
+    lane markings, stop lines and zebra stripes, drawn in that order, so later paint covers earlier).
+
+    Paint is drawn as indices, one byte per texel: OpenCV draws 1-byte lines and polygons many times
+    faster than float RGB ones, and the colours are the same, as every primitive writes one flat colour
+    (a texel's colour is that of the last primitive over it)."""
+    loc = lambda ring: to_local(ring, pose)  # noqa: E731
     near = _near_box(grid)
+    paint = np.zeros((grid.rows, grid.cols), np.uint8)
     # Paving joints on walkways: short dark lines across them, so walkways differ in texture, not colour.
     joints = []
-    for a in rmap.areas:
-        if a.kind == "walkway" and a.axis is not None:
-            axis = loc(a.axis)
-            if not _overlaps(axis, near):
-                continue
-            pts = resample_step(axis, 1.5)
-            d = np.gradient(pts, axis=0)
-            n = np.stack([-d[:, 1], d[:, 0]], 1) / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-6)
-            keep = _inside_box(pts, near)
-            joints += list(np.stack([pts[keep] - n[keep] * 1.6, pts[keep] + n[keep] * 1.6], axis=1))
-    _lines(img, joints, grid, tuple(c * 0.8 for c in pal.walkway), 0.12)
+    axes = _local_many([a.axis for a in rmap.areas if a.kind == "walkway" and a.axis is not None], pose)
+    for axis in axes:
+        if not _overlaps(axis, near):
+            continue
+        pts = resample_step(axis, 1.5)
+        d = np.gradient(pts, axis=0)
+        n = np.stack([-d[:, 1], d[:, 0]], 1) / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-6)
+        keep = _inside_box(pts, near)
+        joints.append(np.stack([pts[keep] - n[keep] * 1.6, pts[keep] + n[keep] * 1.6], axis=1))
+    if joints:
+        _segment_lines(paint, np.concatenate(joints), grid, JOINT, 0.12)
     dashed, solid, yellow, stops = [], [], [], []
     lanes = [lane for lane in rmap.lanes.values() if not lane.is_connector]
     lefts = _local_many([lane.left_boundary for lane in lanes], pose)
@@ -235,34 +273,66 @@ def ground_texture(
             p = lane.path.pose1(lane.length - STOP_LINE_BACK + 0.6)
             n = np.array([-math.sin(p[2]), math.cos(p[2])]) * lane.width / 2
             stops.append(loc(np.stack([np.array(p[:2]) + n, np.array(p[:2]) - n])))
+    wear = ambiguity.marking_wear
     if wear > 0.0 and dashed:
         # Worn away: each dash is missing with probability ``wear`` (its own seeded draw).
         keep = np.random.default_rng(ambiguity.seed).random(len(dashed)) >= wear
         dashed = [d for d, k in zip(dashed, keep) if k]
-    _lines(img, dashed, grid, marking, 0.15)
-    _lines(img, solid, grid, marking, 0.15)
-    _lines(img, yellow, grid, yellow_paint, 0.12)
-    _lines(img, stops, grid, marking, 0.4)
+    _lines(paint, dashed, grid, MARKING, 0.15)
+    _lines(paint, solid, grid, MARKING, 0.15)
+    _lines(paint, yellow, grid, YELLOW, 0.12)
+    _lines(paint, stops, grid, MARKING, 0.4)
     stripes = []
-    for a in rmap.areas:
-        if a.kind == "crosswalk" and a.axis is not None:
-            # Zebra stripes along the crossing line, only where it runs over the crosswalk (the road).
-            ring = loc(a.outline)
-            if not _overlaps(ring, near):
-                continue
-            axis = loc(a.axis)
-            pts = resample_step(axis, 0.5)
-            d = axis[-1] - axis[0]
-            d = d / max(np.linalg.norm(d), 1e-6)
-            across = np.array([-d[1], d[0]]) * 1.8
-            ring32 = ring.astype(np.float32)
-            inside = [cv2.pointPolygonTest(ring32, (float(p[0]), float(p[1])), True) > 0.3 for p in pts]
-            for k in range(0, len(pts) - 1, 2):
-                if inside[k] and inside[k + 1]:
-                    stripes.append(
-                        np.stack([pts[k] - across, pts[k] + across, pts[k + 1] + across, pts[k + 1] - across])
-                    )
-    _poly(img, stripes, grid, marking)
+    crossings = [a for a in rmap.areas if a.kind == "crosswalk" and a.axis is not None]
+    rings = _local_many([a.outline for a in crossings], pose)
+    for ring, axis in zip(rings, _local_many([a.axis for a in crossings], pose)):
+        # Zebra stripes along the crossing line, only where it runs over the crosswalk (the road).
+        if not _overlaps(ring, near):
+            continue
+        pts = resample_step(axis, 0.5)
+        d = axis[-1] - axis[0]
+        d = d / max(np.linalg.norm(d), 1e-6)
+        across = np.array([-d[1], d[0]]) * 1.8
+        ring32 = ring.astype(np.float32)
+        inside = np.array([cv2.pointPolygonTest(ring32, (float(p[0]), float(p[1])), True) > 0.3 for p in pts])
+        k = np.arange(0, len(pts) - 1, 2)
+        k = k[inside[k] & inside[k + 1]]
+        a0, a1 = pts[k], pts[k + 1]
+        stripes.append(np.stack([a0 - across, a0 + across, a1 + across, a1 - across], axis=1))
+    if stripes:
+        _quads(paint, np.concatenate(stripes), grid, MARKING)
+    return paint
+
+
+def _paint_colours(pal: Palette, ambiguity: Ambiguity) -> np.ndarray:
+    """float32 RGB ``(4, 3)`` of the paint indices (row 0 unused); float32 from the float64 palette
+    rounds each component once, as cv2 does with a drawing colour."""
+    wear = ambiguity.marking_wear
+    return np.array(
+        [(0.0, 0.0, 0.0), tuple(c * 0.8 for c in pal.walkway), _faded(pal.marking, pal.road, wear),
+         _faded(pal.yellow, pal.road, wear)], np.float32,
+    )  # fmt: skip
+
+
+def ground_texture(
+    rmap: RoadMap,
+    pose: np.ndarray,
+    grid: TextureGrid,
+    pal: Palette,
+    ambiguity: Ambiguity = CRISP,
+    texels: np.ndarray | None = None,
+) -> np.ndarray:
+    """The ground as seen from above in the ego frame of ``pose``: float32 RGB ``(rows, cols, 3)``.
+
+    ``ambiguity`` softens the surfaces' edges (a blur before any paint goes on) and wears the markings
+    (dashes missing, paint faded). ``texels`` (flat indices row * cols + col, e.g. ``RigLookup.texels``)
+    limits the paint to those texels; None paints everywhere."""
+    img = _surfaces(rmap, pose, grid, pal)
+    if ambiguity.edge_softness_m > 0.0:
+        img = cv2.GaussianBlur(img, (0, 0), ambiguity.edge_softness_m / grid.resolution)
+    paint = paint_layer(rmap, pose, grid, ambiguity).reshape(-1)
+    where = np.flatnonzero(paint) if texels is None else texels[paint[texels] > 0]
+    img.reshape(-1, 3)[where] = _paint_colours(pal, ambiguity)[paint[where]]
     return img
 
 
@@ -460,7 +530,8 @@ def render_cameras(
     ``ambiguity`` softens the ground's edges and wears its markings (``ground_texture``)."""
     look = rig_lookup(cfg)
     pal = draw_palette(rng) if palette is None else palette
-    tex = ground_texture(rmap, pose, look.grid, pal, ambiguity)
+    # Paint only where the remap grids read: elsewhere it would never reach an image.
+    tex = ground_texture(rmap, pose, look.grid, pal, ambiguity, look.texels)
     # Texture noise is looked up at the same ground coordinates (a wrapped fixed tile at a random offset),
     # so it stays attached to the ground but costs only the image pixels.
     tile = _noise_tile(256)

@@ -1,0 +1,149 @@
+"""The optimised camera renderer equals its original formulation bit for bit.
+
+``ref_ground_texture`` is the ground texture as the renderer drew it before the performance work: every
+line and polygon in float RGB straight onto the full texture. The renderer now draws paint as one-byte
+indices and colours only the texels the cameras read; these tests pin that both give the same bytes, on
+more worlds and ambiguities than the golden scenes of test_golden_bytes.py.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+
+from superad_scenes import profile
+from superad_scenes.ambiguity import CRISP, Ambiguity
+from superad_scenes.generate import simulate_scene
+from superad_scenes.geometry import offset_polyline, resample_step, to_local
+from superad_scenes.render import (
+    _faded,
+    _inside_box,
+    _lines,
+    _near_box,
+    _overlaps,
+    _poly,
+    _segments,
+    draw_palette,
+    ground_texture,
+    rig_lookup,
+)
+from superad_scenes.traffic import STOP_LINE_BACK
+
+CFG = profile("cpu")
+
+
+def ref_ground_texture(rmap, pose, grid, pal, ambiguity=CRISP) -> np.ndarray:
+    img = np.empty((grid.rows, grid.cols, 3), np.float32)
+    img[:] = pal.terrain
+    loc = lambda ring: to_local(ring, pose)  # noqa: E731
+    carparks = [loc(a.outline) for a in rmap.areas if a.kind == "carpark"]
+    _poly(img, [loc(a.outline) for a in rmap.areas if a.kind == "walkway"], grid, pal.walkway)
+    _poly(img, [loc(rb.outline) for rb in rmap.roadblocks.values()] + carparks, grid, pal.road)
+    _poly(img, [loc(a.outline) for a in rmap.areas if a.kind == "intersection"], grid, pal.road)
+    if ambiguity.edge_softness_m > 0.0:
+        img = cv2.GaussianBlur(img, (0, 0), ambiguity.edge_softness_m / grid.resolution)
+    wear = ambiguity.marking_wear
+    marking, yellow_paint = _faded(pal.marking, pal.road, wear), _faded(pal.yellow, pal.road, wear)
+    near = _near_box(grid)
+    joints = []
+    for a in rmap.areas:
+        if a.kind == "walkway" and a.axis is not None:
+            axis = loc(a.axis)
+            if not _overlaps(axis, near):
+                continue
+            pts = resample_step(axis, 1.5)
+            d = np.gradient(pts, axis=0)
+            n = np.stack([-d[:, 1], d[:, 0]], 1) / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-6)
+            keep = _inside_box(pts, near)
+            joints += list(np.stack([pts[keep] - n[keep] * 1.6, pts[keep] + n[keep] * 1.6], axis=1))
+    _lines(img, joints, grid, tuple(c * 0.8 for c in pal.walkway), 0.12)
+    dashed, solid, yellow, stops = [], [], [], []
+    for lane in (lane for lane in rmap.lanes.values() if not lane.is_connector):
+        left = loc(lane.left_boundary)
+        if not _overlaps(left, near):
+            continue
+        if lane.left_marking == "dashed":
+            dashed += _segments(left, 3.0)
+        elif lane.left_marking == "double" and lane.direction == "forward":
+            yellow += [loc(offset_polyline(lane.left_boundary, off)) for off in (-0.12, 0.12)]
+        elif lane.left_marking == "solid":
+            solid.append(left)
+        if lane.right_marking == "solid":
+            solid.append(loc(lane.right_boundary))
+        if any(s in rmap.lights for s in lane.successors):
+            p = lane.path.pose1(lane.length - STOP_LINE_BACK + 0.6)
+            n = np.array([-math.sin(p[2]), math.cos(p[2])]) * lane.width / 2
+            stops.append(loc(np.stack([np.array(p[:2]) + n, np.array(p[:2]) - n])))
+    if wear > 0.0 and dashed:
+        keep = np.random.default_rng(ambiguity.seed).random(len(dashed)) >= wear
+        dashed = [d for d, k in zip(dashed, keep) if k]
+    _lines(img, dashed, grid, marking, 0.15)
+    _lines(img, solid, grid, marking, 0.15)
+    _lines(img, yellow, grid, yellow_paint, 0.12)
+    _lines(img, stops, grid, marking, 0.4)
+    stripes = []
+    for a in rmap.areas:
+        if a.kind == "crosswalk" and a.axis is not None:
+            ring = loc(a.outline)
+            if not _overlaps(ring, near):
+                continue
+            axis = loc(a.axis)
+            pts = resample_step(axis, 0.5)
+            d = axis[-1] - axis[0]
+            d = d / max(np.linalg.norm(d), 1e-6)
+            across = np.array([-d[1], d[0]]) * 1.8
+            ring32 = ring.astype(np.float32)
+            inside = [cv2.pointPolygonTest(ring32, (float(p[0]), float(p[1])), True) > 0.3 for p in pts]
+            for k in range(0, len(pts) - 1, 2):
+                if inside[k] and inside[k + 1]:
+                    stripes.append(
+                        np.stack([pts[k] - across, pts[k] + across, pts[k + 1] + across, pts[k + 1] - across])
+                    )
+    _poly(img, stripes, grid, marking)
+    return img
+
+
+#: (split, index, ambiguity): junctions, roads with every marking kind, worn and soft.
+CASES = [
+    ("navtest", 0, CRISP),
+    ("navtest", 3, Ambiguity(0.6, 0.0, 11)),
+    ("navtest", 5, Ambiguity(0.0, 1.2, 12)),
+    ("navhard", 1, Ambiguity(0.4, 0.7, 13)),
+    ("navsafe", 2, CRISP),
+    ("navtrain", 7, Ambiguity(0.9, 0.35, 14)),
+]
+
+
+@pytest.mark.parametrize(("split", "index", "ambiguity"), CASES)
+def test_ground_texture_matches_reference(split: str, index: int, ambiguity: Ambiguity) -> None:
+    sim = simulate_scene(split, index, 3, CFG)
+    pose = sim.frames.ego[3, :3]
+    look = rig_lookup(CFG)
+    pal = draw_palette(np.random.default_rng(index))
+    want = ref_ground_texture(sim.episode.map, pose, look.grid, pal, ambiguity)
+    got = ground_texture(sim.episode.map, pose, look.grid, pal, ambiguity)
+    assert got.dtype == want.dtype and got.tobytes() == want.tobytes()
+    painted = (np.abs(want - np.array(pal.marking, np.float32)).max(-1) < 1e-3).sum()
+    assert painted > 50 or ambiguity.marking_wear > 0  # the case draws markings, so paint is compared
+    # Painted only where the cameras read: those texels are the reference's.
+    sparse = ground_texture(sim.episode.map, pose, look.grid, pal, ambiguity, look.texels).reshape(-1, 3)
+    assert sparse[look.texels].tobytes() == want.reshape(-1, 3)[look.texels].tobytes()
+
+
+def test_lookup_texels_hold_every_texel_the_cameras_read() -> None:
+    """A texture that is NaN off ``RigLookup.texels`` samples to the same ground pixels as the full one:
+    the remap reads nothing else (a NaN read with any weight, even 0, would show)."""
+    look = rig_lookup(CFG)
+    rng = np.random.default_rng(0)
+    full = rng.uniform(0, 255, (look.grid.rows, look.grid.cols, 3)).astype(np.float32)
+    holes = np.full_like(full, np.nan)
+    holes.reshape(-1, 3)[look.texels] = full.reshape(-1, 3)[look.texels]
+    for cam, (mx, my) in zip(look.cameras, look.maps):
+        kw = dict(borderMode=cv2.BORDER_CONSTANT, borderValue=(1.0, 2.0, 3.0))
+        a = cv2.remap(full, mx, my, cv2.INTER_LINEAR, **kw)[cam.ground]
+        b = cv2.remap(holes, mx, my, cv2.INTER_LINEAR, **kw)[cam.ground]
+        assert not np.isnan(b).any() and a.tobytes() == b.tobytes()
+    assert len(look.texels) < 0.2 * look.grid.rows * look.grid.cols  # the point: few texels are read
