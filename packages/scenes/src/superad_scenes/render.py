@@ -423,24 +423,36 @@ def object_color(kind: str, token: str) -> tuple[float, float, float]:
 
 
 #: Margin (m, rad) of the batched frustum pre-test, far above the rounding differences between a batched
-#: and a per-box matrix product, so it only drops boxes that the exact per-box test drops too.
+#: and a per-box matrix product, so it only decides boxes that the exact per-box test decides the same way.
 _CULL_MARGIN = 1e-6
 
 
-def _surely_outside(boxes: list, cam: CameraModel, half_fov: float) -> np.ndarray:
-    """bool ``(B,)``: boxes that are certainly behind the camera or left/right of its view.
+def _cull(boxes: list, cam: CameraModel, half_fov: float) -> np.ndarray:
+    """int8 ``(B,)``: 1 for boxes certainly culled by ``_exact_cull`` (behind the camera or left / right of
+    its view), 0 for boxes it certainly keeps, -1 where only the exact per-box test can tell.
 
     Most boxes lie in another camera's view; testing them all in one batched product avoids the per-box
-    numpy overhead. The test is conservative (``_CULL_MARGIN``), and the exact per-box test still runs on
-    the rest, so the drawn pixels are unchanged."""
+    numpy overhead. Both answers hold with ``_CULL_MARGIN`` to spare, so the drawn pixels are unchanged."""
     if not boxes:
-        return np.zeros(0, bool)
+        return np.zeros(0, np.int8)
     pc = np.stack([b[0] for b in boxes]) @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]  # (B, 8, 3)
     z = pc[..., 2]
-    behind = np.all(z < 0.2 - _CULL_MARGIN, axis=1)
+    m = _CULL_MARGIN
     ang = np.arctan2(pc[..., 0], np.maximum(z, 1e-3))
-    aside = np.all(ang > half_fov + _CULL_MARGIN, axis=1) | np.all(ang < -half_fov - _CULL_MARGIN, axis=1)
-    return behind | (np.all(z > 0.2 + _CULL_MARGIN, axis=1) & aside)
+    aside = np.all(ang > half_fov + m, axis=1) | np.all(ang < -half_fov - m, axis=1)
+    culled = np.all(z < 0.2 - m, axis=1) | (np.all(z > 0.2 + m, axis=1) & aside)
+    inside = np.any(ang <= half_fov - m, axis=1) & np.any(ang >= -half_fov + m, axis=1)
+    kept = np.any(z >= 0.2 + m, axis=1) & (np.any(z <= 0.2 - m, axis=1) | inside)
+    return np.where(culled, 1, np.where(kept, 0, -1)).astype(np.int8)
+
+
+def _exact_cull(pc: np.ndarray, half_fov: float) -> bool:
+    """The box with camera-frame corners ``pc`` ``(8, 3)`` is behind the camera or beside its view."""
+    if np.all(pc[:, 2] < 0.2):
+        return True
+    # Horizontal frustum test on the corners: all left of the left edge or all right of the right.
+    ang = np.arctan2(pc[:, 0], np.maximum(pc[:, 2], 1e-3))
+    return bool(np.all(pc[:, 2] > 0.2) and (np.all(ang > half_fov) or np.all(ang < -half_fov)))
 
 
 def draw_boxes(
@@ -452,43 +464,55 @@ def draw_boxes(
     light /= np.linalg.norm(light)
     half_fov = math.atan2(w / 2, float(cam.K[0, 0]))
     rot = cam.cam_to_ego[:3, :3].astype(np.float64)
-    skip = _surely_outside(boxes, cam, half_fov)
+    cull = _cull(boxes, cam, half_fov)
     order = sorted(range(len(boxes)), key=lambda i: -boxes[i][1])  # stable: same order as sorting boxes
+    drawn, pcs = [], []
     for idx in order:
-        if skip[idx]:
+        if cull[idx] == 1:
             continue
-        corners, dist, color, _ = boxes[idx]
-        pc = corners @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]
-        if np.all(pc[:, 2] < 0.2):
+        pc = boxes[idx][0] @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]
+        if cull[idx] == -1 and _exact_cull(pc, half_fov):
             continue
-        # Horizontal frustum test on the corners: all left of the left edge or all right of the right.
-        ang = np.arctan2(pc[:, 0], np.maximum(pc[:, 2], 1e-3))
-        if np.all(pc[:, 2] > 0.2) and (np.all(ang > half_fov) or np.all(ang < -half_fov)):
-            continue
-        centre = pc.mean(axis=0)
-        quads = pc[FACES]  # (6, 4, 3)
-        e1, e2 = quads[:, 1] - quads[:, 0], quads[:, 2] - quads[:, 0]
-        normals = np.stack(
-            [e1[:, 1] * e2[:, 2] - e1[:, 2] * e2[:, 1], e1[:, 2] * e2[:, 0] - e1[:, 0] * e2[:, 2],
-             e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]], axis=1,
-        )  # fmt: skip
-        fcs = quads.mean(axis=1)
-        normals *= np.sign(((fcs - centre) * normals).sum(1))[:, None]  # point outwards
-        visible = (normals * fcs).sum(1) < 0  # faces pointing away from the camera are hidden
-        for quad, normal in zip(quads[visible], normals[visible]):
-            clipped = _clip_near(quad)
+        drawn.append(idx)
+        pcs.append(pc)
+    if not drawn:
+        return
+    # The face geometry of all drawn boxes at once: elementwise, and reductions over the same axes of the
+    # same lengths as one box at a time, so the values are those of the per-box formulation.
+    pc = np.stack(pcs)  # (D, 8, 3)
+    centre = pc.mean(axis=1)
+    quads = pc[:, FACES]  # (D, 6, 4, 3)
+    e1, e2 = quads[:, :, 1] - quads[:, :, 0], quads[:, :, 2] - quads[:, :, 0]
+    normals = np.stack(
+        [e1[..., 1] * e2[..., 2] - e1[..., 2] * e2[..., 1], e1[..., 2] * e2[..., 0] - e1[..., 0] * e2[..., 2],
+         e1[..., 0] * e2[..., 1] - e1[..., 1] * e2[..., 0]], axis=-1,
+    )  # fmt: skip
+    fcs = quads.mean(axis=2)
+    normals *= np.sign(((fcs - centre[:, None]) * normals).sum(-1))[..., None]  # point outwards
+    visible = (normals * fcs).sum(-1) < 0  # faces pointing away from the camera are hidden
+    focal = np.array([cam.K[0, 0], cam.K[1, 1]])
+    # Faces entirely in front of the near plane (the common case) need no clipping: their projection is
+    # computed for all of them at once.
+    front = np.all(quads[..., 2] >= 0.2, axis=-1)
+    uv_all = (quads[..., :2] / quads[..., 2:3]) * focal + cam.K[:2, 2]
+    for d, f in zip(*np.nonzero(visible)):
+        if front[d, f]:
+            uv = uv_all[d, f]
+        else:
+            clipped = _clip_near(quads[d, f])
             if len(clipped) < 3:
                 continue
-            uv = (clipped[:, :2] / clipped[:, 2:3]) * np.array([cam.K[0, 0], cam.K[1, 1]]) + cam.K[:2, 2]
-            if np.all(uv[:, 0] < 0) or np.all(uv[:, 0] > w) or np.all(uv[:, 1] < 0) or np.all(uv[:, 1] > h):
-                continue
-            # Shade by the face normal in ego coordinates against a fixed sun direction.
-            n_ego = rot @ (normal / max(np.linalg.norm(normal), 1e-9))
-            shade = 0.55 + 0.45 * max(0.0, float(n_ego @ light))
-            col = tuple(float(c) * shade for c in color)
-            pts = np.round((uv - 0.5) * 8).astype(np.int32)
-            cv2.fillConvexPoly(img, pts, col, cv2.LINE_8, shift=3)
-            cv2.fillConvexPoly(depth, pts, float(dist), cv2.LINE_8, shift=3)
+            uv = (clipped[:, :2] / clipped[:, 2:3]) * focal + cam.K[:2, 2]
+        if np.all(uv[:, 0] < 0) or np.all(uv[:, 0] > w) or np.all(uv[:, 1] < 0) or np.all(uv[:, 1] > h):
+            continue
+        # Shade by the face normal in ego coordinates against a fixed sun direction.
+        normal = normals[d, f]
+        n_ego = rot @ (normal / max(np.linalg.norm(normal), 1e-9))
+        shade = 0.55 + 0.45 * max(0.0, float(n_ego @ light))
+        col = tuple(float(c) * shade for c in boxes[drawn[d]][2])
+        pts = np.round((uv - 0.5) * 8).astype(np.int32)
+        cv2.fillConvexPoly(img, pts, col, cv2.LINE_8, shift=3)
+        cv2.fillConvexPoly(depth, pts, float(boxes[drawn[d]][1]), cv2.LINE_8, shift=3)
 
 
 def _object_corners(
