@@ -19,15 +19,19 @@ from superad_scenes.ambiguity import CRISP, Ambiguity
 from superad_scenes.generate import simulate_scene
 from superad_scenes.geometry import offset_polyline, resample_step, to_local
 from superad_scenes.render import (
+    FACES,
     _faded,
     _inside_box,
     _lines,
     _near_box,
+    _object_corners,
     _overlaps,
     _poly,
     _segments,
+    draw_boxes,
     draw_palette,
     ground_texture,
+    object_color,
     rig_lookup,
 )
 from superad_scenes.traffic import STOP_LINE_BACK
@@ -147,3 +151,83 @@ def test_lookup_texels_hold_every_texel_the_cameras_read() -> None:
         b = cv2.remap(holes, mx, my, cv2.INTER_LINEAR, **kw)[cam.ground]
         assert not np.isnan(b).any() and a.tobytes() == b.tobytes()
     assert len(look.texels) < 0.2 * look.grid.rows * look.grid.cols  # the point: few texels are read
+
+
+def ref_draw_boxes(img, depth, cam, boxes) -> None:
+    h, w = depth.shape
+    light = np.array([0.4, 0.3, 0.85])
+    light /= np.linalg.norm(light)
+    half_fov = math.atan2(w / 2, float(cam.K[0, 0]))
+    rot = cam.cam_to_ego[:3, :3].astype(np.float64)
+    for corners, dist, color, _ in sorted(boxes, key=lambda b: -b[1]):
+        pc = corners @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]
+        if np.all(pc[:, 2] < 0.2):
+            continue
+        ang = np.arctan2(pc[:, 0], np.maximum(pc[:, 2], 1e-3))
+        if np.all(pc[:, 2] > 0.2) and (np.all(ang > half_fov) or np.all(ang < -half_fov)):
+            continue
+        centre = pc.mean(axis=0)
+        quads = pc[FACES]
+        e1, e2 = quads[:, 1] - quads[:, 0], quads[:, 2] - quads[:, 0]
+        normals = np.cross(e1, e2)
+        fcs = quads.mean(axis=1)
+        normals *= np.sign(((fcs - centre) * normals).sum(1))[:, None]
+        visible = (normals * fcs).sum(1) < 0
+        for quad, normal in zip(quads[visible], normals[visible]):
+            clipped = ref_clip_near(quad)
+            if len(clipped) < 3:
+                continue
+            uv = (clipped[:, :2] / clipped[:, 2:3]) * np.array([cam.K[0, 0], cam.K[1, 1]]) + cam.K[:2, 2]
+            if np.all(uv[:, 0] < 0) or np.all(uv[:, 0] > w) or np.all(uv[:, 1] < 0) or np.all(uv[:, 1] > h):
+                continue
+            n_ego = rot @ (normal / max(np.linalg.norm(normal), 1e-9))
+            shade = 0.55 + 0.45 * max(0.0, float(n_ego @ light))
+            pts = np.round((uv - 0.5) * 8).astype(np.int32)
+            cv2.fillConvexPoly(img, pts, tuple(float(c) * shade for c in color), cv2.LINE_8, shift=3)
+            cv2.fillConvexPoly(depth, pts, float(dist), cv2.LINE_8, shift=3)
+
+
+def ref_clip_near(poly, near=0.2):
+    out = []
+    for i in range(len(poly)):
+        a, b = poly[i], poly[(i + 1) % len(poly)]
+        if a[2] >= near:
+            out.append(a)
+        if (a[2] >= near) != (b[2] >= near):
+            out.append(a + (near - a[2]) / (b[2] - a[2]) * (b - a))
+    return np.array(out)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_draw_boxes_matches_per_box_reference(seed: int) -> None:
+    """Random boxes all around the rig (behind, beside, straddling the near plane and the frustum edges,
+    overlapping one another) draw the same image and depth bytes as one box at a time."""
+    rng = np.random.default_rng(seed)
+    pose = np.zeros(3)
+    objects = []
+    for i in range(60):
+        r, a = rng.uniform(0.5, 60.0), rng.uniform(-np.pi, np.pi)
+        xy = (r * math.cos(a), r * math.sin(a), rng.uniform(-np.pi, np.pi))
+        objects.append(
+            (
+                f"o{i}",
+                "vehicle",
+                np.array(xy),
+                rng.uniform(0.5, 6),
+                rng.uniform(0.5, 2.5),
+                rng.uniform(0.5, 3),
+            )
+        )
+    kept, corners, dists = _object_corners(objects, pose, 90.0)
+    boxes = [(c, d, object_color(k, t), 1.0) for (t, k, *_), c, d in zip(kept, corners, dists)]
+    boxes.append((corners[0], dists[0], (10.0, 20.0, 30.0), 1.0))  # a tie in distance: order must be stable
+    drawn = 0
+    for cam in rig_lookup(CFG).cameras:
+        img = rng.uniform(0, 255, (*cam.depth.shape, 3)).astype(np.float32)
+        depth = cam.depth.copy()
+        want_img, want_depth = img.copy(), depth.copy()
+        draw_boxes(img, depth, cam, boxes)
+        ref_draw_boxes(want_img, want_depth, cam, boxes)
+        assert img.tobytes() == want_img.tobytes() and depth.tobytes() == want_depth.tobytes()
+        drawn += int((depth != cam.depth).sum())
+    assert drawn > 1000
