@@ -17,7 +17,7 @@ import pytest
 from superad_scenes import profile
 from superad_scenes.ambiguity import CRISP, Ambiguity
 from superad_scenes.generate import simulate_scene
-from superad_scenes.geometry import offset_polyline, resample_step, to_local
+from superad_scenes.geometry import arc_lengths, offset_polyline, resample_step, to_local
 from superad_scenes.render import (
     FACES,
     _faded,
@@ -25,9 +25,8 @@ from superad_scenes.render import (
     _lines,
     _near_box,
     _object_corners,
-    _overlaps,
+    _overlapping,
     _poly,
-    _segments,
     draw_boxes,
     draw_palette,
     ground_texture,
@@ -37,6 +36,21 @@ from superad_scenes.render import (
 from superad_scenes.traffic import STOP_LINE_BACK
 
 CFG = profile("cpu")
+
+
+def _overlaps(pts, box) -> bool:
+    x0, x1, y0, y1 = box
+    return bool(
+        pts[:, 0].max() >= x0 and pts[:, 0].min() <= x1 and pts[:, 1].max() >= y0 and pts[:, 1].min() <= y1
+    )
+
+
+def ref_segments(line: np.ndarray, dash: float) -> list[np.ndarray]:
+    pts = resample_step(line, 0.5)
+    s = np.arange(len(pts)) * (arc_lengths(pts)[-1] / max(len(pts) - 1, 1))
+    on = (s % (2 * dash)) < dash
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
+    return [pts[a:b] for a, b in zip(edges[::2], edges[1::2]) if b - a >= 2]
 
 
 def ref_ground_texture(rmap, pose, grid, pal, ambiguity=CRISP) -> np.ndarray:
@@ -70,7 +84,7 @@ def ref_ground_texture(rmap, pose, grid, pal, ambiguity=CRISP) -> np.ndarray:
         if not _overlaps(left, near):
             continue
         if lane.left_marking == "dashed":
-            dashed += _segments(left, 3.0)
+            dashed += ref_segments(left, 3.0)
         elif lane.left_marking == "double" and lane.direction == "forward":
             yellow += [loc(offset_polyline(lane.left_boundary, off)) for off in (-0.12, 0.12)]
         elif lane.left_marking == "solid":
@@ -231,3 +245,11 @@ def test_draw_boxes_matches_per_box_reference(seed: int) -> None:
         assert img.tobytes() == want_img.tobytes() and depth.tobytes() == want_depth.tobytes()
         drawn += int((depth != cam.depth).sum())
     assert drawn > 1000
+
+
+def test_batched_overlap_test_matches_per_polyline_test() -> None:
+    rng = np.random.default_rng(7)
+    box = (-6.0, 89.0, -88.0, 88.0)
+    lines = [rng.uniform(-150, 150, 2) + rng.uniform(-30, 30, (int(n), 2)) for n in rng.integers(2, 40, 200)]
+    got = _overlapping(lines, box)
+    assert got == [_overlaps(p, box) for p in lines] and 0 < sum(got) < len(got)

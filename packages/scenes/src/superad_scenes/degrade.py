@@ -18,14 +18,16 @@ import numpy as np
 CLEAR_EXTINCTION = 0.004
 
 
-def _haze(img: np.ndarray, depth: np.ndarray, beta: float, airlight: np.ndarray) -> np.ndarray:
-    """Koschmieder's law: I = J t + A (1 - t), t = exp(-beta d); sky (d = inf) becomes airlight."""
-    t = np.exp(-beta * np.minimum(depth, 1e4))[..., None]
+def _haze(img: np.ndarray, t: np.ndarray, airlight: np.ndarray) -> np.ndarray:
+    """Koschmieder's law: I = J t + A (1 - t) with the transmission ``t`` ``(H, W)`` of ``_transmission``;
+    sky (t = 0) becomes airlight."""
+    t = t[..., None]
     return img * t + airlight * (1.0 - t)
 
 
 def _transmission(depth: np.ndarray, beta: float) -> np.ndarray:
-    """Koschmieder's t = exp(-beta d) ``(H, W)``: the share of the scene's contrast the haze keeps."""
+    """Koschmieder's t = exp(-beta d) ``(H, W)``: the share of the scene's contrast the haze keeps (float32,
+    as the float32 depth makes it). The haze and the clarity share one evaluation."""
     return np.exp(-beta * np.minimum(depth, 1e4)).astype(np.float32)
 
 
@@ -53,19 +55,22 @@ def degrade(
     for i in range(n):
         img = images[i]
         d = depths[i]
-        img = _haze(img, d, CLEAR_EXTINCTION, np.array([200.0, 205.0, 215.0], np.float32))
-        kept = _transmission(d, CLEAR_EXTINCTION)
+        t = _transmission(d, CLEAR_EXTINCTION)
+        img = _haze(img, t, np.array([200.0, 205.0, 215.0], np.float32))
+        kept = t.copy()
         sev = severity
         if weather == "fog":
             grey = np.float32(rng.uniform(170, 215))
             beta = 0.005 + 0.07 * sev
-            img = _haze(img, d, beta, np.array([grey, grey, grey + 5], np.float32))
-            kept *= _transmission(d, beta)
+            t = _transmission(d, beta)
+            img = _haze(img, t, np.array([grey, grey, grey + 5], np.float32))
+            kept *= t
         elif weather == "rain":
             beta = 0.01 + 0.06 * sev
-            img = _haze(img, d, beta, np.array([140.0, 145.0, 150.0], np.float32))
+            t = _transmission(d, beta)
+            img = _haze(img, t, np.array([140.0, 145.0, 150.0], np.float32))
             img = img * (1.0 - 0.25 * sev)
-            kept *= _transmission(d, beta) * np.float32(1.0 - 0.25 * sev)
+            kept *= t * np.float32(1.0 - 0.25 * sev)
             streaks = np.zeros((h, w), np.float32)
             for _ in range(int(120 * sev * scale * scale)):
                 x, y = rng.uniform(0, w), rng.uniform(0, h)
@@ -99,13 +104,15 @@ def degrade(
             cy = rng.uniform(0.1, 0.45) * h
             yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
             r2 = ((xx - cx) ** 2 + (yy - cy) ** 2) / (0.35 * w) ** 2
-            veil = np.exp(-r2)[..., None] * 255.0 * sev
-            img = img * (1.0 - 0.5 * sev * np.exp(-r2)[..., None]) + veil
-            img = _haze(img, d, 0.02 * sev, np.array([235.0, 230.0, 215.0], np.float32))
+            spot = np.exp(-r2)
+            veil = spot[..., None] * 255.0 * sev
+            img = img * (1.0 - 0.5 * sev * spot[..., None]) + veil
+            t = _transmission(d, 0.02 * sev)
+            img = _haze(img, t, np.array([235.0, 230.0, 215.0], np.float32))
             # The veil washes out the middle of the glare: where it takes GLARE_SATURATION of the range
             # the pixel is blank.
             headroom = np.clip(1.0 - veil[..., 0] / (255.0 * GLARE_SATURATION), 0.0, 1.0)
-            kept *= (1.0 - 0.5 * sev * np.exp(-r2)) * _transmission(d, 0.02 * sev) * headroom
+            kept *= (1.0 - 0.5 * sev * spot) * t * headroom
         elif weather != "clear":
             raise ValueError(f"unknown weather {weather!r}")
         if sev > 0 and speed > 1.0:

@@ -122,14 +122,17 @@ def _poly(img: np.ndarray, rings: list[np.ndarray], grid: TextureGrid, color) ->
         cv2.fillPoly(img, pts, color, lineType=cv2.LINE_8, shift=3)
 
 
-def _segments(line: np.ndarray, dash: float) -> list[np.ndarray]:
-    """A polyline cut into ``dash``-long pieces with ``dash``-long gaps (dashed lane lines)."""
+def _dashes(line: np.ndarray, dash: float, grid: TextureGrid) -> list[np.ndarray]:
+    """A polyline cut into ``dash``-long pieces with ``dash``-long gaps (dashed lane lines), each piece in
+    cv2 fixed-point texture coordinates (``_fixed_point``; converted once for the whole line, as the
+    conversion is elementwise)."""
     pts = resample_step(line, 0.5)
     s = np.arange(len(pts)) * (arc_lengths(pts)[-1] / max(len(pts) - 1, 1))
     on = (s % (2 * dash)) < dash
     # Runs of consecutive "on" points form the dashes.
     edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
-    return [pts[a:b] for a, b in zip(edges[::2], edges[1::2]) if b - a >= 2]
+    fixed = np.round(grid.to_cv(pts) * 8).astype(np.int32)
+    return [fixed[a:b] for a, b in zip(edges[::2].tolist(), edges[1::2].tolist()) if b - a >= 2]
 
 
 def _lines(img: np.ndarray, lines: list[np.ndarray], grid: TextureGrid, color, width_m: float) -> None:
@@ -244,8 +247,8 @@ def paint_layer(
     # Paving joints on walkways: short dark lines across them, so walkways differ in texture, not colour.
     joints = []
     axes = _local_many([a.axis for a in rmap.areas if a.kind == "walkway" and a.axis is not None], pose)
-    for axis in axes:
-        if not _overlaps(axis, near):
+    for axis, overlaps in zip(axes, _overlapping(axes, near)):
+        if not overlaps:
             continue
         pts = resample_step(axis, 1.5)
         d = np.gradient(pts, axis=0)
@@ -257,11 +260,11 @@ def paint_layer(
     dashed, solid, yellow, stops = [], [], [], []
     lanes = [lane for lane in rmap.lanes.values() if not lane.is_connector]
     lefts = _local_many([lane.left_boundary for lane in lanes], pose)
-    for lane, left in zip(lanes, lefts):
-        if not _overlaps(left, near):
+    for lane, left, overlaps in zip(lanes, lefts, _overlapping(lefts, near)):
+        if not overlaps:
             continue
         if lane.left_marking == "dashed":
-            dashed += _segments(left, 3.0)
+            dashed += _dashes(left, 3.0, grid)
         elif lane.left_marking == "double" and lane.direction == "forward":
             yellow += [loc(offset_polyline(lane.left_boundary, off)) for off in (-0.12, 0.12)]
         elif lane.left_marking == "solid":
@@ -278,16 +281,18 @@ def paint_layer(
         # Worn away: each dash is missing with probability ``wear`` (its own seeded draw).
         keep = np.random.default_rng(ambiguity.seed).random(len(dashed)) >= wear
         dashed = [d for d, k in zip(dashed, keep) if k]
-    _lines(paint, dashed, grid, MARKING, 0.15)
+    if dashed:
+        cv2.polylines(paint, dashed, False, MARKING, _thickness(grid, 0.15), cv2.LINE_8, shift=3)
     _lines(paint, solid, grid, MARKING, 0.15)
     _lines(paint, yellow, grid, YELLOW, 0.12)
     _lines(paint, stops, grid, MARKING, 0.4)
     stripes = []
     crossings = [a for a in rmap.areas if a.kind == "crosswalk" and a.axis is not None]
     rings = _local_many([a.outline for a in crossings], pose)
-    for ring, axis in zip(rings, _local_many([a.axis for a in crossings], pose)):
+    axes = _local_many([a.axis for a in crossings], pose)
+    for ring, axis, overlaps in zip(rings, axes, _overlapping(rings, near)):
         # Zebra stripes along the crossing line, only where it runs over the crosswalk (the road).
-        if not _overlaps(ring, near):
+        if not overlaps:
             continue
         pts = resample_step(axis, 0.5)
         d = axis[-1] - axis[0]
@@ -368,11 +373,16 @@ def _inside_box(pts: np.ndarray, box) -> np.ndarray:
     return (pts[:, 0] >= x0) & (pts[:, 0] <= x1) & (pts[:, 1] >= y0) & (pts[:, 1] <= y1)
 
 
-def _overlaps(pts: np.ndarray, box) -> bool:
+def _overlapping(polylines: list[np.ndarray], box) -> list[bool]:
+    """Per polyline: does its bounding box meet ``box`` (x0, x1, y0, y1)? The bounds of all of them come
+    from two reductions over their concatenation instead of four per polyline."""
+    if not polylines:
+        return []
+    starts = np.cumsum([0] + [len(p) for p in polylines[:-1]])
+    flat = np.concatenate(polylines)
+    hi, lo = np.maximum.reduceat(flat, starts, axis=0), np.minimum.reduceat(flat, starts, axis=0)
     x0, x1, y0, y1 = box
-    return bool(
-        pts[:, 0].max() >= x0 and pts[:, 0].min() <= x1 and pts[:, 1].max() >= y0 and pts[:, 1].min() <= y1
-    )
+    return ((hi[:, 0] >= x0) & (lo[:, 0] <= x1) & (hi[:, 1] >= y0) & (lo[:, 1] <= y1)).tolist()
 
 
 #: Faces of a box as corner indices (bottom 0-3, top 4-7).
@@ -491,26 +501,34 @@ def draw_boxes(
     normals *= np.sign(((fcs - centre[:, None]) * normals).sum(-1))[..., None]  # point outwards
     visible = (normals * fcs).sum(-1) < 0  # faces pointing away from the camera are hidden
     focal = np.array([cam.K[0, 0], cam.K[1, 1]])
-    # Faces entirely in front of the near plane (the common case) need no clipping: their projection is
-    # computed for all of them at once.
-    front = np.all(quads[..., 2] >= 0.2, axis=-1)
-    uv_all = (quads[..., :2] / quads[..., 2:3]) * focal + cam.K[:2, 2]
+    # Faces entirely in front of the near plane (the common case) need no clipping: their projection, image
+    # bounds test and fixed-point corners are computed for all of them at once.
+    front = visible & np.all(quads[..., 2] >= 0.2, axis=-1)
+    uv_front = (quads[front][..., :2] / quads[front][..., 2:3]) * focal + cam.K[:2, 2]  # (F, 4, 2)
+    off_front = (
+        np.all(uv_front[..., 0] < 0, axis=-1) | np.all(uv_front[..., 0] > w, axis=-1)
+        | np.all(uv_front[..., 1] < 0, axis=-1) | np.all(uv_front[..., 1] > h, axis=-1)
+    )  # fmt: skip
+    pts_front = np.round((uv_front - 0.5) * 8).astype(np.int32)
+    slot = np.cumsum(front.reshape(-1)).reshape(front.shape) - 1  # face -> its row in the *_front arrays
     for d, f in zip(*np.nonzero(visible)):
         if front[d, f]:
-            uv = uv_all[d, f]
+            if off_front[slot[d, f]]:
+                continue
+            pts = pts_front[slot[d, f]]
         else:
             clipped = _clip_near(quads[d, f])
             if len(clipped) < 3:
                 continue
             uv = (clipped[:, :2] / clipped[:, 2:3]) * focal + cam.K[:2, 2]
-        if np.all(uv[:, 0] < 0) or np.all(uv[:, 0] > w) or np.all(uv[:, 1] < 0) or np.all(uv[:, 1] > h):
-            continue
+            if np.all(uv[:, 0] < 0) or np.all(uv[:, 0] > w) or np.all(uv[:, 1] < 0) or np.all(uv[:, 1] > h):
+                continue
+            pts = np.round((uv - 0.5) * 8).astype(np.int32)
         # Shade by the face normal in ego coordinates against a fixed sun direction.
         normal = normals[d, f]
         n_ego = rot @ (normal / max(np.linalg.norm(normal), 1e-9))
         shade = 0.55 + 0.45 * max(0.0, float(n_ego @ light))
         col = tuple(float(c) * shade for c in boxes[drawn[d]][2])
-        pts = np.round((uv - 0.5) * 8).astype(np.int32)
         cv2.fillConvexPoly(img, pts, col, cv2.LINE_8, shift=3)
         cv2.fillConvexPoly(depth, pts, float(boxes[drawn[d]][1]), cv2.LINE_8, shift=3)
 
