@@ -14,13 +14,23 @@ from superad_eval.pdm_navsim import VertexPath, navsim_forecast, vertex_headings
 from superad_eval.pdm_navsim_rollouts import _PathBank, navsim_idm_rollouts_batch
 from superad_eval.scene_evaluator import SceneEvaluator, plan_pdm_closed_batch
 from superad_eval.scene_map import SceneMap
+from superad_eval.types import ScoringScene
 
 CFG, VEH, DT = PDMClosedConfig(), VehicleParameters(), 0.1
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_batched_rollouts_equal_the_per_scene_loop_bit_for_bit(seed: int) -> None:
+def _bent(scene: ScoringScene) -> ScoringScene:
+    """The scene with a weaving 200-vertex centerline (y = 1.5 sin(x / 25)), so paths cross the lanes'
+    objects at all angles and the corridors have many segments and joins."""
+    x = np.linspace(-60.0, 300.0, 200)
+    return dataclasses.replace(scene, centerline=np.stack([x, 1.5 * np.sin(x / 25.0)], axis=1))
+
+
+@pytest.mark.parametrize("seed,bend", [(0, False), (1, False), (2, False), (3, True)])
+def test_batched_rollouts_equal_the_per_scene_loop_bit_for_bit(seed: int, bend: bool) -> None:
     scenes = list(demo_scenes(16, seed=seed, n_agents=48).values())  # busy: 48 objects each
+    if bend:
+        scenes = [_bent(s) for s in scenes]
     maps = [SceneMap(s, 100.0) for s in scenes]
     forecasts = [navsim_forecast(s, VEH, m, CFG.num_poses, DT) for s, m in zip(scenes, maps)]
     batched = navsim_idm_rollouts_batch(scenes, maps, forecasts, CFG, VEH, DT)

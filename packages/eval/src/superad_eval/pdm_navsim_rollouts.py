@@ -25,6 +25,7 @@ import numpy as np
 import shapely
 
 from superad_eval.config import PDMClosedConfig, VehicleParameters
+from superad_eval.corridor import HIT, UNDECIDED, classify_boxes
 from superad_eval.geometry import ego_centers, ego_corners
 from superad_eval.pdm_navsim import (
     FORECAST_HOLD_STEPS,
@@ -36,6 +37,7 @@ from superad_eval.pdm_navsim import (
     rectangle_distance,
     vertex_headings,
 )
+from superad_eval.polyline import project_and_distance_many
 from superad_eval.scene_map import SceneMap
 from superad_eval.types import ScoringScene
 
@@ -111,67 +113,115 @@ class _SceneRollout:
     """The red-light candidates' shapely polygons (columns M_obj .. M - 1)."""
 
 
-def _prepare(
-    scene: ScoringScene,
-    scene_map: SceneMap,
-    forecast: NavsimForecast,
+def _prepare_batch(
+    scenes: Sequence[ScoringScene],
+    scene_maps: Sequence[SceneMap],
+    forecasts: Sequence[NavsimForecast],
     cfg: PDMClosedConfig,
     vehicle: VehicleParameters,
     dt: float,
-) -> _SceneRollout:
-    """The per-scene part of `navsim_idm_rollouts`: paths, corridors and which candidates can lead."""
-    obs = forecast.observation
-    lane = navsim_starting_lane(scene, scene_map, vehicle)
-    limit = cfg.fallback_speed_limit if lane is None or np.isnan(lane.speed_limit) else lane.speed_limit
-    centre = VertexPath(scene.centerline, vertex_headings(scene.centerline))
-    paths = [centre] + [centre.offset(lat) for lat in cfg.lateral_offsets]
-    fr = np.array(cfg.speed_limit_fractions)
-    n_f, n_p, steps = len(fr), len(paths), cfg.num_poses
-    target = np.tile(fr * limit, n_p)
-    ego = scene.ego_state
-    s0 = np.array([p.line.project(ego[:2]) for p in paths])
-    horizon = float(np.max(target)) * steps * dt
-    n_obj, n_red = obs.corners.shape[1], len(obs.red_geoms)
-    hits = np.zeros((n_p, steps + 1, n_obj + n_red), dtype=bool)
-    prog = np.zeros((n_p, steps + 1, n_obj + n_red))
+) -> list[_SceneRollout]:
+    """The per-scene part of the rollout for every scene: paths, corridors and which candidates can lead.
+
+    Each scene's values are the ones a scene-at-a-time preparation computes (`tests/eval/
+    old_navsim_rollouts.py` keeps that one), but the shapely and projection calls run once for the batch:
+    one buffer for every path's corridor, one projection of every path's object centres, and the corridor
+    tests `classify_boxes` leaves undecided in one elementwise call.
+    """
+    steps = cfg.num_poses
     frames = np.arange(0, steps + 1, FORECAST_HOLD_STEPS)  # held frames: odd steps repeat them
-    for k, path in enumerate(paths):
-        corridor = shapely.buffer(
-            shapely.linestrings(path.substring(s0[k], s0[k] + horizon)),
-            vehicle.half_width,
-            cap_style="square",
-        )
-        shapely.prepare(corridor)
-        if n_obj:
-            c = obs.centers[frames]  # (F, N, 2)
-            near = path.line.distance(c) <= vehicle.half_width * np.sqrt(2) + obs.radius[frames]
-            fi, ni = np.nonzero(near)
-            on = np.zeros(near.shape, dtype=bool)
-            if len(fi):
-                on[fi, ni] = shapely.intersects(corridor, shapely.polygons(obs.corners[frames[fi], ni]))
-            hits[k, :, :n_obj] = np.repeat(on, FORECAST_HOLD_STEPS, axis=0)[: steps + 1]
-            prog[k, :, :n_obj] = np.repeat(path.line.project(c), FORECAST_HOLD_STEPS, axis=0)[: steps + 1]
-        for r, geom in enumerate(obs.red_geoms):
-            if forecast.red_in_leader_search[r] and shapely.intersects(corridor, geom):
-                hits[k, :, n_obj + r] = True
-                cen = shapely.get_coordinates(shapely.centroid(geom))[0]
-                prog[k, :, n_obj + r] = path.line.project(cen)
-    used = np.flatnonzero(hits.any(axis=(0, 1)))
-    used_obj = used[used < n_obj]
-    return _SceneRollout(
-        paths=paths,
-        path_of=np.repeat(np.arange(n_p), n_f),
-        target=target,
-        s0=s0,
-        hits=hits[:, :, used],
-        prog=prog[:, :, used],
-        corners=obs.corners[:, used_obj],
-        centres=obs.centers[:, used_obj],
-        radius=obs.radius[0, used_obj],
-        lead_speed=forecast.agent_speed[used_obj],
-        lead_heading=forecast.agent_heading[used_obj],
-        red_geoms=[obs.red_geoms[r] for r in used[used >= n_obj] - n_obj],
+    fr = np.array(cfg.speed_limit_fractions)
+    scene_paths, targets, starts, substrings = [], [], [], []
+    for scene, scene_map in zip(scenes, scene_maps):
+        lane = navsim_starting_lane(scene, scene_map, vehicle)
+        limit = cfg.fallback_speed_limit if lane is None or np.isnan(lane.speed_limit) else lane.speed_limit
+        centre = VertexPath(scene.centerline, vertex_headings(scene.centerline))
+        paths = [centre] + [centre.offset(lat) for lat in cfg.lateral_offsets]
+        target = np.tile(fr * limit, len(paths))
+        ego = scene.ego_state
+        s0 = np.array([p.line.project(ego[:2]) for p in paths])
+        horizon = float(np.max(target)) * steps * dt
+        scene_paths.append(paths)
+        targets.append(target)
+        starts.append(s0)
+        substrings += [path.substring(s0[k], s0[k] + horizon) for k, path in enumerate(paths)]
+    corridors = shapely.buffer(
+        np.array([shapely.linestrings(pts) for pts in substrings], dtype=object),
+        vehicle.half_width,
+        cap_style="square",
     )
+    shapely.prepare(corridors)
+    # Path g of the batch belongs to scene scene_of_path[g]; its object centres are the held frames'.
+    poff = np.concatenate([[0], np.cumsum([len(p) for p in scene_paths])])
+    centres = [f.observation.centers[frames] for f in forecasts]  # (F, N, 2) per scene
+    flat_lines = [path.line for paths in scene_paths for path in paths]
+    flat_points = [centres[i].reshape(-1, 2) for i, paths in enumerate(scene_paths) for _ in paths]
+    proj_dist = project_and_distance_many(flat_lines, flat_points)
+    # Every (path, box near it) pair is settled by `classify_boxes` where certain; the rest get one
+    # polygon per box and one elementwise shapely test.
+    near, pair_path, pair_corners = [], [], []
+    for i, f in enumerate(forecasts):
+        obs = f.observation
+        shape = centres[i].shape[:2]
+        reach = vehicle.half_width * np.sqrt(2) + obs.radius[frames]
+        mine = [proj_dist[g][1].reshape(shape) <= reach for g in range(poff[i], poff[i + 1])]
+        near.append(mine)
+        held = obs.corners[frames]
+        for k, m in enumerate(mine):
+            pair_path.append(np.full(np.count_nonzero(m), poff[i] + k))
+            pair_corners.append(held[m])
+    on_pairs = np.zeros(0, dtype=bool)
+    if pair_path:
+        pp, pc = np.concatenate(pair_path), np.concatenate(pair_corners)
+        verdict = classify_boxes(substrings, vehicle.half_width, pp, pc)
+        on_pairs = verdict == HIT
+        todo = np.flatnonzero(verdict == UNDECIDED)
+        if len(todo):
+            on_pairs[todo] = shapely.intersects(corridors[pp[todo]], shapely.polygons(pc[todo]))
+    parts = []
+    pair_at = 0
+    for i, (scene, f) in enumerate(zip(scenes, forecasts)):
+        obs = f.observation
+        paths, s0 = scene_paths[i], starts[i]
+        n_p = len(paths)
+        n_obj, n_red = obs.corners.shape[1], len(obs.red_geoms)
+        hits = np.zeros((n_p, steps + 1, n_obj + n_red), dtype=bool)
+        prog = np.zeros((n_p, steps + 1, n_obj + n_red))
+        for k, path in enumerate(paths):
+            g = poff[i] + k
+            if n_obj:
+                m = near[i][k]
+                on = np.zeros(m.shape, dtype=bool)
+                cnt = np.count_nonzero(m)
+                on[m] = on_pairs[pair_at : pair_at + cnt]
+                pair_at += cnt
+                hits[k, :, :n_obj] = np.repeat(on, FORECAST_HOLD_STEPS, axis=0)[: steps + 1]
+                prog_k = proj_dist[g][0].reshape(m.shape)
+                prog[k, :, :n_obj] = np.repeat(prog_k, FORECAST_HOLD_STEPS, axis=0)[: steps + 1]
+            for r, geom in enumerate(obs.red_geoms):
+                if f.red_in_leader_search[r] and shapely.intersects(corridors[g], geom):
+                    hits[k, :, n_obj + r] = True
+                    cen = shapely.get_coordinates(shapely.centroid(geom))[0]
+                    prog[k, :, n_obj + r] = path.line.project(cen)
+        used = np.flatnonzero(hits.any(axis=(0, 1)))
+        used_obj = used[used < n_obj]
+        parts.append(
+            _SceneRollout(
+                paths=paths,
+                path_of=np.repeat(np.arange(n_p), len(fr)),
+                target=targets[i],
+                s0=s0,
+                hits=hits[:, :, used],
+                prog=prog[:, :, used],
+                corners=obs.corners[:, used_obj],
+                centres=obs.centers[:, used_obj],
+                radius=obs.radius[0, used_obj],
+                lead_speed=f.agent_speed[used_obj],
+                lead_heading=f.agent_heading[used_obj],
+                red_geoms=[obs.red_geoms[r] for r in used[used >= n_obj] - n_obj],
+            )
+        )
+    return parts
 
 
 def navsim_idm_rollouts_batch(
@@ -186,7 +236,7 @@ def navsim_idm_rollouts_batch(
     ordered [centerline, offsets...] x speed fractions, pose 0 the ego's projection onto each path."""
     if not scenes:
         return []
-    parts = [_prepare(sc, m, f, cfg, vehicle, dt) for sc, m, f in zip(scenes, scene_maps, forecasts)]
+    parts = _prepare_batch(scenes, scene_maps, forecasts, cfg, vehicle, dt)
     steps = cfg.num_poses
     # Global proposal, path and column layout: scene i owns proposals off[i]:off[i+1], paths
     # poff[i]:poff[i+1], and its candidate columns are padded to m_max (padding never hits).

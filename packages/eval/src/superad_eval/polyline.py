@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
+
+#: Elements (lines x points x segments) per chunk of `project_and_distance_many`, bounding its memory.
+_CHUNK_ELEMENTS = 1 << 20
 
 
 class Polyline:
@@ -69,3 +74,45 @@ class Polyline:
         hv = np.concatenate([[h[0]], h[:-1] + 0.5 * np.angle(np.exp(1j * (h[1:] - h[:-1]))), [h[-1]]])
         normal = np.stack([-np.sin(hv), np.cos(hv)], axis=1)
         return Polyline(self.points + lateral * normal)
+
+
+def project_and_distance_many(
+    lines: Sequence[Polyline], points: Sequence[np.ndarray]
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """`(lines[g].project(points[g]), lines[g].distance(points[g]))` for every g, points (M_g, 2), bit for
+    bit: one padded (lines, points, segments) evaluation of `Polyline._nearest`'s formulas instead of two
+    calls per line (their per-call overhead dominated PDM-Closed's preparation). Padding segments are
+    excluded from the argmin (distance inf), padding points are dropped."""
+    out: list[tuple[np.ndarray, np.ndarray]] = []
+    if not lines:
+        return out
+    k_max = max(len(ln.seg_len) for ln in lines)
+    m_max = max(1, max(len(p) for p in points))
+    step = max(1, _CHUNK_ELEMENTS // (k_max * m_max))
+    for lo in range(0, len(lines), step):
+        chunk = range(lo, min(lo + step, len(lines)))
+        g = len(chunk)
+        a = np.zeros((g, 1, k_max, 2))
+        d = np.zeros((g, 1, k_max, 2))
+        len_sq = np.ones((g, 1, k_max))
+        valid = np.zeros((g, 1, k_max), dtype=bool)
+        p = np.zeros((g, m_max, 1, 2))
+        for i, j in enumerate(chunk):
+            kk, mm = len(lines[j].seg_len), len(points[j])
+            a[i, 0, :kk], d[i, 0, :kk] = lines[j]._seg_start, lines[j]._seg_vec
+            len_sq[i, 0, :kk] = lines[j]._seg_len_sq
+            valid[i, 0, :kk] = True
+            p[i, :mm, 0] = points[j]
+        px, py = p[..., 0], p[..., 1]  # (g, M, 1)
+        t = np.clip(((px - a[..., 0]) * d[..., 0] + (py - a[..., 1]) * d[..., 1]) / len_sq, 0.0, 1.0)
+        off_x = px - (a[..., 0] + t * d[..., 0])
+        off_y = py - (a[..., 1] + t * d[..., 1])
+        dist2 = np.where(valid, off_x * off_x + off_y * off_y, np.inf)
+        k = np.argmin(dist2, axis=-1)  # (g, M)
+        tk = np.take_along_axis(t, k[..., None], axis=-1)[..., 0]
+        dk = np.sqrt(np.take_along_axis(dist2, k[..., None], axis=-1)[..., 0])
+        for i, j in enumerate(chunk):
+            mm = len(points[j])
+            ki = k[i, :mm]
+            out.append((lines[j].s[ki] + tk[i, :mm] * lines[j].seg_len[ki], dk[i, :mm]))
+    return out

@@ -1,0 +1,67 @@
+"""`corridor.classify_boxes` never contradicts shapely's intersects against the buffered path, and decides
+most pairs (so the shapely calls it saves are real)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import shapely
+
+from superad_eval.corridor import HIT, MISS, UNDECIDED, classify_boxes
+from superad_eval.geometry import box_corners
+
+HALF_WIDTH = 1.1485
+
+
+def _lines(rng: np.random.Generator) -> list[np.ndarray]:
+    """A straight two-point path, a sampled arc, a sharp kink, a zig-zag with short segments, an S-bend."""
+    t = np.linspace(0.0, 1.0, 40)
+    arc = np.stack([30.0 * np.sin(1.2 * t), 30.0 * (1 - np.cos(1.2 * t))], axis=1)
+    s_bend = np.stack([60.0 * t, 4.0 * np.sin(6.0 * t)], axis=1)
+    zig = np.stack([np.arange(12) * 1.5, 0.4 * (np.arange(12) % 2)], axis=1)
+    return [
+        np.array([[0.0, 0.0], [40.0, 0.0]]) + rng.normal(size=2),
+        arc,
+        np.array([[0.0, 0.0], [15.0, 0.0], [18.0, 9.0]]),
+        zig,
+        s_bend,
+    ]
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_decided_pairs_agree_with_shapely(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    lines = _lines(rng)
+    corridors = shapely.buffer(
+        np.array([shapely.linestrings(ln) for ln in lines], dtype=object), HALF_WIDTH, cap_style="square"
+    )
+    n = 6000
+    line_of = rng.integers(0, len(lines), n)
+    # Box centres near each line: a random vertex plus up to 6 m of noise; sizes from pedestrians to trucks.
+    base = np.array([lines[g][rng.integers(0, len(lines[g]))] for g in line_of])
+    xy = base + rng.uniform(-6.0, 6.0, (n, 2))
+    corners = box_corners(
+        xy[:, 0], xy[:, 1], rng.uniform(-np.pi, np.pi, n), rng.uniform(0.2, 3.0, n), rng.uniform(0.2, 1.3, n)
+    )
+    got = classify_boxes(lines, HALF_WIDTH, line_of, corners)
+    want = shapely.intersects(corridors[line_of], shapely.polygons(corners))
+    assert not np.any((got == HIT) & ~want)
+    assert not np.any((got == MISS) & want)
+    assert np.mean(got != UNDECIDED) > 0.8
+    assert np.any(got == HIT) and np.any(got == MISS)
+
+
+def test_boxes_grazing_the_corridor_edge_are_left_to_shapely() -> None:
+    line = np.array([[0.0, 0.0], [50.0, 0.0]])
+    # Boxes whose near edge lies 1e-7 m inside and outside the corridor's side, and past its square cap.
+    ys = HALF_WIDTH + 1.0 + np.array([-1e-7, 1e-7])
+    corners = box_corners(np.array([20.0, 20.0, 50.0 + HALF_WIDTH + 1.0 + 1e-7]),
+                          np.array([ys[0], ys[1], 0.0]), np.zeros(3), np.full(3, 1.0), np.full(3, 1.0))  # fmt: skip
+    got = classify_boxes([line], HALF_WIDTH, np.zeros(3, dtype=np.int64), corners)
+    np.testing.assert_array_equal(got, [UNDECIDED, UNDECIDED, UNDECIDED])
+
+
+def test_degenerate_lines_are_left_undecided() -> None:
+    line = np.array([[0.0, 0.0], [0.0, 0.0], [5.0, 0.0]])
+    corners = box_corners(np.array([2.0]), np.array([0.0]), np.zeros(1), np.ones(1), np.ones(1))
+    assert classify_boxes([line], HALF_WIDTH, np.zeros(1, dtype=np.int64), corners)[0] == UNDECIDED
