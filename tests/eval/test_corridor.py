@@ -28,12 +28,12 @@ def _lines(rng: np.random.Generator) -> list[np.ndarray]:
     ]
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-def test_decided_pairs_agree_with_shapely(seed: int) -> None:
+@pytest.mark.parametrize("seed,cap", [(0, "square"), (1, "square"), (2, "round")])
+def test_decided_pairs_agree_with_shapely(seed: int, cap: str) -> None:
     rng = np.random.default_rng(seed)
     lines = _lines(rng)
     corridors = shapely.buffer(
-        np.array([shapely.linestrings(ln) for ln in lines], dtype=object), HALF_WIDTH, cap_style="square"
+        np.array([shapely.linestrings(ln) for ln in lines], dtype=object), HALF_WIDTH, cap_style=cap
     )
     n = 6000
     line_of = rng.integers(0, len(lines), n)
@@ -55,8 +55,13 @@ def test_boxes_grazing_the_corridor_edge_are_left_to_shapely() -> None:
     line = np.array([[0.0, 0.0], [50.0, 0.0]])
     # Boxes whose near edge lies 1e-7 m inside and outside the corridor's side, and past its square cap.
     ys = HALF_WIDTH + 1.0 + np.array([-1e-7, 1e-7])
-    corners = box_corners(np.array([20.0, 20.0, 50.0 + HALF_WIDTH + 1.0 + 1e-7]),
-                          np.array([ys[0], ys[1], 0.0]), np.zeros(3), np.full(3, 1.0), np.full(3, 1.0))  # fmt: skip
+    corners = box_corners(
+        np.array([20.0, 20.0, 50.0 + HALF_WIDTH + 1.0 + 1e-7]),
+        np.array([ys[0], ys[1], 0.0]),
+        np.zeros(3),
+        np.full(3, 1.0),
+        np.full(3, 1.0),
+    )
     got = classify_boxes([line], HALF_WIDTH, np.zeros(3, dtype=np.int64), corners)
     np.testing.assert_array_equal(got, [UNDECIDED, UNDECIDED, UNDECIDED])
 

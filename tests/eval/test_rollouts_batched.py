@@ -9,7 +9,7 @@ import pytest
 from tests.eval.old_navsim_rollouts import old_navsim_idm_rollouts
 
 from superad_eval.config import PDMClosedConfig, ScorerConfig, VehicleParameters
-from superad_eval.handbuilt import demo_scenes
+from superad_eval.handbuilt import demo_scenes, traffic_scene
 from superad_eval.pdm_navsim import VertexPath, navsim_forecast, vertex_headings
 from superad_eval.pdm_navsim_rollouts import _PathBank, navsim_idm_rollouts_batch
 from superad_eval.scene_evaluator import SceneEvaluator, plan_pdm_closed_batch
@@ -29,6 +29,16 @@ def _bent(scene: ScoringScene) -> ScoringScene:
 @pytest.mark.parametrize("seed,bend", [(0, False), (1, False), (2, False), (3, True)])
 def test_batched_rollouts_equal_the_per_scene_loop_bit_for_bit(seed: int, bend: bool) -> None:
     scenes = list(demo_scenes(16, seed=seed, n_agents=48).values())  # busy: 48 objects each
+    rng = np.random.default_rng(seed)
+    for i in (5, 6, 7):  # red at t = 0 ahead: red lights among the leader candidates
+        scenes[i] = traffic_scene(
+            f"red-{i}",
+            rng,
+            44,
+            ego_speed=9.0,
+            intersection_x=(30.0 + 5 * i, 50.0 + 5 * i),
+            red_light_frames=range(0, 9),
+        )
     if bend:
         scenes = [_bent(s) for s in scenes]
     maps = [SceneMap(s, 100.0) for s in scenes]
@@ -49,6 +59,7 @@ def test_batched_rollouts_equal_the_per_scene_loop_bit_for_bit(seed: int, bend: 
         fe = navsim_forecast(empty, VEH, m, CFG.num_poses, DT)
         led += int(not np.array_equal(got, old_navsim_idm_rollouts(empty, m, fe, CFG, VEH, DT)))
     assert led >= len(scenes) // 2
+    assert any(len(f.observation.red_geoms) for f in forecasts)
 
 
 def test_path_bank_equals_numpy_interp_bit_for_bit() -> None:

@@ -1,22 +1,24 @@
 """Which boxes meet a path corridor, decided without shapely wherever the answer is certain.
 
-PDM-Closed's leader search (NAVSIM mode) tests forecast boxes against each path's corridor: the path
-substring buffered by the ego half width with square caps (`shapely.buffer`). Building a shapely polygon for
-every box cost more than the rest of the rollout preparation, so `classify_boxes` first settles each
-(corridor, box) pair with separating-axis tests against rectangles that bound the corridor:
+PDM-Closed's leader search tests forecast boxes against each path's corridor: the path (NAVSIM mode: its
+substring) buffered by the ego half width (`shapely.buffer`, square caps in NAVSIM mode, round in spec).
+Building a shapely polygon for every box cost more than the rest of the rollout preparation, so
+`classify_boxes` first settles each (corridor, box) pair with separating-axis tests against rectangles
+that bound the corridor:
 
 - outside: the corridor lies within the union, over its segments, of the segment rectangles
-  `OUTER_FRACTION` x half width wide and lengthened by as much at both ends (that covers the round joins,
-  the square caps, and GEOS's simplification of inside corners, which moves the buffer out by at most 1 %
-  of the distance) — a box separated from every one of them by more than `MARGIN` does not meet it;
+  `OUTER_FRACTION` x half width wide and lengthened by as much at both ends (that covers the round
+  joins, square or round caps, and GEOS's simplification of inside corners, which moves the buffer out
+  by at most 1 % of the distance) — a box separated from every one of them by more than `MARGIN` does
+  not meet it;
 - inside: the corridor contains every point within `INNER_FRACTION` x half width of the polyline (GEOS
   simplifies buffer input by 1 % of the distance, and approximates round joins by chords) — a box that
   overlaps one such thin segment rectangle by more than `MARGIN` on every axis meets it (convex shapes
   overlapping on every edge normal intersect).
 
-Only the pairs in neither case (within `MARGIN` of a boundary, or partly over a join) are left for shapely,
-so the answer is shapely's for every pair; `tests/eval/test_corridor.py` checks the two bounds against
-shapely on boxes placed around curved, kinked and straight corridors.
+Only the pairs in neither case (within `MARGIN` of a boundary, or partly over a join) are left for
+shapely, so the answer is shapely's for every pair; `tests/eval/test_corridor.py` checks the two bounds
+against shapely on boxes placed around curved, kinked and straight corridors, square and round caps.
 """
 
 from __future__ import annotations
@@ -44,7 +46,8 @@ def classify_boxes(
 ) -> np.ndarray:
     """int8 (P,): HIT, MISS or UNDECIDED for box p (corners (P, 4, 2), a rectangle in the order of
     `geometry.box_corners`) against the corridor of line `line_of[p]` (points (K, 2), buffered by
-    `half_width` with square caps). A line with a segment shorter than 1e-6 m leaves its pairs undecided."""
+    `half_width` with square or round caps). A line with a segment shorter than 1e-6 m leaves its pairs
+    undecided."""
     out = np.full(len(line_of), UNDECIDED, dtype=np.int8)
     if not len(line_of):
         return out
@@ -70,9 +73,14 @@ def classify_boxes(
     for lo in range(0, len(todo), step):
         idx = todo[lo : lo + step]
         out[idx] = _classify_chunk(
-            corners[idx], u[line_of[idx]], n[line_of[idx]], mid[line_of[idx]],
-            seg_len[line_of[idx]], valid[line_of[idx]], half_width,
-        )  # fmt: skip
+            corners[idx],
+            u[line_of[idx]],
+            n[line_of[idx]],
+            mid[line_of[idx]],
+            seg_len[line_of[idx]],
+            valid[line_of[idx]],
+            half_width,
+        )
     return out
 
 

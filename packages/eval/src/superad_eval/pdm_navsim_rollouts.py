@@ -180,7 +180,7 @@ def _prepare_batch(
             on_pairs[todo] = shapely.intersects(corridors[pp[todo]], shapely.polygons(pc[todo]))
     parts = []
     pair_at = 0
-    for i, (scene, f) in enumerate(zip(scenes, forecasts)):
+    for i, f in enumerate(forecasts):
         obs = f.observation
         paths, s0 = scene_paths[i], starts[i]
         n_p = len(paths)

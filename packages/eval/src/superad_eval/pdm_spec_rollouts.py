@@ -1,0 +1,262 @@
+"""Spec-mode PDM-Closed IDM rollouts for many scenes at once (`EvalMode.SPEC`; see `pdm_closed`).
+
+One scene at a time the rollout was Python overhead: per path a few shapely calls for the leader
+candidates, per step a handful of small numpy calls. Here the shapely work of every path of every scene
+runs as one elementwise call per kind (corridor and coarse buffers, centre pre-rejection, box polygons,
+corridor tests, arc-length projections), and one IDM loop steps every proposal of the batch. Each element
+is computed by the same formula as the per-scene code (`tests/eval/old_spec_rollouts.py` keeps it, and
+`tests/eval/test_spec_rollouts_batched.py` checks the poses bit for bit):
+
+- the candidate columns of each scene are padded to one count with "never ahead" (inf) columns after
+  the scene's own, so every argmin picks the same column, value and speed as before;
+- the heading at a projected arc length is `Polyline.interpolate`'s segment heading, its segment index
+  #(s <= q) - 1 counted on the padded arc lengths exactly as `searchsorted(side="right")` does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+import shapely
+
+from superad_eval.config import PDMClosedConfig, ScorerConfig
+from superad_eval.corridor import HIT, UNDECIDED, classify_boxes
+from superad_eval.observation import ScoringObservation
+from superad_eval.polyline import Polyline
+from superad_eval.scene_map import SceneMap
+from superad_eval.types import LANE_LAYERS, ScoringScene
+
+
+def starting_speed_limit(scene: ScoringScene, scene_map: SceneMap, fallback: float) -> float:
+    """Speed limit (m/s) of the on-route lane holding the ego rear axle with the least heading error.
+
+    Falls back to any lane holding the rear axle, then to `fallback` when none has a limit.
+    """
+    x, y, h = scene.ego_state[:3]
+    pt = shapely.points(x, y)
+    best: tuple[float, float] | None = None
+    route = set(scene.route_lane_ids)
+    for p in scene.map_polygons:
+        if p.layer not in LANE_LAYERS or np.isnan(p.speed_limit):
+            continue
+        if not shapely.contains(scene_map.polygon_of(p.id), pt):
+            continue
+        err = np.pi
+        if p.centerline is not None:
+            line = Polyline(p.centerline)
+            lane_h = line.interpolate(line.project(np.array([x, y])))[2]
+            err = abs(float(np.angle(np.exp(1j * (h - lane_h)))))
+        key = (0.0 if p.id in route else 1.0) * 10 + err
+        if best is None or key < best[0]:
+            best = (key, p.speed_limit)
+    return best[1] if best is not None else fallback
+
+
+def _segment_headings(paths: Sequence[Polyline], path_of: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """`paths[path_of[m]].interpolate(s[m])[2]` for every m: the heading of the segment holding arc length
+    s (clipped to the path), (M,)."""
+    k = max(len(p.s) for p in paths)
+    arc = np.full((len(paths), k), np.inf)
+    heading = np.zeros((len(paths), k - 1))
+    for g, p in enumerate(paths):
+        arc[g, : len(p.s)] = p.s
+        heading[g, : len(p.seg_heading)] = p.seg_heading
+    length = np.array([p.length for p in paths])[path_of]
+    n_seg = np.array([len(p.seg_len) for p in paths])[path_of]
+    q = np.clip(s, 0.0, length)
+    i = np.clip(np.count_nonzero(arc[path_of] <= q[:, None], axis=1) - 1, 0, n_seg - 1)
+    return heading[path_of, i]
+
+
+def _gather(per_scene: Sequence[np.ndarray], sc: np.ndarray, pt: np.ndarray, pn: np.ndarray) -> np.ndarray:
+    """`per_scene[sc[m]][pt[m], pn[m]]` for every m (sc sorted), (M, ...)."""
+    out = np.empty((len(sc),) + per_scene[0].shape[2:])
+    bounds = np.searchsorted(sc, np.arange(len(per_scene) + 1))
+    for i in np.flatnonzero(np.diff(bounds)):
+        sel = slice(bounds[i], bounds[i + 1])
+        out[sel] = per_scene[i][pt[sel], pn[sel]]
+    return out
+
+
+def lead_candidates_batch(
+    scene_paths: Sequence[Sequence[Polyline]], observations: Sequence[ScoringObservation], half_width: float
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per path (scene by scene, paths in order), the arc length (T, N + R) at which every object, then
+    every red light, starts on the path corridor (the path buffered by `half_width`; inf when it does not
+    touch it) and its speed along the path (red lights 0)."""
+    paths = [p for ps in scene_paths for p in ps]
+    scene_of = np.repeat(np.arange(len(scene_paths)), [len(ps) for ps in scene_paths])
+    line_points = [p.points for p in paths]
+    lines = np.array([shapely.linestrings(pts) for pts in line_points], dtype=object)
+    corridors = shapely.buffer(lines, half_width)
+    shapely.prepare(corridors)
+    # Cheap reject on box centres (prepared point-in-polygon against a corridor widened by the scene's
+    # largest box circumradius); only the remaining boxes are intersected with the corridor exactly.
+    busy = np.array([bool(o.present.shape[1]) and bool(o.present.any()) for o in observations])
+    widen = [
+        half_width + float(o.radius[o.present].max()) + 1e-6 if b else 0.0 for o, b in zip(observations, busy)
+    ]
+    coarse = np.full(len(paths), None, dtype=object)
+    has = busy[scene_of]
+    if has.any():
+        coarse[has] = shapely.buffer(lines[has], np.array(widen)[scene_of[has]])
+        shapely.prepare(coarse[has])
+    present_idx = [np.nonzero(o.present) for o in observations]
+    # Every (path, present box) pair, scene by scene: path g, frame, object.
+    pg, pt, pn = [], [], []
+    for g in np.flatnonzero(has):
+        ti, ni = present_idx[scene_of[g]]
+        pg.append(np.full(len(ti), g))
+        pt.append(ti)
+        pn.append(ni)
+    out_start = [np.full(observations[scene_of[g]].present.shape, np.inf) for g in range(len(paths))]
+    out_speed = [np.zeros(observations[scene_of[g]].present.shape) for g in range(len(paths))]
+    if pg:
+        pg, pt, pn = np.concatenate(pg), np.concatenate(pt), np.concatenate(pn)
+        sc = scene_of[pg]
+        centres = _gather([o.centers for o in observations], sc, pt, pn)
+        keep = shapely.contains_xy(coarse[pg], centres[:, 0], centres[:, 1])
+        pg, pt, pn, sc, centres = pg[keep], pt[keep], pn[keep], sc[keep], centres[keep]
+        corners = _gather([o.corners for o in observations], sc, pt, pn)
+        # Pairs `classify_boxes` cannot settle get one shapely polygon per (scene, frame, object), shared
+        # by the paths as the per-scene code shared them, and one elementwise corridor test.
+        verdict = classify_boxes(line_points, half_width, pg, corners)
+        on = verdict == HIT
+        todo = np.flatnonzero(verdict == UNDECIDED)
+        if len(todo):
+            base = np.concatenate([[0], np.cumsum([o.present.size for o in observations])])
+            width = np.array([o.present.shape[1] for o in observations])
+            box_key = base[sc[todo]] + pt[todo] * width[sc[todo]] + pn[todo]
+            _, first, inverse = np.unique(box_key, return_index=True, return_inverse=True)
+            polys = shapely.polygons(corners[todo[first]])
+            on[todo] = shapely.intersects(corridors[pg[todo]], polys[inverse.reshape(-1)])
+        pg, pt, pn, sc, centres, corners = pg[on], pt[on], pn[on], sc[on], centres[on], corners[on]
+        if len(pg):
+            # Arc length of the box centre, minus the box's reach backwards along the local path
+            # direction: where the box starts on the path (exact on straight path pieces).
+            s_center = shapely.line_locate_point(lines[pg], shapely.points(centres))
+            h = _segment_headings(paths, pg, s_center)
+            tangent = np.stack([np.cos(h), np.sin(h)], axis=-1)
+            rel = corners - centres[:, None]
+            first = s_center + np.einsum("mkd,md->mk", rel, tangent).min(axis=-1)
+            vel = _gather([o.velocities for o in observations], sc, pt, pn)
+            speed = vel[:, 0] * np.cos(h) + vel[:, 1] * np.sin(h)
+            bounds = np.searchsorted(pg, np.arange(len(paths) + 1))  # pairs are ordered by path
+            for g in np.flatnonzero(np.diff(bounds)):
+                sel = slice(bounds[g], bounds[g + 1])
+                out_start[g][pt[sel], pn[sel]] = first[sel]
+                out_speed[g][pt[sel], pn[sel]] = speed[sel]
+    result = []
+    for g in range(len(paths)):
+        obs = observations[scene_of[g]]
+        t, r = obs.present.shape[0], len(obs.red_geoms)
+        red_start = np.full((t, r), np.inf)
+        for k, geom in enumerate(obs.red_geoms):
+            if shapely.intersects(corridors[g], geom):
+                ring = shapely.points(shapely.get_coordinates(geom))
+                red_start[obs.red_active[:, k], k] = shapely.line_locate_point(lines[g], ring).min()
+        result.append(
+            (
+                np.concatenate([out_start[g], red_start], axis=1),
+                np.concatenate([out_speed[g], np.zeros((t, r))], axis=1),
+            )
+        )
+    return result
+
+
+def idm_rollouts_batch(
+    scenes: Sequence[ScoringScene],
+    scene_maps: Sequence[SceneMap],
+    observations: Sequence[ScoringObservation],
+    cfg: PDMClosedConfig,
+    scorer_cfg: ScorerConfig,
+) -> list[np.ndarray]:
+    """Per scene, global rear-axle poses (paths * fractions, num_poses + 1, 3) of the spec IDM proposals,
+    ordered [centerline, offsets...] x speed fractions (`pdm_closed.idm_rollouts` of each scene)."""
+    if not scenes:
+        return []
+    dt = scorer_cfg.simulator.dt
+    veh = scorer_cfg.vehicle
+    steps = cfg.num_poses
+    fr = np.array(cfg.speed_limit_fractions)
+    n_f = len(fr)
+    scene_paths, targets = [], []
+    for scene, scene_map in zip(scenes, scene_maps):
+        center = Polyline(scene.centerline)
+        limit = starting_speed_limit(scene, scene_map, cfg.fallback_speed_limit)
+        paths = [center.offset(lat) for lat in (0.0, *cfg.lateral_offsets)]
+        scene_paths.append(paths)
+        targets.append(np.tile(fr * limit, len(paths)))
+    leads = lead_candidates_batch(scene_paths, observations, veh.half_width)
+    # Per scene (paths, T, M + 1) with a sentinel column "nothing ahead"; only objects that touch some
+    # corridor at some time can lead (dropping the rest changes no argmin).
+    per_s, per_v, g = [], [], 0
+    for i, paths in enumerate(scene_paths):
+        t_obs = observations[i].present.shape[0]
+        mine = leads[g : g + len(paths)]
+        g += len(paths)
+        lead_s = np.stack([np.concatenate([ls, np.full((t_obs, 1), np.inf)], axis=1) for ls, _ in mine])
+        lead_v = np.stack([np.concatenate([lv, np.zeros((t_obs, 1))], axis=1) for _, lv in mine])
+        used = np.isfinite(lead_s).any(axis=(0, 1))
+        used[-1] = True
+        per_s.append(lead_s[:, :, used])
+        per_v.append(lead_v[:, :, used])
+    counts = np.array([len(ps) * n_f for ps in scene_paths])
+    off = np.concatenate([[0], np.cumsum(counts)])
+    n = int(off[-1])
+    m_max = max(ls.shape[2] for ls in per_s)
+    t_max = max(ls.shape[1] for ls in per_s)
+    # (proposals, T_max, M_max): padding columns never lead (inf); frames past a scene's last repeat it.
+    cand_s_all = np.full((n, t_max, m_max), np.inf)
+    cand_v_all = np.zeros((n, t_max, m_max))
+    t_last = np.zeros(n, dtype=np.int64)
+    s = np.empty(n)
+    length = np.empty(n)
+    for i, paths in enumerate(scene_paths):
+        path_of = np.repeat(np.arange(len(paths)), n_f)
+        ls, lv = per_s[i], per_v[i]
+        rows = slice(off[i], off[i + 1])
+        cand_s_all[rows, : ls.shape[1], : ls.shape[2]] = ls[path_of]
+        cand_v_all[rows, : lv.shape[1], : lv.shape[2]] = lv[path_of]
+        t_last[rows] = ls.shape[1] - 1
+        length[rows] = np.array([p.length for p in paths])[path_of]
+        ego = scenes[i].ego_state
+        s[rows] = np.array([p.project(ego[:2]) for p in paths])[path_of]
+    target = np.concatenate(targets)
+    v = np.repeat([max(0.0, float(sc.ego_state[3])) for sc in scenes], counts)
+    rows_all = np.arange(n)
+    prog = np.zeros((n, steps + 1))
+    prog[:, 0] = s
+    sqrt_ab = 2.0 * np.sqrt(cfg.accel_max * cfg.decel_max)
+    for i in range(steps):
+        fi = np.minimum(i, t_last)
+        cand_s, cand_v = cand_s_all[rows_all, fi], cand_v_all[rows_all, fi]  # (proposals, M + 1)
+        gap = np.where(cand_s > s[:, None], cand_s - (s[:, None] + veh.front_length), np.inf)
+        j = np.argmin(gap, axis=1)
+        g_, vl = gap[rows_all, j], cand_v[rows_all, j]
+        # The path end acts as a standstill obstacle so the ego never runs off the centerline.
+        end_gap = length - (s + veh.front_length)
+        use_end = end_gap < g_
+        g_ = np.where(use_end, end_gap, g_)
+        vl = np.where(use_end, 0.0, vl)
+        free = 1.0 - (v / np.maximum(target, 1e-6)) ** cfg.idm_exponent
+        s_star = cfg.min_gap + v * cfg.headway_time + v * (v - vl) / sqrt_ab
+        inter = np.where(np.isfinite(g_), (s_star / np.maximum(g_, cfg.min_gap)) ** 2, 0.0)
+        acc = np.clip(cfg.accel_max * (free - inter), -cfg.decel_max, cfg.accel_max)
+        v_new = np.maximum(0.0, v + acc * dt)
+        s = np.minimum(s + 0.5 * (v + v_new) * dt, length)
+        v = v_new
+        prog[:, i + 1] = s
+    out = []
+    for i, paths in enumerate(scene_paths):
+        path_of = np.repeat(np.arange(len(paths)), n_f)
+        mine = prog[off[i] : off[i + 1]]
+        poses = np.empty((len(path_of), steps + 1, 3))
+        for k, path in enumerate(paths):
+            sel = path_of == k
+            poses[sel] = path.interpolate(mine[sel])
+        poses[:, 0] = scenes[i].ego_state[:3]  # the proposal starts at the ego pose, not its projection
+        poses[..., 2] = np.unwrap(poses[..., 2], axis=1)
+        out.append(poses)
+    return out
