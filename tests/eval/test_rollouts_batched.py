@@ -8,8 +8,15 @@ from tests.eval.old_navsim_rollouts import old_navsim_idm_rollouts
 from tests.eval.rollout_scenes import rollout_batch, without_objects
 
 from superad_eval.config import PDMClosedConfig, ScorerConfig, VehicleParameters
+from superad_eval.geometry import box_corners
 from superad_eval.handbuilt import demo_scenes
-from superad_eval.pdm_navsim import VertexPath, navsim_forecast, vertex_headings
+from superad_eval.pdm_navsim import (
+    VertexPath,
+    navsim_forecast,
+    rectangle_distance,
+    rectangle_distance_pairs,
+    vertex_headings,
+)
 from superad_eval.pdm_navsim_rollouts import _PathBank, navsim_idm_rollouts_batch
 from superad_eval.scene_evaluator import SceneEvaluator, plan_pdm_closed_batch
 from superad_eval.scene_map import SceneMap
@@ -57,3 +64,33 @@ def test_batch_planning_equals_planning_each_scene_alone() -> None:
     plan_pdm_closed_batch(evs)
     for a, ev in zip(alone, evs):
         np.testing.assert_array_equal(a, ev.pdm_closed_poses)
+
+
+def test_pairwise_rectangle_distance_equals_the_dense_one_bit_for_bit() -> None:
+    rng = np.random.default_rng(5)
+    k = 5000
+    out = []
+    for spread, offset in ((8.0, 0.0), (40.0, 0.0), (8.0, 4.0e4)):  # overlapping, apart, far from origin
+        a = box_corners(
+            offset + rng.uniform(-spread, spread, k),
+            rng.uniform(-spread, spread, k),
+            rng.uniform(-4, 4, k),
+            rng.uniform(0.05, 3, k),
+            rng.uniform(0.05, 2, k),
+        )
+        b = box_corners(
+            offset + rng.uniform(-spread, spread, k),
+            rng.uniform(-spread, spread, k),
+            rng.uniform(-4, 4, k),
+            rng.uniform(0.05, 3, k),
+            rng.uniform(0.05, 2, k),
+        )
+        got = rectangle_distance_pairs(a, b)
+        np.testing.assert_array_equal(got, rectangle_distance(a, b))
+        out.append(got)
+    # Touching and axis-aligned boxes, and a box against itself.
+    sq = box_corners(np.array([0.0, 2.0, 0.0]), np.zeros(3), np.zeros(3), np.ones(3), np.ones(3))
+    np.testing.assert_array_equal(
+        rectangle_distance_pairs(sq, sq[[1, 0, 0]]), rectangle_distance(sq, sq[[1, 0, 0]])
+    )
+    assert (out[0] == 0).mean() > 0.05 and (out[1] > 0).mean() > 0.95

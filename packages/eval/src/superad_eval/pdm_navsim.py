@@ -217,3 +217,50 @@ def rectangle_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     d2 = _point_segment_distance(b[..., :, None, :], a[..., None, :, :], ea[..., None, :, :])
     d = np.minimum(d1.min(axis=(-1, -2)), d2.min(axis=(-1, -2)))
     return np.where(rectangles_intersect(a, b), 0.0, d)
+
+
+def _vertex_edge_offsets(
+    px: np.ndarray, py: np.ndarray, qx: np.ndarray, qy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Offsets (K, 16) (x, y) from each of the 4 vertices p (K, 4) of one rectangle to its foot on each
+    edge q[j] -> q[j + 1] of the other (column 4 i + j), by `_point_segment_distance`'s formula element
+    for element. Operands are expanded to contiguous (K, 16) first: broadcasting (K, 4, 1) against
+    (K, 1, 4) runs numpy's inner loops four elements at a time, several times slower."""
+    dx, dy = np.roll(qx, -1, axis=1) - qx, np.roll(qy, -1, axis=1) - qy  # (K, 4 edges)
+    den = np.tile(np.maximum(dx * dx + dy * dy, 1e-300), 4)
+    ex, ey, dx, dy = np.tile(qx, 4), np.tile(qy, 4), np.tile(dx, 4), np.tile(dy, 4)
+    vx, vy = np.repeat(px, 4, axis=1), np.repeat(py, 4, axis=1)
+    t = np.clip(((vx - ex) * dx + (vy - ey) * dy) / den, 0.0, 1.0)
+    return ex + t * dx - vx, ey + t * dy - vy
+
+
+def rectangle_distance_pairs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """`rectangle_distance` of K pairs a (K, 4, 2), b (K, 4, 2), bit for bit, for less work:
+
+    - each edge's direction and squared length are computed once, not once per vertex (same operations
+      on the same operands per element, so the same offsets);
+    - `hypot` runs only on the offsets whose squared length is within a relative 1e-12 of the pair's
+      least: the others are longer by far more than hypot's rounding, so they cannot be the minimum;
+    - the overlap test runs only where the circumscribed discs meet (elsewhere the boxes cannot touch).
+    """
+    ax, ay = np.ascontiguousarray(a[..., 0]), np.ascontiguousarray(a[..., 1])
+    bx, by = np.ascontiguousarray(b[..., 0]), np.ascontiguousarray(b[..., 1])
+    o1x, o1y = _vertex_edge_offsets(ax, ay, bx, by)
+    o2x, o2y = _vertex_edge_offsets(bx, by, ax, ay)
+    ox, oy = np.concatenate([o1x, o2x], axis=1), np.concatenate([o1y, o2y], axis=1)  # (K, 32)
+    sq = ox * ox + oy * oy
+    # The absolute term keeps every candidate whose square underflowed.
+    cand = sq <= sq.min(axis=1, keepdims=True) * (1.0 + 1e-12) + 1e-280
+    h = np.full(sq.shape, np.inf)
+    h[cand] = np.hypot(ox[cand], oy[cand])
+    d = h.min(axis=1)
+    ca_x, ca_y = 0.5 * (ax[:, 0] + ax[:, 2]), 0.5 * (ay[:, 0] + ay[:, 2])
+    cb_x, cb_y = 0.5 * (bx[:, 0] + bx[:, 2]), 0.5 * (by[:, 0] + by[:, 2])
+    reach = 0.5 * (
+        np.hypot(ax[:, 0] - ax[:, 2], ay[:, 0] - ay[:, 2])
+        + np.hypot(bx[:, 0] - bx[:, 2], by[:, 0] - by[:, 2])
+    )
+    near = np.flatnonzero(np.hypot(ca_x - cb_x, ca_y - cb_y) <= reach + 1e-6 * (1.0 + reach))
+    if len(near):
+        d[near[rectangles_intersect(a[near], b[near])]] = 0.0
+    return d

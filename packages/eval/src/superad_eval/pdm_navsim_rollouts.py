@@ -12,8 +12,8 @@ per-scene loop on busy scenes):
 - leader distances are computed only for the (proposal, object) pairs that can be the nearest: a box
   lies within its circumscribed disk and both box centres lie inside their boxes, so
   |c_e - c_o| - R_e - R_o <= distance <= |c_e - c_o|, and an object whose lower bound exceeds the least
-  upper bound of its proposal cannot be the argmin. The remaining pairs go to `rectangle_distance`
-  (elementwise, so the same values as the dense call).
+  upper bound of its proposal cannot be the argmin. The remaining pairs go to `rectangle_distance_pairs`
+  (elementwise, the same values as the dense `rectangle_distance` call).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from superad_eval.pdm_navsim import (
     VertexPath,
     _normalize_angle,
     navsim_starting_lane,
-    rectangle_distance,
+    rectangle_distance_pairs,
     vertex_headings,
 )
 from superad_eval.polyline import project_and_distance_many
@@ -352,7 +352,7 @@ def _leaders(
         cand = obj_ahead & (lb - _BOUND_SLACK <= ub.min(axis=1, keepdims=True) + _BOUND_SLACK)
         bi, mi = np.nonzero(cand)
         ego_box = ego_corners(pose_prev[busy[bi]], vehicle)  # (K, 4, 2)
-        dist[bi, mi] = rectangle_distance(ego_box, corners[sc[bi], t, mi])
+        dist[bi, mi] = rectangle_distance_pairs(ego_box, corners[sc[bi], t, mi])
     red = ahead[busy] & ~is_obj
     if red.any():
         for b, m in zip(*np.nonzero(red)):
