@@ -234,23 +234,40 @@ def _drop_overlaps(sim: Simulation) -> None:
 
     from superad_scenes.geometry import box_corners
 
-    polys = []
+    boxes = []
     for veh in sim.vehicles:
         x, y, h = veh.pose(sim.t)
         if veh.is_ego:
             x, y = x + 1.461 * math.cos(h), y + 1.461 * math.sin(h)
-        polys.append(shapely.Polygon(box_corners(x, y, h, veh.length + 0.6, veh.width + 0.4)))
-    statics = [
-        shapely.Polygon(box_corners(o.pose[0], o.pose[1], o.pose[2], o.length, o.width))
-        for o in sim.map.static_objects
-    ]
-    keep = [True] * len(polys)
-    for i in range(1, len(polys)):
+        boxes.append((x, y, h, veh.length + 0.6, veh.width + 0.4))
+    statics = [(o.pose[0], o.pose[1], o.pose[2], o.length, o.width) for o in sim.map.static_objects]
+    everything = boxes + statics
+    # Two boxes can only touch when their centres are within the sum of their half-diagonals, so shapely
+    # (and building its polygons) is needed only for those pairs; the margin covers rounding, so every
+    # pair it skips is one shapely would call disjoint, and the same agents are dropped.
+    radius = [0.5 * math.hypot(b[3], b[4]) + 0.01 for b in everything]
+    polys: dict[int, shapely.Polygon] = {}
+
+    def poly(i: int) -> shapely.Polygon:
+        if i not in polys:
+            polys[i] = shapely.Polygon(box_corners(*everything[i]))
+        return polys[i]
+
+    def overlap(i: int, j: int) -> bool:
+        (xi, yi, *_), (xj, yj, *_) = everything[i], everything[j]
+        reach = radius[i] + radius[j]
+        if (xi - xj) ** 2 + (yi - yj) ** 2 > reach * reach:
+            return False
+        return poly(i).intersects(poly(j))
+
+    first_static = len(boxes)
+    keep = [True] * len(boxes)
+    for i in range(1, len(boxes)):
         for j in range(i):
-            if keep[j] and polys[i].intersects(polys[j]):
+            if keep[j] and overlap(i, j):
                 keep[i] = False
                 break
-        if keep[i] and any(polys[i].intersects(p) for p in statics):
+        if keep[i] and any(overlap(i, first_static + k) for k in range(len(statics))):
             keep[i] = False
     sim.vehicles = [v for v, k in zip(sim.vehicles, keep) if k]
 

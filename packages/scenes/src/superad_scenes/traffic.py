@@ -44,6 +44,8 @@ YELLOW_CLEAR_MARGIN = 2.0
 """Extra distance (m) past the connector's end the expert's rear bumper must reach before red."""
 LANE_FOLLOW_TOL = 0.3
 """Lateral offset (m) under which a pose counts as following its lane centerline (M_gt)."""
+CURVE_A_LAT = 2.0
+"""Lateral acceleration (m/s^2) vehicles accept in curves (``FastPath.speed_cap``)."""
 
 
 def smoothstep5(u: float) -> float:
@@ -71,6 +73,23 @@ class Route:
     """The concatenated centerline."""
     index: dict[str, int] = field(default_factory=dict)
     """Lane id -> position in ``lane_ids``."""
+    _free_speed: float | None = field(default=None, init=False, repr=False)
+    """Cache of ``free_speed``."""
+
+    @property
+    def free_speed(self) -> float:
+        """A speed (m/s) no curve of the route caps: ``path.speed_cap(s, v, CURVE_A_LAT)`` is never less.
+
+        ``speed_cap`` is the square root of a minimum of ``a_lat / max(kappa, 1e-6)`` per vertex plus
+        non-negative terms; IEEE division, addition and sqrt round monotonically, so the smallest of those
+        over the whole path, ``a_lat / max(kappa_max, 1e-6)``, bounds every window's minimum from below.
+        """
+        if self._free_speed is None:
+            kappa_max = self.path.max_curvature()
+            # speed_cap's own shortcut: a path this straight caps nothing.
+            straight = kappa_max < CURVE_A_LAT / 40.0**2
+            self._free_speed = math.inf if straight else math.sqrt(CURVE_A_LAT / max(kappa_max, 1e-6))
+        return self._free_speed
 
     def lane_at(self, s: float) -> int:
         """Index of the lane holding arc length ``s`` (clamped to the first / last)."""
@@ -566,14 +585,20 @@ class Simulation:
     # -- ego look-ahead ---------------------------------------------------------------------------
     def _ego_corridor(self, veh: Vehicle) -> tuple[float, float]:
         """(gap, lead speed) from anything in or entering the ego's corridor within 3 s."""
+        path = veh.route.path
+        lo = bisect.bisect_left(path._s, veh.s - 2.0)
+        hi = bisect.bisect_right(path._s, veh.s + 70.0)
+        lo, hi = max(lo - 1, 0), min(hi + 1, len(path._s))
+        if hi - lo < 2:
+            return math.inf, 0.0
         # Other actors' positions now and 1, 2, 3 s ahead, along their own intended paths (the expert
         # anticipates what it can see them doing: cut-ins, crossings, drifts).
         taus = (0.0, 1.0, 2.0, 3.0)
         # Flat float lists (x, y per tau per actor), turned into one array at the end: the same numbers as
         # nested (actor, tau, 2) lists, without numpy inspecting thousands of small tuples.
         xy: list[float] = []
-        vels, half, heads = [], [], []
-        ex, ey, _ = veh.route.path.pose1(veh.s)
+        vels, half_len, half_wid, heads = [], [], [], []
+        ex, ey, _ = path.pose1(veh.s)
         reach2 = (80.0 + 3.0 * veh.v) ** 2
         for o in self.vehicles:
             if o is veh:
@@ -598,35 +623,32 @@ class Simulation:
                     d, _ = o.lateral(self.t + tau)
                     xy += path1(o.s + o.v * tau, d)[:2]
             vels.append((o.v * math.cos(h), o.v * math.sin(h)))
-            half.append((o.length / 2, o.width / 2))
+            half_len.append(o.length / 2)
+            half_wid.append(o.width / 2)
             heads.append(h)
         ped = self._pedestrian_states()
         for j in range(len(self.pedestrians)):
             for k in range(len(taus)):
                 xy += ped[k][j][:2]
             vels.append(ped[0][j][3:5])
-            half.append((0.5, 0.5))
+            half_len.append(0.5)
+            half_wid.append(0.5)
             heads.append(0.0)
         for o in self.statics:
             if (o.pose[0] - ex) ** 2 + (o.pose[1] - ey) ** 2 > reach2:
                 continue
             xy += (float(o.pose[0]), float(o.pose[1])) * len(taus)
             vels.append((0.0, 0.0))
-            half.append((o.length / 2, o.width / 2))
+            half_len.append(o.length / 2)
+            half_wid.append(o.width / 2)
             heads.append(float(o.pose[2]))
         if not heads:
             return math.inf, 0.0
         q = (
             np.array(xy, dtype=np.float64).reshape(len(heads), len(taus), 2).transpose(1, 0, 2)
         )  # (tau, actor, 2)
-        vel = np.asarray(vels)
-        hl = np.asarray(half)
-        path = veh.route.path
-        lo = bisect.bisect_left(path._s, veh.s - 2.0)
-        hi = bisect.bisect_right(path._s, veh.s + 70.0)
-        lo, hi = max(lo - 1, 0), min(hi + 1, len(path._s))
-        if hi - lo < 2:
-            return math.inf, 0.0
+        hl = np.array(half_len)[None]
+        hw = np.array(half_wid)[None]
         taus = np.asarray(taus)
         s_abs, lat = project_onto(path.points[lo:hi], path.s[lo:hi], q.reshape(-1, 2))
         s_abs = s_abs.reshape(len(taus), -1)
@@ -634,8 +656,9 @@ class Simulation:
         # Half-extents of each box across and along the path at its projection (exact for the box's
         # orientation; the heading is the current one, kept over the look-ahead).
         rel = np.asarray(heads)[None] - np.interp(s_abs, path.s, path.vertex_heading)
-        across = np.abs(hl[:, 0][None] * np.sin(rel)) + np.abs(hl[:, 1][None] * np.cos(rel))
-        along = np.abs(hl[:, 0][None] * np.cos(rel)) + np.abs(hl[:, 1][None] * np.sin(rel))
+        sin_rel, cos_rel = np.sin(rel), np.cos(rel)
+        across = np.abs(hl * sin_rel) + np.abs(hw * cos_rel)
+        along = np.abs(hl * cos_rel) + np.abs(hw * sin_rel)
         reach = EGO_WIDTH / 2 + 0.35 + across
         ahead = s_abs > veh.s + 0.5
         in_now = (lat[0] < reach[0]) & ahead[0]
@@ -653,7 +676,7 @@ class Simulation:
             best_gap = float(gap[0, j])
             k = min(max(bisect.bisect_right(path._s, float(s_abs[0, j])) - 1, 0), len(path._h) - 1)
             h = path._h[k]
-            best_v = max(0.0, float(vel[j, 0] * math.cos(h) + vel[j, 1] * math.sin(h)))
+            best_v = max(0.0, float(vels[j][0] * math.cos(h) + vels[j][1] * math.sin(h)))
         if entering.any():
             masked = np.where(entering, gap, np.inf)
             k, j = np.unravel_index(int(np.argmin(masked)), masked.shape)
@@ -664,7 +687,7 @@ class Simulation:
                 # as stopped braked the expert at over 4 m/s^2 behind cars merging ahead of it.
                 m = min(max(bisect.bisect_right(path._s, float(s_abs[k, j])) - 1, 0), len(path._h) - 1)
                 h = path._h[m]
-                best_gap, best_v = g, max(0.0, float(vel[j, 0] * math.cos(h) + vel[j, 1] * math.sin(h)))
+                best_gap, best_v = g, max(0.0, float(vels[j][0] * math.cos(h) + vels[j][1] * math.sin(h)))
         return max(best_gap, 0.0), best_v
 
     # -- lane changes ---------------------------------------------------------------------------
@@ -761,7 +784,10 @@ class Simulation:
                 g2, v2 = self._ego_corridor(veh)
                 if g2 < gap:
                     gap, v_lead = g2, v2
-            v0 = min(veh.v0, veh.route.path.speed_cap(veh.s, veh.v))
+            if veh.v0 <= veh.route.free_speed:
+                v0 = veh.v0  # what min(v0, speed_cap) returns: the cap is at least free_speed
+            else:
+                v0 = min(veh.v0, veh.route.path.speed_cap(veh.s, veh.v, CURVE_A_LAT))
             a = idm_accel(veh.v, v0, gap, veh.v - v_lead, veh)
             if veh.script_accel is not None:
                 forced = veh.script_accel(self.t, veh)
