@@ -93,7 +93,9 @@ class Route:
 
     def lane_at(self, s: float) -> int:
         """Index of the lane holding arc length ``s`` (clamped to the first / last)."""
-        return min(max(bisect.bisect_right(self.starts, s) - 1, 0), len(self.lane_ids) - 1)
+        # bisect_right returns at most len(starts) == len(lane_ids), so only the clamp at 0 can bind.
+        k = bisect.bisect_right(self.starts, s) - 1
+        return k if k > 0 else 0
 
 
 def make_route(rmap: RoadMap, lane_ids: list[str]) -> Route:
@@ -419,9 +421,12 @@ class Simulation:
         self.index = index or build_index(rmap)
         self.statics = [o for o in rmap.static_objects if o.kind == "parked_vehicle"]
         self._ped_at: dict[float, list[tuple[float, float, float, float, float]]] = {}
-        # Per crosswalk: its bounding box grown by 1 m (the quick reject) and its edge arrays, fixed per map.
+        self._on_crosswalk_at: dict[float, list[bool]] = {}
+        # Per crosswalk: its bounding box grown by 1 m (lo_x, lo_y, hi_x, hi_y; the quick reject) and its
+        # edge arrays, fixed per map.
         self._crosswalk_tests = [
-            (ring.min(0) - 1.0, ring.max(0) + 1.0, _ring_edges(ring)) for ring in self.index.crosswalks
+            (*(float(v) for v in ring.min(0) - 1.0), *(float(v) for v in ring.max(0) + 1.0), _ring_edges(ring))
+            for ring in self.index.crosswalks
         ]
 
     def _pedestrian_states(self) -> list[list[tuple[float, float, float, float, float]]]:
@@ -455,19 +460,33 @@ class Simulation:
         """Per crosswalk: 2 if someone is on it, 1 if someone will step onto it within 5 s, else 0."""
         if not self.index.crosswalks or not self.pedestrians:
             return [0] * len(self.index.crosswalks)
-        st = np.array([state[:2] for row in self._pedestrian_states() for state in row])
-        lo, hi = st.min(0), st.max(0)
-        out = []
-        lo_x, lo_y, hi_x, hi_y = float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
-        for box_lo, box_hi, edges in self._crosswalk_tests:
-            # Nobody within 1 m of the crosswalk's bounding box: the even-odd test would find no one
-            # inside (a point outside the box crosses the ring an even number of times), so skip it.
-            if lo_x > box_hi[0] or lo_y > box_hi[1] or hi_x < box_lo[0] or hi_y < box_lo[1]:
-                out.append(0)
-                continue
-            inside = _inside_edges(edges, st[:, 0], st[:, 1]).reshape(len(_PED_TAUS), -1)
-            out.append(2 if inside[0].any() else 1 if inside.any() else 0)
-        return out
+        states = self._pedestrian_states()
+        on = [self._on_crosswalks(self.t + tau, row) for tau, row in zip(_PED_TAUS, states)]
+        return [2 if on[0][c] else 1 if any(o[c] for o in on) else 0 for c in range(len(on[0]))]
+
+    def _on_crosswalks(self, t: float, states: list[tuple[float, float, float, float, float]]) -> list[bool]:
+        """Per crosswalk: whether a pedestrian (``states`` at time ``t``) is inside it.
+
+        A pure function of time like the states, so memoised by absolute time (each step asks for one new
+        time point). Only pedestrians within 1 m of a crosswalk's bounding box go through the even-odd test:
+        one outside it is outside the ring (it crosses the ring an even number of times), and the test of a
+        point does not depend on the other points tested with it.
+        """
+        hit = self._on_crosswalk_at.get(t)
+        if hit is None:
+            hit = []
+            for lo_x, lo_y, hi_x, hi_y, edges in self._crosswalk_tests:
+                near = [p for p in states if lo_x <= p[0] <= hi_x and lo_y <= p[1] <= hi_y]
+                if near:
+                    xs = np.array([p[0] for p in near])
+                    ys = np.array([p[1] for p in near])
+                    hit.append(bool(_inside_edges(edges, xs, ys).any()))
+                else:
+                    hit.append(False)
+            self._on_crosswalk_at[t] = hit
+            for past in [p for p in self._on_crosswalk_at if p < self.t]:
+                del self._on_crosswalk_at[past]  # times already passed are never asked for again
+        return hit
 
     def _lead(self, i: int, occ, busy, horizon: float = 90.0) -> tuple[float, float]:
         """(bumper gap, lead speed) to the nearest obstacle on vehicle i's route."""
@@ -475,6 +494,7 @@ class Simulation:
         route = veh.route
         k0 = route.lane_at(veh.s)
         front = veh.s + veh.front
+        ref_centre = veh.s + (EGO_REAR_TO_CENTER if veh.is_ego else 0.0)
         best_gap, best_v = math.inf, 0.0
         for k in range(k0, len(route.lane_ids)):
             start = route.starts[k]
@@ -487,7 +507,6 @@ class Simulation:
                 other = self.vehicles[j]
                 centre = start + s_in
                 gap = centre - other.length / 2 - front
-                ref_centre = veh.s + (EGO_REAR_TO_CENTER if veh.is_ego else 0.0)
                 if centre > ref_centre and gap < best_gap:
                     best_gap, best_v = gap, other.v
             for b0, _b1 in self.map.blockages.get(lid, ()):
@@ -738,6 +757,13 @@ class Simulation:
         veh = self.vehicles[i]
         if self.t < veh.lat_t0 + veh.lat_dur + 1.0:
             return
+        if (
+            not self.map.blockages
+            and veh.cut_in is None
+            and not veh.lane_changes
+            and not (veh.allow_overtake and veh.v > 3.0)
+        ):
+            return  # none of the reasons below to change lanes applies
         route = veh.route
         k = route.lane_at(veh.s)
         lid = route.lane_ids[k]
