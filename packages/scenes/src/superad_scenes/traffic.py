@@ -397,6 +397,11 @@ def idm_accel(v: float, v0: float, gap: float, dv: float, veh: Vehicle) -> float
     return accel_free - brake
 
 
+#: Look-ahead times (s) of the expert's corridor check.
+_EGO_TAUS = (0.0, 1.0, 2.0, 3.0)
+#: Per look-ahead time, the latest arrival (s) at which an actor counts as entering the corridor, (tau, 1).
+_ENTER_BY = np.array(_EGO_TAUS)[:, None] + 2.5
+
 #: Look-ahead times (s) at which pedestrian states are needed each step (crosswalk check: all; ego: 0..3).
 _PED_TAUS = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0)
 
@@ -612,7 +617,7 @@ class Simulation:
             return math.inf, 0.0
         # Other actors' positions now and 1, 2, 3 s ahead, along their own intended paths (the expert
         # anticipates what it can see them doing: cut-ins, crossings, drifts).
-        taus = (0.0, 1.0, 2.0, 3.0)
+        taus = _EGO_TAUS
         # Flat float lists (x, y per tau per actor), turned into one array at the end: the same numbers as
         # nested (actor, tau, 2) lists, without numpy inspecting thousands of small tuples.
         xy: list[float] = []
@@ -663,15 +668,14 @@ class Simulation:
             heads.append(float(o.pose[2]))
         if not heads:
             return math.inf, 0.0
-        q = (
-            np.array(xy, dtype=np.float64).reshape(len(heads), len(taus), 2).transpose(1, 0, 2)
-        )  # (tau, actor, 2)
+        # Points in actor-major order (as listed); each point's projection does not depend on the others,
+        # so the results are viewed as (tau, actor) instead of copying the points into that order.
+        pts = np.array(xy, dtype=np.float64).reshape(-1, 2)
         hl = np.array(half_len)[None]
         hw = np.array(half_wid)[None]
-        taus = np.asarray(taus)
-        s_abs, lat = project_onto(path.points[lo:hi], path.s[lo:hi], q.reshape(-1, 2))
-        s_abs = s_abs.reshape(len(taus), -1)
-        lat = np.abs(lat).reshape(len(taus), -1)
+        s_abs, lat = project_onto(path.points[lo:hi], path.s[lo:hi], pts)
+        s_abs = s_abs.reshape(len(heads), len(taus)).T
+        lat = np.abs(lat).reshape(len(heads), len(taus)).T
         # Half-extents of each box across and along the path at its projection (exact for the box's
         # orientation; the heading is the current one, kept over the look-ahead).
         rel = np.asarray(heads)[None] - np.interp(s_abs, path.s, path.vertex_heading)
@@ -681,13 +685,13 @@ class Simulation:
         reach = EGO_WIDTH / 2 + 0.35 + across
         ahead = s_abs > veh.s + 0.5
         in_now = (lat[0] < reach[0]) & ahead[0]
-        gap = s_abs - veh.s - EGO_FRONT - along
-        arrive = (s_abs - veh.s) / max(veh.v, 2.0)
+        rel_s = s_abs - veh.s
+        gap = rel_s - EGO_FRONT - along
+        arrive = rel_s / max(veh.v, 2.0)
         # Only what will be in front of where the ego itself will be (not followers catching up behind).
-        ahead_of_future_ego = s_abs + along > veh.s + veh.v * taus[:, None]
-        entering = (
-            (lat < reach) & ahead & ahead_of_future_ego & ~in_now[None] & (arrive < taus[:, None] + 2.5)
-        )
+        ego_future = np.array([veh.s + veh.v * tau for tau in taus])[:, None]
+        ahead_of_future_ego = s_abs + along > ego_future
+        entering = (lat < reach) & ahead & ahead_of_future_ego & ~in_now[None] & (arrive < _ENTER_BY)
         entering[0] = False
         best_gap, best_v = math.inf, 0.0
         if in_now.any():
