@@ -34,6 +34,8 @@ from superad_eval.types import FRAME_INTERVAL_S, MapLayer, ScoringScene
 MAX_ROUTE_SEGMENTS = 5
 #: Depth of the stop-line strip put across the entry of a red lane connector (spec mode), m.
 STOP_LINE_DEPTH = 0.5
+#: Relative padding of a not-yet-built footprint's outer box (rounding in GEOS' buffer and union).
+OUTER_MARGIN = 1e-9
 
 
 def idm_step(
@@ -60,21 +62,24 @@ def idm_step(
     return cfg.dt * velocity, max(velocity + cfg.dt * accel, 0.0)
 
 
-def _box_polygon(x: float, y: float, h: float, length: float, width: float) -> shapely.Polygon:
-    """The box polygon with `box_corners`' corners (FL, RL, RR, FR), built from floats: the same float
+def _box_coords(x: float, y: float, h: float, length: float, width: float) -> np.ndarray:
+    """`box_corners`' corners (4, 2) (FL, RL, RR, FR) of one box, computed from floats: the same float
     operations in the same order per corner, so bit-identical to it and without its array overhead."""
     c, s = float(np.cos(h)), float(np.sin(h))
     hl, hw = length / 2.0, width / 2.0
-    return shapely.polygons(
-        np.array(
-            [
-                [x + c * hl - s * hw, y + s * hl + c * hw],
-                [x + c * -hl - s * hw, y + s * -hl + c * hw],
-                [x + c * -hl - s * -hw, y + s * -hl + c * -hw],
-                [x + c * hl - s * -hw, y + s * hl + c * -hw],
-            ]
-        )
+    return np.array(
+        [
+            [x + c * hl - s * hw, y + s * hl + c * hw],
+            [x + c * -hl - s * hw, y + s * -hl + c * hw],
+            [x + c * -hl - s * -hw, y + s * -hl + c * -hw],
+            [x + c * hl - s * -hw, y + s * hl + c * -hw],
+        ]
     )
+
+
+def _box_polygon(x: float, y: float, h: float, length: float, width: float) -> shapely.Polygon:
+    """The box polygon with `_box_coords`' corners."""
+    return shapely.polygons(_box_coords(x, y, h, length, width))
 
 
 def _corridor(points: np.ndarray, half_width: float) -> shapely.Geometry:
@@ -95,10 +100,35 @@ class _Agent:
     """Arc length of the box centre along `path` (may run past its end; poses use the clamped value)."""
     velocity: float
     target_velocity: float
-    footprint: shapely.Geometry = field(repr=False)
-    """Its entry in the occupancy map: the snapped box at first, then the projected footprint."""
+    _footprint: shapely.Geometry | None = field(repr=False)
+    """Its entry in the occupancy map: the snapped box at first, then the projected footprint; None while
+    the projected footprint is only described by `_pending` (built when someone needs it)."""
+    _pending: tuple[np.ndarray, np.ndarray] | None = field(default=None, repr=False)
+    """The corridor points (M, 2) and box corners (4, 2) of the footprint not built yet."""
+    outer_bounds: np.ndarray = field(default=None, repr=False)  # type: ignore[assignment]
+    """float64 (4,) (xmin, ymin, xmax, ymax): the footprint's bounds once it is built, before that a box
+    holding every vertex it can have (a superset, so a bounds test failing on it fails on the real one)."""
     _pose: tuple[float, float, float] | None = field(default=None, repr=False)
     _box: shapely.Polygon | None = field(default=None, repr=False)
+
+    def __post_init__(self) -> None:
+        if self._footprint is not None:
+            self.outer_bounds = shapely.bounds(self._footprint)
+
+    @property
+    def built(self) -> bool:
+        """Whether the footprint exists (then `outer_bounds` are its exact bounds)."""
+        return self._footprint is not None
+
+    @property
+    def footprint(self) -> shapely.Geometry:
+        """The footprint polygon, built on first use after a move."""
+        if self._footprint is None:
+            pts, corners = self._pending  # type: ignore[misc]
+            self._footprint = shapely.union(_corridor(pts, self.width / 2.0), shapely.polygons(corners))
+            self._pending = None
+            self.outer_bounds = shapely.bounds(self._footprint)
+        return self._footprint
 
     def pose(self) -> tuple[float, float, float]:
         """Box-centre pose (x, y, heading) at the clamped progress (cached: every other agent asks for it
@@ -118,12 +148,22 @@ class _Agent:
             self._box = _box_polygon(*self.pose(), self.length, self.width)
         return self._box
 
-    def projected_footprint(self, headway_time: float) -> shapely.Geometry:
-        """nuPlan's `projected_footprint`: the path from half a length behind to half a length plus
-        speed * headway ahead, buffered by half the width (flat caps), united with the box."""
+    def project_footprint(self, headway_time: float) -> None:
+        """Make nuPlan's `projected_footprint` the footprint: the path from half a length behind to half a
+        length plus speed * headway ahead, buffered by half the width (flat caps), united with the box.
+        Only its corridor points and box corners are computed here; the polygon waits for `footprint`.
+        The buffer's vertices lie within half the width of the points (round joins, flat caps), the
+        union adds only edge crossings: the outer box pads both by `OUTER_MARGIN` for rounding."""
         a = self.path.clamp(self.progress - self.length / 2.0)
         b = self.path.clamp(self.progress + self.length / 2.0 + self.velocity * headway_time)
-        return shapely.union(_corridor(self.path.between(a, b), self.width / 2.0), self.box())
+        pts = self.path.between(a, b)
+        corners = _box_coords(*self.pose(), self.length, self.width)
+        lo = np.minimum(pts.min(axis=0) - self.width / 2.0, corners.min(axis=0))
+        hi = np.maximum(pts.max(axis=0) + self.width / 2.0, corners.max(axis=0))
+        pad = OUTER_MARGIN * (1.0 + float(np.abs(np.concatenate([lo, hi])).max()))
+        self.outer_bounds = np.concatenate([lo - pad, hi + pad])
+        self._pending = (pts, corners)
+        self._footprint = None
 
 
 @dataclass(frozen=True)
@@ -204,7 +244,7 @@ class _Manager:
                 progress=s,
                 velocity=speed,
                 target_velocity=limit if np.isfinite(limit) and limit > 0 else cfg.target_velocity,
-                footprint=snapped,
+                _footprint=snapped,
             )
 
     def _maybe_parked(self, col: int, speed: float, deviation: float | None) -> None:
@@ -288,12 +328,18 @@ class _Manager:
         agents = list(self.agents.values())
         n = len(agents)
         # The occupancy map as arrays, row 0 the ego and row 1 + j agent j, updated in place as agents
-        # move (each agent sees the footprints of the ones before it already moved): geometries, their
-        # bounds, speeds and headings (the leader's speed is taken along its own heading).
+        # move (each agent sees the footprints of the ones before it already moved): geometries (None
+        # while not built), bounds (outer boxes while not built), speeds and headings (the leader's speed
+        # is taken along its own heading).
         geoms = np.empty(n + 1, dtype=object)
         geoms[0] = ego_box
-        geoms[1:] = [a.footprint for a in agents]
-        bounds = shapely.bounds(geoms)
+        bounds = np.empty((n + 1, 4))
+        bounds[0] = shapely.bounds(ego_box)
+        built = np.ones(n + 1, dtype=bool)
+        for j, a in enumerate(agents, 1):
+            built[j] = a.built
+            geoms[j] = a.footprint if a.built else None
+            bounds[j] = a.outer_bounds
         speeds = [ego_speed] + [a.velocity for a in agents]
         headings = [ego_heading] + [a.pose()[2] for a in agents]
         for i, agent in enumerate(agents):
@@ -306,21 +352,29 @@ class _Manager:
             line = shapely.linestrings(agent.path.to_go(agent.path.clamp(agent.progress), pose)[0])
             # Leader candidates in the order ego, the other agents, the stop lines (ties go to the first).
             others = np.delete(np.arange(n + 1), i + 1)
-            cand = geoms[others]
-            cb = bounds[others]
-            if stops:
-                cand = np.concatenate([cand, np.array(stops, dtype=object)])
-                cb = np.concatenate([cb, shapely.bounds(np.array(stops, dtype=object))])
+            stop_geoms = np.array(stops, dtype=object)
+            stop_bounds = shapely.bounds(stop_geoms).reshape(-1, 4)
             # Only geometries whose bounding box meets the line's grown by half the width can touch the
-            # corridor: the buffer is built only when one does.
+            # corridor: the buffer is built only when one does. A footprint not built yet is tested with
+            # its outer box first and built only when that passes, then tested with its own bounds.
             half = agent.width / 2.0
             x0, y0, x1, y1 = shapely.bounds(line)
-            near = np.flatnonzero(
-                (cb[:, 0] <= x1 + half)
-                & (cb[:, 2] >= x0 - half)
-                & (cb[:, 1] <= y1 + half)
-                & (cb[:, 3] >= y0 - half)
-            )
+
+            def near_of(b: np.ndarray) -> np.ndarray:
+                return np.flatnonzero(
+                    (b[:, 0] <= x1 + half) & (b[:, 2] >= x0 - half) & (b[:, 1] <= y1 + half) & (b[:, 3] >= y0 - half)
+                )
+
+            near = near_of(np.concatenate([bounds[others], stop_bounds]))
+            rows = others[near[near < n]]
+            lazy = rows[~built[rows]]
+            if len(lazy):
+                for j in lazy.tolist():
+                    geoms[j] = agents[j - 1].footprint
+                    bounds[j] = agents[j - 1].outer_bounds
+                    built[j] = True
+                near = near_of(np.concatenate([bounds[others], stop_bounds]))
+            cand = np.concatenate([geoms[others], stop_geoms])
             hit = near
             if len(near):
                 corridor = shapely.buffer(line, half, cap_style="flat")
@@ -344,31 +398,35 @@ class _Manager:
             advance, agent.velocity = idm_step(agent.velocity, gap, lead_speed, agent.target_velocity, cfg)
             agent.progress += advance
             agent.moved()
-            agent.footprint = agent.projected_footprint(cfg.headway_time)
-            geoms[i + 1] = agent.footprint
-            bounds[i + 1] = shapely.bounds(agent.footprint)
+            agent.project_footprint(cfg.headway_time)
+            geoms[i + 1] = None
+            bounds[i + 1] = agent.outer_bounds
+            built[i + 1] = False
             speeds[i + 1] = agent.velocity
             headings[i + 1] = agent.pose()[2]
 
-    def frame(self) -> tuple[dict[int, np.ndarray], dict[int, np.ndarray]]:
-        """Boxes (5,) and global velocities (2,) of the agents and of the kept parked vehicles, by column."""
-        boxes: dict[int, np.ndarray] = {}
-        vels: dict[int, np.ndarray] = {}
-        agent_boxes = []
-        for col, a in self.agents.items():
-            pose = a.pose()
-            boxes[col] = np.array([pose[0], pose[1], pose[2], a.length, a.width])
-            vels[col] = a.velocity * np.array([np.cos(pose[2]), np.sin(pose[2])])
-            agent_boxes.append(a.box())
-        live = np.array(agent_boxes, dtype=object)
+    def frame(self) -> tuple[list[int], np.ndarray, np.ndarray]:
+        """The columns of the agents and of the kept parked vehicles, their boxes (m, 5) and global
+        velocities (m, 2)."""
+        agents = list(self.agents.values())
+        poses = np.array([a.pose() for a in agents]).reshape(-1, 3)
+        dims = np.array([(a.length, a.width) for a in agents]).reshape(-1, 2)
+        speed = np.array([a.velocity for a in agents])
+        cols = list(self.agents)
+        boxes = [np.concatenate([poses, dims], axis=1)]
+        vels = [speed[:, None] * np.stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])], axis=-1)]
+        live: np.ndarray | None = None
         for col, poly in self.parked.items():
             if col in self.agents:
                 continue
+            if live is None:
+                live = np.array([a.box() for a in agents], dtype=object)
             if len(live) and shapely.intersects(live, poly).any():
                 continue  # NAVSIM keeps a parked vehicle only while no agent box overlaps it
-            boxes[col] = self.scene.object_boxes[0, col].copy()
-            vels[col] = self.scene.object_velocities[0, col].copy()
-        return boxes, vels
+            cols.append(col)
+            boxes.append(self.scene.object_boxes[0, col][None])
+            vels.append(self.scene.object_velocities[0, col][None])
+        return cols, np.concatenate(boxes), np.concatenate(vels)
 
 
 def simulate_idm_traffic(
@@ -398,9 +456,8 @@ def simulate_idm_traffic(
     where = {int(c): j for j, c in enumerate(cols)}
     for k in range(1, n_frames):
         manager.step(k, states[k - 1])
-        b, v = manager.frame()
-        for col, box in b.items():
-            j = where[col]
-            boxes[k, j], vels[k, j], present[k, j] = box, v[col], True
+        moved, b, v = manager.frame()
+        j = [where[c] for c in moved]
+        boxes[k, j], vels[k, j], present[k, j] = b, v, True
     is_idm = np.array([int(c) in manager.initial_agents for c in cols], dtype=bool)
     return IDMTraffic(cols, boxes, vels, present, is_idm)
