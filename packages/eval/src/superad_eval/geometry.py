@@ -36,15 +36,29 @@ def global_to_relative(origin: np.ndarray, poses: np.ndarray) -> np.ndarray:
 def box_corners(
     x: np.ndarray, y: np.ndarray, h: np.ndarray, half_l: np.ndarray, half_w: np.ndarray
 ) -> np.ndarray:
-    """Corners (..., 4, 2) of oriented boxes in the order FL, RL, RR, FR (nuPlan's ego-box order)."""
+    """Corners (..., 4, 2) of oriented boxes in the order FL, RL, RR, FR (nuPlan's ego-box order).
+
+    Corner k is (x + c lon_k L - s lat_k W, y + s lon_k L + c lat_k W) with lon = (1, -1, -1, 1),
+    lat = (1, 1, -1, -1), evaluated left to right. A product with -L or -W is the negated product and
+    x + (-a) is x - a in IEEE arithmetic, so the four products c L, s W, s L, c W and the two partial
+    sums x +- c L, y +- s L give every corner with the same roundings as the per-corner formula,
+    in a third of the work.
+    """
+    x, y, h, half_l, half_w = (np.asarray(v, dtype=np.float64) for v in (x, y, h, half_l, half_w))
     c, s = np.cos(h), np.sin(h)
-    lon = np.array([1.0, -1.0, -1.0, 1.0])
-    lat = np.array([1.0, 1.0, -1.0, -1.0])
-    hl = np.asarray(half_l)[..., None] * lon
-    hw = np.asarray(half_w)[..., None] * lat
-    cx = np.asarray(x)[..., None] + c[..., None] * hl - s[..., None] * hw
-    cy = np.asarray(y)[..., None] + s[..., None] * hl + c[..., None] * hw
-    return np.stack([cx, cy], axis=-1)
+    cl, sw, sl, cw = c * half_l, s * half_w, s * half_l, c * half_w
+    x_front, x_rear = x + cl, x - cl
+    y_front, y_rear = y + sl, y - sl
+    out = np.empty(np.broadcast_shapes(x.shape, y.shape, h.shape, half_l.shape, half_w.shape) + (4, 2))
+    out[..., 0, 0] = x_front - sw  # FL
+    out[..., 1, 0] = x_rear - sw  # RL
+    out[..., 2, 0] = x_rear + sw  # RR
+    out[..., 3, 0] = x_front + sw  # FR
+    out[..., 0, 1] = y_front + cw
+    out[..., 1, 1] = y_rear + cw
+    out[..., 2, 1] = y_rear - cw
+    out[..., 3, 1] = y_front - cw
+    return out
 
 
 def ego_centers(states: np.ndarray, vehicle: VehicleParameters) -> np.ndarray:

@@ -43,6 +43,10 @@ class EgoGeometry:
     """float64 (P, T): hypot(vx, vy) of the rear axle."""
     heading: np.ndarray
     """float64 (P, T)."""
+    lo: np.ndarray
+    """float64 (P, T, 2): lower-left corner of each box's axis-aligned bounds (`box_bounds` of corners)."""
+    hi: np.ndarray
+    """float64 (P, T, 2): upper-right corner of those bounds."""
 
     def polygons(self) -> np.ndarray:
         """(P, T) shapely polygons of the ego box."""
@@ -51,12 +55,16 @@ class EgoGeometry:
 
 def ego_geometry(states: np.ndarray, cfg: ScorerConfig) -> EgoGeometry:
     """Ego boxes of simulated states (P, T, 11)."""
+    corners = ego_corners(states, cfg.vehicle)
+    lo, hi = box_bounds(corners)
     return EgoGeometry(
-        corners=ego_corners(states, cfg.vehicle),
+        corners=corners,
         centers=ego_centers(states, cfg.vehicle),
         rear_axles=states[..., :2].copy(),
         speed=np.hypot(states[..., VX], states[..., VY]),
         heading=states[..., HEADING].copy(),
+        lo=lo,
+        hi=hi,
     )
 
 
@@ -68,57 +76,142 @@ def _offsets(scene_of: np.ndarray, n_scenes: int) -> np.ndarray:
 
 
 def overlaps_batch(
-    ego_corners: np.ndarray, scene_of: np.ndarray, objects: ObjectBatch, frames: np.ndarray
+    ego_corners: np.ndarray,
+    scene_of: np.ndarray,
+    objects: ObjectBatch,
+    frames: np.ndarray,
+    bounds: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray:
     """bool (P, S, N): ego boxes (P, S, 4, 2) overlap the object boxes of frames `frames` (S,) of their
     own scene (`objects` of scene `scene_of[p]`, N its padded object count).
 
     Two cheap rejections precede the exact separating-axis test: object circles against the box
     spanned by all proposals of that scene at that step, then against each proposal's circumcircle.
+    `bounds` are the boxes' `box_bounds` ((P, S, 2) each) when the caller has them.
     """
     p, s_len = ego_corners.shape[:2]
     n_sc, _, n = objects.present.shape
     out = np.zeros((p, s_len, n), dtype=bool)
-    if n == 0 or p == 0:
+    if n == 0 or p == 0 or s_len == 0:
         return out
     offsets = _offsets(scene_of, n_sc)
-    counts = np.diff(offsets)
-    oc = objects.centers[:, frames]  # (Sc, S, N, 2)
-    orad = objects.radius[:, frames] + 1e-6
-    lo = np.full((n_sc, s_len, 2), np.inf)
-    hi = np.full((n_sc, s_len, 2), -np.inf)
-    has = counts > 0
-    box_lo, box_hi = box_bounds(ego_corners)  # (P, S, 2)
-    lo[has] = np.minimum.reduceat(box_lo, offsets[:-1][has], axis=0)
-    hi[has] = np.maximum.reduceat(box_hi, offsets[:-1][has], axis=0)
-    # x and y written out (a reduction over a length-2 axis costs more than the comparisons).
-    ox, oy = oc[..., 0], oc[..., 1]  # (Sc, S, N)
-    near = objects.present[:, frames]
-    near &= ox >= lo[:, :, None, 0] - orad
-    near &= oy >= lo[:, :, None, 1] - orad
-    near &= ox <= hi[:, :, None, 0] + orad
-    near &= oy <= hi[:, :, None, 1] + orad
-    sc, si, ni = np.nonzero(near)
+    box_lo, box_hi = box_bounds(ego_corners) if bounds is None else bounds  # (P, S, 2)
+    lo, hi = _scene_bounds(box_lo, box_hi, offsets)  # (Sc, S, 2)
+    # A run of consecutive frames is a view; any other selection a gather (the same values).
+    f0 = int(frames[0])
+    pick = slice(f0, f0 + s_len) if np.array_equal(frames, np.arange(f0, f0 + s_len)) else frames
+    oc = objects.centers[:, pick]  # (Sc, S, N, 2)
+    orad = objects.radius[:, pick] + 1e-6
+    sc, si, ni = np.nonzero(_near_box(objects.present[:, pick], oc, orad, lo[:, :, None], hi[:, :, None]))
     if len(sc) == 0:
         return out
     # Every near (scene, step, object) against every proposal of that scene.
-    cnt = counts[sc]
-    rep = np.repeat(np.arange(len(sc)), cnt)
-    pid = offsets[sc][rep] + np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    sc, si, ni = sc[rep], si[rep], ni[rep]
-    a0, a2 = ego_corners[pid, si, 0], ego_corners[pid, si, 2]
-    ec = 0.5 * (a0 + a2)  # rectangle centre
-    diag = a0 - a2
-    er = 0.5 * np.sqrt(diag[:, 0] ** 2 + diag[:, 1] ** 2)
-    rel = ec - oc[sc, si, ni]
-    d2 = rel[:, 0] ** 2 + rel[:, 1] ** 2
-    reach = er + orad[sc, si, ni]
-    keep = np.flatnonzero(d2 <= reach * reach)
+    pid, sc, si, ni = _per_proposal(offsets, sc, si, ni)
+    keep = _circles_meet(ego_corners[pid, si], oc[sc, si, ni], orad[sc, si, ni])
     if len(keep):
         pid, sc, si, ni = pid[keep], sc[keep], si[keep], ni[keep]
         hit = rectangles_intersect(ego_corners[pid, si], objects.corners[sc, frames[si], ni])
         out[pid[hit], si[hit], ni[hit]] = True
     return out
+
+
+def _scene_bounds(box_lo: np.ndarray, box_hi: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds (Sc, ..., 2) spanning the boxes of all proposals of each scene (rows offsets[i]:offsets[i + 1])
+    from per-proposal bounds (P, ..., 2); an empty box (+inf, -inf) for a scene without rows."""
+    n_sc = len(offsets) - 1
+    lo = np.full((n_sc,) + box_lo.shape[1:], np.inf)
+    hi = np.full((n_sc,) + box_hi.shape[1:], -np.inf)
+    has = np.diff(offsets) > 0
+    lo[has] = np.minimum.reduceat(box_lo, offsets[:-1][has], axis=0)
+    hi[has] = np.maximum.reduceat(box_hi, offsets[:-1][has], axis=0)
+    return lo, hi
+
+
+def _near_box(present: np.ndarray, oc: np.ndarray, orad: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """bool: the circle of a present object (centre oc (..., 2), radius orad) meets the box [lo, hi]
+    (..., 2), all broadcast. x and y are written out (a reduction over a length-2 axis costs more
+    than the comparisons)."""
+    ox, oy = oc[..., 0], oc[..., 1]
+    near = np.array(present, dtype=bool)
+    near &= ox >= lo[..., 0] - orad
+    near &= oy >= lo[..., 1] - orad
+    near &= ox <= hi[..., 0] + orad
+    near &= oy <= hi[..., 1] + orad
+    return near
+
+
+def _per_proposal(offsets: np.ndarray, sc: np.ndarray, *rest: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Entries (scene sc, *rest) repeated once per proposal of their scene: (proposal ids, sc, *rest)."""
+    cnt = np.diff(offsets)[sc]
+    rep = np.repeat(np.arange(len(sc)), cnt)
+    pid = offsets[sc][rep] + np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
+    return (pid, sc[rep], *(r[rep] for r in rest))
+
+
+def _circles_meet(corners: np.ndarray, oc: np.ndarray, orad: np.ndarray) -> np.ndarray:
+    """Indices of the rectangles (M, 4, 2) whose circumcircle meets their object's circle (centres oc
+    (M, 2), radii orad (M,))."""
+    a0, a2 = corners[:, 0], corners[:, 2]
+    ec = 0.5 * (a0 + a2)  # rectangle centre
+    diag = a0 - a2
+    er = 0.5 * np.sqrt(diag[:, 0] ** 2 + diag[:, 1] ** 2)
+    rel = ec - oc
+    d2 = rel[:, 0] ** 2 + rel[:, 1] ** 2
+    reach = er + orad
+    return np.flatnonzero(d2 <= reach * reach)
+
+
+def projected_overlaps_batch(
+    geo: EgoGeometry, scene_of: np.ndarray, objects: ObjectBatch, offsets: np.ndarray, n_eval: int, dt: float
+) -> np.ndarray:
+    """bool (P, S, K, N), S = n_eval: the ego box of step t, moved at its speed along its heading for
+    offsets[k] * dt s, overlaps object n of frame t + offsets[k] (TTC's constant-velocity projections).
+
+    The answer of `overlaps_batch` on the (P, K * S) projected boxes, with less work: a projected box's
+    bounds are its box's bounds plus the shift (adding one number to four keeps their order, so the
+    min and max are the same floats), and each object is first tested per frame against the box
+    spanning every projection that meets that frame. That test rejects only what each projection's
+    own test rejects too (rounding is monotone), so the survivors alone take the per-projection tests.
+    """
+    p, k_len = geo.speed.shape[0], len(offsets)
+    n_sc, _, n = objects.present.shape
+    hits = np.zeros((p, max(n_eval, 0), k_len, n), dtype=bool)
+    if n == 0 or p == 0 or n_eval <= 0:
+        return hits
+    ts = np.arange(n_eval)
+    u = np.stack([np.cos(geo.heading[:, ts]), np.sin(geo.heading[:, ts])], axis=-1)  # (P, S, 2)
+    shift = (geo.speed[:, None, ts] * (offsets[:, None] * dt))[..., None] * u[:, None]  # (P, K, S, 2)
+    rows = _offsets(scene_of, n_sc)
+    lo, hi = _scene_bounds(geo.lo[:, None, :n_eval] + shift, geo.hi[:, None, :n_eval] + shift, rows)
+    # Per frame f, the box spanning the projections (k, t = f - offsets[k]) compared with it.
+    n_f = n_eval + int(offsets.max())
+    f_lo = np.full((n_sc, n_f, 2), np.inf)
+    f_hi = np.full((n_sc, n_f, 2), -np.inf)
+    for k, off in enumerate(offsets):
+        f_lo[:, off : off + n_eval] = np.minimum(f_lo[:, off : off + n_eval], lo[:, k])
+        f_hi[:, off : off + n_eval] = np.maximum(f_hi[:, off : off + n_eval], hi[:, k])
+    oc = objects.centers[:, :n_f]  # (Sc, F, N, 2)
+    orad = objects.radius[:, :n_f] + 1e-6
+    sc, fi, ni = np.nonzero(_near_box(objects.present[:, :n_f], oc, orad, f_lo[:, :, None], f_hi[:, :, None]))
+    # Each survivor against each projection meeting its frame, with that projection's own test.
+    ki = np.tile(np.arange(k_len), len(sc))
+    sc, fi, ni = (np.repeat(v, k_len) for v in (sc, fi, ni))
+    ti = fi - offsets[ki]
+    ok = np.flatnonzero((ti >= 0) & (ti < n_eval))
+    sc, fi, ni, ki, ti = sc[ok], fi[ok], ni[ok], ki[ok], ti[ok]
+    oc_c, orad_c = oc[sc, fi, ni], orad[sc, fi, ni]
+    near = np.flatnonzero(_near_box(np.ones(len(sc), bool), oc_c, orad_c, lo[sc, ki, ti], hi[sc, ki, ti]))
+    if len(near) == 0:
+        return hits
+    sc, fi, ni, ki, ti, oc_c, orad_c = (v[near] for v in (sc, fi, ni, ki, ti, oc_c, orad_c))
+    pid, sc, fi, ni, ki, ti, oc_c, orad_c = _per_proposal(rows, sc, fi, ni, ki, ti, oc_c, orad_c)
+    corners = geo.corners[pid, ti] + shift[pid, ki, ti][:, None]  # the projected boxes (M, 4, 2)
+    keep = _circles_meet(corners, oc_c, orad_c)
+    if len(keep):
+        pid, sc, fi, ni, ki, ti = pid[keep], sc[keep], fi[keep], ni[keep], ki[keep], ti[keep]
+        hit = rectangles_intersect(corners[keep], objects.corners[sc, fi, ni])
+        hits[pid[hit], ti[hit], ki[hit], ni[hit]] = True
+    return hits
 
 
 @dataclass(frozen=True)
@@ -157,7 +250,7 @@ def no_at_fault_collision_batch(
     with nuPlan's collision typing and per-proposal ignore lists (§5.1)."""
     p, t = geo.speed.shape
     nc = np.ones(p)
-    hits = overlaps_batch(geo.corners, rows.scene_of, rows.objects, np.arange(t))
+    hits = overlaps_batch(geo.corners, rows.scene_of, rows.objects, np.arange(t), (geo.lo, geo.hi))
     stop_v = cfg.collision_stopped_speed
     behind = np.deg2rad(cfg.behind_angle_deg)
     for pi in np.flatnonzero(hits.any(axis=(1, 2))):
@@ -219,14 +312,7 @@ def time_to_collision_batch(
     ttc = np.ones(p)
     if n_eval <= 0 or rows.objects.present.shape[2] == 0:
         return ttc
-    ts = np.arange(n_eval)
-    u = np.stack([np.cos(geo.heading[:, ts]), np.sin(geo.heading[:, ts])], axis=-1)  # (P, S, 2)
-    # All projections in one overlap query: (P, K * S) boxes against frames t + k.
-    shift = (geo.speed[:, None, ts] * (offsets[:, None] * dt))[..., None] * u[:, None]  # (P, K, S, 2)
-    projected = geo.corners[:, None, ts] + shift[:, :, :, None]  # (P, K, S, 4, 2)
-    frames = (ts[None, :] + offsets[:, None]).reshape(-1)
-    hits_k = overlaps_batch(projected.reshape(p, -1, 4, 2), rows.scene_of, rows.objects, frames)
-    hits_arr = hits_k.reshape(p, len(offsets), n_eval, -1).transpose(0, 2, 1, 3)  # (P, S, K, N): time-major
+    hits_arr = projected_overlaps_batch(geo, rows.scene_of, rows.objects, offsets, n_eval, dt)  # (P, S, K, N)
     ahead = np.deg2rad(cfg.ahead_angle_deg)
     behind = np.deg2rad(cfg.behind_angle_deg)
     for pi in np.flatnonzero(hits_arr.any(axis=(1, 2, 3))):
@@ -293,7 +379,7 @@ def traffic_light_compliance_batch(geo: EgoGeometry, rows: SceneRows) -> np.ndar
     """
     p, t = geo.speed.shape
     hits = np.zeros((p, t), dtype=bool)
-    lo, hi = box_bounds(geo.corners)  # (P, T, 2)
+    lo, hi = geo.lo, geo.hi  # (P, T, 2)
     for si, obs in enumerate(rows.observations):
         if len(obs.red_geoms) == 0:
             continue

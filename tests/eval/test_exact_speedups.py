@@ -1,0 +1,116 @@
+"""The faster forms of the scorer's geometry give the very same floats and booleans as the direct forms
+they replace (written out here as the references), on crowded random inputs where every branch fires.
+
+No number may move (tests/eval/test_scoring_golden.py pins the outputs to 1e-9); these tests pin the
+intermediate arrays bit for bit, which is stricter and catches a reordered float operation at once.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from superad_eval.geometry import box_bounds, box_corners
+from superad_eval.metrics import EgoGeometry, overlaps_batch, projected_overlaps_batch
+from superad_eval.observation import ObjectBatch
+
+
+def _corners_per_corner_formula(x, y, h, half_l, half_w) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """The corner formula as it was written before: every corner from its own signed half extents."""
+    c, s = np.cos(h), np.sin(h)
+    lon = np.array([1.0, -1.0, -1.0, 1.0])
+    lat = np.array([1.0, 1.0, -1.0, -1.0])
+    hl = np.asarray(half_l)[..., None] * lon
+    hw = np.asarray(half_w)[..., None] * lat
+    cx = np.asarray(x)[..., None] + c[..., None] * hl - s[..., None] * hw
+    cy = np.asarray(y)[..., None] + s[..., None] * hl + c[..., None] * hw
+    return np.stack([cx, cy], axis=-1)
+
+
+@pytest.mark.parametrize("shape", [(), (7,), (41, 40), (3, 5, 6)])
+def test_box_corners_equal_the_per_corner_formula_bit_for_bit(shape: tuple[int, ...]) -> None:
+    rng = np.random.default_rng(len(shape))
+    x, y = rng.normal(scale=500.0, size=(2,) + shape)
+    h = rng.uniform(-12.0, 12.0, size=shape)
+    half_l, half_w = rng.uniform(0.0, 3.0, size=(2,) + shape)
+    if shape == (41, 40):  # exact zeros, axis-aligned headings and negative zero
+        h[0], h[1], x[2], half_l[3] = 0.0, np.pi / 2, -0.0, 0.0
+    want = _corners_per_corner_formula(x, y, h, half_l, half_w)
+    got = box_corners(x, y, h, half_l, half_w)
+    assert got.shape == want.shape == shape + (4, 2)
+    assert got.tobytes() == want.tobytes()
+    # scalar half extents broadcast like full arrays of them
+    assert box_corners(x, y, h, 2.5, 1.1).tobytes() == _corners_per_corner_formula(
+        x, y, h, np.full(shape, 2.5), np.full(shape, 1.1)
+    ).tobytes()
+
+
+def _crowded(seed: int, counts: list[int], t: int, n: int) -> tuple[EgoGeometry, np.ndarray, ObjectBatch]:
+    """Ego boxes of proposals of len(counts) scenes (counts[i] rows each, t steps) among n objects per
+    scene packed into the same 30 x 12 m, so that many boxes touch."""
+    rng = np.random.default_rng(seed)
+    p = sum(counts)
+    scene_of = np.repeat(np.arange(len(counts)), counts)
+    x = np.cumsum(rng.uniform(0.0, 1.0, size=(p, t)), axis=1) + rng.uniform(-5, 5, size=(p, 1))
+    y = rng.uniform(-6.0, 6.0, size=(p, 1)) + np.cumsum(rng.normal(scale=0.1, size=(p, t)), axis=1)
+    h = rng.normal(scale=0.4, size=(p, t))
+    corners = box_corners(x, y, h, 2.5, 1.1)
+    lo, hi = box_bounds(corners)
+    speed = rng.uniform(0.0, 12.0, size=(p, t))
+    speed[:, :3] = 0.0  # standing still: the projections coincide with the box
+    geo = EgoGeometry(corners, 0.5 * (corners[:, :, 0] + corners[:, :, 2]), np.stack([x, y], -1), speed, h, lo, hi)
+    s = len(counts)
+    b = np.zeros((s, t, n, 5))
+    b[..., 0] = rng.uniform(-5.0, 35.0, size=(s, 1, n)) + np.cumsum(rng.uniform(0, 0.8, size=(s, t, n)), axis=1)
+    b[..., 1] = rng.uniform(-6.0, 6.0, size=(s, 1, n))
+    b[..., 2] = rng.normal(scale=0.5, size=(s, t, n))
+    b[..., 3], b[..., 4] = rng.uniform(0.3, 5.0, size=(s, 1, n)), rng.uniform(0.3, 2.0, size=(s, 1, n))
+    present = rng.uniform(size=(s, t, n)) > 0.1
+    obj_corners = box_corners(b[..., 0], b[..., 1], b[..., 2], b[..., 3] / 2, b[..., 4] / 2)
+    objects = ObjectBatch(obj_corners, b[..., :2].copy(), 0.5 * np.hypot(b[..., 3], b[..., 4]), present)
+    return geo, scene_of, objects
+
+
+@pytest.mark.parametrize("counts", [[3, 1, 4], [15], [2, 0, 5]])
+def test_projected_overlaps_equal_overlaps_of_the_projected_boxes(counts: list[int]) -> None:
+    t, n, dt = 41, 30, 0.1
+    offsets = np.array([0, 3, 6, 9])
+    n_eval = t - int(offsets.max())
+    geo, scene_of, objects = _crowded(len(counts), counts, t, n)
+    # The former TTC query: every projection as its own box, one overlap query over (P, K * S) boxes.
+    ts = np.arange(n_eval)
+    u = np.stack([np.cos(geo.heading[:, ts]), np.sin(geo.heading[:, ts])], axis=-1)
+    shift = (geo.speed[:, None, ts] * (offsets[:, None] * dt))[..., None] * u[:, None]
+    projected = geo.corners[:, None, ts] + shift[:, :, :, None]
+    frames = (ts[None, :] + offsets[:, None]).reshape(-1)
+    p = len(scene_of)
+    want = overlaps_batch(projected.reshape(p, -1, 4, 2), scene_of, objects, frames)
+    want = want.reshape(p, len(offsets), n_eval, -1).transpose(0, 2, 1, 3)
+    got = projected_overlaps_batch(geo, scene_of, objects, offsets, n_eval, dt)
+    assert got.shape == want.shape
+    assert want.sum() > 50  # the crowd does collide, at several offsets
+    assert want[:, :, 1:].any()
+    np.testing.assert_array_equal(got, want)
+
+
+def _brute_force(corners: np.ndarray, scene_of: np.ndarray, objects: ObjectBatch, frames: np.ndarray) -> np.ndarray:
+    """Every (proposal, step, object) pair through the exact rectangle test, no prefilter."""
+    from superad_eval.geometry import rectangles_intersect
+
+    obj = objects.corners[scene_of][:, frames]  # (P, S, N, 4, 2)
+    present = objects.present[scene_of][:, frames]
+    return present & rectangles_intersect(corners[:, :, None], obj)
+
+
+def test_overlaps_with_given_bounds_frame_runs_and_gathers_equal_brute_force() -> None:
+    geo, scene_of, objects = _crowded(5, [4, 2], 41, 30)
+    frames = np.arange(41)
+    got = overlaps_batch(geo.corners, scene_of, objects, frames, (geo.lo, geo.hi))  # a run: a view
+    want = _brute_force(geo.corners, scene_of, objects, frames)
+    assert want.sum() > 50
+    np.testing.assert_array_equal(got, want)
+    for frames in (np.arange(5, 25), np.arange(0, 40, 2), np.array([3, 1, 2, 9])):  # a later run, gathers
+        c = geo.corners[:, : len(frames)]
+        np.testing.assert_array_equal(
+            overlaps_batch(c, scene_of, objects, frames), _brute_force(c, scene_of, objects, frames)
+        )
