@@ -114,3 +114,77 @@ def test_overlaps_with_given_bounds_frame_runs_and_gathers_equal_brute_force() -
         np.testing.assert_array_equal(
             overlaps_batch(c, scene_of, objects, frames), _brute_force(c, scene_of, objects, frames)
         )
+
+
+def _varied_scenes() -> list:  # type: ignore[type-arg]
+    """Busy demo scenes plus variants: objects missing in some frames (the per-object interpolation
+    path), an object on the ego at t = 0 (dropped by log replay), and a scene without objects."""
+    import dataclasses
+
+    from superad_eval.handbuilt import demo_scenes
+
+    base = list(demo_scenes(6, seed=3, n_agents=20).values())
+    rng = np.random.default_rng(0)
+    out = list(base[:3])
+    s = base[3]
+    present = s.object_present.copy()
+    present[rng.uniform(size=present.shape) < 0.25] = False
+    present[:, 0] = False
+    present[4, 1] = True  # seen in exactly one frame
+    out.append(dataclasses.replace(s, token="holes", object_present=present))
+    s = base[4]
+    boxes = s.object_boxes.copy()
+    boxes[:, 2, :3] = s.ego_state[:3]  # object 2 sits on the ego
+    out.append(dataclasses.replace(s, token="on-ego", object_boxes=boxes))
+    s = base[5]
+    out.append(
+        dataclasses.replace(
+            s,
+            token="empty",
+            object_boxes=s.object_boxes[:, :0],
+            object_velocities=s.object_velocities[:, :0],
+            object_present=s.object_present[:, :0],
+            object_types=(),
+            object_ids=(),
+        )
+    )
+    return out
+
+
+def test_joint_log_replay_observations_equal_one_scene_at_a_time() -> None:
+    from dataclasses import fields
+
+    from superad_eval.config import VehicleParameters
+    from superad_eval.geometry import ego_corners, rectangles_intersect
+    from superad_eval.interpolation import interpolate_objects
+    from superad_eval.observation import (
+        ScoringObservation,
+        frames_of_steps,
+        log_replay_observations,
+        red_lights,
+        to_scoring_observation,
+    )
+    from superad_eval.scene_map import SceneMap
+
+    scenes = _varied_scenes()
+    maps = [SceneMap(s) for s in scenes]
+    vehicle = VehicleParameters()
+    joint = log_replay_observations(scenes, maps, vehicle, 40, 0.1)
+    dropped = 0
+    for scene, scene_map, got in zip(scenes, maps, joint):
+        # The former per-scene construction, written out.
+        so = to_scoring_observation(
+            interpolate_objects(scene, 40, 0.1), red_lights(scene, scene_map, frames_of_steps(40, 0.1))
+        )
+        ego0 = ego_corners(scene.ego_state[None, :3], vehicle)[0]
+        overlap0 = so.present[0] & rectangles_intersect(so.corners[0], ego0[None])
+        dropped += int(overlap0.sum())
+        want = ScoringObservation(**{**so.__dict__, "present": so.present & ~overlap0[None]})
+        for f in fields(ScoringObservation):
+            a, b = getattr(got, f.name), getattr(want, f.name)
+            if f.name in ("ids", "red_geoms"):
+                assert list(a) == list(b), (scene.token, f.name)
+            else:
+                assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), (scene.token, f.name)
+    assert dropped >= 1
+    assert not joint[3].present.all() and joint[5].present.shape == (41, 0)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,19 +68,48 @@ def interpolate_objects(scene: ScoringScene, num_steps: int = 40, dt: float = 0.
     the frames in which the object exists; outside [first, last] seen it is absent; an object seen in
     exactly one frame is kept unchanged in every frame; length and width come from the first sighting.
     """
+    return interpolate_objects_joint([scene], num_steps, dt)[0]
+
+
+def interpolate_objects_joint(
+    scenes: Sequence[ScoringScene], num_steps: int = 40, dt: float = 0.1
+) -> tuple[Observation, np.ndarray]:
+    """`interpolate_objects` of several scenes at once: one Observation whose N = sum N_i objects are
+    scene 0's, then scene 1's, ..., and the int offsets (S + 1,) (scene i owns objects
+    offsets[i]:offsets[i + 1]). Every object is interpolated on its own (column by column), so side
+    by side they get the same floats as one scene at a time, for one set of numpy calls."""
     q = scoring_times(num_steps, dt)
-    f_avail = scene.object_present.shape[0]
     needed = int(np.ceil(q[-1] / FRAME_INTERVAL_S - 1e-9)) + 1
-    if f_avail < needed:
-        raise ValueError(
-            f"ScoringScene {scene.token!r}: {num_steps * dt:.1f} s of scoring needs {needed} object frames, "
-            f"the scene has {f_avail} (field 'object_present')"
-        )
+    for scene in scenes:
+        f_avail = scene.object_present.shape[0]
+        if f_avail < needed:
+            raise ValueError(
+                f"ScoringScene {scene.token!r}: {num_steps * dt:.1f} s of scoring needs {needed} object "
+                f"frames, the scene has {f_avail} (field 'object_present')"
+            )
+    offsets = np.concatenate([[0], np.cumsum([s.num_objects for s in scenes])]).astype(np.int64)
+
+    def joined(field: str) -> np.ndarray:
+        parts = [getattr(s, field)[:needed] for s in scenes]
+        return parts[0] if len(parts) == 1 else np.concatenate(parts, axis=1)
+
+    boxes, vel, present, first_vel = _interpolate_columns(
+        joined("object_present"), joined("object_boxes"), joined("object_velocities"), q, needed
+    )
+    kinds = [t for s in scenes for t in s.object_types]
+    is_agent = np.array([t in ("vehicle", "pedestrian", "bicycle") for t in kinds], dtype=bool)
+    ids = tuple(i for s in scenes for i in s.object_ids)
+    return Observation(boxes, vel, present, first_vel, is_agent, ids), offsets
+
+
+def _interpolate_columns(
+    present2: np.ndarray, boxes2: np.ndarray, vel2: np.ndarray, q: np.ndarray, needed: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Boxes (T, N, 5), velocities (T, N, 2), presence (T, N) and first velocities (N, 2) at times q
+    (T,) of objects given at the 2 Hz frames (`needed` of them: present2 (F, N), boxes2 (F, N, 5),
+    vel2 (F, N, 2)); each object column independently of the others."""
     frames_t = np.arange(needed) * FRAME_INTERVAL_S
-    present2 = scene.object_present[:needed]
-    boxes2 = scene.object_boxes[:needed]
-    vel2 = scene.object_velocities[:needed]
-    n = scene.num_objects
+    n = present2.shape[1]
     t_count = len(q)
     boxes = np.zeros((t_count, n, 5))
     vel = np.zeros((t_count, n, 2))
@@ -88,17 +118,21 @@ def interpolate_objects(scene: ScoringScene, num_steps: int = 40, dt: float = 0.
     # Objects seen in every frame (the common case) are interpolated together; the rest one by one.
     full = present2.all(axis=0) if needed > 1 else np.zeros(n, dtype=bool)
     if full.any():
+        # All objects full (the common case): slices instead of boolean-mask gathers and scatters.
+        cols = slice(None) if full.all() else full
         pos = np.clip(q / FRAME_INTERVAL_S, 0, needed - 1)
         k = np.minimum(np.floor(pos + 1e-9).astype(np.int64), needed - 2)
         frac = (pos - k)[:, None]
-        src = np.concatenate([boxes2[:, full, :3], vel2[:, full]], axis=-1)  # (F, n_full, 5)
+        src = np.concatenate([boxes2[:, cols, :3], vel2[:, cols]], axis=-1)  # (F, n_full, 5)
         src[..., 2] = np.unwrap(src[..., 2], axis=0)
-        interp = src[k] + frac[..., None] * (src[k + 1] - src[k])
-        boxes[:, full, :3] = interp[..., :3]
-        vel[:, full] = interp[..., 3:]
-        boxes[:, full, 3:5] = boxes2[0, full, 3:5]
-        present[:, full] = True
-        first_vel[full] = vel2[0, full]
+        # src[k + 1] - src[k] per frame interval once, then gathered: the same differences.
+        step = src[1:] - src[:-1]
+        interp = src[k] + frac[..., None] * step[k]
+        boxes[:, cols, :3] = interp[..., :3]
+        vel[:, cols] = interp[..., 3:]
+        boxes[:, cols, 3:5] = boxes2[0, cols, 3:5]
+        present[:, cols] = True
+        first_vel[cols] = vel2[0, cols]
     for j in np.flatnonzero(~full):
         idx = np.flatnonzero(present2[:, j])
         if len(idx) == 0:
@@ -121,8 +155,7 @@ def interpolate_objects(scene: ScoringScene, num_steps: int = 40, dt: float = 0.
         vel[inside, j, 1] = np.interp(qq, ft, vel2[idx, j, 1])
         present[inside, j] = True
         first_vel[j] = vel[np.flatnonzero(inside)[0], j]
-    is_agent = np.array([t in ("vehicle", "pedestrian", "bicycle") for t in scene.object_types], dtype=bool)
-    return Observation(boxes, vel, present, first_vel, is_agent, scene.object_ids)
+    return boxes, vel, present, first_vel
 
 
 def interpolate_history(scene: ScoringScene, dt: float = 0.1) -> np.ndarray:

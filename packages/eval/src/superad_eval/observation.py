@@ -9,7 +9,7 @@ import numpy as np
 
 from superad_eval.config import VehicleParameters
 from superad_eval.geometry import box_corners, ego_corners, rectangles_intersect
-from superad_eval.interpolation import Observation, interpolate_objects
+from superad_eval.interpolation import Observation, interpolate_objects_joint
 from superad_eval.scene_map import SceneMap
 from superad_eval.types import FRAME_INTERVAL_S, ScoringScene
 
@@ -124,14 +124,51 @@ def log_replay_observation(
     Red lights on route lane connectors are held zero-order from the 2 Hz frames (step k uses frame
     floor(k dt / 0.5)).
     """
-    obs = interpolate_objects(scene, num_steps, dt)
-    so = to_scoring_observation(obs, red_lights(scene, scene_map, frames_of_steps(num_steps, dt)))
-    ego0 = ego_corners(scene.ego_state[None, :3], vehicle)[0]
-    overlap0 = so.present[0] & rectangles_intersect(so.corners[0], ego0[None])
-    if overlap0.any():
-        present = so.present & ~overlap0[None]
-        so = ScoringObservation(**{**so.__dict__, "present": present})
-    return so
+    return log_replay_observations([scene], [scene_map], vehicle, num_steps, dt)[0]
+
+
+def log_replay_observations(
+    scenes: Sequence[ScoringScene],
+    scene_maps: Sequence[SceneMap],
+    vehicle: VehicleParameters,
+    num_steps: int = 40,
+    dt: float = 0.1,
+) -> list[ScoringObservation]:
+    """`log_replay_observation` of several scenes, their objects interpolated, boxed and tested against
+    the t = 0 ego side by side (`interpolate_objects_joint`; every value is computed object by object,
+    so these are the arrays one scene at a time gives), then split into one contiguous observation
+    per scene."""
+    joint, offsets = interpolate_objects_joint(scenes, num_steps, dt)
+    b = joint.boxes
+    corners = box_corners(b[..., 0], b[..., 1], b[..., 2], b[..., 3] / 2, b[..., 4] / 2)
+    radius = 0.5 * np.hypot(b[..., 3], b[..., 4])
+    first_speed = np.hypot(joint.first_velocity[:, 0], joint.first_velocity[:, 1])
+    ego0 = ego_corners(np.stack([s.ego_state[:3] for s in scenes]), vehicle)  # (S, 4, 2)
+    owner = np.repeat(np.arange(len(scenes)), np.diff(offsets))
+    overlap0 = joint.present[0] & rectangles_intersect(corners[0], ego0[owner])
+    frame_of_step = frames_of_steps(num_steps, dt)
+    out = []
+    for i, (scene, scene_map) in enumerate(zip(scenes, scene_maps)):
+        sl = slice(int(offsets[i]), int(offsets[i + 1]))
+        present = joint.present[:, sl]
+        if overlap0[sl].any():
+            present = present & ~overlap0[None, sl]
+        red = red_lights(scene, scene_map, frame_of_step)
+        out.append(
+            ScoringObservation(
+                corners=np.ascontiguousarray(corners[:, sl]),
+                centers=np.ascontiguousarray(b[:, sl, :2]),
+                radius=np.ascontiguousarray(radius[:, sl]),
+                present=np.ascontiguousarray(present),
+                velocities=np.ascontiguousarray(joint.velocities[:, sl]),
+                first_speed=first_speed[sl].copy(),
+                is_agent=joint.is_agent[sl].copy(),
+                ids=scene.object_ids,
+                red_geoms=red[0],
+                red_active=red[1],
+            )
+        )
+    return out
 
 
 def constant_velocity_observation(

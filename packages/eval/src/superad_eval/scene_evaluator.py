@@ -24,7 +24,7 @@ from superad_eval.interpolation import (
     reference_from_trajectory,
 )
 from superad_eval.metric_set import Stage
-from superad_eval.observation import ScoringObservation, log_replay_observation
+from superad_eval.observation import ScoringObservation, log_replay_observation, log_replay_observations
 from superad_eval.pdm_closed import (
     PDMClosedCandidates,
     pdm_closed_candidates_batch,
@@ -104,12 +104,16 @@ class SceneEvaluator:
         """Map index of the scene."""
         return SceneMap(self.scene, self.cfg.map_radius)
 
+    @property
+    def observation_steps(self) -> int:
+        """Steps of the log-replay observation: 40 for EPDMS, 50 for v1 (its TTC looks 1 s past the horizon)."""
+        return self.cfg.simulator.num_steps + (10 if self.protocol == Protocol.PDMS else 0)
+
     @cached_property
     def observation(self) -> ScoringObservation:
-        """Log-replay objects: 41 frames for EPDMS, 51 for v1 (its TTC looks 1 s past the horizon)."""
+        """Log-replay objects: 41 frames for EPDMS, 51 for v1 (`prepare_observations` fills it for a batch)."""
         sim = self.cfg.simulator
-        steps = sim.num_steps + (10 if self.protocol == Protocol.PDMS else 0)
-        return log_replay_observation(self.scene, self.scene_map, self.cfg.vehicle, steps, sim.dt)
+        return log_replay_observation(self.scene, self.scene_map, self.cfg.vehicle, self.observation_steps, sim.dt)
 
     @cached_property
     def log_objects(self) -> Observation:
@@ -314,6 +318,20 @@ def plan_pdm_closed_batch(evaluators: Sequence[SceneEvaluator]) -> None:
             todo[i].set_pdm_closed_poses(poses)
 
 
+def prepare_observations(evaluators: Sequence[SceneEvaluator]) -> None:
+    """Build the log-replay observations that log-replay evaluators still lack, those of evaluators
+    with the same simulator, vehicle and step count in one `log_replay_observations` call (the same
+    arrays as `SceneEvaluator.observation` builds one scene at a time)."""
+    groups: dict[tuple[object, ...], list[SceneEvaluator]] = {}
+    for ev in evaluators:
+        if not ev.reactive and "observation" not in ev.__dict__:
+            groups.setdefault((ev.cfg.simulator, ev.cfg.vehicle, ev.observation_steps), []).append(ev)
+    for (sim, vehicle, steps), evs in groups.items():
+        got = log_replay_observations([ev.scene for ev in evs], [ev.scene_map for ev in evs], vehicle, steps, sim.dt)
+        for ev, obs in zip(evs, got):
+            ev.__dict__["observation"] = obs  # the cached_property's slot
+
+
 def evaluate_batch(
     evaluators: Sequence[SceneEvaluator], trajectories: Sequence[Trajectory]
 ) -> list[SceneScore]:
@@ -329,6 +347,7 @@ def evaluate_batch(
     if any(ev.cfg != cfg for ev in evaluators):
         raise ValueError("evaluate_batch: evaluators must share one ScorerConfig")
     plan_pdm_closed_batch(evaluators)
+    prepare_observations(evaluators)
     refs = [ev._references(t) for ev, t in zip(evaluators, trajectories)]
     states = simulate_many(refs, [ev.scene.ego_state for ev in evaluators], cfg.simulator, cfg.vehicle)
     raw: list[dict[str, np.ndarray]] = [{} for _ in evaluators]
