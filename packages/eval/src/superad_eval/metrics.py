@@ -445,13 +445,19 @@ def raw_progress(geo: EgoGeometry, scene_map: SceneMap) -> np.ndarray:
 def normalised_progress(
     raw: np.ndarray, multiplier: np.ndarray, threshold: float, v1: bool = False
 ) -> np.ndarray:
-    """EP (P,) against the best masked progress of the proposals (§5.5).
+    """EP (..., P) against the best masked progress of the proposals (§5.5), along the last axis (one
+    scorer call per row).
 
     v2.1+: EP = clip(raw / max(raw * M), 0, 1) if that max exceeds `threshold`, else 1.
     v1: EP = raw * M / max(raw * M) above the threshold, else 1 where M > 0 and 0 elsewhere.
     """
+    raw = np.asarray(raw, dtype=np.float64)
     masked = raw * multiplier
-    best = masked.max() if len(masked) else 0.0
-    if best > threshold:
-        return masked / best if v1 else np.clip(raw / best, 0.0, 1.0)
-    return np.where(multiplier > 0, 1.0, 0.0) if v1 else np.ones_like(raw)
+    if masked.shape[-1] == 0:
+        return np.ones_like(raw)
+    best = masked.max(axis=-1, keepdims=True)
+    big = best > threshold
+    with np.errstate(divide="ignore", invalid="ignore"):  # rows at or below the threshold are replaced
+        if v1:
+            return np.where(big, masked / best, np.where(multiplier > 0, 1.0, 0.0))
+        return np.where(big, np.clip(raw / best, 0.0, 1.0), 1.0)

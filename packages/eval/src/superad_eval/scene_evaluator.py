@@ -249,39 +249,72 @@ class SceneEvaluator:
         self, trajectory: Trajectory, states: np.ndarray, raw_all: dict[str, np.ndarray] | None = None
     ) -> SceneScore:
         """Score simulated states (2 or 3, 41, 11) of `_references(trajectory)`, whose `proposal_metrics`
-        `raw_all` a batch may have computed already.
-
-        PDM-Closed, the prediction and the human are measured in one batch; EP is then normalised within
-        {PDM-Closed, prediction} and for the human alone, exactly as NAVSIM's separate calls do.
-        """
+        `raw_all` a batch may have computed already (`finish_batch` of this scene alone)."""
         if raw_all is None:
             raw_all = self._raw_metrics(states)
-        if len(states) == 3:
-            self._human_metrics = self._human_from(states, raw_all)
-        pair = {k: v[:2] for k, v in raw_all.items()}
-        hc = None
-        if self.cfg.metric_set.stage_row(self.protocol, Stage.HISTORY) is not None:
-            # Only the prediction's HC is reported; PDM-Closed's does not enter EP.
-            hc = np.ones(2)
-            hc[1] = padded_history_comfort(states[1:2], self.history, self.cfg)[0]
-        m = complete_metrics(pair, self.cfg, self.protocol, hc)
-        raw = {k: float(m[k][1]) for k in self._names()}
+        return finish_batch([self], [trajectory], [states], [raw_all])[0]
+
+
+def finish_batch(
+    evaluators: Sequence[SceneEvaluator],
+    trajectories: Sequence[Trajectory],
+    states: Sequence[np.ndarray],
+    raws: Sequence[dict[str, np.ndarray]],
+) -> list[SceneScore]:
+    """`SceneEvaluator._finish` of several scenes with one configuration and protocol: scene i's
+    simulated states (2 or 3, 41, 11) of `_references(trajectories[i])` and their `proposal_metrics`
+    `raws[i]`.
+
+    PDM-Closed, the prediction and the human are measured in one batch; EP is then normalised within
+    {PDM-Closed, prediction} and for the human alone, exactly as NAVSIM's separate calls do. Those
+    normalisations and the scores run for all scenes at once as (S, 2) and (S_human, 1) arrays, each
+    row on its own (`complete_metrics`), so every scene gets the floats of a call of its own.
+    """
+    if not evaluators:
+        return []
+    cfg, protocol = evaluators[0].cfg, evaluators[0].protocol
+    if any(ev.cfg != cfg or ev.protocol != protocol for ev in evaluators):
+        raise ValueError("finish_batch: evaluators must share one ScorerConfig and protocol")
+    names = evaluators[0]._names()
+    keys = list(raws[0])
+    humans = [i for i, st in enumerate(states) if len(st) == 3]
+    if humans:
+        # The human scored as a single proposal without history (so its EP and HC are 1).
+        one = {k: np.stack([raws[i][k][-1:] for i in humans]) for k in keys}  # (S_human, 1)
+        m = complete_metrics(one, cfg, protocol, hc=None)
+        for r, i in enumerate(humans):
+            evaluators[i]._human_metrics = {k: float(m[k][r, 0]) for k in names}
+    pair = {k: np.stack([raw[k][:2] for raw in raws]) for k in keys}  # (S, 2)
+    hc = None
+    if cfg.metric_set.stage_row(protocol, Stage.HISTORY) is not None:
+        # Only the prediction's HC is reported; PDM-Closed's does not enter EP.
+        hc = np.ones((len(evaluators), 2))
+        for i, (ev, st) in enumerate(zip(evaluators, states)):
+            hc[i, 1] = padded_history_comfort(st[1:2], ev.history, cfg)[0]
+    m = complete_metrics(pair, cfg, protocol, hc)
+    filtered = cfg.metric_set.human_filtered(protocol)
+    out = []
+    for i, (ev, trajectory, st) in enumerate(zip(evaluators, trajectories, states)):
+        raw = {k: float(m[k][i, 1]) for k in names}
         human = None
         metrics = raw
-        if self._needs_human():
-            human = self.human_metrics
-            metrics = apply_human_filter(raw, human, self.cfg.metric_set.human_filtered(self.protocol))
-        endpoint = relative_to_global(self.scene.ego_state[:3], trajectory.poses[-1])[:2]
-        return SceneScore(
-            token=self.scene.token,
-            metrics=metrics,
-            raw_metrics=raw,
-            human_metrics=human,
-            states=states[1],
-            endpoint=endpoint,
-            progress=float(m["progress"][1]),
-            pdm_closed_poses=self.pdm_closed_poses,
+        if ev._needs_human():
+            human = ev.human_metrics
+            metrics = apply_human_filter(raw, human, filtered)
+        endpoint = relative_to_global(ev.scene.ego_state[:3], trajectory.poses[-1])[:2]
+        out.append(
+            SceneScore(
+                token=ev.scene.token,
+                metrics=metrics,
+                raw_metrics=raw,
+                human_metrics=human,
+                states=st[1],
+                endpoint=endpoint,
+                progress=float(m["progress"][i, 1]),
+                pdm_closed_poses=ev.pdm_closed_poses,
+            )
         )
+    return out
 
 
 def plan_pdm_closed_batch(evaluators: Sequence[SceneEvaluator]) -> None:
@@ -367,4 +400,11 @@ def evaluate_batch(
         for i in idx:
             mine = [m for (j, _, _), m in zip(parts, got) if j == i]
             raw[i] = {k: np.concatenate([m[k] for m in mine]) for k in mine[0]}
-    return [ev._finish(t, st, m) for ev, t, st, m in zip(evaluators, trajectories, states, raw)]
+    out: list[SceneScore | None] = [None] * len(evaluators)
+    for idx in by_protocol.values():
+        got = finish_batch(
+            [evaluators[i] for i in idx], [trajectories[i] for i in idx], [states[i] for i in idx], [raw[i] for i in idx]
+        )
+        for i, sc in zip(idx, got):
+            out[i] = sc
+    return out  # type: ignore[return-value]

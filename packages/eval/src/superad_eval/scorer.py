@@ -82,7 +82,10 @@ def complete_metrics(
 ) -> dict[str, np.ndarray]:
     """Add the PROGRESS row (EP, normalised across these proposals), the HISTORY row (HC; 1 when `hc` is
     None), `multiplier` and `pdm_score` (the score without the FRAME_PAIR row: v2's /14 aggregate, v1's
-    PDMS)."""
+    PDMS).
+
+    Values are (P,) arrays of one scorer call, or (S, P) for S calls at once (EP normalised within each
+    row; every other step is elementwise, so each row gets the floats of its own call)."""
     metrics: MetricSet = cfg.metric_set
     out = dict(m)
     mult = metrics.multiplier(m, protocol)
@@ -92,7 +95,7 @@ def complete_metrics(
         out[ep.key] = normalised_progress(m["progress"], mult, cfg.progress_distance_threshold, v1=v1)
     hist = metrics.stage_row(protocol, Stage.HISTORY)
     if hist is not None:
-        out[hist.key] = np.ones(len(mult)) if hc is None else hc
+        out[hist.key] = np.ones(np.shape(m["progress"])) if hc is None else hc
     out["multiplier"] = mult
     out["pdm_score"] = mult * metrics.weighted_average(out, protocol)
     return out
