@@ -49,7 +49,7 @@ format: setup ## Format and auto-fix with ruff
 	$(VENV)/bin/ruff format . && $(VENV)/bin/ruff check --fix .
 
 BENCH_OUT       ?= bench-results
-SCENES_BASELINE ?= 5ccc50c
+SCENES_BASELINE ?= bce5058
 # superad-eval before the scoring speed work of issue 14 (batched per-proposal metrics).
 EVAL_BASELINE   ?= 5c00989
 
