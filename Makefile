@@ -50,8 +50,8 @@ format: setup ## Format and auto-fix with ruff
 
 BENCH_OUT       ?= bench-results
 SCENES_BASELINE ?= bce5058
-# superad-eval before the scoring speed work of issue 14 (batched per-proposal metrics).
-EVAL_BASELINE   ?= 5c00989
+# superad-eval before the third session's scoring speed work of issue 14 (the quoted figures use it).
+EVAL_BASELINE   ?= bce5058
 
 bench: setup ## Run every benchmark (+ the GPU check on CUDA); figures and commands -> docs/results/bench.md
 	@mkdir -p $(BENCH_OUT)
