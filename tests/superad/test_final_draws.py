@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from types import SimpleNamespace
 
 import numpy as np
@@ -66,9 +67,10 @@ def test_identical_draws_are_scored_once_with_the_same_means(monkeypatch: pytest
     assert three == {k: float(np.mean([v, v, v])) for k, v in one.items()}
     numeric = units_one.drop(columns="unit").to_numpy(dtype=float)
     assert list(units_three["unit"]) == list(units_one["unit"])
-    np.testing.assert_array_equal(
-        units_three.drop(columns="unit").to_numpy(dtype=float), np.nanmean(np.stack([numeric] * 3), axis=0)
-    )
+    with np.errstate(invalid="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # EC is NaN for unpaired tokens in every draw
+        expected = np.nanmean(np.stack([numeric] * 3), axis=0)
+    np.testing.assert_array_equal(units_three.drop(columns="unit").to_numpy(dtype=float), expected)
 
 
 def test_different_draws_are_each_scored_and_averaged(monkeypatch: pytest.MonkeyPatch) -> None:
