@@ -28,6 +28,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
+from tests.eval.scoring_golden import perturbed_plan
 
 from superad_eval import ScorerConfig, Traffic, run_baseline, score_scenes
 from superad_eval.agents import constant_velocity_trajectory
@@ -35,7 +36,6 @@ from superad_eval.handbuilt import demo_scenes
 from superad_eval.idm_traffic import simulate_idm_traffic
 from superad_eval.io import load_scoring_dir, load_scoring_scenes
 from superad_eval.types import ScoringScene
-from tests.eval.scoring_golden import perturbed_plan
 
 DATA = Path(__file__).with_name("data")
 GOLDEN = DATA / "reactive_golden.json"

@@ -40,9 +40,10 @@ def test_box_corners_equal_the_per_corner_formula_bit_for_bit(shape: tuple[int, 
     assert got.shape == want.shape == shape + (4, 2)
     assert got.tobytes() == want.tobytes()
     # scalar half extents broadcast like full arrays of them
-    assert box_corners(x, y, h, 2.5, 1.1).tobytes() == _corners_per_corner_formula(
-        x, y, h, np.full(shape, 2.5), np.full(shape, 1.1)
-    ).tobytes()
+    assert (
+        box_corners(x, y, h, 2.5, 1.1).tobytes()
+        == _corners_per_corner_formula(x, y, h, np.full(shape, 2.5), np.full(shape, 1.1)).tobytes()
+    )
 
 
 def _crowded(seed: int, counts: list[int], t: int, n: int) -> tuple[EgoGeometry, np.ndarray, ObjectBatch]:
@@ -58,10 +59,14 @@ def _crowded(seed: int, counts: list[int], t: int, n: int) -> tuple[EgoGeometry,
     lo, hi = box_bounds(corners)
     speed = rng.uniform(0.0, 12.0, size=(p, t))
     speed[:, :3] = 0.0  # standing still: the projections coincide with the box
-    geo = EgoGeometry(corners, 0.5 * (corners[:, :, 0] + corners[:, :, 2]), np.stack([x, y], -1), speed, h, lo, hi)
+    geo = EgoGeometry(
+        corners, 0.5 * (corners[:, :, 0] + corners[:, :, 2]), np.stack([x, y], -1), speed, h, lo, hi
+    )
     s = len(counts)
     b = np.zeros((s, t, n, 5))
-    b[..., 0] = rng.uniform(-5.0, 35.0, size=(s, 1, n)) + np.cumsum(rng.uniform(0, 0.8, size=(s, t, n)), axis=1)
+    b[..., 0] = rng.uniform(-5.0, 35.0, size=(s, 1, n)) + np.cumsum(
+        rng.uniform(0, 0.8, size=(s, t, n)), axis=1
+    )
     b[..., 1] = rng.uniform(-6.0, 6.0, size=(s, 1, n))
     b[..., 2] = rng.normal(scale=0.5, size=(s, t, n))
     b[..., 3], b[..., 4] = rng.uniform(0.3, 5.0, size=(s, 1, n)), rng.uniform(0.3, 2.0, size=(s, 1, n))
@@ -93,7 +98,9 @@ def test_projected_overlaps_equal_overlaps_of_the_projected_boxes(counts: list[i
     np.testing.assert_array_equal(got, want)
 
 
-def _brute_force(corners: np.ndarray, scene_of: np.ndarray, objects: ObjectBatch, frames: np.ndarray) -> np.ndarray:
+def _brute_force(
+    corners: np.ndarray, scene_of: np.ndarray, objects: ObjectBatch, frames: np.ndarray
+) -> np.ndarray:
     """Every (proposal, step, object) pair through the exact rectangle test, no prefilter."""
     from superad_eval.geometry import rectangles_intersect
 
@@ -185,6 +192,9 @@ def test_joint_log_replay_observations_equal_one_scene_at_a_time() -> None:
             if f.name in ("ids", "red_geoms"):
                 assert list(a) == list(b), (scene.token, f.name)
             else:
-                assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), (scene.token, f.name)
+                assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), (
+                    scene.token,
+                    f.name,
+                )
     assert dropped >= 1
     assert not joint[3].present.all() and joint[5].present.shape == (41, 0)

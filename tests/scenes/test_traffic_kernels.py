@@ -112,7 +112,11 @@ def _ref_keep(sim: Simulation) -> list[str]:
 def test_spawn_overlap_rejection_equals_testing_every_pair() -> None:
     dropped = 0
     for seed in range(12):
-        for scenario, split in (("dense_traffic", "navhard"), ("parked_cars", "navtest"), ("merge", "navtest")):
+        for scenario, split in (
+            ("dense_traffic", "navhard"),
+            ("parked_cars", "navtest"),
+            ("merge", "navtest"),
+        ):
             sim = _world(scenario, seed, split)
             want = _ref_keep(sim)
             before = len(sim.vehicles)

@@ -77,6 +77,14 @@ def _box_coords(x: float, y: float, h: float, length: float, width: float) -> np
     )
 
 
+def _meeting_boxes(bounds: np.ndarray, reach: tuple[float, float, float, float]) -> np.ndarray:
+    """Indices of the (K, 4) (x0, y0, x1, y1) boxes that meet the box ``reach`` (touching counts)."""
+    lo_x, lo_y, hi_x, hi_y = reach
+    return np.flatnonzero(
+        (bounds[:, 0] <= hi_x) & (bounds[:, 2] >= lo_x) & (bounds[:, 1] <= hi_y) & (bounds[:, 3] >= lo_y)
+    )
+
+
 def _box_polygon(x: float, y: float, h: float, length: float, width: float) -> shapely.Polygon:
     """The box polygon with `_box_coords`' corners."""
     return shapely.polygons(_box_coords(x, y, h, length, width))
@@ -360,12 +368,8 @@ class _Manager:
             half = agent.width / 2.0
             x0, y0, x1, y1 = shapely.bounds(line)
 
-            def near_of(b: np.ndarray) -> np.ndarray:
-                return np.flatnonzero(
-                    (b[:, 0] <= x1 + half) & (b[:, 2] >= x0 - half) & (b[:, 1] <= y1 + half) & (b[:, 3] >= y0 - half)
-                )
-
-            near = near_of(np.concatenate([bounds[others], stop_bounds]))
+            reach = (x0 - half, y0 - half, x1 + half, y1 + half)
+            near = _meeting_boxes(np.concatenate([bounds[others], stop_bounds]), reach)
             rows = others[near[near < n]]
             lazy = rows[~built[rows]]
             if len(lazy):
@@ -373,7 +377,7 @@ class _Manager:
                     geoms[j] = agents[j - 1].footprint
                     bounds[j] = agents[j - 1].outer_bounds
                     built[j] = True
-                near = near_of(np.concatenate([bounds[others], stop_bounds]))
+                near = _meeting_boxes(np.concatenate([bounds[others], stop_bounds]), reach)
             cand = np.concatenate([geoms[others], stop_geoms])
             hit = near
             if len(near):

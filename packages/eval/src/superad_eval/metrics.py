@@ -115,7 +115,9 @@ def overlaps_batch(
     return out
 
 
-def _scene_bounds(box_lo: np.ndarray, box_hi: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _scene_bounds(
+    box_lo: np.ndarray, box_hi: np.ndarray, offsets: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Bounds (Sc, ..., 2) spanning the boxes of all proposals of each scene (rows offsets[i]:offsets[i + 1])
     from per-proposal bounds (P, ..., 2); an empty box (+inf, -inf) for a scene without rows."""
     n_sc = len(offsets) - 1
@@ -127,7 +129,9 @@ def _scene_bounds(box_lo: np.ndarray, box_hi: np.ndarray, offsets: np.ndarray) -
     return lo, hi
 
 
-def _near_box(present: np.ndarray, oc: np.ndarray, orad: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+def _near_box(
+    present: np.ndarray, oc: np.ndarray, orad: np.ndarray, lo: np.ndarray, hi: np.ndarray
+) -> np.ndarray:
     """bool: the circle of a present object (centre oc (..., 2), radius orad) meets the box [lo, hi]
     (..., 2), all broadcast. x and y are written out (a reduction over a length-2 axis costs more
     than the comparisons)."""

@@ -106,14 +106,18 @@ class SceneEvaluator:
 
     @property
     def observation_steps(self) -> int:
-        """Steps of the log-replay observation: 40 for EPDMS, 50 for v1 (its TTC looks 1 s past the horizon)."""
+        """Steps of the log-replay observation: 40 for EPDMS, 50 for v1 (its TTC looks 1 s past the
+        horizon)."""
         return self.cfg.simulator.num_steps + (10 if self.protocol == Protocol.PDMS else 0)
 
     @cached_property
     def observation(self) -> ScoringObservation:
-        """Log-replay objects: 41 frames for EPDMS, 51 for v1 (`prepare_observations` fills it for a batch)."""
+        """Log-replay objects: 41 frames for EPDMS, 51 for v1 (`prepare_observations` fills it for a
+        batch)."""
         sim = self.cfg.simulator
-        return log_replay_observation(self.scene, self.scene_map, self.cfg.vehicle, self.observation_steps, sim.dt)
+        return log_replay_observation(
+            self.scene, self.scene_map, self.cfg.vehicle, self.observation_steps, sim.dt
+        )
 
     @cached_property
     def log_objects(self) -> Observation:
@@ -360,7 +364,9 @@ def prepare_observations(evaluators: Sequence[SceneEvaluator]) -> None:
         if not ev.reactive and "observation" not in ev.__dict__:
             groups.setdefault((ev.cfg.simulator, ev.cfg.vehicle, ev.observation_steps), []).append(ev)
     for (sim, vehicle, steps), evs in groups.items():
-        got = log_replay_observations([ev.scene for ev in evs], [ev.scene_map for ev in evs], vehicle, steps, sim.dt)
+        got = log_replay_observations(
+            [ev.scene for ev in evs], [ev.scene_map for ev in evs], vehicle, steps, sim.dt
+        )
         for ev, obs in zip(evs, got):
             ev.__dict__["observation"] = obs  # the cached_property's slot
 
@@ -403,7 +409,10 @@ def evaluate_batch(
     out: list[SceneScore | None] = [None] * len(evaluators)
     for idx in by_protocol.values():
         got = finish_batch(
-            [evaluators[i] for i in idx], [trajectories[i] for i in idx], [states[i] for i in idx], [raw[i] for i in idx]
+            [evaluators[i] for i in idx],
+            [trajectories[i] for i in idx],
+            [states[i] for i in idx],
+            [raw[i] for i in idx],
         )
         for i, sc in zip(idx, got):
             out[i] = sc

@@ -430,7 +430,11 @@ class Simulation:
         # Per crosswalk: its bounding box grown by 1 m (lo_x, lo_y, hi_x, hi_y; the quick reject) and its
         # edge arrays, fixed per map.
         self._crosswalk_tests = [
-            (*(float(v) for v in ring.min(0) - 1.0), *(float(v) for v in ring.max(0) + 1.0), _ring_edges(ring))
+            (
+                *(float(v) for v in ring.min(0) - 1.0),
+                *(float(v) for v in ring.max(0) + 1.0),
+                _ring_edges(ring),
+            )
             for ring in self.index.crosswalks
         ]
 
