@@ -22,13 +22,12 @@ from __future__ import annotations
 import argparse
 import hashlib
 import json
-import math
 import sys
 from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
-from tests.eval.scoring_golden import perturbed_plan
+from tests.eval.scoring_golden import perturbed_plan, token_numbers
 
 from superad_eval import ScorerConfig, Traffic, run_baseline, score_scenes
 from superad_eval.agents import constant_velocity_trajectory
@@ -45,10 +44,6 @@ SCENES = DATA / "reactive_scenes.npz"
 def golden_scenes() -> dict[str, ScoringScene]:
     """The cached navhard scenes of `data/reactive_scenes.npz` and four 44-object demo scenes."""
     return load_scoring_scenes(SCENES) | demo_scenes(4, seed=11, n_agents=44)
-
-
-def _f(x: float) -> float | str:
-    return "nan" if math.isnan(x) else float(x)
 
 
 def _traffic_digest(scene: ScoringScene, states: np.ndarray, cfg: ScorerConfig) -> str:
@@ -78,17 +73,7 @@ def golden_outputs(scenes: Mapping[str, ScoringScene]) -> dict[str, object]:
         }
         result[mode] = {
             plan: {
-                t: {
-                    "score": _f(tr.score),
-                    "metrics": {k: _f(v) for k, v in tr.metrics.items()},
-                    "raw": {k: _f(v) for k, v in tr.raw.raw_metrics.items()},
-                    "human": None
-                    if tr.raw.human_metrics is None
-                    else {k: _f(v) for k, v in tr.raw.human_metrics.items()},
-                    "progress": _f(tr.raw.progress),
-                    "states_sum": _f(float(np.sum(tr.raw.states))),
-                    "traffic": _traffic_digest(use[t], tr.raw.states, cfg),
-                }
+                t: {**token_numbers(tr), "traffic": _traffic_digest(use[t], tr.raw.states, cfg)}
                 for t, tr in r.tokens.items()
             }
             for plan, r in runs.items()

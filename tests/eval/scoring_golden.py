@@ -23,6 +23,7 @@ import numpy as np
 
 from superad_eval import ScorerConfig, Traffic, run_baseline, score_scenes
 from superad_eval.agents import constant_velocity_trajectory
+from superad_eval.evaluate import TokenResult
 from superad_eval.handbuilt import demo_scenes, traffic_scene
 from superad_eval.types import ScoringScene, Trajectory
 
@@ -87,6 +88,21 @@ def _f(x: float) -> float | str:
     return "nan" if math.isnan(x) else float(x)
 
 
+def token_numbers(tr: TokenResult) -> dict[str, object]:
+    """What a pin keeps of one scored token (JSON-ready, NaN as "nan"): score, metrics, the raw and the
+    human's raw metrics, progress and the sum of the simulated states (the reactive pin uses it too)."""
+    return {
+        "score": _f(tr.score),
+        "metrics": {k: _f(v) for k, v in tr.metrics.items()},
+        "raw": {k: _f(v) for k, v in tr.raw.raw_metrics.items()},
+        "human": None
+        if tr.raw.human_metrics is None
+        else {k: _f(v) for k, v in tr.raw.human_metrics.items()},
+        "progress": _f(tr.raw.progress),
+        "states_sum": _f(float(np.sum(tr.raw.states))),
+    }
+
+
 def _settings() -> list[tuple[str, str, bool, str]]:
     """(mode, protocol, human_filter, structure) combinations scored."""
     out = []
@@ -124,17 +140,7 @@ def golden_outputs() -> dict[str, object]:
             plan: {
                 "aggregate": {k: _f(v) for k, v in r.aggregate.items()},
                 "tokens": {
-                    t: {
-                        "score": _f(tr.score),
-                        "metrics": {k: _f(v) for k, v in tr.metrics.items()},
-                        "raw": {k: _f(v) for k, v in tr.raw.raw_metrics.items()},
-                        "human": None
-                        if tr.raw.human_metrics is None
-                        else {k: _f(v) for k, v in tr.raw.human_metrics.items()},
-                        "progress": _f(tr.raw.progress),
-                        "states_sum": _f(float(np.sum(tr.raw.states))),
-                        "states_last": [float(v) for v in tr.raw.states[-1]],
-                    }
+                    t: {**token_numbers(tr), "states_last": [float(v) for v in tr.raw.states[-1]]}
                     for t, tr in r.tokens.items()
                 },
             }
