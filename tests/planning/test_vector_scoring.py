@@ -76,3 +76,27 @@ def test_near_pass_counts_as_crossing_within_the_distance_only() -> None:
     assert vector_violations(traj, vm).tolist() == [[1.0]]
     close_only = VectorUncScorer(crossing_distance=0.5)
     assert vector_violations(traj, vm, close_only).tolist() == [[0.0]]
+
+
+def test_counts_do_not_depend_on_how_the_batch_is_sliced(monkeypatch: pytest.MonkeyPatch) -> None:
+    """vector_violations works one scene and a slice of candidates at a time; the counts must equal one
+    whole-batch evaluation (slice larger than the batch) bit for bit, with path samples spaced by the
+    batch's longest segment in both."""
+    from superad_planning.scoring import boundaries
+
+    g = torch.Generator().manual_seed(3)
+    b, k, t, e, p = 5, 7, 8, 12, 6
+    steps = torch.linspace(0.5, 4.0, t)
+    traj = torch.zeros(b, k, t, 3)
+    traj[..., 0] = (torch.rand(b, k, 1, generator=g) * 14 + 1) * steps
+    traj[..., 1] = torch.randn(b, k, 1, generator=g) * 0.4 * steps**2
+    start = torch.rand(b, e, 1, 2, generator=g) * torch.tensor([60.0, 30.0]) - torch.tensor([10.0, 15.0])
+    points = start + torch.linspace(0, 12, p)[:, None] * torch.tensor([1.0, 0.2])
+    vmap = VectorMap(points, torch.rand(b, e, p, 2, generator=g) * 2 + 0.1, torch.randn(b, e, 2, generator=g))
+
+    monkeypatch.setattr(boundaries, "_CHUNK_ELEMENTS", 1 << 40)
+    whole = vector_violations(traj, vmap)
+    assert whole.sum() > 0 and (whole == 0).any()  # the scene exercises both outcomes
+    for elements in (1, 700, 5000):
+        monkeypatch.setattr(boundaries, "_CHUNK_ELEMENTS", elements)
+        assert torch.equal(vector_violations(traj, vmap), whole)

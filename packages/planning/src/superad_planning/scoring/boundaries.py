@@ -9,6 +9,9 @@ from superad_planning.path_sampling import densify_paths
 from superad_planning.scoring.evidence import VectorMap
 from superad_planning.scoring.vector_unc import VectorUncScorer
 
+#: Elements of one (candidates, samples, boundaries, points) slice in vector_violations (~0.5 MB float32).
+_CHUNK_ELEMENTS = 1 << 17
+
 
 def _segments_intersect(
     p1: torch.Tensor, p2: torch.Tensor, q1: torch.Tensor, q2: torch.Tensor
@@ -59,7 +62,40 @@ def vector_violations(
     mu = vector_map.map_points.to(trajectories)
     scale = vector_map.map_scale.to(trajectories).clamp_min(scorer.min_laplace_scale)
     step, cap = scorer.path_step_m, max_samples_per_segment
+    # The sample spacing comes from the whole batch's longest segment (densify_paths), so it is fixed
+    # here, before the batch is split: the count of a scene must not depend on how it is chunked.
     samples, _ = densify_paths(trajectories, step, cap)  # (B, K, M, 2)
+    # One scene and a slice of its candidates at a time: the (K, M, E, P) intermediates of a whole batch
+    # are hundreds of MB and memory-bound; slices that stay in cache give the same values several times
+    # faster (every operation is elementwise or an exact min / any reduction).
+    per_candidate = samples.shape[2] * mu.shape[1] * mu.shape[2]
+    k_chunk = max(1, _CHUNK_ELEMENTS // max(per_candidate, 1))
+    counts = [
+        _scene_violations(
+            trajectories[i : i + 1, k : k + k_chunk],
+            samples[i : i + 1, k : k + k_chunk],
+            mu[i : i + 1],
+            scale[i : i + 1],
+            keep[i : i + 1],
+            scorer,
+        )
+        for i in range(b)
+        for k in range(0, trajectories.shape[1], k_chunk)
+    ]
+    return torch.cat(counts, dim=1).reshape(b, trajectories.shape[1])
+
+
+def _scene_violations(
+    trajectories: torch.Tensor,
+    samples: torch.Tensor,
+    mu: torch.Tensor,
+    scale: torch.Tensor,
+    keep: torch.Tensor,
+    scorer: VectorUncScorer,
+) -> torch.Tensor:
+    """(1, k) violation count of candidates (1, k, T, 3) with path samples (1, k, M, 2) against one
+    scene's boundaries mu / scale (1, E, P, 2) and confident-boundary mask keep (1, E)."""
+    b = trajectories.shape[0]
 
     # Uncertain map collision: (B, K, M, E, P) ellipse membership and NLL, one axis at a time.
     # Contiguous per-axis copies: broadcasting strided coordinate slices is several times slower on CPU.
