@@ -11,8 +11,16 @@ plan). Per token it keeps every metric, score and simulated-state summary, plus 
 IDM traffic itself (boxes, velocities, presence) driven by the plan's simulated states, so that a
 change that moves an agent by one ulp fails even where no metric notices.
 
-The JSON was written by this module (`python -m tests.eval.reactive_golden`) with superad-eval as of
-bce5058; regenerate it only for a change meant to move reactive scores, and say so in the commit.
+Bit for bit holds on one platform only: the ego simulation's matmuls give a few ulps more or less with
+another BLAS kernel (OpenBLAS picks one per CPU), and the traffic follows. The JSON therefore records a
+`platform` canary (`tests.float_platform.platform_canary()`): where the
+running machine gives the same canary the test compares bit for bit, traffic digests included; elsewhere
+it compares every float to 1e-9 (the scoring pin's tolerance) and the traffic by its float sums.
+
+The JSON was written by this module (`python -m tests.eval.reactive_golden`); its numbers are those of
+superad-eval as of bce5058 (re-pinned on an OpenBLAS-Haswell machine in 2026-12: the earlier pin, from a
+SkylakeX-kernel machine, still passes bit for bit under OPENBLAS_CORETYPE=SkylakeX). Regenerate it only
+for a change meant to move reactive scores or to re-pin on another platform, and say so in the commit.
 `python -m tests.eval.reactive_golden --scenes DIR --num N --out FILE` writes the same record for the
 first N tokens of another scoring cache (a wider differential check than the test's).
 """
@@ -28,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 from tests.eval.scoring_golden import perturbed_plan, token_numbers
+from tests.float_platform import platform_canary
 
 from superad_eval import ScorerConfig, Traffic, run_baseline, score_scenes
 from superad_eval.agents import constant_velocity_trajectory
@@ -46,12 +55,15 @@ def golden_scenes() -> dict[str, ScoringScene]:
     return load_scoring_scenes(SCENES) | demo_scenes(4, seed=11, n_agents=44)
 
 
-def _traffic_digest(scene: ScoringScene, states: np.ndarray, cfg: ScorerConfig) -> str:
+def _traffic(scene: ScoringScene, states: np.ndarray, cfg: ScorerConfig) -> dict[str, object]:
+    """The IDM traffic a plan's simulated states drive: its SHA-256 digest and its float sums."""
     t = simulate_idm_traffic(scene, states, cfg.reactive, cfg.vehicle, cfg.mode)
     h = hashlib.sha256()
     for a in (t.columns.astype(np.int64), t.boxes, t.velocities, t.present, t.is_idm):
         h.update(np.ascontiguousarray(a).tobytes())
-    return h.hexdigest()
+    live = t.present[..., None]
+    sums = [float(np.sum(np.where(live, t.boxes, 0.0))), float(np.sum(np.where(live, t.velocities, 0.0)))]
+    return {"traffic": h.hexdigest(), "traffic_sums": sums + [float(t.present.sum()), float(t.is_idm.sum())]}
 
 
 def golden_outputs(scenes: Mapping[str, ScoringScene]) -> dict[str, object]:
@@ -73,8 +85,7 @@ def golden_outputs(scenes: Mapping[str, ScoringScene]) -> dict[str, object]:
         }
         result[mode] = {
             plan: {
-                t: {**token_numbers(tr), "traffic": _traffic_digest(use[t], tr.raw.states, cfg)}
-                for t, tr in r.tokens.items()
+                t: {**token_numbers(tr), **_traffic(use[t], tr.raw.states, cfg)} for t, tr in r.tokens.items()
             }
             for plan, r in runs.items()
         }
@@ -93,7 +104,8 @@ def main(argv: list[str] | None = None) -> None:
     else:
         scenes = golden_scenes()
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text(json.dumps(golden_outputs(scenes), sort_keys=True) + "\n")
+    pin = {"platform": platform_canary(), "outputs": golden_outputs(scenes)}
+    args.out.write_text(json.dumps(pin, sort_keys=True) + "\n")
     print(f"wrote {args.out}", file=sys.stderr)
 
 

@@ -28,6 +28,29 @@ from superad_eval.handbuilt import demo_scenes, traffic_scene
 from superad_eval.types import ScoringScene, Trajectory
 
 GOLDEN = Path(__file__).with_name("data") / "scoring_golden.json"
+#: Absolute tolerance of a pinned float: the scorer's numbers differ by a few ulps between BLAS kernels (the
+#: ego simulation's matmuls), never by more.
+TOL = 1e-9
+
+
+def compare_numbers(want: object, got: object, where: str, bad: list[str], tol: float = TOL) -> None:
+    """Append to `bad` every place where the JSON trees differ: keys on one side only, lengths, floats
+    farther apart than `tol` (0: bit for bit), anything else unequal."""
+    if isinstance(want, dict) and isinstance(got, dict):
+        if set(want) != set(got):
+            bad.append(f"{where}: keys {sorted(set(want) ^ set(got))} on one side only")
+        for k in set(want) & set(got):
+            compare_numbers(want[k], got[k], f"{where}/{k}", bad, tol)
+    elif isinstance(want, list) and isinstance(got, list):
+        if len(want) != len(got):
+            bad.append(f"{where}: length {len(got)}, pinned {len(want)}")
+        for i, (a, b) in enumerate(zip(want, got)):
+            compare_numbers(a, b, f"{where}[{i}]", bad, tol)
+    elif isinstance(want, float) and isinstance(got, float):
+        if not math.isclose(want, got, rel_tol=0.0, abs_tol=tol) and not (want == got):
+            bad.append(f"{where}: {got!r}, pinned {want!r}")
+    elif type(want) is not type(got) or want != got:
+        bad.append(f"{where}: {got!r}, pinned {want!r}")
 
 
 def golden_scenes() -> dict[str, ScoringScene]:

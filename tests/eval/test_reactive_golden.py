@@ -1,36 +1,45 @@
-"""Reactive-traffic scoring equals what it gave before its speed work (`reactive_golden.py`), bit for bit:
-every metric, score, progress and state sum of every (mode, plan, token), and the digest of the IDM
-traffic each plan drove; a key present on one side only fails too."""
+"""Reactive-traffic scoring equals what it gave before its speed work (`reactive_golden.py`): on the
+platform that wrote the pin, bit for bit (every metric, score, progress and state sum of every (mode,
+plan, token), and the digest of the IDM traffic each plan drove); on another BLAS kernel, every float to
+1e-9 and the traffic by its sums. A key present on one side only fails too."""
 
 from __future__ import annotations
 
 import json
+import warnings
 
 from tests.eval.reactive_golden import GOLDEN, golden_outputs, golden_scenes
+from tests.eval.scoring_golden import compare_numbers
+from tests.float_platform import platform_canary
 
 
-def _diff(want: object, got: object, where: str, bad: list[str]) -> None:
-    if isinstance(want, dict) and isinstance(got, dict):
-        if set(want) != set(got):
-            bad.append(f"{where}: keys {sorted(set(want) ^ set(got))} on one side only")
-        for k in set(want) & set(got):
-            _diff(want[k], got[k], f"{where}/{k}", bad)
-    elif type(want) is not type(got) or want != got:  # exact: JSON floats round-trip to the bit
-        bad.append(f"{where}: {got!r}, pinned {want!r}")
+def _without_digests(tree: object) -> object:
+    if isinstance(tree, dict):
+        return {k: _without_digests(v) for k, v in tree.items() if k != "traffic"}
+    return tree
 
 
 def test_reactive_numbers_equal_the_pinned_ones() -> None:
-    want = json.loads(GOLDEN.read_text())
+    pin = json.loads(GOLDEN.read_text())
+    want = pin["outputs"]
     got = json.loads(json.dumps(golden_outputs(golden_scenes()), sort_keys=True))
     bad: list[str] = []
-    _diff(want, got, "reactive", bad)
+    if pin["platform"] == platform_canary():
+        compare_numbers(want, got, "reactive", bad, tol=0.0)
+    else:
+        warnings.warn(
+            "reactive pin: this machine's BLAS / SIMD floats differ from the pinning machine's "
+            f"(canary {platform_canary()} vs {pin['platform']}); compared to 1e-9 instead of bit for bit",
+            stacklevel=1,
+        )
+        compare_numbers(_without_digests(want), _without_digests(got), "reactive", bad)
     assert not bad, f"{len(bad)} numbers moved, e.g.:\n" + "\n".join(sorted(bad)[:20])
 
 
 def test_the_pinned_set_exercises_the_reactive_paths() -> None:
     """Both modes, every plan, agents that brake (EP and TTC below 1 somewhere) and collisions that the
     reactive traffic still lets happen (NC below 1), so the pin would notice a change in the agents."""
-    want = json.loads(GOLDEN.read_text())
+    want = json.loads(GOLDEN.read_text())["outputs"]
     assert set(want) == {"navsim", "spec"}
     for mode, runs in want.items():
         assert set(runs) == {"constant_velocity", "perturbed", "human", "pdm_closed"}, mode

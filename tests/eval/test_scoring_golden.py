@@ -7,30 +7,9 @@ reference poses and the simulated states; a key present on one side only fails t
 from __future__ import annotations
 
 import json
-import math
 
 import pytest
-from tests.eval.scoring_golden import GOLDEN, golden_outputs
-
-TOL = 1e-9
-
-
-def _compare(want: object, got: object, where: str, bad: list[str]) -> None:
-    if isinstance(want, dict) and isinstance(got, dict):
-        if set(want) != set(got):
-            bad.append(f"{where}: keys {sorted(set(want) ^ set(got))} on one side only")
-        for k in set(want) & set(got):
-            _compare(want[k], got[k], f"{where}/{k}", bad)
-    elif isinstance(want, list) and isinstance(got, list):
-        if len(want) != len(got):
-            bad.append(f"{where}: length {len(got)}, pinned {len(want)}")
-        for i, (a, b) in enumerate(zip(want, got)):
-            _compare(a, b, f"{where}[{i}]", bad)
-    elif isinstance(want, float) and isinstance(got, float):
-        if not math.isclose(want, got, rel_tol=0.0, abs_tol=TOL):
-            bad.append(f"{where}: {got!r}, pinned {want!r}")
-    elif want != got:
-        bad.append(f"{where}: {got!r}, pinned {want!r}")
+from tests.eval.scoring_golden import GOLDEN, compare_numbers, golden_outputs
 
 
 @pytest.fixture(scope="module")
@@ -42,7 +21,7 @@ def outputs() -> dict[str, object]:
 def test_every_number_equals_the_pinned_one(outputs: dict[str, object]) -> None:
     want = json.loads(GOLDEN.read_text())
     bad: list[str] = []
-    _compare(want, outputs, "golden", bad)
+    compare_numbers(want, outputs, "golden", bad)
     assert not bad, f"{len(bad)} numbers moved, e.g.:\n" + "\n".join(sorted(bad)[:20])
 
 

@@ -22,6 +22,7 @@ import math
 
 import numpy as np
 import pytest
+from tests.float_platform import platform_canary
 
 from superad_scenes import profile
 from superad_scenes.generate import generate_scene
@@ -86,6 +87,8 @@ def scene_digests(split: str, index: int, profile_name: str) -> dict[str, str]:
     return out
 
 
+#: The float platform (`tests.float_platform.platform_canary`) GOLDEN was written on.
+GOLDEN_PLATFORM = "02630fc9066db4d7"
 GOLDEN: dict[str, dict[str, str]] = {
     "smoke/navtrain/0": {
         "sample.images": "821fc3023a70dcefe3e6",
@@ -1014,15 +1017,36 @@ GOLDEN: dict[str, dict[str, str]] = {
 }
 
 
+#: GOLDEN was written on a machine whose OpenBLAS runs its SkylakeX kernels (GOLDEN_PLATFORM). On
+#: other float platforms (`tests.float_platform`) a few ulps of the world's geometry differ in some scenes;
+#: their digests, keyed by the platform's canary, replace GOLDEN's there. Written with the code GOLDEN pins
+#: (which still gives GOLDEN under OPENBLAS_CORETYPE=SkylakeX on the new machine), so no bytes moved.
+PLATFORM_GOLDEN: dict[str, dict[str, dict[str, str]]] = {
+    # OpenBLAS Haswell kernels (AMD EPYC, AVX-512), 2026-12.
+    "56bff8f870e8947c": {
+        f"{p}/navtrain/5": {
+            "scoring.map_polygons": "a2f4959e49fdb24b4e89",
+            "scoring.object_boxes": "4528dd480ec0ab8804ce",
+            "scoring.object_velocities": "868eb4a4f5c9ad3c9cc0",
+        }
+        for p in PROFILES
+    },
+}
+
+
 @pytest.mark.parametrize("profile_name", PROFILES)
 @pytest.mark.parametrize("split, index", CASES)
 def test_generated_bytes_match_golden(split: str, index: int, profile_name: str) -> None:
     key = f"{profile_name}/{split}/{index}"
-    expected = GOLDEN[key]
+    canary = platform_canary()
+    expected = {**GOLDEN[key], **PLATFORM_GOLDEN.get(canary, {}).get(key, {})}
     got = scene_digests(split, index, profile_name)
     assert set(got) == set(expected), f"{key}: field set changed"
     changed = sorted(k for k in got if got[k] != expected[k])
-    assert not changed, f"{key}: bytes changed in {changed}"
+    known = canary in PLATFORM_GOLDEN or canary == GOLDEN_PLATFORM
+    assert not changed, f"{key}: bytes changed in {changed}" + (
+        "" if known else f" (float platform {canary} is not pinned: see PLATFORM_GOLDEN)"
+    )
 
 
 def test_digest_sees_single_byte_changes() -> None:

@@ -219,7 +219,12 @@ def test_interrupted_study_resumes_and_still_reuses(
 
 
 def test_unusable_source_checkpoint_trains_and_says_why(
-    code_repo: Path, objectives: ModuleType, fast_options: dict, tmp_path: Path, capsys: pytest.CaptureFixture
+    code_repo: Path,
+    objectives: ModuleType,
+    fast_options: dict,
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture,
+    caplog: pytest.LogCaptureFixture,
 ) -> None:
     first = _run(_study(tmp_path, "study-a"), objectives, fast_options)
     sources = _cell_runs(first.parent_run_id)
@@ -237,7 +242,10 @@ def test_unusable_source_checkpoint_trains_and_says_why(
     runs = _cell_runs(second.parent_run_id)
     assert "is missing" in runs["row=bev,seed=0"].data.tags[REUSE_DECLINED_TAG]
     assert "truncated" in runs["row=bev,seed=1"].data.tags[REUSE_DECLINED_TAG]
-    assert "trains, not reusing" in out.err and "truncated" in out.err
+    # The warning goes to stderr through the sweep's own handler, or, where logging was configured before
+    # (pytest's capture handler on the root logger when this test runs first in its process), to the log.
+    shown = out.err + caplog.text
+    assert "trains, not reusing" in shown and "truncated" in shown
 
 
 @pytest.fixture
