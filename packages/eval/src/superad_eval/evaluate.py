@@ -22,7 +22,7 @@ from superad_eval.agents import Agent, make_agent
 from superad_eval.comfort import extended_comfort
 from superad_eval.config import EvaluationSettings, Protocol, ScorerConfig
 from superad_eval.metric_set import DEFAULT_METRICS, MetricSet, Stage
-from superad_eval.reference_key import reference_settings_key
+from superad_eval.reference_key import reference_settings_key, scoring_settings_key
 from superad_eval.results import ResultsTable, stack_rows
 from superad_eval.scene_evaluator import SceneEvaluator, SceneScore, evaluate_batch, plan_pdm_closed_batch
 from superad_eval.types import PDMReference, ScoringScene, Trajectory
@@ -145,18 +145,24 @@ class EvaluationResult:
 # Per-scene work (runs in workers)
 
 
-def _score_job(
-    args: tuple[list[tuple[ScoringScene, Trajectory | None]], Agent | None, EvaluationSettings],
-) -> list[SceneScore]:
+#: One scene to score: the scene, the trajectory (None: the agent plans it) and the human's own metrics of
+#: an earlier call with the same settings (None: not known yet, the evaluator computes them).
+_Job = tuple[ScoringScene, Trajectory | None, dict[str, float] | None]
+
+
+def _score_job(args: tuple[list[_Job], Agent | None, EvaluationSettings]) -> list[SceneScore]:
     """Score one chunk: each job's trajectory, or where it is None the agent's plan."""
     jobs, agent, settings = args
     evs = [
         SceneEvaluator(scene, settings.protocol, settings.human_filter, settings.scorer, settings.pdm_closed)
-        for scene, _ in jobs
+        for scene, _, _ in jobs
     ]
+    for ev, (_, _, human) in zip(evs, jobs):
+        if human is not None:
+            ev.give_human_metrics(human)
     plan_pdm_closed_batch(evs)
     trajs = []
-    for ev, (_, traj) in zip(evs, jobs):
+    for ev, (_, traj, _) in zip(evs, jobs):
         if traj is None:
             if agent is None:
                 raise ValueError(f"scene {ev.scene.token!r}: no trajectory and no agent to plan one")
@@ -207,6 +213,21 @@ _REFERENCE_MEMO: weakref.WeakKeyDictionary[ScoringScene, dict[tuple[object, ...]
 )
 
 
+#: The human trajectory's own sub-metrics (the human filter's reference) from earlier calls, per scene
+#: object and full settings. They are a pure function of both and, under reactive traffic, cost a traffic
+#: simulation of their own (a fifth of a two-stage navhard scoring), so repeated evaluations of the same
+#: scenes (inference draws, sweep cells in one worker, validation epochs) compute them once.
+_HUMAN_MEMO: weakref.WeakKeyDictionary[ScoringScene, dict[str, dict[str, float]]] = (
+    weakref.WeakKeyDictionary()
+)
+
+
+def _human_memo_key(settings: EvaluationSettings) -> str:
+    # Every scorer field counts here, the traffic policy included: the human is scored in its own traffic.
+    scorer_key = scoring_settings_key(settings.scorer, settings.pdm_closed)
+    return f"{scorer_key}|{settings.protocol.value}|{settings.human_filter}"
+
+
 def _memo_key(settings: EvaluationSettings) -> tuple[object, ...]:
     # The settings key leaves out the traffic policy: reactive and log-replay runs share one reference.
     return (reference_settings_key(settings.scorer, settings.pdm_closed),)
@@ -247,15 +268,23 @@ def _run_jobs(
     workers: int,
     progress: bool,
 ) -> list[SceneScore]:
-    """Score every job; PDM-Closed references of earlier calls on the same scene objects are reused."""
-    prepared = [(_with_memoised_reference(scene, settings), traj) for scene, traj in jobs]
+    """Score every job; PDM-Closed references and the human's metrics of earlier calls on the same scene
+    objects are reused."""
+    key = _human_memo_key(settings)
+    prepared: list[_Job] = [
+        (_with_memoised_reference(scene, settings), traj, _HUMAN_MEMO.get(scene, {}).get(key))
+        for scene, traj in jobs
+    ]
     scores = _score_all(prepared, agent, settings, workers, progress)
     _remember_references(jobs, scores, settings)
+    for (scene, _), sc in zip(jobs, scores):
+        if sc.human_metrics is not None:
+            _HUMAN_MEMO.setdefault(scene, {})[key] = dict(sc.human_metrics)
     return scores
 
 
 def _score_all(
-    jobs: list[tuple[ScoringScene, Trajectory | None]],
+    jobs: list[_Job],
     agent: Agent | None,
     settings: EvaluationSettings,
     workers: int,

@@ -16,20 +16,23 @@ from functools import lru_cache
 from superad_eval.config import PDMClosedConfig, ScorerConfig
 
 
-def _encode(value: object) -> str:
+def _encode(value: object, every_field: bool = False) -> str:
     if isinstance(value, Enum):
         return f"{type(value).__name__}.{value.value}"
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         # Fields marked `reference_key: False` (scoring-time traffic) do not change what PDM-Closed plans.
-        fields = [f for f in dataclasses.fields(value) if f.metadata.get("reference_key", True)]
-        inner = ",".join(f"{f.name}={_encode(getattr(value, f.name))}" for f in fields)
+        fields = [
+            f for f in dataclasses.fields(value) if every_field or f.metadata.get("reference_key", True)
+        ]
+        inner = ",".join(f"{f.name}={_encode(getattr(value, f.name), every_field)}" for f in fields)
         return f"{type(value).__name__}({inner})"
     if isinstance(value, (tuple, list)):
-        return "(" + ",".join(_encode(v) for v in value) + ")"
+        return "(" + ",".join(_encode(v, every_field) for v in value) + ")"
     if isinstance(value, (frozenset, set)):
-        return "{" + ",".join(sorted(_encode(v) for v in value)) + "}"
+        return "{" + ",".join(sorted(_encode(v, every_field) for v in value)) + "}"
     if isinstance(value, dict):
-        return "{" + ",".join(f"{_encode(k)}:{_encode(v)}" for k, v in sorted(value.items(), key=repr)) + "}"
+        items = sorted(value.items(), key=repr)
+        return "{" + ",".join(f"{_encode(k, every_field)}:{_encode(v, every_field)}" for k, v in items) + "}"
     if callable(value):
         return f"fn:{getattr(value, '__module__', '?')}.{getattr(value, '__qualname__', repr(value))}"
     if value is None or isinstance(value, (bool, int, float, str)):
@@ -42,4 +45,12 @@ def reference_settings_key(scorer: ScorerConfig, planner: PDMClosedConfig) -> st
     """Hex digest (20 characters, mode first for readability: 'navsim:...' / 'spec:...') of the scorer
     and planner configs; equal configs give equal keys in every process."""
     digest = hashlib.sha256(f"{_encode(scorer)}|{_encode(planner)}".encode()).hexdigest()[:20]
+    return f"{scorer.mode.value}:{digest}"
+
+
+@lru_cache(maxsize=64)
+def scoring_settings_key(scorer: ScorerConfig, planner: PDMClosedConfig) -> str:
+    """Like `reference_settings_key`, but over every field, the scoring-time traffic ones included: equal
+    keys mean equal scores of the same scene and plan (what a memo of scores may be keyed by)."""
+    digest = hashlib.sha256(f"{_encode(scorer, True)}|{_encode(planner, True)}".encode()).hexdigest()[:20]
     return f"{scorer.mode.value}:{digest}"

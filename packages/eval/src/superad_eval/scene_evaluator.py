@@ -9,7 +9,7 @@ prediction, the human against the traffic reacting to the human (NAVSIM `pdm_sco
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -91,6 +91,11 @@ class SceneEvaluator:
         self.pdm_cfg = pdm_config or PDMClosedConfig()
         self._pdm_closed_poses: np.ndarray | None = None
         self._human_metrics: dict[str, float] | None = None
+        # Whether `_human_metrics` came from an earlier evaluation (`give_human_metrics`): the human is
+        # then still simulated with the batch, so the batched ego simulation (matmuls, whose floats may
+        # depend on a batch's shape) sees the rows of a first evaluation, but not scored again, which
+        # under reactive traffic saves its traffic simulation.
+        self._human_given = False
         # A lone evaluator has no two-stage context: AUTO is log replay (score_scenes resolves it first).
         self.reactive = self.cfg.traffic == Traffic.REACTIVE
         if self.reactive and self.protocol != Protocol.EPDMS:
@@ -135,14 +140,25 @@ class SceneEvaluator:
     def metric_rows(self, states: np.ndarray) -> list[tuple[np.ndarray, ScoringObservation]]:
         """The simulated states (P, 41, 11) of `_references` (or the human alone) split by the traffic each
         is scored against: all in the log replay, or under reactive traffic PDM-Closed and the prediction
-        in the prediction's traffic and the human (third row) in its own (NAVSIM `pdm_score`)."""
+        in the prediction's traffic and the human (third row) in its own (NAVSIM `pdm_score`), unless the
+        human's metrics were given."""
         if not self.reactive:
             return [(states, self.observation)]
         driver = min(1, len(states) - 1)
         rows = [(states[:2], self.observation_for(states[driver]))]
-        if len(states) == 3:
+        if len(states) == 3 and not self._human_given:
             rows.append((states[2:], self.observation_for(states[2])))
         return rows
+
+    def give_human_metrics(self, metrics: Mapping[str, float]) -> None:
+        """Use the human's metrics of an earlier evaluation with the same scene and settings instead of
+        scoring the human again (they are a pure function of both)."""
+        self._human_metrics = dict(metrics)
+        self._human_given = True
+
+    def scores_human(self, states: np.ndarray) -> bool:
+        """Whether the simulated states (P, 41, 11) of `_references` include a human row to score."""
+        return len(states) == 3 and not self._human_given
 
     def _raw_metrics(self, states: np.ndarray) -> dict[str, np.ndarray]:
         """`proposal_metrics` of every row of `states`, each against its traffic (`metric_rows`)."""
@@ -240,7 +256,7 @@ class SceneEvaluator:
         sim = self.cfg.simulator
         n = sim.num_steps
         refs = [self.pdm_closed_poses[: n + 1], reference_from_trajectory(self.scene, trajectory, n, sim.dt)]
-        if self._needs_human() and self._human_metrics is None:
+        if self._needs_human() and (self._human_metrics is None or self._human_given):
             refs.append(self._human_reference())
         return np.stack(refs)
 
@@ -281,7 +297,7 @@ def finish_batch(
         raise ValueError("finish_batch: evaluators must share one ScorerConfig and protocol")
     names = evaluators[0]._names()
     keys = list(raws[0])
-    humans = [i for i, st in enumerate(states) if len(st) == 3]
+    humans = [i for i, (ev, st) in enumerate(zip(evaluators, states)) if ev.scores_human(st)]
     if humans:
         # The human scored as a single proposal without history (so its EP and HC are 1).
         one = {k: np.stack([raws[i][k][-1:] for i in humans]) for k in keys}  # (S_human, 1)
