@@ -45,11 +45,13 @@ def run_draws(monkeypatch: pytest.MonkeyPatch, draws: list[dict[str, np.ndarray]
     cfg = load_config(
         "smoke", variant="bev", overrides=[f"eval.inference_draws={len(draws)}", "eval.num_pictures=0"]
     )
-    calls = iter(draws)
+    plans_by_draw = draws
     monkeypatch.setattr(
         final,
-        "predict_split",
-        lambda *a, **k: SplitPredictions(trajectories=next(calls), perception={}),
+        "predict_split_draws",
+        lambda *a, draws, **k: [
+            SplitPredictions(trajectories=plans_by_draw[d], perception={}) for d in draws
+        ],
     )
     scorer = CountingScorer()
     module = SimpleNamespace(cfg=cfg, model=None)

@@ -20,7 +20,7 @@ from mlflow.tracking import MlflowClient
 
 from superad.checkpoints import read_checkpoint
 from superad.config import SuperADConfig, config_to_dict
-from superad.evaluation.inference import SplitPredictions, predict_split
+from superad.evaluation.inference import SplitPredictions, predict_split, predict_split_draws
 from superad.evaluation.split_scorer import SplitScorer
 from superad.evaluation.uncertainty_output import log_report, write_report
 from superad.evaluation.uncertainty_report import UncertaintyResult
@@ -108,8 +108,9 @@ def evaluate_splits(
     results table, predictions of ``pictures_split`` when it is given, with ``eval.num_pictures``
     pictures, per-unit scores per split, the uncertainty-quality report per split).
 
-    Each split is predicted and scored ``eval.inference_draws`` times with independent inference noise;
-    metrics and per-unit scores are the means over the draws (perception metrics too). A draw whose plans
+    Each split is predicted and scored ``eval.inference_draws`` times with independent inference noise
+    (in one pass over the split: each batch is perceived once and planned once per draw); metrics and
+    per-unit scores are the means over the draws (perception metrics too). A draw whose plans
     equal an earlier draw's (noise-free inference) reuses that draw's scores. The uncertainty
     report comes from draw 0: perception and its read-out do not depend on the planner's draw."""
     cfg = module.cfg
@@ -123,16 +124,17 @@ def evaluate_splits(
         headlines: list[dict[str, float]] = []
         frames: list[pd.DataFrame] = []
         scored: dict[str, EvaluationResult] = {}
-        for draw in range(cfg.eval.inference_draws):
-            preds = predict_split(
-                module.model,
-                datamodule.dataset(split),
-                cfg,
-                pictures=n_pics if draw == 0 else 0,
-                description=split,
-                draw=draw,
-                uncertainty_scenes=cfg.eval.num_pictures if draw == 0 else None,
-            )
+        # One pass over the split for every draw: perception and the read-out do not depend on the draw.
+        every_draw = predict_split_draws(
+            module.model,
+            datamodule.dataset(split),
+            cfg,
+            draws=range(cfg.eval.inference_draws),
+            pictures=n_pics,
+            description=split,
+            uncertainty_scenes=cfg.eval.num_pictures,
+        )
+        for draw, preds in enumerate(every_draw):
             if draw == 0 and preds.uncertainty is not None:
                 reports[split] = preds.uncertainty
             if split == pictures_split and draw == 0:

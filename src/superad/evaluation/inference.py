@@ -86,6 +86,40 @@ def predict_split(
     0 is the one validation uses), so a token's plan depends neither on its batch nor on its position.
     ``steps`` overrides the config's number of DDIM steps (``planner.inference_steps``).
     """
+    (preds,) = predict_split_draws(
+        model,
+        dataset,
+        cfg,
+        draws=(draw,),
+        pictures=pictures,
+        device=device,
+        description=description,
+        uncertainty_scenes=uncertainty_scenes,
+        steps=steps,
+    )
+    return preds
+
+
+@torch.no_grad()
+def predict_split_draws(
+    model: DrivingModel,
+    dataset: Dataset,
+    cfg: SuperADConfig,
+    *,
+    draws: Sequence[int],
+    pictures: int = 0,
+    device: torch.device | str = "cpu",
+    description: str = "predict",
+    uncertainty_scenes: int | None = None,
+    steps: int | None = None,
+) -> list[SplitPredictions]:
+    """``predict_split`` for several inference-noise ``draws`` in one pass over the split: each batch is
+    loaded, perceived and read out once, then planned once per draw (perception and the read-out do not
+    depend on the draw, so every draw's plans are those ``predict_split(draw=d)`` gives). Pictures and the
+    uncertainty report come with the first draw's predictions; the perception metrics are every draw's.
+    """
+    if not draws:
+        raise ValueError("predict_split_draws: needs at least one draw")
     model.eval()
     loader = DataLoader(
         dataset,
@@ -100,24 +134,29 @@ def predict_split(
         if uncertainty_scenes is None
         else UncertaintyReport(cfg.perception.grid, cfg.perception.drivable_classes, uncertainty_scenes)
     )
-    trajectories: dict[str, np.ndarray] = {}
-    chosen_index: dict[str, int] = {}
+    trajectories: list[dict[str, np.ndarray]] = [{} for _ in draws]
+    chosen_index: list[dict[str, int]] = [{} for _ in draws]
     shots: list[ScenePicture] = []
     for batch, severity in tqdm(loader, desc=description, leave=False, disable=None):
         batch = batch.to(device)
         with autocast(cfg, device):
-            out = model.plan(batch, draw=draw, steps=steps)
-        chosen = out.selection.chosen.float().cpu().numpy()
-        for token, traj, index in zip(batch.token, chosen, out.selection.chosen_index.tolist()):
-            trajectories[token] = traj.astype(np.float32)
-            chosen_index[token] = int(index)
-        metrics.update(out.maps, batch.bev_semantic)
+            perception = model.perceive(batch)
+            maps = model.read_out(perception)
+            outs = [
+                DrivingOutput(perception, *model.select(batch, perception, maps, None, d, steps), maps)
+                for d in draws
+            ]
+        for out, plans, picks in zip(outs, trajectories, chosen_index):
+            chosen = out.selection.chosen.float().cpu().numpy()
+            for token, traj, index in zip(batch.token, chosen, out.selection.chosen_index.tolist()):
+                plans[token] = traj.astype(np.float32)
+                picks[token] = int(index)
+        metrics.update(maps, batch.bev_semantic)
         if report is not None:
-            p = out.perception
             report.update(
-                out.maps.p_pos,
-                p.seg_mu,
-                p.seg_sigma,
+                maps.p_pos,
+                perception.seg_mu,
+                perception.seg_sigma,
                 batch.bev_semantic,
                 batch.bev_visibility,
                 severity,
@@ -125,11 +164,15 @@ def predict_split(
             )
         for i in range(len(batch)):
             if len(shots) < pictures:
-                shots.append(picture_of(cfg, batch, out, i))
-    return SplitPredictions(
-        trajectories,
-        metrics.compute(),
-        shots,
-        report.compute() if report is not None else None,
-        chosen_index=chosen_index,
-    )
+                shots.append(picture_of(cfg, batch, outs[0], i))
+    perception_metrics = metrics.compute()
+    return [
+        SplitPredictions(
+            plans,
+            dict(perception_metrics),
+            shots if k == 0 else [],
+            report.compute() if report is not None and k == 0 else None,
+            chosen_index=picks,
+        )
+        for k, (plans, picks) in enumerate(zip(trajectories, chosen_index))
+    ]
