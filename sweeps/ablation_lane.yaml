@@ -9,9 +9,9 @@ seeds: [0, 1]
 splits: [navhard, navsafe]
 # Sizes per profile, from the power estimate printed before the study starts (`superad sweep <file>
 # --power-only --profile P` prints it alone). cpu: 64 navhard groups (512 tokens) and 512 navsafe tokens
-# at 3 seeds resolve a ~9-point EPDMS difference (MDE 8.8 on navhard, 2.8 on navsafe, at 80 % power);
+# at 3 seeds resolve a ~9-point EPDMS difference (MDE 8.8 on navhard, 4.3 on navsafe, at 80 % power);
 # the training budget stays the cpu profile's (1200 scenes, 3 epochs), so 12 cells fit 60 min on 2 cores.
-# full (GPUs): 512 navhard groups and 4096 navsafe tokens at 5 seeds resolve 3.1 and 1.0 points.
+# full (GPUs): 512 navhard groups and 4096 navsafe tokens at 5 seeds resolve 3.1 and 1.5 points.
 profiles:
   cpu:
     seeds: [0, 1, 2]

@@ -93,7 +93,7 @@ def test_power_only_prints_the_cpu_estimate_of_ablation_unc(capsys: pytest.Captu
     assert "Power of ablation-unc-cpu before training" in out and "at 3 seeds" in out
     # 512 navhard tokens are 64 two-stage groups of 8; navsafe's units are its 512 tokens.
     assert _expected_line("bev_seg_unc > bev on EPDMS", "navhard", 64, 25.0) in out
-    assert _expected_line("bev_seg_unc > bev on EPDMS", "navsafe", 512, 23.0) in out
+    assert _expected_line("bev_seg_unc > bev on EPDMS", "navsafe", 512, 35.0) in out
     assert _expected_line("bev_seg_unc > bev on navhard DAC", "navhard", 64, 25.0) in out
     # The issue's ~9-point effect of a score map is resolvable on navhard at these sizes.
     assert z_factor(0.95, 0.8) * 25.0 / 8 < 9.0
@@ -107,7 +107,7 @@ def test_study_prints_its_estimate_before_training_and_uses_finished_cells_as_pi
     printed = capsys.readouterr().out
     # Smoke sizes: navhard 4 tokens = 1 group, navsafe 4 tokens; two claims, one on both splits.
     assert printed.startswith("Power of test-grid-smoke before training")  # before the workers start
-    assert _expected_line("full > bev on EPDMS", "navsafe", 4, 23.0) in printed
+    assert _expected_line("full > bev on EPDMS", "navsafe", 4, 35.0) in printed
     assert _expected_line("bev > full on navhard DAC", "navhard", 1, 25.0) in printed
     assert first.power_text and first.power_text in printed
 

@@ -139,14 +139,15 @@ class ProfileSizes:
 class PowerSpec:
     """What the power estimate printed before a study assumes when no finished cells give a pilot.
 
-    The defaults are issue 18's measurements of EPDMS on the cpu profile, scoring candidates with the map
-    versus confidence alone with the same weights (SE of the paired mean x sqrt(n)): navtest 2.7 x sqrt(128),
-    navhard 8.7 x sqrt(8) per two-stage group, navsafe 2.8 x sqrt(64); between two trained variants the
-    measured per-unit SDs were 23-34 points, so other splits take 34.
+    The defaults are measured on the cpu profile. navtest: issue 18's map-versus-confidence scoring with the
+    same weights (SE of the paired mean x sqrt(n): 2.7 x sqrt(128)). navhard and navsafe: the largest
+    per-unit SD of the paired differences between trained variants in `make ablation-unc` at c389b3e
+    (docs/results/ablation-unc-cpu.md: navhard 19.5-25.3 per two-stage group, navsafe 32.6-34.9 per token;
+    the map-versus-confidence pilot had given navsafe 23, too optimistic). Other splits take 34.
     """
 
     paired_sd: dict[str, float] = field(
-        default_factory=lambda: {"navtest": 31.0, "navhard": 25.0, "navsafe": 23.0}
+        default_factory=lambda: {"navtest": 31.0, "navhard": 25.0, "navsafe": 35.0}
     )
     """Per-unit SD (points) of the paired difference between two rows, per split (a unit is a token, a
     two-stage group on navhard), used for every claimed metric until a pilot exists."""
