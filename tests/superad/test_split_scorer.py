@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +10,7 @@ import pytest
 
 from superad.config import load_config
 from superad.evaluation import SplitScorer
-from superad.scene_data.cache import ensure_split, open_cache
+from superad.scene_data.cache import ensure_split, open_cache, split_dir
 
 TINY = ["data.splits.navtrain=3", "data.splits.navval=3", "eval.splits=[navval]", "eval.workers=1"]
 
@@ -50,3 +51,17 @@ def test_a_missing_prediction_names_the_split(scorer: SplitScorer) -> None:
     partial = {t: np.zeros((8, 3), np.float32) for t in tokens[1:]}
     with pytest.raises(ValueError, match="navval: 1 scenes have no prediction"):
         scorer.score("navval", partial)
+
+
+def test_caches_of_one_folder_share_their_scoring_scenes(scorer: SplitScorer) -> None:
+    """Two readers of the same split folder (two sweep cells in one worker) get the same scene objects,
+    which superad-eval's per-scene memos are keyed by; a rewritten manifest (a rebuilt cache) is read
+    anew."""
+    first = scorer.cache.scoring_scenes("navval")
+    again = open_cache(scorer.cfg).scoring_scenes("navval")
+    assert again is first and all(again[t] is first[t] for t in first)
+    manifest = split_dir(scorer.cfg, "navval") / "manifest.json"
+    stat = manifest.stat()
+    os.utime(manifest, ns=(stat.st_atime_ns, stat.st_mtime_ns + 1_000_000))
+    rebuilt = open_cache(scorer.cfg).scoring_scenes("navval")
+    assert rebuilt is not first and rebuilt.keys() == first.keys()

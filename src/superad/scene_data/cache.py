@@ -12,6 +12,8 @@ it builds, and a second worker blocks on the lock, then finds the finished manif
 from __future__ import annotations
 
 import fcntl
+from collections import OrderedDict
+from collections.abc import Callable
 from functools import cached_property
 from pathlib import Path
 
@@ -85,6 +87,28 @@ def ensure_cache(cfg: SuperADConfig, *, progress: bool = True) -> Path:
     return cache_root(cfg)
 
 
+#: Scoring scenes read in this process, per split folder and the state of its manifest (mtime, size): the
+#: sweep cells one worker runs then score the same scene objects, so superad-eval's per-scene memos
+#: (PDM-Closed references, the human's own metrics) carry over from cell to cell. The most recently used
+#: folders only (a cell reads four: navtrain, the validation split and two test splits).
+_SCORING_SCENES: OrderedDict[tuple[str, int, int], dict[str, ScoringScene]] = OrderedDict()
+_SCORING_FOLDERS_KEPT = 4
+
+
+def _shared_scoring_scenes(
+    folder: Path, read: Callable[[], dict[str, ScoringScene]]
+) -> dict[str, ScoringScene]:
+    stat = (folder / MANIFEST).stat()
+    key = (str(folder.resolve()), stat.st_mtime_ns, stat.st_size)
+    if key in _SCORING_SCENES:
+        _SCORING_SCENES.move_to_end(key)
+        return _SCORING_SCENES[key]
+    scenes = _SCORING_SCENES[key] = read()
+    while len(_SCORING_SCENES) > _SCORING_FOLDERS_KEPT:
+        _SCORING_SCENES.popitem(last=False)
+    return scenes
+
+
 class OpenCache:
     """Read access to a config's splits: samples by index, tokens, scoring scenes, expert trajectories."""
 
@@ -118,9 +142,10 @@ class OpenCache:
         return self.reader(split)[index]
 
     def scoring_scenes(self, split: str) -> dict[str, ScoringScene]:
-        """token -> ScoringScene of a split (read once, then kept)."""
+        """token -> ScoringScene of a split (read once per process, then kept; do not modify)."""
         if split not in self._scoring:
-            self._scoring[split] = self.reader(split).scoring_scenes()
+            reader = self.reader(split)
+            self._scoring[split] = _shared_scoring_scenes(split_dir(self.cfg, split), reader.scoring_scenes)
         return self._scoring[split]
 
     def trajectories(self, split: str) -> np.ndarray:
