@@ -61,6 +61,8 @@ PROFILES = {
 }
 #: Vector-map size for vector_unc: E polylines of P points (UncAD uses 20 points per element).
 MAP_ELEMENTS, MAP_POINTS = 20, 20
+#: Batch of the vector_unc evaluation-size case (the cpu profile's data.eval_batch_size).
+EVAL_BATCH = 32
 
 
 def _anchors(k: int) -> np.ndarray:
@@ -72,6 +74,36 @@ def _anchors(k: int) -> np.ndarray:
     x = speed[:, None] * np.sin(h + 1e-9) / (yaw[:, None] + 1e-9)
     y = speed[:, None] * (1 - np.cos(h)) / (yaw[:, None] + 1e-9)
     return fit_anchors(np.stack([x, y, h], -1).astype(np.float32), k=k, seed=0, restarts=1)
+
+
+def _vector_batch(anchors: torch.Tensor, reps: int) -> dict[str, float]:
+    """vector_unc's violation count at evaluation size (batch EVAL_BATCH, the cpu profile's 40 x 20 map),
+    as it runs (one scene and a cache-sized slice of candidates at a time) and as one whole-batch pass
+    (the slice made larger than the batch): the same counts, timed in the same process."""
+    from superad_planning.scoring import boundaries
+
+    gen = torch.Generator().manual_seed(1)
+    b, e, p = EVAL_BATCH, 40, MAP_POINTS
+    candidates = anchors[None].repeat(b, 1, 1, 1)
+    vmap = VectorMap(
+        torch.randn(b, e, p, 2, generator=gen) * 15,
+        torch.rand(b, e, p, 2, generator=gen) + 0.1,
+        torch.randn(b, e, 2, generator=gen),
+    )
+    sliced = boundaries._CHUNK_ELEMENTS
+    out = {"vector_b32_ms": 1e3 * median_time(lambda: boundaries.vector_violations(candidates, vmap), reps)}
+    want = boundaries.vector_violations(candidates, vmap)
+    boundaries._CHUNK_ELEMENTS = 1 << 62
+    try:
+        out["vector_b32_whole_ms"] = 1e3 * median_time(
+            lambda: boundaries.vector_violations(candidates, vmap), max(reps // 2, 1)
+        )
+        if not torch.equal(boundaries.vector_violations(candidates, vmap), want):
+            raise AssertionError("vector_violations: sliced and whole-batch counts differ")
+    finally:
+        boundaries._CHUNK_ELEMENTS = sliced
+    out["vector_b32_speedup"] = out["vector_b32_whole_ms"] / out["vector_b32_ms"]
+    return out
 
 
 def bench_profile(profile: Profile, reps: int) -> dict[str, float]:
@@ -113,6 +145,7 @@ def bench_profile(profile: Profile, reps: int) -> dict[str, float]:
             row[f"score_{name}_ms"] = 1e3 * median_time(
                 lambda scfg=scfg, ev=ev: score_candidates(candidates, logits, scfg, ev), reps
             )
+        row.update(_vector_batch(model.anchors, reps))
     row["ratio_20_vs_2"] = row["plan_20step_ms"] / row["plan_2step_ms"]
     for name in ("none", "seg", "seg_footprint", "vector_unc"):
         row[f"score_{name}_vs_plan"] = row[f"score_{name}_ms"] / row["plan_2step_ms"]
@@ -143,6 +176,20 @@ def to_markdown(results: dict[str, dict[str, float]]) -> str:
             f"{r[f'score_{m}_vs_plan']:.3f}" for m in ("none", "seg", "seg_footprint", "vector_unc")
         )
         lines.append(f"| {name} | {cells} |")
+    lines += [
+        "",
+        f"vector_unc's violation count at evaluation size (batch {EVAL_BATCH}, 40 boundaries x "
+        f"{MAP_POINTS} points, the K anchors as candidates): sliced per scene and cache-sized candidate "
+        "slices, as it runs, against one whole-batch pass (same counts, same process):",
+        "",
+        "| profile | sliced (ms) | whole batch (ms) | speed-up |",
+        "|---|---|---|---|",
+    ]
+    for name, r in results.items():
+        lines.append(
+            f"| {name} | {r['vector_b32_ms']:.1f} | {r['vector_b32_whole_ms']:.1f} | "
+            f"{r['vector_b32_speedup']:.2f}x |"
+        )
     return "\n".join(lines) + "\n"
 
 
