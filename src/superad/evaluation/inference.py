@@ -140,12 +140,8 @@ def predict_split_draws(
     for batch, severity in tqdm(loader, desc=description, leave=False, disable=None):
         batch = batch.to(device)
         with autocast(cfg, device):
-            perception = model.perceive(batch)
-            maps = model.read_out(perception)
-            outs = [
-                DrivingOutput(perception, *model.select(batch, perception, maps, None, d, steps), maps)
-                for d in draws
-            ]
+            outs = model.plan_draws(batch, draws, steps)
+        perception, maps = outs[0].perception, outs[0].maps
         for out, plans, picks in zip(outs, trajectories, chosen_index):
             chosen = out.selection.chosen.float().cpu().numpy()
             for token, traj, index in zip(batch.token, chosen, out.selection.chosen_index.tolist()):

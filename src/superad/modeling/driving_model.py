@@ -9,7 +9,7 @@ selected by the registered scorer of ``planner.scoring.mode``, which says which 
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -137,7 +137,21 @@ class DrivingModel(nn.Module):
     ) -> DrivingOutput:
         """Inference: perception, the read-out, then ``select``; ``selection.chosen`` is the driven
         trajectory (B, 8, 3) and ``maps`` the read-out that metrics and pictures use."""
+        if generator is None:
+            return self.plan_draws(batch, (draw,), steps)[0]
         perception = self.perceive(batch)
         maps = self.read_out(perception)
         planner, selection = self.select(batch, perception, maps, generator, draw, steps)
         return DrivingOutput(perception, planner, selection, maps)
+
+    @torch.no_grad()
+    def plan_draws(self, batch: Batch, draws: Sequence[int], steps: int | None = None) -> list[DrivingOutput]:
+        """``plan`` for several inference-noise draws of the planner's own noise: perception and the
+        read-out run once (they do not depend on the draw), then ``select`` once per draw; the outputs
+        share the perception and maps."""
+        perception = self.perceive(batch)
+        maps = self.read_out(perception)
+        return [
+            DrivingOutput(perception, *self.select(batch, perception, maps, None, d, steps), maps)
+            for d in draws
+        ]

@@ -146,7 +146,7 @@ class SceneEvaluator:
             return [(states, self.observation)]
         driver = min(1, len(states) - 1)
         rows = [(states[:2], self.observation_for(states[driver]))]
-        if len(states) == 3 and not self._human_given:
+        if self.scores_human(states):
             rows.append((states[2:], self.observation_for(states[2])))
         return rows
 
