@@ -10,7 +10,15 @@ To regenerate deliberately (only together with a FORMAT_VERSION bump in superad_
 
     OMP_NUM_THREADS=1 .venv/bin/python tests/scenes/test_golden_bytes.py
 
-prints a fresh ``GOLDEN`` dict to paste below.
+prints a fresh ``GOLDEN`` dict to paste below; ``... test_golden_bytes.py --floats`` rewrites
+``golden_floats.json`` (the float fingerprints below) from the same scenes.
+
+Float platforms: a few scoring fields (the world's geometry, the traffic logs) move by ulps between
+BLAS kernels and SIMD paths (`tests.float_platform`). On a platform pinned in ``PLATFORM_GOLDEN`` the
+comparison is bit for bit. On any other one a field whose digest differs is compared through its float
+fingerprint instead (structure, shapes and non-float parts exactly; the floats' count, sums and a
+weighted sum to 1e-9), so an unknown machine still catches every real change, with a warning that says
+so.
 """
 
 from __future__ import annotations
@@ -19,6 +27,8 @@ import dataclasses
 import hashlib
 import json
 import math
+import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -76,15 +86,90 @@ def digest(value: object) -> str:
     return h.hexdigest()[:20]
 
 
+class _Prints:
+    """Walks a value like `_feed`, with float arrays and floats set aside: what must match exactly
+    (structure, dtypes, shapes, integers, strings, where the non-finite floats are) goes into a hash,
+    the finite floats into one float64 vector in walk order."""
+
+    def __init__(self) -> None:
+        self.exact = hashlib.sha256()
+        self.floats: list[np.ndarray] = []
+
+    def walk(self, value: object) -> None:
+        if isinstance(value, np.ndarray) and value.dtype.kind == "f":
+            flat = np.ascontiguousarray(value, dtype=np.float64).ravel()
+            finite = np.isfinite(flat)
+            self.exact.update(f"fa:{value.dtype.str}:{value.shape}:".encode())
+            self.exact.update(np.packbits(finite).tobytes() + repr(flat[~finite].tolist()).encode())
+            self.floats.append(flat[finite])
+        elif isinstance(value, (float, np.floating)):
+            self.walk(np.asarray([value], dtype=np.float64))
+        elif dataclasses.is_dataclass(value) and not isinstance(value, type):
+            self.exact.update(f"dc:{type(value).__name__}:".encode())
+            for f in dataclasses.fields(value):
+                self.exact.update(f"{f.name}=".encode())
+                self.walk(getattr(value, f.name))
+        elif isinstance(value, (tuple, list)):
+            self.exact.update(f"seq:{len(value)}:".encode())
+            for v in value:
+                self.walk(v)
+        elif isinstance(value, dict):
+            self.exact.update(f"dict:{len(value)}:".encode())
+            for k in sorted(value, key=repr):
+                self.exact.update(f"{k!r}=".encode())
+                self.walk(value[k])
+        else:
+            _feed(self.exact, value)
+
+
+def float_print(value: object) -> dict[str, object]:
+    """A platform-tolerant fingerprint of ``value``: ``exact`` (a digest of everything but the finite
+    floats' values) and ``floats`` (their count, sum, sum of magnitudes, sum of squares and a
+    position-weighted sum, which sees a permutation)."""
+    prints = _Prints()
+    prints.walk(value)
+    x = np.concatenate(prints.floats) if prints.floats else np.zeros(0)
+    weights = 1.0 + (np.arange(x.size, dtype=np.int64) * 7919 % 1009) / 1009.0
+    sums = [float(x.size), float(x.sum()), float(np.abs(x).sum()), float((x * x).sum()), float(x @ weights)]
+    return {"exact": prints.exact.hexdigest()[:20], "floats": sums}
+
+
+#: Relative tolerance of a float fingerprint's sums (scaled by the sum of magnitudes, or its square):
+#: platforms differ by ulps (1e-16 relative) accumulated over a few thousand products, a real change by
+#: far more than this.
+FLOAT_PRINT_RTOL = 1e-9
+
+
+def float_prints_agree(got: dict[str, object], want: dict[str, object]) -> bool:
+    """Whether two fingerprints describe the same value up to float-platform ulps."""
+    if got["exact"] != want["exact"]:
+        return False
+    (n, s, a, q, w), (n0, s0, a0, q0, w0) = got["floats"], want["floats"]
+    scale, square = max(a0, 1.0), max(q0, 1.0)
+    return (
+        n == n0
+        and abs(s - s0) <= FLOAT_PRINT_RTOL * scale
+        and abs(a - a0) <= FLOAT_PRINT_RTOL * scale
+        and abs(q - q0) <= FLOAT_PRINT_RTOL * square
+        and abs(w - w0) <= 2.0 * FLOAT_PRINT_RTOL * scale
+    )
+
+
+def scene_fields(split: str, index: int, profile_name: str) -> dict[str, object]:
+    """Every field `scene_digests` digests, by the same names."""
+    sample, scoring = generate_scene(split, index, SEED, profile(profile_name))
+    out: dict[str, object] = dict(sample.arrays())
+    out = {f"sample.{name}": arr for name, arr in out.items()}
+    out["sample.token"] = sample.token
+    out["sample.metadata"] = sample.metadata
+    for f in dataclasses.fields(scoring):
+        out[f"scoring.{f.name}"] = getattr(scoring, f.name)
+    return out
+
+
 def scene_digests(split: str, index: int, profile_name: str) -> dict[str, str]:
     """Per-field digests of the sample (every array field, token and metadata) and the ScoringScene."""
-    sample, scoring = generate_scene(split, index, SEED, profile(profile_name))
-    out = {f"sample.{name}": digest(arr) for name, arr in sample.arrays().items()}
-    out["sample.token"] = digest(sample.token)
-    out["sample.metadata"] = digest(sample.metadata)
-    for f in dataclasses.fields(scoring):
-        out[f"scoring.{f.name}"] = digest(getattr(scoring, f.name))
-    return out
+    return {name: digest(value) for name, value in scene_fields(split, index, profile_name).items()}
 
 
 #: The float platform (`tests.float_platform.platform_canary`) GOLDEN was written on.
@@ -1018,9 +1103,11 @@ GOLDEN: dict[str, dict[str, str]] = {
 
 
 #: GOLDEN was written on a machine whose OpenBLAS runs its SkylakeX kernels (GOLDEN_PLATFORM). On
-#: other float platforms (`tests.float_platform`) a few ulps of the world's geometry differ in some scenes;
-#: their digests, keyed by the platform's canary, replace GOLDEN's there. Written with the code GOLDEN pins
-#: (which still gives GOLDEN under OPENBLAS_CORETYPE=SkylakeX on the new machine), so no bytes moved.
+#: other float platforms (`tests.float_platform`: other BLAS kernels, NumPy with or without its AVX-512
+#: trigonometry) a few ulps of the world's geometry differ in some scenes; their digests, keyed by the
+#: platform's canary, replace GOLDEN's there. Each was written with the code GOLDEN pins (which still gives
+#: GOLDEN under OPENBLAS_CORETYPE=SkylakeX on the AVX-512 machine), so no bytes moved; its lines come from
+#: ``test_golden_bytes.py --platform``.
 PLATFORM_GOLDEN: dict[str, dict[str, dict[str, str]]] = {
     # OpenBLAS Haswell kernels (AMD EPYC, AVX-512), 2026-12.
     "56bff8f870e8947c": {
@@ -1031,7 +1118,134 @@ PLATFORM_GOLDEN: dict[str, dict[str, dict[str, str]]] = {
         }
         for p in PROFILES
     },
+    # OpenBLAS Haswell kernels, NumPy without AVX-512 (AMD EPYC, no AVX-512), 2026-12.
+    "7dd0bbae2ab0c57e": {
+        "smoke/navtrain/0": {
+            "scoring.map_polygons": "0732231b5622215ab546",
+            "scoring.object_velocities": "3d85af53ec7386b555a8",
+        },
+        "smoke/navtrain/5": {
+            "scoring.map_polygons": "3f90580626fd2768a76a",
+            "scoring.object_boxes": "4528dd480ec0ab8804ce",
+            "scoring.object_velocities": "868eb4a4f5c9ad3c9cc0",
+        },
+        "smoke/navval/1": {
+            "scoring.map_polygons": "f9d421c3b2c6bb248b28",
+            "scoring.object_boxes": "54c1027ae9d8678f0ea9",
+            "scoring.object_velocities": "c9a2aa19775edbd69a19",
+        },
+        "smoke/navtest/2": {
+            "scoring.past_ego_states": "752dd8c11cebbf779d4e",
+            "scoring.map_polygons": "feecfcf9b2a6c1dde945",
+            "scoring.object_boxes": "2599b9f89fd0491465d8",
+            "scoring.object_velocities": "533faaa89e6c81527dc3",
+        },
+        "smoke/navtest/7": {
+            "scoring.map_polygons": "8fa4382bfc845e9b5d87",
+            "scoring.object_boxes": "9dcb52e28fc4c1363c9b",
+            "scoring.object_velocities": "ba0540de8e5054739daa",
+        },
+        "smoke/navhard/0": {
+            "scoring.ego_state": "4e3757fe3a84bf6ce5a1",
+            "scoring.past_ego_states": "42ca4eb75d6a3635d7ab",
+            "scoring.object_boxes": "d4ad913277253804e6c3",
+            "scoring.object_velocities": "01820aec7c27dc63d122",
+        },
+        "smoke/navhard/1": {
+            "scoring.ego_state": "dd87aafb3729073a7721",
+            "scoring.past_ego_states": "9c7c205d25baa510b15e",
+            "scoring.human_trajectory": "162d56ddb09e7d36c6b3",
+            "scoring.object_boxes": "bd4ac80303c29a699ae2",
+            "scoring.object_velocities": "8925a30ce69d3a045246",
+        },
+        "smoke/navhard/2": {
+            "scoring.ego_state": "e2e593f4cbe93742b420",
+            "scoring.past_ego_states": "d6fcb9c23a0ae63cd2e8",
+            "scoring.object_boxes": "8670c051dacdacfb8863",
+            "scoring.object_velocities": "773f0975e2809d871972",
+        },
+        "smoke/navhard/3": {
+            "scoring.ego_state": "6c6938320c7a831e3551",
+            "scoring.past_ego_states": "0f7cc4f4f5eec19b7a4d",
+            "scoring.object_boxes": "bf323bc8260ca95d3cc2",
+            "scoring.object_velocities": "c095fd2431aca74bc6d5",
+        },
+        "smoke/navsafe/3": {
+            "scoring.ego_state": "ebcd350c924e0da3808b",
+            "scoring.past_ego_states": "a2ed27c86e5032da947c",
+            "scoring.human_trajectory": "1644974c421d4b0dc05c",
+            "scoring.map_polygons": "30d46963c3f955882f35",
+            "scoring.object_boxes": "76243f5c60e836845193",
+            "scoring.object_velocities": "f0cd8eab69e65e79f525",
+        },
+        "cpu/navtrain/0": {
+            "scoring.map_polygons": "0732231b5622215ab546",
+            "scoring.object_velocities": "3d85af53ec7386b555a8",
+        },
+        "cpu/navtrain/5": {
+            "scoring.map_polygons": "3f90580626fd2768a76a",
+            "scoring.object_boxes": "4528dd480ec0ab8804ce",
+            "scoring.object_velocities": "868eb4a4f5c9ad3c9cc0",
+        },
+        "cpu/navval/1": {
+            "scoring.map_polygons": "f9d421c3b2c6bb248b28",
+            "scoring.object_boxes": "54c1027ae9d8678f0ea9",
+            "scoring.object_velocities": "c9a2aa19775edbd69a19",
+        },
+        "cpu/navtest/2": {
+            "scoring.past_ego_states": "752dd8c11cebbf779d4e",
+            "scoring.map_polygons": "feecfcf9b2a6c1dde945",
+            "scoring.object_boxes": "2599b9f89fd0491465d8",
+            "scoring.object_velocities": "533faaa89e6c81527dc3",
+        },
+        "cpu/navtest/7": {
+            "scoring.map_polygons": "8fa4382bfc845e9b5d87",
+            "scoring.object_boxes": "9dcb52e28fc4c1363c9b",
+            "scoring.object_velocities": "ba0540de8e5054739daa",
+        },
+        "cpu/navhard/0": {
+            "scoring.ego_state": "4e3757fe3a84bf6ce5a1",
+            "scoring.past_ego_states": "42ca4eb75d6a3635d7ab",
+            "scoring.object_boxes": "d4ad913277253804e6c3",
+            "scoring.object_velocities": "01820aec7c27dc63d122",
+        },
+        "cpu/navhard/1": {
+            "scoring.ego_state": "dd87aafb3729073a7721",
+            "scoring.past_ego_states": "9c7c205d25baa510b15e",
+            "scoring.human_trajectory": "162d56ddb09e7d36c6b3",
+            "scoring.object_boxes": "bd4ac80303c29a699ae2",
+            "scoring.object_velocities": "8925a30ce69d3a045246",
+        },
+        "cpu/navhard/2": {
+            "scoring.ego_state": "e2e593f4cbe93742b420",
+            "scoring.past_ego_states": "d6fcb9c23a0ae63cd2e8",
+            "scoring.object_boxes": "8670c051dacdacfb8863",
+            "scoring.object_velocities": "773f0975e2809d871972",
+        },
+        "cpu/navhard/3": {
+            "scoring.ego_state": "6c6938320c7a831e3551",
+            "scoring.past_ego_states": "0f7cc4f4f5eec19b7a4d",
+            "scoring.object_boxes": "bf323bc8260ca95d3cc2",
+            "scoring.object_velocities": "c095fd2431aca74bc6d5",
+        },
+        "cpu/navsafe/3": {
+            "scoring.ego_state": "ebcd350c924e0da3808b",
+            "scoring.past_ego_states": "a2ed27c86e5032da947c",
+            "scoring.human_trajectory": "1644974c421d4b0dc05c",
+            "scoring.map_polygons": "30d46963c3f955882f35",
+            "scoring.object_boxes": "76243f5c60e836845193",
+            "scoring.object_velocities": "f0cd8eab69e65e79f525",
+        },
+    },
 }
+
+
+#: Float fingerprints (`float_print`) of every field of every case, written with the code GOLDEN pins.
+FLOAT_PRINTS_FILE = Path(__file__).with_name("golden_floats.json")
+
+
+def _float_prints() -> dict[str, dict[str, dict[str, object]]]:
+    return json.loads(FLOAT_PRINTS_FILE.read_text())["prints"]
 
 
 @pytest.mark.parametrize("profile_name", PROFILES)
@@ -1040,13 +1254,38 @@ def test_generated_bytes_match_golden(split: str, index: int, profile_name: str)
     key = f"{profile_name}/{split}/{index}"
     canary = platform_canary()
     expected = {**GOLDEN[key], **PLATFORM_GOLDEN.get(canary, {}).get(key, {})}
-    got = scene_digests(split, index, profile_name)
+    fields = scene_fields(split, index, profile_name)
+    got = {name: digest(value) for name, value in fields.items()}
     assert set(got) == set(expected), f"{key}: field set changed"
+    # The fingerprints hold on every platform; checking them everywhere keeps the tolerant path honest.
+    prints = _float_prints()[key]
+    off = sorted(n for n in fields if not float_prints_agree(float_print(fields[n]), prints[n]))
+    assert not off, f"{key}: values changed beyond float-platform ulps in {off}"
     changed = sorted(k for k in got if got[k] != expected[k])
-    known = canary in PLATFORM_GOLDEN or canary == GOLDEN_PLATFORM
-    assert not changed, f"{key}: bytes changed in {changed}" + (
-        "" if known else f" (float platform {canary} is not pinned: see PLATFORM_GOLDEN)"
-    )
+    if canary in PLATFORM_GOLDEN or canary == GOLDEN_PLATFORM:
+        assert not changed, f"{key}: bytes changed in {changed}"
+    elif changed:
+        warnings.warn(
+            f"golden bytes: float platform {canary} is not pinned (PLATFORM_GOLDEN); {key}'s {changed} "
+            "were compared by float fingerprint (1e-9) instead of bit for bit",
+            stacklevel=1,
+        )
+
+
+def test_float_print_sees_real_changes_and_tolerates_ulps() -> None:
+    rng = np.random.default_rng(3)
+    value = {"a": rng.normal(size=(40, 5)) * 30.0, "b": [np.arange(4), 2.5, "lane"]}
+    base = float_print(value)
+    ulps = {"a": np.nextafter(value["a"], np.inf), "b": value["b"]}
+    assert float_prints_agree(float_print(ulps), base)
+    moved = {"a": value["a"].copy(), "b": value["b"]}
+    moved["a"][7, 2] += 1e-5
+    swapped = {"a": value["a"][::-1].copy(), "b": value["b"]}
+    reshaped = {"a": value["a"].reshape(5, 40), "b": value["b"]}
+    relabelled = {"a": value["a"], "b": [np.arange(4), 2.5, "walkway"]}
+    as_float32 = {"a": value["a"].astype(np.float32), "b": value["b"]}
+    for other in (moved, swapped, reshaped, relabelled, as_float32):
+        assert not float_prints_agree(float_print(other), base)
 
 
 def test_digest_sees_single_byte_changes() -> None:
@@ -1058,5 +1297,21 @@ def test_digest_sees_single_byte_changes() -> None:
 
 
 if __name__ == "__main__":
-    table = {f"{p}/{s}/{i}": scene_digests(s, i, p) for p in PROFILES for s, i in CASES}
-    print("GOLDEN: dict[str, dict[str, str]] = " + json.dumps(table, indent=4))
+    import sys
+
+    table = {f"{p}/{s}/{i}": scene_fields(s, i, p) for p in PROFILES for s, i in CASES}
+    if "--floats" in sys.argv:
+        prints = {key: {n: float_print(v) for n, v in f.items()} for key, f in table.items()}
+        doc = {"platform": platform_canary(), "prints": prints}
+        FLOAT_PRINTS_FILE.write_text(json.dumps(doc, indent=1, sort_keys=True) + "\n")
+        print(f"wrote {FLOAT_PRINTS_FILE}")
+    elif "--platform" in sys.argv:
+        # This platform's digests where they differ from GOLDEN: a PLATFORM_GOLDEN entry.
+        diff = {
+            key: {n: d for n, d in ((n, digest(v)) for n, v in f.items()) if d != GOLDEN[key][n]}
+            for key, f in table.items()
+        }
+        print(json.dumps({platform_canary(): {k: v for k, v in diff.items() if v}}, indent=4))
+    else:
+        digests = {key: {n: digest(v) for n, v in f.items()} for key, f in table.items()}
+        print("GOLDEN: dict[str, dict[str, str]] = " + json.dumps(digests, indent=4))
