@@ -18,6 +18,7 @@ from superad_scenes.camera import CameraModel, camera_rig
 from superad_scenes.config import SceneConfig
 from superad_scenes.geometry import arc_lengths, offset_polyline, resample_step, to_local
 from superad_scenes.roadmap import RoadMap
+from superad_scenes.softblur import blurred_at
 from superad_scenes.traffic import STOP_LINE_BACK
 
 
@@ -216,20 +217,37 @@ def _faded(paint: tuple[float, ...], asphalt: tuple[float, ...], wear: float) ->
 JOINT, MARKING, YELLOW = 1, 2, 3
 
 
-def _surfaces(rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Palette) -> np.ndarray:
-    """Terrain, walkways and roads in the ego frame of ``pose``: float32 RGB ``(rows, cols, 3)``."""
-    img = np.empty((grid.rows, grid.cols, 3), np.float32)
-    # Broadcasting one prepared row is ~10x faster than broadcasting the 3-tuple over every texel (same
-    # float32 values: both round each component once).
-    row = np.empty((grid.cols, 3), np.float32)
-    row[:] = pal.terrain
-    img[:] = row
+#: Surface indices of ``surface_layer``, in the order they are drawn (later covers earlier).
+TERRAIN, WALKWAY, ROAD = 0, 1, 2
+
+
+def surface_layer(rmap: RoadMap, pose: np.ndarray, grid: TextureGrid) -> np.ndarray:
+    """uint8 ``(rows, cols)``: the surface index of each texel in the ego frame of ``pose`` (terrain, then
+    walkways, then roads, carparks and intersections over them).
+
+    Drawn as indices for the reason ``paint_layer`` is: every polygon writes one flat colour, so a texel's
+    colour is that of its index, and OpenCV fills one byte per texel many times faster than float RGB."""
+    img = np.zeros((grid.rows, grid.cols), np.uint8)
     carparks = _local_many([a.outline for a in rmap.areas if a.kind == "carpark"], pose)
-    _poly(img, _local_many([a.outline for a in rmap.areas if a.kind == "walkway"], pose), grid, pal.walkway)
+    _poly(img, _local_many([a.outline for a in rmap.areas if a.kind == "walkway"], pose), grid, WALKWAY)
     blocks = _local_many([rb.outline for rb in rmap.roadblocks.values()], pose)
-    _poly(img, blocks + carparks, grid, pal.road)
-    _poly(img, _local_many([a.outline for a in rmap.areas if a.kind == "intersection"], pose), grid, pal.road)
+    _poly(img, blocks + carparks, grid, ROAD)
+    _poly(img, _local_many([a.outline for a in rmap.areas if a.kind == "intersection"], pose), grid, ROAD)
     return img
+
+
+def _surface_colours(pal: Palette) -> np.ndarray:
+    """float32 RGB ``(3, 3)`` of the surface indices; float32 from the float64 palette rounds each
+    component once, as cv2 does with a drawing colour (and as assigning the tuple to a float32 row does)."""
+    return np.array([pal.terrain, pal.walkway, pal.road], np.float32)
+
+
+def _surfaces(labels: np.ndarray, pal: Palette) -> np.ndarray:
+    """float32 RGB ``(rows, cols, 3)`` of a ``surface_layer``: each texel its index's colour (cv2.LUT over
+    the index replicated per channel: several times faster than numpy's fancy indexing, same values)."""
+    lut = np.zeros((1, 256, 3), np.float32)
+    lut[0, :3] = _surface_colours(pal)
+    return cv2.LUT(cv2.merge([labels, labels, labels]), lut)
 
 
 def paint_layer(
@@ -319,6 +337,24 @@ def _paint_colours(pal: Palette, ambiguity: Ambiguity) -> np.ndarray:
     )  # fmt: skip
 
 
+def _ground_values(
+    rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Palette, ambiguity: Ambiguity, texels: np.ndarray
+) -> np.ndarray:
+    """float32 RGB ``(K, 3)``: ``ground_texture`` at the flat indices ``texels`` ``(K,)`` only (soft edges
+    are blurred around those texels only, see ``blurred_at``)."""
+    labels = surface_layer(rmap, pose, grid)
+    paint = paint_layer(rmap, pose, grid, ambiguity).reshape(-1)
+    sigma = ambiguity.edge_softness_m / grid.resolution
+    if sigma > 0.0:
+        values = blurred_at(labels, _surface_colours(pal), sigma, texels)
+    else:
+        values = _surface_colours(pal)[labels.reshape(-1)[texels]]
+    painted = paint[texels]
+    on = painted > 0
+    values[on] = _paint_colours(pal, ambiguity)[painted[on]]
+    return values
+
+
 def ground_texture(
     rmap: RoadMap,
     pose: np.ndarray,
@@ -331,14 +367,28 @@ def ground_texture(
 
     ``ambiguity`` softens the surfaces' edges (a blur before any paint goes on) and wears the markings
     (dashes missing, paint faded). ``texels`` (flat indices row * cols + col, e.g. ``RigLookup.texels``)
-    limits the paint to those texels; None paints everywhere."""
-    img = _surfaces(rmap, pose, grid, pal)
+    limits the texture to those texels (the others are 0); None draws every texel."""
+    if texels is not None:
+        img = np.zeros((grid.rows, grid.cols, 3), np.float32)
+        img.reshape(-1, 3)[texels] = _ground_values(rmap, pose, grid, pal, ambiguity, texels)
+        return img
+    img = _surfaces(surface_layer(rmap, pose, grid), pal)
     if ambiguity.edge_softness_m > 0.0:
         img = cv2.GaussianBlur(img, (0, 0), ambiguity.edge_softness_m / grid.resolution)
     paint = paint_layer(rmap, pose, grid, ambiguity).reshape(-1)
-    where = np.flatnonzero(paint) if texels is None else texels[paint[texels] > 0]
+    where = np.flatnonzero(paint)
     img.reshape(-1, 3)[where] = _paint_colours(pal, ambiguity)[paint[where]]
     return img
+
+
+@lru_cache(maxsize=4)
+def _scratch_texture(cfg: SceneConfig) -> np.ndarray:
+    """A per-process float32 texture ``(rows, cols, 3)`` of the config's grid that ``render_cameras``
+    reuses: every scene writes all of ``RigLookup.texels`` and the remap reads nothing else, so no value
+    of an earlier scene is ever sampled, and the 3 MB are not allocated (and page-faulted) per scene.
+    Not for concurrent use from threads (scene generation runs in processes)."""
+    grid = rig_lookup(cfg).grid
+    return np.zeros((grid.rows, grid.cols, 3), np.float32)
 
 
 def _local_many(rings: list[np.ndarray], pose: np.ndarray) -> list[np.ndarray]:
@@ -572,8 +622,9 @@ def render_cameras(
     ``ambiguity`` softens the ground's edges and wears its markings (``ground_texture``)."""
     look = rig_lookup(cfg)
     pal = draw_palette(rng) if palette is None else palette
-    # Paint only where the remap grids read: elsewhere it would never reach an image.
-    tex = ground_texture(rmap, pose, look.grid, pal, ambiguity, look.texels)
+    # Colour only the texels the remap grids read: the rest would never reach an image.
+    tex = _scratch_texture(cfg)
+    tex.reshape(-1, 3)[look.texels] = _ground_values(rmap, pose, look.grid, pal, ambiguity, look.texels)
     # Texture noise is looked up at the same ground coordinates (a wrapped fixed tile at a random offset),
     # so it stays attached to the ground but costs only the image pixels.
     tile = _noise_tile(256)
