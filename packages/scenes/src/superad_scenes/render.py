@@ -103,6 +103,28 @@ def _noise_tile(size: int) -> np.ndarray:
     return np.clip(out, -1, 1)
 
 
+@lru_cache(maxsize=4)
+def _noise_lookup(cfg: SceneConfig) -> tuple[np.ndarray, tuple[tuple[np.ndarray, np.ndarray], ...]]:
+    """The noise tile repeated 4 x 4 ``(1024, 1024)`` and per camera the remap grids with the non-ground
+    pixels moved to (0, 0) (cached per config).
+
+    ``render_cameras`` samples the 256-periodic tile with BORDER_WRAP at the ground coordinates plus an
+    offset below 256. On the repeated tile those coordinates (< 1024) are inside the image, where cv2
+    interpolates the same four texels with the same weights without its slower border path, and wrapping
+    by a multiple of 256 finds the same texels wherever it still applies. The non-ground pixels (at
+    -1e6 in ``RigLookup.maps``) are dropped by the renderer, so they may read anything."""
+    look = rig_lookup(cfg)
+    tile = _noise_tile(256)
+    big = np.tile(tile, (4, 4))
+    if max(look.grid.rows, look.grid.cols) + 256 > big.shape[0]:
+        big = tile  # a texture too large for the repeated tile: sample the tile itself
+    maps = tuple(
+        (np.where(cam.ground, mx, np.float32(0)), np.where(cam.ground, my, np.float32(0)))
+        for cam, (mx, my) in zip(look.cameras, look.maps)
+    )
+    return big, maps
+
+
 def _fixed_point(grid: TextureGrid, polylines: list[np.ndarray]) -> list[np.ndarray]:
     """cv2 fixed-point (shift=3) int32 coordinates of many ego polylines.
 
@@ -607,6 +629,37 @@ def _object_corners(
     return [objects[i] for i in keep], corners, [float(dists[i]) for i in keep]
 
 
+@dataclass(frozen=True)
+class _Compositing:
+    """Where each pixel of one camera's clean image comes from (fixed per config, cached)."""
+
+    u: np.ndarray
+    """float64 ``(H, 1)``: per image row, the sky gradient's weight of the top colour."""
+    ground: np.ndarray
+    """int64 ``(G,)``: flat indices (row * W + col) of the pixels that see the ground in range."""
+    source: np.ndarray
+    """int64 ``(H * W,)``: each pixel's row in [ground values ``(G, 3)``; sky rows ``(H, 3)``; haze]: its
+    ground value, the horizon haze (ground beyond the render range) or its row's sky colour."""
+
+
+@lru_cache(maxsize=4)
+def _compositing(cfg: SceneConfig) -> tuple[_Compositing, ...]:
+    out = []
+    hh, ww = cfg.image_height, cfg.image_width
+    rows = (np.arange(hh) + 0.5)[:, None]
+    for spec, cam in zip(cfg.cameras, rig_lookup(cfg).cameras):
+        # float32 horizon from the float32 intrinsics, as the renderer always computed it.
+        horizon = cam.K[1, 2] - cam.K[1, 1] * math.tan(math.radians(spec.pitch_deg))
+        u = np.clip((horizon - rows) / max(horizon, 1.0), 0.0, 1.0)
+        ground = np.flatnonzero(cam.ground)
+        far = (~cam.ground & (rows > horizon)).reshape(-1)
+        source = len(ground) + np.repeat(np.arange(hh), ww)
+        source[far] = len(ground) + hh
+        source[ground] = np.arange(len(ground))
+        out.append(_Compositing(u, ground, source))
+    return tuple(out)
+
+
 def render_cameras(
     cfg: SceneConfig,
     rmap: RoadMap,
@@ -627,7 +680,7 @@ def render_cameras(
     tex.reshape(-1, 3)[look.texels] = _ground_values(rmap, pose, look.grid, pal, ambiguity, look.texels)
     # Texture noise is looked up at the same ground coordinates (a wrapped fixed tile at a random offset),
     # so it stays attached to the ground but costs only the image pixels.
-    tile = _noise_tile(256)
+    tile, noise_maps = _noise_lookup(cfg)
     ox, oy = (float(v) for v in rng.integers(0, 256, 2))
     boxes = [
         (corners, dist, object_color(kind, token), 1.0)
@@ -636,25 +689,23 @@ def render_cameras(
     n, hh, ww = len(look.cameras), cfg.image_height, cfg.image_width
     images = np.empty((n, hh, ww, 3), np.float32)
     depths = np.empty((n, hh, ww), np.float32)
-    rows = (np.arange(hh) + 0.5)[:, None]
-    for i, (cam, (mx, my)) in enumerate(zip(look.cameras, look.maps)):
-        img = images[i]
-        # Sky: vertical gradient towards the horizon row of this camera.
-        horizon = cam.K[1, 2] - cam.K[1, 1] * math.tan(math.radians(cfg.cameras[i].pitch_deg))
-        u = np.clip((horizon - rows) / max(horizon, 1.0), 0.0, 1.0)[..., None]
-        img[:] = (np.array(pal.sky_horizon) * (1 - u) + np.array(pal.sky_top) * u).astype(np.float32)
+    # Beyond the render range the ground fades into the horizon haze.
+    haze = 0.5 * np.array(pal.terrain, np.float32) + 0.5 * np.array(pal.sky_horizon, np.float32)
+    for i, (cam, (mx, my), (nx, ny), comp) in enumerate(
+        zip(look.cameras, look.maps, noise_maps, _compositing(cfg))
+    ):
         ground = cv2.remap(
             tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=pal.terrain
         )
-        noise = cv2.remap(tile, mx + ox, my + oy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
-        ground += (noise * pal.noise)[..., None]
-        # copyto with a mask writes the same values as boolean-index assignment, without gathering.
-        np.copyto(img, ground, where=cam.ground[..., None])
-        # Beyond the render range the ground fades into the horizon haze.
-        far = ~cam.ground & (rows > horizon)
-        haze = 0.5 * np.array(pal.terrain, np.float32) + 0.5 * np.array(pal.sky_horizon, np.float32)
-        np.copyto(img, haze, where=far[..., None])
+        noise = cv2.remap(tile, nx + ox, ny + oy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        # Only the ground pixels keep the ground (the same float32 product and sum per pixel as adding
+        # the noise over the whole image).
+        values = ground.reshape(-1, 3)[comp.ground]
+        values += (noise.reshape(-1)[comp.ground] * pal.noise)[:, None]
+        # Sky: vertical gradient towards the horizon row of this camera.
+        sky = (np.array(pal.sky_horizon) * (1 - comp.u) + np.array(pal.sky_top) * comp.u).astype(np.float32)
+        np.take(np.concatenate([values, sky, haze[None]]), comp.source, axis=0, out=images[i].reshape(-1, 3))
         d = depths[i]
         d[:] = cam.depth
-        draw_boxes(img, d, cam, boxes)
+        draw_boxes(images[i], d, cam, boxes)
     return images, depths, pal
