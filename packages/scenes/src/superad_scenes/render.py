@@ -509,15 +509,17 @@ def object_color(kind: str, token: str) -> tuple[float, float, float]:
 _CULL_MARGIN = 1e-6
 
 
-def _cull(boxes: list, cam: CameraModel, half_fov: float) -> np.ndarray:
+def _cull(corners: np.ndarray, cam: CameraModel, half_fov: float) -> np.ndarray:
     """int8 ``(B,)``: 1 for boxes certainly culled by ``_exact_cull`` (behind the camera or left / right of
     its view), 0 for boxes it certainly keeps, -1 where only the exact per-box test can tell.
 
-    Most boxes lie in another camera's view; testing them all in one batched product avoids the per-box
-    numpy overhead. Both answers hold with ``_CULL_MARGIN`` to spare, so the drawn pixels are unchanged."""
-    if not boxes:
+    ``corners``: ego-frame box corners ``(B, 8, 3)``. Most boxes lie in another camera's view; testing them
+    all in one product (one 2-D matmul of all corners) avoids the per-box numpy overhead. Both answers hold
+    with ``_CULL_MARGIN`` to spare, so the drawn pixels are unchanged."""
+    if not len(corners):
         return np.zeros(0, np.int8)
-    pc = np.stack([b[0] for b in boxes]) @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]  # (B, 8, 3)
+    flat = corners.reshape(-1, 3) @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]
+    pc = flat.reshape(corners.shape)
     z = pc[..., 2]
     m = _CULL_MARGIN
     ang = np.arctan2(pc[..., 0], np.maximum(z, 1e-3))
@@ -537,16 +539,32 @@ def _exact_cull(pc: np.ndarray, half_fov: float) -> bool:
     return bool(np.all(pc[:, 2] > 0.2) and (np.all(ang > half_fov) or np.all(ang < -half_fov)))
 
 
-def draw_boxes(
-    img: np.ndarray, depth: np.ndarray, cam: CameraModel, boxes: list[tuple[np.ndarray, float, tuple, float]]
-) -> None:
-    """Draw 3D boxes far to near. ``boxes``: (corners ego (8, 3), distance, colour, sun shading gain)."""
-    h, w = depth.shape
+def _sun() -> np.ndarray:
     light = np.array([0.4, 0.3, 0.85])
     light /= np.linalg.norm(light)
+    return light
+
+
+#: Unit sun direction (ego frame) the box faces are shaded against.
+_SUN = _sun()
+
+
+def draw_boxes(
+    img: np.ndarray,
+    depth: np.ndarray,
+    cam: CameraModel,
+    boxes: list[tuple[np.ndarray, float, tuple, float]],
+    corners: np.ndarray | None = None,
+) -> None:
+    """Draw 3D boxes far to near. ``boxes``: (corners ego (8, 3), distance, colour, sun shading gain);
+    ``corners``: optional ``(B, 8, 3)`` stack of the boxes' corners (the caller's, if it has them)."""
+    h, w = depth.shape
+    light = _SUN
     half_fov = math.atan2(w / 2, float(cam.K[0, 0]))
     rot = cam.cam_to_ego[:3, :3].astype(np.float64)
-    cull = _cull(boxes, cam, half_fov)
+    if corners is None:
+        corners = np.stack([b[0] for b in boxes]) if boxes else np.zeros((0, 8, 3))
+    cull = _cull(corners, cam, half_fov).tolist()
     order = sorted(range(len(boxes)), key=lambda i: -boxes[i][1])  # stable: same order as sorting boxes
     drawn, pcs = [], []
     for idx in order:
@@ -582,12 +600,13 @@ def draw_boxes(
         | np.all(uv_front[..., 1] < 0, axis=-1) | np.all(uv_front[..., 1] > h, axis=-1)
     )  # fmt: skip
     pts_front = np.round((uv_front - 0.5) * 8).astype(np.int32)
-    slot = np.cumsum(front.reshape(-1)).reshape(front.shape) - 1  # face -> its row in the *_front arrays
-    for d, f in zip(*np.nonzero(visible)):
-        if front[d, f]:
-            if off_front[slot[d, f]]:
+    slot = (np.cumsum(front.reshape(-1)).reshape(front.shape) - 1).tolist()  # face -> its *_front row
+    front_l, off_l = front.tolist(), off_front.tolist()
+    for d, f in zip(*(i.tolist() for i in np.nonzero(visible))):
+        if front_l[d][f]:
+            if off_l[slot[d][f]]:
                 continue
-            pts = pts_front[slot[d, f]]
+            pts = pts_front[slot[d][f]]
         else:
             clipped = _clip_near(quads[d, f])
             if len(clipped) < 3:
@@ -682,9 +701,9 @@ def render_cameras(
     # so it stays attached to the ground but costs only the image pixels.
     tile, noise_maps = _noise_lookup(cfg)
     ox, oy = (float(v) for v in rng.integers(0, 256, 2))
+    kept, corners, dists = _object_corners(objects, pose, cfg.render_range)
     boxes = [
-        (corners, dist, object_color(kind, token), 1.0)
-        for (token, kind, *_), corners, dist in zip(*_object_corners(objects, pose, cfg.render_range))
+        (c, dist, object_color(kind, token), 1.0) for (token, kind, *_), c, dist in zip(kept, corners, dists)
     ]
     n, hh, ww = len(look.cameras), cfg.image_height, cfg.image_width
     images = np.empty((n, hh, ww, 3), np.float32)
@@ -707,5 +726,5 @@ def render_cameras(
         np.take(np.concatenate([values, sky, haze[None]]), comp.source, axis=0, out=images[i].reshape(-1, 3))
         d = depths[i]
         d[:] = cam.depth
-        draw_boxes(images[i], d, cam, boxes)
+        draw_boxes(images[i], d, cam, boxes, corners)
     return images, depths, pal
