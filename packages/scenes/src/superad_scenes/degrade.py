@@ -18,10 +18,18 @@ import numpy as np
 CLEAR_EXTINCTION = 0.004
 
 
+def _rgb(x: np.ndarray) -> np.ndarray:
+    """``(H, W)`` -> ``(H, W, 3)``, the map repeated per channel (same dtype, contiguous).
+
+    Multiplying an image by the repeated map gives the same floats as by ``x[..., None]``, but numpy
+    broadcasts a trailing axis of length 1 with short strided inner loops, several times slower."""
+    return cv2.merge([x, x, x])
+
+
 def _haze(img: np.ndarray, t: np.ndarray, airlight: np.ndarray) -> np.ndarray:
     """Koschmieder's law: I = J t + A (1 - t) with the transmission ``t`` ``(H, W)`` of ``_transmission``;
     sky (t = 0) becomes airlight."""
-    t = t[..., None]
+    t = _rgb(t)
     return img * t + airlight * (1.0 - t)
 
 
@@ -76,7 +84,7 @@ def degrade(
                 x, y = rng.uniform(0, w), rng.uniform(0, h)
                 length = rng.uniform(3, 9) * scale
                 cv2.line(streaks, (int(x), int(y)), (int(x + length * 0.2), int(y + length)), 1.0, 1)
-            img = img + (streaks * 30.0 * sev)[..., None]
+            img = img + _rgb(streaks * 30.0 * sev)
             k = 1 + 2 * int(round(1.5 * sev * scale))
             img = cv2.GaussianBlur(img, (k, k), 0) if k > 1 else img
             for _ in range(int(rng.poisson(6 * sev))):
@@ -96,7 +104,7 @@ def degrade(
             # Headlight pool: bright near the ground ahead, falling off with distance.
             falloff = 1.0 / (1.0 + (np.minimum(d, 1e4) / (12.0 + 10.0 * (1 - sev))) ** 2)
             lit = gain + (1 - gain) * 0.8 * falloff
-            img = img * lit[..., None]
+            img = img * _rgb(lit)
             img = img * np.array([0.9, 0.95, 1.1], np.float32)
             kept *= lit.astype(np.float32)
         elif weather == "glare":
@@ -105,8 +113,9 @@ def degrade(
             yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
             r2 = ((xx - cx) ** 2 + (yy - cy) ** 2) / (0.35 * w) ** 2
             spot = np.exp(-r2)
-            veil = spot[..., None] * 255.0 * sev
-            img = img * (1.0 - 0.5 * sev * spot[..., None]) + veil
+            spot3 = _rgb(spot)
+            veil = spot3 * 255.0 * sev
+            img = img * (1.0 - 0.5 * sev * spot3) + veil
             t = _transmission(d, 0.02 * sev)
             img = _haze(img, t, np.array([235.0, 230.0, 215.0], np.float32))
             # The veil washes out the middle of the glare: where it takes GLARE_SATURATION of the range
@@ -131,7 +140,8 @@ def degrade(
             )  # fmt: skip
             mask = cv2.GaussianBlur(mask, (0, 0), max(1.0, 2.0 * scale))
             # Opaque dirt: the blob's core shows nothing of the scene.
-            img = img * (1 - mask[..., None]) + 25.0 * mask[..., None]
+            mask3 = _rgb(mask)
+            img = img * (1 - mask3) + 25.0 * mask3
             kept *= 1.0 - mask
         sigma = 2.0 + (14.0 * sev if weather == "night" else 6.0 * sev)
         img = img + rng.normal(0.0, sigma, img.shape).astype(np.float32)
