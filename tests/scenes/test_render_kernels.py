@@ -24,6 +24,7 @@ from superad_scenes.render import (
     _inside_box,
     _lines,
     _near_box,
+    _noise_tile,
     _object_corners,
     _overlapping,
     _poly,
@@ -31,6 +32,7 @@ from superad_scenes.render import (
     draw_palette,
     ground_texture,
     object_color,
+    render_cameras,
     rig_lookup,
 )
 from superad_scenes.traffic import STOP_LINE_BACK
@@ -253,3 +255,62 @@ def test_batched_overlap_test_matches_per_polyline_test() -> None:
     lines = [rng.uniform(-150, 150, 2) + rng.uniform(-30, 30, (int(n), 2)) for n in rng.integers(2, 40, 200)]
     got = _overlapping(lines, box)
     assert got == [_overlaps(p, box) for p in lines] and 0 < sum(got) < len(got)
+
+
+def ref_render_cameras(cfg, rmap, pose, objects, rng, ambiguity):
+    """``render_cameras`` as it was before the performance work: the full reference texture, the noise
+    tile wrapped at the grids' own coordinates, and sky, ground and haze written per camera with masks."""
+    look = rig_lookup(cfg)
+    pal = draw_palette(rng)
+    tex = ref_ground_texture(rmap, pose, look.grid, pal, ambiguity)
+    tile = _noise_tile(256)
+    ox, oy = (float(v) for v in rng.integers(0, 256, 2))
+    kept, corners, dists = _object_corners(objects, pose, cfg.render_range)
+    boxes = [(c, d, object_color(k, t), 1.0) for (t, k, *_), c, d in zip(kept, corners, dists)]
+    n, hh, ww = len(look.cameras), cfg.image_height, cfg.image_width
+    images = np.empty((n, hh, ww, 3), np.float32)
+    depths = np.empty((n, hh, ww), np.float32)
+    rows = (np.arange(hh) + 0.5)[:, None]
+    for i, (cam, (mx, my)) in enumerate(zip(look.cameras, look.maps)):
+        img = images[i]
+        horizon = cam.K[1, 2] - cam.K[1, 1] * math.tan(math.radians(cfg.cameras[i].pitch_deg))
+        u = np.clip((horizon - rows) / max(horizon, 1.0), 0.0, 1.0)[..., None]
+        img[:] = (np.array(pal.sky_horizon) * (1 - u) + np.array(pal.sky_top) * u).astype(np.float32)
+        kw = dict(borderMode=cv2.BORDER_CONSTANT, borderValue=pal.terrain)
+        ground = cv2.remap(tex, mx, my, cv2.INTER_LINEAR, **kw)
+        noise = cv2.remap(tile, mx + ox, my + oy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        ground += (noise * pal.noise)[..., None]
+        img[cam.ground] = ground[cam.ground]
+        haze = 0.5 * np.array(pal.terrain, np.float32) + 0.5 * np.array(pal.sky_horizon, np.float32)
+        img[~cam.ground & (rows > horizon)] = haze
+        depths[i] = cam.depth
+        ref_draw_boxes(img, depths[i], cam, boxes)
+    return images, depths
+
+
+@pytest.mark.parametrize("profile_name", ["smoke", "cpu"])
+@pytest.mark.parametrize(("split", "index", "ambiguity"), CASES)
+def test_render_cameras_matches_reference(profile_name: str, split: str, index: int, ambiguity) -> None:
+    """Whole clean images and depth (ground values at the read texels only, soft edges blurred in crops,
+    the repeated noise tile, the cached composition, boxes) equal the reference renderer's bytes."""
+    cfg = profile(profile_name)
+    sim = simulate_scene(split, index, 3, cfg)
+    pose = sim.frames.ego[3, :3]
+    fr = sim.frames
+    objects = [
+        (
+            fr.ids[i],
+            fr.types[i],
+            fr.boxes[3, i, :3],
+            fr.boxes[3, i, 3],
+            fr.boxes[3, i, 4],
+            float(fr.heights[i]),
+        )
+        for i in range(len(fr.ids))
+    ]
+    want = ref_render_cameras(cfg, sim.episode.map, pose, objects, np.random.default_rng(index), ambiguity)
+    got = render_cameras(
+        cfg, sim.episode.map, pose, objects, np.random.default_rng(index), ambiguity=ambiguity
+    )
+    assert got[0].tobytes() == want[0].tobytes() and got[1].tobytes() == want[1].tobytes()
+    assert (got[1] < np.inf).mean() > 0.3  # the images do show ground
