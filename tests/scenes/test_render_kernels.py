@@ -20,7 +20,10 @@ from superad_scenes.generate import simulate_scene
 from superad_scenes.geometry import arc_lengths, offset_polyline, resample_step, to_local
 from superad_scenes.render import (
     FACES,
+    _cull,
+    _exact_cull,
     _faded,
+    _half_fov,
     _inside_box,
     _lines,
     _near_box,
@@ -314,3 +317,20 @@ def test_render_cameras_matches_reference(profile_name: str, split: str, index: 
     )
     assert got[0].tobytes() == want[0].tobytes() and got[1].tobytes() == want[1].tobytes()
     assert (got[1] < np.inf).mean() > 0.3  # the images do show ground
+
+
+def test_rig_cull_agrees_with_the_exact_per_box_test() -> None:
+    """The all-camera pre-test never contradicts ``_exact_cull`` and leaves few boxes undecided."""
+    rng = np.random.default_rng(5)
+    cams = rig_lookup(CFG).cameras
+    centres = rng.uniform(-60, 60, (300, 1, 3)) * np.array([1.0, 1.0, 0.0])
+    corners = centres + rng.uniform(-3, 3, (300, 8, 3))
+    fovs = [_half_fov(c, CFG.image_width) for c in cams]
+    culls = _cull(corners, cams, fovs)
+    assert culls.shape == (len(cams), len(corners))
+    for cam, fov, row in zip(cams, fovs, culls):
+        for box, decided in zip(corners, row.tolist()):
+            pc = box @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]
+            if decided != -1:
+                assert _exact_cull(pc, fov) == (decided == 1)
+    assert (culls == -1).mean() < 0.05 and (culls == 1).any() and (culls == 0).any()

@@ -509,25 +509,34 @@ def object_color(kind: str, token: str) -> tuple[float, float, float]:
 _CULL_MARGIN = 1e-6
 
 
-def _cull(corners: np.ndarray, cam: CameraModel, half_fov: float) -> np.ndarray:
-    """int8 ``(B,)``: 1 for boxes certainly culled by ``_exact_cull`` (behind the camera or left / right of
-    its view), 0 for boxes it certainly keeps, -1 where only the exact per-box test can tell.
+def _cull(corners: np.ndarray, cams: tuple[CameraModel, ...], half_fovs: list[float]) -> np.ndarray:
+    """int8 ``(N, B)``: per camera, 1 for boxes certainly culled by ``_exact_cull`` (behind the camera or
+    left / right of its view), 0 for boxes it certainly keeps, -1 where only the exact per-box test can
+    tell.
 
-    ``corners``: ego-frame box corners ``(B, 8, 3)``. Most boxes lie in another camera's view; testing them
-    all in one product (one 2-D matmul of all corners) avoids the per-box numpy overhead. Both answers hold
-    with ``_CULL_MARGIN`` to spare, so the drawn pixels are unchanged."""
-    if not len(corners):
-        return np.zeros(0, np.int8)
-    flat = corners.reshape(-1, 3) @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]
-    pc = flat.reshape(corners.shape)
+    ``corners``: ego-frame box corners ``(B, 8, 3)``; ``half_fovs``: each camera's half horizontal field
+    of view. Most boxes lie in another camera's view; testing all boxes in all cameras in one product (one
+    2-D matmul of all corners with the stacked rotations) avoids the per-box and per-camera numpy
+    overhead. Both answers hold with ``_CULL_MARGIN`` to spare, so the drawn pixels are unchanged."""
+    n, b = len(cams), len(corners)
+    if not b:
+        return np.zeros((n, 0), np.int8)
+    rot = np.concatenate([c.ego_to_cam[:3, :3].T for c in cams], axis=1)  # (3, 3 N)
+    shift = np.concatenate([c.ego_to_cam[:3, 3] for c in cams])
+    pc = (corners.reshape(-1, 3) @ rot + shift).reshape(b, 8, n, 3).transpose(2, 0, 1, 3)  # (N, B, 8, 3)
     z = pc[..., 2]
     m = _CULL_MARGIN
+    fov = np.asarray(half_fovs, np.float64)[:, None, None]
     ang = np.arctan2(pc[..., 0], np.maximum(z, 1e-3))
-    aside = np.all(ang > half_fov + m, axis=1) | np.all(ang < -half_fov - m, axis=1)
-    culled = np.all(z < 0.2 - m, axis=1) | (np.all(z > 0.2 + m, axis=1) & aside)
-    inside = np.any(ang <= half_fov - m, axis=1) & np.any(ang >= -half_fov + m, axis=1)
-    kept = np.any(z >= 0.2 + m, axis=1) & (np.any(z <= 0.2 - m, axis=1) | inside)
+    aside = np.all(ang > fov + m, axis=-1) | np.all(ang < -fov - m, axis=-1)
+    culled = np.all(z < 0.2 - m, axis=-1) | (np.all(z > 0.2 + m, axis=-1) & aside)
+    inside = np.any(ang <= fov - m, axis=-1) & np.any(ang >= -fov + m, axis=-1)
+    kept = np.any(z >= 0.2 + m, axis=-1) & (np.any(z <= 0.2 - m, axis=-1) | inside)
     return np.where(culled, 1, np.where(kept, 0, -1)).astype(np.int8)
+
+
+def _half_fov(cam: CameraModel, width: int) -> float:
+    return math.atan2(width / 2, float(cam.K[0, 0]))
 
 
 def _exact_cull(pc: np.ndarray, half_fov: float) -> bool:
@@ -554,17 +563,19 @@ def draw_boxes(
     depth: np.ndarray,
     cam: CameraModel,
     boxes: list[tuple[np.ndarray, float, tuple, float]],
-    corners: np.ndarray | None = None,
+    cull: np.ndarray | None = None,
 ) -> None:
     """Draw 3D boxes far to near. ``boxes``: (corners ego (8, 3), distance, colour, sun shading gain);
-    ``corners``: optional ``(B, 8, 3)`` stack of the boxes' corners (the caller's, if it has them)."""
+    ``cull``: optional int8 ``(B,)`` pre-test of this camera's row of ``_cull`` (the caller's, if it tests
+    the boxes for all its cameras at once)."""
     h, w = depth.shape
     light = _SUN
-    half_fov = math.atan2(w / 2, float(cam.K[0, 0]))
+    half_fov = _half_fov(cam, w)
     rot = cam.cam_to_ego[:3, :3].astype(np.float64)
-    if corners is None:
+    if cull is None:
         corners = np.stack([b[0] for b in boxes]) if boxes else np.zeros((0, 8, 3))
-    cull = _cull(corners, cam, half_fov).tolist()
+        cull = _cull(corners, (cam,), [half_fov])[0]
+    cull = cull.tolist()
     order = sorted(range(len(boxes)), key=lambda i: -boxes[i][1])  # stable: same order as sorting boxes
     drawn, pcs = [], []
     for idx in order:
@@ -708,6 +719,7 @@ def render_cameras(
     n, hh, ww = len(look.cameras), cfg.image_height, cfg.image_width
     images = np.empty((n, hh, ww, 3), np.float32)
     depths = np.empty((n, hh, ww), np.float32)
+    culls = _cull(corners, look.cameras, [_half_fov(c, ww) for c in look.cameras])
     # Beyond the render range the ground fades into the horizon haze.
     haze = 0.5 * np.array(pal.terrain, np.float32) + 0.5 * np.array(pal.sky_horizon, np.float32)
     for i, (cam, (mx, my), (nx, ny), comp) in enumerate(
@@ -726,5 +738,5 @@ def render_cameras(
         np.take(np.concatenate([values, sky, haze[None]]), comp.source, axis=0, out=images[i].reshape(-1, 3))
         d = depths[i]
         d[:] = cam.depth
-        draw_boxes(images[i], d, cam, boxes, corners)
+        draw_boxes(images[i], d, cam, boxes, culls[i])
     return images, depths, pal
