@@ -281,23 +281,26 @@ def paint_layer(
     Paint is drawn as indices, one byte per texel: OpenCV draws 1-byte lines and polygons many times
     faster than float RGB ones, and the colours are the same, as every primitive writes one flat colour
     (a texel's colour is that of the last primitive over it)."""
-    loc = lambda ring: to_local(ring, pose)  # noqa: E731
     near = _near_box(grid)
     paint = np.zeros((grid.rows, grid.cols), np.uint8)
     # Paving joints on walkways: short dark lines across them, so walkways differ in texture, not colour.
-    joints = []
+    along, slopes = [], []
     axes = _local_many([a.axis for a in rmap.areas if a.kind == "walkway" and a.axis is not None], pose)
     for axis, overlaps in zip(axes, _overlapping(axes, near)):
-        if not overlaps:
-            continue
-        pts = resample_step(axis, 1.5)
-        d = np.gradient(pts, axis=0)
+        if overlaps:
+            along.append(resample_step(axis, 1.5))
+            slopes.append(np.gradient(along[-1], axis=0))
+    if along:
+        # The joints of all walkways at once: row-wise arithmetic (a norm over 2 columns), so each joint
+        # gets the floats it got one walkway at a time.
+        pts, d = np.concatenate(along), np.concatenate(slopes)
         n = np.stack([-d[:, 1], d[:, 0]], 1) / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-6)
         keep = _inside_box(pts, near)
-        joints.append(np.stack([pts[keep] - n[keep] * 1.6, pts[keep] + n[keep] * 1.6], axis=1))
-    if joints:
-        _segment_lines(paint, np.concatenate(joints), grid, JOINT, 0.12)
-    dashed, solid, yellow, stops = [], [], [], []
+        joints = np.stack([pts[keep] - n[keep] * 1.6, pts[keep] + n[keep] * 1.6], axis=1)
+        _segment_lines(paint, joints, grid, JOINT, 0.12)
+    # Global polylines go to the ego frame in one ``_local_many`` each (elementwise: the same floats);
+    # ``solid`` holds local lines and, as ints, the rows of ``solid_global`` in their place.
+    dashed, solid, solid_global, yellow, stops = [], [], [], [], []
     lanes = [lane for lane in rmap.lanes.values() if not lane.is_connector]
     lefts = _local_many([lane.left_boundary for lane in lanes], pose)
     for lane, left, overlaps in zip(lanes, lefts, _overlapping(lefts, near)):
@@ -306,16 +309,20 @@ def paint_layer(
         if lane.left_marking == "dashed":
             dashed += _dashes(left, 3.0, grid)
         elif lane.left_marking == "double" and lane.direction == "forward":
-            yellow += [loc(offset_polyline(lane.left_boundary, off)) for off in (-0.12, 0.12)]
+            yellow += [offset_polyline(lane.left_boundary, off) for off in (-0.12, 0.12)]
         elif lane.left_marking == "solid":
             solid.append(left)
         if lane.right_marking == "solid":
-            solid.append(loc(lane.right_boundary))
+            solid.append(len(solid_global))
+            solid_global.append(lane.right_boundary)
         if any(s in rmap.lights for s in lane.successors):
             # Stop line across the lane before the crosswalk.
             p = lane.path.pose1(lane.length - STOP_LINE_BACK + 0.6)
             n = np.array([-math.sin(p[2]), math.cos(p[2])]) * lane.width / 2
-            stops.append(loc(np.stack([np.array(p[:2]) + n, np.array(p[:2]) - n])))
+            stops.append(np.stack([np.array(p[:2]) + n, np.array(p[:2]) - n]))
+    yellow, stops = _local_many(yellow, pose), _local_many(stops, pose)
+    solid_local = _local_many(solid_global, pose)
+    solid = [solid_local[k] if isinstance(k, int) else k for k in solid]
     wear = ambiguity.marking_wear
     if wear > 0.0 and dashed:
         # Worn away: each dash is missing with probability ``wear`` (its own seeded draw).

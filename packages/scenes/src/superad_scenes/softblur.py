@@ -32,6 +32,8 @@ _TAIL = 6
 _BAND = 96
 #: Columns of terrain between two groups of texels worth a crop of their own (per-call overhead).
 _GAP = 16
+#: Band rows per kernel radius at least (taller bands pay the 2 radius rows of margin less often).
+_BAND_PER_RADIUS = 2
 
 
 def _radius(sigma: float) -> int:
@@ -78,7 +80,7 @@ def blurred_at(labels: np.ndarray, colours: np.ndarray, sigma: float, texels: np
     lut = np.zeros((1, 256, 3), np.float32)
     lut[0, : len(colours)] = colours
     rows, cols = np.divmod(texels[hard], w)
-    band = max(_BAND, 2 * radius)
+    band = max(_BAND, _BAND_PER_RADIUS * radius)
     key = rows // band
     # ``hard`` is sorted by texel, so by row and then by band; within a band, columns further apart than
     # two kernel radii (and a tail) go to separate crops, which then blur less terrain in between.
