@@ -17,6 +17,8 @@ from superad_scenes.ambiguity import CRISP, Ambiguity
 from superad_scenes.camera import CameraModel, camera_rig
 from superad_scenes.config import SceneConfig
 from superad_scenes.geometry import arc_lengths, offset_polyline, resample_step, to_local
+from superad_scenes.ragged import local_many as _local_many
+from superad_scenes.ragged import split_like as _split
 from superad_scenes.roadmap import RoadMap
 from superad_scenes.softblur import blurred_at
 from superad_scenes.traffic import STOP_LINE_BACK
@@ -418,23 +420,6 @@ def _scratch_texture(cfg: SceneConfig) -> np.ndarray:
     Not for concurrent use from threads (scene generation runs in processes)."""
     grid = rig_lookup(cfg).grid
     return np.zeros((grid.rows, grid.cols, 3), np.float32)
-
-
-def _local_many(rings: list[np.ndarray], pose: np.ndarray) -> list[np.ndarray]:
-    """``to_local`` of many global polylines in one call (elementwise, so bit-identical to one call per
-    polyline, without the per-call overhead)."""
-    if len(rings) <= 1:
-        return [to_local(r, pose) for r in rings]
-    return _split(to_local(np.concatenate(rings), pose), rings)
-
-
-def _split(flat: np.ndarray, parts: list[np.ndarray]) -> list[np.ndarray]:
-    """``flat`` cut back into pieces as long as ``parts`` (plain slicing; np.split is far slower here)."""
-    out, start = [], 0
-    for p in parts:
-        out.append(flat[start : start + len(p)])
-        start += len(p)
-    return out
 
 
 def _near_box(grid: TextureGrid) -> tuple[float, float, float, float]:

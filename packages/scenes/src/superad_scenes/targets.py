@@ -7,7 +7,8 @@ import numpy as np
 import shapely
 
 from superad_contracts import BEVGrid
-from superad_scenes.geometry import poses_to_local, resample, to_local
+from superad_scenes.geometry import poses_to_local, resample
+from superad_scenes.ragged import local_many, split_like
 from superad_scenes.roadmap import RoadMap
 
 ROAD, WALKWAY, CENTERLINE, STATIC, VEHICLE, PEDESTRIAN = 1, 2, 3, 4, 5, 6
@@ -20,8 +21,7 @@ def _cv_points(grid: BEVGrid, rings: list[np.ndarray]) -> list[np.ndarray]:
     would get alone, for one set of numpy calls instead of one per ring."""
     if not rings:
         return []
-    pts = np.round(grid.ego_to_cv(np.concatenate(rings)) * 16).astype(np.int32)
-    return np.split(pts, np.cumsum([len(r) for r in rings])[:-1])
+    return split_like(np.round(grid.ego_to_cv(np.concatenate(rings)) * 16).astype(np.int32), rings)
 
 
 def _fill(raster: np.ndarray, grid: BEVGrid, rings: list[np.ndarray], value: int) -> None:
@@ -40,18 +40,11 @@ def _box_rings(boxes: np.ndarray) -> list[np.ndarray]:
     return list(c)
 
 
-def _to_local_all(outlines: list[np.ndarray], pose: np.ndarray) -> list[np.ndarray]:
-    """``to_local`` of each global ring, computed on them concatenated (elementwise: the same bits)."""
-    if not outlines:
-        return []
-    return np.split(to_local(np.concatenate(outlines), pose), np.cumsum([len(o) for o in outlines])[:-1])
-
-
 def _road_rings(rmap: RoadMap, pose: np.ndarray) -> list[np.ndarray]:
     """Ego-frame outlines of the road surface: roadblocks, intersections, carparks, crosswalks."""
     road = [rb.outline for rb in rmap.roadblocks.values()]
     road += [a.outline for a in rmap.areas if a.kind in ("intersection", "carpark", "crosswalk")]
-    return _to_local_all(road, pose)
+    return local_many(road, pose)
 
 
 def road_surface(rmap: RoadMap, pose: np.ndarray, grid: BEVGrid) -> np.ndarray:
@@ -86,9 +79,9 @@ def bev_semantic(
             )
         road_out[...] = r.astype(bool)
     walkways = [a.outline for a in rmap.areas if a.kind == "walkway"]
-    _fill(r, grid, _to_local_all(walkways, pose), WALKWAY)
+    _fill(r, grid, local_many(walkways, pose), WALKWAY)
     thick = max(1, int(round(centerline_width / grid.resolution)))
-    centerlines = _to_local_all([lane.centerline for lane in rmap.lanes.values()], pose)
+    centerlines = local_many([lane.centerline for lane in rmap.lanes.values()], pose)
     cv2.polylines(r, _cv_points(grid, centerlines), False, CENTERLINE, thick, cv2.LINE_8, shift=4)
     types_arr = np.array(types)
     for cls, kinds in (
@@ -158,7 +151,7 @@ def map_elements(
     box = shapely.box(-half_range, -half_range, half_range, half_range)
     boundaries = []
     if outlines:
-        polys = shapely.polygons(_ragged(shapely.linearrings, _to_local_all(outlines, pose)))
+        polys = shapely.polygons(_ragged(shapely.linearrings, local_many(outlines, pose)))
         # quad_segs=16 is Polygon.buffer's default (shapely.buffer's own is 8).
         near = shapely.buffer(polys[shapely.intersects(polys, box)], 0.05, quad_segs=16)
         if len(near):
@@ -174,7 +167,7 @@ def map_elements(
             continue
         if lane.left_marking == "dashed" or (lane.left_marking == "double" and lane.direction == "forward"):
             dividers.append(lane.left_boundary)
-    dividers = _clip_lines(_to_local_all(dividers, pose), box)
+    dividers = _clip_lines(local_many(dividers, pose), box)
     elems = [(e, 0) for e in boundaries] + [(e, 1) for e in dividers]
     elems.sort(key=lambda el: float(np.min(np.hypot(el[0][:, 0], el[0][:, 1]))))
     elems = elems[:num]
