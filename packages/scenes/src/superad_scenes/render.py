@@ -17,7 +17,10 @@ from superad_scenes.ambiguity import CRISP, Ambiguity
 from superad_scenes.camera import CameraModel, camera_rig
 from superad_scenes.config import SceneConfig
 from superad_scenes.geometry import arc_lengths, offset_polyline, resample_step, to_local
+from superad_scenes.ragged import local_many as _local_many
+from superad_scenes.ragged import split_like as _split
 from superad_scenes.roadmap import RoadMap
+from superad_scenes.softblur import blurred_at
 from superad_scenes.traffic import STOP_LINE_BACK
 
 
@@ -100,6 +103,28 @@ def _noise_tile(size: int) -> np.ndarray:
         small = rng.uniform(-1, 1, (cells, cells)).astype(np.float32)
         out += weight * cv2.resize(small, (size, size), interpolation=cv2.INTER_CUBIC)
     return np.clip(out, -1, 1)
+
+
+@lru_cache(maxsize=4)
+def _noise_lookup(cfg: SceneConfig) -> tuple[np.ndarray, tuple[tuple[np.ndarray, np.ndarray], ...]]:
+    """The noise tile repeated 4 x 4 ``(1024, 1024)`` and per camera the remap grids with the non-ground
+    pixels moved to (0, 0) (cached per config).
+
+    ``render_cameras`` samples the 256-periodic tile with BORDER_WRAP at the ground coordinates plus an
+    offset below 256. On the repeated tile those coordinates (< 1024) are inside the image, where cv2
+    interpolates the same four texels with the same weights without its slower border path, and wrapping
+    by a multiple of 256 finds the same texels wherever it still applies. The non-ground pixels (at
+    -1e6 in ``RigLookup.maps``) are dropped by the renderer, so they may read anything."""
+    look = rig_lookup(cfg)
+    tile = _noise_tile(256)
+    big = np.tile(tile, (4, 4))
+    if max(look.grid.rows, look.grid.cols) + 256 > big.shape[0]:
+        big = tile  # a texture too large for the repeated tile: sample the tile itself
+    maps = tuple(
+        (np.where(cam.ground, mx, np.float32(0)), np.where(cam.ground, my, np.float32(0)))
+        for cam, (mx, my) in zip(look.cameras, look.maps)
+    )
+    return big, maps
 
 
 def _fixed_point(grid: TextureGrid, polylines: list[np.ndarray]) -> list[np.ndarray]:
@@ -216,20 +241,37 @@ def _faded(paint: tuple[float, ...], asphalt: tuple[float, ...], wear: float) ->
 JOINT, MARKING, YELLOW = 1, 2, 3
 
 
-def _surfaces(rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Palette) -> np.ndarray:
-    """Terrain, walkways and roads in the ego frame of ``pose``: float32 RGB ``(rows, cols, 3)``."""
-    img = np.empty((grid.rows, grid.cols, 3), np.float32)
-    # Broadcasting one prepared row is ~10x faster than broadcasting the 3-tuple over every texel (same
-    # float32 values: both round each component once).
-    row = np.empty((grid.cols, 3), np.float32)
-    row[:] = pal.terrain
-    img[:] = row
+#: Surface indices of ``surface_layer``, in the order they are drawn (later covers earlier).
+TERRAIN, WALKWAY, ROAD = 0, 1, 2
+
+
+def surface_layer(rmap: RoadMap, pose: np.ndarray, grid: TextureGrid) -> np.ndarray:
+    """uint8 ``(rows, cols)``: the surface index of each texel in the ego frame of ``pose`` (terrain, then
+    walkways, then roads, carparks and intersections over them).
+
+    Drawn as indices for the reason ``paint_layer`` is: every polygon writes one flat colour, so a texel's
+    colour is that of its index, and OpenCV fills one byte per texel many times faster than float RGB."""
+    img = np.zeros((grid.rows, grid.cols), np.uint8)
     carparks = _local_many([a.outline for a in rmap.areas if a.kind == "carpark"], pose)
-    _poly(img, _local_many([a.outline for a in rmap.areas if a.kind == "walkway"], pose), grid, pal.walkway)
+    _poly(img, _local_many([a.outline for a in rmap.areas if a.kind == "walkway"], pose), grid, WALKWAY)
     blocks = _local_many([rb.outline for rb in rmap.roadblocks.values()], pose)
-    _poly(img, blocks + carparks, grid, pal.road)
-    _poly(img, _local_many([a.outline for a in rmap.areas if a.kind == "intersection"], pose), grid, pal.road)
+    _poly(img, blocks + carparks, grid, ROAD)
+    _poly(img, _local_many([a.outline for a in rmap.areas if a.kind == "intersection"], pose), grid, ROAD)
     return img
+
+
+def _surface_colours(pal: Palette) -> np.ndarray:
+    """float32 RGB ``(3, 3)`` of the surface indices; float32 from the float64 palette rounds each
+    component once, as cv2 does with a drawing colour (and as assigning the tuple to a float32 row does)."""
+    return np.array([pal.terrain, pal.walkway, pal.road], np.float32)
+
+
+def _surfaces(labels: np.ndarray, pal: Palette) -> np.ndarray:
+    """float32 RGB ``(rows, cols, 3)`` of a ``surface_layer``: each texel its index's colour (cv2.LUT over
+    the index replicated per channel: several times faster than numpy's fancy indexing, same values)."""
+    lut = np.zeros((1, 256, 3), np.float32)
+    lut[0, :3] = _surface_colours(pal)
+    return cv2.LUT(cv2.merge([labels, labels, labels]), lut)
 
 
 def paint_layer(
@@ -241,23 +283,26 @@ def paint_layer(
     Paint is drawn as indices, one byte per texel: OpenCV draws 1-byte lines and polygons many times
     faster than float RGB ones, and the colours are the same, as every primitive writes one flat colour
     (a texel's colour is that of the last primitive over it)."""
-    loc = lambda ring: to_local(ring, pose)  # noqa: E731
     near = _near_box(grid)
     paint = np.zeros((grid.rows, grid.cols), np.uint8)
     # Paving joints on walkways: short dark lines across them, so walkways differ in texture, not colour.
-    joints = []
+    along, slopes = [], []
     axes = _local_many([a.axis for a in rmap.areas if a.kind == "walkway" and a.axis is not None], pose)
     for axis, overlaps in zip(axes, _overlapping(axes, near)):
-        if not overlaps:
-            continue
-        pts = resample_step(axis, 1.5)
-        d = np.gradient(pts, axis=0)
+        if overlaps:
+            along.append(resample_step(axis, 1.5))
+            slopes.append(np.gradient(along[-1], axis=0))
+    if along:
+        # The joints of all walkways at once: row-wise arithmetic (a norm over 2 columns), so each joint
+        # gets the floats it got one walkway at a time.
+        pts, d = np.concatenate(along), np.concatenate(slopes)
         n = np.stack([-d[:, 1], d[:, 0]], 1) / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-6)
         keep = _inside_box(pts, near)
-        joints.append(np.stack([pts[keep] - n[keep] * 1.6, pts[keep] + n[keep] * 1.6], axis=1))
-    if joints:
-        _segment_lines(paint, np.concatenate(joints), grid, JOINT, 0.12)
-    dashed, solid, yellow, stops = [], [], [], []
+        joints = np.stack([pts[keep] - n[keep] * 1.6, pts[keep] + n[keep] * 1.6], axis=1)
+        _segment_lines(paint, joints, grid, JOINT, 0.12)
+    # Global polylines go to the ego frame in one ``_local_many`` each (elementwise: the same floats);
+    # ``solid`` holds local lines and, as ints, the rows of ``solid_global`` in their place.
+    dashed, solid, solid_global, yellow, stops = [], [], [], [], []
     lanes = [lane for lane in rmap.lanes.values() if not lane.is_connector]
     lefts = _local_many([lane.left_boundary for lane in lanes], pose)
     for lane, left, overlaps in zip(lanes, lefts, _overlapping(lefts, near)):
@@ -266,16 +311,20 @@ def paint_layer(
         if lane.left_marking == "dashed":
             dashed += _dashes(left, 3.0, grid)
         elif lane.left_marking == "double" and lane.direction == "forward":
-            yellow += [loc(offset_polyline(lane.left_boundary, off)) for off in (-0.12, 0.12)]
+            yellow += [offset_polyline(lane.left_boundary, off) for off in (-0.12, 0.12)]
         elif lane.left_marking == "solid":
             solid.append(left)
         if lane.right_marking == "solid":
-            solid.append(loc(lane.right_boundary))
+            solid.append(len(solid_global))
+            solid_global.append(lane.right_boundary)
         if any(s in rmap.lights for s in lane.successors):
             # Stop line across the lane before the crosswalk.
             p = lane.path.pose1(lane.length - STOP_LINE_BACK + 0.6)
             n = np.array([-math.sin(p[2]), math.cos(p[2])]) * lane.width / 2
-            stops.append(loc(np.stack([np.array(p[:2]) + n, np.array(p[:2]) - n])))
+            stops.append(np.stack([np.array(p[:2]) + n, np.array(p[:2]) - n]))
+    yellow, stops = _local_many(yellow, pose), _local_many(stops, pose)
+    solid_local = _local_many(solid_global, pose)
+    solid = [solid_local[k] if isinstance(k, int) else k for k in solid]
     wear = ambiguity.marking_wear
     if wear > 0.0 and dashed:
         # Worn away: each dash is missing with probability ``wear`` (its own seeded draw).
@@ -319,6 +368,24 @@ def _paint_colours(pal: Palette, ambiguity: Ambiguity) -> np.ndarray:
     )  # fmt: skip
 
 
+def _ground_values(
+    rmap: RoadMap, pose: np.ndarray, grid: TextureGrid, pal: Palette, ambiguity: Ambiguity, texels: np.ndarray
+) -> np.ndarray:
+    """float32 RGB ``(K, 3)``: ``ground_texture`` at the flat indices ``texels`` ``(K,)`` only (soft edges
+    are blurred around those texels only, see ``blurred_at``)."""
+    labels = surface_layer(rmap, pose, grid)
+    paint = paint_layer(rmap, pose, grid, ambiguity).reshape(-1)
+    sigma = ambiguity.edge_softness_m / grid.resolution
+    if sigma > 0.0:
+        values = blurred_at(labels, _surface_colours(pal), sigma, texels)
+    else:
+        values = _surface_colours(pal)[labels.reshape(-1)[texels]]
+    painted = paint[texels]
+    on = painted > 0
+    values[on] = _paint_colours(pal, ambiguity)[painted[on]]
+    return values
+
+
 def ground_texture(
     rmap: RoadMap,
     pose: np.ndarray,
@@ -331,31 +398,28 @@ def ground_texture(
 
     ``ambiguity`` softens the surfaces' edges (a blur before any paint goes on) and wears the markings
     (dashes missing, paint faded). ``texels`` (flat indices row * cols + col, e.g. ``RigLookup.texels``)
-    limits the paint to those texels; None paints everywhere."""
-    img = _surfaces(rmap, pose, grid, pal)
+    limits the texture to those texels (the others are 0); None draws every texel."""
+    if texels is not None:
+        img = np.zeros((grid.rows, grid.cols, 3), np.float32)
+        img.reshape(-1, 3)[texels] = _ground_values(rmap, pose, grid, pal, ambiguity, texels)
+        return img
+    img = _surfaces(surface_layer(rmap, pose, grid), pal)
     if ambiguity.edge_softness_m > 0.0:
         img = cv2.GaussianBlur(img, (0, 0), ambiguity.edge_softness_m / grid.resolution)
     paint = paint_layer(rmap, pose, grid, ambiguity).reshape(-1)
-    where = np.flatnonzero(paint) if texels is None else texels[paint[texels] > 0]
+    where = np.flatnonzero(paint)
     img.reshape(-1, 3)[where] = _paint_colours(pal, ambiguity)[paint[where]]
     return img
 
 
-def _local_many(rings: list[np.ndarray], pose: np.ndarray) -> list[np.ndarray]:
-    """``to_local`` of many global polylines in one call (elementwise, so bit-identical to one call per
-    polyline, without the per-call overhead)."""
-    if len(rings) <= 1:
-        return [to_local(r, pose) for r in rings]
-    return _split(to_local(np.concatenate(rings), pose), rings)
-
-
-def _split(flat: np.ndarray, parts: list[np.ndarray]) -> list[np.ndarray]:
-    """``flat`` cut back into pieces as long as ``parts`` (plain slicing; np.split is far slower here)."""
-    out, start = [], 0
-    for p in parts:
-        out.append(flat[start : start + len(p)])
-        start += len(p)
-    return out
+@lru_cache(maxsize=4)
+def _scratch_texture(cfg: SceneConfig) -> np.ndarray:
+    """A per-process float32 texture ``(rows, cols, 3)`` of the config's grid that ``render_cameras``
+    reuses: every scene writes all of ``RigLookup.texels`` and the remap reads nothing else, so no value
+    of an earlier scene is ever sampled, and the 3 MB are not allocated (and page-faulted) per scene.
+    Not for concurrent use from threads (scene generation runs in processes)."""
+    grid = rig_lookup(cfg).grid
+    return np.zeros((grid.rows, grid.cols, 3), np.float32)
 
 
 def _near_box(grid: TextureGrid) -> tuple[float, float, float, float]:
@@ -437,23 +501,34 @@ def object_color(kind: str, token: str) -> tuple[float, float, float]:
 _CULL_MARGIN = 1e-6
 
 
-def _cull(boxes: list, cam: CameraModel, half_fov: float) -> np.ndarray:
-    """int8 ``(B,)``: 1 for boxes certainly culled by ``_exact_cull`` (behind the camera or left / right of
-    its view), 0 for boxes it certainly keeps, -1 where only the exact per-box test can tell.
+def _cull(corners: np.ndarray, cams: tuple[CameraModel, ...], half_fovs: list[float]) -> np.ndarray:
+    """int8 ``(N, B)``: per camera, 1 for boxes certainly culled by ``_exact_cull`` (behind the camera or
+    left / right of its view), 0 for boxes it certainly keeps, -1 where only the exact per-box test can
+    tell.
 
-    Most boxes lie in another camera's view; testing them all in one batched product avoids the per-box
-    numpy overhead. Both answers hold with ``_CULL_MARGIN`` to spare, so the drawn pixels are unchanged."""
-    if not boxes:
-        return np.zeros(0, np.int8)
-    pc = np.stack([b[0] for b in boxes]) @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]  # (B, 8, 3)
+    ``corners``: ego-frame box corners ``(B, 8, 3)``; ``half_fovs``: each camera's half horizontal field
+    of view. Most boxes lie in another camera's view; testing all boxes in all cameras in one product (one
+    2-D matmul of all corners with the stacked rotations) avoids the per-box and per-camera numpy
+    overhead. Both answers hold with ``_CULL_MARGIN`` to spare, so the drawn pixels are unchanged."""
+    n, b = len(cams), len(corners)
+    if not b:
+        return np.zeros((n, 0), np.int8)
+    rot = np.concatenate([c.ego_to_cam[:3, :3].T for c in cams], axis=1)  # (3, 3 N)
+    shift = np.concatenate([c.ego_to_cam[:3, 3] for c in cams])
+    pc = (corners.reshape(-1, 3) @ rot + shift).reshape(b, 8, n, 3).transpose(2, 0, 1, 3)  # (N, B, 8, 3)
     z = pc[..., 2]
     m = _CULL_MARGIN
+    fov = np.asarray(half_fovs, np.float64)[:, None, None]
     ang = np.arctan2(pc[..., 0], np.maximum(z, 1e-3))
-    aside = np.all(ang > half_fov + m, axis=1) | np.all(ang < -half_fov - m, axis=1)
-    culled = np.all(z < 0.2 - m, axis=1) | (np.all(z > 0.2 + m, axis=1) & aside)
-    inside = np.any(ang <= half_fov - m, axis=1) & np.any(ang >= -half_fov + m, axis=1)
-    kept = np.any(z >= 0.2 + m, axis=1) & (np.any(z <= 0.2 - m, axis=1) | inside)
+    aside = np.all(ang > fov + m, axis=-1) | np.all(ang < -fov - m, axis=-1)
+    culled = np.all(z < 0.2 - m, axis=-1) | (np.all(z > 0.2 + m, axis=-1) & aside)
+    inside = np.any(ang <= fov - m, axis=-1) & np.any(ang >= -fov + m, axis=-1)
+    kept = np.any(z >= 0.2 + m, axis=-1) & (np.any(z <= 0.2 - m, axis=-1) | inside)
     return np.where(culled, 1, np.where(kept, 0, -1)).astype(np.int8)
+
+
+def _half_fov(cam: CameraModel, width: int) -> float:
+    return math.atan2(width / 2, float(cam.K[0, 0]))
 
 
 def _exact_cull(pc: np.ndarray, half_fov: float) -> bool:
@@ -465,16 +540,34 @@ def _exact_cull(pc: np.ndarray, half_fov: float) -> bool:
     return bool(np.all(pc[:, 2] > 0.2) and (np.all(ang > half_fov) or np.all(ang < -half_fov)))
 
 
-def draw_boxes(
-    img: np.ndarray, depth: np.ndarray, cam: CameraModel, boxes: list[tuple[np.ndarray, float, tuple, float]]
-) -> None:
-    """Draw 3D boxes far to near. ``boxes``: (corners ego (8, 3), distance, colour, sun shading gain)."""
-    h, w = depth.shape
+def _sun() -> np.ndarray:
     light = np.array([0.4, 0.3, 0.85])
     light /= np.linalg.norm(light)
-    half_fov = math.atan2(w / 2, float(cam.K[0, 0]))
+    return light
+
+
+#: Unit sun direction (ego frame) the box faces are shaded against.
+_SUN = _sun()
+
+
+def draw_boxes(
+    img: np.ndarray,
+    depth: np.ndarray,
+    cam: CameraModel,
+    boxes: list[tuple[np.ndarray, float, tuple, float]],
+    cull: np.ndarray | None = None,
+) -> None:
+    """Draw 3D boxes far to near. ``boxes``: (corners ego (8, 3), distance, colour, sun shading gain);
+    ``cull``: optional int8 ``(B,)`` pre-test of this camera's row of ``_cull`` (the caller's, if it tests
+    the boxes for all its cameras at once)."""
+    h, w = depth.shape
+    light = _SUN
+    half_fov = _half_fov(cam, w)
     rot = cam.cam_to_ego[:3, :3].astype(np.float64)
-    cull = _cull(boxes, cam, half_fov)
+    if cull is None:
+        corners = np.stack([b[0] for b in boxes]) if boxes else np.zeros((0, 8, 3))
+        cull = _cull(corners, (cam,), [half_fov])[0]
+    cull = cull.tolist()
     order = sorted(range(len(boxes)), key=lambda i: -boxes[i][1])  # stable: same order as sorting boxes
     drawn, pcs = [], []
     for idx in order:
@@ -510,12 +603,13 @@ def draw_boxes(
         | np.all(uv_front[..., 1] < 0, axis=-1) | np.all(uv_front[..., 1] > h, axis=-1)
     )  # fmt: skip
     pts_front = np.round((uv_front - 0.5) * 8).astype(np.int32)
-    slot = np.cumsum(front.reshape(-1)).reshape(front.shape) - 1  # face -> its row in the *_front arrays
-    for d, f in zip(*np.nonzero(visible)):
-        if front[d, f]:
-            if off_front[slot[d, f]]:
+    slot = (np.cumsum(front.reshape(-1)).reshape(front.shape) - 1).tolist()  # face -> its *_front row
+    front_l, off_l = front.tolist(), off_front.tolist()
+    for d, f in zip(*(i.tolist() for i in np.nonzero(visible))):
+        if front_l[d][f]:
+            if off_l[slot[d][f]]:
                 continue
-            pts = pts_front[slot[d, f]]
+            pts = pts_front[slot[d][f]]
         else:
             clipped = _clip_near(quads[d, f])
             if len(clipped) < 3:
@@ -557,6 +651,37 @@ def _object_corners(
     return [objects[i] for i in keep], corners, [float(dists[i]) for i in keep]
 
 
+@dataclass(frozen=True)
+class _Compositing:
+    """Where each pixel of one camera's clean image comes from (fixed per config, cached)."""
+
+    u: np.ndarray
+    """float64 ``(H, 1)``: per image row, the sky gradient's weight of the top colour."""
+    ground: np.ndarray
+    """int64 ``(G,)``: flat indices (row * W + col) of the pixels that see the ground in range."""
+    source: np.ndarray
+    """int64 ``(H * W,)``: each pixel's row in [ground values ``(G, 3)``; sky rows ``(H, 3)``; haze]: its
+    ground value, the horizon haze (ground beyond the render range) or its row's sky colour."""
+
+
+@lru_cache(maxsize=4)
+def _compositing(cfg: SceneConfig) -> tuple[_Compositing, ...]:
+    out = []
+    hh, ww = cfg.image_height, cfg.image_width
+    rows = (np.arange(hh) + 0.5)[:, None]
+    for spec, cam in zip(cfg.cameras, rig_lookup(cfg).cameras):
+        # float32 horizon from the float32 intrinsics, as the renderer always computed it.
+        horizon = cam.K[1, 2] - cam.K[1, 1] * math.tan(math.radians(spec.pitch_deg))
+        u = np.clip((horizon - rows) / max(horizon, 1.0), 0.0, 1.0)
+        ground = np.flatnonzero(cam.ground)
+        far = (~cam.ground & (rows > horizon)).reshape(-1)
+        source = len(ground) + np.repeat(np.arange(hh), ww)
+        source[far] = len(ground) + hh
+        source[ground] = np.arange(len(ground))
+        out.append(_Compositing(u, ground, source))
+    return tuple(out)
+
+
 def render_cameras(
     cfg: SceneConfig,
     rmap: RoadMap,
@@ -572,38 +697,38 @@ def render_cameras(
     ``ambiguity`` softens the ground's edges and wears its markings (``ground_texture``)."""
     look = rig_lookup(cfg)
     pal = draw_palette(rng) if palette is None else palette
-    # Paint only where the remap grids read: elsewhere it would never reach an image.
-    tex = ground_texture(rmap, pose, look.grid, pal, ambiguity, look.texels)
+    # Colour only the texels the remap grids read: the rest would never reach an image.
+    tex = _scratch_texture(cfg)
+    tex.reshape(-1, 3)[look.texels] = _ground_values(rmap, pose, look.grid, pal, ambiguity, look.texels)
     # Texture noise is looked up at the same ground coordinates (a wrapped fixed tile at a random offset),
     # so it stays attached to the ground but costs only the image pixels.
-    tile = _noise_tile(256)
+    tile, noise_maps = _noise_lookup(cfg)
     ox, oy = (float(v) for v in rng.integers(0, 256, 2))
+    kept, corners, dists = _object_corners(objects, pose, cfg.render_range)
     boxes = [
-        (corners, dist, object_color(kind, token), 1.0)
-        for (token, kind, *_), corners, dist in zip(*_object_corners(objects, pose, cfg.render_range))
+        (c, dist, object_color(kind, token), 1.0) for (token, kind, *_), c, dist in zip(kept, corners, dists)
     ]
     n, hh, ww = len(look.cameras), cfg.image_height, cfg.image_width
     images = np.empty((n, hh, ww, 3), np.float32)
     depths = np.empty((n, hh, ww), np.float32)
-    rows = (np.arange(hh) + 0.5)[:, None]
-    for i, (cam, (mx, my)) in enumerate(zip(look.cameras, look.maps)):
-        img = images[i]
-        # Sky: vertical gradient towards the horizon row of this camera.
-        horizon = cam.K[1, 2] - cam.K[1, 1] * math.tan(math.radians(cfg.cameras[i].pitch_deg))
-        u = np.clip((horizon - rows) / max(horizon, 1.0), 0.0, 1.0)[..., None]
-        img[:] = (np.array(pal.sky_horizon) * (1 - u) + np.array(pal.sky_top) * u).astype(np.float32)
+    culls = _cull(corners, look.cameras, [_half_fov(c, ww) for c in look.cameras])
+    # Beyond the render range the ground fades into the horizon haze.
+    haze = 0.5 * np.array(pal.terrain, np.float32) + 0.5 * np.array(pal.sky_horizon, np.float32)
+    for i, (cam, (mx, my), (nx, ny), comp) in enumerate(
+        zip(look.cameras, look.maps, noise_maps, _compositing(cfg))
+    ):
         ground = cv2.remap(
             tex, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=pal.terrain
         )
-        noise = cv2.remap(tile, mx + ox, my + oy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
-        ground += (noise * pal.noise)[..., None]
-        # copyto with a mask writes the same values as boolean-index assignment, without gathering.
-        np.copyto(img, ground, where=cam.ground[..., None])
-        # Beyond the render range the ground fades into the horizon haze.
-        far = ~cam.ground & (rows > horizon)
-        haze = 0.5 * np.array(pal.terrain, np.float32) + 0.5 * np.array(pal.sky_horizon, np.float32)
-        np.copyto(img, haze, where=far[..., None])
+        noise = cv2.remap(tile, nx + ox, ny + oy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        # Only the ground pixels keep the ground (the same float32 product and sum per pixel as adding
+        # the noise over the whole image).
+        values = ground.reshape(-1, 3)[comp.ground]
+        values += (noise.reshape(-1)[comp.ground] * pal.noise)[:, None]
+        # Sky: vertical gradient towards the horizon row of this camera.
+        sky = (np.array(pal.sky_horizon) * (1 - comp.u) + np.array(pal.sky_top) * comp.u).astype(np.float32)
+        np.take(np.concatenate([values, sky, haze[None]]), comp.source, axis=0, out=images[i].reshape(-1, 3))
         d = depths[i]
         d[:] = cam.depth
-        draw_boxes(img, d, cam, boxes)
+        draw_boxes(images[i], d, cam, boxes, culls[i])
     return images, depths, pal
