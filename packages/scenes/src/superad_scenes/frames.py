@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from superad_scenes.geometry import unwrap_angles
 from superad_scenes.roadmap import RED, RoadMap
 from superad_scenes.traffic import EGO_REAR_TO_CENTER, LANE_FOLLOW_TOL, Pedestrian, Vehicle, lateral_offset
 
@@ -88,7 +89,7 @@ def extract_frames(
     ego = vehicles[0]
     poses, v, a, entries = _vehicle_states(ego, t_list)
     # Lateral acceleration from the heading rate (v * yaw rate), differentiated over the 2 Hz frames.
-    yaw = np.unwrap(poses[:, 2])
+    yaw = unwrap_angles(poses[:, 2])
     yaw_rate = np.gradient(yaw, times) if f > 1 else np.zeros(f)
     ego_arr = np.zeros((f, 7))
     ego_arr[:, :3] = poses

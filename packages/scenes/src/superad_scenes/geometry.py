@@ -19,7 +19,7 @@ def segment_lengths(d: np.ndarray) -> np.ndarray:
     The norm's reduction over an axis of two is the one addition x * x + y * y before the square root,
     so the values are bit-identical, without the reduction machinery (this runs for every lane, route
     and path)."""
-    if not np.issubdtype(d.dtype, np.inexact):
+    if d.dtype.kind not in "fc":  # np.issubdtype(d.dtype, np.inexact), without its Python overhead
         d = d.astype(np.float64)  # as np.linalg.norm converts integer input
     x, y = d[:, 0], d[:, 1]
     return np.sqrt(x * x + y * y)
@@ -27,7 +27,8 @@ def segment_lengths(d: np.ndarray) -> np.ndarray:
 
 def arc_lengths(points: np.ndarray) -> np.ndarray:
     """Cumulative arc length ``(n,)`` of a polyline ``(n, 2)``, starting at 0."""
-    seg = segment_lengths(np.diff(points, axis=0))
+    points = np.asarray(points)
+    seg = segment_lengths(points[1:] - points[:-1])  # np.diff(points, axis=0)
     return np.concatenate([[0.0], np.cumsum(seg)])
 
 
@@ -38,6 +39,23 @@ def vertex_headings(points: np.ndarray) -> np.ndarray:
     d[0] = points[1] - points[0]
     d[-1] = points[-1] - points[-2]
     return np.arctan2(d[:, 1], d[:, 0])
+
+
+def unwrap_angles(p: np.ndarray) -> np.ndarray:
+    """``np.unwrap(p)`` of angles ``(n,)``, bit for bit, with a shortcut for the common case.
+
+    When no step reaches pi, every correction np.unwrap forms is replaced by an exact 0.0, so its cumulative
+    sum is 0.0 throughout and the result is ``p[1:] + 0.0`` after ``p[0]`` (the addition only turns a
+    -0.0 into 0.0, as np.unwrap's does); any other input goes to np.unwrap itself."""
+    p = np.asarray(p)
+    if p.ndim != 1 or p.dtype != np.float64 or len(p) < 2:
+        return np.unwrap(p)
+    dd = p[1:] - p[:-1]
+    if not (np.abs(dd) < np.pi).all():  # NaN fails the test too
+        return np.unwrap(p)
+    up = p.copy()
+    up[1:] = p[1:] + 0.0
+    return up
 
 
 def vertex_normals(points: np.ndarray) -> np.ndarray:
@@ -117,14 +135,16 @@ class Path:
 
     def __init__(self, points: np.ndarray) -> None:
         pts = np.asarray(points, dtype=np.float64)
-        d = np.diff(pts, axis=0)
+        # pts[1:] - pts[:-1] is what np.diff(pts, axis=0) computes, without its argument handling.
+        d = pts[1:] - pts[:-1]
         seg = segment_lengths(d)
         keep = seg > 1e-6
-        self.points = pts.copy() if keep.all() else pts[np.concatenate([[True], keep])]
+        all_kept = bool(keep.all())
+        self.points = pts.copy() if all_kept else pts[np.concatenate([[True], keep])]
         """Vertices ``(n, 2)`` in the global frame."""
-        if not keep.all():
+        if not all_kept:
             # Only when a vertex was dropped do the segments differ from those just measured.
-            d = np.diff(self.points, axis=0)
+            d = self.points[1:] - self.points[:-1]
             seg = segment_lengths(d)
         if len(self.points) < 2:
             raise ValueError("Path needs at least two distinct points")
@@ -132,7 +152,7 @@ class Path:
         """Cumulative arc length ``(n,)`` (``arc_lengths(points)``)."""
         self.seg_heading = np.arctan2(d[:, 1], d[:, 0])
         """Heading of each segment ``(n-1,)``."""
-        self.vertex_heading = np.unwrap(vertex_headings(self.points))
+        self.vertex_heading = unwrap_angles(vertex_headings(self.points))
         """Smoothed, unwrapped heading at each vertex ``(n,)``."""
 
     @property
@@ -172,16 +192,33 @@ class Path:
 def project_onto(points: np.ndarray, s_at: np.ndarray, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Nearest-point arc length and signed lateral offset of ``xy (m, 2)`` on the polyline ``points (n, 2)``
     whose vertices sit at arc lengths ``s_at (n,)``."""
+    return project_segments(segment_table(points), s_at, xy)
+
+
+def segment_table(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per-segment arrays ``(n-1,)`` of a polyline ``(n, 2)`` for ``project_segments``: start x, start y,
+    dx, dy and the squared length (floored at 1e-12). Elementwise, so a slice of a path's table is the
+    table of the matching slice of its vertices."""
+    ax, ay = points[:-1, 0], points[:-1, 1]
+    dx, dy = points[1:, 0] - ax, points[1:, 1] - ay
+    return ax, ay, dx, dy, np.maximum(dx * dx + dy * dy, 1e-12)
+
+
+def project_segments(
+    table: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray], s_at: np.ndarray, xy: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """``project_onto`` from a polyline's ``segment_table`` (its vertices' arc lengths ``s_at (n,)``)."""
     xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
     # Written per coordinate on (m, n) arrays rather than as sums over a trailing axis of 2: the same
     # floating-point operations in the same order (a two-term sum is x0 + x1 either way), so results are
     # bit-identical, without the (m, n, 2) temporaries and reductions. This runs every simulation step.
-    ax, ay = points[:-1, 0], points[:-1, 1]
-    dx, dy = points[1:, 0] - ax, points[1:, 1] - ay
-    seg_len2 = np.maximum(dx * dx + dy * dy, 1e-12)
+    ax, ay, dx, dy, seg_len2 = table
     px, py = xy[:, 0:1], xy[:, 1:2]
     rx, ry = px - ax, py - ay
-    t = np.clip((rx * dx + ry * dy) / seg_len2, 0.0, 1.0)
+    # minimum(maximum(.)) is np.clip's value (only the sign of a zero t may differ, which no output
+    # below keeps: it is added to a non-negative s or to a vertex, then squared), at a fraction of the
+    # call overhead.
+    t = np.minimum(np.maximum((rx * dx + ry * dy) / seg_len2, 0.0), 1.0)
     ex, ey = px - (ax + t * dx), py - (ay + t * dy)
     dist2 = ex * ex + ey * ey
     k = np.argmin(dist2, axis=1)
@@ -201,6 +238,14 @@ class FastPath(Path):
         self._x = self.points[:, 0].tolist()
         self._y = self.points[:, 1].tolist()
         self._h = self.vertex_heading.tolist()
+        self._segments: tuple[np.ndarray, ...] | None = None
+
+    def segments(self, lo: int = 0, hi: int | None = None) -> tuple[np.ndarray, ...]:
+        """``segment_table`` of the vertices ``lo:hi`` (at least two), sliced from one table per path."""
+        if self._segments is None:
+            self._segments = segment_table(self.points)
+        stop = len(self._s) - 1 if hi is None else hi - 1
+        return tuple(a[lo:stop] for a in self._segments)
 
     def _curvature_table(self) -> None:
         if not hasattr(self, "_kappa"):

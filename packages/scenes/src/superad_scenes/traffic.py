@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from superad_scenes.geometry import FastPath, project_onto
+from superad_scenes.geometry import FastPath, project_segments
 from superad_scenes.roadmap import GREEN, RED, YELLOW, RoadMap
 
 DT = 0.5
@@ -677,7 +677,8 @@ class Simulation:
         pts = np.array(xy, dtype=np.float64).reshape(-1, 2)
         hl = np.array(half_len)[None]
         hw = np.array(half_wid)[None]
-        s_abs, lat = project_onto(path.points[lo:hi], path.s[lo:hi], pts)
+        # The window's segment table is a slice of the route's, computed once per route.
+        s_abs, lat = project_segments(path.segments(lo, hi), path.s[lo:hi], pts)
         s_abs = s_abs.reshape(len(heads), len(taus)).T
         lat = np.abs(lat).reshape(len(heads), len(taus)).T
         # Half-extents of each box across and along the path at its projection (exact for the box's
