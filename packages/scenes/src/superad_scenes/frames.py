@@ -48,11 +48,11 @@ class Frames:
     """Connector id -> bool ``(F,)`` red per frame."""
 
 
-def _vehicle_states(veh: Vehicle, times: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
-    """(poses (F, 3), speed (F,), accel (F,), log entries) of a vehicle's reference point at times."""
+def _log_rows(veh: Vehicle, times: list[float], rows: list, entries: list | None = None) -> None:
+    """Append a vehicle's (x, y, heading, speed, accel) at ``times`` to ``rows`` (and its (route, s,
+    lateral offset) to ``entries`` if given), from its log."""
     by_t = {round(e[0], 6): e for e in veh.log}
     drift = veh.drift
-    rows, entries = [], []
     for t in times:
         e = by_t.get(round(t, 6))
         if e is None:
@@ -61,11 +61,54 @@ def _vehicle_states(veh: Vehicle, times: list[float]) -> tuple[np.ndarray, np.nd
         d, rate = lateral_offset(lat0, lat_t0, lat_dur, drift, t)
         x, y, h = route.path.pose1(s, d)
         rows.append((x, y, h + math.atan2(rate, max(v, 1.0)), v, a))
-        entries.append((route, s, d))
+        if entries is not None:
+            entries.append((route, s, d))
+
+
+def _vehicle_states(veh: Vehicle, times: list[float]) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
+    """(poses (F, 3), speed (F,), accel (F,), log entries) of a vehicle's reference point at times."""
+    rows: list = []
+    entries: list = []
+    _log_rows(veh, times, rows, entries)
     # One array for the five columns; the poses are copied out contiguous, the layout of an array of
     # their own, for the numpy calls (cos, sin, unwrap) made on them.
     table = np.array(rows, dtype=np.float64).reshape(-1, 5)
     return np.ascontiguousarray(table[:, :3]), table[:, 3], table[:, 4], entries
+
+
+def _agent_arrays(
+    rmap: RoadMap, vehicles: list[Vehicle], pedestrians: list[Pedestrian], t_list: list[float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Boxes ``(F, N, 5)`` and global velocities ``(F, N, 2)`` of the agents (vehicles, pedestrians, then
+    static objects), filled in place: the values are the per-agent columns, and each velocity is the same
+    elementwise product (speed times cos / sin of a contiguous heading array) for all vehicles at once."""
+    f = len(t_list)
+    n_v, n_p = len(vehicles), len(pedestrians)
+    n = n_v + n_p + len(rmap.static_objects)
+    boxes = np.empty((f, n, 5))
+    vels = np.empty((f, n, 2))
+    if n_v:
+        rows: list = []
+        for veh in vehicles:
+            _log_rows(veh, t_list, rows)
+        table = np.array(rows, dtype=np.float64).reshape(n_v, f, 5)
+        heading = np.ascontiguousarray(table[:, :, 2])
+        speed = table[:, :, 3]
+        boxes[:, :n_v, :3] = table[:, :, :3].transpose(1, 0, 2)
+        boxes[:, :n_v, 3] = [veh.length for veh in vehicles]
+        boxes[:, :n_v, 4] = [veh.width for veh in vehicles]
+        vels[:, :n_v, 0] = (speed * np.cos(heading)).T
+        vels[:, :n_v, 1] = (speed * np.sin(heading)).T
+    for j, ped in enumerate(pedestrians, start=n_v):
+        st = np.array([ped.state(t) for t in t_list])
+        boxes[:, j, :3] = st[:, :3]
+        boxes[:, j, 3] = ped.length
+        boxes[:, j, 4] = ped.width
+        vels[:, j] = st[:, 3:5]
+    for j, obj in enumerate(rmap.static_objects, start=n_v + n_p):
+        boxes[:, j] = np.array([*obj.pose, obj.length, obj.width])
+        vels[:, j] = 0.0
+    return boxes, vels
 
 
 def _command(rmap: RoadMap, route, s: float) -> int:
@@ -101,30 +144,20 @@ def extract_frames(
     lanes = [r.lane_ids[r.lane_at(s)] for r, s, _ in entries]
     routes = [list(r.lane_ids) for r, _, _ in entries]
 
-    ids, types, heights, boxes, vels = [], [], [], [], []
+    ids, types, heights = [], [], []
     for veh in vehicles[1:]:
-        p, sp, _, _ = _vehicle_states(veh, t_list)
         ids.append(veh.id)
         types.append("vehicle")
         heights.append(veh.height)
-        boxes.append(np.column_stack([p, np.full(f, veh.length), np.full(f, veh.width)]))
-        vels.append(np.column_stack([sp * np.cos(p[:, 2]), sp * np.sin(p[:, 2])]))
     for ped in pedestrians:
-        st = np.array([ped.state(t) for t in t_list])
         ids.append(ped.id)
         types.append("pedestrian")
         heights.append(ped.height)
-        boxes.append(np.column_stack([st[:, :3], np.full(f, ped.length), np.full(f, ped.width)]))
-        vels.append(st[:, 3:5])
     for obj in rmap.static_objects:
         ids.append(obj.id)
         types.append("vehicle" if obj.kind == "parked_vehicle" else obj.kind)
         heights.append(obj.height)
-        boxes.append(np.tile(np.array([*obj.pose, obj.length, obj.width]), (f, 1)))
-        vels.append(np.zeros((f, 2)))
-    n = len(ids)
-    box_arr = np.stack(boxes, axis=1) if n else np.zeros((f, 0, 5))
-    vel_arr = np.stack(vels, axis=1) if n else np.zeros((f, 0, 2))
+    box_arr, vel_arr = _agent_arrays(rmap, vehicles[1:], pedestrians, t_list)
     red = {cid: np.asarray(light.status(times)) == RED for cid, light in rmap.lights.items()}
     return Frames(
         times, ego_arr, follow, commands, lanes, routes, ids, types, box_arr, np.array(heights), vel_arr, red
