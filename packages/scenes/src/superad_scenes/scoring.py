@@ -5,11 +5,12 @@ from __future__ import annotations
 
 import numpy as np
 import shapely
+from shapely.geometry import Polygon
 
 from superad_eval.types import LANE_LAYERS, LaneGraph, MapLayer, MapPolygon, ScoringScene, Trajectory
 from superad_scenes.frames import Frames, ego_box_center
 from superad_scenes.geometry import poses_to_local
-from superad_scenes.roadmap import RoadMap
+from superad_scenes.roadmap import Area, Roadblock, RoadMap
 
 MAP_RADIUS = 100.0
 """NAVSIM keeps map polygons within 100 m of the ego."""
@@ -19,15 +20,30 @@ CENTERLINE_AHEAD = 160.0
 """Route centerline kept ahead of the ego (m)."""
 
 
+def near_map_item(item: Roadblock | Area, x: float, y: float, point: shapely.Point) -> bool:
+    """``item.polygon.distance(point) <= MAP_RADIUS`` for the point (x, y), without building the polygon
+    (``make_valid`` then ``buffer(0)`` of the outline, most of this function's cost) where the outline
+    alone decides: when ``Polygon(outline)`` is already valid, both steps keep its point set, which holds
+    every outline vertex, so a vertex within ``MAP_RADIUS - 1`` m (the metre covers rounding) makes the
+    distance at most that. Otherwise the polygon answers, as before."""
+    if "polygon" not in item.__dict__:  # a polygon already built answers at once
+        ring = item.outline
+        dx, dy = ring[:, 0] - x, ring[:, 1] - y
+        if float((dx * dx + dy * dy).min()) <= (MAP_RADIUS - 1.0) ** 2 and Polygon(ring).is_valid:
+            return True
+    return item.polygon.distance(point) <= MAP_RADIUS
+
+
 def _map_polygons(rmap: RoadMap, centre: np.ndarray) -> tuple[MapPolygon, ...]:
-    point = shapely.Point(float(centre[0]), float(centre[1]))
+    x, y = float(centre[0]), float(centre[1])
+    point = shapely.Point(x, y)
     out: list[MapPolygon] = []
 
-    def near(poly) -> bool:
-        return poly.distance(point) <= MAP_RADIUS
+    def near(item: Roadblock | Area) -> bool:
+        return near_map_item(item, x, y, point)
 
     for rb in rmap.roadblocks.values():
-        if not near(rb.polygon):
+        if not near(rb):
             continue
         # Roadblock connectors inside intersections are not stored (NAVSIM); a lane-count transition on an
         # open road is a roadblock connector outside any intersection, which DAC would otherwise treat
@@ -40,7 +56,7 @@ def _map_polygons(rmap: RoadMap, centre: np.ndarray) -> tuple[MapPolygon, ...]:
             parent = rb.intersection_id or rb.id
             out.append(MapPolygon(lid, layer, lane.outline, parent, lane.centerline, lane.speed_limit))
     for a in rmap.areas:
-        if a.kind in ("intersection", "carpark") and near(a.polygon):
+        if a.kind in ("intersection", "carpark") and near(a):
             layer = MapLayer.INTERSECTION if a.kind == "intersection" else MapLayer.CARPARK
             out.append(MapPolygon(a.id, layer, a.outline))
     return tuple(out)
