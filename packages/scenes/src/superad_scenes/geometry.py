@@ -240,10 +240,16 @@ class FastPath(Path):
         self._h = self.vertex_heading.tolist()
         self._segments: tuple[np.ndarray, ...] | None = None
 
+    def project(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``Path.project`` from the path's cached segment table."""
+        return project_segments(self.segments(), self.s, xy)
+
     def segments(self, lo: int = 0, hi: int | None = None) -> tuple[np.ndarray, ...]:
         """``segment_table`` of the vertices ``lo:hi`` (at least two), sliced from one table per path."""
         if self._segments is None:
             self._segments = segment_table(self.points)
+        if lo == 0 and hi is None:
+            return self._segments
         stop = len(self._s) - 1 if hi is None else hi - 1
         return tuple(a[lo:stop] for a in self._segments)
 

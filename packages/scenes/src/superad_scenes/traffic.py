@@ -315,15 +315,19 @@ def build_index(rmap: RoadMap) -> MapIndex:
         ring = cw.outline
         lo, hi = ring.min(0), ring.max(0)
         apart = np.any(box_hi < lo, axis=1) | np.any(box_lo > hi, axis=1)
-        for lane, skip in zip(lanes, apart):
+        for lane, skip in zip(lanes, apart.tolist()):
             if skip:
                 continue
-            s, lat = lane.path.project(ring)
-            if np.all(np.abs(lat) > lane.width * 3) or s.min() >= lane.length - 1e-6 or s.max() <= 1e-6:
+            # The ring has a handful of points: its projections are tested as Python floats (the same
+            # comparisons, minima and maxima as numpy's reductions of these finite values).
+            s_arr, lat_arr = lane.path.project(ring)
+            s, lat = s_arr.tolist(), lat_arr.tolist()
+            s_min, s_max, reach = min(s), max(s), lane.width * 3
+            if all(abs(v) > reach for v in lat) or s_min >= lane.length - 1e-6 or s_max <= 1e-6:
                 continue
             # The lane crosses the strip if the ring has points on both sides of the lane line.
-            if lat.min() < 0 < lat.max() and (s.max() - s.min()) < 12.0:
-                spans.setdefault(lane.id, []).append((float(s.min()), float(s.max()), ci))
+            if min(lat) < 0 < max(lat) and (s_max - s_min) < 12.0:
+                spans.setdefault(lane.id, []).append((s_min, s_max, ci))
     conflicts: dict[str, list[tuple[str, float, float]]] = {}
     conns = [ln for ln in rmap.lanes.values() if ln.is_connector and ln.id in rmap.lights]
     lefts = [ln for ln in conns if ln.turn == "left"]
