@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from superad_scenes.geometry import FastPath, project_segments
-from superad_scenes.roadmap import GREEN, RED, YELLOW, RoadMap
+from superad_scenes.roadmap import GREEN, RED, YELLOW, RoadMap, TrafficLight
 
 DT = 0.5
 """Simulation step (s); the 2 Hz frames are every second step."""
@@ -431,6 +431,8 @@ class Simulation:
         self.statics = [o for o in rmap.static_objects if o.kind == "parked_vehicle"]
         self._ped_at: dict[float, list[tuple[float, float, float, float, float]]] = {}
         self._on_crosswalk_at: dict[float, list[bool]] = {}
+        self._ped_now: tuple[float, list] | None = None
+        self._route_lanes_cache: dict[Route, list] = {}
         # Per crosswalk: its bounding box grown by 1 m (lo_x, lo_y, hi_x, hi_y; the quick reject) and its
         # edge arrays, fixed per map.
         self._crosswalk_tests = [
@@ -449,6 +451,8 @@ class Simulation:
         crosswalk check and the ego look-ahead share them, and since steps are 0.5 s apart and the
         look-ahead times 1 s apart, each step reuses five of the six time points of the step before last.
         """
+        if self._ped_now is not None and self._ped_now[0] == self.t:
+            return self._ped_now[1]  # asked twice per step (crosswalks, ego look-ahead)
         out = []
         for tau in _PED_TAUS:
             t = self.t + tau
@@ -458,6 +462,7 @@ class Simulation:
             out.append(states)
         for t in [t for t in self._ped_at if t < self.t]:
             del self._ped_at[t]  # times already passed are never asked for again
+        self._ped_now = (self.t, out)
         return out
 
     # -- occupancy ------------------------------------------------------------------------------
@@ -501,39 +506,53 @@ class Simulation:
                 del self._on_crosswalk_at[past]  # times already passed are never asked for again
         return hit
 
+    def _route_lanes(self, route: Route) -> list[tuple[float, str, list, list, TrafficLight | None, bool]]:
+        """Per lane of ``route``: (start, id, blockages, crosswalk spans, light or None, has left-turn
+        conflicts), the map lookups ``_lead`` makes for every lane ahead on every step, gathered once per
+        route (the map and its index do not change while the world is simulated)."""
+        lanes = self._route_lanes_cache.get(route)
+        if lanes is None:
+            blockages, spans, lights = self.map.blockages, self.index.crosswalk_spans, self.map.lights
+            conflicts = self.index.conflicts
+            lanes = self._route_lanes_cache[route] = [
+                (start, lid, blockages.get(lid, ()), spans.get(lid, ()), lights.get(lid), lid in conflicts)
+                for start, lid in zip(route.starts, route.lane_ids)
+            ]
+        return lanes
+
     def _lead(self, i: int, occ, busy, horizon: float = 90.0) -> tuple[float, float]:
         """(bumper gap, lead speed) to the nearest obstacle on vehicle i's route."""
-        veh = self.vehicles[i]
+        vehicles = self.vehicles
+        veh = vehicles[i]
         route = veh.route
+        lanes = self._route_lanes(route)
         k0 = route.lane_at(veh.s)
         front = veh.s + veh.front
         ref_centre = veh.s + (EGO_REAR_TO_CENTER if veh.is_ego else 0.0)
         best_gap, best_v = math.inf, 0.0
-        for k in range(k0, len(route.lane_ids)):
-            start = route.starts[k]
+        for k in range(k0, len(lanes)):
+            start, lid, blocks, spans, light, yields = lanes[k]
             if start - front > horizon:
                 break
-            lid = route.lane_ids[k]
             for s_in, j in occ.get(lid, ()):
                 if j == i:
                     continue
-                other = self.vehicles[j]
+                other = vehicles[j]
                 centre = start + s_in
                 gap = centre - other.length / 2 - front
                 if centre > ref_centre and gap < best_gap:
                     best_gap, best_v = gap, other.v
-            for b0, _b1 in self.map.blockages.get(lid, ()):
+            for b0, _b1 in blocks:
                 gap = start + b0 - front
                 if gap > -1.0 and gap < best_gap:
                     best_gap, best_v = max(gap, 0.0), 0.0
-            for c0, c1, ci in self.index.crosswalk_spans.get(lid, ()):
+            for c0, c1, ci in spans:
                 if busy[ci] and start + c1 > front - 0.5:
                     gap = start + c0 - 1.5 - front
                     # Yield to someone about to cross only while a comfortable stop is still possible.
                     yield_now = busy[ci] == 2 or gap > veh.v**2 / (2 * 2.5)
                     if yield_now and gap > -2.0 and gap < best_gap:
                         best_gap, best_v = max(gap, 0.0), 0.0
-            light = self.map.lights.get(lid)
             if light is not None and not veh.ignore_lights:
                 status = light.status1(self.t)
                 stop = start - STOP_LINE_BACK
@@ -547,7 +566,7 @@ class Simulation:
                         stop_here = self._stop_on_yellow(veh, lid, light, gap)
                     if stop_here and gap < best_gap:
                         best_gap, best_v = max(gap, 0.0), 0.0
-            if lid in self.index.conflicts and not veh.ignore_yield:
+            if yields and not veh.ignore_yield:
                 gap = self._yield_gap(veh, k, occ)
                 if gap < best_gap:
                     best_gap, best_v = gap, 0.0
