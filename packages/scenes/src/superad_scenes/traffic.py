@@ -410,6 +410,97 @@ _ENTER_BY = np.array(_EGO_TAUS)[:, None] + 2.5
 _PED_TAUS = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0)
 
 
+def _corridor_pick(
+    path: FastPath,
+    ego_s: float,
+    ego_v: float,
+    s_abs: np.ndarray,
+    lat: np.ndarray,
+    heads: list[float],
+    half_len: list[float],
+    half_wid: list[float],
+    vels: list[tuple[float, float]],
+) -> tuple[float, float]:
+    """The ego corridor's (gap, lead speed) from its actors' projections onto the ego's path.
+
+    ``s_abs``, ``lat``: ``(A * len(_EGO_TAUS),)`` arc length and signed offset of each actor's look-ahead
+    points (actor-major); ``heads``, ``half_len``, ``half_wid``, ``vels``: per actor (A) its heading, box
+    half-extents and global velocity. The box's half-extents across and along the path at its projection
+    are exact for its orientation (the heading is the current one, kept over the look-ahead).
+
+    The arrays are a few dozen values, where numpy's per-call overhead outweighs the arithmetic, so only
+    the path heading (np.interp) and sin / cos stay numpy calls; everything else is the same IEEE
+    operations, in the same order, on Python floats, and each argmin is the first minimum in the order
+    numpy scans: actors for the current time, then (look-ahead, actor) for the entering test.
+    """
+    n_tau = len(_EGO_TAUS)
+    s_list = s_abs.tolist()
+    lat_list = lat.tolist()
+    base = EGO_WIDTH / 2 + 0.35
+    ahead_at = ego_s + 0.5
+    # A point is in the corridor only if |lat| < base + across, and across = |hl sin| + |hw cos| is at
+    # most hl + hw: rounding is monotone, so fl(base + fl(hl + hw)) bounds the computed reach from above.
+    # Points at or beyond that bound, or not ahead, pass no test below and are dropped before the
+    # heading lookups and sin / cos (elementwise, so computing them for fewer points changes none).
+    cand = []
+    for j in range(len(heads)):
+        bound = base + (half_len[j] + half_wid[j])
+        for p in range(j * n_tau, (j + 1) * n_tau):
+            if abs(lat_list[p]) < bound and s_list[p] > ahead_at:
+                cand.append(p)
+    if not cand:
+        return math.inf, 0.0
+    cs = np.array([s_list[p] for p in cand])
+    path_h = np.interp(cs, path.s, path.vertex_heading).tolist()
+    rel = np.array([heads[p // n_tau] - h for p, h in zip(cand, path_h)])
+    sin_rel, cos_rel = np.sin(rel).tolist(), np.cos(rel).tolist()
+    slow = max(ego_v, 2.0)
+    ego_future = [ego_s + ego_v * tau for tau in _EGO_TAUS]
+    enter_by = [tau + 2.5 for tau in _EGO_TAUS]
+    now_j, now_gap = -1, math.inf
+    enter = None  # (gap, tau index, actor) of the first minimum over (tau, actor)
+    in_now = -1  # the actor whose current point is in the corridor (candidates come actor by actor)
+    for c, p in enumerate(cand):
+        j, k = divmod(p, n_tau)
+        hl, hw = half_len[j], half_wid[j]
+        sr, cr = sin_rel[c], cos_rel[c]
+        across = abs(hl * sr) + abs(hw * cr)
+        along = abs(hl * cr) + abs(hw * sr)
+        if not abs(lat_list[p]) < base + across:
+            continue
+        s = s_list[p]
+        rel_s = s - ego_s
+        gap = rel_s - EGO_FRONT - along
+        if k == 0:
+            in_now = j
+            if now_j < 0 or gap < now_gap:
+                now_j, now_gap = j, gap
+        elif (
+            in_now != j
+            and s + along > ego_future[k]
+            and rel_s / slow < enter_by[k]
+            and (enter is None or gap < enter[0] or (gap == enter[0] and k < enter[1]))
+        ):
+            enter = (gap, k, j)
+    best_gap, best_v = math.inf, 0.0
+    if now_j >= 0:
+        j = now_j
+        best_gap = now_gap
+        k = min(max(bisect.bisect_right(path._s, s_list[j * n_tau]) - 1, 0), len(path._h) - 1)
+        h = path._h[k]
+        best_v = max(0.0, vels[j][0] * math.cos(h) + vels[j][1] * math.sin(h))
+    if enter is not None:
+        g, k, j = enter
+        if g < best_gap:
+            # Follow what enters at its speed along the ego's path (a merging or cutting-in car keeps
+            # moving; a crossing pedestrian or car has none along it): treating every entering actor
+            # as stopped braked the expert at over 4 m/s^2 behind cars merging ahead of it.
+            m = min(max(bisect.bisect_right(path._s, s_list[j * n_tau + k]) - 1, 0), len(path._h) - 1)
+            h = path._h[m]
+            best_gap, best_v = g, max(0.0, vels[j][0] * math.cos(h) + vels[j][1] * math.sin(h))
+    return max(best_gap, 0.0), best_v
+
+
 class Simulation:
     """Steps every vehicle and pedestrian of one world from ``t`` on; ``run(until)`` records each step."""
 
@@ -698,48 +789,8 @@ class Simulation:
         # Points in actor-major order (as listed); each point's projection does not depend on the others,
         # so the results are viewed as (tau, actor) instead of copying the points into that order.
         pts = np.array(xy, dtype=np.float64).reshape(-1, 2)
-        hl = np.array(half_len)[None]
-        hw = np.array(half_wid)[None]
-        # The window's segment table is a slice of the route's, computed once per route.
         s_abs, lat = project_segments(path.segments(lo, hi), path.s[lo:hi], pts)
-        s_abs = s_abs.reshape(len(heads), len(taus)).T
-        lat = np.abs(lat).reshape(len(heads), len(taus)).T
-        # Half-extents of each box across and along the path at its projection (exact for the box's
-        # orientation; the heading is the current one, kept over the look-ahead).
-        rel = np.asarray(heads)[None] - np.interp(s_abs, path.s, path.vertex_heading)
-        sin_rel, cos_rel = np.sin(rel), np.cos(rel)
-        across = np.abs(hl * sin_rel) + np.abs(hw * cos_rel)
-        along = np.abs(hl * cos_rel) + np.abs(hw * sin_rel)
-        reach = EGO_WIDTH / 2 + 0.35 + across
-        ahead = s_abs > veh.s + 0.5
-        in_now = (lat[0] < reach[0]) & ahead[0]
-        rel_s = s_abs - veh.s
-        gap = rel_s - EGO_FRONT - along
-        arrive = rel_s / max(veh.v, 2.0)
-        # Only what will be in front of where the ego itself will be (not followers catching up behind).
-        ego_future = np.array([veh.s + veh.v * tau for tau in taus])[:, None]
-        ahead_of_future_ego = s_abs + along > ego_future
-        entering = (lat < reach) & ahead & ahead_of_future_ego & ~in_now[None] & (arrive < _ENTER_BY)
-        entering[0] = False
-        best_gap, best_v = math.inf, 0.0
-        if in_now.any():
-            j = int(np.argmin(np.where(in_now, gap[0], np.inf)))
-            best_gap = float(gap[0, j])
-            k = min(max(bisect.bisect_right(path._s, float(s_abs[0, j])) - 1, 0), len(path._h) - 1)
-            h = path._h[k]
-            best_v = max(0.0, float(vels[j][0] * math.cos(h) + vels[j][1] * math.sin(h)))
-        if entering.any():
-            masked = np.where(entering, gap, np.inf)
-            k, j = np.unravel_index(int(np.argmin(masked)), masked.shape)
-            g = float(masked[k, j])
-            if g < best_gap:
-                # Follow what enters at its speed along the ego's path (a merging or cutting-in car keeps
-                # moving; a crossing pedestrian or car has none along it): treating every entering actor
-                # as stopped braked the expert at over 4 m/s^2 behind cars merging ahead of it.
-                m = min(max(bisect.bisect_right(path._s, float(s_abs[k, j])) - 1, 0), len(path._h) - 1)
-                h = path._h[m]
-                best_gap, best_v = g, max(0.0, float(vels[j][0] * math.cos(h) + vels[j][1] * math.sin(h)))
-        return max(best_gap, 0.0), best_v
+        return _corridor_pick(path, veh.s, veh.v, s_abs, lat, heads, half_len, half_wid, vels)
 
     # -- lane changes ---------------------------------------------------------------------------
     def _try_lane_change(self, veh: Vehicle, occ, side: str | None, duration: float) -> bool:
