@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import bisect
 import math
+from bisect import bisect_right
 
 import numpy as np
 
@@ -305,11 +306,16 @@ class FastPath(Path):
             over = s - ss[-1]
             x, y = self._x[-1] + over * math.cos(h), self._y[-1] + over * math.sin(h)
         else:
-            k = bisect.bisect_right(ss, s) - 1
-            u = (s - ss[k]) / (ss[k + 1] - ss[k])
-            x = self._x[k] + u * (self._x[k + 1] - self._x[k])
-            y = self._y[k] + u * (self._y[k + 1] - self._y[k])
-            h = self._h[k] + u * (self._h[k + 1] - self._h[k])
+            # The same operations as `x_k + u * (x_k+1 - x_k)` written with each operand loaded once.
+            k = bisect_right(ss, s) - 1
+            k1 = k + 1
+            s0 = ss[k]
+            u = (s - s0) / (ss[k1] - s0)
+            xs, ys, hs = self._x, self._y, self._h
+            x0, y0, h0 = xs[k], ys[k], hs[k]
+            x = x0 + u * (xs[k1] - x0)
+            y = y0 + u * (ys[k1] - y0)
+            h = h0 + u * (hs[k1] - h0)
         if lateral:
             x -= math.sin(h) * lateral
             y += math.cos(h) * lateral
