@@ -5,6 +5,7 @@ from __future__ import annotations
 import bisect
 import math
 from bisect import bisect_right
+from functools import cached_property
 
 import numpy as np
 
@@ -151,10 +152,14 @@ class Path:
             raise ValueError("Path needs at least two distinct points")
         self.s = np.concatenate([[0.0], np.cumsum(seg)])
         """Cumulative arc length ``(n,)`` (``arc_lengths(points)``)."""
-        self.seg_heading = np.arctan2(d[:, 1], d[:, 0])
-        """Heading of each segment ``(n-1,)``."""
         self.vertex_heading = unwrap_angles(vertex_headings(self.points))
         """Smoothed, unwrapped heading at each vertex ``(n,)``."""
+
+    @cached_property
+    def seg_heading(self) -> np.ndarray:
+        """Heading of each segment ``(n-1,)`` (computed when first asked: the simulation never does)."""
+        d = self.points[1:] - self.points[:-1]
+        return np.arctan2(d[:, 1], d[:, 0])
 
     @property
     def length(self) -> float:
@@ -320,3 +325,29 @@ class FastPath(Path):
             x -= math.sin(h) * lateral
             y += math.cos(h) * lateral
         return x, y, h
+
+    def xy_many(self, arcs: list[float]) -> list[float]:
+        """``pose1(s)[:2]`` for each arc length in ``arcs`` (no lateral offset), flat: [x0, y0, x1, ...].
+
+        One call for a vehicle's look-ahead points instead of one per point: the same branches and float
+        operations as pose1 (the heading, which pose1 interpolates too, is not needed here)."""
+        ss = self._s
+        end = ss[-1]
+        xs, ys, hs = self._x, self._y, self._h
+        out: list[float] = []
+        for s in arcs:
+            if s <= 0.0:
+                h = hs[0]
+                out += (xs[0] + s * math.cos(h), ys[0] + s * math.sin(h))
+            elif s >= end:
+                h = hs[-1]
+                over = s - end
+                out += (xs[-1] + over * math.cos(h), ys[-1] + over * math.sin(h))
+            else:
+                k = bisect_right(ss, s) - 1
+                k1 = k + 1
+                s0 = ss[k]
+                u = (s - s0) / (ss[k1] - s0)
+                x0, y0 = xs[k], ys[k]
+                out += (x0 + u * (xs[k1] - x0), y0 + u * (ys[k1] - y0))
+        return out

@@ -758,8 +758,7 @@ class Simulation:
                     xy += (ox, oy)
                 else:
                     xy += path1(s0)[:2]
-                for tau in taus[1:]:
-                    xy += path1(o.s + o.v * tau)[:2]
+                xy += o.route.path.xy_many([o.s + o.v * tau for tau in taus[1:]])
             else:
                 for tau in taus:
                     d, _ = o.lateral(self.t + tau)
