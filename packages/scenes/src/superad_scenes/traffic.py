@@ -883,10 +883,21 @@ class Simulation:
     def step(self) -> None:
         occ = self._occupancy()
         busy = self._crosswalk_busy()
-        for i in range(len(self.vehicles)):
-            self._maybe_change(i, occ)
+        vehicles = self.vehicles
+        t = self.t
+        blockages = self.map.blockages
+        for i, veh in enumerate(vehicles):
+            # _maybe_change's two early returns, tested here: on most steps nearly every vehicle has no
+            # reason to change lanes, and the call is skipped.
+            if not t < veh.lat_t0 + veh.lat_dur + 1.0 and (
+                blockages
+                or veh.cut_in is not None
+                or veh.lane_changes
+                or (veh.allow_overtake and veh.v > 3.0)
+            ):
+                self._maybe_change(i, occ)
         accels = []
-        for i, veh in enumerate(self.vehicles):
+        for i, veh in enumerate(vehicles):
             gap, v_lead = self._lead(i, occ, busy)
             if veh.is_ego:
                 g2, v2 = self._ego_corridor(veh)
@@ -906,7 +917,7 @@ class Simulation:
                 step = veh.jerk_max * DT
                 a = min(max(a, veh.a - step), veh.a + step)
             accels.append(a)
-        for veh, a in zip(self.vehicles, accels):
+        for veh, a in zip(vehicles, accels):
             v_new = veh.v + a * DT
             if v_new < 0.0:
                 # Stop within the step instead of reversing.
