@@ -50,13 +50,13 @@ def unwrap_angles(p: np.ndarray) -> np.ndarray:
     sum is 0.0 throughout and the result is ``p[1:] + 0.0`` after ``p[0]`` (the addition only turns a
     -0.0 into 0.0, as np.unwrap's does); any other input goes to np.unwrap itself."""
     p = np.asarray(p)
-    if p.ndim != 1 or p.dtype != np.float64 or len(p) < 2:
+    if p.ndim != 1 or p.dtype.char != "d" or len(p) < 2:
         return np.unwrap(p)
     dd = p[1:] - p[:-1]
     if not (np.abs(dd) < np.pi).all():  # NaN fails the test too
         return np.unwrap(p)
-    up = p.copy()
-    up[1:] = p[1:] + 0.0
+    up = p + 0.0
+    up[0] = p[0]
     return up
 
 
@@ -150,8 +150,12 @@ class Path:
             seg = segment_lengths(d)
         if len(self.points) < 2:
             raise ValueError("Path needs at least two distinct points")
-        self.s = np.concatenate([[0.0], np.cumsum(seg)])
+        # np.concatenate([[0.0], np.cumsum(seg)]) written into one array (cumsum is the same sequential
+        # accumulation with an ``out``).
+        self.s = np.empty(len(seg) + 1)
         """Cumulative arc length ``(n,)`` (``arc_lengths(points)``)."""
+        self.s[0] = 0.0
+        seg.cumsum(out=self.s[1:])
         self.vertex_heading = unwrap_angles(vertex_headings(self.points))
         """Smoothed, unwrapped heading at each vertex ``(n,)``."""
 
