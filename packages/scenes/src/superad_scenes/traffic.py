@@ -752,13 +752,7 @@ class Simulation:
             if o.drift is None and (self.t - o.lat_t0) / o.lat_dur >= 1.0:
                 # Lane change finished: lateral_offset would return exactly +-0.0 for every tau >= 0 (its
                 # ramp is clamped at 1 and time only grows), which pose1 ignores, so skip computing it.
-                s0 = o.s + o.v * taus[0]
-                same = s0 == o.s and math.copysign(1.0, s0) == math.copysign(1.0, o.s)  # same bits
-                if same:  # tau = 0 is the pose already looked up
-                    xy += (ox, oy)
-                else:
-                    xy += path1(s0)[:2]
-                xy += o.route.path.xy_many([o.s + o.v * tau for tau in taus[1:]])
+                xy += o.route.path.xy_many([o.s + o.v * tau for tau in taus])
             else:
                 for tau in taus:
                     d, _ = o.lateral(self.t + tau)
