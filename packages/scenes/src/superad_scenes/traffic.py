@@ -16,8 +16,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from superad_scenes.geometry import FastPath, project_onto
-from superad_scenes.roadmap import GREEN, RED, YELLOW, RoadMap
+from superad_scenes.geometry import FastPath, project_segments
+from superad_scenes.roadmap import GREEN, RED, YELLOW, RoadMap, TrafficLight
 
 DT = 0.5
 """Simulation step (s); the 2 Hz frames are every second step."""
@@ -315,15 +315,19 @@ def build_index(rmap: RoadMap) -> MapIndex:
         ring = cw.outline
         lo, hi = ring.min(0), ring.max(0)
         apart = np.any(box_hi < lo, axis=1) | np.any(box_lo > hi, axis=1)
-        for lane, skip in zip(lanes, apart):
+        for lane, skip in zip(lanes, apart.tolist()):
             if skip:
                 continue
-            s, lat = lane.path.project(ring)
-            if np.all(np.abs(lat) > lane.width * 3) or s.min() >= lane.length - 1e-6 or s.max() <= 1e-6:
+            # The ring has a handful of points: its projections are tested as Python floats (the same
+            # comparisons, minima and maxima as numpy's reductions of these finite values).
+            s_arr, lat_arr = lane.path.project(ring)
+            s, lat = s_arr.tolist(), lat_arr.tolist()
+            s_min, s_max, reach = min(s), max(s), lane.width * 3
+            if all(abs(v) > reach for v in lat) or s_min >= lane.length - 1e-6 or s_max <= 1e-6:
                 continue
             # The lane crosses the strip if the ring has points on both sides of the lane line.
-            if lat.min() < 0 < lat.max() and (s.max() - s.min()) < 12.0:
-                spans.setdefault(lane.id, []).append((float(s.min()), float(s.max()), ci))
+            if min(lat) < 0 < max(lat) and (s_max - s_min) < 12.0:
+                spans.setdefault(lane.id, []).append((s_min, s_max, ci))
     conflicts: dict[str, list[tuple[str, float, float]]] = {}
     conns = [ln for ln in rmap.lanes.values() if ln.is_connector and ln.id in rmap.lights]
     lefts = [ln for ln in conns if ln.turn == "left"]
@@ -406,6 +410,97 @@ _ENTER_BY = np.array(_EGO_TAUS)[:, None] + 2.5
 _PED_TAUS = (0.0, 1.0, 2.0, 3.0, 4.0, 5.0)
 
 
+def _corridor_pick(
+    path: FastPath,
+    ego_s: float,
+    ego_v: float,
+    s_abs: np.ndarray,
+    lat: np.ndarray,
+    heads: list[float],
+    half_len: list[float],
+    half_wid: list[float],
+    vels: list[tuple[float, float]],
+) -> tuple[float, float]:
+    """The ego corridor's (gap, lead speed) from its actors' projections onto the ego's path.
+
+    ``s_abs``, ``lat``: ``(A * len(_EGO_TAUS),)`` arc length and signed offset of each actor's look-ahead
+    points (actor-major); ``heads``, ``half_len``, ``half_wid``, ``vels``: per actor (A) its heading, box
+    half-extents and global velocity. The box's half-extents across and along the path at its projection
+    are exact for its orientation (the heading is the current one, kept over the look-ahead).
+
+    The arrays are a few dozen values, where numpy's per-call overhead outweighs the arithmetic, so only
+    the path heading (np.interp) and sin / cos stay numpy calls; everything else is the same IEEE
+    operations, in the same order, on Python floats, and each argmin is the first minimum in the order
+    numpy scans: actors for the current time, then (look-ahead, actor) for the entering test.
+    """
+    n_tau = len(_EGO_TAUS)
+    s_list = s_abs.tolist()
+    lat_list = lat.tolist()
+    base = EGO_WIDTH / 2 + 0.35
+    ahead_at = ego_s + 0.5
+    # A point is in the corridor only if |lat| < base + across, and across = |hl sin| + |hw cos| is at
+    # most hl + hw: rounding is monotone, so fl(base + fl(hl + hw)) bounds the computed reach from above.
+    # Points at or beyond that bound, or not ahead, pass no test below and are dropped before the
+    # heading lookups and sin / cos (elementwise, so computing them for fewer points changes none).
+    cand = []
+    for j in range(len(heads)):
+        bound = base + (half_len[j] + half_wid[j])
+        for p in range(j * n_tau, (j + 1) * n_tau):
+            if abs(lat_list[p]) < bound and s_list[p] > ahead_at:
+                cand.append(p)
+    if not cand:
+        return math.inf, 0.0
+    cs = np.array([s_list[p] for p in cand])
+    path_h = np.interp(cs, path.s, path.vertex_heading).tolist()
+    rel = np.array([heads[p // n_tau] - h for p, h in zip(cand, path_h)])
+    sin_rel, cos_rel = np.sin(rel).tolist(), np.cos(rel).tolist()
+    slow = max(ego_v, 2.0)
+    ego_future = [ego_s + ego_v * tau for tau in _EGO_TAUS]
+    enter_by = [tau + 2.5 for tau in _EGO_TAUS]
+    now_j, now_gap = -1, math.inf
+    enter = None  # (gap, tau index, actor) of the first minimum over (tau, actor)
+    in_now = -1  # the actor whose current point is in the corridor (candidates come actor by actor)
+    for c, p in enumerate(cand):
+        j, k = divmod(p, n_tau)
+        hl, hw = half_len[j], half_wid[j]
+        sr, cr = sin_rel[c], cos_rel[c]
+        across = abs(hl * sr) + abs(hw * cr)
+        along = abs(hl * cr) + abs(hw * sr)
+        if not abs(lat_list[p]) < base + across:
+            continue
+        s = s_list[p]
+        rel_s = s - ego_s
+        gap = rel_s - EGO_FRONT - along
+        if k == 0:
+            in_now = j
+            if now_j < 0 or gap < now_gap:
+                now_j, now_gap = j, gap
+        elif (
+            in_now != j
+            and s + along > ego_future[k]
+            and rel_s / slow < enter_by[k]
+            and (enter is None or gap < enter[0] or (gap == enter[0] and k < enter[1]))
+        ):
+            enter = (gap, k, j)
+    best_gap, best_v = math.inf, 0.0
+    if now_j >= 0:
+        j = now_j
+        best_gap = now_gap
+        k = min(max(bisect.bisect_right(path._s, s_list[j * n_tau]) - 1, 0), len(path._h) - 1)
+        h = path._h[k]
+        best_v = max(0.0, vels[j][0] * math.cos(h) + vels[j][1] * math.sin(h))
+    if enter is not None:
+        g, k, j = enter
+        if g < best_gap:
+            # Follow what enters at its speed along the ego's path (a merging or cutting-in car keeps
+            # moving; a crossing pedestrian or car has none along it): treating every entering actor
+            # as stopped braked the expert at over 4 m/s^2 behind cars merging ahead of it.
+            m = min(max(bisect.bisect_right(path._s, s_list[j * n_tau + k]) - 1, 0), len(path._h) - 1)
+            h = path._h[m]
+            best_gap, best_v = g, max(0.0, vels[j][0] * math.cos(h) + vels[j][1] * math.sin(h))
+    return max(best_gap, 0.0), best_v
+
+
 class Simulation:
     """Steps every vehicle and pedestrian of one world from ``t`` on; ``run(until)`` records each step."""
 
@@ -427,6 +522,8 @@ class Simulation:
         self.statics = [o for o in rmap.static_objects if o.kind == "parked_vehicle"]
         self._ped_at: dict[float, list[tuple[float, float, float, float, float]]] = {}
         self._on_crosswalk_at: dict[float, list[bool]] = {}
+        self._ped_now: tuple[float, list] | None = None
+        self._route_lanes_cache: dict[Route, list] = {}
         # Per crosswalk: its bounding box grown by 1 m (lo_x, lo_y, hi_x, hi_y; the quick reject) and its
         # edge arrays, fixed per map.
         self._crosswalk_tests = [
@@ -445,6 +542,8 @@ class Simulation:
         crosswalk check and the ego look-ahead share them, and since steps are 0.5 s apart and the
         look-ahead times 1 s apart, each step reuses five of the six time points of the step before last.
         """
+        if self._ped_now is not None and self._ped_now[0] == self.t:
+            return self._ped_now[1]  # asked twice per step (crosswalks, ego look-ahead)
         out = []
         for tau in _PED_TAUS:
             t = self.t + tau
@@ -454,6 +553,7 @@ class Simulation:
             out.append(states)
         for t in [t for t in self._ped_at if t < self.t]:
             del self._ped_at[t]  # times already passed are never asked for again
+        self._ped_now = (self.t, out)
         return out
 
     # -- occupancy ------------------------------------------------------------------------------
@@ -497,39 +597,53 @@ class Simulation:
                 del self._on_crosswalk_at[past]  # times already passed are never asked for again
         return hit
 
+    def _route_lanes(self, route: Route) -> list[tuple[float, str, list, list, TrafficLight | None, bool]]:
+        """Per lane of ``route``: (start, id, blockages, crosswalk spans, light or None, has left-turn
+        conflicts), the map lookups ``_lead`` makes for every lane ahead on every step, gathered once per
+        route (the map and its index do not change while the world is simulated)."""
+        lanes = self._route_lanes_cache.get(route)
+        if lanes is None:
+            blockages, spans, lights = self.map.blockages, self.index.crosswalk_spans, self.map.lights
+            conflicts = self.index.conflicts
+            lanes = self._route_lanes_cache[route] = [
+                (start, lid, blockages.get(lid, ()), spans.get(lid, ()), lights.get(lid), lid in conflicts)
+                for start, lid in zip(route.starts, route.lane_ids)
+            ]
+        return lanes
+
     def _lead(self, i: int, occ, busy, horizon: float = 90.0) -> tuple[float, float]:
         """(bumper gap, lead speed) to the nearest obstacle on vehicle i's route."""
-        veh = self.vehicles[i]
+        vehicles = self.vehicles
+        veh = vehicles[i]
         route = veh.route
+        lanes = self._route_lanes(route)
         k0 = route.lane_at(veh.s)
         front = veh.s + veh.front
         ref_centre = veh.s + (EGO_REAR_TO_CENTER if veh.is_ego else 0.0)
         best_gap, best_v = math.inf, 0.0
-        for k in range(k0, len(route.lane_ids)):
-            start = route.starts[k]
+        for k in range(k0, len(lanes)):
+            start, lid, blocks, spans, light, yields = lanes[k]
             if start - front > horizon:
                 break
-            lid = route.lane_ids[k]
             for s_in, j in occ.get(lid, ()):
                 if j == i:
                     continue
-                other = self.vehicles[j]
+                other = vehicles[j]
                 centre = start + s_in
                 gap = centre - other.length / 2 - front
                 if centre > ref_centre and gap < best_gap:
                     best_gap, best_v = gap, other.v
-            for b0, _b1 in self.map.blockages.get(lid, ()):
+            for b0, _b1 in blocks:
                 gap = start + b0 - front
                 if gap > -1.0 and gap < best_gap:
                     best_gap, best_v = max(gap, 0.0), 0.0
-            for c0, c1, ci in self.index.crosswalk_spans.get(lid, ()):
+            for c0, c1, ci in spans:
                 if busy[ci] and start + c1 > front - 0.5:
                     gap = start + c0 - 1.5 - front
                     # Yield to someone about to cross only while a comfortable stop is still possible.
                     yield_now = busy[ci] == 2 or gap > veh.v**2 / (2 * 2.5)
                     if yield_now and gap > -2.0 and gap < best_gap:
                         best_gap, best_v = max(gap, 0.0), 0.0
-            light = self.map.lights.get(lid)
             if light is not None and not veh.ignore_lights:
                 status = light.status1(self.t)
                 stop = start - STOP_LINE_BACK
@@ -543,7 +657,7 @@ class Simulation:
                         stop_here = self._stop_on_yellow(veh, lid, light, gap)
                     if stop_here and gap < best_gap:
                         best_gap, best_v = max(gap, 0.0), 0.0
-            if lid in self.index.conflicts and not veh.ignore_yield:
+            if yields and not veh.ignore_yield:
                 gap = self._yield_gap(veh, k, occ)
                 if gap < best_gap:
                     best_gap, best_v = gap, 0.0
@@ -638,14 +752,7 @@ class Simulation:
             if o.drift is None and (self.t - o.lat_t0) / o.lat_dur >= 1.0:
                 # Lane change finished: lateral_offset would return exactly +-0.0 for every tau >= 0 (its
                 # ramp is clamped at 1 and time only grows), which pose1 ignores, so skip computing it.
-                s0 = o.s + o.v * taus[0]
-                same = s0 == o.s and math.copysign(1.0, s0) == math.copysign(1.0, o.s)  # same bits
-                if same:  # tau = 0 is the pose already looked up
-                    xy += (ox, oy)
-                else:
-                    xy += path1(s0)[:2]
-                for tau in taus[1:]:
-                    xy += path1(o.s + o.v * tau)[:2]
+                xy += o.route.path.xy_many([o.s + o.v * tau for tau in taus])
             else:
                 for tau in taus:
                     d, _ = o.lateral(self.t + tau)
@@ -675,47 +782,8 @@ class Simulation:
         # Points in actor-major order (as listed); each point's projection does not depend on the others,
         # so the results are viewed as (tau, actor) instead of copying the points into that order.
         pts = np.array(xy, dtype=np.float64).reshape(-1, 2)
-        hl = np.array(half_len)[None]
-        hw = np.array(half_wid)[None]
-        s_abs, lat = project_onto(path.points[lo:hi], path.s[lo:hi], pts)
-        s_abs = s_abs.reshape(len(heads), len(taus)).T
-        lat = np.abs(lat).reshape(len(heads), len(taus)).T
-        # Half-extents of each box across and along the path at its projection (exact for the box's
-        # orientation; the heading is the current one, kept over the look-ahead).
-        rel = np.asarray(heads)[None] - np.interp(s_abs, path.s, path.vertex_heading)
-        sin_rel, cos_rel = np.sin(rel), np.cos(rel)
-        across = np.abs(hl * sin_rel) + np.abs(hw * cos_rel)
-        along = np.abs(hl * cos_rel) + np.abs(hw * sin_rel)
-        reach = EGO_WIDTH / 2 + 0.35 + across
-        ahead = s_abs > veh.s + 0.5
-        in_now = (lat[0] < reach[0]) & ahead[0]
-        rel_s = s_abs - veh.s
-        gap = rel_s - EGO_FRONT - along
-        arrive = rel_s / max(veh.v, 2.0)
-        # Only what will be in front of where the ego itself will be (not followers catching up behind).
-        ego_future = np.array([veh.s + veh.v * tau for tau in taus])[:, None]
-        ahead_of_future_ego = s_abs + along > ego_future
-        entering = (lat < reach) & ahead & ahead_of_future_ego & ~in_now[None] & (arrive < _ENTER_BY)
-        entering[0] = False
-        best_gap, best_v = math.inf, 0.0
-        if in_now.any():
-            j = int(np.argmin(np.where(in_now, gap[0], np.inf)))
-            best_gap = float(gap[0, j])
-            k = min(max(bisect.bisect_right(path._s, float(s_abs[0, j])) - 1, 0), len(path._h) - 1)
-            h = path._h[k]
-            best_v = max(0.0, float(vels[j][0] * math.cos(h) + vels[j][1] * math.sin(h)))
-        if entering.any():
-            masked = np.where(entering, gap, np.inf)
-            k, j = np.unravel_index(int(np.argmin(masked)), masked.shape)
-            g = float(masked[k, j])
-            if g < best_gap:
-                # Follow what enters at its speed along the ego's path (a merging or cutting-in car keeps
-                # moving; a crossing pedestrian or car has none along it): treating every entering actor
-                # as stopped braked the expert at over 4 m/s^2 behind cars merging ahead of it.
-                m = min(max(bisect.bisect_right(path._s, float(s_abs[k, j])) - 1, 0), len(path._h) - 1)
-                h = path._h[m]
-                best_gap, best_v = g, max(0.0, float(vels[j][0] * math.cos(h) + vels[j][1] * math.sin(h)))
-        return max(best_gap, 0.0), best_v
+        s_abs, lat = project_segments(path.segments(lo, hi), path.s[lo:hi], pts)
+        return _corridor_pick(path, veh.s, veh.v, s_abs, lat, heads, half_len, half_wid, vels)
 
     # -- lane changes ---------------------------------------------------------------------------
     def _try_lane_change(self, veh: Vehicle, occ, side: str | None, duration: float) -> bool:
@@ -809,10 +877,21 @@ class Simulation:
     def step(self) -> None:
         occ = self._occupancy()
         busy = self._crosswalk_busy()
-        for i in range(len(self.vehicles)):
-            self._maybe_change(i, occ)
+        vehicles = self.vehicles
+        t = self.t
+        blockages = self.map.blockages
+        for i, veh in enumerate(vehicles):
+            # _maybe_change's two early returns, tested here: on most steps nearly every vehicle has no
+            # reason to change lanes, and the call is skipped.
+            if not t < veh.lat_t0 + veh.lat_dur + 1.0 and (
+                blockages
+                or veh.cut_in is not None
+                or veh.lane_changes
+                or (veh.allow_overtake and veh.v > 3.0)
+            ):
+                self._maybe_change(i, occ)
         accels = []
-        for i, veh in enumerate(self.vehicles):
+        for i, veh in enumerate(vehicles):
             gap, v_lead = self._lead(i, occ, busy)
             if veh.is_ego:
                 g2, v2 = self._ego_corridor(veh)
@@ -832,7 +911,7 @@ class Simulation:
                 step = veh.jerk_max * DT
                 a = min(max(a, veh.a - step), veh.a + step)
             accels.append(a)
-        for veh, a in zip(self.vehicles, accels):
+        for veh, a in zip(vehicles, accels):
             v_new = veh.v + a * DT
             if v_new < 0.0:
                 # Stop within the step instead of reversing.
