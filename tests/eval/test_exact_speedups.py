@@ -198,3 +198,85 @@ def test_joint_log_replay_observations_equal_one_scene_at_a_time() -> None:
                 )
     assert dropped >= 1
     assert not joint[3].present.all() and joint[5].present.shape == (41, 0)
+
+
+def test_curvature_normal_matrix_equals_the_dense_einsum_bit_for_bit() -> None:
+    """`fit_profiles`' structured A^T A against the einsum it replaces (zeros, negative and tiny speeds)."""
+    from superad_eval.simulation import _curvature_normal_matrix, _structure
+
+    rng = np.random.default_rng(11)
+    for n, dt, p in [(40, 0.1, 300), (50, 0.1, 7), (1, 0.1, 3), (13, 0.05, 40), (40, 0.2, 1)]:
+        v = rng.normal(5.0, 4.0, size=(p, n)) * rng.choice([1e-3, 1.0, 30.0], size=(p, 1))
+        v[rng.random(v.shape) < 0.1] = 0.0
+        w = v * dt
+        a = w[:, :, None] * _structure(n, dt)[None]
+        want = np.einsum("pki,pkj->pij", a, a)
+        assert _curvature_normal_matrix(w, dt).tobytes() == want.tobytes()
+
+
+def _scene_with_map(polygons: list[np.ndarray], centerline: np.ndarray):  # type: ignore[no-untyped-def]
+    from dataclasses import replace
+
+    from superad_eval.handbuilt import demo_scenes
+    from superad_eval.types import MapLayer, MapPolygon
+
+    scene = next(iter(demo_scenes(1, seed=0, n_agents=2).values()))
+    polys = tuple(MapPolygon(f"p{i}", MapLayer.ROADBLOCK, ring) for i, ring in enumerate(polygons))
+    return replace(scene, map_polygons=polys, route_lane_ids=(), centerline=centerline)
+
+
+def test_points_in_polygons_equal_contains_xy_for_boxes_and_other_polygons() -> None:
+    """Axis-aligned rectangles are decided by their open bounds alone: the answers of GEOS's
+    `contains_xy` for every (point, polygon), boundary points included, with other polygons mixed in."""
+    import shapely
+
+    from superad_eval.scene_map import SceneMap, _points_in_polygons
+
+    box = np.array([[-10.0, -2.0], [30.0, -2.0], [30.0, 2.0], [-10.0, 2.0]])
+    box_cw = np.array([[0.0, 0.0], [0.0, 5.0], [4.0, 5.0], [4.0, 0.0], [0.0, 0.0]])  # closed, clockwise
+    rotated = np.array([[0.0, 0.0], [3.0, 1.0], [2.0, 4.0], [-1.0, 3.0]])
+    l_shape = np.array([[0.0, 0.0], [6.0, 0.0], [6.0, 2.0], [2.0, 2.0], [2.0, 6.0], [0.0, 6.0]])
+    maps = [
+        SceneMap(_scene_with_map([box, box_cw], np.array([[-10.0, 0.0], [30.0, 0.0]]))),
+        SceneMap(_scene_with_map([rotated, box, l_shape], np.array([[-10.0, 0.0], [30.0, 0.0]]))),
+    ]
+    assert maps[0].is_box.tolist() == [True, True]
+    assert maps[1].is_box.tolist() == [False, True, False]
+    rng = np.random.default_rng(5)
+    grid = np.stack(np.meshgrid(np.arange(-11.0, 31.0, 0.5), np.arange(-3.0, 7.0, 0.5)), axis=-1)
+    pts = np.concatenate([grid.reshape(-1, 2), rng.uniform([-11, -3], [31, 7], size=(500, 2))])
+    xy = np.stack([pts, pts[::-1]])  # (2 rows, M, 2)
+    for scene_of in (np.array([0, 0]), np.array([0, 1]), np.array([1, 1])):
+        got = _points_in_polygons(maps, scene_of, xy)
+        for r, s in enumerate(scene_of):
+            for g, geom in enumerate(maps[s].geoms):
+                assert got[r, :, g].tolist() == shapely.contains_xy(geom, xy[r, :, 0], xy[r, :, 1]).tolist()
+            assert not got[r, :, len(maps[s].geoms) :].any()
+
+
+def test_centerline_beyond_equals_geos_distance_comparison() -> None:
+    """Lane keeping's numpy distance test against `shapely.distance(...) > limit` for points exactly at,
+    just inside and just beyond the limit, on one- and many-segment centerlines (repeated vertex too)."""
+    import shapely
+
+    from superad_eval.scene_map import SceneMap, centerline_beyond_batch
+
+    box = np.array([[-50.0, -50.0], [50.0, -50.0], [50.0, 50.0], [-50.0, 50.0]])
+    lines = [
+        np.array([[-40.0, 0.0], [40.0, 0.0]]),
+        np.array([[-40.0, 0.0], [-10.0, 3.0], [-10.0, 3.0], [5.0, -2.0], [20.0, 10.0], [40.0, 10.5]]),
+    ]
+    maps = [SceneMap(_scene_with_map([box], line)) for line in lines]
+    rng = np.random.default_rng(9)
+    limit = 0.5
+    xs = rng.uniform(-45.0, 45.0, size=(4, 60))
+    exact = np.stack([xs, np.where(rng.random(xs.shape) < 0.5, 0.5, -0.5)], axis=-1)
+    exact[..., 1] += rng.choice([0.0, 1e-12, -1e-12, 1e-7, -1e-7, 3.0], size=xs.shape)
+    near = np.stack([rng.uniform(-45.0, 45.0, (4, 60)), rng.uniform(-2.0, 12.0, (4, 60))], axis=-1)
+    xy = np.concatenate([exact, near], axis=1)  # (4, 120, 2)
+    xy[0, 0] = lines[1][1] + [0.0, 0.5]  # exactly 0.5 above a vertex
+    scene_of = np.array([0, 0, 1, 1])
+    got = centerline_beyond_batch(maps, scene_of, xy, limit)
+    line_geoms = np.array([m.centerline for m in maps], dtype=object)[scene_of][:, None]
+    want = shapely.distance(line_geoms, shapely.points(xy)) > limit
+    assert got.tolist() == want.tolist()

@@ -23,7 +23,7 @@ from superad_eval.observation import ObjectBatch, ScoringObservation
 from superad_eval.scene_map import (
     AreaFlags,
     SceneMap,
-    centerline_distance_batch,
+    centerline_beyond_batch,
     centerline_progress_batch,
 )
 from superad_eval.simulation import HEADING, VX, VY
@@ -420,8 +420,7 @@ def lane_keeping_batch(
     Intersection steps are skipped without resetting the counter (NAVSIM's quirk): the run at step t
     counts the off-lane steps outside intersections since the last on-lane step outside them.
     """
-    dev = centerline_distance_batch(scene_maps, scene_of, geo.centers)  # (P, T)
-    over = dev > cfg.lane_keeping_deviation_limit
+    over = centerline_beyond_batch(scene_maps, scene_of, geo.centers, cfg.lane_keeping_deviation_limit)
     counted = ~flags.center_in_intersection
     run_total = np.cumsum(over & counted, axis=1)
     at_reset = np.maximum.accumulate(np.where(~over & counted, run_total, 0), axis=1)

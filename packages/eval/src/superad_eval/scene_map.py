@@ -58,7 +58,10 @@ class SceneMap:
         self.drivable_mask = np.isin(self.layers, [_LAYER_CODES[x] for x in DRIVABLE_LAYERS])
         self.route_lane_mask = is_lane & np.array([i in route for i in self.ids], dtype=bool)
         self.intersection_mask = self.layers == _LAYER_CODES[MapLayer.INTERSECTION]
+        self.is_box = _axis_aligned_boxes(self.geoms)
         self.centerline = shapely.linestrings(scene.centerline)
+        pts = shapely.get_coordinates(self.centerline)
+        self.centerline_segments = np.stack([pts[:-1], pts[1:]], axis=1)  # (K - 1, 2 ends, 2)
         shapely.prepare(self.centerline)
         self._by_id = {i: k for k, i in enumerate(self.ids)}
         self._all_ids = {p.id: p for p in scene.map_polygons}
@@ -89,6 +92,22 @@ class SceneMap:
         return centerline_distance_batch([self], np.zeros(1, dtype=np.int64), xy[None])[0]
 
 
+def _axis_aligned_boxes(geoms: np.ndarray) -> np.ndarray:
+    """bool (G,): polygon g is an axis-aligned rectangle, so its interior is exactly the open box of its
+    bounds: a hole-free ring of 4 vertices, each edge moving along x or along y alone."""
+    out = np.zeros(len(geoms), dtype=bool)
+    for g, geom in enumerate(geoms):
+        if shapely.get_num_interior_rings(geom) != 0:
+            continue
+        ring = shapely.get_coordinates(shapely.get_exterior_ring(geom))
+        if len(ring) != 5:
+            continue
+        step = np.diff(ring, axis=0)  # (4 edges, 2)
+        moves = step != 0.0
+        out[g] = bool(np.all(moves[:, 0] != moves[:, 1]))
+    return out
+
+
 def _centerlines(
     maps: Sequence[SceneMap], scene_of: np.ndarray, xy: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -109,6 +128,57 @@ def centerline_distance_batch(maps: Sequence[SceneMap], scene_of: np.ndarray, xy
     return shapely.distance(*_centerlines(maps, scene_of, xy))
 
 
+#: Points whose numpy centerline distance is this close (m) to the limit are decided by GEOS. The numpy
+#: distance follows GEOS's formula and is off by rounding only (~1e-13 m at map scale), far inside it.
+_DISTANCE_SLACK = 1e-6
+#: Elements (points x segments) per chunk of `centerline_beyond_batch`, bounding its memory.
+_DISTANCE_CHUNK = 1 << 21
+
+
+def centerline_beyond_batch(
+    maps: Sequence[SceneMap], scene_of: np.ndarray, xy: np.ndarray, limit: float
+) -> np.ndarray:
+    """bool (P, T): `centerline_distance_batch(maps, scene_of, xy) > limit` for points xy (P, T, 2).
+
+    Only the comparison is needed (lane keeping), so the distance is computed in numpy (GEOS's
+    point-to-segment formula, minimum over the segments) and the few points within `_DISTANCE_SLACK`
+    of the limit, or not finite, are measured by GEOS itself: the same answers without building a
+    shapely point per (proposal, step).
+    """
+    p, t = xy.shape[:2]
+    out = np.zeros((p, t), dtype=bool)
+    if p == 0 or t == 0:
+        return out
+    k_max = max(len(m.centerline_segments) for m in maps)
+    seg = np.full((len(maps), k_max, 2, 2), np.nan)
+    for i, m in enumerate(maps):
+        seg[i, : len(m.centerline_segments)] = m.centerline_segments
+    dist = np.empty((p, t))
+    step = max(1, _DISTANCE_CHUNK // max(1, t * k_max))
+    for lo in range(0, p, step):
+        rows = slice(lo, min(lo + step, p))
+        s = seg[scene_of[rows]][:, None]  # (p', 1, K, 2, 2)
+        ax, ay, bx, by = s[..., 0, 0], s[..., 0, 1], s[..., 1, 0], s[..., 1, 1]  # (p', 1, K)
+        px, py = xy[rows, :, None, 0], xy[rows, :, None, 1]  # (p', T, 1)
+        dx, dy = bx - ax, by - ay
+        len2 = dx * dx + dy * dy
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = ((px - ax) * dx + (py - ay) * dy) / len2
+            perp = np.abs(((ay - py) * dx - (ax - px) * dy) / len2) * np.sqrt(len2)
+        to_a = np.hypot(px - ax, py - ay)
+        to_b = np.hypot(px - bx, py - by)
+        d = np.where((len2 == 0.0) | (r <= 0.0), to_a, np.where(r >= 1.0, to_b, perp))
+        d = np.where(np.isnan(ax), np.inf, d)  # padding segments
+        dist[rows] = d.min(axis=-1)
+    out = dist > limit
+    unsure = ~(np.abs(dist - limit) > _DISTANCE_SLACK)  # NaN included
+    if unsure.any():
+        pi, ti = np.nonzero(unsure)
+        lines = np.array([m.centerline for m in maps], dtype=object)[scene_of[pi]]
+        out[pi, ti] = shapely.distance(lines, shapely.points(xy[pi, ti])) > limit
+    return out
+
+
 def _padded(maps: Sequence[SceneMap], values: Callable[[SceneMap], np.ndarray], fill: object) -> np.ndarray:
     """(S, G_max, ...) stack of a per-polygon array of every map, padded with `fill`."""
     g_max = max(len(m.geoms) for m in maps)
@@ -123,18 +193,22 @@ def _points_in_polygons(maps: Sequence[SceneMap], scene_of: np.ndarray, xy: np.n
     """bool (P, M, G_max): point xy[p, m] lies strictly inside polygon g of map `scene_of[p]` (padding
     polygons contain nothing); xy (P, M, 2).
 
-    A numpy bounding-box test (strict, as the interior is) leaves only nearby (point, polygon) pairs,
-    which go to the prepared polygons' `contains_xy` in one call for every map.
+    A numpy bounding-box test (strict, as the interior is) decides every pair with an axis-aligned
+    rectangle (`SceneMap.is_box`: its interior is that open box) and leaves only nearby pairs of other
+    polygons, which go to the prepared polygons' `contains_xy` in one call for every map.
     """
     g_max = max(len(m.geoms) for m in maps)
-    out = np.zeros(xy.shape[:2] + (g_max,), dtype=bool)
     if g_max == 0 or xy.shape[1] == 0:
-        return out
+        return np.zeros(xy.shape[:2] + (g_max,), dtype=bool)
     bounds = _padded(maps, lambda m: m.bounds, np.nan)[scene_of]  # (P, G, 4); NaN compares False
     x, y = xy[..., 0, None], xy[..., 1, None]  # (P, M, 1)
     b = bounds[:, None]  # (P, 1, G, 4)
     near = (x > b[..., 0]) & (x < b[..., 2]) & (y > b[..., 1]) & (y < b[..., 3])
-    pi, mi, gi = np.nonzero(near)
+    if all(m.is_box.all() for m in maps):
+        return near
+    box = _padded(maps, lambda m: m.is_box, False)[scene_of][:, None]  # (P, 1, G)
+    out = near & box
+    pi, mi, gi = np.nonzero(near & ~box)
     if len(pi):
         geoms = _padded(maps, lambda m: m.geoms, None)
         out[pi, mi, gi] = shapely.contains_xy(geoms[scene_of[pi], gi], xy[pi, mi, 0], xy[pi, mi, 1])
