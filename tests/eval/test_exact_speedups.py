@@ -200,18 +200,23 @@ def test_joint_log_replay_observations_equal_one_scene_at_a_time() -> None:
     assert not joint[3].present.all() and joint[5].present.shape == (41, 0)
 
 
-def test_curvature_normal_matrix_equals_the_dense_einsum_bit_for_bit() -> None:
-    """`fit_profiles`' structured A^T A against the einsum it replaces (zeros, negative and tiny speeds)."""
-    from superad_eval.simulation import _curvature_normal_matrix, _structure
+def test_curvature_normal_equations_equal_the_dense_einsums_bit_for_bit() -> None:
+    """`fit_profiles`' structured A^T A and A^T dtheta against the einsums they replace (zero, negative
+    zero, negative and tiny values)."""
+    from superad_eval.simulation import _curvature_normal_equations, _structure
 
     rng = np.random.default_rng(11)
     for n, dt, p in [(40, 0.1, 300), (50, 0.1, 7), (1, 0.1, 3), (13, 0.05, 40), (40, 0.2, 1)]:
         v = rng.normal(5.0, 4.0, size=(p, n)) * rng.choice([1e-3, 1.0, 30.0], size=(p, 1))
         v[rng.random(v.shape) < 0.1] = 0.0
+        th = rng.normal(0.0, 0.05, size=(p, n)) * rng.choice([1e-6, 1.0, 10.0], size=(p, 1))
+        th[rng.random(th.shape) < 0.1] = 0.0
+        th[rng.random(th.shape) < 0.05] = -0.0
         w = v * dt
         a = w[:, :, None] * _structure(n, dt)[None]
-        want = np.einsum("pki,pkj->pij", a, a)
-        assert _curvature_normal_matrix(w, dt).tobytes() == want.tobytes()
+        ata, aty = _curvature_normal_equations(w, th, dt)
+        assert ata.tobytes() == np.einsum("pki,pkj->pij", a, a).tobytes()
+        assert aty.tobytes() == np.einsum("pki,pk->pi", a, th).tobytes()
 
 
 def _scene_with_map(polygons: list[np.ndarray], centerline: np.ndarray):  # type: ignore[no-untyped-def]

@@ -11,6 +11,9 @@ import shapely
 from superad_eval.types import DRIVABLE_LAYERS, LANE_LAYERS, MapLayer, ScoringScene
 
 _LAYER_CODES = {layer: i for i, layer in enumerate(MapLayer)}
+#: Per layer code: whether the layer is a lane layer / a drivable layer.
+_IS_LANE = np.array([layer in LANE_LAYERS for layer in MapLayer], dtype=bool)
+_IS_DRIVABLE = np.array([layer in DRIVABLE_LAYERS for layer in MapLayer], dtype=bool)
 
 
 @dataclass(frozen=True)
@@ -35,7 +38,7 @@ class SceneMap:
     def __init__(self, scene: ScoringScene, map_radius: float = 100.0) -> None:
         ego_xy = shapely.points(scene.ego_state[0], scene.ego_state[1])
         polys = [p for p in scene.map_polygons]
-        geoms = np.array([shapely.polygons(p.exterior) for p in polys], dtype=object)
+        geoms = _polygons([p.exterior for p in polys])
         if len(geoms):
             invalid = ~shapely.is_valid(geoms)
             if invalid.any():
@@ -53,9 +56,9 @@ class SceneMap:
         shapely.prepare(self.geoms)
         self.bounds = shapely.bounds(self.geoms).reshape(-1, 4)
         route = set(scene.route_lane_ids)
-        is_lane = np.isin(self.layers, [_LAYER_CODES[x] for x in LANE_LAYERS])
+        is_lane = _IS_LANE[self.layers]
         self.lane_mask = is_lane
-        self.drivable_mask = np.isin(self.layers, [_LAYER_CODES[x] for x in DRIVABLE_LAYERS])
+        self.drivable_mask = _IS_DRIVABLE[self.layers]
         self.route_lane_mask = is_lane & np.array([i in route for i in self.ids], dtype=bool)
         self.intersection_mask = self.layers == _LAYER_CODES[MapLayer.INTERSECTION]
         self.is_box = _axis_aligned_boxes(self.geoms)
@@ -92,19 +95,29 @@ class SceneMap:
         return centerline_distance_batch([self], np.zeros(1, dtype=np.int64), xy[None])[0]
 
 
+def _polygons(exteriors: Sequence[np.ndarray]) -> np.ndarray:
+    """Object array (G,) of the polygons `shapely.polygons(exterior)` gives one ring at a time (rings
+    closed where open), made by one shapely call for all rings."""
+    if not exteriors:
+        return np.zeros(0, dtype=object)
+    rings = [np.asarray(e, dtype=np.float64) for e in exteriors]
+    which = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+    return shapely.polygons(shapely.linearrings(np.concatenate(rings), indices=which))
+
+
 def _axis_aligned_boxes(geoms: np.ndarray) -> np.ndarray:
     """bool (G,): polygon g is an axis-aligned rectangle, so its interior is exactly the open box of its
     bounds: a hole-free ring of 4 vertices, each edge moving along x or along y alone."""
     out = np.zeros(len(geoms), dtype=bool)
-    for g, geom in enumerate(geoms):
-        if shapely.get_num_interior_rings(geom) != 0:
-            continue
-        ring = shapely.get_coordinates(shapely.get_exterior_ring(geom))
-        if len(ring) != 5:
-            continue
-        step = np.diff(ring, axis=0)  # (4 edges, 2)
-        moves = step != 0.0
-        out[g] = bool(np.all(moves[:, 0] != moves[:, 1]))
+    if not len(geoms):
+        return out
+    rings = shapely.get_exterior_ring(geoms)
+    four = np.flatnonzero(
+        (shapely.get_num_coordinates(rings) == 5) & (shapely.get_num_interior_rings(geoms) == 0)
+    )
+    if len(four):
+        moves = np.diff(shapely.get_coordinates(rings[four]).reshape(-1, 5, 2), axis=1) != 0.0  # (G', 4, 2)
+        out[four] = np.all(moves[..., 0] != moves[..., 1], axis=1)
     return out
 
 

@@ -103,36 +103,40 @@ def fit_profiles(poses: np.ndarray, cfg: SimulatorConfig) -> tuple[np.ndarray, n
 
     dtheta = wrap_angle(np.diff(poses[:, :, 2], axis=1))  # (P, N)
     w = velocity * dt
-    a = w[:, :, None] * r[None]  # (P, N, N)
-    if np.isfinite(w).all():
-        ata = _curvature_normal_matrix(w, dt)
-    else:  # inf * 0 entries of `a` make NaNs that only the dense product reproduces
+    if np.isfinite(w).all() and np.isfinite(dtheta).all():
+        ata, aty_k = _curvature_normal_equations(w, dtheta, dt)
+    else:  # inf * 0 entries of the design make NaNs that only the dense products reproduce
+        a = w[:, :, None] * r[None]  # (P, N, N)
         ata = np.einsum("pki,pkj->pij", a, a)
+        aty_k = np.einsum("pki,pk->pi", a, dtheta)
     reg = np.full(n, cfg.curvature_rate_penalty)
     reg[0] = cfg.initial_curvature_penalty
     ata = ata + np.diag(reg)[None]
-    aty_k = np.einsum("pki,pk->pi", a, dtheta)
     # The ridge terms make the normal matrix positive definite, so a solve equals NAVSIM's pseudo-inverse.
     sol_k = np.linalg.solve(ata, aty_k[..., None])[..., 0]
     curvature = sol_k @ r.T
     return velocity, curvature
 
 
-def _curvature_normal_matrix(w: np.ndarray, dt: float) -> np.ndarray:
-    """A^T A (P, N, N) of the curvature fit's design A[p, k, i] = w[p, k] r[k, i] (w = v dt (P, N),
-    r = `_structure`), bit for bit as `np.einsum("pki,pkj->pij", A, A)` gives it, in O(P N^2).
+def _curvature_normal_equations(
+    w: np.ndarray, dtheta: np.ndarray, dt: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """A^T A (P, N, N) and A^T dtheta (P, N) of the curvature fit's design A[p, k, i] = w[p, k] r[k, i]
+    (w = v dt and dtheta (P, N), finite; r = `_structure`), bit for bit as
+    `np.einsum("pki,pkj->pij", A, A)` and `np.einsum("pki,pk->pi", A, dtheta)` give them, in O(P N^2)
+    without building A.
 
-    That einsum adds the products A[k, i] A[k, j] one k at a time in ascending order (checked in
-    tests/eval/test_exact_speedups.py). Row r_k is 1 in column 0, dt in columns 1..k and 0 beyond, so the
-    only nonzero products are w w (entry (0, 0)), w (w dt) (row and column 0, k >= j) and (w dt)^2
-    (entry (i, j), k >= max(i, j)): every term is >= 0, so leaving out the zero ones changes no partial
-    sum, and each entry is a suffix sum over k of one of three (P, N) terms, accumulated here in the
-    same ascending order. Needs finite w (inf * 0 would make the dense form NaN).
+    Those einsums add their products one k at a time in ascending order from +0 (checked in
+    tests/eval/test_exact_speedups.py). Row r_k is 1 in column 0, dt in columns 1..k and 0 beyond, so
+    the nonzero products are w w (entry (0, 0)), w (w dt) (row and column 0, k >= j), (w dt)^2 (entry
+    (i, j), k >= max(i, j)), w dtheta (entry 0) and (w dt) dtheta (entry i, k >= i). A sum that starts
+    at +0 never becomes -0, so leaving out the zero products changes no partial sum: each entry is a
+    suffix sum over k of one of these (P, N) terms, accumulated here in the same ascending order.
     """
     p, n = w.shape
     wd = w * dt  # A[k, i] for 1 <= i <= k (A[k, 0] = w * 1.0 = w)
-    terms = np.stack([w * w, w * wd, wd * wd], axis=1)  # (P, 3, N)
-    suffix = np.zeros((p, 3, n))  # suffix[:, c, m]: sum over k >= m of terms[:, c, k], ascending k
+    terms = np.stack([w * w, w * wd, wd * wd, w * dtheta, wd * dtheta], axis=1)  # (P, 5, N)
+    suffix = np.zeros((p, 5, n))  # suffix[:, c, m]: sum over k >= m of terms[:, c, k], ascending k
     for k in range(n):
         suffix[:, :, : k + 1] += terms[:, :, k, None]
     idx = np.arange(n)
@@ -140,7 +144,9 @@ def _curvature_normal_matrix(w: np.ndarray, dt: float) -> np.ndarray:
     ata[:, 0, :] = suffix[:, 1]
     ata[:, :, 0] = suffix[:, 1]
     ata[:, 0, 0] = suffix[:, 0, 0]
-    return ata
+    aty = suffix[:, 4].copy()
+    aty[:, 0] = suffix[:, 3, 0]
+    return ata, aty
 
 
 @lru_cache(maxsize=8)
