@@ -285,3 +285,30 @@ def test_centerline_beyond_equals_geos_distance_comparison() -> None:
     line_geoms = np.array([m.centerline for m in maps], dtype=object)[scene_of][:, None]
     want = shapely.distance(line_geoms, shapely.points(xy)) > limit
     assert got.tolist() == want.tolist()
+
+
+def test_line_locate_points_equal_shapely_bit_for_bit() -> None:
+    """The numpy restatement of GEOS's `line_locate_point` on kinked, straight and repeated-vertex lines,
+    points on vertices, on the lines, beside and beyond their ends."""
+    import shapely
+
+    from superad_eval.geos_linear import line_locate_points
+
+    rng = np.random.default_rng(3)
+    lines = [
+        np.array([[-60.0, 0.0], [300.0, 0.0]]),
+        np.cumsum(rng.normal(size=(9, 2)) * 20.0, axis=0) + 1e3,
+        np.array([[0.0, 0.0], [5.0, 5.0], [5.0, 5.0], [10.0, 0.0], [0.0, 0.0]]),  # repeated vertex, closed
+        np.array([[1.0, 1.0], [1.0 + 1e-7, 1.0]]),
+    ]
+    line_of = rng.integers(0, len(lines), size=3000)
+    on_vertex = np.array([lines[g][rng.integers(len(lines[g]))] for g in line_of])
+    jitter = rng.normal(size=(3000, 2)) * rng.choice([0.0, 1e-9, 0.5, 30.0, 500.0], size=(3000, 1))
+    xy = on_vertex + jitter
+    xy[:5] = [[-1e6, 0.0], [-100.0, 0.0], [400.0, 1.0], [120.0, 0.0], [300.0, 0.0]]
+    line_of[:5] = 0
+    geoms = np.array([shapely.linestrings(ln) for ln in lines], dtype=object)
+    want = shapely.line_locate_point(geoms[line_of], shapely.points(xy))
+    got = line_locate_points(lines, line_of, xy)
+    assert np.array_equal(got, want, equal_nan=True)
+    assert got.tobytes() == want.tobytes()

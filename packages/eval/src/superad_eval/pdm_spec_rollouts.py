@@ -22,6 +22,7 @@ import shapely
 
 from superad_eval.config import PDMClosedConfig, ScorerConfig
 from superad_eval.corridor import HIT, UNDECIDED, classify_boxes
+from superad_eval.geos_linear import line_locate_points
 from superad_eval.observation import ScoringObservation
 from superad_eval.polyline import Polyline
 from superad_eval.scene_map import SceneMap
@@ -135,7 +136,7 @@ def lead_candidates_batch(
         if len(pg):
             # Arc length of the box centre, minus the box's reach backwards along the local path
             # direction: where the box starts on the path (exact on straight path pieces).
-            s_center = shapely.line_locate_point(lines[pg], shapely.points(centres))
+            s_center = line_locate_points(line_points, pg, centres)  # GEOS's floats, no point objects
             h = _segment_headings(paths, pg, s_center)
             tangent = np.stack([np.cos(h), np.sin(h)], axis=-1)
             rel = corners - centres[:, None]
