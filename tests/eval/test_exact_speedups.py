@@ -312,3 +312,27 @@ def test_line_locate_points_equal_shapely_bit_for_bit() -> None:
     got = line_locate_points(lines, line_of, xy)
     assert np.array_equal(got, want, equal_nan=True)
     assert got.tobytes() == want.tobytes()
+
+
+def test_references_from_trajectories_equal_one_call_per_scene() -> None:
+    """The batched planned-pose interpolation (frame change, unwrap, `np.interp` restated) against
+    `reference_from_trajectory` scene by scene: shifted and turned egos, heading wraps."""
+    from dataclasses import replace
+
+    from superad_eval.handbuilt import demo_scenes
+    from superad_eval.interpolation import reference_from_trajectory, references_from_trajectories
+    from superad_eval.types import Trajectory
+
+    rng = np.random.default_rng(4)
+    scenes, trajs = [], []
+    for k, scene in enumerate(demo_scenes(24, seed=1, n_agents=2).values()):
+        ego = scene.ego_state.copy()
+        ego[:3] += rng.normal(size=3) * [200.0, 200.0, 4.0]
+        poses = np.cumsum(rng.normal(size=(8, 3)) * [3.0, 1.0, 0.4], axis=0)
+        if k % 3 == 0:
+            poses[:, 2] += np.pi * np.arange(8)  # headings that unwrap
+        scenes.append(replace(scene, ego_state=ego))
+        trajs.append(Trajectory(poses))
+    want = np.stack([reference_from_trajectory(s, t, 40, 0.1) for s, t in zip(scenes, trajs)])
+    got = references_from_trajectories(scenes, trajs, 40, 0.1)
+    assert got.tobytes() == want.tobytes()

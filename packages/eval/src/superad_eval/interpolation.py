@@ -43,6 +43,55 @@ def reference_from_trajectory(
     return interpolate_poses(times, poses, scoring_times(num_steps, dt))
 
 
+def references_from_trajectories(
+    scenes: Sequence[ScoringScene], trajectories: Sequence[Trajectory], num_steps: int = 40, dt: float = 0.1
+) -> np.ndarray:
+    """`reference_from_trajectory` of scene i and trajectory i for every i, (S, num_steps + 1, 3), with
+    one set of numpy calls: the frame change and the unwrap are elementwise (the unwrap's cumulative sum
+    runs along each row in order), and `np.interp` is restated for rows sharing one abscissa
+    (`_interp_rows`), so every row holds the floats of its own call."""
+    if not scenes:
+        return np.zeros((0, num_steps + 1, 3))
+    ego = np.stack([sc.ego_state[:3] for sc in scenes])  # (S, 3)
+    planned = np.stack([tr.poses for tr in trajectories])  # (S, 8, 3)
+    c, s = np.cos(ego[:, 2])[:, None], np.sin(ego[:, 2])[:, None]
+    glob = np.empty_like(planned)
+    glob[..., 0] = ego[:, 0, None] + c * planned[..., 0] - s * planned[..., 1]  # `relative_to_global`
+    glob[..., 1] = ego[:, 1, None] + s * planned[..., 0] + c * planned[..., 1]
+    glob[..., 2] = ego[:, 2, None] + planned[..., 2]
+    poses = np.concatenate([ego[:, None], glob], axis=1)  # (S, 9, 3)
+    times = np.arange(poses.shape[1]) * TRAJECTORY_INTERVAL_S
+    query = scoring_times(num_steps, dt)
+    q = np.clip(query, times[0], times[-1])
+    heading = np.unwrap(poses[..., 2], axis=1)
+    return np.stack(
+        [
+            _interp_rows(q, times, poses[..., 0]),
+            _interp_rows(q, times, poses[..., 1]),
+            _interp_rows(q, times, heading),
+        ],
+        axis=-1,
+    )
+
+
+def _interp_rows(x: np.ndarray, xp: np.ndarray, fp: np.ndarray) -> np.ndarray:
+    """`np.interp(x, xp, fp[r])` for every row r of fp (R, K): (R, Q), for x (Q,) within [xp[0], xp[-1]]
+    and increasing xp (K,).
+
+    NumPy's loop: j = #(xp <= x) - 1; fp[j] when j is the last index or xp[j] == x, else
+    slope * (x - xp[j]) + fp[j] with slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j]). Rows with
+    values that are not finite (where NumPy retries other formulas) take `np.interp` itself."""
+    k = len(xp)
+    j = np.searchsorted(xp, x, side="right") - 1
+    jj = np.minimum(j, k - 2)
+    slope = (fp[:, 1:] - fp[:, :-1]) / (xp[1:] - xp[:-1])
+    lin = slope[:, jj] * (x - xp[jj]) + fp[:, jj]
+    out = np.where((j == k - 1) | (xp[j] == x), fp[:, j], lin)
+    for r in np.flatnonzero(~np.isfinite(fp).all(axis=1)):
+        out[r] = np.interp(x, xp, fp[r])
+    return out
+
+
 @dataclass(frozen=True)
 class Observation:
     """Objects on the 10 Hz grid (NAVSIM's interpolated GT observation), N objects, T frames."""

@@ -22,6 +22,7 @@ from superad_eval.interpolation import (
     interpolate_history,
     interpolate_objects,
     reference_from_trajectory,
+    references_from_trajectories,
 )
 from superad_eval.metric_set import Stage
 from superad_eval.observation import ScoringObservation, log_replay_observation, log_replay_observations
@@ -223,10 +224,8 @@ class SceneEvaluator:
         return self.cfg.metric_set.scene_keys(self.protocol)
 
     def _human_reference(self) -> np.ndarray:
-        if self.scene.human_trajectory is None:
-            raise ValueError(f"ScoringScene {self.scene.token!r}: the human filter needs 'human_trajectory'")
         sim = self.cfg.simulator
-        return reference_from_trajectory(self.scene, self.scene.human_trajectory, sim.num_steps, sim.dt)
+        return reference_from_trajectory(self.scene, self._human_trajectory(), sim.num_steps, sim.dt)
 
     def _human_from(self, states: np.ndarray, raw: dict[str, np.ndarray]) -> dict[str, float]:
         """The human scored as a single proposal without history (so its EP and HC are 1)."""
@@ -246,19 +245,36 @@ class SceneEvaluator:
     def _needs_human(self) -> bool:
         return self.human_filter and self.protocol == Protocol.EPDMS and not self.scene.synthetic
 
-    def _references(self, trajectory: Trajectory) -> np.ndarray:
-        """Reference poses (2 or 3, 41, 3) to simulate: PDM-Closed, the prediction and, the first time a
-        stage-1 v2 scene is evaluated with the filter, the human."""
+    def _check_trajectory(self, trajectory: Trajectory) -> None:
         if not isinstance(trajectory, Trajectory):
             raise TypeError(
                 f"scene {self.scene.token!r}: expected a Trajectory, got {type(trajectory).__name__}"
             )
-        sim = self.cfg.simulator
-        n = sim.num_steps
-        refs = [self.pdm_closed_poses[: n + 1], reference_from_trajectory(self.scene, trajectory, n, sim.dt)]
-        if self._needs_human() and (self._human_metrics is None or self._human_given):
-            refs.append(self._human_reference())
+
+    def _simulates_human(self) -> bool:
+        """Whether `_references` has a human row: the first time a stage-1 v2 scene is evaluated with the
+        filter, or whenever its metrics were given (see `give_human_metrics`)."""
+        return self._needs_human() and (self._human_metrics is None or self._human_given)
+
+    def _human_trajectory(self) -> Trajectory:
+        if self.scene.human_trajectory is None:
+            raise ValueError(f"ScoringScene {self.scene.token!r}: the human filter needs 'human_trajectory'")
+        return self.scene.human_trajectory
+
+    def _stack_references(self, prediction: np.ndarray, human: np.ndarray | None) -> np.ndarray:
+        n = self.cfg.simulator.num_steps
+        refs = [self.pdm_closed_poses[: n + 1], prediction] + ([] if human is None else [human])
         return np.stack(refs)
+
+    def _references(self, trajectory: Trajectory) -> np.ndarray:
+        """Reference poses (2 or 3, 41, 3) to simulate: PDM-Closed, the prediction and, the first time a
+        stage-1 v2 scene is evaluated with the filter, the human."""
+        self._check_trajectory(trajectory)
+        sim = self.cfg.simulator
+        prediction = reference_from_trajectory(self.scene, trajectory, sim.num_steps, sim.dt)
+        return self._stack_references(
+            prediction, self._human_reference() if self._simulates_human() else None
+        )
 
     def evaluate(self, trajectory: Trajectory) -> SceneScore:
         """Sub-metrics of `trajectory` against PDM-Closed (proposal 0) and, for stage-1 v2 scenes, the
@@ -387,6 +403,30 @@ def prepare_observations(evaluators: Sequence[SceneEvaluator]) -> None:
             ev.__dict__["observation"] = obs  # the cached_property's slot
 
 
+def _references_batch(
+    evaluators: Sequence[SceneEvaluator], trajectories: Sequence[Trajectory]
+) -> list[np.ndarray]:
+    """`SceneEvaluator._references` of every evaluator (one configuration), the predictions' and the
+    humans' interpolations each in one `references_from_trajectories` call (the same arrays)."""
+    for ev, t in zip(evaluators, trajectories):
+        ev._check_trajectory(t)
+    sim = evaluators[0].cfg.simulator
+    scenes = [ev.scene for ev in evaluators]
+    predictions = references_from_trajectories(scenes, trajectories, sim.num_steps, sim.dt)
+    with_human = [i for i, ev in enumerate(evaluators) if ev._simulates_human()]
+    humans: list[np.ndarray | None] = [None] * len(evaluators)
+    if with_human:
+        got = references_from_trajectories(
+            [scenes[i] for i in with_human],
+            [evaluators[i]._human_trajectory() for i in with_human],
+            sim.num_steps,
+            sim.dt,
+        )
+        for i, ref in zip(with_human, got):
+            humans[i] = ref
+    return [ev._stack_references(p, h) for ev, p, h in zip(evaluators, predictions, humans)]
+
+
 def evaluate_batch(
     evaluators: Sequence[SceneEvaluator], trajectories: Sequence[Trajectory]
 ) -> list[SceneScore]:
@@ -403,7 +443,7 @@ def evaluate_batch(
         raise ValueError("evaluate_batch: evaluators must share one ScorerConfig")
     plan_pdm_closed_batch(evaluators)
     prepare_observations(evaluators)
-    refs = [ev._references(t) for ev, t in zip(evaluators, trajectories)]
+    refs = _references_batch(evaluators, trajectories)
     states = simulate_many(refs, [ev.scene.ego_state for ev in evaluators], cfg.simulator, cfg.vehicle)
     raw: list[dict[str, np.ndarray]] = [{} for _ in evaluators]
     by_protocol: dict[Protocol, list[int]] = {}
