@@ -336,3 +336,93 @@ def test_references_from_trajectories_equal_one_call_per_scene() -> None:
     want = np.stack([reference_from_trajectory(s, t, 40, 0.1) for s, t in zip(scenes, trajs)])
     got = references_from_trajectories(scenes, trajs, 40, 0.1)
     assert got.tobytes() == want.tobytes()
+
+
+def _forecast_one_scene(scene, vehicle, scene_map, num_steps, dt):  # type: ignore[no-untyped-def]
+    """`navsim_forecast` as it was written before the batched form: one scene, types as strings."""
+    import shapely
+
+    from superad_eval.geometry import ego_centers, ego_corners, rectangles_intersect
+    from superad_eval.pdm_navsim import FORECAST_HOLD_STEPS, MAX_OBJECTS, _normalize_angle
+    from superad_eval.types import AGENT_TYPES
+
+    ego = scene.ego_state
+    ego_centre = ego_centers(ego[None, :3], vehicle)[0]
+    present0, boxes0, vel0 = scene.object_present[0], scene.object_boxes[0], scene.object_velocities[0]
+    dist = np.hypot(boxes0[:, 0] - ego_centre[0], boxes0[:, 1] - ego_centre[1])
+    types = np.array(["static" if t not in AGENT_TYPES else t for t in scene.object_types])
+    ok = present0 & (dist <= 100.0)
+    keep = np.zeros(len(types), dtype=bool)
+    for kind, cap in MAX_OBJECTS.items():
+        idx = np.flatnonzero(ok & (types == kind))
+        keep[idx[np.argsort(dist[idx], kind="stable")[:cap]]] = True
+    corners0 = box_corners(boxes0[:, 0], boxes0[:, 1], boxes0[:, 2], boxes0[:, 3] / 2, boxes0[:, 4] / 2)
+    ego_box = ego_corners(ego[None, :3], vehicle)[0]
+    keep &= ~rectangles_intersect(corners0, ego_box[None])
+    sel = np.flatnonzero(keep)
+    is_agent = types[sel] != "static"
+    speed = np.where(is_agent, np.hypot(vel0[sel, 0], vel0[sel, 1]), 0.0)
+    heading = boxes0[sel, 2]
+    forward = np.abs(_normalize_angle(heading - np.arctan2(vel0[sel, 1], vel0[sel, 0]))) < np.pi / 2
+    track_heading = np.where(forward, heading, _normalize_angle(heading + np.pi))
+    dxy = speed[:, None] * np.stack([np.cos(track_heading), np.sin(track_heading)], axis=1)
+    held_t = (np.arange(num_steps + 1) // FORECAST_HOLD_STEPS) * FORECAST_HOLD_STEPS * dt
+    shift = held_t[:, None, None] * dxy[None]
+    route = set(scene.route_lane_ids)
+    red0 = scene.traffic_light_red[0]
+    red_ids = [lid for k, lid in enumerate(scene.traffic_light_lane_ids) if red0[k] and lid in route]
+    ego_poly = shapely.polygons(ego_box)
+    red_lead = [not shapely.within(ego_poly, scene_map.polygon_of(lid)) for lid in red_ids]
+    return {
+        "corners": corners0[sel][None] + shift[:, :, None],
+        "centers": boxes0[sel, :2][None] + shift,
+        "radius": np.broadcast_to(0.5 * np.hypot(boxes0[sel, 3], boxes0[sel, 4]), (num_steps + 1, len(sel))),
+        "velocities": np.broadcast_to(dxy[None], (num_steps + 1, len(sel), 2)),
+        "first_speed": np.hypot(vel0[sel, 0], vel0[sel, 1]),
+        "is_agent": is_agent,
+        "ids": tuple(scene.object_ids[i] for i in sel),
+        "speed": speed,
+        "heading": heading,
+        "red_lead": np.array(red_lead, dtype=bool),
+    }
+
+
+def test_navsim_forecasts_equal_the_one_scene_forecast() -> None:
+    """The batched NAVSIM forecast against the per-scene code it replaced, with the type caps binding
+    (90 vehicles, 90 pedestrians), static objects and a scene without objects in one batch."""
+    from dataclasses import replace
+
+    from superad_eval.config import VehicleParameters
+    from superad_eval.handbuilt import demo_scenes
+    from superad_eval.pdm_navsim import navsim_forecasts
+    from superad_eval.scene_map import SceneMap
+
+    base = list(demo_scenes(4, seed=2, n_agents=90).values())
+    none = replace(
+        base[3],
+        object_ids=(),
+        object_types=(),
+        object_boxes=base[3].object_boxes[:, :0],
+        object_velocities=base[3].object_velocities[:, :0],
+        object_present=base[3].object_present[:, :0],
+    )
+    scenes = [
+        replace(base[0], object_types=("vehicle",) * 90),
+        replace(base[1], object_types=("pedestrian",) * 90),
+        base[2],
+        none,
+        base[3],
+    ]
+    maps = [SceneMap(s) for s in scenes]
+    vehicle = VehicleParameters()
+    got = navsim_forecasts(scenes, vehicle, maps, 50, 0.1)
+    for scene, scene_map, fc in zip(scenes, maps, got):
+        want = _forecast_one_scene(scene, vehicle, scene_map, 50, 0.1)
+        obs = fc.observation
+        for key in ("corners", "centers", "radius", "velocities", "first_speed", "is_agent"):
+            assert getattr(obs, key).tobytes() == np.ascontiguousarray(want[key]).tobytes(), key
+        assert obs.ids == want["ids"]
+        assert fc.agent_speed.tobytes() == want["speed"].tobytes()
+        assert fc.agent_heading.tobytes() == want["heading"].tobytes()
+        assert fc.red_in_leader_search.tolist() == want["red_lead"].tolist()
+    assert len(got[0].observation.ids) == 50 and len(got[3].observation.ids) == 0

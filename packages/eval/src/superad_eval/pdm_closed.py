@@ -17,7 +17,7 @@ import numpy as np
 
 from superad_eval.config import EvalMode, PDMClosedConfig, Protocol, ScorerConfig
 from superad_eval.observation import ScoringObservation, constant_velocity_observation
-from superad_eval.pdm_navsim import navsim_forecast
+from superad_eval.pdm_navsim import navsim_forecasts
 from superad_eval.pdm_navsim_rollouts import navsim_idm_rollouts_batch
 from superad_eval.pdm_spec_rollouts import idm_rollouts_batch
 from superad_eval.scene_map import SceneMap
@@ -54,10 +54,7 @@ def pdm_closed_candidates_batch(
     cfg = cfg or PDMClosedConfig()
     sim_cfg = scorer_cfg.simulator
     if scorer_cfg.mode == EvalMode.NAVSIM:
-        forecasts = [
-            navsim_forecast(sc, scorer_cfg.vehicle, m, cfg.num_poses, sim_cfg.dt)
-            for sc, m in zip(scenes, scene_maps)
-        ]
+        forecasts = navsim_forecasts(scenes, scorer_cfg.vehicle, scene_maps, cfg.num_poses, sim_cfg.dt)
         observations = [f.observation for f in forecasts]
         proposals = navsim_idm_rollouts_batch(
             scenes, scene_maps, forecasts, cfg, scorer_cfg.vehicle, sim_cfg.dt

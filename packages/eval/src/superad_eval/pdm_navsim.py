@@ -25,6 +25,7 @@ Where it departs from the spec's PDM-Closed (`pdm_closed.py`, `EvalMode.SPEC`), 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -115,23 +116,50 @@ def navsim_forecast(
     scene: ScoringScene, vehicle: VehicleParameters, scene_map: SceneMap, num_steps: int, dt: float
 ) -> NavsimForecast:
     """The forecast over num_steps + 1 frames at dt (see the module docstring)."""
-    ego = scene.ego_state
-    ego_centre = ego_centers(ego[None, :3], vehicle)[0]
-    present0 = scene.object_present[0]
-    boxes0 = scene.object_boxes[0]
-    vel0 = scene.object_velocities[0]
-    dist = np.hypot(boxes0[:, 0] - ego_centre[0], boxes0[:, 1] - ego_centre[1])
-    types = np.array(["static" if t not in AGENT_TYPES else t for t in scene.object_types])
-    ok = present0 & (dist <= 100.0)
-    keep = np.zeros(len(types), dtype=bool)
-    for kind, cap in MAX_OBJECTS.items():
-        idx = np.flatnonzero(ok & (types == kind))
-        keep[idx[np.argsort(dist[idx], kind="stable")[:cap]]] = True
+    return navsim_forecasts([scene], vehicle, [scene_map], num_steps, dt)[0]
+
+
+#: Object kinds of the forecast (agent types, anything else static) and their caps, by code.
+_KINDS = ("vehicle", "pedestrian", "bicycle", "static")
+_KIND_CAPS = np.array([MAX_OBJECTS[k] for k in _KINDS])
+_STATIC = _KINDS.index("static")
+
+
+def navsim_forecasts(
+    scenes: Sequence[ScoringScene],
+    vehicle: VehicleParameters,
+    scene_maps: Sequence[SceneMap],
+    num_steps: int,
+    dt: float,
+) -> list[NavsimForecast]:
+    """`navsim_forecast` of several scenes, their objects side by side in one set of numpy calls: every
+    value is computed object by object (or ego by ego), the per-type caps rank each scene's objects by
+    a stable lexsort (scene, type, distance) as the per-scene stable argsort ranks them, so each scene
+    gets the arrays of a call of its own."""
+    counts = [len(sc.object_types) for sc in scenes]
+    owner = np.repeat(np.arange(len(scenes)), counts)
+    egos = np.stack([sc.ego_state[:3] for sc in scenes])  # (S, 3)
+    ego_centre = ego_centers(egos, vehicle)  # (S, 2)
+    present0 = np.concatenate([sc.object_present[0] for sc in scenes])
+    boxes0 = np.concatenate([sc.object_boxes[0] for sc in scenes]).reshape(-1, 5)
+    vel0 = np.concatenate([sc.object_velocities[0] for sc in scenes]).reshape(-1, 2)
+    dist = np.hypot(boxes0[:, 0] - ego_centre[owner, 0], boxes0[:, 1] - ego_centre[owner, 1])
+    code = {k: i for i, k in enumerate(_KINDS)}
+    kind = np.array([code[t] if t in AGENT_TYPES else _STATIC for sc in scenes for t in sc.object_types])
+    kind = kind.astype(np.int64).reshape(-1)
+    ok = np.flatnonzero(present0 & (dist <= 100.0))
+    order = ok[np.lexsort((dist[ok], kind[ok], owner[ok]))]  # stable: ties keep object order
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = (owner[order][1:] != owner[order][:-1]) | (kind[order][1:] != kind[order][:-1])
+    pos = np.arange(len(order))
+    rank = pos - np.maximum.accumulate(np.where(first, pos, 0))
+    keep = np.zeros(len(kind), dtype=bool)
+    keep[order[rank < _KIND_CAPS[kind[order]]]] = True
     corners0 = box_corners(boxes0[:, 0], boxes0[:, 1], boxes0[:, 2], boxes0[:, 3] / 2, boxes0[:, 4] / 2)
-    ego_box = ego_corners(ego[None, :3], vehicle)[0]
-    keep &= ~rectangles_intersect(corners0, ego_box[None])  # collided at t = 0: ignored from now on
+    ego_box = ego_corners(egos, vehicle)  # (S, 4, 2)
+    keep &= ~rectangles_intersect(corners0, ego_box[owner])  # collided at t = 0: ignored from now on
     sel = np.flatnonzero(keep)
-    is_agent = types[sel] != "static"
+    is_agent = kind[sel] != _STATIC
     speed = np.where(is_agent, np.hypot(vel0[sel, 0], vel0[sel, 1]), 0.0)
     heading = boxes0[sel, 2]
     vel_angle = np.arctan2(vel0[sel, 1], vel0[sel, 0])
@@ -142,26 +170,35 @@ def navsim_forecast(
     shift = held_t[:, None, None] * dxy[None]  # (T, N, 2)
     corners = corners0[sel][None] + shift[:, :, None]
     centres = boxes0[sel, :2][None] + shift
+    radius = 0.5 * np.hypot(boxes0[sel, 3], boxes0[sel, 4])
+    first_speed = np.hypot(vel0[sel, 0], vel0[sel, 1])
     t_count = num_steps + 1
-    route = set(scene.route_lane_ids)
-    red0 = scene.traffic_light_red[0]
-    red_ids = [lid for k, lid in enumerate(scene.traffic_light_lane_ids) if red0[k] and lid in route]
-    red_geoms = np.array([scene_map.polygon_of(lid) for lid in red_ids], dtype=object)
-    ego_poly = shapely.polygons(ego_box)
-    red_lead = np.array([not shapely.within(ego_poly, g) for g in red_geoms], dtype=bool)
-    obs = ScoringObservation(
-        corners=corners,
-        centers=centres,
-        radius=np.broadcast_to(0.5 * np.hypot(boxes0[sel, 3], boxes0[sel, 4]), (t_count, len(sel))).copy(),
-        present=np.ones((t_count, len(sel)), dtype=bool),
-        velocities=np.broadcast_to(dxy[None], (t_count, len(sel), 2)).copy(),
-        first_speed=np.hypot(vel0[sel, 0], vel0[sel, 1]),
-        is_agent=is_agent,
-        ids=tuple(scene.object_ids[i] for i in sel),
-        red_geoms=red_geoms,
-        red_active=np.ones((t_count, len(red_ids)), dtype=bool),
-    )
-    return NavsimForecast(obs, speed, heading, red_lead)
+    bounds = np.searchsorted(owner[sel], np.arange(len(scenes) + 1))
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    out = []
+    for i, (scene, scene_map) in enumerate(zip(scenes, scene_maps)):
+        mine = slice(int(bounds[i]), int(bounds[i + 1]))
+        n_i = mine.stop - mine.start
+        route = set(scene.route_lane_ids)
+        red0 = scene.traffic_light_red[0]
+        red_ids = [lid for k, lid in enumerate(scene.traffic_light_lane_ids) if red0[k] and lid in route]
+        red_geoms = np.array([scene_map.polygon_of(lid) for lid in red_ids], dtype=object)
+        ego_poly = shapely.polygons(ego_box[i])
+        red_lead = np.array([not shapely.within(ego_poly, g) for g in red_geoms], dtype=bool)
+        obs = ScoringObservation(
+            corners=np.ascontiguousarray(corners[:, mine]),
+            centers=np.ascontiguousarray(centres[:, mine]),
+            radius=np.broadcast_to(radius[mine], (t_count, n_i)).copy(),
+            present=np.ones((t_count, n_i), dtype=bool),
+            velocities=np.broadcast_to(dxy[None, mine], (t_count, n_i, 2)).copy(),
+            first_speed=first_speed[mine].copy(),
+            is_agent=is_agent[mine].copy(),
+            ids=tuple(scene.object_ids[j - offsets[i]] for j in sel[mine]),
+            red_geoms=red_geoms,
+            red_active=np.ones((t_count, len(red_ids)), dtype=bool),
+        )
+        out.append(NavsimForecast(obs, speed[mine].copy(), heading[mine].copy(), red_lead))
+    return out
 
 
 def _lane_vertex_heading_error(lane: MapPolygon, xy: np.ndarray, heading: float) -> float:
