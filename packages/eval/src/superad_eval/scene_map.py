@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from superad_eval.geos_linear import line_locate_points
 from superad_eval.types import DRIVABLE_LAYERS, LANE_LAYERS, MapLayer, ScoringScene
 
 _LAYER_CODES = {layer: i for i, layer in enumerate(MapLayer)}
@@ -63,7 +64,8 @@ class SceneMap:
         self.intersection_mask = self.layers == _LAYER_CODES[MapLayer.INTERSECTION]
         self.is_box = _axis_aligned_boxes(self.geoms)
         self.centerline = shapely.linestrings(scene.centerline)
-        pts = shapely.get_coordinates(self.centerline)
+        self.centerline_points = shapely.get_coordinates(self.centerline)  # (K, 2), as GEOS holds them
+        pts = self.centerline_points
         self.centerline_segments = np.stack([pts[:-1], pts[1:]], axis=1)  # (K - 1, 2 ends, 2)
         shapely.prepare(self.centerline)
         self._by_id = {i: k for k, i in enumerate(self.ids)}
@@ -132,8 +134,12 @@ def _centerlines(
 
 
 def centerline_progress_batch(maps: Sequence[SceneMap], scene_of: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """`SceneMap.progress` of points xy (P, ..., 2), row p measured on `maps[scene_of[p]]`."""
-    return shapely.line_locate_point(*_centerlines(maps, scene_of, xy))
+    """`SceneMap.progress` of points xy (P, ..., 2), row p measured on `maps[scene_of[p]]`: GEOS's
+    `line_locate_point` floats (`line_locate_points`), without a shapely point per query."""
+    per_row = int(np.prod(xy.shape[1:-1], dtype=np.int64))
+    line_of = np.repeat(np.asarray(scene_of, dtype=np.int64), per_row)
+    got = line_locate_points([m.centerline_points for m in maps], line_of, xy.reshape(-1, 2))
+    return got.reshape(xy.shape[:-1])
 
 
 def centerline_distance_batch(maps: Sequence[SceneMap], scene_of: np.ndarray, xy: np.ndarray) -> np.ndarray:
