@@ -426,3 +426,25 @@ def test_navsim_forecasts_equal_the_one_scene_forecast() -> None:
         assert fc.agent_heading.tobytes() == want["heading"].tobytes()
         assert fc.red_in_leader_search.tolist() == want["red_lead"].tolist()
     assert len(got[0].observation.ids) == 50 and len(got[3].observation.ids) == 0
+
+
+@pytest.mark.parametrize("g", [0, 1, 6, 8, 9, 17, 40, 64])
+def test_area_flags_from_bit_sets_equal_the_polygon_axis_reductions(g: int) -> None:
+    """The bit-set form of the ego-area flags against the dense reductions, on random containment with
+    every flag both ways (lanes sharing corners, boxes inside one lane, corners off the drivable area)."""
+    from superad_eval.scene_map import _area_flags_bits, _area_flags_dense
+
+    rng = np.random.default_rng(g)
+    p, t = 30, 41
+    inside = rng.random((p, t, 6, g)) < rng.choice([0.05, 0.3, 0.8], size=(p, 1, 1, 1))
+    inside[: p // 3, :, :4] = inside[: p // 3, :, :1]  # all four corners in the same polygons
+    masks = [rng.random((p, 1, g)) < 0.5 for _ in range(4)]
+    want, got = _area_flags_dense(inside, *masks), _area_flags_bits(inside, *masks)
+    for name in (
+        "multiple_lanes",
+        "non_drivable",
+        "oncoming",
+        "center_in_intersection",
+        "rear_axle_in_intersection",
+    ):
+        assert getattr(got, name).tolist() == getattr(want, name).tolist(), name

@@ -242,7 +242,11 @@ def area_flags_batch(
     rear_axles: np.ndarray,
 ) -> AreaFlags:
     """`SceneMap.area_flags` of proposals from several scenes at once: proposal p (corners (P, T, 4, 2),
-    centres and rear axles (P, T, 2)) is measured on `maps[scene_of[p]]`."""
+    centres and rear axles (P, T, 2)) is measured on `maps[scene_of[p]]`.
+
+    With at most 64 polygons per map, each point's polygons are one bit set (`_bit_sets`) and every
+    flag is a few elementwise bit operations; the polygon-axis form (`_area_flags_dense`, the
+    reference of tests/eval/test_exact_speedups.py) serves larger maps."""
     p, t = centers.shape[:2]
     pts = np.concatenate([corners, centers[:, :, None], rear_axles[:, :, None]], axis=2).reshape(p, -1, 2)
     inside = _points_in_polygons(maps, scene_of, pts).reshape(p, t, 6, -1)
@@ -253,8 +257,45 @@ def area_flags_batch(
             return np.zeros((p, 1, 0), dtype=bool)
         return _padded(maps, lambda m: getattr(m, name), False)[scene_of][:, None]
 
-    lane, drivable = mask("lane_mask"), mask("drivable_mask")
-    route, isec = mask("route_lane_mask"), mask("intersection_mask")
+    masks = [mask(name) for name in ("lane_mask", "drivable_mask", "route_lane_mask", "intersection_mask")]
+    return _area_flags_dense(inside, *masks) if g > 64 else _area_flags_bits(inside, *masks)
+
+
+def _area_flags_bits(
+    inside: np.ndarray, lane: np.ndarray, drivable: np.ndarray, route: np.ndarray, isec: np.ndarray
+) -> AreaFlags:
+    """`_area_flags_dense` for G <= 64 polygons, each point's polygons and each class as bit sets."""
+    p, t = inside.shape[:2]
+    lane, drivable, route, isec = (_bit_sets(m) for m in (lane, drivable, route, isec))  # (P, 1)
+    bits = _bit_sets(inside)  # (P, T, 6)
+    c0, c1, c2, c3 = (bits[:, :, k] & lane for k in range(4))  # each corner's lane polygons
+    touched = c0 | c1 | c2 | c3
+    # More than one lane touched (two or more bits set) and no lane holding all four corners.
+    multiple = ((touched & (touched - touched.dtype.type(1))) != 0) & ((c0 & c1 & c2 & c3) == 0)
+    non_drivable = np.zeros((p, t), dtype=bool)
+    for k in range(4):
+        non_drivable |= (bits[:, :, k] & drivable) == 0
+    centre, rear = bits[:, :, 4], bits[:, :, 5]
+    return AreaFlags(multiple, non_drivable, (centre & route) == 0, (centre & isec) != 0, (rear & isec) != 0)
+
+
+def _bit_sets(b: np.ndarray) -> np.ndarray:
+    """Unsigned integers (...,) with bit g set where b[..., g] (G <= 64 booleans): the smallest of
+    uint8 .. uint64 that holds G bits."""
+    g = b.shape[-1]
+    width = next(w for w in (1, 2, 4, 8) if g <= 8 * w)
+    packed = np.packbits(b, axis=-1, bitorder="little")  # (..., ceil(G / 8)) bytes, bit g of byte g // 8
+    if packed.shape[-1] < width:
+        pad = np.zeros(packed.shape[:-1] + (width - packed.shape[-1],), dtype=np.uint8)
+        packed = np.concatenate([packed, pad], axis=-1)
+    return np.ascontiguousarray(packed).view(np.dtype(f"<u{width}"))[..., 0]
+
+
+def _area_flags_dense(
+    inside: np.ndarray, lane: np.ndarray, drivable: np.ndarray, route: np.ndarray, isec: np.ndarray
+) -> AreaFlags:
+    """The flags from `inside` (P, T, 6 points, G) and the polygon classes (P, 1, G), reduced over the
+    polygon axis."""
     corner_in = inside[:, :, :4]  # (P, T, 4, G)
     lane_counts = (corner_in & lane[:, :, None]).sum(axis=2)  # (P, T, G): 0 off the lanes
     multiple = ((lane_counts > 0).sum(axis=-1) > 1) & ~(lane_counts == 4).any(axis=-1)
