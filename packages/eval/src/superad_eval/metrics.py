@@ -155,7 +155,11 @@ def _per_proposal(offsets: np.ndarray, sc: np.ndarray, *rest: np.ndarray) -> tup
 def _circles_meet(corners: np.ndarray, oc: np.ndarray, orad: np.ndarray) -> np.ndarray:
     """Indices of the rectangles (M, 4, 2) whose circumcircle meets their object's circle (centres oc
     (M, 2), radii orad (M,))."""
-    a0, a2 = corners[:, 0], corners[:, 2]
+    return _diagonals_meet(corners[:, 0], corners[:, 2], oc, orad)
+
+
+def _diagonals_meet(a0: np.ndarray, a2: np.ndarray, oc: np.ndarray, orad: np.ndarray) -> np.ndarray:
+    """`_circles_meet` of rectangles given by opposite corners a0, a2 (M, 2) (FL and RR)."""
     ec = 0.5 * (a0 + a2)  # rectangle centre
     diag = a0 - a2
     er = 0.5 * np.sqrt(diag[:, 0] ** 2 + diag[:, 1] ** 2)
@@ -209,11 +213,14 @@ def projected_overlaps_batch(
         return hits
     sc, fi, ni, ki, ti, oc_c, orad_c = (v[near] for v in (sc, fi, ni, ki, ti, oc_c, orad_c))
     pid, sc, fi, ni, ki, ti, oc_c, orad_c = _per_proposal(rows, sc, fi, ni, ki, ti, oc_c, orad_c)
-    corners = geo.corners[pid, ti] + shift[pid, ki, ti][:, None]  # the projected boxes (M, 4, 2)
-    keep = _circles_meet(corners, oc_c, orad_c)
+    # The circle test needs only the diagonal FL-RR of each projected box; the full boxes (M, 4, 2) are
+    # built for its survivors (the same sums corner by corner).
+    sh = shift[pid, ki, ti]  # (M, 2)
+    keep = _diagonals_meet(geo.corners[pid, ti, 0] + sh, geo.corners[pid, ti, 2] + sh, oc_c, orad_c)
     if len(keep):
         pid, sc, fi, ni, ki, ti = pid[keep], sc[keep], fi[keep], ni[keep], ki[keep], ti[keep]
-        hit = rectangles_intersect(corners[keep], objects.corners[sc, fi, ni])
+        corners = geo.corners[pid, ti] + sh[keep][:, None]  # the projected boxes
+        hit = rectangles_intersect(corners, objects.corners[sc, fi, ni])
         hits[pid[hit], ti[hit], ki[hit], ni[hit]] = True
     return hits
 
