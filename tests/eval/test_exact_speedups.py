@@ -198,3 +198,253 @@ def test_joint_log_replay_observations_equal_one_scene_at_a_time() -> None:
                 )
     assert dropped >= 1
     assert not joint[3].present.all() and joint[5].present.shape == (41, 0)
+
+
+def test_curvature_normal_equations_equal_the_dense_einsums_bit_for_bit() -> None:
+    """`fit_profiles`' structured A^T A and A^T dtheta against the einsums they replace (zero, negative
+    zero, negative and tiny values)."""
+    from superad_eval.simulation import _curvature_normal_equations, _structure
+
+    rng = np.random.default_rng(11)
+    for n, dt, p in [(40, 0.1, 300), (50, 0.1, 7), (1, 0.1, 3), (13, 0.05, 40), (40, 0.2, 1)]:
+        v = rng.normal(5.0, 4.0, size=(p, n)) * rng.choice([1e-3, 1.0, 30.0], size=(p, 1))
+        v[rng.random(v.shape) < 0.1] = 0.0
+        th = rng.normal(0.0, 0.05, size=(p, n)) * rng.choice([1e-6, 1.0, 10.0], size=(p, 1))
+        th[rng.random(th.shape) < 0.1] = 0.0
+        th[rng.random(th.shape) < 0.05] = -0.0
+        w = v * dt
+        a = w[:, :, None] * _structure(n, dt)[None]
+        ata, aty = _curvature_normal_equations(w, th, dt)
+        assert ata.tobytes() == np.einsum("pki,pkj->pij", a, a).tobytes()
+        assert aty.tobytes() == np.einsum("pki,pk->pi", a, th).tobytes()
+
+
+def _scene_with_map(polygons: list[np.ndarray], centerline: np.ndarray):  # type: ignore[no-untyped-def]
+    from dataclasses import replace
+
+    from superad_eval.handbuilt import demo_scenes
+    from superad_eval.types import MapLayer, MapPolygon
+
+    scene = next(iter(demo_scenes(1, seed=0, n_agents=2).values()))
+    polys = tuple(MapPolygon(f"p{i}", MapLayer.ROADBLOCK, ring) for i, ring in enumerate(polygons))
+    return replace(scene, map_polygons=polys, route_lane_ids=(), centerline=centerline)
+
+
+def test_points_in_polygons_equal_contains_xy_for_boxes_and_other_polygons() -> None:
+    """Axis-aligned rectangles are decided by their open bounds alone: the answers of GEOS's
+    `contains_xy` for every (point, polygon), boundary points included, with other polygons mixed in."""
+    import shapely
+
+    from superad_eval.scene_map import SceneMap, _points_in_polygons
+
+    box = np.array([[-10.0, -2.0], [30.0, -2.0], [30.0, 2.0], [-10.0, 2.0]])
+    box_cw = np.array([[0.0, 0.0], [0.0, 5.0], [4.0, 5.0], [4.0, 0.0], [0.0, 0.0]])  # closed, clockwise
+    rotated = np.array([[0.0, 0.0], [3.0, 1.0], [2.0, 4.0], [-1.0, 3.0]])
+    l_shape = np.array([[0.0, 0.0], [6.0, 0.0], [6.0, 2.0], [2.0, 2.0], [2.0, 6.0], [0.0, 6.0]])
+    maps = [
+        SceneMap(_scene_with_map([box, box_cw], np.array([[-10.0, 0.0], [30.0, 0.0]]))),
+        SceneMap(_scene_with_map([rotated, box, l_shape], np.array([[-10.0, 0.0], [30.0, 0.0]]))),
+    ]
+    assert maps[0].is_box.tolist() == [True, True]
+    assert maps[1].is_box.tolist() == [False, True, False]
+    rng = np.random.default_rng(5)
+    grid = np.stack(np.meshgrid(np.arange(-11.0, 31.0, 0.5), np.arange(-3.0, 7.0, 0.5)), axis=-1)
+    pts = np.concatenate([grid.reshape(-1, 2), rng.uniform([-11, -3], [31, 7], size=(500, 2))])
+    xy = np.stack([pts, pts[::-1]])  # (2 rows, M, 2)
+    for scene_of in (np.array([0, 0]), np.array([0, 1]), np.array([1, 1])):
+        got = _points_in_polygons(maps, scene_of, xy)
+        for r, s in enumerate(scene_of):
+            for g, geom in enumerate(maps[s].geoms):
+                assert got[r, :, g].tolist() == shapely.contains_xy(geom, xy[r, :, 0], xy[r, :, 1]).tolist()
+            assert not got[r, :, len(maps[s].geoms) :].any()
+
+
+def test_centerline_beyond_equals_geos_distance_comparison() -> None:
+    """Lane keeping's numpy distance test against `shapely.distance(...) > limit` for points exactly at,
+    just inside and just beyond the limit, on one- and many-segment centerlines (repeated vertex too)."""
+    import shapely
+
+    from superad_eval.scene_map import SceneMap, centerline_beyond_batch
+
+    box = np.array([[-50.0, -50.0], [50.0, -50.0], [50.0, 50.0], [-50.0, 50.0]])
+    lines = [
+        np.array([[-40.0, 0.0], [40.0, 0.0]]),
+        np.array([[-40.0, 0.0], [-10.0, 3.0], [-10.0, 3.0], [5.0, -2.0], [20.0, 10.0], [40.0, 10.5]]),
+    ]
+    maps = [SceneMap(_scene_with_map([box], line)) for line in lines]
+    rng = np.random.default_rng(9)
+    limit = 0.5
+    xs = rng.uniform(-45.0, 45.0, size=(4, 60))
+    exact = np.stack([xs, np.where(rng.random(xs.shape) < 0.5, 0.5, -0.5)], axis=-1)
+    exact[..., 1] += rng.choice([0.0, 1e-12, -1e-12, 1e-7, -1e-7, 3.0], size=xs.shape)
+    near = np.stack([rng.uniform(-45.0, 45.0, (4, 60)), rng.uniform(-2.0, 12.0, (4, 60))], axis=-1)
+    xy = np.concatenate([exact, near], axis=1)  # (4, 120, 2)
+    xy[0, 0] = lines[1][1] + [0.0, 0.5]  # exactly 0.5 above a vertex
+    scene_of = np.array([0, 0, 1, 1])
+    got = centerline_beyond_batch(maps, scene_of, xy, limit)
+    line_geoms = np.array([m.centerline for m in maps], dtype=object)[scene_of][:, None]
+    want = shapely.distance(line_geoms, shapely.points(xy)) > limit
+    assert got.tolist() == want.tolist()
+
+
+def test_line_locate_points_equal_shapely_bit_for_bit() -> None:
+    """The numpy restatement of GEOS's `line_locate_point` on kinked, straight and repeated-vertex lines,
+    points on vertices, on the lines, beside and beyond their ends."""
+    import shapely
+
+    from superad_eval.geos_linear import line_locate_points
+
+    rng = np.random.default_rng(3)
+    lines = [
+        np.array([[-60.0, 0.0], [300.0, 0.0]]),
+        np.cumsum(rng.normal(size=(9, 2)) * 20.0, axis=0) + 1e3,
+        np.array([[0.0, 0.0], [5.0, 5.0], [5.0, 5.0], [10.0, 0.0], [0.0, 0.0]]),  # repeated vertex, closed
+        np.array([[1.0, 1.0], [1.0 + 1e-7, 1.0]]),
+    ]
+    line_of = rng.integers(0, len(lines), size=3000)
+    on_vertex = np.array([lines[g][rng.integers(len(lines[g]))] for g in line_of])
+    jitter = rng.normal(size=(3000, 2)) * rng.choice([0.0, 1e-9, 0.5, 30.0, 500.0], size=(3000, 1))
+    xy = on_vertex + jitter
+    xy[:5] = [[-1e6, 0.0], [-100.0, 0.0], [400.0, 1.0], [120.0, 0.0], [300.0, 0.0]]
+    line_of[:5] = 0
+    geoms = np.array([shapely.linestrings(ln) for ln in lines], dtype=object)
+    want = shapely.line_locate_point(geoms[line_of], shapely.points(xy))
+    got = line_locate_points(lines, line_of, xy)
+    assert np.array_equal(got, want, equal_nan=True)
+    assert got.tobytes() == want.tobytes()
+
+
+def test_references_from_trajectories_equal_one_call_per_scene() -> None:
+    """The batched planned-pose interpolation (frame change, unwrap, `np.interp` restated) against
+    `reference_from_trajectory` scene by scene: shifted and turned egos, heading wraps."""
+    from dataclasses import replace
+
+    from superad_eval.handbuilt import demo_scenes
+    from superad_eval.interpolation import reference_from_trajectory, references_from_trajectories
+    from superad_eval.types import Trajectory
+
+    rng = np.random.default_rng(4)
+    scenes, trajs = [], []
+    for k, scene in enumerate(demo_scenes(24, seed=1, n_agents=2).values()):
+        ego = scene.ego_state.copy()
+        ego[:3] += rng.normal(size=3) * [200.0, 200.0, 4.0]
+        poses = np.cumsum(rng.normal(size=(8, 3)) * [3.0, 1.0, 0.4], axis=0)
+        if k % 3 == 0:
+            poses[:, 2] += np.pi * np.arange(8)  # headings that unwrap
+        scenes.append(replace(scene, ego_state=ego))
+        trajs.append(Trajectory(poses))
+    want = np.stack([reference_from_trajectory(s, t, 40, 0.1) for s, t in zip(scenes, trajs)])
+    got = references_from_trajectories(scenes, trajs, 40, 0.1)
+    assert got.tobytes() == want.tobytes()
+
+
+def _forecast_one_scene(scene, vehicle, scene_map, num_steps, dt):  # type: ignore[no-untyped-def]
+    """`navsim_forecast` as it was written before the batched form: one scene, types as strings."""
+    import shapely
+
+    from superad_eval.geometry import ego_centers, ego_corners, rectangles_intersect
+    from superad_eval.pdm_navsim import FORECAST_HOLD_STEPS, MAX_OBJECTS, _normalize_angle
+    from superad_eval.types import AGENT_TYPES
+
+    ego = scene.ego_state
+    ego_centre = ego_centers(ego[None, :3], vehicle)[0]
+    present0, boxes0, vel0 = scene.object_present[0], scene.object_boxes[0], scene.object_velocities[0]
+    dist = np.hypot(boxes0[:, 0] - ego_centre[0], boxes0[:, 1] - ego_centre[1])
+    types = np.array(["static" if t not in AGENT_TYPES else t for t in scene.object_types])
+    ok = present0 & (dist <= 100.0)
+    keep = np.zeros(len(types), dtype=bool)
+    for kind, cap in MAX_OBJECTS.items():
+        idx = np.flatnonzero(ok & (types == kind))
+        keep[idx[np.argsort(dist[idx], kind="stable")[:cap]]] = True
+    corners0 = box_corners(boxes0[:, 0], boxes0[:, 1], boxes0[:, 2], boxes0[:, 3] / 2, boxes0[:, 4] / 2)
+    ego_box = ego_corners(ego[None, :3], vehicle)[0]
+    keep &= ~rectangles_intersect(corners0, ego_box[None])
+    sel = np.flatnonzero(keep)
+    is_agent = types[sel] != "static"
+    speed = np.where(is_agent, np.hypot(vel0[sel, 0], vel0[sel, 1]), 0.0)
+    heading = boxes0[sel, 2]
+    forward = np.abs(_normalize_angle(heading - np.arctan2(vel0[sel, 1], vel0[sel, 0]))) < np.pi / 2
+    track_heading = np.where(forward, heading, _normalize_angle(heading + np.pi))
+    dxy = speed[:, None] * np.stack([np.cos(track_heading), np.sin(track_heading)], axis=1)
+    held_t = (np.arange(num_steps + 1) // FORECAST_HOLD_STEPS) * FORECAST_HOLD_STEPS * dt
+    shift = held_t[:, None, None] * dxy[None]
+    route = set(scene.route_lane_ids)
+    red0 = scene.traffic_light_red[0]
+    red_ids = [lid for k, lid in enumerate(scene.traffic_light_lane_ids) if red0[k] and lid in route]
+    ego_poly = shapely.polygons(ego_box)
+    red_lead = [not shapely.within(ego_poly, scene_map.polygon_of(lid)) for lid in red_ids]
+    return {
+        "corners": corners0[sel][None] + shift[:, :, None],
+        "centers": boxes0[sel, :2][None] + shift,
+        "radius": np.broadcast_to(0.5 * np.hypot(boxes0[sel, 3], boxes0[sel, 4]), (num_steps + 1, len(sel))),
+        "velocities": np.broadcast_to(dxy[None], (num_steps + 1, len(sel), 2)),
+        "first_speed": np.hypot(vel0[sel, 0], vel0[sel, 1]),
+        "is_agent": is_agent,
+        "ids": tuple(scene.object_ids[i] for i in sel),
+        "speed": speed,
+        "heading": heading,
+        "red_lead": np.array(red_lead, dtype=bool),
+    }
+
+
+def test_navsim_forecasts_equal_the_one_scene_forecast() -> None:
+    """The batched NAVSIM forecast against the per-scene code it replaced, with the type caps binding
+    (90 vehicles, 90 pedestrians), static objects and a scene without objects in one batch."""
+    from dataclasses import replace
+
+    from superad_eval.config import VehicleParameters
+    from superad_eval.handbuilt import demo_scenes
+    from superad_eval.pdm_navsim import navsim_forecasts
+    from superad_eval.scene_map import SceneMap
+
+    base = list(demo_scenes(4, seed=2, n_agents=90).values())
+    none = replace(
+        base[3],
+        object_ids=(),
+        object_types=(),
+        object_boxes=base[3].object_boxes[:, :0],
+        object_velocities=base[3].object_velocities[:, :0],
+        object_present=base[3].object_present[:, :0],
+    )
+    scenes = [
+        replace(base[0], object_types=("vehicle",) * 90),
+        replace(base[1], object_types=("pedestrian",) * 90),
+        base[2],
+        none,
+        base[3],
+    ]
+    maps = [SceneMap(s) for s in scenes]
+    vehicle = VehicleParameters()
+    got = navsim_forecasts(scenes, vehicle, maps, 50, 0.1)
+    for scene, scene_map, fc in zip(scenes, maps, got):
+        want = _forecast_one_scene(scene, vehicle, scene_map, 50, 0.1)
+        obs = fc.observation
+        for key in ("corners", "centers", "radius", "velocities", "first_speed", "is_agent"):
+            assert getattr(obs, key).tobytes() == np.ascontiguousarray(want[key]).tobytes(), key
+        assert obs.ids == want["ids"]
+        assert fc.agent_speed.tobytes() == want["speed"].tobytes()
+        assert fc.agent_heading.tobytes() == want["heading"].tobytes()
+        assert fc.red_in_leader_search.tolist() == want["red_lead"].tolist()
+    assert len(got[0].observation.ids) == 50 and len(got[3].observation.ids) == 0
+
+
+@pytest.mark.parametrize("g", [0, 1, 6, 8, 9, 17, 40, 64])
+def test_area_flags_from_bit_sets_equal_the_polygon_axis_reductions(g: int) -> None:
+    """The bit-set form of the ego-area flags against the dense reductions, on random containment with
+    every flag both ways (lanes sharing corners, boxes inside one lane, corners off the drivable area)."""
+    from superad_eval.scene_map import _area_flags_bits, _area_flags_dense
+
+    rng = np.random.default_rng(g)
+    p, t = 30, 41
+    inside = rng.random((p, t, 6, g)) < rng.choice([0.05, 0.3, 0.8], size=(p, 1, 1, 1))
+    inside[: p // 3, :, :4] = inside[: p // 3, :, :1]  # all four corners in the same polygons
+    masks = [rng.random((p, 1, g)) < 0.5 for _ in range(4)]
+    want, got = _area_flags_dense(inside, *masks), _area_flags_bits(inside, *masks)
+    for name in (
+        "multiple_lanes",
+        "non_drivable",
+        "oncoming",
+        "center_in_intersection",
+        "rear_axle_in_intersection",
+    ):
+        assert getattr(got, name).tolist() == getattr(want, name).tolist(), name

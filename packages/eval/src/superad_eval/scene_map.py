@@ -8,9 +8,13 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from superad_eval.geos_linear import line_locate_points
 from superad_eval.types import DRIVABLE_LAYERS, LANE_LAYERS, MapLayer, ScoringScene
 
 _LAYER_CODES = {layer: i for i, layer in enumerate(MapLayer)}
+#: Per layer code: whether the layer is a lane layer / a drivable layer.
+_IS_LANE = np.array([layer in LANE_LAYERS for layer in MapLayer], dtype=bool)
+_IS_DRIVABLE = np.array([layer in DRIVABLE_LAYERS for layer in MapLayer], dtype=bool)
 
 
 @dataclass(frozen=True)
@@ -35,7 +39,7 @@ class SceneMap:
     def __init__(self, scene: ScoringScene, map_radius: float = 100.0) -> None:
         ego_xy = shapely.points(scene.ego_state[0], scene.ego_state[1])
         polys = [p for p in scene.map_polygons]
-        geoms = np.array([shapely.polygons(p.exterior) for p in polys], dtype=object)
+        geoms = _polygons([p.exterior for p in polys])
         if len(geoms):
             invalid = ~shapely.is_valid(geoms)
             if invalid.any():
@@ -53,12 +57,16 @@ class SceneMap:
         shapely.prepare(self.geoms)
         self.bounds = shapely.bounds(self.geoms).reshape(-1, 4)
         route = set(scene.route_lane_ids)
-        is_lane = np.isin(self.layers, [_LAYER_CODES[x] for x in LANE_LAYERS])
+        is_lane = _IS_LANE[self.layers]
         self.lane_mask = is_lane
-        self.drivable_mask = np.isin(self.layers, [_LAYER_CODES[x] for x in DRIVABLE_LAYERS])
+        self.drivable_mask = _IS_DRIVABLE[self.layers]
         self.route_lane_mask = is_lane & np.array([i in route for i in self.ids], dtype=bool)
         self.intersection_mask = self.layers == _LAYER_CODES[MapLayer.INTERSECTION]
+        self.is_box = _axis_aligned_boxes(self.geoms)
         self.centerline = shapely.linestrings(scene.centerline)
+        self.centerline_points = shapely.get_coordinates(self.centerline)  # (K, 2), as GEOS holds them
+        pts = self.centerline_points
+        self.centerline_segments = np.stack([pts[:-1], pts[1:]], axis=1)  # (K - 1, 2 ends, 2)
         shapely.prepare(self.centerline)
         self._by_id = {i: k for k, i in enumerate(self.ids)}
         self._all_ids = {p.id: p for p in scene.map_polygons}
@@ -89,6 +97,32 @@ class SceneMap:
         return centerline_distance_batch([self], np.zeros(1, dtype=np.int64), xy[None])[0]
 
 
+def _polygons(exteriors: Sequence[np.ndarray]) -> np.ndarray:
+    """Object array (G,) of the polygons `shapely.polygons(exterior)` gives one ring at a time (rings
+    closed where open), made by one shapely call for all rings."""
+    if not exteriors:
+        return np.zeros(0, dtype=object)
+    rings = [np.asarray(e, dtype=np.float64) for e in exteriors]
+    which = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+    return shapely.polygons(shapely.linearrings(np.concatenate(rings), indices=which))
+
+
+def _axis_aligned_boxes(geoms: np.ndarray) -> np.ndarray:
+    """bool (G,): polygon g is an axis-aligned rectangle, so its interior is exactly the open box of its
+    bounds: a hole-free ring of 4 vertices, each edge moving along x or along y alone."""
+    out = np.zeros(len(geoms), dtype=bool)
+    if not len(geoms):
+        return out
+    rings = shapely.get_exterior_ring(geoms)
+    four = np.flatnonzero(
+        (shapely.get_num_coordinates(rings) == 5) & (shapely.get_num_interior_rings(geoms) == 0)
+    )
+    if len(four):
+        moves = np.diff(shapely.get_coordinates(rings[four]).reshape(-1, 5, 2), axis=1) != 0.0  # (G', 4, 2)
+        out[four] = np.all(moves[..., 0] != moves[..., 1], axis=1)
+    return out
+
+
 def _centerlines(
     maps: Sequence[SceneMap], scene_of: np.ndarray, xy: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -100,13 +134,68 @@ def _centerlines(
 
 
 def centerline_progress_batch(maps: Sequence[SceneMap], scene_of: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """`SceneMap.progress` of points xy (P, ..., 2), row p measured on `maps[scene_of[p]]`."""
-    return shapely.line_locate_point(*_centerlines(maps, scene_of, xy))
+    """`SceneMap.progress` of points xy (P, ..., 2), row p measured on `maps[scene_of[p]]`: GEOS's
+    `line_locate_point` floats (`line_locate_points`), without a shapely point per query."""
+    per_row = int(np.prod(xy.shape[1:-1], dtype=np.int64))
+    line_of = np.repeat(np.asarray(scene_of, dtype=np.int64), per_row)
+    got = line_locate_points([m.centerline_points for m in maps], line_of, xy.reshape(-1, 2))
+    return got.reshape(xy.shape[:-1])
 
 
 def centerline_distance_batch(maps: Sequence[SceneMap], scene_of: np.ndarray, xy: np.ndarray) -> np.ndarray:
     """`SceneMap.centerline_distance` of points xy (P, ..., 2), row p measured on `maps[scene_of[p]]`."""
     return shapely.distance(*_centerlines(maps, scene_of, xy))
+
+
+#: Points whose numpy centerline distance is this close (m) to the limit are decided by GEOS. The numpy
+#: distance follows GEOS's formula and is off by rounding only (~1e-13 m at map scale), far inside it.
+_DISTANCE_SLACK = 1e-6
+#: Elements (points x segments) per chunk of `centerline_beyond_batch`, bounding its memory.
+_DISTANCE_CHUNK = 1 << 21
+
+
+def centerline_beyond_batch(
+    maps: Sequence[SceneMap], scene_of: np.ndarray, xy: np.ndarray, limit: float
+) -> np.ndarray:
+    """bool (P, T): `centerline_distance_batch(maps, scene_of, xy) > limit` for points xy (P, T, 2).
+
+    Only the comparison is needed (lane keeping), so the distance is computed in numpy (GEOS's
+    point-to-segment formula, minimum over the segments) and the few points within `_DISTANCE_SLACK`
+    of the limit, or not finite, are measured by GEOS itself: the same answers without building a
+    shapely point per (proposal, step).
+    """
+    p, t = xy.shape[:2]
+    out = np.zeros((p, t), dtype=bool)
+    if p == 0 or t == 0:
+        return out
+    k_max = max(len(m.centerline_segments) for m in maps)
+    seg = np.full((len(maps), k_max, 2, 2), np.nan)
+    for i, m in enumerate(maps):
+        seg[i, : len(m.centerline_segments)] = m.centerline_segments
+    dist = np.empty((p, t))
+    step = max(1, _DISTANCE_CHUNK // max(1, t * k_max))
+    for lo in range(0, p, step):
+        rows = slice(lo, min(lo + step, p))
+        s = seg[scene_of[rows]][:, None]  # (p', 1, K, 2, 2)
+        ax, ay, bx, by = s[..., 0, 0], s[..., 0, 1], s[..., 1, 0], s[..., 1, 1]  # (p', 1, K)
+        px, py = xy[rows, :, None, 0], xy[rows, :, None, 1]  # (p', T, 1)
+        dx, dy = bx - ax, by - ay
+        len2 = dx * dx + dy * dy
+        with np.errstate(invalid="ignore", divide="ignore"):
+            r = ((px - ax) * dx + (py - ay) * dy) / len2
+            perp = np.abs(((ay - py) * dx - (ax - px) * dy) / len2) * np.sqrt(len2)
+        to_a = np.hypot(px - ax, py - ay)
+        to_b = np.hypot(px - bx, py - by)
+        d = np.where((len2 == 0.0) | (r <= 0.0), to_a, np.where(r >= 1.0, to_b, perp))
+        d = np.where(np.isnan(ax), np.inf, d)  # padding segments
+        dist[rows] = d.min(axis=-1)
+    out = dist > limit
+    unsure = ~(np.abs(dist - limit) > _DISTANCE_SLACK)  # NaN included
+    if unsure.any():
+        pi, ti = np.nonzero(unsure)
+        lines = np.array([m.centerline for m in maps], dtype=object)[scene_of[pi]]
+        out[pi, ti] = shapely.distance(lines, shapely.points(xy[pi, ti])) > limit
+    return out
 
 
 def _padded(maps: Sequence[SceneMap], values: Callable[[SceneMap], np.ndarray], fill: object) -> np.ndarray:
@@ -123,18 +212,22 @@ def _points_in_polygons(maps: Sequence[SceneMap], scene_of: np.ndarray, xy: np.n
     """bool (P, M, G_max): point xy[p, m] lies strictly inside polygon g of map `scene_of[p]` (padding
     polygons contain nothing); xy (P, M, 2).
 
-    A numpy bounding-box test (strict, as the interior is) leaves only nearby (point, polygon) pairs,
-    which go to the prepared polygons' `contains_xy` in one call for every map.
+    A numpy bounding-box test (strict, as the interior is) decides every pair with an axis-aligned
+    rectangle (`SceneMap.is_box`: its interior is that open box) and leaves only nearby pairs of other
+    polygons, which go to the prepared polygons' `contains_xy` in one call for every map.
     """
     g_max = max(len(m.geoms) for m in maps)
-    out = np.zeros(xy.shape[:2] + (g_max,), dtype=bool)
     if g_max == 0 or xy.shape[1] == 0:
-        return out
+        return np.zeros(xy.shape[:2] + (g_max,), dtype=bool)
     bounds = _padded(maps, lambda m: m.bounds, np.nan)[scene_of]  # (P, G, 4); NaN compares False
     x, y = xy[..., 0, None], xy[..., 1, None]  # (P, M, 1)
     b = bounds[:, None]  # (P, 1, G, 4)
     near = (x > b[..., 0]) & (x < b[..., 2]) & (y > b[..., 1]) & (y < b[..., 3])
-    pi, mi, gi = np.nonzero(near)
+    if all(m.is_box.all() for m in maps):
+        return near
+    box = _padded(maps, lambda m: m.is_box, False)[scene_of][:, None]  # (P, 1, G)
+    out = near & box
+    pi, mi, gi = np.nonzero(near & ~box)
     if len(pi):
         geoms = _padded(maps, lambda m: m.geoms, None)
         out[pi, mi, gi] = shapely.contains_xy(geoms[scene_of[pi], gi], xy[pi, mi, 0], xy[pi, mi, 1])
@@ -149,7 +242,11 @@ def area_flags_batch(
     rear_axles: np.ndarray,
 ) -> AreaFlags:
     """`SceneMap.area_flags` of proposals from several scenes at once: proposal p (corners (P, T, 4, 2),
-    centres and rear axles (P, T, 2)) is measured on `maps[scene_of[p]]`."""
+    centres and rear axles (P, T, 2)) is measured on `maps[scene_of[p]]`.
+
+    With at most 64 polygons per map, each point's polygons are one bit set (`_bit_sets`) and every
+    flag is a few elementwise bit operations; the polygon-axis form (`_area_flags_dense`, the
+    reference of tests/eval/test_exact_speedups.py) serves larger maps."""
     p, t = centers.shape[:2]
     pts = np.concatenate([corners, centers[:, :, None], rear_axles[:, :, None]], axis=2).reshape(p, -1, 2)
     inside = _points_in_polygons(maps, scene_of, pts).reshape(p, t, 6, -1)
@@ -160,8 +257,45 @@ def area_flags_batch(
             return np.zeros((p, 1, 0), dtype=bool)
         return _padded(maps, lambda m: getattr(m, name), False)[scene_of][:, None]
 
-    lane, drivable = mask("lane_mask"), mask("drivable_mask")
-    route, isec = mask("route_lane_mask"), mask("intersection_mask")
+    masks = [mask(name) for name in ("lane_mask", "drivable_mask", "route_lane_mask", "intersection_mask")]
+    return _area_flags_dense(inside, *masks) if g > 64 else _area_flags_bits(inside, *masks)
+
+
+def _area_flags_bits(
+    inside: np.ndarray, lane: np.ndarray, drivable: np.ndarray, route: np.ndarray, isec: np.ndarray
+) -> AreaFlags:
+    """`_area_flags_dense` for G <= 64 polygons, each point's polygons and each class as bit sets."""
+    p, t = inside.shape[:2]
+    lane, drivable, route, isec = (_bit_sets(m) for m in (lane, drivable, route, isec))  # (P, 1)
+    bits = _bit_sets(inside)  # (P, T, 6)
+    c0, c1, c2, c3 = (bits[:, :, k] & lane for k in range(4))  # each corner's lane polygons
+    touched = c0 | c1 | c2 | c3
+    # More than one lane touched (two or more bits set) and no lane holding all four corners.
+    multiple = ((touched & (touched - touched.dtype.type(1))) != 0) & ((c0 & c1 & c2 & c3) == 0)
+    non_drivable = np.zeros((p, t), dtype=bool)
+    for k in range(4):
+        non_drivable |= (bits[:, :, k] & drivable) == 0
+    centre, rear = bits[:, :, 4], bits[:, :, 5]
+    return AreaFlags(multiple, non_drivable, (centre & route) == 0, (centre & isec) != 0, (rear & isec) != 0)
+
+
+def _bit_sets(b: np.ndarray) -> np.ndarray:
+    """Unsigned integers (...,) with bit g set where b[..., g] (G <= 64 booleans): the smallest of
+    uint8 .. uint64 that holds G bits."""
+    g = b.shape[-1]
+    width = next(w for w in (1, 2, 4, 8) if g <= 8 * w)
+    packed = np.packbits(b, axis=-1, bitorder="little")  # (..., ceil(G / 8)) bytes, bit g of byte g // 8
+    if packed.shape[-1] < width:
+        pad = np.zeros(packed.shape[:-1] + (width - packed.shape[-1],), dtype=np.uint8)
+        packed = np.concatenate([packed, pad], axis=-1)
+    return np.ascontiguousarray(packed).view(np.dtype(f"<u{width}"))[..., 0]
+
+
+def _area_flags_dense(
+    inside: np.ndarray, lane: np.ndarray, drivable: np.ndarray, route: np.ndarray, isec: np.ndarray
+) -> AreaFlags:
+    """The flags from `inside` (P, T, 6 points, G) and the polygon classes (P, 1, G), reduced over the
+    polygon axis."""
     corner_in = inside[:, :, :4]  # (P, T, 4, G)
     lane_counts = (corner_in & lane[:, :, None]).sum(axis=2)  # (P, T, G): 0 off the lanes
     multiple = ((lane_counts > 0).sum(axis=-1) > 1) & ~(lane_counts == 4).any(axis=-1)
