@@ -175,28 +175,34 @@ def test_worn_markings_lose_paint_and_soft_edges_blur_the_kerb() -> None:
     assert between(soft) > between(crisp) + 0.01
 
 
-def test_box_culling_keeps_every_box_that_hides_a_cell() -> None:
-    """``_boxes_near_rays`` drops only boxes that hide nothing: on random boxes around random fans of
-    rays, the occlusion with the kept boxes equals the occlusion with all of them, and a box placed on a
-    ray is kept."""
-    from superad_scenes.visibility import _blocked, _boxes_near_rays
+def test_bearing_search_hides_exactly_what_the_full_slab_test_hides() -> None:
+    """``_Fan.hidden`` (the slab test on the (box, point) pairs whose bearings can meet) equals
+    ``_blocked`` (every box against every point) bit for bit at the live points, and hides nothing
+    elsewhere: random boxes around random fans of points in every direction, with boxes on rays, boxes
+    around the camera and boxes straddling the bearings' -pi / pi cut."""
+    from superad_scenes.visibility import _blocked, _Fan
 
     rng = np.random.default_rng(3)
     cam = np.array([1.5, 0.0, 1.6])
-    dropped = 0
-    for _ in range(20):
-        pts = rng.uniform([0.0, -20.0], [40.0, 20.0], size=(rng.integers(1, 60), 2))
+    hidden_total = 0
+    for trial in range(40):
+        yaw = float(rng.uniform(-np.pi, np.pi))
+        pts = cam[:2] + rng.uniform(-40.0, 40.0, size=(int(rng.integers(1, 400)), 2))
         boxes = np.column_stack(
             [rng.uniform(-60, 60, (40, 2)), rng.uniform(-np.pi, np.pi, 40), rng.uniform(0.4, 12, (40, 2)),
              rng.uniform(0.3, 3.0, 40)]
         )  # fmt: skip
-        on_ray = np.r_[(cam[:2] + pts[0]) / 2, 0.3, 1.0, 1.0, 1.5]  # halfway to the first cell: hides it
-        boxes = np.vstack([boxes, on_ray])
-        kept = _boxes_near_rays(cam[:2], pts, boxes)
-        dropped += len(boxes) - len(kept)
-        assert any(np.array_equal(k, on_ray) for k in kept)
-        np.testing.assert_array_equal(_blocked(cam, pts, kept), _blocked(cam, pts, boxes))
-    assert dropped > 0  # the culling does cull
+        on_ray = np.r_[(cam[:2] + pts[0]) / 2, 0.3, 1.0, 1.0, 1.5]  # halfway to the first point: hides it
+        around = np.r_[cam[:2] + 0.2, 0.7, 4.0, 2.0, 1.0]  # the camera inside the box's footprint
+        behind = np.r_[cam[0] - 10.0 * np.cos(yaw), cam[1] - 10.0 * np.sin(yaw), 0.0, 2.0, 6.0, 1.5]
+        boxes = np.vstack([boxes, on_ray, around, behind])
+        fan = _Fan.build(cam, pts, yaw)
+        live = rng.random(len(pts)) < (0.5 if trial % 2 else 1.0)
+        got = fan.hidden(boxes, live)
+        want = _blocked(cam, pts, boxes) & live
+        np.testing.assert_array_equal(got, want)
+        hidden_total += int(want.sum())
+    assert hidden_total > 0  # the boxes do hide points
 
 
 def test_stored_cell_rays_serve_only_their_own_grid_and_camera() -> None:

@@ -30,21 +30,22 @@ from superad_scenes.camera import CameraModel
 _EPS = 1e-6
 
 
-def _blocked(cam_xyz: np.ndarray, points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """bool ``(P,)``: the segment from ``cam_xyz`` (3,) to each ground point ``points`` ``(P, 2)`` (z = 0)
-    crosses a box of ``boxes`` ``(K, 6)`` (x, y, heading, length, width, height; ego frame) that does not
-    contain the point. Slab test in each box's own frame, all boxes at once ``(K, P)``."""
-    if len(boxes) == 0 or len(points) == 0:
-        return np.zeros(len(points), bool)
-    c, s = np.cos(boxes[:, 2])[:, None], np.sin(boxes[:, 2])[:, None]  # (K, 1)
+def _slab_hits(
+    cam_xyz: np.ndarray, px: np.ndarray, py: np.ndarray, box: tuple[np.ndarray, ...]
+) -> np.ndarray:
+    """bool, the broadcast shape of the inputs: the segment from ``cam_xyz`` (3,) to the ground point
+    (``px``, ``py``) (z = 0) crosses the box ``box`` = (x, y, cos heading, sin heading, half length, half
+    width, height) and the point is not inside it. Slab test in the box's own frame; every step is
+    elementwise, so a (box, point) pair gets the same bits whether the pairs come as a (K, P) grid or
+    as a list."""
+    bx, by, c, s, hl, hw, height = box
 
-    def local(xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        dx, dy = xy[..., 0] - boxes[:, :1], xy[..., 1] - boxes[:, 1:2]
+    def local(x, y) -> tuple[np.ndarray, np.ndarray]:
+        dx, dy = x - bx, y - by
         return c * dx + s * dy, -s * dx + c * dy
 
-    sx, sy = local(cam_xyz[None, :2])  # (K, 1)
-    ex, ey = local(points[None])  # (K, P)
-    hl, hw = boxes[:, 3:4] / 2, boxes[:, 4:5] / 2
+    sx, sy = local(cam_xyz[0], cam_xyz[1])
+    ex, ey = local(px, py)
     inside = (np.abs(ex) <= hl) & (np.abs(ey) <= hw)
     t_in = np.zeros(ex.shape)
     t_out = np.ones(ex.shape)
@@ -56,21 +57,94 @@ def _blocked(cam_xyz: np.ndarray, points: np.ndarray, boxes: np.ndarray) -> np.n
         t_out = np.minimum(t_out, np.maximum(t1, t2))
     # Height slab: the ray descends from the camera height to z = 0 at t = 1, so it is below the box top
     # from t = 1 - height / z_cam on.
-    t_in = np.maximum(t_in, 1.0 - boxes[:, 5:6] / cam_xyz[2])
-    hit = (t_in < t_out - _EPS) & (t_in < 1.0 - _EPS)
-    return np.any(hit & ~inside, axis=0)
+    t_in = np.maximum(t_in, 1.0 - height / cam_xyz[2])
+    return (t_in < t_out - _EPS) & (t_in < 1.0 - _EPS) & ~inside
 
 
-def _boxes_near_rays(cam_xy: np.ndarray, points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
-    """The rows of ``boxes`` ``(K, 6)`` whose bounding circle overlaps the bounding box of the rays from
-    ``cam_xy`` (2,) to ``points`` ``(P, 2)`` (ego frame): the only boxes that can hide any of them. A box
-    left out could not have hit any ray, so ``_blocked`` gives the same answer on the rows kept."""
-    lo = np.minimum(points.min(axis=0), cam_xy)
-    hi = np.maximum(points.max(axis=0), cam_xy)
-    # The margin only keeps more boxes than needed (never fewer), whatever the rounding.
-    r = np.hypot(boxes[:, 3], boxes[:, 4])[:, None] / 2 + 1e-3
-    near = np.all((boxes[:, :2] + r >= lo) & (boxes[:, :2] - r <= hi), axis=1)
-    return boxes[near]
+def _box_params(boxes: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``_slab_hits``'s box tuple of ``boxes`` ``(K, 6)`` (x, y, heading, length, width, height), each
+    ``(K,)``."""
+    return (boxes[:, 0], boxes[:, 1], np.cos(boxes[:, 2]), np.sin(boxes[:, 2]), boxes[:, 3] / 2,
+            boxes[:, 4] / 2, boxes[:, 5])  # fmt: skip
+
+
+def _blocked(cam_xyz: np.ndarray, points: np.ndarray, boxes: np.ndarray) -> np.ndarray:
+    """bool ``(P,)``: the segment from ``cam_xyz`` (3,) to each ground point ``points`` ``(P, 2)`` (z = 0)
+    crosses a box of ``boxes`` ``(K, 6)`` (x, y, heading, length, width, height; ego frame) that does not
+    contain the point. All boxes against all points ``(K, P)``: the reference of ``_Fan.hidden``."""
+    if len(boxes) == 0 or len(points) == 0:
+        return np.zeros(len(points), bool)
+    box = tuple(v[:, None] for v in _box_params(boxes))
+    return np.any(_slab_hits(cam_xyz, points[None, :, 0], points[None, :, 1], box), axis=0)
+
+
+#: Angle (rad) added to each box's bearing span: far above the rounding of the bearings, so the span
+#: holds every ray that the slab test could find crossing the box.
+_BEARING_MARGIN = 1e-6
+
+
+@dataclass(frozen=True)
+class _Fan:
+    """Ground points seen from one camera position, sorted by bearing, so that the points a box can hide
+    are found by two binary searches instead of a slab test against every point."""
+
+    cam_xyz: np.ndarray
+    """float64 (3,): the camera position (ego frame)."""
+    xy: np.ndarray
+    """float64 ``(M, 2)``: the points (ego frame)."""
+    yaw: float
+    """Bearings are measured from this heading (the camera's), so that a camera's field of view does not
+    straddle the -pi / pi cut."""
+    order: np.ndarray
+    """int64 ``(M,)``: the points by increasing bearing."""
+    bearing: np.ndarray
+    """float64 ``(M,)``: their bearings in that order."""
+
+    @staticmethod
+    def build(cam_xyz: np.ndarray, xy: np.ndarray, yaw: float) -> _Fan:
+        bearing = _bearings(xy - cam_xyz[:2], yaw)
+        order = np.argsort(bearing, kind="stable")
+        return _Fan(cam_xyz, xy, yaw, order, bearing[order])
+
+    def hidden(self, boxes: np.ndarray, live: np.ndarray) -> np.ndarray:
+        """bool ``(M,)``: ``_blocked(cam_xyz, xy, boxes)`` at the points where ``live`` (bool ``(M,)``),
+        False elsewhere, bit for bit.
+
+        A ray can cross a box only if its bearing lies within the box's bounding circle's span as seen
+        from the camera (plus ``_BEARING_MARGIN``): the slab test runs on those (box, point) pairs only,
+        with the same elementwise arithmetic (``_slab_hits``). Boxes around the camera, or whose span
+        crosses the -pi / pi cut, are tested against every point."""
+        out = np.zeros(len(self.xy), bool)
+        if len(boxes) == 0 or not live.any():
+            return out
+        rel = boxes[:, :2] - self.cam_xyz[:2]
+        dist = np.hypot(rel[:, 0], rel[:, 1])
+        radius = np.hypot(boxes[:, 3], boxes[:, 4]) / 2 + 1e-3
+        centre = _bearings(rel, self.yaw)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            half = np.arcsin(np.minimum(radius / dist, 1.0)) + _BEARING_MARGIN
+        lo, hi = centre - half, centre + half
+        everywhere = (dist <= radius) | (lo < -np.pi) | (hi > np.pi) | ~np.isfinite(half)
+        first = np.where(everywhere, 0, np.searchsorted(self.bearing, lo, side="left"))
+        last = np.where(everywhere, len(self.xy), np.searchsorted(self.bearing, hi, side="right"))
+        counts = np.maximum(last - first, 0)
+        total = int(counts.sum())
+        if total == 0:
+            return out
+        k = np.repeat(np.arange(len(boxes)), counts)
+        pos = first[k] + np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+        m = self.order[pos]
+        keep = live[m]
+        k, m = k[keep], m[keep]
+        box = tuple(v[k] for v in _box_params(boxes))
+        out[m[_slab_hits(self.cam_xyz, self.xy[m, 0], self.xy[m, 1], box)]] = True
+        return out
+
+
+def _bearings(d: np.ndarray, yaw: float) -> np.ndarray:
+    """float64 ``(n,)``: the bearing of each vector ``d`` ``(n, 2)`` from heading ``yaw``, in [-pi, pi]."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.arctan2(-s * d[:, 0] + c * d[:, 1], c * d[:, 0] + s * d[:, 1])
 
 
 @dataclass(frozen=True)
@@ -89,6 +163,8 @@ class _CellRays:
     """int64 ``(M,)``: image column of each of those cells."""
     seen: np.ndarray
     """bool ``(M,)``: that pixel sees the ground within the render range."""
+    fan: _Fan
+    """Those cells' centres as seen from the camera (``_Fan``), for the occlusion test."""
 
 
 #: (grid, id(camera), image shape) -> its _CellRays. The rig is cached per config (camera.camera_rig), so
@@ -113,7 +189,11 @@ def _cell_rays(grid: BEVGrid, cam: CameraModel, image_shape: tuple[int, int]) ->
     ok = (z > 0.2) & (u >= 0) & (u < w) & (v >= 0) & (v < h)
     cols, rows = u[ok].astype(np.int64), v[ok].astype(np.int64)
     # The pixel must see the ground (not sky, not past the render range, where the image is haze).
-    rays = _CellRays(cam, centres, np.flatnonzero(ok), rows, cols, cam.ground[rows, cols])
+    idx = np.flatnonzero(ok)
+    cam_xyz = cam.cam_to_ego[:3, 3].astype(np.float64)
+    forward = cam.cam_to_ego[:3, :3].astype(np.float64)[:, 2]  # the optical axis in the ego frame
+    fan = _Fan.build(cam_xyz, centres[idx], float(np.arctan2(forward[1], forward[0])))
+    rays = _CellRays(cam, centres, idx, rows, cols, cam.ground[rows, cols], fan)
     if len(_CELL_RAYS) >= _CELL_RAYS_MAX:
         _CELL_RAYS.clear()
     _CELL_RAYS[key] = rays
@@ -132,12 +212,8 @@ def camera_visibility(grid: BEVGrid, cam: CameraModel, clarity: np.ndarray, boxe
     value = np.where(rays.seen, clarity[rays.rows, rays.cols], 0.0).astype(np.float32)
     # Only cells that would be seen can be hidden: the slab test is per (box, cell), so testing fewer
     # cells or boxes leaves every other cell's answer bit-identical.
-    live = np.flatnonzero(value > 0.0)
-    if len(boxes) and len(live):
-        cam_xyz = cam.cam_to_ego[:3, 3].astype(np.float64)
-        pts = rays.centres[rays.idx[live]]
-        boxes = _boxes_near_rays(cam_xyz[:2], pts, np.asarray(boxes, np.float64))
-        value[live[_blocked(cam_xyz, pts, boxes)]] = 0.0
+    if len(boxes):
+        value[rays.fan.hidden(np.asarray(boxes, np.float64), value > 0.0)] = 0.0
     out[rays.idx] = value
     return out.reshape(grid.shape)
 
