@@ -102,10 +102,12 @@ def agent_targets(
     boxes = np.zeros((max_agents, 5), np.float32)
     mask = np.zeros(max_agents, bool)
     labels = np.zeros(max_agents, np.int64)
-    keep = [
-        i for i, t in enumerate(types) if t in ("vehicle", "pedestrian") and grid.contains(boxes_ego[i, :2])
-    ]
-    keep.sort(key=lambda i: (float(np.hypot(*boxes_ego[i, :2])), i))
+    # The type test, the grid test and the distances of all boxes at once (comparisons and an
+    # elementwise hypot: the values of one box at a time), then the same sort.
+    inside = grid.contains(boxes_ego[:, :2]).tolist() if len(types) else []
+    dist = np.hypot(boxes_ego[:, 0], boxes_ego[:, 1]).tolist() if len(types) else []
+    keep = [i for i, t in enumerate(types) if t in ("vehicle", "pedestrian") and inside[i]]
+    keep.sort(key=lambda i: (dist[i], i))
     keep = keep[:max_agents]
     if keep:
         boxes[: len(keep)] = boxes_ego[keep]
