@@ -15,7 +15,9 @@ Bit for bit holds on one platform only: the ego simulation's matmuls give a few 
 another BLAS kernel (OpenBLAS picks one per CPU), and the traffic follows. The JSON therefore records a
 `platform` canary (`tests.float_platform.platform_canary()`): where the
 running machine gives the same canary the test compares bit for bit, traffic digests included; elsewhere
-it compares every float to 1e-9 (the scoring pin's tolerance) and the traffic by its float sums.
+it compares every float to 1e-9 (the scoring pin's tolerance) and the traffic by its float sums. Other
+platforms' exact outputs can sit beside the pin (``platform_outputs``, keyed by canary, added by
+``--add-platform`` only when they equal the pin to 1e-9): there the comparison is bit for bit too.
 
 The JSON was written by this module (`python -m tests.eval.reactive_golden`); its numbers are those of
 superad-eval as of bce5058 (re-pinned on an OpenBLAS-Haswell machine in 2026-12: the earlier pin, from a
@@ -92,12 +94,38 @@ def golden_outputs(scenes: Mapping[str, ScoringScene]) -> dict[str, object]:
     return result
 
 
+def add_platform(path: Path) -> None:
+    """Record this float platform's bit-exact outputs beside the pin (``platform_outputs``), after
+    checking they are the pinned numbers up to float-platform ulps."""
+    from tests.eval.scoring_golden import compare_numbers
+    from tests.eval.test_reactive_golden import _without_digests
+
+    pin = json.loads(path.read_text())
+    got = json.loads(json.dumps(golden_outputs(golden_scenes()), sort_keys=True))
+    bad: list[str] = []
+    compare_numbers(_without_digests(pin["outputs"]), _without_digests(got), "reactive", bad)
+    if bad:
+        raise SystemExit(f"{len(bad)} numbers differ beyond 1e-9 from the pin; not adding: {sorted(bad)[:5]}")
+    pin.setdefault("platform_outputs", {})[platform_canary()] = got
+    path.write_text(json.dumps(pin, sort_keys=True) + "\n")
+    print(f"added platform {platform_canary()} to {path}", file=sys.stderr)
+
+
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", help="a scoring cache to pin instead of the test's scenes")
     ap.add_argument("--num", type=int, default=64, help="with --scenes: its first N tokens (sorted)")
     ap.add_argument("--out", type=Path, default=GOLDEN)
+    ap.add_argument(
+        "--add-platform",
+        action="store_true",
+        help="keep the pin and add this machine's exact outputs under its canary (refused unless they "
+        "equal the pinned ones to 1e-9)",
+    )
     args = ap.parse_args(argv)
+    if args.add_platform:
+        add_platform(args.out)
+        return
     if args.scenes:
         every = load_scoring_dir(args.scenes)
         scenes = {t: every[t] for t in sorted(every)[: args.num]}

@@ -1,7 +1,8 @@
 """Reactive-traffic scoring equals what it gave before its speed work (`reactive_golden.py`): on the
-platform that wrote the pin, bit for bit (every metric, score, progress and state sum of every (mode,
-plan, token), and the digest of the IDM traffic each plan drove); on another BLAS kernel, every float to
-1e-9 and the traffic by its sums. A key present on one side only fails too."""
+platform that wrote the pin, or one whose exact outputs sit beside it, bit for bit (every metric, score,
+progress and state sum of every (mode, plan, token), and the digest of the IDM traffic each plan drove);
+on another BLAS kernel, every float to 1e-9 and the traffic by its sums. A key present on one side only
+fails too."""
 
 from __future__ import annotations
 
@@ -22,10 +23,11 @@ def _without_digests(tree: object) -> object:
 def test_reactive_numbers_equal_the_pinned_ones() -> None:
     pin = json.loads(GOLDEN.read_text())
     want = pin["outputs"]
+    exact = {pin["platform"]: want, **pin.get("platform_outputs", {})}
     got = json.loads(json.dumps(golden_outputs(golden_scenes()), sort_keys=True))
     bad: list[str] = []
-    if pin["platform"] == platform_canary():
-        compare_numbers(want, got, "reactive", bad, tol=0.0)
+    if platform_canary() in exact:
+        compare_numbers(exact[platform_canary()], got, "reactive", bad, tol=0.0)
     else:
         warnings.warn(
             "reactive pin: this machine's BLAS / SIMD floats differ from the pinning machine's "
