@@ -37,7 +37,7 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
-from tests.eval.scoring_golden import perturbed_plan, token_numbers
+from tests.eval.scoring_golden import compare_numbers, perturbed_plan, token_numbers
 from tests.float_platform import platform_canary
 
 from superad_eval import ScorerConfig, Traffic, run_baseline, score_scenes
@@ -94,16 +94,20 @@ def golden_outputs(scenes: Mapping[str, ScoringScene]) -> dict[str, object]:
     return result
 
 
+def without_digests(tree: object) -> object:
+    """The outputs without their traffic digests (what a platform with other ulps can compare)."""
+    if isinstance(tree, dict):
+        return {k: without_digests(v) for k, v in tree.items() if k != "traffic"}
+    return tree
+
+
 def add_platform(path: Path) -> None:
     """Record this float platform's bit-exact outputs beside the pin (``platform_outputs``), after
     checking they are the pinned numbers up to float-platform ulps."""
-    from tests.eval.scoring_golden import compare_numbers
-    from tests.eval.test_reactive_golden import _without_digests
-
     pin = json.loads(path.read_text())
     got = json.loads(json.dumps(golden_outputs(golden_scenes()), sort_keys=True))
     bad: list[str] = []
-    compare_numbers(_without_digests(pin["outputs"]), _without_digests(got), "reactive", bad)
+    compare_numbers(without_digests(pin["outputs"]), without_digests(got), "reactive", bad)
     if bad:
         raise SystemExit(f"{len(bad)} numbers differ beyond 1e-9 from the pin; not adding: {sorted(bad)[:5]}")
     pin.setdefault("platform_outputs", {})[platform_canary()] = got

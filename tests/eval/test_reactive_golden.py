@@ -9,15 +9,9 @@ from __future__ import annotations
 import json
 import warnings
 
-from tests.eval.reactive_golden import GOLDEN, golden_outputs, golden_scenes
+from tests.eval.reactive_golden import GOLDEN, golden_outputs, golden_scenes, without_digests
 from tests.eval.scoring_golden import compare_numbers
 from tests.float_platform import platform_canary
-
-
-def _without_digests(tree: object) -> object:
-    if isinstance(tree, dict):
-        return {k: _without_digests(v) for k, v in tree.items() if k != "traffic"}
-    return tree
 
 
 def test_reactive_numbers_equal_the_pinned_ones() -> None:
@@ -34,7 +28,7 @@ def test_reactive_numbers_equal_the_pinned_ones() -> None:
             f"(canary {platform_canary()} vs {pin['platform']}); compared to 1e-9 instead of bit for bit",
             stacklevel=1,
         )
-        compare_numbers(_without_digests(want), _without_digests(got), "reactive", bad)
+        compare_numbers(without_digests(want), without_digests(got), "reactive", bad)
     assert not bad, f"{len(bad)} numbers moved, e.g.:\n" + "\n".join(sorted(bad)[:20])
 
 

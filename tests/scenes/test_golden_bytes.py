@@ -158,8 +158,7 @@ def float_prints_agree(got: dict[str, object], want: dict[str, object]) -> bool:
 def scene_fields(split: str, index: int, profile_name: str) -> dict[str, object]:
     """Every field `scene_digests` digests, by the same names."""
     sample, scoring = generate_scene(split, index, SEED, profile(profile_name))
-    out: dict[str, object] = dict(sample.arrays())
-    out = {f"sample.{name}": arr for name, arr in out.items()}
+    out: dict[str, object] = {f"sample.{name}": arr for name, arr in sample.arrays().items()}
     out["sample.token"] = sample.token
     out["sample.metadata"] = sample.metadata
     for f in dataclasses.fields(scoring):
@@ -1118,124 +1117,71 @@ PLATFORM_GOLDEN: dict[str, dict[str, dict[str, str]]] = {
         }
         for p in PROFILES
     },
-    # OpenBLAS Haswell kernels, NumPy without AVX-512 (AMD EPYC, no AVX-512), 2026-12.
+    # OpenBLAS Haswell kernels, NumPy without AVX-512 (AMD EPYC, no AVX-512), 2026-12; the same
+    # digests at both profiles (`--platform` prints them per profile).
     "7dd0bbae2ab0c57e": {
-        "smoke/navtrain/0": {
-            "scoring.map_polygons": "0732231b5622215ab546",
-            "scoring.object_velocities": "3d85af53ec7386b555a8",
-        },
-        "smoke/navtrain/5": {
-            "scoring.map_polygons": "3f90580626fd2768a76a",
-            "scoring.object_boxes": "4528dd480ec0ab8804ce",
-            "scoring.object_velocities": "868eb4a4f5c9ad3c9cc0",
-        },
-        "smoke/navval/1": {
-            "scoring.map_polygons": "f9d421c3b2c6bb248b28",
-            "scoring.object_boxes": "54c1027ae9d8678f0ea9",
-            "scoring.object_velocities": "c9a2aa19775edbd69a19",
-        },
-        "smoke/navtest/2": {
-            "scoring.past_ego_states": "752dd8c11cebbf779d4e",
-            "scoring.map_polygons": "feecfcf9b2a6c1dde945",
-            "scoring.object_boxes": "2599b9f89fd0491465d8",
-            "scoring.object_velocities": "533faaa89e6c81527dc3",
-        },
-        "smoke/navtest/7": {
-            "scoring.map_polygons": "8fa4382bfc845e9b5d87",
-            "scoring.object_boxes": "9dcb52e28fc4c1363c9b",
-            "scoring.object_velocities": "ba0540de8e5054739daa",
-        },
-        "smoke/navhard/0": {
-            "scoring.ego_state": "4e3757fe3a84bf6ce5a1",
-            "scoring.past_ego_states": "42ca4eb75d6a3635d7ab",
-            "scoring.object_boxes": "d4ad913277253804e6c3",
-            "scoring.object_velocities": "01820aec7c27dc63d122",
-        },
-        "smoke/navhard/1": {
-            "scoring.ego_state": "dd87aafb3729073a7721",
-            "scoring.past_ego_states": "9c7c205d25baa510b15e",
-            "scoring.human_trajectory": "162d56ddb09e7d36c6b3",
-            "scoring.object_boxes": "bd4ac80303c29a699ae2",
-            "scoring.object_velocities": "8925a30ce69d3a045246",
-        },
-        "smoke/navhard/2": {
-            "scoring.ego_state": "e2e593f4cbe93742b420",
-            "scoring.past_ego_states": "d6fcb9c23a0ae63cd2e8",
-            "scoring.object_boxes": "8670c051dacdacfb8863",
-            "scoring.object_velocities": "773f0975e2809d871972",
-        },
-        "smoke/navhard/3": {
-            "scoring.ego_state": "6c6938320c7a831e3551",
-            "scoring.past_ego_states": "0f7cc4f4f5eec19b7a4d",
-            "scoring.object_boxes": "bf323bc8260ca95d3cc2",
-            "scoring.object_velocities": "c095fd2431aca74bc6d5",
-        },
-        "smoke/navsafe/3": {
-            "scoring.ego_state": "ebcd350c924e0da3808b",
-            "scoring.past_ego_states": "a2ed27c86e5032da947c",
-            "scoring.human_trajectory": "1644974c421d4b0dc05c",
-            "scoring.map_polygons": "30d46963c3f955882f35",
-            "scoring.object_boxes": "76243f5c60e836845193",
-            "scoring.object_velocities": "f0cd8eab69e65e79f525",
-        },
-        "cpu/navtrain/0": {
-            "scoring.map_polygons": "0732231b5622215ab546",
-            "scoring.object_velocities": "3d85af53ec7386b555a8",
-        },
-        "cpu/navtrain/5": {
-            "scoring.map_polygons": "3f90580626fd2768a76a",
-            "scoring.object_boxes": "4528dd480ec0ab8804ce",
-            "scoring.object_velocities": "868eb4a4f5c9ad3c9cc0",
-        },
-        "cpu/navval/1": {
-            "scoring.map_polygons": "f9d421c3b2c6bb248b28",
-            "scoring.object_boxes": "54c1027ae9d8678f0ea9",
-            "scoring.object_velocities": "c9a2aa19775edbd69a19",
-        },
-        "cpu/navtest/2": {
-            "scoring.past_ego_states": "752dd8c11cebbf779d4e",
-            "scoring.map_polygons": "feecfcf9b2a6c1dde945",
-            "scoring.object_boxes": "2599b9f89fd0491465d8",
-            "scoring.object_velocities": "533faaa89e6c81527dc3",
-        },
-        "cpu/navtest/7": {
-            "scoring.map_polygons": "8fa4382bfc845e9b5d87",
-            "scoring.object_boxes": "9dcb52e28fc4c1363c9b",
-            "scoring.object_velocities": "ba0540de8e5054739daa",
-        },
-        "cpu/navhard/0": {
-            "scoring.ego_state": "4e3757fe3a84bf6ce5a1",
-            "scoring.past_ego_states": "42ca4eb75d6a3635d7ab",
-            "scoring.object_boxes": "d4ad913277253804e6c3",
-            "scoring.object_velocities": "01820aec7c27dc63d122",
-        },
-        "cpu/navhard/1": {
-            "scoring.ego_state": "dd87aafb3729073a7721",
-            "scoring.past_ego_states": "9c7c205d25baa510b15e",
-            "scoring.human_trajectory": "162d56ddb09e7d36c6b3",
-            "scoring.object_boxes": "bd4ac80303c29a699ae2",
-            "scoring.object_velocities": "8925a30ce69d3a045246",
-        },
-        "cpu/navhard/2": {
-            "scoring.ego_state": "e2e593f4cbe93742b420",
-            "scoring.past_ego_states": "d6fcb9c23a0ae63cd2e8",
-            "scoring.object_boxes": "8670c051dacdacfb8863",
-            "scoring.object_velocities": "773f0975e2809d871972",
-        },
-        "cpu/navhard/3": {
-            "scoring.ego_state": "6c6938320c7a831e3551",
-            "scoring.past_ego_states": "0f7cc4f4f5eec19b7a4d",
-            "scoring.object_boxes": "bf323bc8260ca95d3cc2",
-            "scoring.object_velocities": "c095fd2431aca74bc6d5",
-        },
-        "cpu/navsafe/3": {
-            "scoring.ego_state": "ebcd350c924e0da3808b",
-            "scoring.past_ego_states": "a2ed27c86e5032da947c",
-            "scoring.human_trajectory": "1644974c421d4b0dc05c",
-            "scoring.map_polygons": "30d46963c3f955882f35",
-            "scoring.object_boxes": "76243f5c60e836845193",
-            "scoring.object_velocities": "f0cd8eab69e65e79f525",
-        },
+        f"{p}/{case}": fields
+        for case, fields in {
+            "navtrain/0": {
+                "scoring.map_polygons": "0732231b5622215ab546",
+                "scoring.object_velocities": "3d85af53ec7386b555a8",
+            },
+            "navtrain/5": {
+                "scoring.map_polygons": "3f90580626fd2768a76a",
+                "scoring.object_boxes": "4528dd480ec0ab8804ce",
+                "scoring.object_velocities": "868eb4a4f5c9ad3c9cc0",
+            },
+            "navval/1": {
+                "scoring.map_polygons": "f9d421c3b2c6bb248b28",
+                "scoring.object_boxes": "54c1027ae9d8678f0ea9",
+                "scoring.object_velocities": "c9a2aa19775edbd69a19",
+            },
+            "navtest/2": {
+                "scoring.past_ego_states": "752dd8c11cebbf779d4e",
+                "scoring.map_polygons": "feecfcf9b2a6c1dde945",
+                "scoring.object_boxes": "2599b9f89fd0491465d8",
+                "scoring.object_velocities": "533faaa89e6c81527dc3",
+            },
+            "navtest/7": {
+                "scoring.map_polygons": "8fa4382bfc845e9b5d87",
+                "scoring.object_boxes": "9dcb52e28fc4c1363c9b",
+                "scoring.object_velocities": "ba0540de8e5054739daa",
+            },
+            "navhard/0": {
+                "scoring.ego_state": "4e3757fe3a84bf6ce5a1",
+                "scoring.past_ego_states": "42ca4eb75d6a3635d7ab",
+                "scoring.object_boxes": "d4ad913277253804e6c3",
+                "scoring.object_velocities": "01820aec7c27dc63d122",
+            },
+            "navhard/1": {
+                "scoring.ego_state": "dd87aafb3729073a7721",
+                "scoring.past_ego_states": "9c7c205d25baa510b15e",
+                "scoring.human_trajectory": "162d56ddb09e7d36c6b3",
+                "scoring.object_boxes": "bd4ac80303c29a699ae2",
+                "scoring.object_velocities": "8925a30ce69d3a045246",
+            },
+            "navhard/2": {
+                "scoring.ego_state": "e2e593f4cbe93742b420",
+                "scoring.past_ego_states": "d6fcb9c23a0ae63cd2e8",
+                "scoring.object_boxes": "8670c051dacdacfb8863",
+                "scoring.object_velocities": "773f0975e2809d871972",
+            },
+            "navhard/3": {
+                "scoring.ego_state": "6c6938320c7a831e3551",
+                "scoring.past_ego_states": "0f7cc4f4f5eec19b7a4d",
+                "scoring.object_boxes": "bf323bc8260ca95d3cc2",
+                "scoring.object_velocities": "c095fd2431aca74bc6d5",
+            },
+            "navsafe/3": {
+                "scoring.ego_state": "ebcd350c924e0da3808b",
+                "scoring.past_ego_states": "a2ed27c86e5032da947c",
+                "scoring.human_trajectory": "1644974c421d4b0dc05c",
+                "scoring.map_polygons": "30d46963c3f955882f35",
+                "scoring.object_boxes": "76243f5c60e836845193",
+                "scoring.object_velocities": "f0cd8eab69e65e79f525",
+            },
+        }.items()
+        for p in PROFILES
     },
 }
 
