@@ -19,6 +19,24 @@ import shapely
 _CHUNK = 1 << 20
 
 
+def point_segment_distances(
+    px: np.ndarray, py: np.ndarray, ax: np.ndarray, ay: np.ndarray, bx: np.ndarray, by: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """GEOS's `Distance::pointToSegment` of points (px, py) and segments a -> b (broadcast together) and
+    the segments' unclipped projection factors r; segments padded with NaN are at +inf."""
+    dx, dy = bx - ax, by - ay
+    len2 = dx * dx + dy * dy
+    with np.errstate(invalid="ignore", divide="ignore"):
+        r = ((px - ax) * dx + (py - ay) * dy) / len2
+        s = ((ay - py) * dx - (ax - px) * dy) / len2
+    to_a = np.sqrt((px - ax) * (px - ax) + (py - ay) * (py - ay))
+    to_b = np.sqrt((px - bx) * (px - bx) + (py - by) * (py - by))
+    perp = np.abs(s) * np.sqrt(len2)
+    same = (ax == bx) & (ay == by)
+    dist = np.where(same | (r <= 0.0), to_a, np.where(r >= 1.0, to_b, perp))
+    return np.where(np.isnan(ax), np.inf, dist), r
+
+
 def line_locate_points(lines: Sequence[np.ndarray], line_of: np.ndarray, xy: np.ndarray) -> np.ndarray:
     """`shapely.line_locate_point(shapely.linestrings(lines[line_of[m]]), shapely.points(xy[m]))` (M,)
     for line vertices lines[g] (K_g >= 2, 2) and points xy (M, 2).
@@ -50,16 +68,7 @@ def line_locate_points(lines: Sequence[np.ndarray], line_of: np.ndarray, xy: np.
         g = line_of[m]
         px, py = xy[m, 0, None], xy[m, 1, None]  # (m, 1)
         ax, ay, bx, by = a[g, :, 0], a[g, :, 1], b[g, :, 0], b[g, :, 1]  # (m, K)
-        sdx, sdy, sl2 = dx[g], dy[g], len2[g]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            r = ((px - ax) * sdx + (py - ay) * sdy) / sl2
-            s = ((ay - py) * sdx - (ax - px) * sdy) / sl2
-        to_a = np.sqrt((px - ax) * (px - ax) + (py - ay) * (py - ay))
-        to_b = np.sqrt((px - bx) * (px - bx) + (py - by) * (py - by))
-        perp = np.abs(s) * np.sqrt(sl2)
-        same = (ax == bx) & (ay == by)
-        dist = np.where(same | (r <= 0.0), to_a, np.where(r >= 1.0, to_b, perp))
-        dist = np.where(np.isnan(ax), np.inf, dist)  # padding segments are never nearest
+        dist, r = point_segment_distances(px, py, ax, ay, bx, by)  # padding segments are never nearest
         k = np.argmin(dist, axis=1)
         rows = np.arange(len(m))
         # projectionFactor: 0 at p0 (tested first), 1 at p1, else r.

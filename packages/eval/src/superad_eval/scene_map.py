@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
-from superad_eval.geos_linear import line_locate_points
+from superad_eval.geos_linear import line_locate_points, point_segment_distances
 from superad_eval.types import DRIVABLE_LAYERS, LANE_LAYERS, MapLayer, ScoringScene
 
 _LAYER_CODES = {layer: i for i, layer in enumerate(MapLayer)}
@@ -179,16 +179,7 @@ def centerline_beyond_batch(
         s = seg[scene_of[rows]][:, None]  # (p', 1, K, 2, 2)
         ax, ay, bx, by = s[..., 0, 0], s[..., 0, 1], s[..., 1, 0], s[..., 1, 1]  # (p', 1, K)
         px, py = xy[rows, :, None, 0], xy[rows, :, None, 1]  # (p', T, 1)
-        dx, dy = bx - ax, by - ay
-        len2 = dx * dx + dy * dy
-        with np.errstate(invalid="ignore", divide="ignore"):
-            r = ((px - ax) * dx + (py - ay) * dy) / len2
-            perp = np.abs(((ay - py) * dx - (ax - px) * dy) / len2) * np.sqrt(len2)
-        to_a = np.hypot(px - ax, py - ay)
-        to_b = np.hypot(px - bx, py - by)
-        d = np.where((len2 == 0.0) | (r <= 0.0), to_a, np.where(r >= 1.0, to_b, perp))
-        d = np.where(np.isnan(ax), np.inf, d)  # padding segments
-        dist[rows] = d.min(axis=-1)
+        dist[rows] = point_segment_distances(px, py, ax, ay, bx, by)[0].min(axis=-1)
     out = dist > limit
     unsure = ~(np.abs(dist - limit) > _DISTANCE_SLACK)  # NaN included
     if unsure.any():
