@@ -10,7 +10,10 @@ import torch
 
 from superad_perception.metrics import (
     auroc,
+    confusion_matrix,
     expected_calibration_error,
+    group_iou_from_confusion,
+    iou_from_confusion,
     is_drivable,
     per_class_iou,
     uncertainty_error_auroc,
@@ -77,3 +80,30 @@ def test_uncertainty_auroc_ranks_errors() -> None:
     entropy = torch.tensor([0.1, 0.9, 0.2, 0.8, 0.05])  # high exactly on the two errors
     assert uncertainty_error_auroc(entropy, pred, target) == 1.0
     assert is_drivable(torch.tensor([0, 1, 2, 3, 4])).tolist() == [False, True, False, True, False]
+
+
+def test_group_iou_matches_a_brute_force_count_on_random_maps() -> None:
+    gen = torch.Generator().manual_seed(3)
+    target = torch.randint(0, 7, (4, 16, 16), generator=gen)
+    pred = torch.randint(0, 7, (4, 16, 16), generator=gen)
+    cm = confusion_matrix(pred, target, 7)
+    for group in ((1, 3), (1, 3, 5, 6), (0,), (2, 4)):
+        in_t, in_p = torch.isin(target, torch.tensor(group)), torch.isin(pred, torch.tensor(group))
+        brute = (in_t & in_p).sum().item() / (in_t | in_p).sum().item()
+        assert group_iou_from_confusion(cm, group) == pytest.approx(brute, abs=1e-12)
+    # One class as a group is that class's IoU.
+    assert group_iou_from_confusion(cm, (2,)) == pytest.approx(iou_from_confusion(cm)[2].item(), abs=1e-12)
+
+
+def test_an_asphalt_map_without_stripes_is_perfect_on_the_surface_and_capped_on_road() -> None:
+    # Three lanes of road (1) with one-pixel centerline stripes (3); the prediction paints all as road.
+    target = torch.zeros(1, 8, 12, dtype=torch.long)
+    target[:, :, 2:10] = 1
+    target[:, :, (3, 6, 9)] = 3
+    pred = torch.where(target > 0, 1, 0)
+    cm = confusion_matrix(pred, target, 7)
+    assert group_iou_from_confusion(cm, (1, 3)) == 1.0
+    assert iou_from_confusion(cm)[1].item() == pytest.approx(5 / 8)
+    assert math.isnan(group_iou_from_confusion(cm, (4,)))
+    with pytest.raises(ValueError, match="class indices below 7"):
+        group_iou_from_confusion(cm, (7,))

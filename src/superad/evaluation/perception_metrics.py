@@ -17,6 +17,7 @@ from superad_perception.metrics import (
     auroc,
     confusion_matrix,
     expected_calibration_error,
+    group_iou_from_confusion,
     iou_from_confusion,
     is_drivable,
     uncertainty_error_auroc,
@@ -51,7 +52,14 @@ class PerceptionMetrics:
 
     def compute(self) -> dict[str, float]:
         """``mIoU`` (mean over classes present), ``IoU_<class>``, ``ECE``, ``AUROC`` (p_pos vs drivable)
-        and ``AUROC_unc`` (H_group as a detector of misclassified pixels); NaN where undefined."""
+        and ``AUROC_unc`` (H_group as a detector of misclassified pixels); NaN where undefined.
+
+        Two group IoUs beside the per-class ones: ``IoU_road_surface`` (road and centerline as one
+        class) and ``IoU_drivable`` (the config's drivable group, what p_pos and S_safe sum). The
+        centerline is painted over the road as its own class (0.5 m stripes, a quarter of the asphalt
+        in navtrain), so ``IoU_road`` counts a perfect asphalt map that does not draw the stripes as
+        ~0.75; the surface IoU is what the map knows about where the road is.
+        """
         if not self._p_pos:
             raise ValueError("PerceptionMetrics.compute: no batch was added")
         iou = iou_from_confusion(self.confusion)
@@ -59,6 +67,9 @@ class PerceptionMetrics:
         out = {"mIoU": float(present.mean()) if present.numel() else math.nan}
         for name, value in zip(BEV_CLASSES, iou.tolist()):
             out[f"IoU_{name}"] = float(value)
+        surface = (BEV_CLASSES.index("road"), BEV_CLASSES.index("centerline"))
+        out["IoU_road_surface"] = group_iou_from_confusion(self.confusion, surface)
+        out["IoU_drivable"] = group_iou_from_confusion(self.confusion, self.cfg.perception.drivable_classes)
         p_pos, drivable = torch.cat(self._p_pos), torch.cat(self._drivable)
         out["ECE"] = float(expected_calibration_error(p_pos, drivable).ece)
         out["AUROC"] = float(auroc(p_pos, drivable))

@@ -6,6 +6,7 @@ CPU tensors, so they can be accumulated over an epoch by concatenating inputs or
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -44,6 +45,23 @@ def iou_from_confusion(cm: torch.Tensor) -> torch.Tensor:
     tp = cm.diag()
     union = cm.sum(0) + cm.sum(1) - tp
     return torch.where(union > 0, tp / union.clamp_min(1), torch.full_like(tp, float("nan")))
+
+
+def group_iou_from_confusion(cm: torch.Tensor, group: Sequence[int]) -> float:
+    """IoU of a set of classes taken as one (e.g. road and centerline: the asphalt) from a (K, K)
+    confusion matrix (target rows, predicted columns); NaN when neither side has the group.
+
+    A pixel counts as a hit when both its target and its prediction lie in the group, whichever
+    classes they are: a centerline pixel predicted as road is on the road surface.
+    """
+    k = cm.shape[0]
+    idx = sorted(set(group))
+    if not idx or idx[0] < 0 or idx[-1] >= k:
+        raise ValueError(f"group_iou_from_confusion: group {tuple(group)} must be class indices below {k}")
+    cm = cm.double()
+    inter = cm[idx][:, idx].sum()
+    union = cm[idx].sum() + cm[:, idx].sum() - inter
+    return float(inter / union) if union > 0 else math.nan
 
 
 @dataclass(frozen=True)
