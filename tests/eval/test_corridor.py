@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 import shapely
 
-from superad_eval.corridor import HIT, MISS, UNDECIDED, classify_boxes
+from superad_eval.corridor import HIT, MISS, UNDECIDED, classify_boxes, classify_by_centre_distance
 from superad_eval.geometry import box_corners
+from superad_eval.polyline import Polyline, project_and_distance_many
 
 HALF_WIDTH = 1.1485
 
@@ -70,3 +71,29 @@ def test_degenerate_lines_are_left_undecided() -> None:
     line = np.array([[0.0, 0.0], [0.0, 0.0], [5.0, 0.0]])
     corners = box_corners(np.array([2.0]), np.array([0.0]), np.zeros(1), np.ones(1), np.ones(1))
     assert classify_boxes([line], HALF_WIDTH, np.zeros(1, dtype=np.int64), corners)[0] == UNDECIDED
+
+
+@pytest.mark.parametrize("seed,cap", [(3, "square"), (4, "round")])
+def test_centre_distance_verdicts_agree_with_shapely(seed: int, cap: str) -> None:
+    rng = np.random.default_rng(seed)
+    lines = _lines(rng)
+    corridors = shapely.buffer(
+        np.array([shapely.linestrings(ln) for ln in lines], dtype=object), HALF_WIDTH, cap_style=cap
+    )
+    n = 6000
+    line_of = np.sort(rng.integers(0, len(lines), n))
+    base = np.array([lines[g][rng.integers(0, len(lines[g]))] for g in line_of])
+    xy = base + rng.uniform(-6.0, 6.0, (n, 2))
+    half_length, half_width = rng.uniform(0.2, 3.0, n), rng.uniform(0.2, 1.3, n)
+    corners = box_corners(xy[:, 0], xy[:, 1], rng.uniform(-np.pi, np.pi, n), half_length, half_width)
+    polylines = [Polyline(ln) for ln in lines]
+    dist = np.concatenate(
+        [d for _, d in project_and_distance_many(polylines, [xy[line_of == g] for g in range(len(lines))])]
+    )
+    radius = np.hypot(half_length, half_width)
+    got = classify_by_centre_distance(dist, radius, HALF_WIDTH, square_caps=cap == "square")
+    want = shapely.intersects(corridors[line_of], shapely.polygons(corners))
+    assert not np.any((got == HIT) & ~want)
+    assert not np.any((got == MISS) & want)
+    assert np.mean(got != UNDECIDED) > 0.5
+    assert np.any(got == HIT) and np.any(got == MISS)

@@ -41,6 +41,23 @@ _CHUNK = 1 << 16
 HIT, MISS, UNDECIDED = 1, 0, -1
 
 
+def classify_by_centre_distance(
+    dist: np.ndarray, radius: np.ndarray, half_width: float, square_caps: bool
+) -> np.ndarray:
+    """int8 (P,): HIT, MISS or UNDECIDED for a box whose centre lies `dist` (P,) m from the corridor's line
+    (the whole line, not a substring) and whose corners lie within `radius` (P,) of that centre.
+
+    A cheaper first pass than `classify_boxes`, by the same bounds: the corridor contains every point
+    within `INNER_FRACTION` x half width of the line, so a box whose centre (a point of the box) is that
+    close meets it; every corridor point lies within `OUTER_FRACTION` x half width of the line (x sqrt(2)
+    at square caps' corners), so a box farther than that by its radius does not."""
+    reach = OUTER_FRACTION * half_width * (np.sqrt(2.0) if square_caps else 1.0)
+    out = np.full(len(dist), UNDECIDED, dtype=np.int8)
+    out[dist < INNER_FRACTION * half_width - MARGIN] = HIT
+    out[dist - radius > reach + MARGIN] = MISS
+    return out
+
+
 def classify_boxes(
     lines: Sequence[np.ndarray], half_width: float, line_of: np.ndarray, corners: np.ndarray
 ) -> np.ndarray:

@@ -2,8 +2,9 @@
 
 One scene at a time the rollout was Python overhead: per path a few shapely calls for the leader
 candidates, per step a handful of small numpy calls. Here the shapely work of every path of every scene
-runs as one elementwise call per kind (corridor and coarse buffers, centre pre-rejection, box polygons,
-corridor tests, arc-length projections), and one IDM loop steps every proposal of the batch. Each element
+runs as one elementwise call per kind (corridor buffers, box polygons, corridor tests, arc-length
+projections) after numpy settles most (path, box) pairs from the box centres' distances to the path (the
+answer is still shapely's for every pair), and one IDM loop steps every proposal of the batch. Each element
 is computed by the same formula as the per-scene code (`tests/eval/old_spec_rollouts.py` keeps it, and
 `tests/eval/test_spec_rollouts_batched.py` checks the poses bit for bit):
 
@@ -21,10 +22,10 @@ import numpy as np
 import shapely
 
 from superad_eval.config import PDMClosedConfig, ScorerConfig
-from superad_eval.corridor import HIT, UNDECIDED, classify_boxes
+from superad_eval.corridor import HIT, MISS, UNDECIDED, classify_boxes, classify_by_centre_distance
 from superad_eval.geos_linear import line_locate_points
 from superad_eval.observation import ScoringObservation
-from superad_eval.polyline import Polyline
+from superad_eval.polyline import Polyline, project_and_distance_many
 from superad_eval.scene_map import SceneMap
 from superad_eval.types import LANE_LAYERS, ScoringScene
 
@@ -92,17 +93,8 @@ def lead_candidates_batch(
     lines = np.array([shapely.linestrings(pts) for pts in line_points], dtype=object)
     corridors = shapely.buffer(lines, half_width)
     shapely.prepare(corridors)
-    # Cheap reject on box centres (prepared point-in-polygon against a corridor widened by the scene's
-    # largest box circumradius); only the remaining boxes are intersected with the corridor exactly.
     busy = np.array([bool(o.present.shape[1]) and bool(o.present.any()) for o in observations])
-    widen = [
-        half_width + float(o.radius[o.present].max()) + 1e-6 if b else 0.0 for o, b in zip(observations, busy)
-    ]
-    coarse = np.full(len(paths), None, dtype=object)
     has = busy[scene_of]
-    if has.any():
-        coarse[has] = shapely.buffer(lines[has], np.array(widen)[scene_of[has]])
-        shapely.prepare(coarse[has])
     present_idx = [np.nonzero(o.present) for o in observations]
     # Every (path, present box) pair, scene by scene: path g, frame, object.
     pg, pt, pn = [], [], []
@@ -116,13 +108,27 @@ def lead_candidates_batch(
     if pg:
         pg, pt, pn = np.concatenate(pg), np.concatenate(pt), np.concatenate(pn)
         sc = scene_of[pg]
+        # First pass on the box centres' distances to each path (numpy, every pair at once): most pairs
+        # are certain from them (`classify_by_centre_distance`), the rest go to `classify_boxes`, and what
+        # that leaves to one shapely polygon per (scene, frame, object), shared by the paths as the
+        # per-scene code shared them, and one elementwise corridor test.
+        present_centres = [o.centers[o.present] for o in observations]
+        present_radius = [o.radius[o.present] for o in observations]
+        has_paths = np.flatnonzero(has)
+        dists = project_and_distance_many(
+            [paths[g] for g in has_paths], [present_centres[scene_of[g]] for g in has_paths]
+        )
+        dist = np.concatenate([d for _, d in dists])
+        radius = np.concatenate([present_radius[scene_of[g]] for g in has_paths])
+        verdict = classify_by_centre_distance(dist, radius, half_width, square_caps=False)
+        keep = np.flatnonzero(verdict != MISS)
+        verdict = verdict[keep]
+        pg, pt, pn, sc = pg[keep], pt[keep], pn[keep], sc[keep]
         centres = _gather([o.centers for o in observations], sc, pt, pn)
-        keep = shapely.contains_xy(coarse[pg], centres[:, 0], centres[:, 1])
-        pg, pt, pn, sc, centres = pg[keep], pt[keep], pn[keep], sc[keep], centres[keep]
         corners = _gather([o.corners for o in observations], sc, pt, pn)
-        # Pairs `classify_boxes` cannot settle get one shapely polygon per (scene, frame, object), shared
-        # by the paths as the per-scene code shared them, and one elementwise corridor test.
-        verdict = classify_boxes(line_points, half_width, pg, corners)
+        near = np.flatnonzero(verdict == UNDECIDED)
+        if len(near):
+            verdict[near] = classify_boxes(line_points, half_width, pg[near], corners[near])
         on = verdict == HIT
         todo = np.flatnonzero(verdict == UNDECIDED)
         if len(todo):
