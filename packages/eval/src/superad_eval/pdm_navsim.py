@@ -34,7 +34,7 @@ import shapely
 from superad_eval.config import VehicleParameters
 from superad_eval.geometry import box_corners, ego_centers, ego_corners, rectangles_intersect
 from superad_eval.observation import ScoringObservation
-from superad_eval.polyline import Polyline
+from superad_eval.polyline import Polyline, distinct_vertices, padded_points, polylines_batch
 from superad_eval.scene_map import SceneMap
 from superad_eval.types import AGENT_TYPES, LANE_LAYERS, MapPolygon, ScoringScene
 
@@ -301,3 +301,81 @@ def rectangle_distance_pairs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     if len(near):
         d[near[rectangles_intersect(a[near], b[near])]] = 0.0
     return d
+
+
+def vertex_paths_batch(
+    centerlines: Sequence[np.ndarray], laterals: Sequence[float]
+) -> list[list[VertexPath]]:
+    """Per centerline c (K_g, 2): `[VertexPath(c, vertex_headings(c))] + [that.offset(lat) for lat in
+    laterals]`, bit for bit, every centerline's headings, offsets and arc lengths in one set of numpy calls
+    (rows padded at the tail, `polyline.padded_points`; elementwise or along the vertex axis in order).
+    A centerline whose own or offset vertices have a consecutive duplicate gets the per-path code."""
+    pts, counts = padded_points([np.asarray(c, dtype=np.float64) for c in centerlines])
+    rows = np.arange(len(pts))
+    d = np.diff(pts, axis=1)
+    h = np.arctan2(d[..., 1], d[..., 0])  # (G, K - 1)
+    head = np.concatenate([h, h[:, -1:]], axis=1)
+    head[rows, counts - 1] = h[rows, counts - 2]  # vertex_headings: the last repeats the one before
+    ok = distinct_vertices(pts, counts) & (counts >= 2)
+    head = np.unwrap(head, axis=1)  # the centerline VertexPath's headings
+    normal = np.stack([np.cos(head + np.pi / 2), np.sin(head + np.pi / 2)], axis=-1)
+    shifted = [pts + lat * normal for lat in laterals]
+    for off in shifted:
+        ok &= distinct_vertices(off, counts)
+    # An offset VertexPath unwraps the (already unwrapped) headings again: the same call, the same bits.
+    head_off = np.unwrap(head, axis=1)
+    lines = [polylines_batch(p, counts) for p in [pts, *shifted]]
+    out = []
+    for g, k in enumerate(counts.tolist()):
+        if not ok[g]:
+            centre = VertexPath(centerlines[g], vertex_headings(np.asarray(centerlines[g], dtype=np.float64)))
+            out.append([centre] + [centre.offset(lat) for lat in laterals])
+            continue
+        paths = [_vertex_path(lines[0][g], pts[g, :k], head[g, :k])]
+        paths += [
+            _vertex_path(lines[j][g], shifted[j - 1][g, :k], head_off[g, :k]) for j in range(1, len(lines))
+        ]
+        out.append(paths)
+    return out
+
+
+def _vertex_path(line: Polyline, points: np.ndarray, headings: np.ndarray) -> VertexPath:
+    """A `VertexPath` from its parts (distinct vertices, unwrapped headings), as its constructor sets them."""
+    path = object.__new__(VertexPath)
+    path.line, path.points, path.headings = line, points, headings
+    path.s, path.length = line.s, line.length
+    return path
+
+
+def substrings_batch(paths: Sequence[VertexPath], start: np.ndarray, end: np.ndarray) -> list[np.ndarray]:
+    """`[paths[g].substring(start[g], end[g]) for g]`, bit for bit: the vertex tests and the end-point
+    interpolation (`Polyline.interpolate`'s segment choice and formula) of every path in one set of numpy
+    calls on the paths padded to one vertex count (arc length inf past a path's end)."""
+    k_max = max(len(p.s) for p in paths)
+    s = np.full((len(paths), k_max), np.inf)
+    xy = np.zeros((len(paths), k_max, 2))
+    seg_len = np.ones((len(paths), k_max - 1))
+    for g, p in enumerate(paths):
+        s[g, : len(p.s)], xy[g, : len(p.s)] = p.s, p.line.points
+        seg_len[g, : len(p.s) - 1] = p.line.seg_len
+    length = np.array([p.length for p in paths])
+    lo = np.clip(np.asarray(start, dtype=np.float64), 0.0, length)
+    hi = np.clip(np.asarray(end, dtype=np.float64), 0.0, length)
+    inside = (lo[:, None] <= s) & (s <= hi[:, None])
+    n_inside = np.count_nonzero(inside, axis=1)
+    strict = (s > lo[:, None]) & (s < hi[:, None])
+    # Polyline.interpolate at lo and hi: segment #(s <= q) - 1, clipped to the path's segments.
+    q = np.stack([lo, hi], axis=1)  # (G, 2)
+    n_seg = np.array([len(p.s) - 1 for p in paths])
+    i = np.clip(np.count_nonzero(s[:, None, :] <= q[..., None], axis=2) - 1, 0, (n_seg - 1)[:, None])
+    rows = np.arange(len(paths))[:, None]
+    frac = (q - s[rows, i]) / seg_len[rows, i]
+    ends = xy[rows, i] + frac[..., None] * (xy[rows, i + 1] - xy[rows, i])  # (G, 2, 2)
+    out = []
+    for g, p in enumerate(paths):
+        if n_inside[g] > 1:
+            out.append(p.points[inside[g, : len(p.s)]])
+        else:
+            mid = p.points[strict[g, : len(p.s)]]
+            out.append(np.concatenate([ends[g, :1], mid, ends[g, 1:]]))
+    return out

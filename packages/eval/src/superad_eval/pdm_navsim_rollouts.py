@@ -35,7 +35,8 @@ from superad_eval.pdm_navsim import (
     _normalize_angle,
     navsim_starting_lane,
     rectangle_distance_pairs,
-    vertex_headings,
+    substrings_batch,
+    vertex_paths_batch,
 )
 from superad_eval.polyline import project_and_distance_many
 from superad_eval.scene_map import SceneMap
@@ -131,20 +132,24 @@ def _prepare_batch(
     steps = cfg.num_poses
     frames = np.arange(0, steps + 1, FORECAST_HOLD_STEPS)  # held frames: odd steps repeat them
     fr = np.array(cfg.speed_limit_fractions)
-    scene_paths, targets, starts, substrings = [], [], [], []
-    for scene, scene_map in zip(scenes, scene_maps):
+    # Every scene's paths, their starts (the ego's projection) and leader-search substrings, each in one
+    # batched call (the per-path code's bits: `tests/eval/test_path_batches.py`).
+    scene_paths = vertex_paths_batch([scene.centerline for scene in scenes], cfg.lateral_offsets)
+    flat_paths = [path for paths in scene_paths for path in paths]
+    egos = [scene.ego_state[None, :2] for scene, paths in zip(scenes, scene_paths) for _ in paths]
+    s0_flat = np.array([s[0] for s, _ in project_and_distance_many([p.line for p in flat_paths], egos)])
+    targets, starts, horizons = [], [], []
+    g = 0
+    for scene, scene_map, paths in zip(scenes, scene_maps, scene_paths):
         lane = navsim_starting_lane(scene, scene_map, vehicle)
         limit = cfg.fallback_speed_limit if lane is None or np.isnan(lane.speed_limit) else lane.speed_limit
-        centre = VertexPath(scene.centerline, vertex_headings(scene.centerline))
-        paths = [centre] + [centre.offset(lat) for lat in cfg.lateral_offsets]
         target = np.tile(fr * limit, len(paths))
-        ego = scene.ego_state
-        s0 = np.array([p.line.project(ego[:2]) for p in paths])
         horizon = float(np.max(target)) * steps * dt
-        scene_paths.append(paths)
         targets.append(target)
-        starts.append(s0)
-        substrings += [path.substring(s0[k], s0[k] + horizon) for k, path in enumerate(paths)]
+        starts.append(s0_flat[g : g + len(paths)])
+        horizons += [horizon] * len(paths)
+        g += len(paths)
+    substrings = substrings_batch(flat_paths, s0_flat, s0_flat + np.array(horizons))
     corridors = shapely.buffer(
         np.array([shapely.linestrings(pts) for pts in substrings], dtype=object),
         vehicle.half_width,

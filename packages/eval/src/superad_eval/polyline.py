@@ -116,3 +116,78 @@ def project_and_distance_many(
             ki = k[i, :mm]
             out.append((lines[j].s[ki] + tk[i, :mm] * lines[j].seg_len[ki], dk[i, :mm]))
     return out
+
+
+def padded_points(points: Sequence[np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
+    """Point arrays (K_g, 2) stacked into (G, K_max, 2), each row padded at its tail with its last point,
+    and their counts (G,). Row-wise numpy along the vertex axis (diff, cumsum, unwrap) gives every row's
+    first K_g entries the bits of the same call on that row alone: none of them reads the tail."""
+    counts = np.array([len(p) for p in points])
+    k_max = int(counts.max())
+    out = np.empty((len(points), k_max, 2))
+    for g, p in enumerate(points):
+        out[g, : len(p)] = p
+        out[g, len(p) :] = p[-1]
+    return out, counts
+
+
+def distinct_vertices(points: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """bool (G,): whether row g's first counts[g] points (G, K, 2) have no consecutive duplicate (within
+    1e-9 m, `Polyline`'s test), so `Polyline` keeps them all."""
+    d = np.diff(points, axis=1)
+    step = np.linalg.norm(d, axis=2) > 1e-9  # (G, K - 1)
+    valid = np.arange(points.shape[1] - 1)[None] < (counts - 1)[:, None]
+    return np.all(step | ~valid, axis=1)
+
+
+def polylines_batch(points: np.ndarray, counts: np.ndarray) -> list[Polyline]:
+    """`[Polyline(points[g, :counts[g]]) for g]`, bit for bit, for rows whose vertices are all distinct
+    (`distinct_vertices`): segment lengths, headings and arc lengths of every row in one set of numpy calls
+    (elementwise, or along the vertex axis in order), then sliced per row."""
+    seg = np.diff(points, axis=1)  # (G, K - 1, 2)
+    seg_len = np.linalg.norm(seg, axis=2)
+    seg_heading = np.arctan2(seg[..., 1], seg[..., 0])
+    s = np.concatenate([np.zeros((len(points), 1)), np.cumsum(seg_len, axis=1)], axis=1)
+    len_sq = seg_len**2
+    out = []
+    for g, k in enumerate(counts.tolist()):
+        line = object.__new__(Polyline)
+        line.points = points[g, :k]
+        line.seg_len, line.seg_heading, line.s = seg_len[g, : k - 1], seg_heading[g, : k - 1], s[g, :k]
+        line._seg_start, line._seg_vec, line._seg_len_sq = (
+            line.points[:-1],
+            seg[g, : k - 1],
+            len_sq[g, : k - 1],
+        )
+        out.append(line)
+    return out
+
+
+def offset_polylines_batch(lines: Sequence[np.ndarray], laterals: Sequence[float]) -> list[list[Polyline]]:
+    """Per point array c (K_g, 2): `[Polyline(c).offset(lat) for lat in laterals]`, bit for bit, the
+    bisector normals and shifted points of every line in one set of numpy calls (rows padded at the tail,
+    `padded_points`). A line whose own or shifted points have a consecutive duplicate gets the per-line
+    code."""
+    pts, counts = padded_points([np.asarray(c, dtype=np.float64) for c in lines])
+    rows = np.arange(len(pts))
+    ok = distinct_vertices(pts, counts) & (counts >= 2)
+    d = np.diff(pts, axis=1)
+    h = np.arctan2(d[..., 1], d[..., 0])  # (G, K - 1): Polyline.seg_heading
+    # Polyline.offset's vertex headings: the first and last segment's at the ends, else the mean direction.
+    hv = np.empty(pts.shape[:2])
+    hv[:, 0] = h[:, 0]
+    hv[:, 1:-1] = h[:, :-1] + 0.5 * np.angle(np.exp(1j * (h[:, 1:] - h[:, :-1])))
+    hv[rows, counts - 1] = h[rows, counts - 2]
+    normal = np.stack([-np.sin(hv), np.cos(hv)], axis=-1)
+    shifted = [pts if lat == 0.0 else pts + lat * normal for lat in laterals]
+    for p in shifted:
+        ok &= distinct_vertices(p, counts)
+    built = [polylines_batch(p, counts) for p in shifted]
+    out = []
+    for g in range(len(pts)):
+        if ok[g]:
+            out.append([b[g] for b in built])
+        else:
+            line = Polyline(lines[g])
+            out.append([line.offset(lat) for lat in laterals])
+    return out
