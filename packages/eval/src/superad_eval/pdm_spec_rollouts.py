@@ -25,7 +25,7 @@ from superad_eval.config import PDMClosedConfig, ScorerConfig
 from superad_eval.corridor import HIT, MISS, UNDECIDED, classify_boxes, classify_by_centre_distance
 from superad_eval.geos_linear import line_locate_points
 from superad_eval.observation import ScoringObservation
-from superad_eval.polyline import Polyline, project_and_distance_many
+from superad_eval.polyline import Polyline, offset_polylines_batch, project_and_distance_many
 from superad_eval.scene_map import SceneMap
 from superad_eval.types import LANE_LAYERS, ScoringScene
 
@@ -188,12 +188,15 @@ def idm_rollouts_batch(
     steps = cfg.num_poses
     fr = np.array(cfg.speed_limit_fractions)
     n_f = len(fr)
-    scene_paths, targets = [], []
-    for scene, scene_map in zip(scenes, scene_maps):
-        center = Polyline(scene.centerline)
+    # Every scene's paths in one batched call, and the ego's projection onto each in another (the per-path
+    # code's bits: `tests/eval/test_path_batches.py`).
+    scene_paths = offset_polylines_batch([scene.centerline for scene in scenes], (0.0, *cfg.lateral_offsets))
+    egos = [scene.ego_state[None, :2] for scene, paths in zip(scenes, scene_paths) for _ in paths]
+    flat_paths = [path for paths in scene_paths for path in paths]
+    s_flat = np.array([s[0] for s, _ in project_and_distance_many(flat_paths, egos)])
+    targets = []
+    for scene, scene_map, paths in zip(scenes, scene_maps, scene_paths):
         limit = starting_speed_limit(scene, scene_map, cfg.fallback_speed_limit)
-        paths = [center.offset(lat) for lat in (0.0, *cfg.lateral_offsets)]
-        scene_paths.append(paths)
         targets.append(np.tile(fr * limit, len(paths)))
     leads = lead_candidates_batch(scene_paths, observations, veh.half_width)
     # Per scene (paths, T, M + 1) with a sentinel column "nothing ahead"; only objects that touch some
@@ -210,6 +213,7 @@ def idm_rollouts_batch(
         per_s.append(lead_s[:, :, used])
         per_v.append(lead_v[:, :, used])
     counts = np.array([len(ps) * n_f for ps in scene_paths])
+    g_off = np.concatenate([[0], np.cumsum([len(ps) for ps in scene_paths])])
     off = np.concatenate([[0], np.cumsum(counts)])
     n = int(off[-1])
     m_max = max(ls.shape[2] for ls in per_s)
@@ -228,8 +232,7 @@ def idm_rollouts_batch(
         cand_v_all[rows, : lv.shape[1], : lv.shape[2]] = lv[path_of]
         t_last[rows] = ls.shape[1] - 1
         length[rows] = np.array([p.length for p in paths])[path_of]
-        ego = scenes[i].ego_state
-        s[rows] = np.array([p.project(ego[:2]) for p in paths])[path_of]
+        s[rows] = s_flat[g_off[i] : g_off[i] + len(paths)][path_of]
     target = np.concatenate(targets)
     v = np.repeat([max(0.0, float(sc.ego_state[3])) for sc in scenes], counts)
     rows_all = np.arange(n)
@@ -255,15 +258,35 @@ def idm_rollouts_batch(
         s = np.minimum(s + 0.5 * (v + v_new) * dt, length)
         v = v_new
         prog[:, i + 1] = s
-    out = []
-    for i, paths in enumerate(scene_paths):
-        path_of = np.repeat(np.arange(len(paths)), n_f)
-        mine = prog[off[i] : off[i + 1]]
-        poses = np.empty((len(path_of), steps + 1, 3))
-        for k, path in enumerate(paths):
-            sel = path_of == k
-            poses[sel] = path.interpolate(mine[sel])
-        poses[:, 0] = scenes[i].ego_state[:3]  # the proposal starts at the ego pose, not its projection
-        poses[..., 2] = np.unwrap(poses[..., 2], axis=1)
-        out.append(poses)
-    return out
+    gpath = np.concatenate(
+        [g_off[i] + np.repeat(np.arange(len(ps)), n_f) for i, ps in enumerate(scene_paths)]
+    )
+    poses = _interpolate_paths(flat_paths, gpath, prog)
+    poses[:, 0] = np.repeat(
+        [sc.ego_state[:3] for sc in scenes], counts, axis=0
+    )  # the ego pose, not its projection
+    poses[..., 2] = np.unwrap(poses[..., 2], axis=1)
+    return [poses[off[i] : off[i + 1]] for i in range(len(scenes))]
+
+
+def _interpolate_paths(paths: Sequence[Polyline], path_of: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """`paths[path_of[m]].interpolate(s[m])` for every row m: poses (M, T, 3) at arc lengths s (M, T), in
+    one set of numpy calls on the paths padded to one vertex count (the segment index #(s <= q) - 1, as
+    `searchsorted(side="right")` counts it, then `Polyline.interpolate`'s clips and formula)."""
+    k = max(len(p.s) for p in paths)
+    arc = np.full((len(paths), k), np.inf)
+    pts = np.zeros((len(paths), k, 2))
+    seg_len = np.ones((len(paths), k - 1))
+    heading = np.zeros((len(paths), k - 1))
+    for g, p in enumerate(paths):
+        arc[g, : len(p.s)], pts[g, : len(p.s)] = p.s, p.points
+        seg_len[g, : len(p.seg_len)], heading[g, : len(p.seg_len)] = p.seg_len, p.seg_heading
+    length = np.array([p.length for p in paths])[path_of]
+    n_seg = np.array([len(p.seg_len) for p in paths])[path_of]
+    q = np.clip(s, 0.0, length[:, None])
+    i = np.count_nonzero(arc[path_of][:, None, :] <= q[..., None], axis=2) - 1
+    i = np.clip(i, 0, (n_seg - 1)[:, None])
+    g = path_of[:, None]
+    frac = (q - arc[g, i]) / seg_len[g, i]
+    xy = pts[g, i] + frac[..., None] * (pts[g, i + 1] - pts[g, i])
+    return np.concatenate([xy, heading[g, i][..., None]], axis=-1)
