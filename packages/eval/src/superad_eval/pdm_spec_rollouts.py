@@ -2,8 +2,9 @@
 
 One scene at a time the rollout was Python overhead: per path a few shapely calls for the leader
 candidates, per step a handful of small numpy calls. Here the shapely work of every path of every scene
-runs as one elementwise call per kind (corridor and coarse buffers, centre pre-rejection, box polygons,
-corridor tests, arc-length projections), and one IDM loop steps every proposal of the batch. Each element
+runs as one elementwise call per kind (corridor buffers, box polygons, corridor tests, arc-length
+projections) after numpy settles most (path, box) pairs from the box centres' distances to the path (the
+answer is still shapely's for every pair), and one IDM loop steps every proposal of the batch. Each element
 is computed by the same formula as the per-scene code (`tests/eval/old_spec_rollouts.py` keeps it, and
 `tests/eval/test_spec_rollouts_batched.py` checks the poses bit for bit):
 
@@ -21,10 +22,10 @@ import numpy as np
 import shapely
 
 from superad_eval.config import PDMClosedConfig, ScorerConfig
-from superad_eval.corridor import HIT, UNDECIDED, classify_boxes
+from superad_eval.corridor import HIT, MISS, UNDECIDED, classify_boxes, classify_by_centre_distance
 from superad_eval.geos_linear import line_locate_points
 from superad_eval.observation import ScoringObservation
-from superad_eval.polyline import Polyline
+from superad_eval.polyline import Polyline, offset_polylines_batch, project_and_distance_many
 from superad_eval.scene_map import SceneMap
 from superad_eval.types import LANE_LAYERS, ScoringScene
 
@@ -92,17 +93,8 @@ def lead_candidates_batch(
     lines = np.array([shapely.linestrings(pts) for pts in line_points], dtype=object)
     corridors = shapely.buffer(lines, half_width)
     shapely.prepare(corridors)
-    # Cheap reject on box centres (prepared point-in-polygon against a corridor widened by the scene's
-    # largest box circumradius); only the remaining boxes are intersected with the corridor exactly.
     busy = np.array([bool(o.present.shape[1]) and bool(o.present.any()) for o in observations])
-    widen = [
-        half_width + float(o.radius[o.present].max()) + 1e-6 if b else 0.0 for o, b in zip(observations, busy)
-    ]
-    coarse = np.full(len(paths), None, dtype=object)
     has = busy[scene_of]
-    if has.any():
-        coarse[has] = shapely.buffer(lines[has], np.array(widen)[scene_of[has]])
-        shapely.prepare(coarse[has])
     present_idx = [np.nonzero(o.present) for o in observations]
     # Every (path, present box) pair, scene by scene: path g, frame, object.
     pg, pt, pn = [], [], []
@@ -116,13 +108,27 @@ def lead_candidates_batch(
     if pg:
         pg, pt, pn = np.concatenate(pg), np.concatenate(pt), np.concatenate(pn)
         sc = scene_of[pg]
+        # First pass on the box centres' distances to each path (numpy, every pair at once): most pairs
+        # are certain from them (`classify_by_centre_distance`), the rest go to `classify_boxes`, and what
+        # that leaves to one shapely polygon per (scene, frame, object), shared by the paths as the
+        # per-scene code shared them, and one elementwise corridor test.
+        present_centres = [o.centers[o.present] for o in observations]
+        present_radius = [o.radius[o.present] for o in observations]
+        has_paths = np.flatnonzero(has)
+        dists = project_and_distance_many(
+            [paths[g] for g in has_paths], [present_centres[scene_of[g]] for g in has_paths]
+        )
+        dist = np.concatenate([d for _, d in dists])
+        radius = np.concatenate([present_radius[scene_of[g]] for g in has_paths])
+        verdict = classify_by_centre_distance(dist, radius, half_width, square_caps=False)
+        keep = np.flatnonzero(verdict != MISS)
+        verdict = verdict[keep]
+        pg, pt, pn, sc = pg[keep], pt[keep], pn[keep], sc[keep]
         centres = _gather([o.centers for o in observations], sc, pt, pn)
-        keep = shapely.contains_xy(coarse[pg], centres[:, 0], centres[:, 1])
-        pg, pt, pn, sc, centres = pg[keep], pt[keep], pn[keep], sc[keep], centres[keep]
         corners = _gather([o.corners for o in observations], sc, pt, pn)
-        # Pairs `classify_boxes` cannot settle get one shapely polygon per (scene, frame, object), shared
-        # by the paths as the per-scene code shared them, and one elementwise corridor test.
-        verdict = classify_boxes(line_points, half_width, pg, corners)
+        near = np.flatnonzero(verdict == UNDECIDED)
+        if len(near):
+            verdict[near] = classify_boxes(line_points, half_width, pg[near], corners[near])
         on = verdict == HIT
         todo = np.flatnonzero(verdict == UNDECIDED)
         if len(todo):
@@ -182,12 +188,15 @@ def idm_rollouts_batch(
     steps = cfg.num_poses
     fr = np.array(cfg.speed_limit_fractions)
     n_f = len(fr)
-    scene_paths, targets = [], []
-    for scene, scene_map in zip(scenes, scene_maps):
-        center = Polyline(scene.centerline)
+    # Every scene's paths in one batched call, and the ego's projection onto each in another (the per-path
+    # code's bits: `tests/eval/test_path_batches.py`).
+    scene_paths = offset_polylines_batch([scene.centerline for scene in scenes], (0.0, *cfg.lateral_offsets))
+    egos = [scene.ego_state[None, :2] for scene, paths in zip(scenes, scene_paths) for _ in paths]
+    flat_paths = [path for paths in scene_paths for path in paths]
+    s_flat = np.array([s[0] for s, _ in project_and_distance_many(flat_paths, egos)])
+    targets = []
+    for scene, scene_map, paths in zip(scenes, scene_maps, scene_paths):
         limit = starting_speed_limit(scene, scene_map, cfg.fallback_speed_limit)
-        paths = [center.offset(lat) for lat in (0.0, *cfg.lateral_offsets)]
-        scene_paths.append(paths)
         targets.append(np.tile(fr * limit, len(paths)))
     leads = lead_candidates_batch(scene_paths, observations, veh.half_width)
     # Per scene (paths, T, M + 1) with a sentinel column "nothing ahead"; only objects that touch some
@@ -204,6 +213,7 @@ def idm_rollouts_batch(
         per_s.append(lead_s[:, :, used])
         per_v.append(lead_v[:, :, used])
     counts = np.array([len(ps) * n_f for ps in scene_paths])
+    g_off = np.concatenate([[0], np.cumsum([len(ps) for ps in scene_paths])])
     off = np.concatenate([[0], np.cumsum(counts)])
     n = int(off[-1])
     m_max = max(ls.shape[2] for ls in per_s)
@@ -222,8 +232,7 @@ def idm_rollouts_batch(
         cand_v_all[rows, : lv.shape[1], : lv.shape[2]] = lv[path_of]
         t_last[rows] = ls.shape[1] - 1
         length[rows] = np.array([p.length for p in paths])[path_of]
-        ego = scenes[i].ego_state
-        s[rows] = np.array([p.project(ego[:2]) for p in paths])[path_of]
+        s[rows] = s_flat[g_off[i] : g_off[i] + len(paths)][path_of]
     target = np.concatenate(targets)
     v = np.repeat([max(0.0, float(sc.ego_state[3])) for sc in scenes], counts)
     rows_all = np.arange(n)
@@ -249,15 +258,35 @@ def idm_rollouts_batch(
         s = np.minimum(s + 0.5 * (v + v_new) * dt, length)
         v = v_new
         prog[:, i + 1] = s
-    out = []
-    for i, paths in enumerate(scene_paths):
-        path_of = np.repeat(np.arange(len(paths)), n_f)
-        mine = prog[off[i] : off[i + 1]]
-        poses = np.empty((len(path_of), steps + 1, 3))
-        for k, path in enumerate(paths):
-            sel = path_of == k
-            poses[sel] = path.interpolate(mine[sel])
-        poses[:, 0] = scenes[i].ego_state[:3]  # the proposal starts at the ego pose, not its projection
-        poses[..., 2] = np.unwrap(poses[..., 2], axis=1)
-        out.append(poses)
-    return out
+    gpath = np.concatenate(
+        [g_off[i] + np.repeat(np.arange(len(ps)), n_f) for i, ps in enumerate(scene_paths)]
+    )
+    poses = _interpolate_paths(flat_paths, gpath, prog)
+    poses[:, 0] = np.repeat(
+        [sc.ego_state[:3] for sc in scenes], counts, axis=0
+    )  # the ego pose, not its projection
+    poses[..., 2] = np.unwrap(poses[..., 2], axis=1)
+    return [poses[off[i] : off[i + 1]] for i in range(len(scenes))]
+
+
+def _interpolate_paths(paths: Sequence[Polyline], path_of: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """`paths[path_of[m]].interpolate(s[m])` for every row m: poses (M, T, 3) at arc lengths s (M, T), in
+    one set of numpy calls on the paths padded to one vertex count (the segment index #(s <= q) - 1, as
+    `searchsorted(side="right")` counts it, then `Polyline.interpolate`'s clips and formula)."""
+    k = max(len(p.s) for p in paths)
+    arc = np.full((len(paths), k), np.inf)
+    pts = np.zeros((len(paths), k, 2))
+    seg_len = np.ones((len(paths), k - 1))
+    heading = np.zeros((len(paths), k - 1))
+    for g, p in enumerate(paths):
+        arc[g, : len(p.s)], pts[g, : len(p.s)] = p.s, p.points
+        seg_len[g, : len(p.seg_len)], heading[g, : len(p.seg_len)] = p.seg_len, p.seg_heading
+    length = np.array([p.length for p in paths])[path_of]
+    n_seg = np.array([len(p.seg_len) for p in paths])[path_of]
+    q = np.clip(s, 0.0, length[:, None])
+    i = np.count_nonzero(arc[path_of][:, None, :] <= q[..., None], axis=2) - 1
+    i = np.clip(i, 0, (n_seg - 1)[:, None])
+    g = path_of[:, None]
+    frac = (q - arc[g, i]) / seg_len[g, i]
+    xy = pts[g, i] + frac[..., None] * (pts[g, i + 1] - pts[g, i])
+    return np.concatenate([xy, heading[g, i][..., None]], axis=-1)
