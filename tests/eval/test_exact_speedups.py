@@ -27,13 +27,13 @@ def _corners_per_corner_formula(x, y, h, half_l, half_w) -> np.ndarray:  # type:
     return np.stack([cx, cy], axis=-1)
 
 
-@pytest.mark.parametrize("shape", [(), (7,), (41, 40), (3, 5, 6)])
+@pytest.mark.parametrize("shape", [(), (7,), (41, 40), (3, 5, 6), (41, 203), (5000,)])  # last two: row blocks
 def test_box_corners_equal_the_per_corner_formula_bit_for_bit(shape: tuple[int, ...]) -> None:
     rng = np.random.default_rng(len(shape))
     x, y = rng.normal(scale=500.0, size=(2,) + shape)
     h = rng.uniform(-12.0, 12.0, size=shape)
     half_l, half_w = rng.uniform(0.0, 3.0, size=(2,) + shape)
-    if shape == (41, 40):  # exact zeros, axis-aligned headings and negative zero
+    if shape in ((41, 40), (41, 203)):  # exact zeros, axis-aligned headings and negative zero
         h[0], h[1], x[2], half_l[3] = 0.0, np.pi / 2, -0.0, 0.0
     want = _corners_per_corner_formula(x, y, h, half_l, half_w)
     got = box_corners(x, y, h, half_l, half_w)
@@ -156,6 +156,32 @@ def _varied_scenes() -> list:  # type: ignore[type-arg]
         )
     )
     return out
+
+
+def test_interpolated_objects_equal_the_gathered_frame_formula() -> None:
+    """Objects seen in every frame, interpolated one frame interval at a time, against the former
+    (T, N, 5) gather src[k] + frac * step[k] written out."""
+    from superad_eval.interpolation import interpolate_objects_joint, scoring_times
+    from superad_eval.types import FRAME_INTERVAL_S
+
+    scenes = _varied_scenes()[:3]
+    got, _ = interpolate_objects_joint(scenes, 40, 0.1)
+    present2 = np.concatenate([s.object_present[:9] for s in scenes], axis=1)
+    boxes2 = np.concatenate([s.object_boxes[:9] for s in scenes], axis=1)
+    vel2 = np.concatenate([s.object_velocities[:9] for s in scenes], axis=1)
+    assert present2.all()
+    pos = np.clip(scoring_times(40, 0.1) / FRAME_INTERVAL_S, 0, 8)
+    k = np.minimum(np.floor(pos + 1e-9).astype(np.int64), 7)
+    frac = (pos - k)[:, None]
+    src = np.concatenate([boxes2[..., :3], vel2], axis=-1)
+    src[..., 2] = np.unwrap(src[..., 2], axis=0)
+    want = src[k] + frac[..., None] * (src[1:] - src[:-1])[k]
+    assert got.boxes[..., :3].tobytes() == np.ascontiguousarray(want[..., :3]).tobytes()
+    assert got.velocities.tobytes() == np.ascontiguousarray(want[..., 3:]).tobytes()
+    assert (
+        got.boxes[..., 3:].tobytes()
+        == np.broadcast_to(boxes2[0, :, 3:], (41,) + boxes2.shape[1:2] + (2,)).tobytes()
+    )
 
 
 def test_joint_log_replay_observations_equal_one_scene_at_a_time() -> None:

@@ -45,20 +45,41 @@ def box_corners(
     in a third of the work.
     """
     x, y, h, half_l, half_w = (np.asarray(v, dtype=np.float64) for v in (x, y, h, half_l, half_w))
+    shape = np.broadcast_shapes(x.shape, y.shape, h.shape, half_l.shape, half_w.shape)
+    out = np.empty(shape + (4, 2))
+    if out.size <= 8 * _CORNER_CHUNK:
+        _box_corners_into(out, x, y, h, half_l, half_w)
+        return out
+    rows = shape[0]
+    step = max(1, _CORNER_CHUNK // (out.size // (8 * rows)))
+    # Large inputs go in row blocks: each temporary then stays small (a fresh large array costs a page
+    # fault per 4 KiB, more than the arithmetic); every element gets the same operations.
+    args = [np.broadcast_to(v, shape) for v in (x, y, h, half_l, half_w)]
+    for lo in range(0, rows, step):
+        _box_corners_into(out[lo : lo + step], *(v[lo : lo + step] for v in args))
+    return out
+
+
+#: Boxes per block of `box_corners` on large inputs.
+_CORNER_CHUNK = 4096
+
+
+def _box_corners_into(
+    out: np.ndarray, x: np.ndarray, y: np.ndarray, h: np.ndarray, half_l: np.ndarray, half_w: np.ndarray
+) -> None:
+    """`box_corners` of broadcastable inputs written into `out` (..., 4, 2) of their broadcast shape."""
     c, s = np.cos(h), np.sin(h)
     cl, sw, sl, cw = c * half_l, s * half_w, s * half_l, c * half_w
     x_front, x_rear = x + cl, x - cl
     y_front, y_rear = y + sl, y - sl
-    out = np.empty(np.broadcast_shapes(x.shape, y.shape, h.shape, half_l.shape, half_w.shape) + (4, 2))
-    out[..., 0, 0] = x_front - sw  # FL
-    out[..., 1, 0] = x_rear - sw  # RL
-    out[..., 2, 0] = x_rear + sw  # RR
-    out[..., 3, 0] = x_front + sw  # FR
-    out[..., 0, 1] = y_front + cw
-    out[..., 1, 1] = y_rear + cw
-    out[..., 2, 1] = y_rear - cw
-    out[..., 3, 1] = y_front - cw
-    return out
+    np.subtract(x_front, sw, out=out[..., 0, 0])  # FL
+    np.subtract(x_rear, sw, out=out[..., 1, 0])  # RL
+    np.add(x_rear, sw, out=out[..., 2, 0])  # RR
+    np.add(x_front, sw, out=out[..., 3, 0])  # FR
+    np.add(y_front, cw, out=out[..., 0, 1])
+    np.add(y_rear, cw, out=out[..., 1, 1])
+    np.subtract(y_rear, cw, out=out[..., 2, 1])
+    np.subtract(y_front, cw, out=out[..., 3, 1])
 
 
 def ego_centers(states: np.ndarray, vehicle: VehicleParameters) -> np.ndarray:

@@ -174,11 +174,16 @@ def _interpolate_columns(
         frac = (pos - k)[:, None]
         src = np.concatenate([boxes2[:, cols, :3], vel2[:, cols]], axis=-1)  # (F, n_full, 5)
         src[..., 2] = np.unwrap(src[..., 2], axis=0)
-        # src[k + 1] - src[k] per frame interval once, then gathered: the same differences.
+        # src[k + 1] - src[k] per frame interval once: the same differences for every time in it.
         step = src[1:] - src[:-1]
-        interp = src[k] + frac[..., None] * step[k]
-        boxes[:, cols, :3] = interp[..., :3]
-        vel[:, cols] = interp[..., 3:]
+        # Times of one frame interval are consecutive (q increases): one block per interval, so no
+        # (T, N, 5) gather or temporary is built; each value is src[k] + frac * step[k] as before.
+        starts = np.flatnonzero(np.diff(k, prepend=-1))
+        for lo, hi in zip(starts, [*starts[1:], len(k)]):
+            kk = int(k[lo])
+            interp = src[kk] + frac[lo:hi, :, None] * step[kk]  # (hi - lo, n_full, 5)
+            boxes[lo:hi, cols, :3] = interp[..., :3]
+            vel[lo:hi, cols] = interp[..., 3:]
         boxes[:, cols, 3:5] = boxes2[0, cols, 3:5]
         present[:, cols] = True
         first_vel[cols] = vel2[0, cols]
