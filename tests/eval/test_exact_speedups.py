@@ -184,6 +184,37 @@ def test_interpolated_objects_equal_the_gathered_frame_formula() -> None:
     )
 
 
+def test_scene_maps_built_together_equal_one_scene_at_a_time() -> None:
+    import dataclasses
+
+    import shapely
+
+    from superad_eval.scene_map import SceneMap, scene_maps
+
+    scenes = _varied_scenes()
+    far = scenes[1]
+    moved = far.ego_state.copy()
+    moved[:2] += 150.0  # some polygons beyond the map radius
+    scenes.append(dataclasses.replace(far, token="far", ego_state=moved))
+    scenes.append(dataclasses.replace(far, token="no-map", map_polygons=()))
+    together = scene_maps(scenes, 100.0)
+    for scene, got in zip(scenes, together):
+        want = SceneMap(scene, 100.0)
+        assert got.__dict__.keys() == want.__dict__.keys()
+        for k, a in got.__dict__.items():
+            b = want.__dict__[k]
+            if k in ("geoms", "centerline"):
+                assert np.atleast_1d(shapely.to_wkb(a)).tolist() == np.atleast_1d(shapely.to_wkb(b)).tolist()
+            elif isinstance(a, np.ndarray):
+                assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), (
+                    scene.token,
+                    k,
+                )
+            else:
+                assert a == b, (scene.token, k)
+    assert len(together[-2].geoms) < len(together[1].geoms) and len(together[-1].geoms) == 0
+
+
 def test_joint_log_replay_observations_equal_one_scene_at_a_time() -> None:
     from dataclasses import fields
 

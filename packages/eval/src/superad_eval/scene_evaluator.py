@@ -34,7 +34,7 @@ from superad_eval.pdm_closed import (
 )
 from superad_eval.reactive_observation import reactive_observation
 from superad_eval.reference_key import reference_settings_key
-from superad_eval.scene_map import SceneMap
+from superad_eval.scene_map import SceneMap, scene_maps
 from superad_eval.scorer import (
     apply_human_filter,
     complete_metrics,
@@ -358,6 +358,7 @@ def plan_pdm_closed_batch(evaluators: Sequence[SceneEvaluator]) -> None:
     todo = [ev for ev in evaluators if ev.needs_pdm_planning()]
     if not todo:
         return
+    prepare_scene_maps(todo)
     # Evaluators with the same settings plan together (one batched IDM rollout).
     cands: dict[int, PDMClosedCandidates] = {}
     groups: dict[tuple[ScorerConfig, PDMClosedConfig], list[int]] = {}
@@ -385,6 +386,18 @@ def plan_pdm_closed_batch(evaluators: Sequence[SceneEvaluator]) -> None:
         )
         for i, poses in zip(idx, chosen):
             todo[i].set_pdm_closed_poses(poses)
+
+
+def prepare_scene_maps(evaluators: Sequence[SceneEvaluator]) -> None:
+    """Build the map indexes that evaluators still lack, those with the same map radius in one
+    `scene_maps` call (the maps `SceneEvaluator.scene_map` builds one scene at a time)."""
+    groups: dict[float, list[SceneEvaluator]] = {}
+    for ev in evaluators:
+        if "scene_map" not in ev.__dict__:
+            groups.setdefault(ev.cfg.map_radius, []).append(ev)
+    for radius, evs in groups.items():
+        for ev, m in zip(evs, scene_maps([ev.scene for ev in evs], radius)):
+            ev.__dict__["scene_map"] = m  # the cached_property's slot
 
 
 def prepare_observations(evaluators: Sequence[SceneEvaluator]) -> None:
@@ -441,6 +454,7 @@ def evaluate_batch(
     cfg = evaluators[0].cfg
     if any(ev.cfg != cfg for ev in evaluators):
         raise ValueError("evaluate_batch: evaluators must share one ScorerConfig")
+    prepare_scene_maps(evaluators)
     plan_pdm_closed_batch(evaluators)
     prepare_observations(evaluators)
     refs = _references_batch(evaluators, trajectories)

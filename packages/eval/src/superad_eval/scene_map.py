@@ -37,39 +37,7 @@ class SceneMap:
     """Map polygons of one scene (within the map radius of the ego), indexed for vectorised queries."""
 
     def __init__(self, scene: ScoringScene, map_radius: float = 100.0) -> None:
-        ego_xy = shapely.points(scene.ego_state[0], scene.ego_state[1])
-        polys = [p for p in scene.map_polygons]
-        geoms = _polygons([p.exterior for p in polys])
-        if len(geoms):
-            invalid = ~shapely.is_valid(geoms)
-            if invalid.any():
-                bad = [polys[i].id for i in np.flatnonzero(invalid)[:5]]
-                raise ValueError(
-                    f"ScoringScene {scene.token!r}: invalid (self-intersecting?) map polygons {bad}"
-                )
-            keep = shapely.distance(geoms, ego_xy) <= map_radius
-            polys = [p for p, k in zip(polys, keep) if k]
-            geoms = geoms[keep]
-        self.token = scene.token
-        self.ids: tuple[str, ...] = tuple(p.id for p in polys)
-        self.layers = np.array([_LAYER_CODES[p.layer] for p in polys], dtype=np.int64)
-        self.geoms = geoms
-        shapely.prepare(self.geoms)
-        self.bounds = shapely.bounds(self.geoms).reshape(-1, 4)
-        route = set(scene.route_lane_ids)
-        is_lane = _IS_LANE[self.layers]
-        self.lane_mask = is_lane
-        self.drivable_mask = _IS_DRIVABLE[self.layers]
-        self.route_lane_mask = is_lane & np.array([i in route for i in self.ids], dtype=bool)
-        self.intersection_mask = self.layers == _LAYER_CODES[MapLayer.INTERSECTION]
-        self.is_box = _axis_aligned_boxes(self.geoms)
-        self.centerline = shapely.linestrings(scene.centerline)
-        self.centerline_points = shapely.get_coordinates(self.centerline)  # (K, 2), as GEOS holds them
-        pts = self.centerline_points
-        self.centerline_segments = np.stack([pts[:-1], pts[1:]], axis=1)  # (K - 1, 2 ends, 2)
-        shapely.prepare(self.centerline)
-        self._by_id = {i: k for k, i in enumerate(self.ids)}
-        self._all_ids = {p.id: p for p in scene.map_polygons}
+        _build_maps([self], [scene], map_radius)
 
     def polygon_of(self, map_id: str) -> shapely.Polygon:
         """The polygon with this id (whether or not inside the map radius); KeyError naming it if absent."""
@@ -95,6 +63,81 @@ class SceneMap:
     def centerline_distance(self, xy: np.ndarray) -> np.ndarray:
         """Euclidean distance (...,) from points xy (..., 2) to the centerline polyline."""
         return centerline_distance_batch([self], np.zeros(1, dtype=np.int64), xy[None])[0]
+
+
+def scene_maps(scenes: Sequence[ScoringScene], map_radius: float = 100.0) -> list[SceneMap]:
+    """`SceneMap(scene, map_radius)` of every scene, each shapely step run once for all of them (every
+    geometry and value is computed polygon by polygon, so these are the maps one scene at a time gives;
+    on any error the scenes are built one at a time, which raises it as `SceneMap` does)."""
+    maps = [SceneMap.__new__(SceneMap) for _ in scenes]
+    try:
+        _build_maps(maps, scenes, map_radius)
+    except Exception:  # rebuilt one by one below, which raises the scene's own error
+        if len(scenes) <= 1:
+            raise
+        return [SceneMap(sc, map_radius) for sc in scenes]
+    return maps
+
+
+def _build_maps(maps: Sequence[SceneMap], scenes: Sequence[ScoringScene], map_radius: float) -> None:
+    """Fill `maps[i]` with the index of `scenes[i]` (`SceneMap.__init__`'s work for all scenes at once)."""
+    polys = [list(sc.map_polygons) for sc in scenes]
+    counts = np.array([len(p) for p in polys], dtype=np.int64)
+    all_geoms = _polygons([p.exterior for ps in polys for p in ps])
+    keep_all = np.zeros(len(all_geoms), dtype=bool)
+    if len(all_geoms):
+        invalid = ~shapely.is_valid(all_geoms)
+        if invalid.any():
+            ends = np.cumsum(counts)
+            i = int(np.searchsorted(ends, np.flatnonzero(invalid)[0], side="right"))  # the first such scene
+            bad = [polys[i][j].id for j in np.flatnonzero(invalid[ends[i] - counts[i] : ends[i]])[:5]]
+            raise ValueError(
+                f"ScoringScene {scenes[i].token!r}: invalid (self-intersecting?) map polygons {bad}"
+            )
+        ego = np.array([sc.ego_state[:2] for sc in scenes], dtype=np.float64)
+        ego_xy = shapely.points(np.repeat(ego, counts, axis=0))
+        keep_all = shapely.distance(all_geoms, ego_xy) <= map_radius
+    kept = all_geoms[keep_all]
+    shapely.prepare(kept)
+    bounds_all = shapely.bounds(kept).reshape(-1, 4)
+    is_box_all = _axis_aligned_boxes(kept)
+    lines = _linestrings([sc.centerline for sc in scenes])
+    shapely.prepare(lines)
+    line_counts = shapely.get_num_coordinates(lines)
+    line_points = np.split(shapely.get_coordinates(lines), np.cumsum(line_counts)[:-1])
+    lo = 0
+    for i, (m, scene) in enumerate(zip(maps, scenes)):
+        k = keep_all[lo : lo + counts[i]] if len(all_geoms) else np.zeros(0, dtype=bool)
+        mine = [p for p, keep in zip(polys[i], k) if keep]
+        first = int(np.count_nonzero(keep_all[:lo]))
+        rows = slice(first, first + len(mine))
+        lo += int(counts[i])
+        m.token = scene.token
+        m.ids = tuple(p.id for p in mine)
+        m.layers = np.array([_LAYER_CODES[p.layer] for p in mine], dtype=np.int64)
+        # A scene without polygons keeps `_polygons`' empty array, as the one-scene build did.
+        m.geoms = kept[rows] if counts[i] else np.zeros(0, dtype=object)
+        m.bounds = bounds_all[rows].copy()
+        route = set(scene.route_lane_ids)
+        is_lane = _IS_LANE[m.layers]
+        m.lane_mask = is_lane
+        m.drivable_mask = _IS_DRIVABLE[m.layers]
+        m.route_lane_mask = is_lane & np.array([j in route for j in m.ids], dtype=bool)
+        m.intersection_mask = m.layers == _LAYER_CODES[MapLayer.INTERSECTION]
+        m.is_box = is_box_all[rows].copy()
+        m.centerline = lines[i]
+        m.centerline_points = line_points[i]  # (K, 2), as GEOS holds them
+        pts = m.centerline_points
+        m.centerline_segments = np.stack([pts[:-1], pts[1:]], axis=1)  # (K - 1, 2 ends, 2)
+        m._by_id = {j: n for n, j in enumerate(m.ids)}
+        m._all_ids = {p.id: p for p in scene.map_polygons}
+
+
+def _linestrings(coords: Sequence[np.ndarray]) -> np.ndarray:
+    """Object array (L,) of `shapely.linestrings(c)` of every coordinate array c (K_l, 2), one call."""
+    arrays = [np.asarray(c, dtype=np.float64) for c in coords]
+    which = np.repeat(np.arange(len(arrays)), [len(c) for c in arrays])
+    return shapely.linestrings(np.concatenate(arrays), indices=which)
 
 
 def _polygons(exteriors: Sequence[np.ndarray]) -> np.ndarray:
