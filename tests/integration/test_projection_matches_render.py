@@ -22,23 +22,23 @@ from superad_scenes.config import DegradationConfig, DegradationOverride, SceneC
 from superad_scenes.generate import generate_sample
 
 ROAD, BACKGROUND = BEV_CLASSES.index("road"), BEV_CLASSES.index("background")
+#: The cpu world in clear weather, without worn markings.
+CLEAR = dataclasses.replace(
+    SceneConfig(),
+    degradation_override=DegradationOverride("clear", 0.0),
+    degradation=dataclasses.replace(DegradationConfig(), ambiguous_fraction=0.0),
+)
 
 
-def _saturation_auroc(flip_y: bool) -> float:
+def _saturation_auroc(samples: list, flip_y: bool) -> float:
     """AUROC of colour saturation (max - min channel) read at each road / background cell's projection
     (nearest pixel, cells under 20 m of camera depth) as a detector of background cells."""
-    cfg = dataclasses.replace(
-        SceneConfig(),
-        degradation_override=DegradationOverride("clear", 0.0),
-        degradation=dataclasses.replace(DegradationConfig(), ambiguous_fraction=0.0),
-    )
-    centres = cell_centers(cfg.bev).reshape(-1, 2)
+    centres = cell_centers(CLEAR.bev).reshape(-1, 2)
     if flip_y:
         centres = centres * torch.tensor([1.0, -1.0])
     points = torch.cat([centres, torch.zeros(len(centres), 1)], dim=1)[None]
     saturation, is_background = [], []
-    for index in range(8):
-        sample = generate_sample("navtrain", index, 0, cfg)
+    for sample in samples:
         images = torch.as_tensor(sample.images).permute(0, 3, 1, 2).float() / 255
         proj = project_points(
             points,
@@ -59,7 +59,8 @@ def _saturation_auroc(flip_y: bool) -> float:
 
 
 def test_projected_ground_cells_land_on_their_own_kind_of_pixel() -> None:
-    true, mirrored = _saturation_auroc(flip_y=False), _saturation_auroc(flip_y=True)
+    samples = [generate_sample("navtrain", index, 0, CLEAR) for index in range(8)]
+    true, mirrored = _saturation_auroc(samples, flip_y=False), _saturation_auroc(samples, flip_y=True)
     # Measured 0.89 with the true projection and 0.74 with the ego y axis mirrored (8 clear cpu scenes).
     assert true > 0.85, true
     assert true - mirrored > 0.1, (true, mirrored)
