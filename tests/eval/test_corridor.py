@@ -29,23 +29,34 @@ def _lines(rng: np.random.Generator) -> list[np.ndarray]:
     ]
 
 
-@pytest.mark.parametrize("seed,cap", [(0, "square"), (1, "square"), (2, "round")])
-def test_decided_pairs_agree_with_shapely(seed: int, cap: str) -> None:
-    rng = np.random.default_rng(seed)
-    lines = _lines(rng)
+def _boxes_near(rng: np.random.Generator, lines: list[np.ndarray], cap: str, grouped: bool = False):
+    """6000 random boxes near `lines` and shapely's verdict on each against its line's corridor.
+
+    Box centres are a random vertex of their line plus up to 6 m of noise; sizes run from pedestrians to
+    trucks. `grouped` sorts the boxes by line. Returns (line_of (n,), centres (n, 2), half_length (n,),
+    half_width (n,), corners (n, 4, 2), intersects (n,) bool)."""
     corridors = shapely.buffer(
         np.array([shapely.linestrings(ln) for ln in lines], dtype=object), HALF_WIDTH, cap_style=cap
     )
     n = 6000
     line_of = rng.integers(0, len(lines), n)
-    # Box centres near each line: a random vertex plus up to 6 m of noise; sizes from pedestrians to trucks.
+    if grouped:
+        line_of = np.sort(line_of)
     base = np.array([lines[g][rng.integers(0, len(lines[g]))] for g in line_of])
     xy = base + rng.uniform(-6.0, 6.0, (n, 2))
-    corners = box_corners(
-        xy[:, 0], xy[:, 1], rng.uniform(-np.pi, np.pi, n), rng.uniform(0.2, 3.0, n), rng.uniform(0.2, 1.3, n)
-    )
-    got = classify_boxes(lines, HALF_WIDTH, line_of, corners)
+    heading = rng.uniform(-np.pi, np.pi, n)
+    half_length, half_width = rng.uniform(0.2, 3.0, n), rng.uniform(0.2, 1.3, n)
+    corners = box_corners(xy[:, 0], xy[:, 1], heading, half_length, half_width)
     want = shapely.intersects(corridors[line_of], shapely.polygons(corners))
+    return line_of, xy, half_length, half_width, corners, want
+
+
+@pytest.mark.parametrize("seed,cap", [(0, "square"), (1, "square"), (2, "round")])
+def test_decided_pairs_agree_with_shapely(seed: int, cap: str) -> None:
+    rng = np.random.default_rng(seed)
+    lines = _lines(rng)
+    line_of, _, _, _, corners, want = _boxes_near(rng, lines, cap)
+    got = classify_boxes(lines, HALF_WIDTH, line_of, corners)
     assert not np.any((got == HIT) & ~want)
     assert not np.any((got == MISS) & want)
     assert np.mean(got != UNDECIDED) > 0.8
@@ -77,22 +88,13 @@ def test_degenerate_lines_are_left_undecided() -> None:
 def test_centre_distance_verdicts_agree_with_shapely(seed: int, cap: str) -> None:
     rng = np.random.default_rng(seed)
     lines = _lines(rng)
-    corridors = shapely.buffer(
-        np.array([shapely.linestrings(ln) for ln in lines], dtype=object), HALF_WIDTH, cap_style=cap
-    )
-    n = 6000
-    line_of = np.sort(rng.integers(0, len(lines), n))
-    base = np.array([lines[g][rng.integers(0, len(lines[g]))] for g in line_of])
-    xy = base + rng.uniform(-6.0, 6.0, (n, 2))
-    half_length, half_width = rng.uniform(0.2, 3.0, n), rng.uniform(0.2, 1.3, n)
-    corners = box_corners(xy[:, 0], xy[:, 1], rng.uniform(-np.pi, np.pi, n), half_length, half_width)
+    line_of, xy, half_length, half_width, _, want = _boxes_near(rng, lines, cap, grouped=True)
     polylines = [Polyline(ln) for ln in lines]
     dist = np.concatenate(
         [d for _, d in project_and_distance_many(polylines, [xy[line_of == g] for g in range(len(lines))])]
     )
     radius = np.hypot(half_length, half_width)
     got = classify_by_centre_distance(dist, radius, HALF_WIDTH, square_caps=cap == "square")
-    want = shapely.intersects(corridors[line_of], shapely.polygons(corners))
     assert not np.any((got == HIT) & ~want)
     assert not np.any((got == MISS) & want)
     assert np.mean(got != UNDECIDED) > 0.5
