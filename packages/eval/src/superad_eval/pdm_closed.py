@@ -20,8 +20,8 @@ from superad_eval.observation import ScoringObservation, constant_velocity_obser
 from superad_eval.pdm_navsim import navsim_forecasts
 from superad_eval.pdm_navsim_rollouts import navsim_idm_rollouts_batch
 from superad_eval.pdm_spec_rollouts import idm_rollouts_batch
+from superad_eval.proposal_argmax import best_proposals
 from superad_eval.scene_map import SceneMap
-from superad_eval.scorer import complete_metrics, proposal_metrics_batch
 from superad_eval.simulation import simulate
 from superad_eval.types import ScoringScene
 
@@ -95,12 +95,9 @@ def select_proposals_batch(
     (15, 41, 11); ties go to the first (centerline, slowest). The metrics of all scenes' proposals are
     computed in one batch; EP is normalised within each scene, as NAVSIM's per-scene call does."""
     observations = [c.observation for c in candidates]
-    raws = proposal_metrics_batch(states, scene_maps, observations, scorer_cfg, protocol)
-    out = []
-    for cand, raw in zip(candidates, raws):
-        scores = complete_metrics(raw, scorer_cfg, protocol)["pdm_score"]
-        out.append(cand.proposals[int(np.argmax(scores))])
-    return out
+    # Only the argmax is kept, so TTC is computed just for the proposals that can still win it.
+    best = best_proposals(states, scene_maps, observations, scorer_cfg, protocol)
+    return [cand.proposals[b] for cand, b in zip(candidates, best)]
 
 
 def select_proposal(
