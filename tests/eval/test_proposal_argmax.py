@@ -82,7 +82,7 @@ def test_bounded_argmax_picks_the_full_argmax(proposals, protocol, metric_set, m
         rounds.clear()
         got = proposal_argmax.best_proposals(sub, maps, obs, cfg, protocol)
         assert got == _full_argmax(sub, maps, obs, cfg, protocol)
-        first, again = rounds
+        first, again = rounds[0], rounds[1:] and rounds[1]  # no second call when nothing is left
         second_round += sum(len(r) > 0 for r in again)
         # The first pick (the best bound) lost to a proposal of the second round.
         moved += sum(len(f) == 1 and int(f[0]) != g for f, g in zip(first, got))

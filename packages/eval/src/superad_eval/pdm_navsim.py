@@ -256,17 +256,24 @@ def rectangle_distance(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.where(rectangles_intersect(a, b), 0.0, d)
 
 
+#: Row 4 i + j of the vertex-edge tables pairs vertex i of one rectangle with edge j -> j + 1 of the other.
+_EDGE_OF_ROW = np.tile(np.arange(4), 4)
+_VERTEX_OF_ROW = np.repeat(np.arange(4), 4)
+_NEXT_VERTEX = np.array([1, 2, 3, 0])
+
+
 def _vertex_edge_offsets(
     px: np.ndarray, py: np.ndarray, qx: np.ndarray, qy: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Offsets (K, 16) (x, y) from each of the 4 vertices p (K, 4) of one rectangle to its foot on each
-    edge q[j] -> q[j + 1] of the other (column 4 i + j), by `_point_segment_distance`'s formula element
-    for element. Operands are expanded to contiguous (K, 16) first: broadcasting (K, 4, 1) against
-    (K, 1, 4) runs numpy's inner loops four elements at a time, several times slower."""
-    dx, dy = np.roll(qx, -1, axis=1) - qx, np.roll(qy, -1, axis=1) - qy  # (K, 4 edges)
-    den = np.tile(np.maximum(dx * dx + dy * dy, 1e-300), 4)
-    ex, ey, dx, dy = np.tile(qx, 4), np.tile(qy, 4), np.tile(dx, 4), np.tile(dy, 4)
-    vx, vy = np.repeat(px, 4, axis=1), np.repeat(py, 4, axis=1)
+    """Offsets (16, K) (x, y) from each of the 4 vertices p (4, K) of K rectangles to its foot on each
+    edge q[j] -> q[j + 1] of the other rectangles q (4, K) (row 4 i + j), by `_point_segment_distance`'s
+    formula element for element. The pair axis is last so that every operand is a contiguous row
+    gather and the per-pair minima reduce over the first axis (numpy's reductions along a short last
+    axis cost several times more)."""
+    dx, dy = qx[_NEXT_VERTEX] - qx, qy[_NEXT_VERTEX] - qy  # (4 edges, K)
+    den = np.maximum(dx * dx + dy * dy, 1e-300)[_EDGE_OF_ROW]
+    ex, ey, dx, dy = qx[_EDGE_OF_ROW], qy[_EDGE_OF_ROW], dx[_EDGE_OF_ROW], dy[_EDGE_OF_ROW]
+    vx, vy = px[_VERTEX_OF_ROW], py[_VERTEX_OF_ROW]
     t = np.clip(((vx - ex) * dx + (vy - ey) * dy) / den, 0.0, 1.0)
     return ex + t * dx - vx, ey + t * dy - vy
 
@@ -275,22 +282,33 @@ def rectangle_distance_pairs(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """`rectangle_distance` of K pairs a (K, 4, 2), b (K, 4, 2), bit for bit, for less work:
 
     - each edge's direction and squared length are computed once, not once per vertex (same operations
-      on the same operands per element, so the same offsets);
+      on the same operands per element, so the same offsets); both directions (a's vertices on b's
+      edges, b's on a's) run as one set of calls on 2K columns;
     - `hypot` runs only on the offsets whose squared length is within a relative 1e-12 of the pair's
-      least: the others are longer by far more than hypot's rounding, so they cannot be the minimum;
+      least: the others are longer by far more than hypot's rounding, so they cannot be the minimum
+      (minima are exact, so the order in which they are taken does not matter);
     - the overlap test runs only where the circumscribed discs meet (elsewhere the boxes cannot touch).
     """
-    ax, ay = np.ascontiguousarray(a[..., 0]), np.ascontiguousarray(a[..., 1])
-    bx, by = np.ascontiguousarray(b[..., 0]), np.ascontiguousarray(b[..., 1])
-    o1x, o1y = _vertex_edge_offsets(ax, ay, bx, by)
-    o2x, o2y = _vertex_edge_offsets(bx, by, ax, ay)
-    ox, oy = np.concatenate([o1x, o2x], axis=1), np.concatenate([o1y, o2y], axis=1)  # (K, 32)
+    k = len(a)
+    ab = np.concatenate([a, b]).transpose(2, 1, 0)  # (2 coordinates, 4 vertices, 2K): a's, then b's
+    ba = np.concatenate([b, a]).transpose(2, 1, 0)  # the other rectangle of each column
+    ox, oy = _vertex_edge_offsets(
+        np.ascontiguousarray(ab[0]),
+        np.ascontiguousarray(ab[1]),
+        np.ascontiguousarray(ba[0]),
+        np.ascontiguousarray(ba[1]),
+    )  # (16, 2K)
     sq = ox * ox + oy * oy
+    least = sq.min(axis=0)
+    least = np.minimum(least[:k], least[k:])
     # The absolute term keeps every candidate whose square underflowed.
-    cand = sq <= sq.min(axis=1, keepdims=True) * (1.0 + 1e-12) + 1e-280
+    limit = least * (1.0 + 1e-12) + 1e-280
+    cand = sq <= np.concatenate([limit, limit])
     h = np.full(sq.shape, np.inf)
     h[cand] = np.hypot(ox[cand], oy[cand])
-    d = h.min(axis=1)
+    d = h.min(axis=0)
+    d = np.minimum(d[:k], d[k:])
+    ax, ay, bx, by = a[..., 0], a[..., 1], b[..., 0], b[..., 1]
     ca_x, ca_y = 0.5 * (ax[:, 0] + ax[:, 2]), 0.5 * (ay[:, 0] + ay[:, 2])
     cb_x, cb_y = 0.5 * (bx[:, 0] + bx[:, 2]), 0.5 * (by[:, 0] + by[:, 2])
     reach = 0.5 * (

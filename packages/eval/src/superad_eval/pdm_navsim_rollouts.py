@@ -308,7 +308,13 @@ def navsim_idm_rollouts_batch(
         acc = np.clip(acc, -cfg.decel_max, cfg.accel_max)
         s[:, t] = s[:, t - 1] + dt * v_prev
         v[:, t] = v_prev + dt * acc
-        poses[:, t] = bank.interpolate(gpath, s[:, t])
+        if (t + 1) % LEADER_UPDATE_STEPS == 0:  # the next step's leader search starts from these poses
+            poses[:, t] = bank.interpolate(gpath, s[:, t])
+    # Every other step's poses in one call (interpolation is elementwise: the same poses).
+    rest = np.array([t for t in range(1, steps + 1) if (t + 1) % LEADER_UPDATE_STEPS != 0])
+    if len(rest):
+        flat = bank.interpolate(np.repeat(gpath, len(rest)), s[:, rest].reshape(-1))
+        poses[:, rest] = flat.reshape(n, len(rest), 3)
     return [poses[off[i] : off[i + 1]] for i in range(len(parts))]
 
 

@@ -56,29 +56,53 @@ def best_proposals(
     keys = [row.key for row in deferred]
     values = [{k: np.zeros(len(s)) for k in keys} for s in states]  # 0 where not computed
     done = [np.zeros(len(s), dtype=bool) for s in states]
-    upper, first = [], []
-    for raw, s in zip(raws, states):
-        u = complete_metrics({**raw, **{k: np.ones(len(s)) for k in keys}}, cfg, protocol)
-        ok = np.all(np.isfinite(u["pdm_score"])) and np.all(u["multiplier"] >= 0.0)
-        upper.append(u["pdm_score"])
-        first.append(np.array([np.argmax(u["pdm_score"])]) if ok else np.arange(len(s)))
+    bound = _complete(
+        [{**raw, **{k: np.ones(len(s)) for k in keys}} for raw, s in zip(raws, states)], cfg, protocol
+    )
+    first = []
+    for (upper, mult), s in zip(bound, states):
+        ok = np.all(np.isfinite(upper)) and np.all(mult >= 0.0)
+        first.append(np.array([np.argmax(upper)]) if ok else np.arange(len(s)))
     _compute_deferred(first, states, scene_maps, observations, deferred_cfg, protocol, values, done)
+    exact = _complete([{**raw, **v} for raw, v in zip(raws, values)], cfg, protocol)
     alive = []
-    for i, (raw, u) in enumerate(zip(raws, upper)):
+    for i, ((upper, _), (score, _)) in enumerate(zip(bound, exact)):
         if done[i].all():
             alive.append(np.zeros(0, dtype=np.int64))
             continue
         b1 = int(first[i][0])
-        s_b1 = complete_metrics({**raw, **values[i]}, cfg, protocol)["pdm_score"][b1]
-        idx = np.arange(len(u))
-        alive.append(np.flatnonzero(((u > s_b1) | ((u == s_b1) & (idx < b1))) & ~done[i]))
-    _compute_deferred(alive, states, scene_maps, observations, deferred_cfg, protocol, values, done)
-    return [_argmax({**raw, **v}, cfg, protocol) for raw, v in zip(raws, values)]
+        idx = np.arange(len(upper))
+        can_win = (upper > score[b1]) | ((upper == score[b1]) & (idx < b1))
+        alive.append(np.flatnonzero(can_win & ~done[i]))
+    if any(len(a) for a in alive):
+        _compute_deferred(alive, states, scene_maps, observations, deferred_cfg, protocol, values, done)
+        exact = _complete([{**raw, **v} for raw, v in zip(raws, values)], cfg, protocol)
+    return [int(np.argmax(score)) for score, _ in exact]
 
 
 def _argmax(raw: dict[str, np.ndarray], cfg: ScorerConfig, protocol: Protocol) -> int:
     """The first best-scoring proposal of one scene's metrics."""
     return int(np.argmax(complete_metrics(raw, cfg, protocol)["pdm_score"]))
+
+
+def _complete(
+    metrics: Sequence[dict[str, np.ndarray]], cfg: ScorerConfig, protocol: Protocol
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """(pdm_score, multiplier) (P_i,) of `complete_metrics` of each scene's metrics, the scenes with the
+    same proposal count stacked into one (S, P) call (EP is normalised along each row and every other
+    step is elementwise, so each row gets the floats of its own call)."""
+    out: list[tuple[np.ndarray, np.ndarray]] = [(np.zeros(0), np.zeros(0))] * len(metrics)
+    by_count: dict[int, list[int]] = {}
+    for i, m in enumerate(metrics):
+        by_count.setdefault(len(m["progress"]), []).append(i)
+    for idx in by_count.values():
+        stacked = {k: np.stack([metrics[i][k] for i in idx]) for k in metrics[idx[0]]}
+        done = complete_metrics(stacked, cfg, protocol)
+        score = done["pdm_score"]
+        mult = np.broadcast_to(done["multiplier"], score.shape)  # a scalar 1 without multiplier rows
+        for row, i in enumerate(idx):
+            out[i] = (score[row], mult[row])
+    return out
 
 
 def _split_configs(
