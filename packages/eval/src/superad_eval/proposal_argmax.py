@@ -1,41 +1,45 @@
-"""PDM-Closed's choice among its proposals without scoring TTC for the proposals that cannot win.
+"""PDM-Closed's choice among its proposals, scoring only the proposals that can still win it.
 
-PDM-Closed keeps only `argmax(pdm_score)` of each scene's proposals (ties: the first index), and TTC,
-the costliest metric, is a weighted term in {0, 1} that nothing else reads: the multiplier rows and EP
-(normalised over the multipliers and raw progress of all proposals) do not depend on it. So:
+PDM-Closed keeps only `argmax(pdm_score)` of each scene's proposals (ties: the first index), so a
+proposal whose score provably stays below the winner's (or ties it at a later index) need not be
+scored. With the built-in metrics every per-proposal metric lies in [0, 1], the multipliers are
+products of such values and the weights are >= 0, so rounding being monotone:
 
-1. every metric but TTC is computed for every proposal, and U = the score with TTC = 1, the same float
-   operations as the exact score of a proposal whose TTC is 1. The score is mult * (sum w_k v_k) / den
-   with weights and multipliers >= 0, and rounding is monotone, so U bounds the exact score S from
-   above (S = U where TTC = 1);
-2. TTC is computed for b1 = argmax(U) (first index) alone, giving its exact score S_b1;
-3. every proposal q that could still be chosen is one with U_q > S_b1, or U_q == S_b1 and q < b1 (it
-   would win the tie); TTC is computed for those;
-4. the argmax over the scores with TTC = 0 where it was not computed is the argmax over the exact
-   scores: an unscored q has a score <= U_q, which loses to b1 (or ties it at a later index), and the
-   winner among the scored proposals scores >= S_b1 at an index <= b1 when it ties b1.
+- a proposal not scored yet gets every per-proposal metric 1, and then `complete_metrics` gives it an
+  upper bound U of its exact score (the same float operations on values >= the exact ones), while the
+  scored proposals get their exact scores, provided the EP normaliser `best = max(raw * multiplier)` is
+  the exact one. It is once a scored proposal's raw * multiplier reaches the raw progress of every
+  unscored one (raw * m <= raw for m in [0, 1]; raw progress is floored at 0). Raw progress needs only
+  the first and last box centres, so it is computed for every proposal first, as
+  `proposal_metrics_batch` computes it;
+- the first round scores each scene's proposal of most raw progress; every later round scores, per
+  scene, the unscored proposals of more raw progress than the normaliser reached so far, or, once it is
+  exact, those whose bound beats the best exact score b (or ties it at an index before b);
+- when no scene has such a proposal left, argmax over (exact scores, bounds) is b: every unscored
+  proposal's exact score is <= its bound, which loses to b or ties it at a later index.
 
-Each metric value of a row depends only on that row (the batched metrics' prefilters are conservative
-and the exact tests elementwise), so TTC computed on a subset of rows is the TTC of the full batch.
-A scene whose bound is not finite, or has a negative multiplier, gets TTC for every proposal.
-`tests/eval/test_proposal_argmax.py` compares the choice with the full argmax.
+Each metric value of a row depends only on that row (the batched metrics' prefilters are conservative,
+their exact tests elementwise), so scoring a subset of rows gives the values of the full batch. A scene
+whose bounds are not finite gets every proposal scored (and then numpy's argmax as before); a metric
+set with a metric that is not built in takes the plain path. `tests/eval/test_proposal_argmax.py`
+compares the choice with the full argmax.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import replace
 
 import numpy as np
 
 from superad_eval.config import Protocol, ScorerConfig
-from superad_eval.metric_set import DEFAULT_METRICS, Metric, MetricSet, Role
+from superad_eval.metric_set import DEFAULT_METRICS, Stage
+from superad_eval.metrics import ego_geometry, raw_progress_batch
 from superad_eval.observation import ScoringObservation
 from superad_eval.scene_map import SceneMap
 from superad_eval.scorer import complete_metrics, proposal_metrics_batch
 
-#: The built-in TTC function (values in {0, 1}); only rows computed by it are deferred.
-_TTC_COMPUTE = next(m.compute for m in DEFAULT_METRICS.metrics if m.key == "ttc")
+#: The built-in per-proposal functions (values in [0, 1]); a metric set with any other one is scored whole.
+_BUILT_IN = frozenset(m.compute for m in DEFAULT_METRICS.metrics if m.compute is not None)
 
 
 def best_proposals(
@@ -46,43 +50,53 @@ def best_proposals(
     protocol: Protocol,
 ) -> list[int]:
     """Per scene, `int(argmax(complete_metrics(proposal_metrics(...))["pdm_score"]))` of its simulated
-    proposals (P_i, T, 11), with TTC computed only where it can change that index (module docstring)."""
-    split = _split_configs(cfg, protocol)
-    if split is None:
+    proposals (P_i, T, 11), scoring only the proposals that can change that index (module docstring)."""
+    rows = [r for r in cfg.metric_set.of(protocol) if r.stage == Stage.PROPOSAL]
+    if not states or any(r.compute not in _BUILT_IN for r in rows):
         raws = proposal_metrics_batch(states, scene_maps, observations, cfg, protocol)
-        return [_argmax(raw, cfg, protocol) for raw in raws]
-    cheap_cfg, deferred_cfg, deferred = split
-    raws = proposal_metrics_batch(states, scene_maps, observations, cheap_cfg, protocol)
-    keys = [row.key for row in deferred]
-    values = [{k: np.zeros(len(s)) for k in keys} for s in states]  # 0 where not computed
-    done = [np.zeros(len(s), dtype=bool) for s in states]
-    bound = _complete(
-        [{**raw, **{k: np.ones(len(s)) for k in keys}} for raw, s in zip(raws, states)], cfg, protocol
-    )
-    first = []
-    for (upper, mult), s in zip(bound, states):
-        ok = np.all(np.isfinite(upper)) and np.all(mult >= 0.0)
-        first.append(np.array([np.argmax(upper)]) if ok else np.arange(len(s)))
-    _compute_deferred(first, states, scene_maps, observations, deferred_cfg, protocol, values, done)
-    exact = _complete([{**raw, **v} for raw, v in zip(raws, values)], cfg, protocol)
-    alive = []
-    for i, ((upper, _), (score, _)) in enumerate(zip(bound, exact)):
-        if done[i].all():
-            alive.append(np.zeros(0, dtype=np.int64))
-            continue
-        b1 = int(first[i][0])
-        idx = np.arange(len(upper))
-        can_win = (upper > score[b1]) | ((upper == score[b1]) & (idx < b1))
-        alive.append(np.flatnonzero(can_win & ~done[i]))
-    if any(len(a) for a in alive):
-        _compute_deferred(alive, states, scene_maps, observations, deferred_cfg, protocol, values, done)
-        exact = _complete([{**raw, **v} for raw, v in zip(raws, values)], cfg, protocol)
-    return [int(np.argmax(score)) for score, _ in exact]
+        return [int(np.argmax(s)) for s, _ in _complete(raws, cfg, protocol)]
+    keys = [r.key for r in rows]
+    progress = _raw_progress(states, scene_maps, cfg)
+    # Every scene's metrics: exact where scored, 1 (their upper bound) elsewhere.
+    metrics = [{"progress": p, **{k: np.ones(len(p)) for k in keys}} for p in progress]
+    scored = [np.zeros(len(p), dtype=bool) for p in progress]
+    todo = [np.array([np.argmax(p)]) if len(p) else np.zeros(0, dtype=np.int64) for p in progress]
+    while any(len(t) for t in todo):
+        _score(todo, states, scene_maps, observations, cfg, protocol, keys, metrics, scored)
+        todo = [
+            _next_rows(score, mult, m["progress"], done)
+            for (score, mult), m, done in zip(_complete(metrics, cfg, protocol), metrics, scored)
+        ]
+    return [int(np.argmax(score)) for score, _ in _complete(metrics, cfg, protocol)]
 
 
-def _argmax(raw: dict[str, np.ndarray], cfg: ScorerConfig, protocol: Protocol) -> int:
-    """The first best-scoring proposal of one scene's metrics."""
-    return int(np.argmax(complete_metrics(raw, cfg, protocol)["pdm_score"]))
+def _next_rows(score: np.ndarray, mult: np.ndarray, progress: np.ndarray, scored: np.ndarray) -> np.ndarray:
+    """The unscored proposals of one scene that may still change its argmax (module docstring), given
+    its (exact or bound) scores, multipliers and raw progress (P,) and which proposals are scored."""
+    if scored.all():
+        return np.zeros(0, dtype=np.int64)
+    if not (np.all(np.isfinite(score)) and np.all(np.isfinite(progress))):
+        return np.flatnonzero(~scored)
+    reached = np.max(np.where(scored, progress * mult, -np.inf))
+    raises = ~scored & (progress > reached)  # could raise the EP normaliser
+    if raises.any():
+        return np.flatnonzero(raises)
+    on = np.flatnonzero(scored)
+    b = int(on[np.argmax(score[on])])  # the first best exact score
+    idx = np.arange(len(score))
+    return np.flatnonzero(~scored & ((score > score[b]) | ((score == score[b]) & (idx < b))))
+
+
+def _raw_progress(
+    states: Sequence[np.ndarray], scene_maps: Sequence[SceneMap], cfg: ScorerConfig
+) -> list[np.ndarray]:
+    """Raw progress (P_i,) of every scene's proposals: `proposal_metrics_batch`'s "progress" (the box
+    centres of the first and last state on the scene's centerline, elementwise)."""
+    counts = [len(s) for s in states]
+    ends = np.concatenate([s[:, [0, -1]] for s in states])
+    scene_of = np.repeat(np.arange(len(states)), counts)
+    got = raw_progress_batch(ego_geometry(ends, cfg), scene_maps, scene_of)
+    return np.split(got, np.cumsum(counts)[:-1])
 
 
 def _complete(
@@ -105,46 +119,28 @@ def _complete(
     return out
 
 
-def _split_configs(
-    cfg: ScorerConfig, protocol: Protocol
-) -> tuple[ScorerConfig, ScorerConfig, tuple[Metric, ...]] | None:
-    """(cfg scoring every row but the deferred ones, cfg scoring those alone, the deferred rows), or
-    None when the protocol has no deferrable row (or the two metric sets would not validate)."""
-    rows = cfg.metric_set.of(protocol)
-    deferred = tuple(row for row in rows if row.compute is _TTC_COMPUTE and row.role == Role.WEIGHTED)
-    if not deferred:
-        return None
-    try:
-        rest = MetricSet(tuple(m for m in cfg.metric_set.metrics if m not in deferred))
-        only = MetricSet(deferred)
-    except ValueError:
-        return None
-    return replace(cfg, metric_set=rest), replace(cfg, metric_set=only), deferred
-
-
-def _compute_deferred(
+def _score(
     rows: Sequence[np.ndarray],
     states: Sequence[np.ndarray],
     scene_maps: Sequence[SceneMap],
     observations: Sequence[ScoringObservation],
-    deferred_cfg: ScorerConfig,
+    cfg: ScorerConfig,
     protocol: Protocol,
-    values: list[dict[str, np.ndarray]],
-    done: list[np.ndarray],
+    keys: Sequence[str],
+    metrics: list[dict[str, np.ndarray]],
+    scored: list[np.ndarray],
 ) -> None:
-    """Compute the deferred metrics of proposals `rows[i]` (int arrays) of every scene i in one batch,
-    into `values[i]`, and mark them in `done[i]`."""
+    """Score proposals `rows[i]` (int arrays) of every scene i in one `proposal_metrics_batch` call, into
+    `metrics[i]`, and mark them in `scored[i]`."""
     todo = [i for i, r in enumerate(rows) if len(r)]
-    if not todo:
-        return
     got = proposal_metrics_batch(
         [states[i][rows[i]] for i in todo],
         [scene_maps[i] for i in todo],
         [observations[i] for i in todo],
-        deferred_cfg,
+        cfg,
         protocol,
     )
     for i, m in zip(todo, got):
-        for k, v in values[i].items():
-            v[rows[i]] = m[k]
-        done[i][rows[i]] = True
+        for k in keys:
+            metrics[i][k][rows[i]] = m[k]
+        scored[i][rows[i]] = True
