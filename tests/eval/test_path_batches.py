@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 
 from superad_eval.pdm_navsim import VertexPath, substrings_batch, vertex_headings, vertex_paths_batch
-from superad_eval.polyline import Polyline, offset_polylines_batch, padded_points, polylines_batch
+from superad_eval.polyline import (
+    Polyline,
+    offset_polylines_batch,
+    padded_points,
+    polylines_batch,
+    project_and_distance_many,
+)
 
 LATERALS = (-1.0, 1.0)
 
@@ -78,3 +84,22 @@ def test_offset_polylines_batch_equals_polyline_offset(seed: int) -> None:
         for line, w in zip(got, want):
             for name in ("points", "seg_len", "seg_heading", "s", "_seg_start", "_seg_vec", "_seg_len_sq"):
                 _same(getattr(line, name), getattr(w, name))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_project_and_distance_many_equals_project_and_distance(seed: int) -> None:
+    """Points near every line (and on its vertices, equally near two segments: the first wins), a NaN
+    point, and lines of different segment counts in one call."""
+    rng = np.random.default_rng(seed)
+    lines = [Polyline(c) for c in _centerlines(rng)]
+    points = []
+    for ln in lines:
+        s = rng.uniform(-5.0, ln.length + 5.0, 200)
+        xy = ln.interpolate(s)[:, :2] + rng.normal(scale=3.0, size=(200, 2))
+        points.append(np.concatenate([xy, ln.points, ln.points + [0.0, 1.0], [[np.nan, 0.0]]]))
+    points[2] = points[2][:5]  # fewer points than the others
+    got = project_and_distance_many(lines, points)
+    for ln, xy, (s, d) in zip(lines, points, got):
+        with np.errstate(invalid="ignore"):
+            _same(s, ln.project(xy))
+            _same(d, ln.distance(xy))

@@ -35,8 +35,9 @@ OUTER_FRACTION = 1.05
 #: The inner rectangles' half width as a fraction of the corridor's (GEOS's input simplification removes
 #: at most 1 %, join chords stay within cos(pi / 32) of the radius).
 INNER_FRACTION = 0.95
-#: (pairs x segments) per chunk, bounding memory.
-_CHUNK = 1 << 16
+#: (pairs x segments) per chunk: each temporary 64 KB, so they stay in cache and are reused by the
+#: allocator (chunks of 1 << 16 spent more time on fresh pages than on the arithmetic).
+_CHUNK = 1 << 13
 
 HIT, MISS, UNDECIDED = 1, 0, -1
 

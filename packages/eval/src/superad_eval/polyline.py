@@ -6,8 +6,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-#: Elements (lines x points x segments) per chunk of `project_and_distance_many`, bounding its memory.
-_CHUNK_ELEMENTS = 1 << 20
+#: Elements (lines x points) per chunk of `project_and_distance_many`: 64 KB temporaries stay in cache and
+#: are reused by the allocator (megabyte chunks spent more time on fresh pages than on the arithmetic).
+_CHUNK_ELEMENTS = 1 << 13
 
 
 class Polyline:
@@ -80,40 +81,47 @@ def project_and_distance_many(
     lines: Sequence[Polyline], points: Sequence[np.ndarray]
 ) -> list[tuple[np.ndarray, np.ndarray]]:
     """`(lines[g].project(points[g]), lines[g].distance(points[g]))` for every g, points (M_g, 2), bit for
-    bit: one padded (lines, points, segments) evaluation of `Polyline._nearest`'s formulas instead of two
-    calls per line (their per-call overhead dominated PDM-Closed's preparation). Padding segments are
-    excluded from the argmin (distance inf), padding points are dropped."""
+    bit: `Polyline._nearest`'s formulas on every line's points padded to one count, one segment index at a
+    time over all lines together (instead of two calls per line, whose per-call overhead dominated
+    PDM-Closed's preparation). The running minimum takes a segment only when it is strictly nearer (or
+    the first NaN), so it keeps the segment `np.argmin` picks; padding segments are at distance inf and
+    never taken, padding points are dropped."""
     out: list[tuple[np.ndarray, np.ndarray]] = []
     if not lines:
         return out
     k_max = max(len(ln.seg_len) for ln in lines)
     m_max = max(1, max(len(p) for p in points))
-    step = max(1, _CHUNK_ELEMENTS // (k_max * m_max))
+    step = max(1, _CHUNK_ELEMENTS // m_max)
     for lo in range(0, len(lines), step):
         chunk = range(lo, min(lo + step, len(lines)))
         g = len(chunk)
-        a = np.zeros((g, 1, k_max, 2))
-        d = np.zeros((g, 1, k_max, 2))
-        len_sq = np.ones((g, 1, k_max))
-        valid = np.zeros((g, 1, k_max), dtype=bool)
-        p = np.zeros((g, m_max, 1, 2))
+        a = np.zeros((k_max, 2, g, 1))  # segment, coordinate, line: each (g, 1) operand a plain slice
+        d = np.zeros((k_max, 2, g, 1))
+        len_sq = np.ones((k_max, g, 1))
+        valid = np.zeros((k_max, g, 1), dtype=bool)
+        px, py = np.zeros((g, m_max)), np.zeros((g, m_max))
         for i, j in enumerate(chunk):
             kk, mm = len(lines[j].seg_len), len(points[j])
-            a[i, 0, :kk], d[i, 0, :kk] = lines[j]._seg_start, lines[j]._seg_vec
-            len_sq[i, 0, :kk] = lines[j]._seg_len_sq
-            valid[i, 0, :kk] = True
-            p[i, :mm, 0] = points[j]
-        px, py = p[..., 0], p[..., 1]  # (g, M, 1)
-        t = np.clip(((px - a[..., 0]) * d[..., 0] + (py - a[..., 1]) * d[..., 1]) / len_sq, 0.0, 1.0)
-        off_x = px - (a[..., 0] + t * d[..., 0])
-        off_y = py - (a[..., 1] + t * d[..., 1])
-        dist2 = np.where(valid, off_x * off_x + off_y * off_y, np.inf)
-        k = np.argmin(dist2, axis=-1)  # (g, M)
-        tk = np.take_along_axis(t, k[..., None], axis=-1)[..., 0]
-        dk = np.sqrt(np.take_along_axis(dist2, k[..., None], axis=-1)[..., 0])
+            a[:kk, :, i, 0], d[:kk, :, i, 0] = lines[j]._seg_start, lines[j]._seg_vec
+            len_sq[:kk, i, 0] = lines[j]._seg_len_sq
+            valid[:kk, i, 0] = True
+            px[i, :mm], py[i, :mm] = points[j][:, 0], points[j][:, 1]
+        for k in range(k_max):
+            t = np.clip(((px - a[k, 0]) * d[k, 0] + (py - a[k, 1]) * d[k, 1]) / len_sq[k], 0.0, 1.0)
+            off_x = px - (a[k, 0] + t * d[k, 0])
+            off_y = py - (a[k, 1] + t * d[k, 1])
+            dist2 = np.where(valid[k], off_x * off_x + off_y * off_y, np.inf)
+            if k == 0:
+                best, kb, tk = dist2, np.zeros(dist2.shape, dtype=np.int64), t
+                continue
+            take = (dist2 < best) | (np.isnan(dist2) & ~np.isnan(best))
+            best = np.where(take, dist2, best)
+            kb = np.where(take, k, kb)
+            tk = np.where(take, t, tk)
+        dk = np.sqrt(best)
         for i, j in enumerate(chunk):
             mm = len(points[j])
-            ki = k[i, :mm]
+            ki = kb[i, :mm]
             out.append((lines[j].s[ki] + tk[i, :mm] * lines[j].seg_len[ki], dk[i, :mm]))
     return out
 
