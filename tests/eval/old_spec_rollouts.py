@@ -9,10 +9,34 @@ import shapely
 
 from superad_eval.config import PDMClosedConfig, ScorerConfig
 from superad_eval.observation import ScoringObservation
-from superad_eval.pdm_spec_rollouts import starting_speed_limit
 from superad_eval.polyline import Polyline
 from superad_eval.scene_map import SceneMap
-from superad_eval.types import ScoringScene
+from superad_eval.types import LANE_LAYERS, ScoringScene
+
+
+def old_starting_speed_limit(scene: ScoringScene, scene_map: SceneMap, fallback: float) -> float:
+    """Speed limit (m/s) of the on-route lane holding the ego rear axle with the least heading error.
+
+    Falls back to any lane holding the rear axle, then to `fallback` when none has a limit.
+    """
+    x, y, h = scene.ego_state[:3]
+    pt = shapely.points(x, y)
+    best: tuple[float, float] | None = None
+    route = set(scene.route_lane_ids)
+    for p in scene.map_polygons:
+        if p.layer not in LANE_LAYERS or np.isnan(p.speed_limit):
+            continue
+        if not shapely.contains(scene_map.polygon_of(p.id), pt):
+            continue
+        err = np.pi
+        if p.centerline is not None:
+            line = Polyline(p.centerline)
+            lane_h = line.interpolate(line.project(np.array([x, y])))[2]
+            err = abs(float(np.angle(np.exp(1j * (h - lane_h)))))
+        key = (0.0 if p.id in route else 1.0) * 10 + err
+        if best is None or key < best[0]:
+            best = (key, p.speed_limit)
+    return best[1] if best is not None else fallback
 
 
 def old_lead_candidates(
@@ -78,7 +102,7 @@ def old_idm_rollouts(
     dt = scorer_cfg.simulator.dt
     veh = scorer_cfg.vehicle
     center = Polyline(scene.centerline)
-    limit = starting_speed_limit(scene, scene_map, cfg.fallback_speed_limit)
+    limit = old_starting_speed_limit(scene, scene_map, cfg.fallback_speed_limit)
     ego = scene.ego_state
     steps = cfg.num_poses
     t_obs = obs.present.shape[0]

@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
-from tests.eval.old_spec_rollouts import old_idm_rollouts
+from tests.eval.old_spec_rollouts import old_idm_rollouts, old_starting_speed_limit
 from tests.eval.rollout_scenes import rollout_batch, without_objects
 
 from superad_eval.config import PDMClosedConfig, ScorerConfig
 from superad_eval.observation import constant_velocity_observation
-from superad_eval.pdm_spec_rollouts import idm_rollouts_batch
+from superad_eval.pdm_spec_rollouts import idm_rollouts_batch, starting_speed_limits
 from superad_eval.scene_map import SceneMap
 
 CFG, SCORER = PDMClosedConfig(), ScorerConfig.for_mode("spec")
@@ -31,3 +33,24 @@ def test_batched_spec_rollouts_equal_the_per_scene_rollout_bit_for_bit(seed: int
             led += int(not np.array_equal(got, old_idm_rollouts(e, m, oe, CFG, SCORER)))
     assert led >= len(scenes) // 2
     assert any(len(o.red_geoms) for o in obs)  # red lights among the candidates too
+
+
+def _with_speed_limits(scene, rng):  # type: ignore[no-untyped-def]
+    """The scene with a random speed limit on most of its lanes (one in three left without)."""
+    polys = tuple(
+        dataclasses.replace(p, speed_limit=float(rng.choice([np.nan, 8.0, 13.4, 22.0])))
+        if p.centerline is not None
+        else p
+        for p in scene.map_polygons
+    )
+    return dataclasses.replace(scene, map_polygons=polys)
+
+
+@pytest.mark.parametrize("seed,bend", [(0, False), (2, True)])
+def test_starting_speed_limits_equal_the_per_scene_lookup(seed: int, bend: bool) -> None:
+    rng = np.random.default_rng(seed)
+    scenes = [_with_speed_limits(s, rng) for s in rollout_batch(seed, bend)]
+    maps = [SceneMap(s, 100.0) for s in scenes]
+    got = starting_speed_limits(scenes, maps, CFG.fallback_speed_limit)
+    assert got == [old_starting_speed_limit(s, m, CFG.fallback_speed_limit) for s, m in zip(scenes, maps)]
+    assert len(set(got)) > 2  # lanes with limits hold the rear axle

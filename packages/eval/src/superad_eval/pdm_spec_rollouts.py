@@ -35,24 +35,38 @@ def starting_speed_limit(scene: ScoringScene, scene_map: SceneMap, fallback: flo
 
     Falls back to any lane holding the rear axle, then to `fallback` when none has a limit.
     """
-    x, y, h = scene.ego_state[:3]
-    pt = shapely.points(x, y)
-    best: tuple[float, float] | None = None
-    route = set(scene.route_lane_ids)
-    for p in scene.map_polygons:
-        if p.layer not in LANE_LAYERS or np.isnan(p.speed_limit):
+    return starting_speed_limits([scene], [scene_map], fallback)[0]
+
+
+def starting_speed_limits(
+    scenes: Sequence[ScoringScene], scene_maps: Sequence[SceneMap], fallback: float
+) -> list[float]:
+    """`[starting_speed_limit(scene, scene_map, fallback) for ...]`: the same lanes, keys and limits, with
+    the rear-axle containment test of every (scene, lane with a limit) pair in one shapely call."""
+    pairs = [
+        (i, p)
+        for i, scene in enumerate(scenes)
+        for p in scene.map_polygons
+        if p.layer in LANE_LAYERS and not np.isnan(p.speed_limit)
+    ]
+    rear = shapely.points(np.array([scene.ego_state[:2] for scene in scenes]).reshape(-1, 2))
+    geoms = np.array([scene_maps[i].polygon_of(p.id) for i, p in pairs], dtype=object)
+    inside = shapely.contains(geoms, rear[[i for i, _ in pairs]]) if pairs else np.zeros(0, dtype=bool)
+    best: list[tuple[float, float] | None] = [None] * len(scenes)
+    routes = [set(scene.route_lane_ids) for scene in scenes]
+    for (i, p), hit in zip(pairs, inside):
+        if not hit:
             continue
-        if not shapely.contains(scene_map.polygon_of(p.id), pt):
-            continue
+        x, y, h = scenes[i].ego_state[:3]
         err = np.pi
         if p.centerline is not None:
             line = Polyline(p.centerline)
             lane_h = line.interpolate(line.project(np.array([x, y])))[2]
             err = abs(float(np.angle(np.exp(1j * (h - lane_h)))))
-        key = (0.0 if p.id in route else 1.0) * 10 + err
-        if best is None or key < best[0]:
-            best = (key, p.speed_limit)
-    return best[1] if best is not None else fallback
+        key = (0.0 if p.id in routes[i] else 1.0) * 10 + err
+        if best[i] is None or key < best[i][0]:
+            best[i] = (key, p.speed_limit)
+    return [b[1] if b is not None else fallback for b in best]
 
 
 def _segment_headings(paths: Sequence[Polyline], path_of: np.ndarray, s: np.ndarray) -> np.ndarray:
@@ -194,10 +208,8 @@ def idm_rollouts_batch(
     egos = [scene.ego_state[None, :2] for scene, paths in zip(scenes, scene_paths) for _ in paths]
     flat_paths = [path for paths in scene_paths for path in paths]
     s_flat = np.array([s[0] for s, _ in project_and_distance_many(flat_paths, egos)])
-    targets = []
-    for scene, scene_map, paths in zip(scenes, scene_maps, scene_paths):
-        limit = starting_speed_limit(scene, scene_map, cfg.fallback_speed_limit)
-        targets.append(np.tile(fr * limit, len(paths)))
+    limits = starting_speed_limits(scenes, scene_maps, cfg.fallback_speed_limit)
+    targets = [np.tile(fr * limit, len(paths)) for limit, paths in zip(limits, scene_paths)]
     leads = lead_candidates_batch(scene_paths, observations, veh.half_width)
     # Per scene (paths, T, M + 1) with a sentinel column "nothing ahead"; only objects that touch some
     # corridor at some time can lead (dropping the rest changes no argmin).
