@@ -123,8 +123,8 @@ def run(n_scenes: int, n_agents: int, seed: int, cache: Path | None = None) -> d
     settings = EvaluationSettings()
     with (
         _Timed(scene_evaluator_mod, "simulate_many", "simulation"),
-        _Timed(scene_evaluator_mod, "padded_history_comfort", "comfort"),
-        _Timed(evaluate_mod, "extended_comfort", "comfort"),
+        _Timed(scene_evaluator_mod, "padded_history_comfort_batch", "comfort"),
+        _Timed(evaluate_mod, "extended_comfort_batch", "comfort"),
         _Timed(metric_set_mod, "comfort_v1", "comfort"),
     ):
         t0 = time.process_time()

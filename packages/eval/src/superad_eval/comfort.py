@@ -3,6 +3,11 @@
 All use `scipy.signal.savgol_filter` with NAVSIM's exact windows (including the even window 8 and the
 yaw window 5 that ignores the configured 15), `mode='interp'`, and round every extracted signal to
 8 decimals before comparing (spec §5.8, §5.9). States are (P, n, 11) arrays, columns STATE_FIELDS.
+
+Leading axes before P batch independent calls: states (S, P, n, 11) give each s the floats of a call
+with states[s] alone. The filters are matmuls, and a 3-D matmul runs one BLAS product per leading
+index with that slice's shape, whereas one (S P, n) product may sum in another order (BLAS picks its
+kernel by shape); every other step is elementwise or reduces along the last axis row by row.
 """
 
 from __future__ import annotations
@@ -66,7 +71,7 @@ def _within(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
 
 def _comfortable(*signals: np.ndarray) -> np.ndarray:
     """1.0 where all six signals (lon accel, lat accel, jerk magnitude, lon jerk, yaw accel, yaw rate;
-    each (P, n)) stay strictly inside their bounds at every sample, else 0.0; shape (P,)."""
+    each (..., P, n)) stay strictly inside their bounds at every sample, else 0.0; shape (..., P)."""
     bounds = (
         LON_ACCEL,
         (-LAT_ACCEL, LAT_ACCEL),
@@ -75,7 +80,7 @@ def _comfortable(*signals: np.ndarray) -> np.ndarray:
         (-YAW_ACCEL, YAW_ACCEL),
         (-YAW_RATE, YAW_RATE),
     )
-    ok = np.ones(signals[0].shape[0], dtype=bool)
+    ok = np.ones(signals[0].shape[:-1], dtype=bool)
     for sig, (lo, hi) in zip(signals, bounds, strict=True):
         ok &= _within(sig, lo, hi)
     return ok.astype(np.float64)
@@ -87,7 +92,8 @@ def _center_ax(states: np.ndarray, rear_axle_to_center: float) -> np.ndarray:
 
 
 def history_comfort(states: np.ndarray, dt: float, rear_axle_to_center: float) -> np.ndarray:
-    """HC (P,) in {0, 1} of padded states (P, n, 11): history then simulation, uniform time axis dt."""
+    """HC (..., P) in {0, 1} of padded states (..., P, n, 11): history then simulation, uniform time axis
+    dt (leading axes: independent calls, see the module docstring)."""
     ax_c = _center_ax(states, rear_axle_to_center)
     ay = states[..., AY]
     lon_acc = _sg(ax_c, 8, 2)
@@ -146,10 +152,47 @@ def extended_comfort_rms(
     """The four RMS differences EC thresholds (acceleration m/s^2, jerk m/s^3, yaw rate rad/s, yaw
     acceleration rad/s^2) over the overlap of two frames' simulated states (n, 11); see
     `extended_comfort`. Diagnostics read them to say which term fails."""
-    if not 0.0 < time_gap < 0.55:
-        raise ValueError(f"extended_comfort: time gap {time_gap} s between frames is outside (0, 0.55)")
-    s = int(round(time_gap / dt))
-    n = current.shape[0]
-    both = _ec_features(np.stack([current[: n - s], previous[s:]]), dt)
-    acc, jerk, yaw_rate, yaw_acc = (float(np.sqrt(np.mean((f[0] - f[1]) ** 2))) for f in both)
+    rms = extended_comfort_rms_batch(current[None], previous[None], np.array([time_gap]), dt)[0]
+    acc, jerk, yaw_rate, yaw_acc = (float(v) for v in rms)
     return acc, jerk, yaw_rate, yaw_acc
+
+
+def extended_comfort_rms_batch(
+    current: np.ndarray, previous: np.ndarray, time_gaps: np.ndarray, dt: float = 0.1
+) -> np.ndarray:
+    """`extended_comfort_rms` of E frame pairs: states current (E, n, 11), previous (E, n, 11) and the
+    gaps (E,) s; returns (E, 4). Pairs with the same overlap are filtered together, each pair's two
+    overlaps as one (2, n - s) call (a slice of an (E_s, 2, n - s) matmul), and each mean runs along its
+    own row, so every pair gets the floats of a call of its own."""
+    gaps = np.asarray(time_gaps, dtype=np.float64)
+    bad = ~((gaps > 0.0) & (gaps < 0.55))
+    if bad.any():
+        raise ValueError(f"extended_comfort: time gap {gaps[bad][0]} s between frames is outside (0, 0.55)")
+    shift = np.array([int(round(g / dt)) for g in gaps.tolist()], dtype=np.int64)
+    n = current.shape[1]
+    out = np.empty((len(gaps), 4))
+    for s in np.unique(shift).tolist():
+        rows = np.flatnonzero(shift == s)
+        pair = np.stack([current[rows, : n - s], previous[rows, s:]], axis=1)  # (E_s, 2, n - s, 11)
+        feats = _ec_features(pair, dt)
+        out[rows] = np.stack([np.sqrt(np.mean((f[:, 0] - f[:, 1]) ** 2, axis=-1)) for f in feats], axis=-1)
+    return out
+
+
+def extended_comfort_batch(
+    current: np.ndarray,
+    previous: np.ndarray,
+    time_gaps: np.ndarray,
+    dt: float = 0.1,
+    thresholds: ExtendedComfortThresholds | None = None,
+) -> np.ndarray:
+    """`extended_comfort` (E,) of E frame pairs (states (E, n, 11) each, gaps (E,) s)."""
+    th = thresholds or ExtendedComfortThresholds()
+    rms = extended_comfort_rms_batch(current, previous, time_gaps, dt)
+    ok = (
+        (rms[:, 0] <= th.acceleration)
+        & (rms[:, 1] <= th.jerk)
+        & (rms[:, 2] <= th.yaw_rate)
+        & (rms[:, 3] <= th.yaw_accel)
+    )
+    return ok.astype(np.float64)

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from superad_eval.agents import Agent, make_agent
-from superad_eval.comfort import extended_comfort
+from superad_eval.comfort import extended_comfort, extended_comfort_batch
 from superad_eval.config import EvaluationSettings, Protocol, ScorerConfig
 from superad_eval.metric_set import DEFAULT_METRICS, MetricSet, Stage
 from superad_eval.reference_key import reference_settings_key, scoring_settings_key
@@ -357,14 +357,30 @@ def _one_stage(
         for t in by_token:
             if scenes[t].stage == 1:
                 logs[scenes[t].log_name].append(t)
+        pairs: list[tuple[str, str, float]] = []
         for toks in logs.values():
             toks.sort(key=lambda t: scenes[t].timestamp_s)
             for prev, now in zip(toks, toks[1:]):
                 gap = scenes[now].timestamp_s - scenes[prev].timestamp_s
                 # NAVSIM pairs |gap| <= 0.55 s and then asserts 0 < gap < 0.55; exactly 0.55 is left unpaired.
                 if 0.0 < gap < EC_MAX_GAP:
-                    ec[now] = _ec(by_token[now], by_token[prev], gap, settings)
+                    pairs.append((now, prev, gap))
+        ec.update(_ec_pairs(by_token, pairs, settings))
     return _finalise(scenes, by_token, ec, settings)
+
+
+def _ec_pairs(
+    by_token: Mapping[str, SceneScore], pairs: Sequence[tuple[str, str, float]], settings: EvaluationSettings
+) -> dict[str, float]:
+    """EC of every (now, prev, gap) pair, keyed by the now token: one `extended_comfort_batch` call for
+    all pairs (each pair gets the floats of its own `_ec`)."""
+    if not pairs:
+        return {}
+    now = np.stack([by_token[a].states for a, _, _ in pairs])
+    prev = np.stack([by_token[b].states for _, b, _ in pairs])
+    gaps = np.array([g for _, _, g in pairs])
+    got = extended_comfort_batch(now, prev, gaps, settings.scorer.simulator.dt)
+    return {a: float(v) for (a, _, _), v in zip(pairs, got.tolist())}
 
 
 def _finalise(

@@ -222,10 +222,40 @@ def interpolate_history(scene: ScoringScene, dt: float = 0.1) -> np.ndarray:
     states = scene.past_ego_states
     if len(t) < 2:
         return np.zeros((0, 7))
-    q = np.arange(t[0], t[-1], dt)
-    q = q[q < t[-1] - 1e-9]
+    q = _history_times(t, dt)
     out = np.empty((len(q), 7))
     for k in (0, 1, 3, 4, 5, 6):
         out[:, k] = np.interp(q, t, states[:, k])
     out[:, 2] = np.interp(q, t, np.unwrap(states[:, 2]))
     return out[:-1] if len(out) else out
+
+
+def _history_times(t: np.ndarray, dt: float) -> np.ndarray:
+    """The query times of `interpolate_history` for past times t (K,), K >= 2."""
+    q = np.arange(t[0], t[-1], dt)
+    return q[q < t[-1] - 1e-9]
+
+
+def interpolate_histories(scenes: Sequence[ScoringScene], dt: float = 0.1) -> list[np.ndarray]:
+    """`interpolate_history` of every scene; scenes with the same past times (the usual case) in one
+    set of numpy calls: the heading unwrap runs along each scene's row, and `_interp_rows` gives the
+    floats of `np.interp` row by row."""
+    out: list[np.ndarray | None] = [None] * len(scenes)
+    groups: dict[bytes, list[int]] = {}
+    for i, sc in enumerate(scenes):
+        t = np.asarray(sc.past_times_s, dtype=np.float64)
+        if len(t) < 2 or sc.past_ego_states.shape != (len(t), 7):
+            out[i] = interpolate_history(sc, dt)
+        else:
+            groups.setdefault(t.tobytes(), []).append(i)
+    for idx in groups.values():
+        t = np.asarray(scenes[idx[0]].past_times_s, dtype=np.float64)
+        q = _history_times(t, dt)
+        states = np.stack([scenes[i].past_ego_states for i in idx])  # (G, K, 7)
+        fp = np.moveaxis(states, 2, 1).copy()  # (G, 7, K)
+        fp[:, 2] = np.unwrap(states[:, :, 2], axis=1)
+        got = _interp_rows(q, t, fp.reshape(-1, len(t))).reshape(len(idx), 7, len(q))
+        hist = np.moveaxis(got, 1, 2)[:, :-1]  # (G, H, 7)
+        for r, i in enumerate(idx):
+            out[i] = np.ascontiguousarray(hist[r])
+    return out  # type: ignore[return-value]

@@ -19,6 +19,7 @@ from superad_eval.config import PDMClosedConfig, Protocol, ScorerConfig, Traffic
 from superad_eval.geometry import global_to_relative, relative_to_global
 from superad_eval.interpolation import (
     Observation,
+    interpolate_histories,
     interpolate_history,
     interpolate_objects,
     reference_from_trajectory,
@@ -38,7 +39,7 @@ from superad_eval.scene_map import SceneMap, scene_maps
 from superad_eval.scorer import (
     apply_human_filter,
     complete_metrics,
-    padded_history_comfort,
+    padded_history_comfort_batch,
     proposal_metrics,
     proposal_metrics_batch,
 )
@@ -171,11 +172,9 @@ class SceneEvaluator:
 
     @cached_property
     def history(self) -> np.ndarray:
-        """The HC history: past ego states on the 0.1 s grid, last sample dropped, as (H, 11) states."""
-        h = interpolate_history(self.scene, self.cfg.simulator.dt)
-        out = np.zeros((len(h), 11))
-        out[:, :7] = h
-        return out
+        """The HC history: past ego states on the 0.1 s grid, last sample dropped, as (H, 11) states
+        (`prepare_histories` fills it for a batch)."""
+        return _history_states(interpolate_history(self.scene, self.cfg.simulator.dt))
 
     @cached_property
     def reference_key(self) -> str:
@@ -325,8 +324,9 @@ def finish_batch(
     if cfg.metric_set.stage_row(protocol, Stage.HISTORY) is not None:
         # Only the prediction's HC is reported; PDM-Closed's does not enter EP.
         hc = np.ones((len(evaluators), 2))
-        for i, (ev, st) in enumerate(zip(evaluators, states)):
-            hc[i, 1] = padded_history_comfort(st[1:2], ev.history, cfg)[0]
+        prepare_histories(evaluators)
+        got = padded_history_comfort_batch([st[1:2] for st in states], [ev.history for ev in evaluators], cfg)
+        hc[:, 1] = [v[0] for v in got]
     m = complete_metrics(pair, cfg, protocol, hc)
     filtered = cfg.metric_set.human_filtered(protocol)
     out = []
@@ -351,6 +351,25 @@ def finish_batch(
             )
         )
     return out
+
+
+def _history_states(h: np.ndarray) -> np.ndarray:
+    """Interpolated past ego states (H, 7) as (H, 11) states (steering and yaw terms zero)."""
+    out = np.zeros((len(h), 11))
+    out[:, :7] = h
+    return out
+
+
+def prepare_histories(evaluators: Sequence[SceneEvaluator]) -> None:
+    """Build the HC histories that evaluators still lack, those with the same dt in one
+    `interpolate_histories` call (the arrays `SceneEvaluator.history` builds one scene at a time)."""
+    groups: dict[float, list[SceneEvaluator]] = {}
+    for ev in evaluators:
+        if "history" not in ev.__dict__:
+            groups.setdefault(ev.cfg.simulator.dt, []).append(ev)
+    for dt, evs in groups.items():
+        for ev, h in zip(evs, interpolate_histories([ev.scene for ev in evs], dt)):
+            ev.__dict__["history"] = _history_states(h)  # the cached_property's slot
 
 
 def plan_pdm_closed_batch(evaluators: Sequence[SceneEvaluator]) -> None:

@@ -108,6 +108,27 @@ def padded_history_comfort(states: np.ndarray, history: np.ndarray, cfg: ScorerC
     return history_comfort(padded, cfg.simulator.dt, cfg.vehicle.rear_axle_to_center)
 
 
+def padded_history_comfort_batch(
+    states: Sequence[np.ndarray], histories: Sequence[np.ndarray], cfg: ScorerConfig
+) -> list[np.ndarray]:
+    """`padded_history_comfort(states[i], histories[i], cfg)` (P_i,) for every i: the calls whose states
+    (P, T, 11) and history (H, 11) have the same shapes as one `history_comfort` on (G, P, H + T, 11),
+    which gives every call its own floats (see `superad_eval.comfort`)."""
+    out: list[np.ndarray | None] = [None] * len(states)
+    groups: dict[tuple[tuple[int, ...], tuple[int, ...]], list[int]] = {}
+    for i, (st, h) in enumerate(zip(states, histories)):
+        groups.setdefault((st.shape, h.shape), []).append(i)
+    for (shape, hshape), idx in groups.items():
+        padded = np.empty((len(idx), shape[0], hshape[0] + shape[1], shape[2]))
+        for r, i in enumerate(idx):
+            padded[r, :, : hshape[0]] = histories[i]
+            padded[r, :, hshape[0] :] = states[i]
+        got = history_comfort(padded, cfg.simulator.dt, cfg.vehicle.rear_axle_to_center)
+        for r, i in enumerate(idx):
+            out[i] = got[r]
+    return out  # type: ignore[return-value]
+
+
 def score_proposals(
     states: np.ndarray,
     scene_map: SceneMap,

@@ -1,0 +1,121 @@
+"""The per-scene steps of scoring that now run for a whole batch of scenes (history comfort, EC pairs,
+history interpolation) give every scene the very floats of its own call, bit for bit, on random
+inputs; the old per-scene forms are written out here as the references."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from superad_eval.comfort import (
+    _ec_features,
+    extended_comfort,
+    extended_comfort_batch,
+    extended_comfort_rms,
+    extended_comfort_rms_batch,
+    history_comfort,
+)
+from superad_eval.config import ScorerConfig
+from superad_eval.interpolation import interpolate_histories, interpolate_history
+from superad_eval.scorer import padded_history_comfort, padded_history_comfort_batch
+
+
+def _random_states(rng: np.random.Generator, shape: tuple[int, ...], scale: float) -> np.ndarray:
+    """States (..., n, 11) with smooth-ish columns and headings that wrap, so unwrap and the
+    comfort bounds both see edge cases."""
+    st = rng.normal(scale=scale, size=shape + (11,))
+    st[..., 2] = np.cumsum(rng.normal(scale=0.8, size=shape), axis=-1)
+    return st
+
+
+def _ec_rms_one_pair(current: np.ndarray, previous: np.ndarray, time_gap: float, dt: float) -> list[float]:
+    """`extended_comfort_rms` as written before the batch form: one (2, n - s) call per pair."""
+    s = int(round(time_gap / dt))
+    n = current.shape[0]
+    both = _ec_features(np.stack([current[: n - s], previous[s:]]), dt)
+    return [float(np.sqrt(np.mean((f[0] - f[1]) ** 2))) for f in both]
+
+
+@pytest.mark.parametrize("scale", [0.05, 0.5, 3.0])
+def test_extended_comfort_batch_equals_one_pair_at_a_time(scale: float) -> None:
+    rng = np.random.default_rng(int(scale * 100))
+    e = 48
+    cur, prev = _random_states(rng, (e, 41), scale), _random_states(rng, (e, 41), scale)
+    gaps = rng.choice([0.5, 0.5, 0.3, 0.1, 0.54], size=e)
+    for i in range(e // 2):  # the previous plan continues into the current one: these pairs can pass
+        s = int(round(gaps[i] / 0.1))
+        prev[i, s:] = cur[i, : 41 - s] + rng.normal(scale=1e-3, size=(41 - s, 11))
+    got = extended_comfort_rms_batch(cur, prev, gaps, 0.1)
+    want = np.array([_ec_rms_one_pair(c, p, g, 0.1) for c, p, g in zip(cur, prev, gaps)])
+    assert got.tobytes() == want.tobytes()
+    assert [list(extended_comfort_rms(c, p, g)) for c, p, g in zip(cur, prev, gaps)] == want.tolist()
+    ec = extended_comfort_batch(cur, prev, gaps, 0.1)
+    assert ec.tolist() == [extended_comfort(c, p, g) for c, p, g in zip(cur, prev, gaps)]
+    if scale == 0.05:
+        assert 0.0 < ec.mean() < 1.0
+    with pytest.raises(ValueError, match="outside"):
+        extended_comfort_rms_batch(cur[:2], prev[:2], np.array([0.5, 0.55]), 0.1)
+
+
+def _padded_one_call(states: np.ndarray, history: np.ndarray, cfg: ScorerConfig) -> np.ndarray:
+    """`padded_history_comfort` as written before: one (P, H + T) `history_comfort` call."""
+    hist = np.broadcast_to(history, (states.shape[0],) + history.shape)
+    padded = np.concatenate([hist, states], axis=1)
+    return history_comfort(padded, cfg.simulator.dt, cfg.vehicle.rear_axle_to_center)
+
+
+def test_history_comfort_batch_equals_one_call_per_scene() -> None:
+    rng = np.random.default_rng(7)
+    cfg = ScorerConfig()
+    # (P, H) per call: mostly single proposals with the usual 13-sample history, some other shapes.
+    shapes = [(1, 13)] * 20 + [(1, 0), (3, 13), (3, 13), (1, 5)]
+    # Every other call calm enough to pass HC, the rest far beyond its bounds.
+    scales = [0.002 if i % 2 else rng.uniform(0.2, 2.0) for i in range(len(shapes))]
+    states = [_random_states(rng, (p, 41), 0.6) * c for (p, _), c in zip(shapes, scales)]
+    histories = [_random_states(rng, (h,), 0.6) * c for (_, h), c in zip(shapes, scales)]
+    for h in histories:
+        h[:, 7:] = 0.0
+    got = padded_history_comfort_batch(states, histories, cfg)
+    for st, h, g in zip(states, histories, got):
+        want = _padded_one_call(st, h, cfg)
+        assert g.dtype == want.dtype and g.shape == want.shape and g.tobytes() == want.tobytes()
+        assert g.tobytes() == padded_history_comfort(st, h, cfg).tobytes()
+    flags = np.concatenate(got)
+    assert 0.0 < flags.mean() < 1.0  # both outcomes occur
+
+    # The filter outputs themselves, not just the flags: every rounded signal of each scene.
+    from superad_eval.comfort import _center_ax, _sg
+
+    padded = np.stack([np.concatenate([h, st[0]], axis=0) for st, h in zip(states[:20], histories[:20])])
+    ax = _center_ax(padded, cfg.vehicle.rear_axle_to_center)
+    batched = _sg(ax[:, None], 8, 2)[:, 0]
+    for r in range(20):
+        assert batched[r].tobytes() == _sg(ax[r : r + 1], 8, 2)[0].tobytes()
+
+
+def test_interpolated_histories_equal_one_scene_at_a_time() -> None:
+    from superad_eval.handbuilt import demo_scenes
+
+    scenes = list(demo_scenes(8, seed=5, n_agents=4).values())
+    rng = np.random.default_rng(3)
+    varied = []
+    for i, s in enumerate(scenes):
+        past = s.past_ego_states.copy()
+        past[:, 2] += rng.choice([0.0, 3.1, -3.1]) * np.arange(len(past))  # headings that wrap
+        past[:, 3:] += rng.normal(size=past[:, 3:].shape)
+        varied.append(dataclasses.replace(s, token=f"v{i}", past_ego_states=past))
+    s = scenes[0]
+    varied.append(dataclasses.replace(s, token="short", past_ego_states=s.past_ego_states[-2:],
+                                      past_times_s=s.past_times_s[-2:]))  # fmt: skip
+    varied.append(dataclasses.replace(s, token="one", past_ego_states=s.past_ego_states[-1:],
+                                      past_times_s=s.past_times_s[-1:]))  # fmt: skip
+    times = s.past_times_s.copy()
+    times[0] -= 0.05
+    varied.append(dataclasses.replace(s, token="odd-times", past_times_s=times))
+    got = interpolate_histories(varied, 0.1)
+    for sc, g in zip(varied, got):
+        want = interpolate_history(sc, 0.1)
+        assert g.dtype == want.dtype and g.shape == want.shape and g.tobytes() == want.tobytes(), sc.token
+    assert got[0].shape[0] >= 10 and got[-2].shape == (0, 7)
