@@ -119,3 +119,48 @@ def test_interpolated_histories_equal_one_scene_at_a_time() -> None:
         want = interpolate_history(sc, 0.1)
         assert g.dtype == want.dtype and g.shape == want.shape and g.tobytes() == want.tobytes(), sc.token
     assert got[0].shape[0] >= 10 and got[-2].shape == (0, 7)
+
+
+def test_object_batch_of_joint_observations_equals_the_padded_copy() -> None:
+    """`ObjectBatch.of` stacks the per-scene views of one `log_replay_observations` call without a
+    copy; the arrays equal those padded from contiguous copies, and a mixed set still pads."""
+    from superad_eval.config import VehicleParameters
+    from superad_eval.handbuilt import demo_scenes
+    from superad_eval.observation import ObjectBatch, log_replay_observations
+    from superad_eval.scene_map import SceneMap
+
+    scenes = list(demo_scenes(5, seed=2, n_agents=12).values())
+    boxes = scenes[1].object_boxes.copy()
+    boxes[:, 3, :3] = scenes[1].ego_state[:3]  # an object on the ego at t = 0: dropped from `present`
+    scenes[1] = dataclasses.replace(scenes[1], object_boxes=boxes)
+    maps = [SceneMap(s) for s in scenes]
+    obs = log_replay_observations(scenes, maps, VehicleParameters(), 40, 0.1)
+    for i, o in enumerate(obs):  # the scene-major batch equals one scene at a time (per-scene layout)
+        alone = log_replay_observations([scenes[i]], [maps[i]], VehicleParameters(), 40, 0.1)[0]
+        for f in dataclasses.fields(o):
+            a, b = getattr(o, f.name), getattr(alone, f.name)
+            if f.name in ("ids", "red_geoms"):
+                assert list(a) == list(b)
+            else:
+                assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), f.name
+        assert o.corners.flags.c_contiguous and o.present.flags.c_contiguous
+    copies = [
+        dataclasses.replace(
+            o, **{k: np.array(getattr(o, k)) for k in ("corners", "centers", "radius", "present")}
+        )
+        for o in obs
+    ]
+    fields = ("corners", "centers", "radius", "present")
+    for idx in (range(5), range(1, 4), range(2, 3)):
+        view = ObjectBatch.of([obs[i] for i in idx])
+        assert not view.corners.flags.writeable  # stacked without a copy
+        padded = ObjectBatch.of([copies[i] for i in idx]) if len(idx) > 1 else None
+        for k in fields:
+            a = getattr(view, k)
+            b = getattr(padded, k) if padded is not None else np.array(getattr(obs[idx[0]], k))[None]
+            assert (
+                a.dtype == b.dtype and a.shape == b.shape and np.ascontiguousarray(a).tobytes() == b.tobytes()
+            )
+    assert not obs[1].present[:, 3].any()
+    mixed = ObjectBatch.of([obs[0], copies[1], obs[2]])
+    assert mixed.corners.flags.writeable and mixed.corners[1].tobytes() == copies[1].corners.tobytes()

@@ -56,10 +56,20 @@ class ObjectBatch:
 
     @classmethod
     def of(cls, observations: Sequence[ScoringObservation]) -> ObjectBatch:
-        """Stack `observations` (same frame count T, ValueError otherwise)."""
+        """Stack `observations` (same frame count T, ValueError otherwise).
+
+        Observations that are equally spaced slices of one set of arrays (the rows of one
+        `log_replay_observations` call with equal object counts, or a single observation) are stacked
+        as read-only views of that memory; others are copied into zero-padded arrays."""
         frames = {o.present.shape[0] for o in observations}
         if len(frames) != 1:
             raise ValueError(f"ObjectBatch: observations with different frame counts {sorted(frames)}")
+        views = [
+            _stacked([getattr(o, k) for o in observations])
+            for k in ("corners", "centers", "radius", "present")
+        ]
+        if all(v is not None for v in views):
+            return cls(*views)  # type: ignore[arg-type]
         t = frames.pop()
         s, n = len(observations), max(o.present.shape[1] for o in observations)
         out = cls(
@@ -70,6 +80,29 @@ class ObjectBatch:
             out.corners[i, :, :k], out.centers[i, :, :k] = o.corners, o.centers
             out.radius[i, :, :k], out.present[i, :, :k] = o.radius, o.present
         return out
+
+
+def _stacked(arrays: Sequence[np.ndarray]) -> np.ndarray | None:
+    """(S, ...) with row i equal to arrays[i], as a read-only view of their memory, or None unless the
+    arrays are equally spaced views of one buffer (same base, shape, strides and dtype, data pointers
+    p0 + i * step): then row i of the strided view is exactly arrays[i]'s memory, so no copy is needed
+    (a fresh multi-MB padded array costs more in page faults than the scoring arithmetic)."""
+    a0 = arrays[0]
+    if len(arrays) == 1:
+        view = a0[None]
+        view.flags.writeable = False
+        return view
+    if a0.base is None:
+        return None
+    ptr = [a.__array_interface__["data"][0] for a in arrays]
+    step = ptr[1] - ptr[0]
+    for a, p, i in zip(arrays, ptr, range(len(arrays))):
+        same = a.base is a0.base and a.shape == a0.shape and a.strides == a0.strides and a.dtype == a0.dtype
+        if not same or p != ptr[0] + i * step:
+            return None
+    return np.lib.stride_tricks.as_strided(
+        a0, shape=(len(arrays),) + a0.shape, strides=(step,) + a0.strides, writeable=False
+    )
 
 
 def frames_of_steps(num_steps: int, dt: float) -> np.ndarray:
@@ -136,39 +169,83 @@ def log_replay_observations(
 ) -> list[ScoringObservation]:
     """`log_replay_observation` of several scenes, their objects interpolated, boxed and tested against
     the t = 0 ego side by side (`interpolate_objects_joint`; every value is computed object by object,
-    so these are the arrays one scene at a time gives), then split into one contiguous observation
-    per scene."""
+    so these are the arrays one scene at a time gives), then split into one observation per scene.
+
+    With equal object counts (the usual batch) the boxes are built scene-major: corners, centres, radii
+    and presence are (S, T, N, ...) arrays whose row i is scene i's contiguous observation, so
+    `ObjectBatch.of` stacks them back without a copy; otherwise each scene gets contiguous copies."""
     joint, offsets = interpolate_objects_joint(scenes, num_steps, dt)
-    b = joint.boxes
-    corners = box_corners(b[..., 0], b[..., 1], b[..., 2], b[..., 3] / 2, b[..., 4] / 2)
-    radius = 0.5 * np.hypot(b[..., 3], b[..., 4])
+    counts = np.diff(offsets)
     first_speed = np.hypot(joint.first_velocity[:, 0], joint.first_velocity[:, 1])
     ego0 = ego_corners(np.stack([s.ego_state[:3] for s in scenes]), vehicle)  # (S, 4, 2)
-    owner = np.repeat(np.arange(len(scenes)), np.diff(offsets))
-    overlap0 = joint.present[0] & rectangles_intersect(corners[0], ego0[owner])
+    if len(scenes) > 1 and counts[0] > 0 and (counts == counts[0]).all():
+        objects = _scene_major_objects(joint, int(counts[0]), ego0)
+    else:
+        objects = _per_scene_objects(joint, offsets, ego0)
     frame_of_step = frames_of_steps(num_steps, dt)
     out = []
     for i, (scene, scene_map) in enumerate(zip(scenes, scene_maps)):
         sl = slice(int(offsets[i]), int(offsets[i + 1]))
-        present = joint.present[:, sl]
-        if overlap0[sl].any():
-            present = present & ~overlap0[None, sl]
+        corners, centers, radius, present = (a[i] for a in objects)
         red = red_lights(scene, scene_map, frame_of_step)
         out.append(
             ScoringObservation(
-                corners=np.ascontiguousarray(corners[:, sl]),
-                centers=np.ascontiguousarray(b[:, sl, :2]),
-                radius=np.ascontiguousarray(radius[:, sl]),
-                present=np.ascontiguousarray(present),
-                velocities=np.ascontiguousarray(joint.velocities[:, sl]),
-                first_speed=first_speed[sl].copy(),
-                is_agent=joint.is_agent[sl].copy(),
+                corners=corners,
+                centers=centers,
+                radius=radius,
+                present=present,
+                velocities=joint.velocities[:, sl],  # a view: the scorer's overlap tests do not read it
+                first_speed=first_speed[sl],
+                is_agent=joint.is_agent[sl],
                 ids=scene.object_ids,
                 red_geoms=red[0],
                 red_active=red[1],
             )
         )
     return out
+
+
+def _scene_major_objects(
+    joint: Observation, n: int, ego0: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Corners (S, T, N, 4, 2), centres (S, T, N, 2), radii (S, T, N) and presence (S, T, N), all
+    C-contiguous, of S scenes with n objects each side by side in `joint` (T, S n, ...); objects
+    overlapping their scene's t = 0 ego box ego0 (S, 4, 2) are absent. Every value gets the operations
+    of the joint layout (all elementwise), read through a scene-major view."""
+    t, s = joint.present.shape[0], len(ego0)
+
+    def major(a: np.ndarray) -> np.ndarray:  # (T, S n, ...) -> (S, T, n, ...) view
+        return a.reshape((t, s, n) + a.shape[2:]).swapaxes(0, 1)
+
+    b = major(joint.boxes)
+    corners = box_corners(b[..., 0], b[..., 1], b[..., 2], b[..., 3] / 2, b[..., 4] / 2)
+    radius = np.hypot(b[..., 3], b[..., 4], out=np.empty(b.shape[:-1]))
+    np.multiply(0.5, radius, out=radius)
+    present = np.ascontiguousarray(major(joint.present))
+    overlap0 = present[:, 0] & rectangles_intersect(corners[:, 0], ego0[:, None])
+    if overlap0.any():
+        present &= ~overlap0[:, None]
+    return corners, np.ascontiguousarray(b[..., :2]), radius, present
+
+
+def _per_scene_objects(
+    joint: Observation, offsets: np.ndarray, ego0: np.ndarray
+) -> tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray], list[np.ndarray]]:
+    """`_scene_major_objects` for any object counts (scene i owns objects offsets[i]:offsets[i + 1]):
+    lists of each scene's contiguous corners (T, N_i, 4, 2), centres, radii and presence."""
+    b = joint.boxes
+    corners = box_corners(b[..., 0], b[..., 1], b[..., 2], b[..., 3] / 2, b[..., 4] / 2)
+    radius = 0.5 * np.hypot(b[..., 3], b[..., 4])
+    owner = np.repeat(np.arange(len(ego0)), np.diff(offsets))
+    overlap0 = joint.present[0] & rectangles_intersect(corners[0], ego0[owner])
+    present = joint.present & ~overlap0[None] if overlap0.any() else joint.present
+    sls = [slice(int(offsets[i]), int(offsets[i + 1])) for i in range(len(ego0))]
+    return (
+        [np.ascontiguousarray(corners[:, sl]) for sl in sls],
+        [np.ascontiguousarray(b[:, sl, :2]) for sl in sls],
+        [np.ascontiguousarray(radius[:, sl]) for sl in sls],
+        [np.ascontiguousarray(present[:, sl]) for sl in sls],
+    )
 
 
 def constant_velocity_observation(
