@@ -157,7 +157,9 @@ def _score_job(args: tuple[list[_Job], Agent | None, EvaluationSettings]) -> lis
         SceneEvaluator(scene, settings.protocol, settings.human_filter, settings.scorer, settings.pdm_closed)
         for scene, _, _ in jobs
     ]
+    ref_key = reference_settings_key(settings.scorer, settings.pdm_closed)
     for ev, (_, _, human) in zip(evs, jobs):
+        ev.__dict__["reference_key"] = ref_key  # the cached_property's slot: one key for the chunk
         if human is not None:
             ev.give_human_metrics(human)
     plan_pdm_closed_batch(evs)
@@ -228,21 +230,25 @@ def _human_memo_key(settings: EvaluationSettings) -> str:
     return f"{scorer_key}|{settings.protocol.value}|{settings.human_filter}"
 
 
-def _memo_key(settings: EvaluationSettings) -> tuple[object, ...]:
+def _memo_key(reference_key: str) -> tuple[object, ...]:
     # The settings key leaves out the traffic policy: reactive and log-replay runs share one reference.
-    return (reference_settings_key(settings.scorer, settings.pdm_closed),)
+    return (reference_key,)
 
 
-def _usable_reference(scene: ScoringScene, settings: EvaluationSettings) -> bool:
+def _usable_reference(scene: ScoringScene, settings: EvaluationSettings, key: str | None = None) -> bool:
+    """Whether the scene's stored reference was planned with these settings, whose
+    `reference_settings_key` callers looping over scenes pass as `key` (hashing the configs for its
+    cache costs more than the comparison)."""
     ref = scene.pdm_reference
-    key = reference_settings_key(settings.scorer, settings.pdm_closed)
+    if key is None:
+        key = reference_settings_key(settings.scorer, settings.pdm_closed)
     return ref is not None and ref.settings_key == key
 
 
-def _with_memoised_reference(scene: ScoringScene, settings: EvaluationSettings) -> ScoringScene:
-    if settings.protocol != Protocol.EPDMS or _usable_reference(scene, settings):
+def _with_memoised_reference(scene: ScoringScene, settings: EvaluationSettings, key: str) -> ScoringScene:
+    if settings.protocol != Protocol.EPDMS or _usable_reference(scene, settings, key):
         return scene
-    poses = _REFERENCE_MEMO.get(scene, {}).get(_memo_key(settings))
+    poses = _REFERENCE_MEMO.get(scene, {}).get(_memo_key(key))
     return scene if poses is None else replace(scene, pdm_reference=_reference(poses, settings))
 
 
@@ -256,9 +262,10 @@ def _remember_references(
 ) -> None:
     if settings.protocol != Protocol.EPDMS:
         return
+    key = reference_settings_key(settings.scorer, settings.pdm_closed)
     for (scene, _), sc in zip(jobs, scores):
-        if not _usable_reference(scene, settings) and sc.pdm_closed_poses is not None:
-            _REFERENCE_MEMO.setdefault(scene, {})[_memo_key(settings)] = sc.pdm_closed_poses
+        if not _usable_reference(scene, settings, key) and sc.pdm_closed_poses is not None:
+            _REFERENCE_MEMO.setdefault(scene, {})[_memo_key(key)] = sc.pdm_closed_poses
 
 
 def _run_jobs(
@@ -271,8 +278,9 @@ def _run_jobs(
     """Score every job; PDM-Closed references and the human's metrics of earlier calls on the same scene
     objects are reused."""
     key = _human_memo_key(settings)
+    ref_key = reference_settings_key(settings.scorer, settings.pdm_closed)
     prepared: list[_Job] = [
-        (_with_memoised_reference(scene, settings), traj, _HUMAN_MEMO.get(scene, {}).get(key))
+        (_with_memoised_reference(scene, settings, ref_key), traj, _HUMAN_MEMO.get(scene, {}).get(key))
         for scene, traj in jobs
     ]
     scores = _score_all(prepared, agent, settings, workers, progress)
@@ -579,7 +587,8 @@ def attach_pdm_references(
     one planned with other settings is replaced.
     """
     settings = EvaluationSettings(scorer=config or ScorerConfig())
-    items = [s for s in scenes.values() if not _usable_reference(s, settings)]
+    key = reference_settings_key(settings.scorer, settings.pdm_closed)
+    items = [s for s in scenes.values() if not _usable_reference(s, settings, key)]
     if workers > 1 and len(items) > 1:
         chunk = max(1, len(items) // (4 * workers))
         parts = [items[i : i + chunk] for i in range(0, len(items), chunk)]

@@ -308,7 +308,7 @@ def finish_batch(
     if not evaluators:
         return []
     cfg, protocol = evaluators[0].cfg, evaluators[0].protocol
-    if any(ev.cfg != cfg or ev.protocol != protocol for ev in evaluators):
+    if any((ev.cfg is not cfg and ev.cfg != cfg) or ev.protocol != protocol for ev in evaluators):
         raise ValueError("finish_batch: evaluators must share one ScorerConfig and protocol")
     names = evaluators[0]._names()
     keys = list(raws[0])
@@ -423,11 +423,14 @@ def prepare_observations(evaluators: Sequence[SceneEvaluator]) -> None:
     """Build the log-replay observations that log-replay evaluators still lack, those of evaluators
     with the same simulator, vehicle and step count in one `log_replay_observations` call (the same
     arrays as `SceneEvaluator.observation` builds one scene at a time)."""
-    groups: dict[tuple[object, ...], list[SceneEvaluator]] = {}
+    # Grouped by config identity (hashing the frozen configs per scene costs more than the grouping
+    # saves); equal configs in separate groups get the same arrays, as every value is per object.
+    groups: dict[tuple[int, int, int], list[SceneEvaluator]] = {}
     for ev in evaluators:
         if not ev.reactive and "observation" not in ev.__dict__:
-            groups.setdefault((ev.cfg.simulator, ev.cfg.vehicle, ev.observation_steps), []).append(ev)
-    for (sim, vehicle, steps), evs in groups.items():
+            groups.setdefault((id(ev.cfg.simulator), id(ev.cfg.vehicle), ev.observation_steps), []).append(ev)
+    for evs in groups.values():
+        sim, vehicle, steps = evs[0].cfg.simulator, evs[0].cfg.vehicle, evs[0].observation_steps
         got = log_replay_observations(
             [ev.scene for ev in evs], [ev.scene_map for ev in evs], vehicle, steps, sim.dt
         )
@@ -471,7 +474,7 @@ def evaluate_batch(
     if not evaluators:
         return []
     cfg = evaluators[0].cfg
-    if any(ev.cfg != cfg for ev in evaluators):
+    if any(ev.cfg is not cfg and ev.cfg != cfg for ev in evaluators):
         raise ValueError("evaluate_batch: evaluators must share one ScorerConfig")
     prepare_scene_maps(evaluators)
     plan_pdm_closed_batch(evaluators)
