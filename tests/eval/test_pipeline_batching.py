@@ -17,7 +17,7 @@ from superad_eval.comfort import (
     extended_comfort_rms_batch,
     history_comfort,
 )
-from superad_eval.config import ScorerConfig
+from superad_eval.config import ScorerConfig, SimulatorConfig
 from superad_eval.interpolation import interpolate_histories, interpolate_history
 from superad_eval.scorer import padded_history_comfort, padded_history_comfort_batch
 
@@ -164,3 +164,77 @@ def test_object_batch_of_joint_observations_equals_the_padded_copy() -> None:
     assert not obs[1].present[:, 3].any()
     mixed = ObjectBatch.of([obs[0], copies[1], obs[2]])
     assert mixed.corners.flags.writeable and mixed.corners[1].tobytes() == copies[1].corners.tobytes()
+
+
+def _simulate_row_major(reference: np.ndarray, ego_state: np.ndarray) -> np.ndarray:
+    """`simulation.simulate` as written before its column-major loop (default configs)."""
+    from superad_eval.config import VehicleParameters
+    from superad_eval.geometry import wrap_angle
+    from superad_eval.simulation import _curvature_window_sums, _lateral_command, fit_profiles
+
+    cfg, L = SimulatorConfig(), VehicleParameters().wheel_base
+    p, n1, _ = reference.shape
+    n, dt = n1 - 1, cfg.dt
+    velocity, curvature = fit_profiles(reference, cfg)
+    states = np.zeros((p, n1, 11))
+    states[:, 0, :7] = ego_state
+    b_lon = cfg.tracking_horizon * dt
+    gain_lon = b_lon * cfg.q_longitudinal / (b_lon * b_lon * cfg.q_longitudinal + cfg.r_longitudinal)
+    hzn = cfg.tracking_horizon
+    ksums = _curvature_window_sums(curvature, hzn)
+    sin_ref, cos_ref = np.sin(reference[:, :, 2]), np.cos(reference[:, :, 2])
+    for i in range(n):
+        s = states[:, i]
+        v_ref = velocity[:, min(i + hzn, n - 1)]
+        ref_pose = reference[:, i]
+        dx, dy = s[:, 0] - ref_pose[:, 0], s[:, 1] - ref_pose[:, 1]
+        e = -dx * sin_ref[:, i] + dy * cos_ref[:, i]
+        psi = wrap_angle(s[:, 2] - ref_pose[:, 2])
+        v = s[:, 3]
+        stop = (v_ref <= cfg.stopping_velocity) & (v <= cfg.stopping_velocity)
+        accel_cmd = np.where(stop, -cfg.stopping_gain * (v - v_ref), -gain_lon * (v - v_ref))
+        kappa_i = tuple(k[:, i] for k in ksums)
+        steer_rate_cmd = _lateral_command(e, psi, s[:, 7], v, accel_cmd, kappa_i, cfg, L)
+        steer_rate_cmd = np.where(stop, 0.0, steer_rate_cmd)
+        a_new = s[:, 5] + dt / (dt + cfg.accel_time_constant) * (accel_cmd - s[:, 5])
+        delta = s[:, 7]
+        ideal = delta + dt * steer_rate_cmd
+        delta_tmp = delta + dt / (dt + cfg.steering_time_constant) * (ideal - delta)
+        rate_new = (delta_tmp - delta) / dt
+        nxt = states[:, i + 1]
+        nxt[:, 0] = s[:, 0] + dt * v * np.cos(s[:, 2])
+        nxt[:, 1] = s[:, 1] + dt * v * np.sin(s[:, 2])
+        nxt[:, 2] = wrap_angle(s[:, 2] + dt * v * np.tan(delta) / L)
+        nxt[:, 3] = v + dt * a_new
+        nxt[:, 5] = a_new
+        nxt[:, 7] = np.clip(delta + dt * rate_new, -cfg.max_steering_angle, cfg.max_steering_angle)
+        nxt[:, 8] = rate_new
+        nxt[:, 9] = nxt[:, 3] * np.tan(nxt[:, 7]) / L
+        nxt[:, 10] = (nxt[:, 9] - s[:, 9]) / dt
+    return states
+
+
+def test_simulate_equals_the_row_major_loop_bit_for_bit() -> None:
+    """Random references: cruising, stopping (the stopping controller), sharp turns past the steering
+    limit and heading wraps, from one shared and from per-row ego states."""
+    from superad_eval.simulation import simulate
+
+    rng = np.random.default_rng(11)
+    p = 60
+    speed = np.where(
+        rng.uniform(size=(p, 1)) < 0.3, rng.uniform(0.0, 0.3, (p, 1)), rng.uniform(1, 20, (p, 1))
+    )
+    yaw_rate = rng.normal(scale=0.6, size=(p, 1)) * (rng.uniform(size=(p, 1)) < 0.7)
+    t = np.arange(41) * 0.1
+    heading = rng.uniform(-np.pi, np.pi, (p, 1)) + yaw_rate * t + rng.normal(scale=0.02, size=(p, 41))
+    step = speed[..., None] * 0.1 * np.stack([np.cos(heading), np.sin(heading)], axis=-1)
+    xy = np.cumsum(step, axis=1) + rng.normal(scale=50.0, size=(p, 1, 2))
+    reference = np.concatenate([xy, np.angle(np.exp(1j * heading))[..., None]], axis=-1)
+    egos = np.concatenate([reference[:, 0], rng.normal(size=(p, 4))], axis=1)
+    egos[:, 3] = speed[:, 0] + rng.normal(scale=0.5, size=p)
+    for ego in (egos, egos[0]):
+        got, want = simulate(reference, ego), _simulate_row_major(reference, ego)
+        assert got.flags.c_contiguous and got.shape == want.shape
+        assert got.tobytes() == want.tobytes()
+    assert (np.abs(got[..., 7]) == SimulatorConfig().max_steering_angle).any()
+    assert (got[:, 1:, 3] < 0.2).any()

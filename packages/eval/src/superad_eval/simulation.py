@@ -207,11 +207,14 @@ def _lateral_command(
     L = wheel_base
     sk0, sk1, c1, c2, c3 = kappa_sums
     at = accel * tau
-    sum_w = tau * (h * v + at * s["k1"])
-    sum_w_psi_d = tau * tau / L * (v * v * s["k1"] + v * at * (s["a1"] + s["k2"]) + at * at * s["a2"])
-    sum_w_psi_u = tau**3 / L * (v * v * s["a1"] + v * at * (s["b2"] + s["a2"]) + at * at * s["b4"])
-    sum_w_psi_g = -tau * tau * (v * v * c1 + v * at * c2 + at * at * c3)
-    sum_inc_d = tau / L * (h * v + at * s["k1"])
+    # Products that several sums share, each computed once (the same operands and operations).
+    vv, vat, atat = v * v, v * at, at * at
+    lin = h * v + at * s["k1"]
+    sum_w = tau * lin
+    sum_w_psi_d = tau * tau / L * (vv * s["k1"] + vat * (s["a1"] + s["k2"]) + atat * s["a2"])
+    sum_w_psi_u = tau**3 / L * (vv * s["a1"] + vat * (s["b2"] + s["a2"]) + atat * s["b4"])
+    sum_w_psi_g = -tau * tau * (vv * c1 + vat * c2 + atat * c3)
+    sum_inc_d = tau / L * lin
     sum_inc_u = tau * tau / L * (v * s["k1"] + at * s["k2"])
     sum_inc_g = -tau * (v * sk0 + at * sk1)
     e_zero = e0 + sum_w * psi0 + sum_w_psi_d * delta0 + sum_w_psi_g
@@ -246,49 +249,55 @@ def simulate(
     dt = cfg.dt
     L = vehicle.wheel_base
     velocity, curvature = fit_profiles(reference, cfg)
-    states = np.zeros((p, n1, 11))
     ego = np.asarray(ego_state, dtype=np.float64)
     if ego.shape not in ((7,), (p, 7)):
         raise ValueError(f"simulate: ego_state must have shape (7,) or ({p}, 7), got {ego.shape}")
-    states[:, 0, :7] = ego
+    # Column-major work buffer (11, N + 1, P): each step reads and writes contiguous (P,) rows, and the
+    # per-step inputs below are transposed to (N + 1, P) once. Every value gets the operations of the
+    # row-major formulation, in the same order; VY and AY stay 0.
+    cols = np.zeros((11, n1, p))
+    cols[:7, 0] = ego.T if ego.ndim == 2 else ego[:, None]
     b_lon = cfg.tracking_horizon * dt
     gain_lon = b_lon * cfg.q_longitudinal / (b_lon * b_lon * cfg.q_longitudinal + cfg.r_longitudinal)
     hzn = cfg.tracking_horizon
-    ksums = _curvature_window_sums(curvature, hzn)
-    sin_ref, cos_ref = np.sin(reference[:, :, 2]), np.cos(reference[:, :, 2])
+    ksums = [np.ascontiguousarray(k.T) for k in _curvature_window_sums(curvature, hzn)]
+    ref_x, ref_y, ref_h = (np.ascontiguousarray(reference[:, :, c].T) for c in range(3))
+    sin_ref, cos_ref = np.sin(ref_h), np.cos(ref_h)
+    v_refs = np.ascontiguousarray(velocity.T)
+    k_acc = dt / (dt + cfg.accel_time_constant)
+    k_steer = dt / (dt + cfg.steering_time_constant)
+    stop_v, max_steer = cfg.stopping_velocity, cfg.max_steering_angle
+    x, y, hd, v, ax, steer, omega = (cols[c, 0] for c in (X, Y, HEADING, VX, AX, STEER, OMEGA))
+    tan_steer = np.tan(steer)  # tan of this step's steering angle, carried over from the omega update
     for i in range(n):
-        s = states[:, i]
-        ref_idx = min(i + hzn, n - 1)
-        v_ref = velocity[:, ref_idx]
-        ref_pose = reference[:, i]
-        dx, dy = s[:, X] - ref_pose[:, 0], s[:, Y] - ref_pose[:, 1]
-        e = -dx * sin_ref[:, i] + dy * cos_ref[:, i]
-        psi = wrap_angle(s[:, HEADING] - ref_pose[:, 2])
-        v = s[:, VX]
-        stop = (v_ref <= cfg.stopping_velocity) & (v <= cfg.stopping_velocity)
-        accel_cmd = np.where(stop, -cfg.stopping_gain * (v - v_ref), -gain_lon * (v - v_ref))
-        kappa_i = tuple(k[:, i] for k in ksums)
-        steer_rate_cmd = _lateral_command(e, psi, s[:, STEER], v, accel_cmd, kappa_i, cfg, L)
+        v_ref = v_refs[min(i + hzn, n - 1)]
+        dx, dy = x - ref_x[i], y - ref_y[i]
+        e = -dx * sin_ref[i] + dy * cos_ref[i]
+        psi = wrap_angle(hd - ref_h[i])
+        stop = (v_ref <= stop_v) & (v <= stop_v)
+        dv = v - v_ref
+        accel_cmd = np.where(stop, -cfg.stopping_gain * dv, -gain_lon * dv)
+        kappa_i = tuple(k[i] for k in ksums)
+        steer_rate_cmd = _lateral_command(e, psi, steer, v, accel_cmd, kappa_i, cfg, L)
         steer_rate_cmd = np.where(stop, 0.0, steer_rate_cmd)
 
-        a_new = s[:, AX] + dt / (dt + cfg.accel_time_constant) * (accel_cmd - s[:, AX])
-        delta = s[:, STEER]
-        ideal = delta + dt * steer_rate_cmd
-        delta_tmp = delta + dt / (dt + cfg.steering_time_constant) * (ideal - delta)
-        rate_new = (delta_tmp - delta) / dt
-        nxt = states[:, i + 1]
-        nxt[:, X] = s[:, X] + dt * v * np.cos(s[:, HEADING])
-        nxt[:, Y] = s[:, Y] + dt * v * np.sin(s[:, HEADING])
-        nxt[:, HEADING] = wrap_angle(s[:, HEADING] + dt * v * np.tan(delta) / L)
-        nxt[:, VX] = v + dt * a_new
-        nxt[:, VY] = 0.0
-        nxt[:, AX] = a_new
-        nxt[:, AY] = 0.0
-        nxt[:, STEER] = np.clip(delta + dt * rate_new, -cfg.max_steering_angle, cfg.max_steering_angle)
-        nxt[:, STEER_RATE] = rate_new
-        nxt[:, OMEGA] = nxt[:, VX] * np.tan(nxt[:, STEER]) / L
-        nxt[:, OMEGA_DOT] = (nxt[:, OMEGA] - s[:, OMEGA]) / dt
-    return states
+        a_new = np.add(ax, k_acc * (accel_cmd - ax), out=cols[AX, i + 1])
+        ideal = steer + dt * steer_rate_cmd
+        delta_tmp = steer + k_steer * (ideal - steer)
+        rate_new = np.divide(delta_tmp - steer, dt, out=cols[STEER_RATE, i + 1])
+        dtv = dt * v
+        x = np.add(x, dtv * np.cos(hd), out=cols[X, i + 1])
+        y = np.add(y, dtv * np.sin(hd), out=cols[Y, i + 1])
+        cols[HEADING, i + 1] = wrap_angle(hd + dtv * tan_steer / L)
+        hd = cols[HEADING, i + 1]
+        v = np.add(v, dt * a_new, out=cols[VX, i + 1])
+        ax = a_new
+        steer = np.clip(steer + dt * rate_new, -max_steer, max_steer, out=cols[STEER, i + 1])
+        tan_steer = np.tan(steer)
+        new_omega = np.divide(v * tan_steer, L, out=cols[OMEGA, i + 1])
+        np.divide(new_omega - omega, dt, out=cols[OMEGA_DOT, i + 1])
+        omega = new_omega
+    return np.ascontiguousarray(cols.transpose(2, 1, 0))
 
 
 def simulate_many(
