@@ -111,7 +111,9 @@ def fit_profiles(poses: np.ndarray, cfg: SimulatorConfig) -> tuple[np.ndarray, n
         aty_k = np.einsum("pki,pk->pi", a, dtheta)
     reg = np.full(n, cfg.curvature_rate_penalty)
     reg[0] = cfg.initial_curvature_penalty
-    ata = ata + np.diag(reg)[None]
+    # In place: the same additions as `ata + diag(reg)`, without a fresh (P, N, N) array (its page
+    # faults cost ten times the additions).
+    np.add(ata, np.diag(reg)[None], out=ata)
     # The ridge terms make the normal matrix positive definite, so a solve equals NAVSIM's pseudo-inverse.
     sol_k = np.linalg.solve(ata, aty_k[..., None])[..., 0]
     curvature = sol_k @ r.T
