@@ -121,6 +121,31 @@ def test_interpolated_histories_equal_one_scene_at_a_time() -> None:
     assert got[0].shape[0] >= 10 and got[-2].shape == (0, 7)
 
 
+def _assert_equals_per_scene_construction(got, scene, scene_map) -> None:  # type: ignore[no-untyped-def]
+    """`got` equals the observation built the former way: `interpolate_objects` of the scene alone,
+    boxed by `to_scoring_observation`, objects on the t = 0 ego removed."""
+    from superad_eval.config import VehicleParameters
+    from superad_eval.geometry import ego_corners, rectangles_intersect
+    from superad_eval.interpolation import interpolate_objects
+    from superad_eval.observation import frames_of_steps, red_lights, to_scoring_observation
+
+    so = to_scoring_observation(
+        interpolate_objects(scene, 40, 0.1), red_lights(scene, scene_map, frames_of_steps(40, 0.1))
+    )
+    ego0 = ego_corners(scene.ego_state[None, :3], VehicleParameters())[0]
+    overlap0 = so.present[0] & rectangles_intersect(so.corners[0], ego0[None])
+    want = dataclasses.replace(so, present=so.present & ~overlap0[None])
+    for f in dataclasses.fields(got):
+        a, b = getattr(got, f.name), getattr(want, f.name)
+        if f.name in ("ids", "red_geoms"):
+            assert list(a) == list(b)
+        else:
+            assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), (
+                scene.token,
+                f.name,
+            )
+
+
 def test_object_batch_of_joint_observations_equals_the_padded_copy() -> None:
     """`ObjectBatch.of` stacks the per-scene views of one `log_replay_observations` call without a
     copy; the arrays equal those padded from contiguous copies, and a mixed set still pads."""
@@ -135,15 +160,18 @@ def test_object_batch_of_joint_observations_equals_the_padded_copy() -> None:
     scenes[1] = dataclasses.replace(scenes[1], object_boxes=boxes)
     maps = [SceneMap(s) for s in scenes]
     obs = log_replay_observations(scenes, maps, VehicleParameters(), 40, 0.1)
-    for i, o in enumerate(obs):  # the scene-major batch equals one scene at a time (per-scene layout)
-        alone = log_replay_observations([scenes[i]], [maps[i]], VehicleParameters(), 40, 0.1)[0]
-        for f in dataclasses.fields(o):
-            a, b = getattr(o, f.name), getattr(alone, f.name)
-            if f.name in ("ids", "red_geoms"):
-                assert list(a) == list(b)
-            else:
-                assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), f.name
-        assert o.corners.flags.c_contiguous and o.present.flags.c_contiguous
+    # The scene-major batch equals the per-scene construction, also with objects missing in some
+    # frames (the joint interpolation read scene-major).
+    present = [sc.object_present.copy() for sc in scenes]
+    present[2][3:, 5] = False
+    present[4][:2, 0] = False
+    holes = [dataclasses.replace(sc, object_present=pr) for sc, pr in zip(scenes, present)]
+    for batch in (scenes, holes):
+        got = log_replay_observations(batch, maps, VehicleParameters(), 40, 0.1)
+        for scene, scene_map, o in zip(batch, maps, got):
+            _assert_equals_per_scene_construction(o, scene, scene_map)
+            assert o.corners.flags.c_contiguous and o.present.flags.c_contiguous
+    assert not got[2].present[-1, 5] and got[0].velocities.flags.c_contiguous is False
     copies = [
         dataclasses.replace(
             o, **{k: np.array(getattr(o, k)) for k in ("corners", "centers", "radius", "present")}

@@ -145,10 +145,65 @@ def interpolate_objects_joint(
     boxes, vel, present, first_vel = _interpolate_columns(
         joined("object_present"), joined("object_boxes"), joined("object_velocities"), q, needed
     )
-    kinds = [t for s in scenes for t in s.object_types]
-    is_agent = np.array([t in ("vehicle", "pedestrian", "bicycle") for t in kinds], dtype=bool)
+    is_agent = agent_mask([t for s in scenes for t in s.object_types])
     ids = tuple(i for s in scenes for i in s.object_ids)
     return Observation(boxes, vel, present, first_vel, is_agent, ids), offsets
+
+
+def agent_mask(types: Sequence[str]) -> np.ndarray:
+    """bool (N,): which object types are agents (vehicle / pedestrian / bicycle; NC 0 on contact)."""
+    return np.array([t in ("vehicle", "pedestrian", "bicycle") for t in types], dtype=bool)
+
+
+def _frame_indices(q: np.ndarray, needed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The frame interval k (T,) of each query time q (T,) among `needed` 2 Hz frames, and the clipped
+    position pos (T,) in frame units (interpolation weight pos - k)."""
+    pos = np.clip(q / FRAME_INTERVAL_S, 0, needed - 1)
+    return np.minimum(np.floor(pos + 1e-9).astype(np.int64), needed - 2), pos
+
+
+def _frame_fractions(q: np.ndarray, needed: int) -> np.ndarray:
+    """Weights (T,) of frame k + 1 for the query times q (see `_frame_indices`)."""
+    k, pos = _frame_indices(q, needed)
+    return pos - k
+
+
+def _frame_blocks(q: np.ndarray, needed: int) -> list[tuple[int, int, int]]:
+    """(lo, hi, k): the runs q[lo:hi] of increasing query times that share frame interval k."""
+    k, _ = _frame_indices(q, needed)
+    starts = np.flatnonzero(np.diff(k, prepend=-1)).tolist()
+    return [(lo, hi, int(k[lo])) for lo, hi in zip(starts, [*starts[1:], len(k)])]
+
+
+def interpolate_objects_scene_major(
+    scenes: Sequence[ScoringScene], num_steps: int = 40, dt: float = 0.1
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None:
+    """`interpolate_objects_joint` of scenes that all have the same object count N >= 1, every object
+    present in every frame the scoring horizon uses (the usual busy batch), laid out scene-major:
+    positions (S, T, N, 2), unwrapped headings (S, T, N), velocities (S, T, N, 2), each C-contiguous,
+    lengths and widths (S, 1, N, 2) (the first sighting's, as in every frame of `boxes`) and the first
+    velocities (S, N, 2) (`first_velocity`). None for other scenes. Each value is src[k] + frac *
+    step[k] of its own object column, as there, written into its final place without the (T, N, 5)
+    boxes array."""
+    q = scoring_times(num_steps, dt)
+    needed = int(np.ceil(q[-1] / FRAME_INTERVAL_S - 1e-9)) + 1
+    counts = {s.num_objects for s in scenes}
+    if needed < 2 or len(counts) != 1 or counts == {0}:
+        return None
+    if any(s.object_present.shape[0] < needed or not s.object_present[:needed].all() for s in scenes):
+        return None
+    boxes2 = np.stack([s.object_boxes[:needed] for s in scenes])  # (S, F, N, 5)
+    vel2 = np.stack([s.object_velocities[:needed] for s in scenes])  # (S, F, N, 2)
+    frac = _frame_fractions(q, needed)[None, :, None]  # (1, T, 1)
+    heading2 = np.unwrap(boxes2[..., 2], axis=1)
+    sh, n = (len(scenes), len(q)), boxes2.shape[2]
+    xy, heading, vel = np.empty(sh + (n, 2)), np.empty(sh + (n,)), np.empty(sh + (n, 2))
+    for out, src in ((xy, boxes2[..., :2]), (heading, heading2), (vel, vel2)):
+        step = src[:, 1:] - src[:, :-1]
+        f = frac if src.ndim == 3 else frac[..., None]
+        for lo, hi, kk in _frame_blocks(q, needed):
+            np.add(src[:, kk, None], f[:, lo:hi] * step[:, kk, None], out=out[:, lo:hi])
+    return xy, heading, vel, boxes2[:, :1, :, 3:5], vel2[:, 0]
 
 
 def _interpolate_columns(
@@ -169,18 +224,14 @@ def _interpolate_columns(
     if full.any():
         # All objects full (the common case): slices instead of boolean-mask gathers and scatters.
         cols = slice(None) if full.all() else full
-        pos = np.clip(q / FRAME_INTERVAL_S, 0, needed - 1)
-        k = np.minimum(np.floor(pos + 1e-9).astype(np.int64), needed - 2)
-        frac = (pos - k)[:, None]
+        frac = _frame_fractions(q, needed)[:, None]
         src = np.concatenate([boxes2[:, cols, :3], vel2[:, cols]], axis=-1)  # (F, n_full, 5)
         src[..., 2] = np.unwrap(src[..., 2], axis=0)
         # src[k + 1] - src[k] per frame interval once: the same differences for every time in it.
         step = src[1:] - src[:-1]
         # Times of one frame interval are consecutive (q increases): one block per interval, so no
         # (T, N, 5) gather or temporary is built; each value is src[k] + frac * step[k] as before.
-        starts = np.flatnonzero(np.diff(k, prepend=-1))
-        for lo, hi in zip(starts, [*starts[1:], len(k)]):
-            kk = int(k[lo])
+        for lo, hi, kk in _frame_blocks(q, needed):
             interp = src[kk] + frac[lo:hi, :, None] * step[kk]  # (hi - lo, n_full, 5)
             boxes[lo:hi, cols, :3] = interp[..., :3]
             vel[lo:hi, cols] = interp[..., 3:]

@@ -9,7 +9,12 @@ import numpy as np
 
 from superad_eval.config import VehicleParameters
 from superad_eval.geometry import box_corners, ego_corners, rectangles_intersect
-from superad_eval.interpolation import Observation, interpolate_objects_joint
+from superad_eval.interpolation import (
+    Observation,
+    agent_mask,
+    interpolate_objects_joint,
+    interpolate_objects_scene_major,
+)
 from superad_eval.scene_map import SceneMap
 from superad_eval.types import FRAME_INTERVAL_S, ScoringScene
 
@@ -171,32 +176,52 @@ def log_replay_observations(
     the t = 0 ego side by side (`interpolate_objects_joint`; every value is computed object by object,
     so these are the arrays one scene at a time gives), then split into one observation per scene.
 
-    With equal object counts (the usual batch) the boxes are built scene-major: corners, centres, radii
-    and presence are (S, T, N, ...) arrays whose row i is scene i's contiguous observation, so
-    `ObjectBatch.of` stacks them back without a copy; otherwise each scene gets contiguous copies."""
-    joint, offsets = interpolate_objects_joint(scenes, num_steps, dt)
-    counts = np.diff(offsets)
-    first_speed = np.hypot(joint.first_velocity[:, 0], joint.first_velocity[:, 1])
+    Scenes with equal object counts (the usual batch) are built scene-major: corners, centres, radii,
+    presence and velocities are (S, T, N, ...) arrays whose row i is scene i's contiguous observation, so
+    `ObjectBatch.of` stacks them back without a copy; other scenes get contiguous copies per scene."""
     ego0 = ego_corners(np.stack([s.ego_state[:3] for s in scenes]), vehicle)  # (S, 4, 2)
-    if len(scenes) > 1 and counts[0] > 0 and (counts == counts[0]).all():
-        objects = _scene_major_objects(joint, int(counts[0]), ego0)
+    major = interpolate_objects_scene_major(scenes, num_steps, dt)
+    if major is not None:  # every object present throughout: interpolated straight into place
+        xy, heading, vel, size, first_vel = major
+        first_speed = np.hypot(first_vel[..., 0], first_vel[..., 1])  # (S, N)
+        present = np.ones(heading.shape, dtype=bool)
+        objects = _scene_major_objects(xy, heading, size, present, ego0)
+        velocities: Sequence[np.ndarray] = vel
+        speeds: Sequence[np.ndarray] = first_speed
+        agents = [agent_mask(s.object_types) for s in scenes]
     else:
-        objects = _per_scene_objects(joint, offsets, ego0)
+        joint, offsets = interpolate_objects_joint(scenes, num_steps, dt)
+        counts = np.diff(offsets)
+        first = np.hypot(joint.first_velocity[:, 0], joint.first_velocity[:, 1])
+        if len(scenes) > 1 and counts[0] > 0 and (counts == counts[0]).all():
+            t, n = joint.present.shape[0], int(counts[0])
+
+            def rows(a: np.ndarray) -> np.ndarray:  # (T, S n, ...) -> (S, T, n, ...) view
+                return a.reshape((t, len(scenes), n) + a.shape[2:]).swapaxes(0, 1)
+
+            b = rows(joint.boxes)
+            present = np.ascontiguousarray(rows(joint.present))
+            objects = _scene_major_objects(b[..., :2], b[..., 2], b[:, :1, :, 3:5], present, ego0)
+        else:
+            objects = _per_scene_objects(joint, offsets, ego0)
+        sls = [slice(int(offsets[i]), int(offsets[i + 1])) for i in range(len(scenes))]
+        velocities = [joint.velocities[:, sl] for sl in sls]
+        speeds = [first[sl] for sl in sls]
+        agents = [joint.is_agent[sl] for sl in sls]
     frame_of_step = frames_of_steps(num_steps, dt)
     out = []
     for i, (scene, scene_map) in enumerate(zip(scenes, scene_maps)):
-        sl = slice(int(offsets[i]), int(offsets[i + 1]))
-        corners, centers, radius, present = (a[i] for a in objects)
+        corners, centers, radius, present_i = (a[i] for a in objects)
         red = red_lights(scene, scene_map, frame_of_step)
         out.append(
             ScoringObservation(
                 corners=corners,
                 centers=centers,
                 radius=radius,
-                present=present,
-                velocities=joint.velocities[:, sl],  # a view: the scorer's overlap tests do not read it
-                first_speed=first_speed[sl],
-                is_agent=joint.is_agent[sl],
+                present=present_i,
+                velocities=velocities[i],
+                first_speed=speeds[i],
+                is_agent=agents[i],
                 ids=scene.object_ids,
                 red_geoms=red[0],
                 red_active=red[1],
@@ -206,26 +231,20 @@ def log_replay_observations(
 
 
 def _scene_major_objects(
-    joint: Observation, n: int, ego0: np.ndarray
+    xy: np.ndarray, heading: np.ndarray, size: np.ndarray, present: np.ndarray, ego0: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Corners (S, T, N, 4, 2), centres (S, T, N, 2), radii (S, T, N) and presence (S, T, N), all
-    C-contiguous, of S scenes with n objects each side by side in `joint` (T, S n, ...); objects
-    overlapping their scene's t = 0 ego box ego0 (S, 4, 2) are absent. Every value gets the operations
-    of the joint layout (all elementwise), read through a scene-major view."""
-    t, s = joint.present.shape[0], len(ego0)
-
-    def major(a: np.ndarray) -> np.ndarray:  # (T, S n, ...) -> (S, T, n, ...) view
-        return a.reshape((t, s, n) + a.shape[2:]).swapaxes(0, 1)
-
-    b = major(joint.boxes)
-    corners = box_corners(b[..., 0], b[..., 1], b[..., 2], b[..., 3] / 2, b[..., 4] / 2)
-    radius = np.hypot(b[..., 3], b[..., 4], out=np.empty(b.shape[:-1]))
-    np.multiply(0.5, radius, out=radius)
-    present = np.ascontiguousarray(major(joint.present))
+    C-contiguous, of S scenes' objects at positions xy (S, T, N, 2) with headings (S, T, N) and
+    lengths and widths size (S, 1, N, 2) (the same in every frame, so half extents and radii are
+    computed once per object: the same values); `present` (S, T, N, C-contiguous) is updated in place
+    so that objects overlapping their scene's t = 0 ego box ego0 (S, 4, 2) are absent. Every value gets
+    the operations of the per-scene layout (all elementwise)."""
+    corners = box_corners(xy[..., 0], xy[..., 1], heading, size[..., 0] / 2, size[..., 1] / 2)
+    radius = np.broadcast_to(0.5 * np.hypot(size[..., 0], size[..., 1]), heading.shape).copy()
     overlap0 = present[:, 0] & rectangles_intersect(corners[:, 0], ego0[:, None])
     if overlap0.any():
         present &= ~overlap0[:, None]
-    return corners, np.ascontiguousarray(b[..., :2]), radius, present
+    return corners, np.ascontiguousarray(xy), radius, present
 
 
 def _per_scene_objects(
@@ -260,7 +279,7 @@ def constant_velocity_observation(
     boxes[..., 0] += vel0[None, :, 0] * t[:, None]
     boxes[..., 1] += vel0[None, :, 1] * t[:, None]
     present = np.repeat(present0[None], len(t), axis=0)
-    is_agent = np.array([x in ("vehicle", "pedestrian", "bicycle") for x in scene.object_types], dtype=bool)
+    is_agent = agent_mask(scene.object_types)
     obs = Observation(
         boxes, np.repeat(vel0[None], len(t), axis=0), present, vel0.copy(), is_agent, scene.object_ids
     )
