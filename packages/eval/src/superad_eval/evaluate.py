@@ -337,9 +337,14 @@ def _ec(now: SceneScore, prev: SceneScore, gap: float, settings: EvaluationSetti
 
 def _mean_rows(rows: Sequence[Mapping[str, float]], keys: Sequence[str]) -> dict[str, float]:
     out: dict[str, float] = {"count": float(len(rows))}
-    for k in keys:
-        vals = np.array([r.get(k, math.nan) for r in rows], dtype=float)
-        vals = vals[~np.isnan(vals)]
+    # One (rows, keys) table instead of an array per key; each mean still reduces one contiguous
+    # 1-D array of that key's non-NaN values in row order (boolean indexing copies the column).
+    table = np.array([[r.get(k, math.nan) for k in keys] for r in rows], dtype=float).reshape(
+        len(rows), len(keys)
+    )
+    for c, k in enumerate(keys):
+        col = table[:, c]
+        vals = col[~np.isnan(col)]
         out[k] = float(vals.mean()) if len(vals) else math.nan
     return out
 

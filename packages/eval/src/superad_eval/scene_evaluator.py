@@ -495,9 +495,13 @@ def evaluate_batch(
             cfg,
             protocol,
         )
+        mine: dict[int, list[dict[str, np.ndarray]]] = {}
+        for (j, _, _), m in zip(parts, got):
+            mine.setdefault(j, []).append(m)
         for i in idx:
-            mine = [m for (j, _, _), m in zip(parts, got) if j == i]
-            raw[i] = {k: np.concatenate([m[k] for m in mine]) for k in mine[0]}
+            # One part (log replay) is used as it is: joining it alone would copy the same values.
+            ms = mine[i]
+            raw[i] = ms[0] if len(ms) == 1 else {k: np.concatenate([m[k] for m in ms]) for k in ms[0]}
     out: list[SceneScore | None] = [None] * len(evaluators)
     for idx in by_protocol.values():
         got = finish_batch(
