@@ -19,6 +19,7 @@ from superad_eval.config import PDMClosedConfig, Protocol, ScorerConfig, Traffic
 from superad_eval.geometry import global_to_relative, relative_to_global
 from superad_eval.interpolation import (
     Observation,
+    interpolate_histories,
     interpolate_history,
     interpolate_objects,
     reference_from_trajectory,
@@ -38,7 +39,7 @@ from superad_eval.scene_map import SceneMap, scene_maps
 from superad_eval.scorer import (
     apply_human_filter,
     complete_metrics,
-    padded_history_comfort,
+    padded_history_comfort_batch,
     proposal_metrics,
     proposal_metrics_batch,
 )
@@ -171,11 +172,9 @@ class SceneEvaluator:
 
     @cached_property
     def history(self) -> np.ndarray:
-        """The HC history: past ego states on the 0.1 s grid, last sample dropped, as (H, 11) states."""
-        h = interpolate_history(self.scene, self.cfg.simulator.dt)
-        out = np.zeros((len(h), 11))
-        out[:, :7] = h
-        return out
+        """The HC history: past ego states on the 0.1 s grid, last sample dropped, as (H, 11) states
+        (`prepare_histories` fills it for a batch)."""
+        return _history_states(interpolate_history(self.scene, self.cfg.simulator.dt))
 
     @cached_property
     def reference_key(self) -> str:
@@ -309,7 +308,7 @@ def finish_batch(
     if not evaluators:
         return []
     cfg, protocol = evaluators[0].cfg, evaluators[0].protocol
-    if any(ev.cfg != cfg or ev.protocol != protocol for ev in evaluators):
+    if any((ev.cfg is not cfg and ev.cfg != cfg) or ev.protocol != protocol for ev in evaluators):
         raise ValueError("finish_batch: evaluators must share one ScorerConfig and protocol")
     names = evaluators[0]._names()
     keys = list(raws[0])
@@ -325,8 +324,9 @@ def finish_batch(
     if cfg.metric_set.stage_row(protocol, Stage.HISTORY) is not None:
         # Only the prediction's HC is reported; PDM-Closed's does not enter EP.
         hc = np.ones((len(evaluators), 2))
-        for i, (ev, st) in enumerate(zip(evaluators, states)):
-            hc[i, 1] = padded_history_comfort(st[1:2], ev.history, cfg)[0]
+        prepare_histories(evaluators)
+        got = padded_history_comfort_batch([st[1:2] for st in states], [ev.history for ev in evaluators], cfg)
+        hc[:, 1] = [v[0] for v in got]
     m = complete_metrics(pair, cfg, protocol, hc)
     filtered = cfg.metric_set.human_filtered(protocol)
     out = []
@@ -351,6 +351,25 @@ def finish_batch(
             )
         )
     return out
+
+
+def _history_states(h: np.ndarray) -> np.ndarray:
+    """Interpolated past ego states (H, 7) as (H, 11) states (steering and yaw terms zero)."""
+    out = np.zeros((len(h), 11))
+    out[:, :7] = h
+    return out
+
+
+def prepare_histories(evaluators: Sequence[SceneEvaluator]) -> None:
+    """Build the HC histories that evaluators still lack, those with the same dt in one
+    `interpolate_histories` call (the arrays `SceneEvaluator.history` builds one scene at a time)."""
+    groups: dict[float, list[SceneEvaluator]] = {}
+    for ev in evaluators:
+        if "history" not in ev.__dict__:
+            groups.setdefault(ev.cfg.simulator.dt, []).append(ev)
+    for dt, evs in groups.items():
+        for ev, h in zip(evs, interpolate_histories([ev.scene for ev in evs], dt)):
+            ev.__dict__["history"] = _history_states(h)  # the cached_property's slot
 
 
 def plan_pdm_closed_batch(evaluators: Sequence[SceneEvaluator]) -> None:
@@ -404,11 +423,14 @@ def prepare_observations(evaluators: Sequence[SceneEvaluator]) -> None:
     """Build the log-replay observations that log-replay evaluators still lack, those of evaluators
     with the same simulator, vehicle and step count in one `log_replay_observations` call (the same
     arrays as `SceneEvaluator.observation` builds one scene at a time)."""
-    groups: dict[tuple[object, ...], list[SceneEvaluator]] = {}
+    # Grouped by config identity (hashing the frozen configs per scene costs more than the grouping
+    # saves); equal configs in separate groups get the same arrays, as every value is per object.
+    groups: dict[tuple[int, int, int], list[SceneEvaluator]] = {}
     for ev in evaluators:
         if not ev.reactive and "observation" not in ev.__dict__:
-            groups.setdefault((ev.cfg.simulator, ev.cfg.vehicle, ev.observation_steps), []).append(ev)
-    for (sim, vehicle, steps), evs in groups.items():
+            groups.setdefault((id(ev.cfg.simulator), id(ev.cfg.vehicle), ev.observation_steps), []).append(ev)
+    for evs in groups.values():
+        sim, vehicle, steps = evs[0].cfg.simulator, evs[0].cfg.vehicle, evs[0].observation_steps
         got = log_replay_observations(
             [ev.scene for ev in evs], [ev.scene_map for ev in evs], vehicle, steps, sim.dt
         )
@@ -452,7 +474,7 @@ def evaluate_batch(
     if not evaluators:
         return []
     cfg = evaluators[0].cfg
-    if any(ev.cfg != cfg for ev in evaluators):
+    if any(ev.cfg is not cfg and ev.cfg != cfg for ev in evaluators):
         raise ValueError("evaluate_batch: evaluators must share one ScorerConfig")
     prepare_scene_maps(evaluators)
     plan_pdm_closed_batch(evaluators)
@@ -473,9 +495,13 @@ def evaluate_batch(
             cfg,
             protocol,
         )
+        mine: dict[int, list[dict[str, np.ndarray]]] = {}
+        for (j, _, _), m in zip(parts, got):
+            mine.setdefault(j, []).append(m)
         for i in idx:
-            mine = [m for (j, _, _), m in zip(parts, got) if j == i]
-            raw[i] = {k: np.concatenate([m[k] for m in mine]) for k in mine[0]}
+            # One part (log replay) is used as it is: joining it alone would copy the same values.
+            ms = mine[i]
+            raw[i] = ms[0] if len(ms) == 1 else {k: np.concatenate([m[k] for m in ms]) for k in ms[0]}
     out: list[SceneScore | None] = [None] * len(evaluators)
     for idx in by_protocol.values():
         got = finish_batch(
