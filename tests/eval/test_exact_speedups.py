@@ -505,3 +505,70 @@ def test_area_flags_from_bit_sets_equal_the_polygon_axis_reductions(g: int) -> N
         "rear_axle_in_intersection",
     ):
         assert getattr(got, name).tolist() == getattr(want, name).tolist(), name
+
+
+def _touching_pairs(rng: np.random.Generator, n: int, origin: float) -> tuple[np.ndarray, np.ndarray]:
+    """n rectangle pairs around `origin` whose gaps straddle 0 closely: b is a copy of a (or of a
+    random box) moved by a's edge vectors times 1 + a tiny factor, or rotated a little, so that
+    many touch to within rounding; some are slivers or axis-aligned."""
+    x, y = origin + rng.uniform(-20.0, 20.0, size=(2, n))
+    h = np.where(rng.uniform(size=n) < 0.2, rng.choice([0.0, np.pi / 2, -np.pi], size=n), rng.normal(size=n))
+    hl, hw = rng.uniform(0.0005, 3.0, size=(2, n))
+    a = box_corners(x, y, h, hl, hw)
+    tiny = rng.choice([0.0, 1e-15, -1e-12, 1e-9, 1e-6], size=(n, 1))
+    step = rng.choice([-1.0, 1.0], size=(n, 1)) * (1.0 + tiny)
+    edge = np.where(rng.uniform(size=(n, 1)) < 0.5, a[:, 0] - a[:, 1], a[:, 0] - a[:, 3])  # (n, 2)
+    b = a + (step * edge)[:, None]
+    turn = rng.uniform(size=n) < 0.3  # a rotated box touching at a corner or an edge
+    b[turn] = box_corners(
+        x[turn] + 2 * hl[turn] * np.cos(h[turn]), y[turn] + 2 * hl[turn] * np.sin(h[turn]),
+        h[turn] + rng.normal(scale=0.3, size=turn.sum()), hl[turn], hw[turn],
+    )  # fmt: skip
+    return a, b
+
+
+@pytest.mark.parametrize("origin", [0.0, 4.0e3, 3.0e5])
+def test_clear_gap_decides_only_what_rectangles_intersect_decides_alike(origin: float) -> None:
+    from superad_eval.geometry import clear_gap, gap_margin, rect_frames, rectangles_intersect
+
+    rng = np.random.default_rng(int(origin))
+    a, b = _touching_pairs(rng, 20000, origin)
+    far_a, far_b = box_corners(*rng.uniform(origin - 9, origin + 9, size=(3, 2, 6000)), 2.4, 1.0)
+    a, b = np.concatenate([a, far_a]), np.concatenate([b, far_b])
+    b[:50, 2] += 0.01  # not rectangles: never decided
+    b[50:60] = np.nan
+    fa, fb = rect_frames(a), rect_frames(b)
+    gap = clear_gap(fb.cx - fa.cx, fb.cy - fa.cy, (fa.ux, fa.uy, fa.hl, fa.hw), (fb.ux, fb.uy, fb.hl, fb.hw))
+    m = gap_margin(max(fa.scale, fb.scale))
+    ok = fa.ok & fb.ok
+    exact = rectangles_intersect(a, b)
+    sep, hit = ok & (gap > m), ok & (gap < -m)
+    assert not ok[:60].any()
+    assert not exact[sep].any()
+    assert exact[hit].all()
+    assert sep.sum() > 2000 and hit.sum() > 1000  # both classes are well populated
+    assert (~sep & ~hit & exact).sum() > 100 and (~sep & ~hit & ~exact).sum() > 100  # and the band
+
+
+def test_overlaps_far_from_the_origin_equal_brute_force() -> None:
+    """3e5 m out the undecided band of `clear_gap` is 0.3 m wide, so many pairs take the exact test
+    inside `_pair_hits`: the answers are still the brute-force ones (and TTC's projected ones)."""
+    geo, scene_of, objects = _crowded(7, [4, 3], 41, 30)
+    d = np.array([3.0e5, -2.0e5])
+    corners = geo.corners + d
+    lo, hi = box_bounds(corners)
+    geo = EgoGeometry(corners, geo.centers + d, geo.rear_axles + d, geo.speed, geo.heading, lo, hi)
+    objects = ObjectBatch(objects.corners + d, objects.centers + d, objects.radius, objects.present)
+    frames = np.arange(41)
+    want = _brute_force(geo.corners, scene_of, objects, frames)
+    assert want.sum() > 50
+    np.testing.assert_array_equal(overlaps_batch(geo.corners, scene_of, objects, frames), want)
+    offsets, dt = np.array([0, 3, 6, 9]), 0.1
+    n_eval = 41 - 9
+    ts = np.arange(n_eval)
+    u = np.stack([np.cos(geo.heading[:, ts]), np.sin(geo.heading[:, ts])], axis=-1)
+    shift = (geo.speed[:, None, ts] * (offsets[:, None] * dt))[..., None] * u[:, None]
+    projected = (geo.corners[:, None, ts] + shift[:, :, :, None]).reshape(len(scene_of), -1, 4, 2)
+    want = _brute_force(projected, scene_of, objects, (ts[None, :] + offsets[:, None]).reshape(-1))
+    want = want.reshape(len(scene_of), len(offsets), n_eval, -1).transpose(0, 2, 1, 3)
+    np.testing.assert_array_equal(projected_overlaps_batch(geo, scene_of, objects, offsets, n_eval, dt), want)

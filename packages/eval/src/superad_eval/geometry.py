@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from superad_eval.config import EvalMode, VehicleParameters
@@ -139,6 +141,94 @@ def rectangles_intersect(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     eps = 1e-9 * (1.0 + np.maximum(np.abs(pa_lo), np.abs(pa_hi)))
     separated = (pa_hi < pb_lo - eps) | (pb_hi < pa_lo - eps)  # (..., 4 axes)
     return ~(separated[..., 0] | separated[..., 1] | separated[..., 2] | separated[..., 3])
+
+
+#: Half extents below this (m) leave a rectangle to the exact test: the separating-axis slack of
+#: `rectangles_intersect`, in metres along an edge axis, grows as 1e-9 / (edge length).
+_MIN_HALF_EXTENT = 1e-3
+#: Relative tolerance within which four corners count as a rectangle for `rect_frames`.
+_RECT_TOL = 1e-9
+#: Width of the undecided band of `clear_gap` relative to 1 + the largest coordinate magnitude.
+_GAP_MARGIN = 1e-6
+
+
+@dataclass(frozen=True)
+class RectFrames:
+    """Rectangles (...) given by their corners (..., 4, 2) FL RL RR FR, as centre, unit long axis
+    (FL - RL) and half extents, for `clear_gap`."""
+
+    cx: np.ndarray
+    """float64 (...): centre x, the midpoint of the FL-RR diagonal."""
+    cy: np.ndarray
+    """float64 (...): centre y."""
+    ux: np.ndarray
+    """float64 (...): x of the unit vector along FL - RL."""
+    uy: np.ndarray
+    """float64 (...): y of that vector."""
+    hl: np.ndarray
+    """float64 (...): half length, |FL - RL| / 2."""
+    hw: np.ndarray
+    """float64 (...): half width, |FL - FR| / 2."""
+    ok: np.ndarray
+    """bool (...): finite corners forming a rectangle up to `_RECT_TOL`, both half extents at least
+    `_MIN_HALF_EXTENT`; `clear_gap` is meaningful only where this holds."""
+    scale: float
+    """max |coordinate| over all corners (NaN or inf if any is): sizes the undecided band."""
+
+
+def rect_frames(corners: np.ndarray) -> RectFrames:
+    """`RectFrames` of rectangles with corners (..., 4, 2) in the order FL, RL, RR, FR."""
+    c = np.asarray(corners, dtype=np.float64)
+    c0x, c0y, c1x, c1y = c[..., 0, 0], c[..., 0, 1], c[..., 1, 0], c[..., 1, 1]
+    c2x, c2y, c3x, c3y = c[..., 2, 0], c[..., 2, 1], c[..., 3, 0], c[..., 3, 1]
+    lon_x, lon_y = c0x - c1x, c0y - c1y
+    lat_x, lat_y = c0x - c3x, c0y - c3y
+    len_lon, len_lat = np.hypot(lon_x, lon_y), np.hypot(lat_x, lat_y)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ux, uy = lon_x / len_lon, lon_y / len_lon
+    size = 1.0 + np.abs(c0x) + np.abs(c0y) + len_lon + len_lat
+    # RL - RR must repeat FL - FR (a parallelogram) and the two edges must be perpendicular.
+    closure = np.abs(c1x - c2x - lat_x) + np.abs(c1y - c2y - lat_y)
+    ok = (len_lon >= 2.0 * _MIN_HALF_EXTENT) & (len_lat >= 2.0 * _MIN_HALF_EXTENT)
+    ok &= closure <= _RECT_TOL * size
+    ok &= np.abs(lon_x * lat_x + lon_y * lat_y) <= _RECT_TOL * len_lon * len_lat
+    scale = float(np.abs(c).max()) if c.size else 0.0
+    return RectFrames(0.5 * (c0x + c2x), 0.5 * (c0y + c2y), ux, uy, 0.5 * len_lon, 0.5 * len_lat, ok, scale)
+
+
+def gap_margin(scale: float) -> float:
+    """Half width of the band around 0 where `clear_gap` decides nothing, for rectangles whose corner
+    coordinates are at most `scale` in magnitude (NaN for a NaN or infinite scale: nothing decided)."""
+    return _GAP_MARGIN * (1.0 + scale)
+
+
+def clear_gap(
+    dx: np.ndarray,
+    dy: np.ndarray,
+    a: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    b: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> np.ndarray:
+    """The largest gap (m) between rectangles a and b along their four edge axes (negative: overlap
+    on all four), all broadcast; dx, dy is b's centre minus a's, a and b are (ux, uy, hl, hw).
+
+    Why it can stand in for `rectangles_intersect(a, b)` outside the band |gap| <= m = `gap_margin`
+    (both rectangles `RectFrames.ok`, every corner coordinate at most R in magnitude): along a unit
+    edge axis that test's slack 1e-9 (1 + |projection|) / |edge| is below 1e-9 (500 + 1.5 R) m for
+    edges of at least 2e-3 m, and the rounding of either computation and the corners' departure
+    from the rectangles modelled here (at most `_RECT_TOL` relative) are far smaller still, all
+    below m = 1e-6 (1 + R). So a gap > m is a separating axis that test finds too (False), and a
+    gap < -m is an overlap by more than its slack on each of its four axes (True).
+    """
+    aux, auy, ahl, ahw = a
+    bux, buy, bhl, bhw = b
+    cos_d = np.abs(aux * bux + auy * buy)  # |cos| and |sin| of the angle between the long axes
+    sin_d = np.abs(aux * buy - auy * bux)
+    # Each axis: |d . axis| minus both half widths projected on it.
+    g = np.abs(dx * aux + dy * auy) - (ahl + bhl * cos_d + bhw * sin_d)
+    np.maximum(g, np.abs(dy * aux - dx * auy) - (ahw + bhl * sin_d + bhw * cos_d), out=g)
+    np.maximum(g, np.abs(dx * bux + dy * buy) - (bhl + ahl * cos_d + ahw * sin_d), out=g)
+    np.maximum(g, np.abs(dy * bux - dx * buy) - (bhw + ahl * sin_d + ahw * cos_d), out=g)
+    return g
 
 
 def relative_angle(

@@ -11,14 +11,25 @@ ignored for the rest of the horizon.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import shapely
 
 from superad_eval.config import ScorerConfig
-from superad_eval.geometry import box_bounds, ego_centers, ego_corners, rectangles_intersect, relative_angle
+from superad_eval.geometry import (
+    RectFrames,
+    box_bounds,
+    clear_gap,
+    ego_centers,
+    ego_corners,
+    gap_margin,
+    rect_frames,
+    rectangles_intersect,
+    relative_angle,
+)
 from superad_eval.observation import ObjectBatch, ScoringObservation
 from superad_eval.scene_map import (
     AreaFlags,
@@ -52,6 +63,12 @@ class EgoGeometry:
         """(P, T) shapely polygons of the ego box."""
         return shapely.polygons(self.corners)
 
+    @cached_property
+    def frames(self) -> RectFrames:
+        """`rect_frames` of the boxes (P, T), shared by NC and TTC (not a field: `ProposalBatch.scene`
+        slices the fields, and a slice recomputes it)."""
+        return rect_frames(self.corners)
+
 
 def ego_geometry(states: np.ndarray, cfg: ScorerConfig) -> EgoGeometry:
     """Ego boxes of simulated states (P, T, 11)."""
@@ -81,13 +98,15 @@ def overlaps_batch(
     objects: ObjectBatch,
     frames: np.ndarray,
     bounds: tuple[np.ndarray, np.ndarray] | None = None,
+    ego_frames: RectFrames | None = None,
 ) -> np.ndarray:
     """bool (P, S, N): ego boxes (P, S, 4, 2) overlap the object boxes of frames `frames` (S,) of their
-    own scene (`objects` of scene `scene_of[p]`, N its padded object count).
+    own scene (`objects` of scene `scene_of[p]`, N its padded object count): `rectangles_intersect`.
 
-    Two cheap rejections precede the exact separating-axis test: object circles against the box
-    spanned by all proposals of that scene at that step, then against each proposal's circumcircle.
-    `bounds` are the boxes' `box_bounds` ((P, S, 2) each) when the caller has them.
+    Object circles are first tested against the box spanned by all proposals of that scene at that
+    step; each survivor then meets every proposal of its scene in `_pair_hits`, which settles clear
+    cases by `clear_gap` and leaves the rest to the exact test. `bounds` are the boxes' `box_bounds`
+    ((P, S, 2) each) and `ego_frames` their `rect_frames` when the caller has them.
     """
     p, s_len = ego_corners.shape[:2]
     n_sc, _, n = objects.present.shape
@@ -105,14 +124,90 @@ def overlaps_batch(
     sc, si, ni = np.nonzero(_near_box(objects.present[:, pick], oc, orad, lo[:, :, None], hi[:, :, None]))
     if len(sc) == 0:
         return out
-    # Every near (scene, step, object) against every proposal of that scene.
-    pid, sc, si, ni = _per_proposal(offsets, sc, si, ni)
-    keep = _circles_meet(ego_corners[pid, si], oc[sc, si, ni], orad[sc, si, ni])
-    if len(keep):
-        pid, sc, si, ni = pid[keep], sc[keep], si[keep], ni[keep]
-        hit = rectangles_intersect(ego_corners[pid, si], objects.corners[sc, frames[si], ni])
-        out[pid[hit], si[hit], ni[hit]] = True
+    ef = rect_frames(ego_corners) if ego_frames is None else ego_frames
+    ego = _EgoBoxes(ef, offsets, s_len)
+    r, j = _pair_hits(
+        ego,
+        sc,
+        si,
+        None,
+        objects.corners[sc, frames[si], ni],
+        lambda r, j: ego_corners[offsets[sc[r]] + j, si[r]],
+    )
+    out[offsets[sc[r]] + j, si[r], ni[r]] = True
     return out
+
+
+class _EgoBoxes:
+    """Ego `RectFrames` (P, >= S) scene-major for `_pair_hits`: values (6, Sc, S, P_max) (cx cy ux uy hl
+    hw of steps 0 .. S - 1, scene i's proposals along the last axis), `ok` (Sc, S, P_max), False on
+    the padding of scenes with fewer than P_max proposals, and each scene's proposal count."""
+
+    def __init__(self, f: RectFrames, offsets: np.ndarray, s_len: int) -> None:
+        self.offsets = offsets
+        self.counts = np.diff(offsets)
+        self.p_max = int(self.counts.max())
+        stack = np.stack([f.cx, f.cy, f.ux, f.uy, f.hl, f.hw])[:, :, :s_len]  # (6, P, S)
+        self.values = _scene_major(stack, offsets, self.p_max, np.nan)
+        self.ok = _scene_major(f.ok[None, :, :s_len], offsets, self.p_max, False)[0]
+        self.scale = f.scale
+
+
+def _scene_major(v: np.ndarray, offsets: np.ndarray, p_max: int, fill: object) -> np.ndarray:
+    """v (C, P, *rest) as (C, Sc, *rest, P_max), scene i's rows offsets[i]:offsets[i + 1] along the last
+    axis (padded with `fill`), contiguous so that a gather [:, sc, ...] copies whole rows."""
+    c, p = v.shape[:2]
+    rest = v.shape[2:]
+    n_sc = len(offsets) - 1
+    counts = np.diff(offsets)
+    if np.all(counts == p_max):
+        out = v.reshape((c, n_sc, p_max) + rest)
+    else:
+        out = np.full((c, n_sc, p_max) + rest, fill, dtype=v.dtype)
+        j = np.arange(p) - np.repeat(offsets[:-1], counts)
+        out[:, np.repeat(np.arange(n_sc), counts), j] = v
+    return np.ascontiguousarray(np.moveaxis(out, 2, -1))
+
+
+def _pair_hits(
+    ego: _EgoBoxes,
+    sc: np.ndarray,
+    si: np.ndarray,
+    shift: tuple[np.ndarray, np.ndarray, float] | None,
+    obj_corners: np.ndarray,
+    exact_ego: Callable[[np.ndarray, np.ndarray], np.ndarray],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which of M candidates (scene sc, step si, object box obj_corners (M, 4, 2)) overlap which
+    proposal j of their scene: (rows r, proposals j) of the pairs `rectangles_intersect` finds.
+
+    `clear_gap` decides every pair of well-formed rectangles outside its undecided band (see there
+    why it agrees with the exact test); the others (near-touching, degenerate or not finite) get the
+    exact test on `exact_ego(r, j)` (K, 4, 2) against their object box. `shift` (sx, sy (M, P_max),
+    max |shift|) translates each ego box (TTC's projections)."""
+    e = ego.values[:, sc, si]  # (6, M, P_max)
+    ok = ego.ok[sc, si]
+    o = rect_frames(obj_corners)
+    ex, ey = e[0], e[1]
+    scale = ego.scale
+    if shift is not None:
+        ex, ey = ex + shift[0], ey + shift[1]
+        scale = scale + shift[2]
+    gap = clear_gap(
+        o.cx[:, None] - ex,
+        o.cy[:, None] - ey,
+        (e[2], e[3], e[4], e[5]),
+        (o.ux[:, None], o.uy[:, None], o.hl[:, None], o.hw[:, None]),
+    )
+    m = gap_margin(max(scale, o.scale))
+    ok &= o.ok[:, None]
+    r, j = np.nonzero(ok & (gap < -m))
+    unsure = ~(ok & (np.abs(gap) > m))  # NaN included
+    unsure &= np.arange(ego.p_max) < ego.counts[sc][:, None]  # not the padding
+    ur, uj = np.nonzero(unsure)
+    if len(ur):
+        hit = rectangles_intersect(exact_ego(ur, uj), obj_corners[ur])
+        r, j = np.concatenate([r, ur[hit]]), np.concatenate([j, uj[hit]])
+    return r, j
 
 
 def _scene_bounds(
@@ -121,9 +216,15 @@ def _scene_bounds(
     """Bounds (Sc, ..., 2) spanning the boxes of all proposals of each scene (rows offsets[i]:offsets[i + 1])
     from per-proposal bounds (P, ..., 2); an empty box (+inf, -inf) for a scene without rows."""
     n_sc = len(offsets) - 1
+    counts = np.diff(offsets)
+    if n_sc and np.all(counts == counts[0]) and counts[0] > 0:
+        # Equal scenes: a reduction over a reshaped axis (much faster than reduceat; a min or max is
+        # the same float in any order, and only comparisons read these bounds).
+        shape = (n_sc, int(counts[0])) + box_lo.shape[1:]
+        return box_lo.reshape(shape).min(axis=1), box_hi.reshape(shape).max(axis=1)
     lo = np.full((n_sc,) + box_lo.shape[1:], np.inf)
     hi = np.full((n_sc,) + box_hi.shape[1:], -np.inf)
-    has = np.diff(offsets) > 0
+    has = counts > 0
     lo[has] = np.minimum.reduceat(box_lo, offsets[:-1][has], axis=0)
     hi[has] = np.maximum.reduceat(box_hi, offsets[:-1][has], axis=0)
     return lo, hi
@@ -144,31 +245,6 @@ def _near_box(
     return near
 
 
-def _per_proposal(offsets: np.ndarray, sc: np.ndarray, *rest: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Entries (scene sc, *rest) repeated once per proposal of their scene: (proposal ids, sc, *rest)."""
-    cnt = np.diff(offsets)[sc]
-    rep = np.repeat(np.arange(len(sc)), cnt)
-    pid = offsets[sc][rep] + np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    return (pid, sc[rep], *(r[rep] for r in rest))
-
-
-def _circles_meet(corners: np.ndarray, oc: np.ndarray, orad: np.ndarray) -> np.ndarray:
-    """Indices of the rectangles (M, 4, 2) whose circumcircle meets their object's circle (centres oc
-    (M, 2), radii orad (M,))."""
-    return _diagonals_meet(corners[:, 0], corners[:, 2], oc, orad)
-
-
-def _diagonals_meet(a0: np.ndarray, a2: np.ndarray, oc: np.ndarray, orad: np.ndarray) -> np.ndarray:
-    """`_circles_meet` of rectangles given by opposite corners a0, a2 (M, 2) (FL and RR)."""
-    ec = 0.5 * (a0 + a2)  # rectangle centre
-    diag = a0 - a2
-    er = 0.5 * np.sqrt(diag[:, 0] ** 2 + diag[:, 1] ** 2)
-    rel = ec - oc
-    d2 = rel[:, 0] ** 2 + rel[:, 1] ** 2
-    reach = er + orad
-    return np.flatnonzero(d2 <= reach * reach)
-
-
 def projected_overlaps_batch(
     geo: EgoGeometry, scene_of: np.ndarray, objects: ObjectBatch, offsets: np.ndarray, n_eval: int, dt: float
 ) -> np.ndarray:
@@ -178,8 +254,10 @@ def projected_overlaps_batch(
     The answer of `overlaps_batch` on the (P, K * S) projected boxes, with less work: a projected box's
     bounds are its box's bounds plus the shift (adding one number to four keeps their order, so the
     min and max are the same floats), and each object is first tested per frame against the box
-    spanning every projection that meets that frame. That test rejects only what each projection's
-    own test rejects too (rounding is monotone), so the survivors alone take the per-projection tests.
+    spanning every projection that meets that frame, then against the box spanning that projection
+    for all proposals of the scene. These tests reject only what each projection's own test rejects
+    too (rounding is monotone), so the survivors alone meet each proposal's projected box in
+    `_pair_hits`.
     """
     p, k_len = geo.speed.shape[0], len(offsets)
     n_sc, _, n = objects.present.shape
@@ -211,17 +289,18 @@ def projected_overlaps_batch(
     near = np.flatnonzero(_near_box(np.ones(len(sc), bool), oc_c, orad_c, lo[sc, ki, ti], hi[sc, ki, ti]))
     if len(near) == 0:
         return hits
-    sc, fi, ni, ki, ti, oc_c, orad_c = (v[near] for v in (sc, fi, ni, ki, ti, oc_c, orad_c))
-    pid, sc, fi, ni, ki, ti, oc_c, orad_c = _per_proposal(rows, sc, fi, ni, ki, ti, oc_c, orad_c)
-    # The circle test needs only the diagonal FL-RR of each projected box; the full boxes (M, 4, 2) are
-    # built for its survivors (the same sums corner by corner).
-    sh = shift[pid, ki, ti]  # (M, 2)
-    keep = _diagonals_meet(geo.corners[pid, ti, 0] + sh, geo.corners[pid, ti, 2] + sh, oc_c, orad_c)
-    if len(keep):
-        pid, sc, fi, ni, ki, ti = pid[keep], sc[keep], fi[keep], ni[keep], ki[keep], ti[keep]
-        corners = geo.corners[pid, ti] + sh[keep][:, None]  # the projected boxes
-        hit = rectangles_intersect(corners, objects.corners[sc, fi, ni])
-        hits[pid[hit], ti[hit], ki[hit], ni[hit]] = True
+    sc, fi, ni, ki, ti = (v[near] for v in (sc, fi, ni, ki, ti))
+    # Each survivor against every proposal of its scene, the ego box moved by that proposal's shift.
+    ego = _EgoBoxes(geo.frames, rows, n_eval)
+    sh = _scene_major(np.moveaxis(shift, -1, 0), rows, ego.p_max, 0.0)[:, sc, ki, ti]  # (2, M, P_max)
+    shift_scale = float(np.abs(shift).max())
+
+    def projected(r: np.ndarray, j: np.ndarray) -> np.ndarray:  # the exact test's boxes, as before
+        pid = rows[sc[r]] + j
+        return geo.corners[pid, ti[r]] + shift[pid, ki[r], ti[r]][:, None]
+
+    r, j = _pair_hits(ego, sc, ti, (sh[0], sh[1], shift_scale), objects.corners[sc, fi, ni], projected)
+    hits[rows[sc[r]] + j, ti[r], ki[r], ni[r]] = True
     return hits
 
 
@@ -261,7 +340,9 @@ def no_at_fault_collision_batch(
     with nuPlan's collision typing and per-proposal ignore lists (§5.1)."""
     p, t = geo.speed.shape
     nc = np.ones(p)
-    hits = overlaps_batch(geo.corners, rows.scene_of, rows.objects, np.arange(t), (geo.lo, geo.hi))
+    hits = overlaps_batch(
+        geo.corners, rows.scene_of, rows.objects, np.arange(t), (geo.lo, geo.hi), geo.frames
+    )
     stop_v = cfg.collision_stopped_speed
     behind = np.deg2rad(cfg.behind_angle_deg)
     for pi in np.flatnonzero(hits.any(axis=(1, 2))):
