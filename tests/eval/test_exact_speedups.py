@@ -292,7 +292,7 @@ def test_points_in_polygons_equal_contains_xy_for_boxes_and_other_polygons() -> 
     `contains_xy` for every (point, polygon), boundary points included, with other polygons mixed in."""
     import shapely
 
-    from superad_eval.scene_map import SceneMap, _points_in_polygons
+    from superad_eval.scene_map import SceneMap, _bit_sets, _point_bits, _points_in_polygons
 
     box = np.array([[-10.0, -2.0], [30.0, -2.0], [30.0, 2.0], [-10.0, 2.0]])
     box_cw = np.array([[0.0, 0.0], [0.0, 5.0], [4.0, 5.0], [4.0, 0.0], [0.0, 0.0]])  # closed, clockwise
@@ -308,12 +308,20 @@ def test_points_in_polygons_equal_contains_xy_for_boxes_and_other_polygons() -> 
     grid = np.stack(np.meshgrid(np.arange(-11.0, 31.0, 0.5), np.arange(-3.0, 7.0, 0.5)), axis=-1)
     pts = np.concatenate([grid.reshape(-1, 2), rng.uniform([-11, -3], [31, 7], size=(500, 2))])
     xy = np.stack([pts, pts[::-1]])  # (2 rows, M, 2)
-    for scene_of in (np.array([0, 0]), np.array([0, 1]), np.array([1, 1])):
+    # A third map of 10 polygons (two-byte bit sets): boxes of shared edges and the rotated box moved.
+    many = [box + [4.0 * k, 0.0] for k in range(8)] + [rotated + [10.0, 0.0], l_shape]
+    maps.append(SceneMap(_scene_with_map(many, np.array([[-10.0, 0.0], [30.0, 0.0]]))))
+    for scene_of in map(np.array, ([0, 0], [0, 1], [1, 1], [2, 0], [1, 2])):
         got = _points_in_polygons(maps, scene_of, xy)
         for r, s in enumerate(scene_of):
             for g, geom in enumerate(maps[s].geoms):
                 assert got[r, :, g].tolist() == shapely.contains_xy(geom, xy[r, :, 0], xy[r, :, 1]).tolist()
             assert not got[r, :, len(maps[s].geoms) :].any()
+        # The one-polygon-at-a-time bit sets of area_flags_batch are these answers' bit sets.
+        g_max = max(len(maps[s].geoms) for s in scene_of)
+        bits = _point_bits([maps[s] for s in scene_of], np.arange(2), xy[..., 0], xy[..., 1])
+        want = _bit_sets(got[:, :, :g_max])
+        assert bits.dtype == want.dtype and bits.tolist() == want.tolist()
 
 
 def test_centerline_beyond_equals_geos_distance_comparison() -> None:

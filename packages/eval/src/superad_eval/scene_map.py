@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from operator import attrgetter
 
 import numpy as np
 import shapely
@@ -268,6 +269,39 @@ def _points_in_polygons(maps: Sequence[SceneMap], scene_of: np.ndarray, xy: np.n
     return out
 
 
+def _point_bits(maps: Sequence[SceneMap], scene_of: np.ndarray, x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """`_bit_sets(_points_in_polygons(maps, scene_of, xy))` (P, M) for maps of at most 64 polygons and
+    points x, y (P, M): the same containment tests, built one polygon at a time, so each comparison
+    runs along the points (a trailing polygon axis of a few entries makes every numpy loop short)."""
+    g_max = max(len(m.geoms) for m in maps)
+    dtype = np.dtype(f"<u{next(w for w in (1, 2, 4, 8) if g_max <= 8 * w)}")
+    bits = np.zeros(x.shape, dtype=dtype)
+    if g_max == 0 or x.shape[1] == 0:
+        return bits
+    bounds = _padded(maps, lambda m: m.bounds, np.nan)[scene_of][:, :, :, None]  # (P, G, 4, 1)
+    is_box = _padded(maps, lambda m: m.is_box, False)[scene_of]  # (P, G)
+    geoms = None if is_box.all() else _padded(maps, lambda m: m.geoms, None)
+    inside, cmp = np.empty(x.shape, dtype=bool), np.empty(x.shape, dtype=bool)
+    for g in range(g_max):
+        b = bounds[:, g]  # (P, 4, 1); NaN (padding) compares False
+        np.greater(x, b[:, 0], out=inside)
+        inside &= np.less(x, b[:, 2], out=cmp)
+        inside &= np.greater(y, b[:, 1], out=cmp)
+        inside &= np.less(y, b[:, 3], out=cmp)
+        if geoms is not None and not is_box[:, g].all():
+            pi, mi = np.nonzero(inside & ~is_box[:, g, None])
+            if len(pi):
+                inside[pi, mi] = shapely.contains_xy(geoms[scene_of[pi], g], x[pi, mi], y[pi, mi])
+        bits |= inside.view(np.uint8).astype(dtype) << dtype.type(g)
+    return bits
+
+
+def _class_bits(maps: Sequence[SceneMap], scene_of: np.ndarray, name: str, dtype: np.dtype) -> np.ndarray:
+    """(P, 1): the bit set of the polygons of mask `name` (e.g. ``"lane_mask"``) of each row's map."""
+    per_map = [sum(1 << int(g) for g in np.flatnonzero(getattr(m, name))) for m in maps]
+    return np.array(per_map, dtype=dtype)[scene_of][:, None]
+
+
 def area_flags_batch(
     maps: Sequence[SceneMap],
     scene_of: np.ndarray,
@@ -278,30 +312,40 @@ def area_flags_batch(
     """`SceneMap.area_flags` of proposals from several scenes at once: proposal p (corners (P, T, 4, 2),
     centres and rear axles (P, T, 2)) is measured on `maps[scene_of[p]]`.
 
-    With at most 64 polygons per map, each point's polygons are one bit set (`_bit_sets`) and every
+    With at most 64 polygons per map, each point's polygons are one bit set (`_point_bits`) and every
     flag is a few elementwise bit operations; the polygon-axis form (`_area_flags_dense`, the
     reference of tests/eval/test_exact_speedups.py) serves larger maps."""
     p, t = centers.shape[:2]
-    pts = np.concatenate([corners, centers[:, :, None], rear_axles[:, :, None]], axis=2).reshape(p, -1, 2)
-    inside = _points_in_polygons(maps, scene_of, pts).reshape(p, t, 6, -1)
-    g = inside.shape[-1]
-
-    def mask(name: str) -> np.ndarray:  # (P, 1, G): the polygon class of each proposal's own map
-        if g == 0:
-            return np.zeros((p, 1, 0), dtype=bool)
-        return _padded(maps, lambda m: getattr(m, name), False)[scene_of][:, None]
-
-    masks = [mask(name) for name in ("lane_mask", "drivable_mask", "route_lane_mask", "intersection_mask")]
-    return _area_flags_dense(inside, *masks) if g > 64 else _area_flags_bits(inside, *masks)
+    g_max = max(len(m.geoms) for m in maps)
+    if g_max > 64:
+        pts = np.concatenate([corners, centers[:, :, None], rear_axles[:, :, None]], axis=2).reshape(p, -1, 2)
+        inside = _points_in_polygons(maps, scene_of, pts).reshape(p, t, 6, -1)
+        masks = [
+            _padded(maps, attrgetter(name), False)[scene_of][:, None]  # (P, 1, G)
+            for name in ("lane_mask", "drivable_mask", "route_lane_mask", "intersection_mask")
+        ]
+        return _area_flags_dense(inside, *masks)
+    xy = np.empty((2, p, t, 6))  # the six points of each step, x and y planes
+    xy[:, :, :, :4] = np.moveaxis(corners, -1, 0)
+    xy[:, :, :, 4] = np.moveaxis(centers, -1, 0)
+    xy[:, :, :, 5] = np.moveaxis(rear_axles, -1, 0)
+    bits = _point_bits(maps, scene_of, xy[0].reshape(p, -1), xy[1].reshape(p, -1)).reshape(p, t, 6)
+    names = ("lane_mask", "drivable_mask", "route_lane_mask", "intersection_mask")
+    return _flags_from_bits(bits, *(_class_bits(maps, scene_of, n, bits.dtype) for n in names))
 
 
 def _area_flags_bits(
     inside: np.ndarray, lane: np.ndarray, drivable: np.ndarray, route: np.ndarray, isec: np.ndarray
 ) -> AreaFlags:
     """`_area_flags_dense` for G <= 64 polygons, each point's polygons and each class as bit sets."""
-    p, t = inside.shape[:2]
-    lane, drivable, route, isec = (_bit_sets(m) for m in (lane, drivable, route, isec))  # (P, 1)
-    bits = _bit_sets(inside)  # (P, T, 6)
+    return _flags_from_bits(_bit_sets(inside), *(_bit_sets(m) for m in (lane, drivable, route, isec)))
+
+
+def _flags_from_bits(
+    bits: np.ndarray, lane: np.ndarray, drivable: np.ndarray, route: np.ndarray, isec: np.ndarray
+) -> AreaFlags:
+    """The flags from each point's polygon bit set (P, T, 6) and the classes' bit sets (P, 1)."""
+    p, t = bits.shape[:2]
     c0, c1, c2, c3 = (bits[:, :, k] & lane for k in range(4))  # each corner's lane polygons
     touched = c0 | c1 | c2 | c3
     # More than one lane touched (two or more bits set) and no lane holding all four corners.
