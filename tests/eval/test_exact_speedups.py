@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from superad_eval.geometry import box_bounds, box_corners
+from superad_eval.geometry import box_bounds, box_corners, cos_sin
 from superad_eval.metrics import EgoGeometry, overlaps_batch, projected_overlaps_batch
 from superad_eval.observation import ObjectBatch
 
@@ -44,6 +44,23 @@ def test_box_corners_equal_the_per_corner_formula_bit_for_bit(shape: tuple[int, 
         box_corners(x, y, h, 2.5, 1.1).tobytes()
         == _corners_per_corner_formula(x, y, h, np.full(shape, 2.5), np.full(shape, 1.1)).tobytes()
     )
+
+
+@pytest.mark.parametrize("shape", [(41, 40), (41, 1280)])  # one block, row blocks
+def test_box_corners_of_headings_held_over_all_rows_equal_the_per_corner_formula(shape: tuple) -> None:
+    """Headings repeating row 0 bit for bit take cos and sin of row 0 alone (`cos_sin`); a single
+    differing bit (here 0.0 against -0.0) takes the direct path. Same bytes either way."""
+    rng = np.random.default_rng(7)
+    x, y = rng.normal(scale=500.0, size=(2,) + shape)
+    h = np.broadcast_to(rng.uniform(-4.0, 4.0, size=shape[1]), shape).copy()
+    h[:, :3] = [0.0, -0.0, np.pi]
+    boxes = np.stack([x, y, h, *rng.uniform(0.1, 3.0, size=(2,) + shape)], axis=-1)  # strided columns
+    for held in (True, False):
+        if not held:
+            boxes[5, 0, 2] = -0.0
+        b = boxes[..., 0], boxes[..., 1], boxes[..., 2], boxes[..., 3], boxes[..., 4]
+        assert (cos_sin(b[2])[0].strides[0] == 0) == held  # row 0 broadcast only while held
+        assert box_corners(*b).tobytes() == _corners_per_corner_formula(*b).tobytes()
 
 
 def _crowded(seed: int, counts: list[int], t: int, n: int) -> tuple[EgoGeometry, np.ndarray, ObjectBatch]:

@@ -46,20 +46,39 @@ def box_corners(
     sums x +- c L, y +- s L give every corner with the same roundings as the per-corner formula,
     in a third of the work.
     """
-    x, y, h, half_l, half_w = (np.asarray(v, dtype=np.float64) for v in (x, y, h, half_l, half_w))
-    shape = np.broadcast_shapes(x.shape, y.shape, h.shape, half_l.shape, half_w.shape)
+    h = np.asarray(h, dtype=np.float64)
+    return box_corners_cs(x, y, *cos_sin(h), half_l, half_w)
+
+
+def box_corners_cs(
+    x: np.ndarray, y: np.ndarray, c: np.ndarray, s: np.ndarray, half_l: np.ndarray, half_w: np.ndarray
+) -> np.ndarray:
+    """`box_corners` of headings given by their cosines c = cos(h) and sines s = sin(h)."""
+    x, y, c, s, half_l, half_w = (np.asarray(v, dtype=np.float64) for v in (x, y, c, s, half_l, half_w))
+    shape = np.broadcast_shapes(x.shape, y.shape, c.shape, s.shape, half_l.shape, half_w.shape)
     out = np.empty(shape + (4, 2))
     if out.size <= 8 * _CORNER_CHUNK:
-        _box_corners_into(out, x, y, h, half_l, half_w)
+        _box_corners_into(out, x, y, c, s, half_l, half_w)
         return out
     rows = shape[0]
     step = max(1, _CORNER_CHUNK // (out.size // (8 * rows)))
     # Large inputs go in row blocks: each temporary then stays small (a fresh large array costs a page
     # fault per 4 KiB, more than the arithmetic); every element gets the same operations.
-    args = [np.broadcast_to(v, shape) for v in (x, y, h, half_l, half_w)]
+    args = [np.broadcast_to(v, shape) for v in (x, y, c, s, half_l, half_w)]
     for lo in range(0, rows, step):
         _box_corners_into(out[lo : lo + step], *(v[lo : lo + step] for v in args))
     return out
+
+
+def cos_sin(h: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """`np.cos(h), np.sin(h)` of float64 headings h. Where every row along axis 0 repeats row 0 bit for
+    bit (objects holding their heading through all frames), they are evaluated on row 0 alone and
+    broadcast (read-only): the same functions of the same values along the same strides."""
+    if h.ndim >= 2 and h.shape[0] > 1:
+        bits = h.view(np.int64)
+        if (bits == bits[0]).all():
+            return np.broadcast_to(np.cos(h[0]), h.shape), np.broadcast_to(np.sin(h[0]), h.shape)
+    return np.cos(h), np.sin(h)
 
 
 #: Boxes per block of `box_corners` on large inputs.
@@ -67,10 +86,15 @@ _CORNER_CHUNK = 4096
 
 
 def _box_corners_into(
-    out: np.ndarray, x: np.ndarray, y: np.ndarray, h: np.ndarray, half_l: np.ndarray, half_w: np.ndarray
+    out: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    c: np.ndarray,
+    s: np.ndarray,
+    half_l: np.ndarray,
+    half_w: np.ndarray,
 ) -> None:
-    """`box_corners` of broadcastable inputs written into `out` (..., 4, 2) of their broadcast shape."""
-    c, s = np.cos(h), np.sin(h)
+    """`box_corners_cs` of broadcastable inputs written into `out` (..., 4, 2) of their broadcast shape."""
     cl, sw, sl, cw = c * half_l, s * half_w, s * half_l, c * half_w
     x_front, x_rear = x + cl, x - cl
     y_front, y_rear = y + sl, y - sl
@@ -194,6 +218,23 @@ def rect_frames(corners: np.ndarray) -> RectFrames:
     ok &= np.abs(lon_x * lat_x + lon_y * lat_y) <= _RECT_TOL * len_lon * len_lat
     scale = float(np.abs(c).max()) if c.size else 0.0
     return RectFrames(0.5 * (c0x + c2x), 0.5 * (c0y + c2y), ux, uy, 0.5 * len_lon, 0.5 * len_lat, ok, scale)
+
+
+def box_frames(
+    cx: np.ndarray,
+    cy: np.ndarray,
+    c: np.ndarray,
+    s: np.ndarray,
+    half_l: np.ndarray,
+    half_w: np.ndarray,
+    corners: np.ndarray,
+) -> RectFrames:
+    """`RectFrames` of boxes built by `box_corners_cs(cx, cy, c, s, half_l, half_w)` = `corners`, from
+    those inputs: the corners are their rectangle to within a few roundings (far inside `_RECT_TOL`)."""
+    ok = np.isfinite(cx) & np.isfinite(cy) & np.isfinite(c) & np.isfinite(s)
+    ok &= (half_l >= _MIN_HALF_EXTENT) & (half_w >= _MIN_HALF_EXTENT)
+    scale = float(np.abs(corners).max()) if corners.size else 0.0
+    return RectFrames(cx, cy, c, s, half_l, half_w, ok, scale)
 
 
 def gap_margin(scale: float) -> float:

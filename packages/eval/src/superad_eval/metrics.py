@@ -22,9 +22,9 @@ from superad_eval.config import ScorerConfig
 from superad_eval.geometry import (
     RectFrames,
     box_bounds,
+    box_corners_cs,
+    box_frames,
     clear_gap,
-    ego_centers,
-    ego_corners,
     gap_margin,
     rect_frames,
     rectangles_intersect,
@@ -71,18 +71,32 @@ class EgoGeometry:
 
 
 def ego_geometry(states: np.ndarray, cfg: ScorerConfig) -> EgoGeometry:
-    """Ego boxes of simulated states (P, T, 11)."""
-    corners = ego_corners(states, cfg.vehicle)
+    """Ego boxes of simulated states (P, T, 11).
+
+    `ego_centers` and `ego_corners` written out so that cos and sin of the heading are evaluated once
+    (on the same strided view those functions take, so the same floats); the boxes' `frames` are
+    seeded from the same centres, heading vectors and half extents the corners are built from."""
+    vehicle = cfg.vehicle
+    h = states[..., HEADING]
+    c, s = np.cos(h), np.sin(h)
+    d = vehicle.rear_axle_to_center
+    cx, cy = states[..., 0] + d * c, states[..., 1] + d * s
+    shape = states.shape[:-1]
+    hl, hw = np.full(shape, vehicle.half_length), np.full(shape, vehicle.half_width)
+    corners = box_corners_cs(cx, cy, c, s, hl, hw)
     lo, hi = box_bounds(corners)
-    return EgoGeometry(
+    geo = EgoGeometry(
         corners=corners,
-        centers=ego_centers(states, cfg.vehicle),
+        centers=np.stack([cx, cy], axis=-1),
         rear_axles=states[..., :2].copy(),
         speed=np.hypot(states[..., VX], states[..., VY]),
-        heading=states[..., HEADING].copy(),
+        heading=h.copy(),
         lo=lo,
         hi=hi,
     )
+    # A cached_property is a plain instance attribute once set (object.__setattr__: the class is frozen).
+    object.__setattr__(geo, "frames", box_frames(cx, cy, c, s, hl, hw, corners))
+    return geo
 
 
 def _offsets(scene_of: np.ndarray, n_scenes: int) -> np.ndarray:
@@ -266,7 +280,13 @@ def projected_overlaps_batch(
         return hits
     ts = np.arange(n_eval)
     u = np.stack([np.cos(geo.heading[:, ts]), np.sin(geo.heading[:, ts])], axis=-1)  # (P, S, 2)
-    shift = (geo.speed[:, None, ts] * (offsets[:, None] * dt))[..., None] * u[:, None]  # (P, K, S, 2)
+    # (P, K, S, 2) written C-ordered: numpy would lay the broadcast product out with P innermost,
+    # which makes every later sum and gather over it stride across memory.
+    shift = np.multiply(
+        (geo.speed[:, None, ts] * (offsets[:, None] * dt))[..., None],
+        u[:, None],
+        out=np.empty((p, k_len, n_eval, 2)),
+    )
     rows = _offsets(scene_of, n_sc)
     lo, hi = _scene_bounds(geo.lo[:, None, :n_eval] + shift, geo.hi[:, None, :n_eval] + shift, rows)
     # Per frame f, the box spanning the projections (k, t = f - offsets[k]) compared with it.
