@@ -597,3 +597,77 @@ def test_overlaps_far_from_the_origin_equal_brute_force() -> None:
     want = _brute_force(projected, scene_of, objects, (ts[None, :] + offsets[:, None]).reshape(-1))
     want = want.reshape(len(scene_of), len(offsets), n_eval, -1).transpose(0, 2, 1, 3)
     np.testing.assert_array_equal(projected_overlaps_batch(geo, scene_of, objects, offsets, n_eval, dt), want)
+
+
+def _ttc_per_proposal_loop(geo, flags, scene_of, objects, cfg):  # type: ignore[no-untyped-def]
+    """TTC as it was written before: NAVSIM's loop over each proposal's dense overlaps, in row-major
+    order, with its ignore list and its break at the first collision."""
+    from superad_eval.geometry import relative_angle
+
+    offsets = np.array(cfg.ttc_offsets)
+    n_eval = min(geo.speed.shape[1], objects.present.shape[1] - int(offsets.max()))
+    hits_arr = projected_overlaps_batch(geo, scene_of, objects, offsets, n_eval, cfg.simulator.dt)
+    ttc = np.ones(len(scene_of))
+    ahead, behind = np.deg2rad(cfg.ahead_angle_deg), np.deg2rad(cfg.behind_angle_deg)
+    for pi in np.flatnonzero(hits_arr.any(axis=(1, 2, 3))):
+        centers = objects.centers[scene_of[pi]]
+        ignored: set[int] = set()
+        for ti, ki, ni in zip(*np.nonzero(hits_arr[pi])):
+            if ni in ignored or geo.speed[pi, ti] < cfg.stopped_speed_threshold:
+                continue
+            ang = relative_angle(
+                geo.heading[pi, ti], geo.rear_axles[pi, ti], centers[ti + offsets[ki], ni], cfg.mode
+            )
+            risky_area = (
+                flags.multiple_lanes[pi, ti]
+                or flags.non_drivable[pi, ti]
+                or flags.rear_axle_in_intersection[pi, ti]
+            )
+            if ang < ahead or (risky_area and not ang > behind):
+                ttc[pi] = 0.0
+                break
+            ignored.add(ni)
+    return ttc
+
+
+@pytest.mark.parametrize("mode", ["navsim", "spec"])
+def test_ttc_from_first_judged_hits_equals_the_per_proposal_loop(mode: str) -> None:
+    """Judging only each (proposal, object)'s first hit at a moving step, in row-major order, gives the
+    loop's TTC: on crowded proposals with slow steps, risky areas both ways and objects hit again."""
+    from superad_eval.config import ScorerConfig
+    from superad_eval.metrics import SceneRows, time_to_collision_batch
+    from superad_eval.scene_map import AreaFlags
+
+    cfg = ScorerConfig.for_mode(mode)
+    geo, scene_of, objects = _crowded(11, [6, 9, 5], 41, 4)  # some proposals stay clear
+    rng = np.random.default_rng(3)
+    speed = geo.speed.copy()
+    speed[rng.uniform(size=speed.shape) < 0.3] = 0.05  # stopped at random steps
+    geo = EgoGeometry(geo.corners, geo.centers, geo.rear_axles, speed, geo.heading, geo.lo, geo.hi)
+    p, t = speed.shape
+    for risky_share in (0.0, 0.3):
+        flags = AreaFlags(*(rng.uniform(size=(p, t)) < risky_share for _ in range(5)))
+        rows = SceneRows(scene_of, (), objects)  # TTC reads the padded objects only
+        want = _ttc_per_proposal_loop(geo, flags, scene_of, objects, cfg)
+        assert 0 < want.sum() < p  # some proposals collide, some do not
+        np.testing.assert_array_equal(time_to_collision_batch(geo, flags, rows, cfg), want)
+
+
+def test_nuplan_relative_angle_of_one_contact_equals_the_array_form() -> None:
+    """The scalar fast path of NAVSIM's relative angle: the array form's floats and NaNs (targets on
+    the heading line, at the origin)."""
+    from superad_eval.config import EvalMode
+    from superad_eval.geometry import relative_angle
+
+    rng = np.random.default_rng(9)
+    h = rng.uniform(-4.0, 4.0, size=400)
+    o = rng.normal(scale=300.0, size=(400, 2))
+    t = o + rng.normal(scale=5.0, size=(400, 2))
+    t[:100] = o[:100] + rng.uniform(0.1, 20.0, size=(100, 1)) * np.stack(
+        [np.cos(h[:100]), np.sin(h[:100])], -1
+    )
+    t[100:105] = o[100:105]
+    want = relative_angle(h, o, t, EvalMode.NAVSIM)
+    got = np.array([relative_angle(h[i], o[i], t[i], EvalMode.NAVSIM) for i in range(400)])
+    assert np.isnan(want).sum() >= 5
+    assert got.tobytes() == want.tobytes()

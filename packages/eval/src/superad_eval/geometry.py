@@ -298,6 +298,9 @@ def _nuplan_relative_angle(heading: np.ndarray, origin_xy: np.ndarray, target_xy
     h = np.asarray(heading, dtype=np.float64)
     o = np.asarray(origin_xy, dtype=np.float64)
     t = np.asarray(target_xy, dtype=np.float64)
+    if h.ndim == 0 and o.shape == t.shape == (2,):  # one contact (the scorer's calls): no broadcasting
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.asarray(_nuplan_angle(h[()], o[0], o[1], t[0], t[1]))
     shape = np.broadcast_shapes(h.shape, o.shape[:-1], t.shape[:-1])
     h = np.broadcast_to(h, shape).reshape(-1)
     o = np.broadcast_to(o, (*shape, 2)).reshape(-1, 2)
@@ -305,7 +308,14 @@ def _nuplan_relative_angle(heading: np.ndarray, origin_xy: np.ndarray, target_xy
     out = np.empty(len(h))
     with np.errstate(invalid="ignore", divide="ignore"):
         for i in range(len(h)):
-            agent = np.array([t[i, 0] - o[i, 0], t[i, 1] - o[i, 1]])
-            ego = np.array([np.cos(h[i]), np.sin(h[i])])
-            out[i] = np.arccos(np.dot(ego, agent / np.linalg.norm(agent)))
+            out[i] = _nuplan_angle(h[i], o[i, 0], o[i, 1], t[i, 0], t[i, 1])
     return out.reshape(shape)
+
+
+def _nuplan_angle(
+    h: np.float64, ox: np.float64, oy: np.float64, tx: np.float64, ty: np.float64
+) -> np.float64:
+    """nuPlan's angle of one target (float64 scalars), its numpy calls as nuPlan makes them."""
+    agent = np.array([tx - ox, ty - oy])
+    ego = np.array([np.cos(h), np.sin(h)])
+    return np.arccos(np.dot(ego, agent / np.linalg.norm(agent)))

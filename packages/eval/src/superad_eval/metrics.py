@@ -273,11 +273,22 @@ def projected_overlaps_batch(
     too (rounding is monotone), so the survivors alone meet each proposal's projected box in
     `_pair_hits`.
     """
+    p, n = geo.speed.shape[0], objects.present.shape[2]
+    hits = np.zeros((p, max(n_eval, 0), len(offsets), n), dtype=bool)
+    hits[_projected_hits(geo, scene_of, objects, offsets, n_eval, dt)] = True
+    return hits
+
+
+def _projected_hits(
+    geo: EgoGeometry, scene_of: np.ndarray, objects: ObjectBatch, offsets: np.ndarray, n_eval: int, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`projected_overlaps_batch` as the indices (proposal, step, offset, object) of its True entries,
+    in no particular order."""
     p, k_len = geo.speed.shape[0], len(offsets)
     n_sc, _, n = objects.present.shape
-    hits = np.zeros((p, max(n_eval, 0), k_len, n), dtype=bool)
+    none = (np.zeros(0, dtype=np.int64),) * 4
     if n == 0 or p == 0 or n_eval <= 0:
-        return hits
+        return none
     ts = np.arange(n_eval)
     u = np.stack([np.cos(geo.heading[:, ts]), np.sin(geo.heading[:, ts])], axis=-1)  # (P, S, 2)
     # (P, K, S, 2) written C-ordered: numpy would lay the broadcast product out with P innermost,
@@ -308,7 +319,7 @@ def projected_overlaps_batch(
     oc_c, orad_c = oc[sc, fi, ni], orad[sc, fi, ni]
     near = np.flatnonzero(_near_box(np.ones(len(sc), bool), oc_c, orad_c, lo[sc, ki, ti], hi[sc, ki, ti]))
     if len(near) == 0:
-        return hits
+        return none
     sc, fi, ni, ki, ti = (v[near] for v in (sc, fi, ni, ki, ti))
     # Each survivor against every proposal of its scene, the ego box moved by that proposal's shift.
     ego = _EgoBoxes(geo.frames, rows, n_eval)
@@ -320,8 +331,7 @@ def projected_overlaps_batch(
         return geo.corners[pid, ti[r]] + shift[pid, ki[r], ti[r]][:, None]
 
     r, j = _pair_hits(ego, sc, ti, (sh[0], sh[1], shift_scale), objects.corners[sc, fi, ni], projected)
-    hits[rows[sc[r]] + j, ti[r], ki[r], ni[r]] = True
-    return hits
+    return rows[sc[r]] + j, ti[r], ki[r], ni[r]
 
 
 @dataclass(frozen=True)
@@ -424,27 +434,35 @@ def time_to_collision_batch(
     ttc = np.ones(p)
     if n_eval <= 0 or rows.objects.present.shape[2] == 0:
         return ttc
-    hits_arr = projected_overlaps_batch(geo, rows.scene_of, rows.objects, offsets, n_eval, dt)  # (P, S, K, N)
+    pid, ti, ki, ni = _projected_hits(geo, rows.scene_of, rows.objects, offsets, n_eval, dt)
+    if not len(pid):
+        return ttc
+    # The hits in the row-major order of the (P, S, K, N) overlaps, which NAVSIM's loop follows. Hits
+    # at steps where the ego is (nearly) stopped are passed over, and of the others only the first per
+    # (proposal, object) is ever judged: judging it either ends the proposal (TTC 0) or puts the
+    # object on that proposal's ignore list.
+    n = rows.objects.present.shape[2]
+    order = np.argsort(((pid * n_eval + ti) * len(offsets) + ki) * n + ni)
+    pid, ti, ki, ni = pid[order], ti[order], ki[order], ni[order]
+    moving = np.flatnonzero(~(geo.speed[pid, ti] < cfg.stopped_speed_threshold))
+    pid, ti, ki, ni = pid[moving], ti[moving], ki[moving], ni[moving]
+    first = np.sort(np.unique(pid * n + ni, return_index=True)[1])
+    pid, ti, ki, ni = pid[first], ti[first], ki[first], ni[first]
+    risky = (
+        flags.multiple_lanes[pid, ti] | flags.non_drivable[pid, ti] | flags.rear_axle_in_intersection[pid, ti]
+    )
+    heading, origin = geo.heading[pid, ti], geo.rear_axles[pid, ti]
+    target = rows.objects.centers[rows.scene_of[pid], ti + offsets[ki], ni]
     ahead = np.deg2rad(cfg.ahead_angle_deg)
     behind = np.deg2rad(cfg.behind_angle_deg)
-    for pi in np.flatnonzero(hits_arr.any(axis=(1, 2, 3))):
-        obs = rows.observations[rows.scene_of[pi]]
-        ignored: set[int] = set()
-        for ti, ki, ni in zip(*np.nonzero(hits_arr[pi])):
-            if ni in ignored or geo.speed[pi, ti] < cfg.stopped_speed_threshold:
-                continue
-            ang = relative_angle(
-                geo.heading[pi, ti], geo.rear_axles[pi, ti], obs.centers[ti + offsets[ki], ni], cfg.mode
-            )
-            risky_area = (
-                flags.multiple_lanes[pi, ti]
-                or flags.non_drivable[pi, ti]
-                or flags.rear_axle_in_intersection[pi, ti]
-            )
-            if ang < ahead or (risky_area and not ang > behind):
-                ttc[pi] = 0.0
-                break
-            ignored.add(ni)
+    done = -1
+    for m, (pm, risky_m) in enumerate(zip(pid.tolist(), risky.tolist())):
+        if pm == done:  # this proposal already collided
+            continue
+        ang = relative_angle(heading[m], origin[m], target[m], cfg.mode)
+        if ang < ahead or (risky_m and not ang > behind):
+            ttc[pm] = 0.0
+            done = pm
     return ttc
 
 
