@@ -671,3 +671,50 @@ def test_nuplan_relative_angle_of_one_contact_equals_the_array_form() -> None:
     got = np.array([relative_angle(h[i], o[i], t[i], EvalMode.NAVSIM) for i in range(400)])
     assert np.isnan(want).sum() >= 5
     assert got.tobytes() == want.tobytes()
+
+
+def _tlc_per_scene_loop(geo, scene_of, observations):  # type: ignore[no-untyped-def]
+    """TLC as it was written before: per scene, per red connector, the bounding-box candidates."""
+    import shapely
+
+    p, t = geo.speed.shape
+    hits = np.zeros((p, t), dtype=bool)
+    for si, obs in enumerate(observations):
+        mine = np.flatnonzero(scene_of == si)
+        for r, geom in enumerate(obs.red_geoms):
+            steps = np.flatnonzero(obs.red_active[:, r])
+            if not len(steps):
+                continue
+            x0, y0, x1, y1 = shapely.bounds(geom)
+            lo_r, hi_r = geo.lo[mine][:, steps], geo.hi[mine][:, steps]
+            near = (lo_r[..., 0] <= x1) & (hi_r[..., 0] >= x0) & (lo_r[..., 1] <= y1) & (hi_r[..., 1] >= y0)
+            pi, ti = np.nonzero(near)
+            if len(pi):
+                boxes = shapely.polygons(geo.corners[mine[pi], steps[ti]])
+                hits[mine[pi], steps[ti]] |= shapely.intersects(boxes, geom)
+    return np.where(hits.any(axis=1), 0.0, 1.0)
+
+
+def test_tlc_in_one_intersects_call_equals_the_per_scene_loop() -> None:
+    """Red connectors of several scenes (none, one never red, rotated ones) against their rows only,
+    rows not grouped by scene."""
+    from types import SimpleNamespace
+
+    import shapely
+
+    from superad_eval.metrics import SceneRows, traffic_light_compliance_batch
+
+    geo, scene_of, objects = _crowded(13, [5, 4, 6, 3], 41, 2)
+    rng = np.random.default_rng(4)
+    scene_of = rng.permutation(scene_of)  # the loop takes each scene's rows wherever they are
+    observations = []
+    for si, n_red in enumerate([3, 0, 2, 4]):
+        c = box_corners(*rng.uniform([-5, -6, -1, 0.5, 0.5], [35, 6, 1, 4, 3], size=(n_red, 5)).T)
+        active = rng.uniform(size=(41, n_red)) < 0.2
+        if si == 0:
+            active[:, 1] = False
+        observations.append(SimpleNamespace(red_geoms=shapely.polygons(c), red_active=active))
+    rows = SceneRows(scene_of, tuple(observations), objects)  # type: ignore[arg-type]
+    want = _tlc_per_scene_loop(geo, scene_of, observations)
+    assert 0 < want.sum() < len(scene_of)
+    np.testing.assert_array_equal(traffic_light_compliance_batch(geo, rows), want)

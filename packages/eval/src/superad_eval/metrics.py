@@ -504,27 +504,32 @@ def traffic_light_compliance_batch(geo: EgoGeometry, rows: SceneRows) -> np.ndar
     """TLC (P,) of proposals of several scenes: 0 if the ego box touches a red on-route lane connector
     of its scene at a step where it is red (§5.4).
 
-    Only (proposal, step) pairs whose bounding box meets the connector's go to shapely (disjoint boxes
-    cannot intersect), so ego polygons are built for those alone.
+    Only (proposal, step, connector) triples whose bounding boxes meet go to shapely (disjoint boxes
+    cannot intersect), every scene's in one `intersects` call, so ego polygons are built for those
+    alone.
     """
     p, t = geo.speed.shape
+    reds = [(si, r) for si, obs in enumerate(rows.observations) for r in range(len(obs.red_geoms))]
+    if not reds or p == 0:
+        return np.ones(p)
+    red_scene = np.array([si for si, _ in reds])
+    geoms = np.array([rows.observations[si].red_geoms[r] for si, r in reds], dtype=object)
+    # (connector, step) pairs where it is red, against every row of its scene.
+    ri, ti = np.nonzero(np.stack([rows.observations[si].red_active[:, r] for si, r in reds]))
+    by_scene = np.argsort(rows.scene_of, kind="stable")
+    start = np.searchsorted(rows.scene_of[by_scene], red_scene[ri], side="left")
+    count = np.searchsorted(rows.scene_of[by_scene], red_scene[ri], side="right") - start
+    rep = np.repeat(np.arange(len(ri)), count)
+    pi = by_scene[np.repeat(start, count) + np.arange(len(rep)) - np.repeat(np.cumsum(count) - count, count)]
+    ri, ti = ri[rep], ti[rep]
+    x0, y0, x1, y1 = shapely.bounds(geoms).T[:, ri]
+    lo, hi = geo.lo[pi, ti], geo.hi[pi, ti]  # (M, 2)
+    near = np.flatnonzero((lo[:, 0] <= x1) & (hi[:, 0] >= x0) & (lo[:, 1] <= y1) & (hi[:, 1] >= y0))
     hits = np.zeros((p, t), dtype=bool)
-    lo, hi = geo.lo, geo.hi  # (P, T, 2)
-    for si, obs in enumerate(rows.observations):
-        if len(obs.red_geoms) == 0:
-            continue
-        mine = np.flatnonzero(rows.scene_of == si)
-        for r, geom in enumerate(obs.red_geoms):
-            steps = np.flatnonzero(obs.red_active[:, r])
-            if not len(steps):
-                continue
-            x0, y0, x1, y1 = shapely.bounds(geom)
-            lo_r, hi_r = lo[mine][:, steps], hi[mine][:, steps]
-            near = (lo_r[..., 0] <= x1) & (hi_r[..., 0] >= x0) & (lo_r[..., 1] <= y1) & (hi_r[..., 1] >= y0)
-            pi, ti = np.nonzero(near)
-            if len(pi):
-                boxes = shapely.polygons(geo.corners[mine[pi], steps[ti]])
-                hits[mine[pi], steps[ti]] |= shapely.intersects(boxes, geom)
+    if len(near):
+        pi, ti, ri = pi[near], ti[near], ri[near]
+        touch = shapely.intersects(shapely.polygons(geo.corners[pi, ti]), geoms[ri])
+        hits[pi[touch], ti[touch]] = True
     return np.where(hits.any(axis=1), 0.0, 1.0)
 
 

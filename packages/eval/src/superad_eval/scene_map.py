@@ -296,10 +296,10 @@ def _point_bits(maps: Sequence[SceneMap], scene_of: np.ndarray, x: np.ndarray, y
     return bits
 
 
-def _class_bits(maps: Sequence[SceneMap], scene_of: np.ndarray, name: str, dtype: np.dtype) -> np.ndarray:
-    """(P, 1): the bit set of the polygons of mask `name` (e.g. ``"lane_mask"``) of each row's map."""
-    per_map = [sum(1 << int(g) for g in np.flatnonzero(getattr(m, name))) for m in maps]
-    return np.array(per_map, dtype=dtype)[scene_of][:, None]
+def _class_bits(maps: Sequence[SceneMap], scene_of: np.ndarray, name: str) -> np.ndarray:
+    """(P, 1): the bit set (`_bit_sets` width) of the polygons of mask `name` (e.g. ``"lane_mask"``)
+    of each row's map."""
+    return _bit_sets(_padded(maps, attrgetter(name), False))[scene_of][:, None]
 
 
 def area_flags_batch(
@@ -331,7 +331,7 @@ def area_flags_batch(
     xy[:, :, :, 5] = np.moveaxis(rear_axles, -1, 0)
     bits = _point_bits(maps, scene_of, xy[0].reshape(p, -1), xy[1].reshape(p, -1)).reshape(p, t, 6)
     names = ("lane_mask", "drivable_mask", "route_lane_mask", "intersection_mask")
-    return _flags_from_bits(bits, *(_class_bits(maps, scene_of, n, bits.dtype) for n in names))
+    return _flags_from_bits(bits, *(_class_bits(maps, scene_of, n) for n in names))
 
 
 def _area_flags_bits(
