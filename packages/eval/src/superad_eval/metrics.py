@@ -206,21 +206,33 @@ def _pair_hits(
     if shift is not None:
         ex, ey = ex + shift[0], ey + shift[1]
         scale = scale + shift[2]
-    gap = clear_gap(
-        o.cx[:, None] - ex,
-        o.cy[:, None] - ey,
-        (e[2], e[3], e[4], e[5]),
-        (o.ux[:, None], o.uy[:, None], o.hl[:, None], o.hw[:, None]),
-    )
     m = gap_margin(max(scale, o.scale))
     ok &= o.ok[:, None]
-    r, j = np.nonzero(ok & (gap < -m))
+    dx, dy = o.cx[:, None] - ex, o.cy[:, None] - ey
+    # First the object's circumcircle against the ego box's own two axes: its projected half width
+    # hl S + hw C on either is at most the circumradius, so a gap here is a lower bound of
+    # `clear_gap`'s, and most pairs are settled by these few operations.
+    orad = np.hypot(o.hl, o.hw)[:, None]
+    slab = np.abs(dx * e[2] + dy * e[3]) - e[4]
+    np.maximum(slab, np.abs(dy * e[2] - dx * e[3]) - e[5], out=slab)
+    slab -= orad
+    rest = ~(ok & (slab > m))  # NaN included
+    rest &= np.arange(ego.p_max) < ego.counts[sc][:, None]  # not the padding
+    r, j = np.nonzero(rest)
+    gap = clear_gap(
+        dx[r, j],
+        dy[r, j],
+        (e[2, r, j], e[3, r, j], e[4, r, j], e[5, r, j]),
+        (o.ux[r], o.uy[r], o.hl[r], o.hw[r]),
+    )
+    ok = ok[r, j]
+    hit = ok & (gap < -m)
     unsure = ~(ok & (np.abs(gap) > m))  # NaN included
-    unsure &= np.arange(ego.p_max) < ego.counts[sc][:, None]  # not the padding
-    ur, uj = np.nonzero(unsure)
+    ur, uj = r[unsure], j[unsure]
+    r, j = r[hit], j[hit]
     if len(ur):
-        hit = rectangles_intersect(exact_ego(ur, uj), obj_corners[ur])
-        r, j = np.concatenate([r, ur[hit]]), np.concatenate([j, uj[hit]])
+        exact = rectangles_intersect(exact_ego(ur, uj), obj_corners[ur])
+        r, j = np.concatenate([r, ur[exact]]), np.concatenate([j, uj[exact]])
     return r, j
 
 
