@@ -141,8 +141,10 @@ def _min4(v: np.ndarray) -> np.ndarray:
 
 def box_bounds(corners: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Axis-aligned bounds (lo, hi), each (..., 2), of boxes given by their 4 corners (..., 4, 2)."""
-    c = np.moveaxis(corners, -2, -1)  # (..., 2, 4)
-    return _min4(c), _max4(c)
+    # x and y apart, each a (..., 4) view: the same four-way min and max per coordinate, but numpy's
+    # loops run along the boxes rather than over a trailing axis of 2.
+    cx, cy = corners[..., 0], corners[..., 1]
+    return np.stack([_min4(cx), _min4(cy)], axis=-1), np.stack([_max4(cx), _max4(cy)], axis=-1)
 
 
 def rectangles_intersect(a: np.ndarray, b: np.ndarray) -> np.ndarray:
