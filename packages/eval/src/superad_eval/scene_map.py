@@ -105,12 +105,17 @@ def _build_maps(maps: Sequence[SceneMap], scenes: Sequence[ScoringScene], map_ra
     lines = _linestrings([sc.centerline for sc in scenes])
     shapely.prepare(lines)
     line_counts = shapely.get_num_coordinates(lines)
-    line_points = np.split(shapely.get_coordinates(lines), np.cumsum(line_counts)[:-1])
+    line_starts = np.concatenate([[0], np.cumsum(line_counts)])
+    coords = shapely.get_coordinates(lines)
+    line_points = np.split(coords, line_starts[1:-1])
+    # Every line's segments as views of one stack (the segments joining two lines are never viewed).
+    segments = np.stack([coords[:-1], coords[1:]], axis=1)  # (sum K - 1, 2 ends, 2)
+    kept_before = np.concatenate([[0], np.cumsum(keep_all)])
     lo = 0
     for i, (m, scene) in enumerate(zip(maps, scenes)):
         k = keep_all[lo : lo + counts[i]] if len(all_geoms) else np.zeros(0, dtype=bool)
         mine = [p for p, keep in zip(polys[i], k) if keep]
-        first = int(np.count_nonzero(keep_all[:lo]))
+        first = int(kept_before[lo])
         rows = slice(first, first + len(mine))
         lo += int(counts[i])
         m.token = scene.token
@@ -128,8 +133,8 @@ def _build_maps(maps: Sequence[SceneMap], scenes: Sequence[ScoringScene], map_ra
         m.is_box = is_box_all[rows].copy()
         m.centerline = lines[i]
         m.centerline_points = line_points[i]  # (K, 2), as GEOS holds them
-        pts = m.centerline_points
-        m.centerline_segments = np.stack([pts[:-1], pts[1:]], axis=1)  # (K - 1, 2 ends, 2)
+        k0, k1 = int(line_starts[i]), int(line_starts[i + 1])
+        m.centerline_segments = segments[k0 : max(k0, k1 - 1)]  # (K - 1, 2 ends, 2)
         m._by_id = {j: n for n, j in enumerate(m.ids)}
         m._all_ids = {p.id: p for p in scene.map_polygons}
 
