@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from superad_eval.geometry import box_bounds, box_corners
+from superad_eval.geometry import box_bounds, box_corners, cos_sin
 from superad_eval.metrics import EgoGeometry, overlaps_batch, projected_overlaps_batch
 from superad_eval.observation import ObjectBatch
 
@@ -44,6 +44,23 @@ def test_box_corners_equal_the_per_corner_formula_bit_for_bit(shape: tuple[int, 
         box_corners(x, y, h, 2.5, 1.1).tobytes()
         == _corners_per_corner_formula(x, y, h, np.full(shape, 2.5), np.full(shape, 1.1)).tobytes()
     )
+
+
+@pytest.mark.parametrize("shape", [(41, 40), (41, 1280)])  # one block, row blocks
+def test_box_corners_of_headings_held_over_all_rows_equal_the_per_corner_formula(shape: tuple) -> None:
+    """Headings repeating row 0 bit for bit take cos and sin of row 0 alone (`cos_sin`); a single
+    differing bit (here 0.0 against -0.0) takes the direct path. Same bytes either way."""
+    rng = np.random.default_rng(7)
+    x, y = rng.normal(scale=500.0, size=(2,) + shape)
+    h = np.broadcast_to(rng.uniform(-4.0, 4.0, size=shape[1]), shape).copy()
+    h[:, :3] = [0.0, -0.0, np.pi]
+    boxes = np.stack([x, y, h, *rng.uniform(0.1, 3.0, size=(2,) + shape)], axis=-1)  # strided columns
+    for held in (True, False):
+        if not held:
+            boxes[5, 0, 2] = -0.0
+        b = boxes[..., 0], boxes[..., 1], boxes[..., 2], boxes[..., 3], boxes[..., 4]
+        assert (cos_sin(b[2])[0].strides[0] == 0) == held  # row 0 broadcast only while held
+        assert box_corners(*b).tobytes() == _corners_per_corner_formula(*b).tobytes()
 
 
 def _crowded(seed: int, counts: list[int], t: int, n: int) -> tuple[EgoGeometry, np.ndarray, ObjectBatch]:
@@ -292,7 +309,7 @@ def test_points_in_polygons_equal_contains_xy_for_boxes_and_other_polygons() -> 
     `contains_xy` for every (point, polygon), boundary points included, with other polygons mixed in."""
     import shapely
 
-    from superad_eval.scene_map import SceneMap, _points_in_polygons
+    from superad_eval.scene_map import SceneMap, _bit_sets, _point_bits, _points_in_polygons
 
     box = np.array([[-10.0, -2.0], [30.0, -2.0], [30.0, 2.0], [-10.0, 2.0]])
     box_cw = np.array([[0.0, 0.0], [0.0, 5.0], [4.0, 5.0], [4.0, 0.0], [0.0, 0.0]])  # closed, clockwise
@@ -308,12 +325,20 @@ def test_points_in_polygons_equal_contains_xy_for_boxes_and_other_polygons() -> 
     grid = np.stack(np.meshgrid(np.arange(-11.0, 31.0, 0.5), np.arange(-3.0, 7.0, 0.5)), axis=-1)
     pts = np.concatenate([grid.reshape(-1, 2), rng.uniform([-11, -3], [31, 7], size=(500, 2))])
     xy = np.stack([pts, pts[::-1]])  # (2 rows, M, 2)
-    for scene_of in (np.array([0, 0]), np.array([0, 1]), np.array([1, 1])):
+    # A third map of 10 polygons (two-byte bit sets): boxes of shared edges and the rotated box moved.
+    many = [box + [4.0 * k, 0.0] for k in range(8)] + [rotated + [10.0, 0.0], l_shape]
+    maps.append(SceneMap(_scene_with_map(many, np.array([[-10.0, 0.0], [30.0, 0.0]]))))
+    for scene_of in map(np.array, ([0, 0], [0, 1], [1, 1], [2, 0], [1, 2])):
         got = _points_in_polygons(maps, scene_of, xy)
         for r, s in enumerate(scene_of):
             for g, geom in enumerate(maps[s].geoms):
                 assert got[r, :, g].tolist() == shapely.contains_xy(geom, xy[r, :, 0], xy[r, :, 1]).tolist()
             assert not got[r, :, len(maps[s].geoms) :].any()
+        # The one-polygon-at-a-time bit sets of area_flags_batch are these answers' bit sets.
+        g_max = max(len(maps[s].geoms) for s in scene_of)
+        bits = _point_bits([maps[s] for s in scene_of], np.arange(2), xy[..., 0], xy[..., 1])
+        want = _bit_sets(got[:, :, :g_max])
+        assert bits.dtype == want.dtype and bits.tolist() == want.tolist()
 
 
 def test_centerline_beyond_equals_geos_distance_comparison() -> None:
@@ -505,3 +530,191 @@ def test_area_flags_from_bit_sets_equal_the_polygon_axis_reductions(g: int) -> N
         "rear_axle_in_intersection",
     ):
         assert getattr(got, name).tolist() == getattr(want, name).tolist(), name
+
+
+def _touching_pairs(rng: np.random.Generator, n: int, origin: float) -> tuple[np.ndarray, np.ndarray]:
+    """n rectangle pairs around `origin` whose gaps straddle 0 closely: b is a copy of a (or of a
+    random box) moved by a's edge vectors times 1 + a tiny factor, or rotated a little, so that
+    many touch to within rounding; some are slivers or axis-aligned."""
+    x, y = origin + rng.uniform(-20.0, 20.0, size=(2, n))
+    h = np.where(rng.uniform(size=n) < 0.2, rng.choice([0.0, np.pi / 2, -np.pi], size=n), rng.normal(size=n))
+    hl, hw = rng.uniform(0.0005, 3.0, size=(2, n))
+    a = box_corners(x, y, h, hl, hw)
+    tiny = rng.choice([0.0, 1e-15, -1e-12, 1e-9, 1e-6], size=(n, 1))
+    step = rng.choice([-1.0, 1.0], size=(n, 1)) * (1.0 + tiny)
+    edge = np.where(rng.uniform(size=(n, 1)) < 0.5, a[:, 0] - a[:, 1], a[:, 0] - a[:, 3])  # (n, 2)
+    b = a + (step * edge)[:, None]
+    turn = rng.uniform(size=n) < 0.3  # a rotated box touching at a corner or an edge
+    b[turn] = box_corners(
+        x[turn] + 2 * hl[turn] * np.cos(h[turn]), y[turn] + 2 * hl[turn] * np.sin(h[turn]),
+        h[turn] + rng.normal(scale=0.3, size=turn.sum()), hl[turn], hw[turn],
+    )  # fmt: skip
+    return a, b
+
+
+@pytest.mark.parametrize("origin", [0.0, 4.0e3, 3.0e5])
+def test_clear_gap_decides_only_what_rectangles_intersect_decides_alike(origin: float) -> None:
+    from superad_eval.geometry import clear_gap, gap_margin, rect_frames, rectangles_intersect
+
+    rng = np.random.default_rng(int(origin))
+    a, b = _touching_pairs(rng, 20000, origin)
+    far_a, far_b = box_corners(*rng.uniform(origin - 9, origin + 9, size=(3, 2, 6000)), 2.4, 1.0)
+    a, b = np.concatenate([a, far_a]), np.concatenate([b, far_b])
+    b[:50, 2] += 0.01  # not rectangles: never decided
+    b[50:60] = np.nan
+    fa, fb = rect_frames(a), rect_frames(b)
+    gap = clear_gap(fb.cx - fa.cx, fb.cy - fa.cy, (fa.ux, fa.uy, fa.hl, fa.hw), (fb.ux, fb.uy, fb.hl, fb.hw))
+    m = gap_margin(max(fa.scale, fb.scale))
+    ok = fa.ok & fb.ok
+    exact = rectangles_intersect(a, b)
+    sep, hit = ok & (gap > m), ok & (gap < -m)
+    assert not ok[:60].any()
+    assert not exact[sep].any()
+    assert exact[hit].all()
+    assert sep.sum() > 2000 and hit.sum() > 1000  # both classes are well populated
+    assert (~sep & ~hit & exact).sum() > 100 and (~sep & ~hit & ~exact).sum() > 100  # and the band
+
+
+def test_overlaps_far_from_the_origin_equal_brute_force() -> None:
+    """3e5 m out the undecided band of `clear_gap` is 0.3 m wide, so many pairs take the exact test
+    inside `_pair_hits`: the answers are still the brute-force ones (and TTC's projected ones)."""
+    geo, scene_of, objects = _crowded(7, [4, 3], 41, 30)
+    d = np.array([3.0e5, -2.0e5])
+    corners = geo.corners + d
+    lo, hi = box_bounds(corners)
+    geo = EgoGeometry(corners, geo.centers + d, geo.rear_axles + d, geo.speed, geo.heading, lo, hi)
+    objects = ObjectBatch(objects.corners + d, objects.centers + d, objects.radius, objects.present)
+    frames = np.arange(41)
+    want = _brute_force(geo.corners, scene_of, objects, frames)
+    assert want.sum() > 50
+    np.testing.assert_array_equal(overlaps_batch(geo.corners, scene_of, objects, frames), want)
+    offsets, dt = np.array([0, 3, 6, 9]), 0.1
+    n_eval = 41 - 9
+    ts = np.arange(n_eval)
+    u = np.stack([np.cos(geo.heading[:, ts]), np.sin(geo.heading[:, ts])], axis=-1)
+    shift = (geo.speed[:, None, ts] * (offsets[:, None] * dt))[..., None] * u[:, None]
+    projected = (geo.corners[:, None, ts] + shift[:, :, :, None]).reshape(len(scene_of), -1, 4, 2)
+    want = _brute_force(projected, scene_of, objects, (ts[None, :] + offsets[:, None]).reshape(-1))
+    want = want.reshape(len(scene_of), len(offsets), n_eval, -1).transpose(0, 2, 1, 3)
+    np.testing.assert_array_equal(projected_overlaps_batch(geo, scene_of, objects, offsets, n_eval, dt), want)
+
+
+def _ttc_per_proposal_loop(geo, flags, scene_of, objects, cfg):  # type: ignore[no-untyped-def]
+    """TTC as it was written before: NAVSIM's loop over each proposal's dense overlaps, in row-major
+    order, with its ignore list and its break at the first collision."""
+    from superad_eval.geometry import relative_angle
+
+    offsets = np.array(cfg.ttc_offsets)
+    n_eval = min(geo.speed.shape[1], objects.present.shape[1] - int(offsets.max()))
+    hits_arr = projected_overlaps_batch(geo, scene_of, objects, offsets, n_eval, cfg.simulator.dt)
+    ttc = np.ones(len(scene_of))
+    ahead, behind = np.deg2rad(cfg.ahead_angle_deg), np.deg2rad(cfg.behind_angle_deg)
+    for pi in np.flatnonzero(hits_arr.any(axis=(1, 2, 3))):
+        centers = objects.centers[scene_of[pi]]
+        ignored: set[int] = set()
+        for ti, ki, ni in zip(*np.nonzero(hits_arr[pi])):
+            if ni in ignored or geo.speed[pi, ti] < cfg.stopped_speed_threshold:
+                continue
+            ang = relative_angle(
+                geo.heading[pi, ti], geo.rear_axles[pi, ti], centers[ti + offsets[ki], ni], cfg.mode
+            )
+            risky_area = (
+                flags.multiple_lanes[pi, ti]
+                or flags.non_drivable[pi, ti]
+                or flags.rear_axle_in_intersection[pi, ti]
+            )
+            if ang < ahead or (risky_area and not ang > behind):
+                ttc[pi] = 0.0
+                break
+            ignored.add(ni)
+    return ttc
+
+
+@pytest.mark.parametrize("mode", ["navsim", "spec"])
+def test_ttc_from_first_judged_hits_equals_the_per_proposal_loop(mode: str) -> None:
+    """Judging only each (proposal, object)'s first hit at a moving step, in row-major order, gives the
+    loop's TTC: on crowded proposals with slow steps, risky areas both ways and objects hit again."""
+    from superad_eval.config import ScorerConfig
+    from superad_eval.metrics import SceneRows, time_to_collision_batch
+    from superad_eval.scene_map import AreaFlags
+
+    cfg = ScorerConfig.for_mode(mode)
+    geo, scene_of, objects = _crowded(11, [6, 9, 5], 41, 4)  # some proposals stay clear
+    rng = np.random.default_rng(3)
+    speed = geo.speed.copy()
+    speed[rng.uniform(size=speed.shape) < 0.3] = 0.05  # stopped at random steps
+    geo = EgoGeometry(geo.corners, geo.centers, geo.rear_axles, speed, geo.heading, geo.lo, geo.hi)
+    p, t = speed.shape
+    for risky_share in (0.0, 0.3):
+        flags = AreaFlags(*(rng.uniform(size=(p, t)) < risky_share for _ in range(5)))
+        rows = SceneRows(scene_of, (), objects)  # TTC reads the padded objects only
+        want = _ttc_per_proposal_loop(geo, flags, scene_of, objects, cfg)
+        assert 0 < want.sum() < p  # some proposals collide, some do not
+        np.testing.assert_array_equal(time_to_collision_batch(geo, flags, rows, cfg), want)
+
+
+def test_nuplan_relative_angle_of_one_contact_equals_the_array_form() -> None:
+    """The scalar fast path of NAVSIM's relative angle: the array form's floats and NaNs (targets on
+    the heading line, at the origin)."""
+    from superad_eval.config import EvalMode
+    from superad_eval.geometry import relative_angle
+
+    rng = np.random.default_rng(9)
+    h = rng.uniform(-4.0, 4.0, size=400)
+    o = rng.normal(scale=300.0, size=(400, 2))
+    t = o + rng.normal(scale=5.0, size=(400, 2))
+    t[:100] = o[:100] + rng.uniform(0.1, 20.0, size=(100, 1)) * np.stack(
+        [np.cos(h[:100]), np.sin(h[:100])], -1
+    )
+    t[100:105] = o[100:105]
+    want = relative_angle(h, o, t, EvalMode.NAVSIM)
+    got = np.array([relative_angle(h[i], o[i], t[i], EvalMode.NAVSIM) for i in range(400)])
+    assert np.isnan(want).sum() >= 5
+    assert got.tobytes() == want.tobytes()
+
+
+def _tlc_per_scene_loop(geo, scene_of, observations):  # type: ignore[no-untyped-def]
+    """TLC as it was written before: per scene, per red connector, the bounding-box candidates."""
+    import shapely
+
+    p, t = geo.speed.shape
+    hits = np.zeros((p, t), dtype=bool)
+    for si, obs in enumerate(observations):
+        mine = np.flatnonzero(scene_of == si)
+        for r, geom in enumerate(obs.red_geoms):
+            steps = np.flatnonzero(obs.red_active[:, r])
+            if not len(steps):
+                continue
+            x0, y0, x1, y1 = shapely.bounds(geom)
+            lo_r, hi_r = geo.lo[mine][:, steps], geo.hi[mine][:, steps]
+            near = (lo_r[..., 0] <= x1) & (hi_r[..., 0] >= x0) & (lo_r[..., 1] <= y1) & (hi_r[..., 1] >= y0)
+            pi, ti = np.nonzero(near)
+            if len(pi):
+                boxes = shapely.polygons(geo.corners[mine[pi], steps[ti]])
+                hits[mine[pi], steps[ti]] |= shapely.intersects(boxes, geom)
+    return np.where(hits.any(axis=1), 0.0, 1.0)
+
+
+def test_tlc_in_one_intersects_call_equals_the_per_scene_loop() -> None:
+    """Red connectors of several scenes (none, one never red, rotated ones) against their rows only,
+    rows not grouped by scene."""
+    from types import SimpleNamespace
+
+    import shapely
+
+    from superad_eval.metrics import SceneRows, traffic_light_compliance_batch
+
+    geo, scene_of, objects = _crowded(13, [5, 4, 6, 3], 41, 2)
+    rng = np.random.default_rng(4)
+    scene_of = rng.permutation(scene_of)  # the loop takes each scene's rows wherever they are
+    observations = []
+    for si, n_red in enumerate([3, 0, 2, 4]):
+        c = box_corners(*rng.uniform([-5, -6, -1, 0.5, 0.5], [35, 6, 1, 4, 3], size=(n_red, 5)).T)
+        active = rng.uniform(size=(41, n_red)) < 0.2
+        if si == 0:
+            active[:, 1] = False
+        observations.append(SimpleNamespace(red_geoms=shapely.polygons(c), red_active=active))
+    rows = SceneRows(scene_of, tuple(observations), objects)  # type: ignore[arg-type]
+    want = _tlc_per_scene_loop(geo, scene_of, observations)
+    assert 0 < want.sum() < len(scene_of)
+    np.testing.assert_array_equal(traffic_light_compliance_batch(geo, rows), want)

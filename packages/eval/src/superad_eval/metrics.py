@@ -11,14 +11,25 @@ ignored for the rest of the horizon.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import shapely
 
 from superad_eval.config import ScorerConfig
-from superad_eval.geometry import box_bounds, ego_centers, ego_corners, rectangles_intersect, relative_angle
+from superad_eval.geometry import (
+    RectFrames,
+    box_bounds,
+    box_corners_cs,
+    box_frames,
+    clear_gap,
+    gap_margin,
+    rect_frames,
+    rectangles_intersect,
+    relative_angle,
+)
 from superad_eval.observation import ObjectBatch, ScoringObservation
 from superad_eval.scene_map import (
     AreaFlags,
@@ -52,20 +63,40 @@ class EgoGeometry:
         """(P, T) shapely polygons of the ego box."""
         return shapely.polygons(self.corners)
 
+    @cached_property
+    def frames(self) -> RectFrames:
+        """`rect_frames` of the boxes (P, T), shared by NC and TTC (not a field: `ProposalBatch.scene`
+        slices the fields, and a slice recomputes it)."""
+        return rect_frames(self.corners)
+
 
 def ego_geometry(states: np.ndarray, cfg: ScorerConfig) -> EgoGeometry:
-    """Ego boxes of simulated states (P, T, 11)."""
-    corners = ego_corners(states, cfg.vehicle)
+    """Ego boxes of simulated states (P, T, 11).
+
+    `ego_centers` and `ego_corners` written out so that cos and sin of the heading are evaluated once
+    (on the same strided view those functions take, so the same floats); the boxes' `frames` are
+    seeded from the same centres, heading vectors and half extents the corners are built from."""
+    vehicle = cfg.vehicle
+    h = states[..., HEADING]
+    c, s = np.cos(h), np.sin(h)
+    d = vehicle.rear_axle_to_center
+    cx, cy = states[..., 0] + d * c, states[..., 1] + d * s
+    shape = states.shape[:-1]
+    hl, hw = np.full(shape, vehicle.half_length), np.full(shape, vehicle.half_width)
+    corners = box_corners_cs(cx, cy, c, s, hl, hw)
     lo, hi = box_bounds(corners)
-    return EgoGeometry(
+    geo = EgoGeometry(
         corners=corners,
-        centers=ego_centers(states, cfg.vehicle),
+        centers=np.stack([cx, cy], axis=-1),
         rear_axles=states[..., :2].copy(),
         speed=np.hypot(states[..., VX], states[..., VY]),
-        heading=states[..., HEADING].copy(),
+        heading=h.copy(),
         lo=lo,
         hi=hi,
     )
+    # A cached_property is a plain instance attribute once set (object.__setattr__: the class is frozen).
+    object.__setattr__(geo, "frames", box_frames(cx, cy, c, s, hl, hw, corners))
+    return geo
 
 
 def _offsets(scene_of: np.ndarray, n_scenes: int) -> np.ndarray:
@@ -81,13 +112,15 @@ def overlaps_batch(
     objects: ObjectBatch,
     frames: np.ndarray,
     bounds: tuple[np.ndarray, np.ndarray] | None = None,
+    ego_frames: RectFrames | None = None,
 ) -> np.ndarray:
     """bool (P, S, N): ego boxes (P, S, 4, 2) overlap the object boxes of frames `frames` (S,) of their
-    own scene (`objects` of scene `scene_of[p]`, N its padded object count).
+    own scene (`objects` of scene `scene_of[p]`, N its padded object count): `rectangles_intersect`.
 
-    Two cheap rejections precede the exact separating-axis test: object circles against the box
-    spanned by all proposals of that scene at that step, then against each proposal's circumcircle.
-    `bounds` are the boxes' `box_bounds` ((P, S, 2) each) when the caller has them.
+    Object circles are first tested against the box spanned by all proposals of that scene at that
+    step; each survivor then meets every proposal of its scene in `_pair_hits`, which settles clear
+    cases by `clear_gap` and leaves the rest to the exact test. `bounds` are the boxes' `box_bounds`
+    ((P, S, 2) each) and `ego_frames` their `rect_frames` when the caller has them.
     """
     p, s_len = ego_corners.shape[:2]
     n_sc, _, n = objects.present.shape
@@ -105,14 +138,102 @@ def overlaps_batch(
     sc, si, ni = np.nonzero(_near_box(objects.present[:, pick], oc, orad, lo[:, :, None], hi[:, :, None]))
     if len(sc) == 0:
         return out
-    # Every near (scene, step, object) against every proposal of that scene.
-    pid, sc, si, ni = _per_proposal(offsets, sc, si, ni)
-    keep = _circles_meet(ego_corners[pid, si], oc[sc, si, ni], orad[sc, si, ni])
-    if len(keep):
-        pid, sc, si, ni = pid[keep], sc[keep], si[keep], ni[keep]
-        hit = rectangles_intersect(ego_corners[pid, si], objects.corners[sc, frames[si], ni])
-        out[pid[hit], si[hit], ni[hit]] = True
+    ef = rect_frames(ego_corners) if ego_frames is None else ego_frames
+    ego = _EgoBoxes(ef, offsets, s_len)
+    r, j = _pair_hits(
+        ego,
+        sc,
+        si,
+        None,
+        objects.corners[sc, frames[si], ni],
+        lambda r, j: ego_corners[offsets[sc[r]] + j, si[r]],
+    )
+    out[offsets[sc[r]] + j, si[r], ni[r]] = True
     return out
+
+
+class _EgoBoxes:
+    """Ego `RectFrames` (P, >= S) scene-major for `_pair_hits`: values (6, Sc, S, P_max) (cx cy ux uy hl
+    hw of steps 0 .. S - 1, scene i's proposals along the last axis), `ok` (Sc, S, P_max), False on
+    the padding of scenes with fewer than P_max proposals, and each scene's proposal count."""
+
+    def __init__(self, f: RectFrames, offsets: np.ndarray, s_len: int) -> None:
+        self.offsets = offsets
+        self.counts = np.diff(offsets)
+        self.p_max = int(self.counts.max())
+        stack = np.stack([f.cx, f.cy, f.ux, f.uy, f.hl, f.hw])[:, :, :s_len]  # (6, P, S)
+        self.values = _scene_major(stack, offsets, self.p_max, np.nan)
+        self.ok = _scene_major(f.ok[None, :, :s_len], offsets, self.p_max, False)[0]
+        self.scale = f.scale
+
+
+def _scene_major(v: np.ndarray, offsets: np.ndarray, p_max: int, fill: object) -> np.ndarray:
+    """v (C, P, *rest) as (C, Sc, *rest, P_max), scene i's rows offsets[i]:offsets[i + 1] along the last
+    axis (padded with `fill`), contiguous so that a gather [:, sc, ...] copies whole rows."""
+    c, p = v.shape[:2]
+    rest = v.shape[2:]
+    n_sc = len(offsets) - 1
+    counts = np.diff(offsets)
+    if np.all(counts == p_max):
+        out = v.reshape((c, n_sc, p_max) + rest)
+    else:
+        out = np.full((c, n_sc, p_max) + rest, fill, dtype=v.dtype)
+        j = np.arange(p) - np.repeat(offsets[:-1], counts)
+        out[:, np.repeat(np.arange(n_sc), counts), j] = v
+    return np.ascontiguousarray(np.moveaxis(out, 2, -1))
+
+
+def _pair_hits(
+    ego: _EgoBoxes,
+    sc: np.ndarray,
+    si: np.ndarray,
+    shift: tuple[np.ndarray, np.ndarray, float] | None,
+    obj_corners: np.ndarray,
+    exact_ego: Callable[[np.ndarray, np.ndarray], np.ndarray],
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which of M candidates (scene sc, step si, object box obj_corners (M, 4, 2)) overlap which
+    proposal j of their scene: (rows r, proposals j) of the pairs `rectangles_intersect` finds.
+
+    `clear_gap` decides every pair of well-formed rectangles outside its undecided band (see there
+    why it agrees with the exact test); the others (near-touching, degenerate or not finite) get the
+    exact test on `exact_ego(r, j)` (K, 4, 2) against their object box. `shift` (sx, sy (M, P_max),
+    max |shift|) translates each ego box (TTC's projections)."""
+    e = ego.values[:, sc, si]  # (6, M, P_max)
+    ok = ego.ok[sc, si]
+    o = rect_frames(obj_corners)
+    ex, ey = e[0], e[1]
+    scale = ego.scale
+    if shift is not None:
+        ex, ey = ex + shift[0], ey + shift[1]
+        scale = scale + shift[2]
+    m = gap_margin(max(scale, o.scale))
+    ok &= o.ok[:, None]
+    dx, dy = o.cx[:, None] - ex, o.cy[:, None] - ey
+    # First the object's circumcircle against the ego box's own two axes: its projected half width
+    # hl S + hw C on either is at most the circumradius, so a gap here is a lower bound of
+    # `clear_gap`'s, and most pairs are settled by these few operations.
+    orad = np.hypot(o.hl, o.hw)[:, None]
+    slab = np.abs(dx * e[2] + dy * e[3]) - e[4]
+    np.maximum(slab, np.abs(dy * e[2] - dx * e[3]) - e[5], out=slab)
+    slab -= orad
+    rest = ~(ok & (slab > m))  # NaN included
+    rest &= np.arange(ego.p_max) < ego.counts[sc][:, None]  # not the padding
+    r, j = np.nonzero(rest)
+    gap = clear_gap(
+        dx[r, j],
+        dy[r, j],
+        (e[2, r, j], e[3, r, j], e[4, r, j], e[5, r, j]),
+        (o.ux[r], o.uy[r], o.hl[r], o.hw[r]),
+    )
+    ok = ok[r, j]
+    hit = ok & (gap < -m)
+    unsure = ~(ok & (np.abs(gap) > m))  # NaN included
+    ur, uj = r[unsure], j[unsure]
+    r, j = r[hit], j[hit]
+    if len(ur):
+        exact = rectangles_intersect(exact_ego(ur, uj), obj_corners[ur])
+        r, j = np.concatenate([r, ur[exact]]), np.concatenate([j, uj[exact]])
+    return r, j
 
 
 def _scene_bounds(
@@ -121,9 +242,15 @@ def _scene_bounds(
     """Bounds (Sc, ..., 2) spanning the boxes of all proposals of each scene (rows offsets[i]:offsets[i + 1])
     from per-proposal bounds (P, ..., 2); an empty box (+inf, -inf) for a scene without rows."""
     n_sc = len(offsets) - 1
+    counts = np.diff(offsets)
+    if n_sc and np.all(counts == counts[0]) and counts[0] > 0:
+        # Equal scenes: a reduction over a reshaped axis (much faster than reduceat; a min or max is
+        # the same float in any order, and only comparisons read these bounds).
+        shape = (n_sc, int(counts[0])) + box_lo.shape[1:]
+        return box_lo.reshape(shape).min(axis=1), box_hi.reshape(shape).max(axis=1)
     lo = np.full((n_sc,) + box_lo.shape[1:], np.inf)
     hi = np.full((n_sc,) + box_hi.shape[1:], -np.inf)
-    has = np.diff(offsets) > 0
+    has = counts > 0
     lo[has] = np.minimum.reduceat(box_lo, offsets[:-1][has], axis=0)
     hi[has] = np.maximum.reduceat(box_hi, offsets[:-1][has], axis=0)
     return lo, hi
@@ -144,31 +271,6 @@ def _near_box(
     return near
 
 
-def _per_proposal(offsets: np.ndarray, sc: np.ndarray, *rest: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Entries (scene sc, *rest) repeated once per proposal of their scene: (proposal ids, sc, *rest)."""
-    cnt = np.diff(offsets)[sc]
-    rep = np.repeat(np.arange(len(sc)), cnt)
-    pid = offsets[sc][rep] + np.arange(len(rep)) - np.repeat(np.cumsum(cnt) - cnt, cnt)
-    return (pid, sc[rep], *(r[rep] for r in rest))
-
-
-def _circles_meet(corners: np.ndarray, oc: np.ndarray, orad: np.ndarray) -> np.ndarray:
-    """Indices of the rectangles (M, 4, 2) whose circumcircle meets their object's circle (centres oc
-    (M, 2), radii orad (M,))."""
-    return _diagonals_meet(corners[:, 0], corners[:, 2], oc, orad)
-
-
-def _diagonals_meet(a0: np.ndarray, a2: np.ndarray, oc: np.ndarray, orad: np.ndarray) -> np.ndarray:
-    """`_circles_meet` of rectangles given by opposite corners a0, a2 (M, 2) (FL and RR)."""
-    ec = 0.5 * (a0 + a2)  # rectangle centre
-    diag = a0 - a2
-    er = 0.5 * np.sqrt(diag[:, 0] ** 2 + diag[:, 1] ** 2)
-    rel = ec - oc
-    d2 = rel[:, 0] ** 2 + rel[:, 1] ** 2
-    reach = er + orad
-    return np.flatnonzero(d2 <= reach * reach)
-
-
 def projected_overlaps_batch(
     geo: EgoGeometry, scene_of: np.ndarray, objects: ObjectBatch, offsets: np.ndarray, n_eval: int, dt: float
 ) -> np.ndarray:
@@ -178,17 +280,36 @@ def projected_overlaps_batch(
     The answer of `overlaps_batch` on the (P, K * S) projected boxes, with less work: a projected box's
     bounds are its box's bounds plus the shift (adding one number to four keeps their order, so the
     min and max are the same floats), and each object is first tested per frame against the box
-    spanning every projection that meets that frame. That test rejects only what each projection's
-    own test rejects too (rounding is monotone), so the survivors alone take the per-projection tests.
+    spanning every projection that meets that frame, then against the box spanning that projection
+    for all proposals of the scene. These tests reject only what each projection's own test rejects
+    too (rounding is monotone), so the survivors alone meet each proposal's projected box in
+    `_pair_hits`.
     """
+    p, n = geo.speed.shape[0], objects.present.shape[2]
+    hits = np.zeros((p, max(n_eval, 0), len(offsets), n), dtype=bool)
+    hits[_projected_hits(geo, scene_of, objects, offsets, n_eval, dt)] = True
+    return hits
+
+
+def _projected_hits(
+    geo: EgoGeometry, scene_of: np.ndarray, objects: ObjectBatch, offsets: np.ndarray, n_eval: int, dt: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """`projected_overlaps_batch` as the indices (proposal, step, offset, object) of its True entries,
+    in no particular order."""
     p, k_len = geo.speed.shape[0], len(offsets)
     n_sc, _, n = objects.present.shape
-    hits = np.zeros((p, max(n_eval, 0), k_len, n), dtype=bool)
+    none = (np.zeros(0, dtype=np.int64),) * 4
     if n == 0 or p == 0 or n_eval <= 0:
-        return hits
+        return none
     ts = np.arange(n_eval)
     u = np.stack([np.cos(geo.heading[:, ts]), np.sin(geo.heading[:, ts])], axis=-1)  # (P, S, 2)
-    shift = (geo.speed[:, None, ts] * (offsets[:, None] * dt))[..., None] * u[:, None]  # (P, K, S, 2)
+    # (P, K, S, 2) written C-ordered: numpy would lay the broadcast product out with P innermost,
+    # which makes every later sum and gather over it stride across memory.
+    shift = np.multiply(
+        (geo.speed[:, None, ts] * (offsets[:, None] * dt))[..., None],
+        u[:, None],
+        out=np.empty((p, k_len, n_eval, 2)),
+    )
     rows = _offsets(scene_of, n_sc)
     lo, hi = _scene_bounds(geo.lo[:, None, :n_eval] + shift, geo.hi[:, None, :n_eval] + shift, rows)
     # Per frame f, the box spanning the projections (k, t = f - offsets[k]) compared with it.
@@ -210,19 +331,19 @@ def projected_overlaps_batch(
     oc_c, orad_c = oc[sc, fi, ni], orad[sc, fi, ni]
     near = np.flatnonzero(_near_box(np.ones(len(sc), bool), oc_c, orad_c, lo[sc, ki, ti], hi[sc, ki, ti]))
     if len(near) == 0:
-        return hits
-    sc, fi, ni, ki, ti, oc_c, orad_c = (v[near] for v in (sc, fi, ni, ki, ti, oc_c, orad_c))
-    pid, sc, fi, ni, ki, ti, oc_c, orad_c = _per_proposal(rows, sc, fi, ni, ki, ti, oc_c, orad_c)
-    # The circle test needs only the diagonal FL-RR of each projected box; the full boxes (M, 4, 2) are
-    # built for its survivors (the same sums corner by corner).
-    sh = shift[pid, ki, ti]  # (M, 2)
-    keep = _diagonals_meet(geo.corners[pid, ti, 0] + sh, geo.corners[pid, ti, 2] + sh, oc_c, orad_c)
-    if len(keep):
-        pid, sc, fi, ni, ki, ti = pid[keep], sc[keep], fi[keep], ni[keep], ki[keep], ti[keep]
-        corners = geo.corners[pid, ti] + sh[keep][:, None]  # the projected boxes
-        hit = rectangles_intersect(corners, objects.corners[sc, fi, ni])
-        hits[pid[hit], ti[hit], ki[hit], ni[hit]] = True
-    return hits
+        return none
+    sc, fi, ni, ki, ti = (v[near] for v in (sc, fi, ni, ki, ti))
+    # Each survivor against every proposal of its scene, the ego box moved by that proposal's shift.
+    ego = _EgoBoxes(geo.frames, rows, n_eval)
+    sh = _scene_major(np.moveaxis(shift, -1, 0), rows, ego.p_max, 0.0)[:, sc, ki, ti]  # (2, M, P_max)
+    shift_scale = float(np.abs(shift).max())
+
+    def projected(r: np.ndarray, j: np.ndarray) -> np.ndarray:  # the exact test's boxes, as before
+        pid = rows[sc[r]] + j
+        return geo.corners[pid, ti[r]] + shift[pid, ki[r], ti[r]][:, None]
+
+    r, j = _pair_hits(ego, sc, ti, (sh[0], sh[1], shift_scale), objects.corners[sc, fi, ni], projected)
+    return rows[sc[r]] + j, ti[r], ki[r], ni[r]
 
 
 @dataclass(frozen=True)
@@ -261,7 +382,9 @@ def no_at_fault_collision_batch(
     with nuPlan's collision typing and per-proposal ignore lists (§5.1)."""
     p, t = geo.speed.shape
     nc = np.ones(p)
-    hits = overlaps_batch(geo.corners, rows.scene_of, rows.objects, np.arange(t), (geo.lo, geo.hi))
+    hits = overlaps_batch(
+        geo.corners, rows.scene_of, rows.objects, np.arange(t), (geo.lo, geo.hi), geo.frames
+    )
     stop_v = cfg.collision_stopped_speed
     behind = np.deg2rad(cfg.behind_angle_deg)
     for pi in np.flatnonzero(hits.any(axis=(1, 2))):
@@ -323,27 +446,35 @@ def time_to_collision_batch(
     ttc = np.ones(p)
     if n_eval <= 0 or rows.objects.present.shape[2] == 0:
         return ttc
-    hits_arr = projected_overlaps_batch(geo, rows.scene_of, rows.objects, offsets, n_eval, dt)  # (P, S, K, N)
+    pid, ti, ki, ni = _projected_hits(geo, rows.scene_of, rows.objects, offsets, n_eval, dt)
+    if not len(pid):
+        return ttc
+    # The hits in the row-major order of the (P, S, K, N) overlaps, which NAVSIM's loop follows. Hits
+    # at steps where the ego is (nearly) stopped are passed over, and of the others only the first per
+    # (proposal, object) is ever judged: judging it either ends the proposal (TTC 0) or puts the
+    # object on that proposal's ignore list.
+    n = rows.objects.present.shape[2]
+    order = np.argsort(((pid * n_eval + ti) * len(offsets) + ki) * n + ni)
+    pid, ti, ki, ni = pid[order], ti[order], ki[order], ni[order]
+    moving = np.flatnonzero(~(geo.speed[pid, ti] < cfg.stopped_speed_threshold))
+    pid, ti, ki, ni = pid[moving], ti[moving], ki[moving], ni[moving]
+    first = np.sort(np.unique(pid * n + ni, return_index=True)[1])
+    pid, ti, ki, ni = pid[first], ti[first], ki[first], ni[first]
+    risky = (
+        flags.multiple_lanes[pid, ti] | flags.non_drivable[pid, ti] | flags.rear_axle_in_intersection[pid, ti]
+    )
+    heading, origin = geo.heading[pid, ti], geo.rear_axles[pid, ti]
+    target = rows.objects.centers[rows.scene_of[pid], ti + offsets[ki], ni]
     ahead = np.deg2rad(cfg.ahead_angle_deg)
     behind = np.deg2rad(cfg.behind_angle_deg)
-    for pi in np.flatnonzero(hits_arr.any(axis=(1, 2, 3))):
-        obs = rows.observations[rows.scene_of[pi]]
-        ignored: set[int] = set()
-        for ti, ki, ni in zip(*np.nonzero(hits_arr[pi])):
-            if ni in ignored or geo.speed[pi, ti] < cfg.stopped_speed_threshold:
-                continue
-            ang = relative_angle(
-                geo.heading[pi, ti], geo.rear_axles[pi, ti], obs.centers[ti + offsets[ki], ni], cfg.mode
-            )
-            risky_area = (
-                flags.multiple_lanes[pi, ti]
-                or flags.non_drivable[pi, ti]
-                or flags.rear_axle_in_intersection[pi, ti]
-            )
-            if ang < ahead or (risky_area and not ang > behind):
-                ttc[pi] = 0.0
-                break
-            ignored.add(ni)
+    done = -1
+    for m, (pm, risky_m) in enumerate(zip(pid.tolist(), risky.tolist())):
+        if pm == done:  # this proposal already collided
+            continue
+        ang = relative_angle(heading[m], origin[m], target[m], cfg.mode)
+        if ang < ahead or (risky_m and not ang > behind):
+            ttc[pm] = 0.0
+            done = pm
     return ttc
 
 
@@ -385,27 +516,32 @@ def traffic_light_compliance_batch(geo: EgoGeometry, rows: SceneRows) -> np.ndar
     """TLC (P,) of proposals of several scenes: 0 if the ego box touches a red on-route lane connector
     of its scene at a step where it is red (§5.4).
 
-    Only (proposal, step) pairs whose bounding box meets the connector's go to shapely (disjoint boxes
-    cannot intersect), so ego polygons are built for those alone.
+    Only (proposal, step, connector) triples whose bounding boxes meet go to shapely (disjoint boxes
+    cannot intersect), every scene's in one `intersects` call, so ego polygons are built for those
+    alone.
     """
     p, t = geo.speed.shape
+    reds = [(si, r) for si, obs in enumerate(rows.observations) for r in range(len(obs.red_geoms))]
+    if not reds or p == 0:
+        return np.ones(p)
+    red_scene = np.array([si for si, _ in reds])
+    geoms = np.array([rows.observations[si].red_geoms[r] for si, r in reds], dtype=object)
+    # (connector, step) pairs where it is red, against every row of its scene.
+    ri, ti = np.nonzero(np.stack([rows.observations[si].red_active[:, r] for si, r in reds]))
+    by_scene = np.argsort(rows.scene_of, kind="stable")
+    start = np.searchsorted(rows.scene_of[by_scene], red_scene[ri], side="left")
+    count = np.searchsorted(rows.scene_of[by_scene], red_scene[ri], side="right") - start
+    rep = np.repeat(np.arange(len(ri)), count)
+    pi = by_scene[np.repeat(start, count) + np.arange(len(rep)) - np.repeat(np.cumsum(count) - count, count)]
+    ri, ti = ri[rep], ti[rep]
+    x0, y0, x1, y1 = shapely.bounds(geoms).T[:, ri]
+    lo, hi = geo.lo[pi, ti], geo.hi[pi, ti]  # (M, 2)
+    near = np.flatnonzero((lo[:, 0] <= x1) & (hi[:, 0] >= x0) & (lo[:, 1] <= y1) & (hi[:, 1] >= y0))
     hits = np.zeros((p, t), dtype=bool)
-    lo, hi = geo.lo, geo.hi  # (P, T, 2)
-    for si, obs in enumerate(rows.observations):
-        if len(obs.red_geoms) == 0:
-            continue
-        mine = np.flatnonzero(rows.scene_of == si)
-        for r, geom in enumerate(obs.red_geoms):
-            steps = np.flatnonzero(obs.red_active[:, r])
-            if not len(steps):
-                continue
-            x0, y0, x1, y1 = shapely.bounds(geom)
-            lo_r, hi_r = lo[mine][:, steps], hi[mine][:, steps]
-            near = (lo_r[..., 0] <= x1) & (hi_r[..., 0] >= x0) & (lo_r[..., 1] <= y1) & (hi_r[..., 1] >= y0)
-            pi, ti = np.nonzero(near)
-            if len(pi):
-                boxes = shapely.polygons(geo.corners[mine[pi], steps[ti]])
-                hits[mine[pi], steps[ti]] |= shapely.intersects(boxes, geom)
+    if len(near):
+        pi, ti, ri = pi[near], ti[near], ri[near]
+        touch = shapely.intersects(shapely.polygons(geo.corners[pi, ti]), geoms[ri])
+        hits[pi[touch], ti[touch]] = True
     return np.where(hits.any(axis=1), 0.0, 1.0)
 
 
