@@ -59,7 +59,7 @@ bench: setup ## Run every benchmark (+ the GPU check on CUDA); figures and comma
 	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_train.py --out $(BENCH_OUT)
 	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_perception.py --out $(BENCH_OUT)
 	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_planning.py --out $(BENCH_OUT)
-	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_eval.py --out $(BENCH_OUT) --baseline-rev $(EVAL_BASELINE) --rounds 3
+	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_eval.py --out $(BENCH_OUT) --baseline-rev $(EVAL_BASELINE) --rounds 7
 	@if $(PY) -c "import sys, torch; sys.exit(not torch.cuda.is_available())"; then \
 	  PYTHON=$(PY) benchmarks/gpu_check.sh --out $(BENCH_OUT); else rm -f $(BENCH_OUT)/gpu_check.json; fi
 	$(PY) benchmarks/collect.py --results $(BENCH_OUT) --out docs/results/bench.md --readme README.md

@@ -238,15 +238,17 @@ def comparison_markdown(c: dict[str, object]) -> str:
     lines = [
         "",
         f"Against {c['baseline_rev']} ({c['scenes']} demo scenes, {c['agents']} objects, human filter on, "
-        f"one thread; median of {c['rounds']} alternating subprocess runs each, scenes/s/core):",
+        f"one thread; median of {c['rounds']} alternating subprocess runs each, scenes/s/core; best = the "
+        "fastest run of each, the one a shared machine disturbed least):",
         "",
-        "| mode | path | baseline | current | speedup | target |",
-        "|---|---|---|---|---|---|",
+        "| mode | path | baseline | current | speedup | best baseline | best current | target |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for r in c["rows"]:
         lines.append(
             f"| {r['mode']} | {r['path']} | {r['baseline']:.1f} | {r['current']:.1f} | "
-            f"{r['speedup']:.2f}x | {r['target']:.0f} |"
+            f"{r['speedup']:.2f}x | {max(r['baseline_runs']):.1f} | {max(r['current_runs']):.1f} | "
+            f"{r['target']:.0f} |"
         )
     lines += ["", "EPDMS of the agent (baseline / current): " + ", ".join(
         f"{m} {v['baseline']:.6f} / {v['current']:.6f}" for m, v in c["epdms"].items()
