@@ -198,10 +198,11 @@ def interpolate_objects_scene_major(
     heading2 = np.unwrap(boxes2[..., 2], axis=1)
     sh, n = (len(scenes), len(q)), boxes2.shape[2]
     xy, heading, vel = np.empty(sh + (n, 2)), np.empty(sh + (n,)), np.empty(sh + (n, 2))
+    blocks = _frame_blocks(q, needed)
     for out, src in ((xy, boxes2[..., :2]), (heading, heading2), (vel, vel2)):
         step = src[:, 1:] - src[:, :-1]
         f = frac if src.ndim == 3 else frac[..., None]
-        for lo, hi, kk in _frame_blocks(q, needed):
+        for lo, hi, kk in blocks:
             np.add(src[:, kk, None], f[:, lo:hi] * step[:, kk, None], out=out[:, lo:hi])
     return xy, heading, vel, boxes2[:, :1, :, 3:5], vel2[:, 0]
 

@@ -95,7 +95,7 @@ def select_proposals_batch(
     (15, 41, 11); ties go to the first (centerline, slowest). The metrics of all scenes' proposals are
     computed in one batch; EP is normalised within each scene, as NAVSIM's per-scene call does."""
     observations = [c.observation for c in candidates]
-    # Only the argmax is kept, so TTC is computed just for the proposals that can still win it.
+    # Only the argmax is kept, so only the proposals that can still win it are scored (proposal_argmax).
     best = best_proposals(states, scene_maps, observations, scorer_cfg, protocol)
     return [cand.proposals[b] for cand, b in zip(candidates, best)]
 
