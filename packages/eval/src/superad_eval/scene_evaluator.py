@@ -9,7 +9,7 @@ prediction, the human against the traffic reacting to the human (NAVSIM `pdm_sco
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -360,16 +360,33 @@ def _history_states(h: np.ndarray) -> np.ndarray:
     return out
 
 
+def _fill_cached(
+    evaluators: Sequence[SceneEvaluator],
+    name: str,
+    group: Callable[[SceneEvaluator], Hashable | None],
+    build: Callable[[list[SceneEvaluator]], Sequence[object]],
+) -> None:
+    """Set the cached property `name` of every evaluator that still lacks it: evaluators with the same
+    `group(ev)` (None: left to the property itself) get their values from one `build(evs)` call, in
+    order, written into the cached_property's slot."""
+    groups: dict[Hashable, list[SceneEvaluator]] = {}
+    for ev in evaluators:
+        if name not in ev.__dict__ and (key := group(ev)) is not None:
+            groups.setdefault(key, []).append(ev)
+    for evs in groups.values():
+        for ev, value in zip(evs, build(evs), strict=True):
+            ev.__dict__[name] = value
+
+
 def prepare_histories(evaluators: Sequence[SceneEvaluator]) -> None:
     """Build the HC histories that evaluators still lack, those with the same dt in one
     `interpolate_histories` call (the arrays `SceneEvaluator.history` builds one scene at a time)."""
-    groups: dict[float, list[SceneEvaluator]] = {}
-    for ev in evaluators:
-        if "history" not in ev.__dict__:
-            groups.setdefault(ev.cfg.simulator.dt, []).append(ev)
-    for dt, evs in groups.items():
-        for ev, h in zip(evs, interpolate_histories([ev.scene for ev in evs], dt)):
-            ev.__dict__["history"] = _history_states(h)  # the cached_property's slot
+
+    def build(evs: list[SceneEvaluator]) -> list[np.ndarray]:
+        got = interpolate_histories([ev.scene for ev in evs], evs[0].cfg.simulator.dt)
+        return [_history_states(h) for h in got]
+
+    _fill_cached(evaluators, "history", lambda ev: ev.cfg.simulator.dt, build)
 
 
 def plan_pdm_closed_batch(evaluators: Sequence[SceneEvaluator]) -> None:
@@ -410,32 +427,30 @@ def plan_pdm_closed_batch(evaluators: Sequence[SceneEvaluator]) -> None:
 def prepare_scene_maps(evaluators: Sequence[SceneEvaluator]) -> None:
     """Build the map indexes that evaluators still lack, those with the same map radius in one
     `scene_maps` call (the maps `SceneEvaluator.scene_map` builds one scene at a time)."""
-    groups: dict[float, list[SceneEvaluator]] = {}
-    for ev in evaluators:
-        if "scene_map" not in ev.__dict__:
-            groups.setdefault(ev.cfg.map_radius, []).append(ev)
-    for radius, evs in groups.items():
-        for ev, m in zip(evs, scene_maps([ev.scene for ev in evs], radius)):
-            ev.__dict__["scene_map"] = m  # the cached_property's slot
+    _fill_cached(
+        evaluators,
+        "scene_map",
+        lambda ev: ev.cfg.map_radius,
+        lambda evs: scene_maps([ev.scene for ev in evs], evs[0].cfg.map_radius),
+    )
 
 
 def prepare_observations(evaluators: Sequence[SceneEvaluator]) -> None:
     """Build the log-replay observations that log-replay evaluators still lack, those of evaluators
     with the same simulator, vehicle and step count in one `log_replay_observations` call (the same
     arrays as `SceneEvaluator.observation` builds one scene at a time)."""
+
     # Grouped by config identity (hashing the frozen configs per scene costs more than the grouping
     # saves); equal configs in separate groups get the same arrays, as every value is per object.
-    groups: dict[tuple[int, int, int], list[SceneEvaluator]] = {}
-    for ev in evaluators:
-        if not ev.reactive and "observation" not in ev.__dict__:
-            groups.setdefault((id(ev.cfg.simulator), id(ev.cfg.vehicle), ev.observation_steps), []).append(ev)
-    for evs in groups.values():
-        sim, vehicle, steps = evs[0].cfg.simulator, evs[0].cfg.vehicle, evs[0].observation_steps
-        got = log_replay_observations(
-            [ev.scene for ev in evs], [ev.scene_map for ev in evs], vehicle, steps, sim.dt
-        )
-        for ev, obs in zip(evs, got):
-            ev.__dict__["observation"] = obs  # the cached_property's slot
+    def group(ev: SceneEvaluator) -> tuple[int, int, int] | None:
+        return None if ev.reactive else (id(ev.cfg.simulator), id(ev.cfg.vehicle), ev.observation_steps)
+
+    def build(evs: list[SceneEvaluator]) -> list[ScoringObservation]:
+        cfg, steps = evs[0].cfg, evs[0].observation_steps
+        scenes, maps = [ev.scene for ev in evs], [ev.scene_map for ev in evs]
+        return log_replay_observations(scenes, maps, cfg.vehicle, steps, cfg.simulator.dt)
+
+    _fill_cached(evaluators, "observation", group, build)
 
 
 def _references_batch(
