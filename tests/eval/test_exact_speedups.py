@@ -233,8 +233,6 @@ def test_scene_maps_built_together_equal_one_scene_at_a_time() -> None:
 
 
 def test_joint_log_replay_observations_equal_one_scene_at_a_time() -> None:
-    from dataclasses import fields
-
     from superad_eval.config import VehicleParameters
     from superad_eval.geometry import ego_corners, rectangles_intersect
     from superad_eval.interpolation import interpolate_objects
@@ -261,15 +259,7 @@ def test_joint_log_replay_observations_equal_one_scene_at_a_time() -> None:
         overlap0 = so.present[0] & rectangles_intersect(so.corners[0], ego0[None])
         dropped += int(overlap0.sum())
         want = ScoringObservation(**{**so.__dict__, "present": so.present & ~overlap0[None]})
-        for f in fields(ScoringObservation):
-            a, b = getattr(got, f.name), getattr(want, f.name)
-            if f.name in ("ids", "red_geoms"):
-                assert list(a) == list(b), (scene.token, f.name)
-            else:
-                assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), (
-                    scene.token,
-                    f.name,
-                )
+        _assert_same_observation(got, want, scene.token)
     assert dropped >= 1
     assert not joint[3].present.all() and joint[5].present.shape == (41, 0)
 
@@ -718,3 +708,58 @@ def test_tlc_in_one_intersects_call_equals_the_per_scene_loop() -> None:
     want = _tlc_per_scene_loop(geo, scene_of, observations)
     assert 0 < want.sum() < len(scene_of)
     np.testing.assert_array_equal(traffic_light_compliance_batch(geo, rows), want)
+
+
+def _assert_same_observation(got, want, token: str) -> None:  # type: ignore[no-untyped-def]
+    from dataclasses import fields
+
+    from superad_eval.observation import ScoringObservation
+
+    for f in fields(ScoringObservation):
+        a, b = getattr(got, f.name), getattr(want, f.name)
+        if f.name in ("ids", "red_geoms"):
+            assert list(a) == list(b), (token, f.name)
+        else:
+            assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes(), (token, f.name)
+
+
+@pytest.mark.parametrize("equal_counts", [True, False])
+def test_constant_velocity_observations_equal_one_scene_at_a_time(equal_counts: bool) -> None:
+    import dataclasses
+
+    from superad_eval.handbuilt import demo_scenes, traffic_scene
+    from superad_eval.observation import (
+        ObjectBatch,
+        constant_velocity_observation,
+        constant_velocity_observations,
+    )
+    from superad_eval.scene_map import SceneMap
+
+    scenes = list(demo_scenes(5, seed=4, n_agents=24).values())
+    # A red light ahead (held from t = 0), objects absent at t = 0, an object at rest and -0.0 velocities.
+    rng = np.random.default_rng(1)
+    scenes[1] = traffic_scene(
+        "red", rng, 24, ego_speed=9.0, intersection_x=(30.0, 50.0), red_light_frames=range(9)
+    )
+    present = scenes[2].object_present.copy()
+    present[0, :5] = False
+    vel = scenes[2].object_velocities.copy()
+    vel[0, 6], vel[0, 7] = 0.0, -0.0
+    scenes[2] = dataclasses.replace(scenes[2], object_present=present, object_velocities=vel)
+    if not equal_counts:
+        s, keep = scenes[3], slice(0, 7)
+        scenes[3] = dataclasses.replace(
+            s,
+            object_ids=s.object_ids[keep],
+            object_types=s.object_types[keep],
+            object_boxes=s.object_boxes[:, keep],
+            object_velocities=s.object_velocities[:, keep],
+            object_present=s.object_present[:, keep],
+        )
+    maps = [SceneMap(s) for s in scenes]
+    got = constant_velocity_observations(scenes, maps, num_steps=50, dt=0.1)
+    for scene, scene_map, g in zip(scenes, maps, got):
+        _assert_same_observation(g, constant_velocity_observation(scene, scene_map, 50, 0.1), scene.token)
+    assert any(len(g.red_geoms) for g in got)
+    if equal_counts:  # scene-major rows: the batch stacks back without a copy
+        assert not ObjectBatch.of(got).corners.flags.writeable

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from superad_eval.config import VehicleParameters
-from superad_eval.geometry import box_corners, ego_corners, rectangles_intersect
+from superad_eval.geometry import box_corners, box_corners_cs, ego_corners, rectangles_intersect
 from superad_eval.interpolation import (
     Observation,
     agent_mask,
@@ -285,3 +285,50 @@ def constant_velocity_observation(
     )
     red = red_lights(scene, scene_map, np.zeros(len(t), dtype=np.int64))
     return to_scoring_observation(obs, red)
+
+
+def constant_velocity_observations(
+    scenes: Sequence[ScoringScene], scene_maps: Sequence[SceneMap], num_steps: int = 40, dt: float = 0.1
+) -> list[ScoringObservation]:
+    """`constant_velocity_observation` of several scenes. Scenes with equal object counts (the usual
+    batch) are built side by side as (S, T, N, ...) arrays whose row i is scene i's observation (so
+    `ObjectBatch.of` stacks them back without a copy): every value gets the per-scene operations, all
+    elementwise, and each heading's cosine and sine are taken once, as `geometry.cos_sin` takes them for
+    a heading held through the frames. Other batches are built one scene at a time."""
+    counts = {s.object_boxes.shape[1] for s in scenes}
+    if len(scenes) < 2 or len(counts) != 1 or counts == {0}:
+        return [constant_velocity_observation(s, m, num_steps, dt) for s, m in zip(scenes, scene_maps)]
+    boxes0 = np.stack([s.object_boxes[0] for s in scenes])  # (S, N, 5)
+    vel0 = np.stack([s.object_velocities[0] for s in scenes])  # (S, N, 2)
+    present0 = np.stack([s.object_present[0] for s in scenes])  # (S, N)
+    t = np.arange(num_steps + 1) * dt
+    boxes = np.repeat(boxes0[:, None], len(t), axis=1)  # (S, T, N, 5)
+    boxes[..., 0] += vel0[:, None, :, 0] * t[None, :, None]
+    boxes[..., 1] += vel0[:, None, :, 1] * t[None, :, None]
+    b = boxes
+    c, sn = np.cos(boxes0[:, None, :, 2]), np.sin(boxes0[:, None, :, 2])  # (S, 1, N)
+    corners = box_corners_cs(b[..., 0], b[..., 1], c, sn, b[..., 3] / 2, b[..., 4] / 2)
+    centers = b[..., :2].copy()
+    radius = 0.5 * np.hypot(b[..., 3], b[..., 4])
+    present = np.repeat(present0[:, None], len(t), axis=1)
+    velocities = np.repeat(vel0[:, None], len(t), axis=1)
+    first_speed = np.hypot(vel0[..., 0], vel0[..., 1])
+    hold = np.zeros(len(t), dtype=np.int64)
+    out = []
+    for i, (scene, scene_map) in enumerate(zip(scenes, scene_maps)):
+        red = red_lights(scene, scene_map, hold)
+        out.append(
+            ScoringObservation(
+                corners=corners[i],
+                centers=centers[i],
+                radius=radius[i],
+                present=present[i],
+                velocities=velocities[i],
+                first_speed=first_speed[i],
+                is_agent=agent_mask(scene.object_types),
+                ids=scene.object_ids,
+                red_geoms=red[0],
+                red_active=red[1],
+            )
+        )
+    return out

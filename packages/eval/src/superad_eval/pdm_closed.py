@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from superad_eval.config import EvalMode, PDMClosedConfig, Protocol, ScorerConfig
-from superad_eval.observation import ScoringObservation, constant_velocity_observation
+from superad_eval.observation import ScoringObservation, constant_velocity_observations
 from superad_eval.pdm_navsim import navsim_forecasts
 from superad_eval.pdm_navsim_rollouts import navsim_idm_rollouts_batch
 from superad_eval.pdm_spec_rollouts import idm_rollouts_batch
@@ -60,10 +60,7 @@ def pdm_closed_candidates_batch(
             scenes, scene_maps, forecasts, cfg, scorer_cfg.vehicle, sim_cfg.dt
         )
     else:
-        observations = [
-            constant_velocity_observation(sc, m, num_steps=cfg.num_poses, dt=sim_cfg.dt)
-            for sc, m in zip(scenes, scene_maps)
-        ]
+        observations = constant_velocity_observations(scenes, scene_maps, cfg.num_poses, sim_cfg.dt)
         proposals = idm_rollouts_batch(scenes, scene_maps, observations, cfg, scorer_cfg)
     n1 = sim_cfg.num_steps + 1
     return [PDMClosedCandidates(p, _first_frames(o, n1)) for p, o in zip(proposals, observations)]
