@@ -52,17 +52,22 @@ def starting_speed_limits(
     rear = shapely.points(np.array([scene.ego_state[:2] for scene in scenes]).reshape(-1, 2))
     geoms = np.array([scene_maps[i].polygon_of(p.id) for i, p in pairs], dtype=object)
     inside = shapely.contains(geoms, rear[[i for i, _ in pairs]]) if pairs else np.zeros(0, dtype=bool)
+    hits = [(i, p) for (i, p), hit in zip(pairs, inside) if hit]
+    # The lane heading at the rear axle's projection, for every hit lane with a centerline at once (the
+    # bits of `Polyline(c).interpolate(Polyline(c).project(xy))[2]`, `tests/eval/test_path_batches.py`).
+    with_line = [k for k, (_, p) in enumerate(hits) if p.centerline is not None]
+    lane_h = np.full(len(hits), np.nan)
+    if with_line:
+        lines = [ls[0] for ls in offset_polylines_batch([hits[k][1].centerline for k in with_line], (0.0,))]
+        rear_xy = [scenes[hits[k][0]].ego_state[None, :2] for k in with_line]
+        s_rear = np.array([s[0] for s, _ in project_and_distance_many(lines, rear_xy)])
+        lane_h[with_line] = _segment_headings(lines, np.arange(len(lines)), s_rear)
     best: list[tuple[float, float] | None] = [None] * len(scenes)
     routes = [set(scene.route_lane_ids) for scene in scenes]
-    for (i, p), hit in zip(pairs, inside):
-        if not hit:
-            continue
-        x, y, h = scenes[i].ego_state[:3]
+    for (i, p), lh in zip(hits, lane_h):
         err = np.pi
         if p.centerline is not None:
-            line = Polyline(p.centerline)
-            lane_h = line.interpolate(line.project(np.array([x, y])))[2]
-            err = abs(float(np.angle(np.exp(1j * (h - lane_h)))))
+            err = abs(float(np.angle(np.exp(1j * (scenes[i].ego_state[2] - lh)))))
         key = (0.0 if p.id in routes[i] else 1.0) * 10 + err
         if best[i] is None or key < best[i][0]:
             best[i] = (key, p.speed_limit)
