@@ -142,32 +142,38 @@ def lead_candidates_batch(
         verdict = classify_by_centre_distance(dist, radius, half_width, square_caps=False)
         keep = np.flatnonzero(verdict != MISS)
         verdict = verdict[keep]
-        pg, pt, pn, sc = pg[keep], pt[keep], pn[keep], sc[keep]
-        centres = _gather([o.centers for o in observations], sc, pt, pn)
-        corners = _gather([o.corners for o in observations], sc, pt, pn)
+        # Corners and centres are gathered only for the pairs that need them: the undecided ones for the
+        # box tests, the pairs on the corridor for the arc lengths.
         near = np.flatnonzero(verdict == UNDECIDED)
         if len(near):
-            verdict[near] = classify_boxes(line_points, half_width, pg[near], corners[near])
+            kn = keep[near]
+            near_corners = _gather([o.corners for o in observations], sc[kn], pt[kn], pn[kn])
+            verdict[near] = classify_boxes(line_points, half_width, pg[kn], near_corners)
         on = verdict == HIT
-        todo = np.flatnonzero(verdict == UNDECIDED)
+        todo = np.flatnonzero(verdict == UNDECIDED)  # a subset of near
         if len(todo):
+            kt = keep[todo]
             base = np.concatenate([[0], np.cumsum([o.present.size for o in observations])])
             width = np.array([o.present.shape[1] for o in observations])
-            box_key = base[sc[todo]] + pt[todo] * width[sc[todo]] + pn[todo]
+            box_key = base[sc[kt]] + pt[kt] * width[sc[kt]] + pn[kt]
             _, first, inverse = np.unique(box_key, return_index=True, return_inverse=True)
-            polys = shapely.polygons(corners[todo[first]])
-            on[todo] = shapely.intersects(corridors[pg[todo]], polys[inverse.reshape(-1)])
-        pg, pt, pn, sc, centres, corners = pg[on], pt[on], pn[on], sc[on], centres[on], corners[on]
+            polys = shapely.polygons(near_corners[np.searchsorted(near, todo[first])])
+            on[todo] = shapely.intersects(corridors[pg[kt]], polys[inverse.reshape(-1)])
+        sel = keep[on]
+        pg, pt, pn, sc = pg[sel], pt[sel], pn[sel], sc[sel]
         if len(pg):
+            centres = _gather([o.centers for o in observations], sc, pt, pn)
+            corners = _gather([o.corners for o in observations], sc, pt, pn)
             # Arc length of the box centre, minus the box's reach backwards along the local path
             # direction: where the box starts on the path (exact on straight path pieces).
             s_center = line_locate_points(line_points, pg, centres)  # GEOS's floats, no point objects
             h = _segment_headings(paths, pg, s_center)
-            tangent = np.stack([np.cos(h), np.sin(h)], axis=-1)
+            cos_h, sin_h = np.cos(h), np.sin(h)
+            tangent = np.stack([cos_h, sin_h], axis=-1)
             rel = corners - centres[:, None]
             first = s_center + np.einsum("mkd,md->mk", rel, tangent).min(axis=-1)
             vel = _gather([o.velocities for o in observations], sc, pt, pn)
-            speed = vel[:, 0] * np.cos(h) + vel[:, 1] * np.sin(h)
+            speed = vel[:, 0] * cos_h + vel[:, 1] * sin_h
             bounds = np.searchsorted(pg, np.arange(len(paths) + 1))  # pairs are ordered by path
             for g in np.flatnonzero(np.diff(bounds)):
                 sel = slice(bounds[g], bounds[g + 1])
@@ -235,9 +241,10 @@ def idm_rollouts_batch(
     n = int(off[-1])
     m_max = max(ls.shape[2] for ls in per_s)
     t_max = max(ls.shape[1] for ls in per_s)
-    # (proposals, T_max, M_max): padding columns never lead (inf); frames past a scene's last repeat it.
-    cand_s_all = np.full((n, t_max, m_max), np.inf)
-    cand_v_all = np.zeros((n, t_max, m_max))
+    # (T_max, proposals, M_max), frame-major so a step reads one contiguous slice: padding columns never
+    # lead (inf); frames past a scene's last repeat it.
+    cand_s_all = np.full((t_max, n, m_max), np.inf)
+    cand_v_all = np.zeros((t_max, n, m_max))
     t_last = np.zeros(n, dtype=np.int64)
     s = np.empty(n)
     length = np.empty(n)
@@ -245,20 +252,24 @@ def idm_rollouts_batch(
         path_of = np.repeat(np.arange(len(paths)), n_f)
         ls, lv = per_s[i], per_v[i]
         rows = slice(off[i], off[i + 1])
-        cand_s_all[rows, : ls.shape[1], : ls.shape[2]] = ls[path_of]
-        cand_v_all[rows, : lv.shape[1], : lv.shape[2]] = lv[path_of]
+        cand_s_all[: ls.shape[1], rows, : ls.shape[2]] = ls[path_of].swapaxes(0, 1)
+        cand_v_all[: lv.shape[1], rows, : lv.shape[2]] = lv[path_of].swapaxes(0, 1)
         t_last[rows] = ls.shape[1] - 1
         length[rows] = np.array([p.length for p in paths])[path_of]
         s[rows] = s_flat[g_off[i] : g_off[i] + len(paths)][path_of]
     target = np.concatenate(targets)
     v = np.repeat([max(0.0, float(sc.ego_state[3])) for sc in scenes], counts)
     rows_all = np.arange(n)
+    t_first_last = int(t_last.min())
     prog = np.zeros((n, steps + 1))
     prog[:, 0] = s
     sqrt_ab = 2.0 * np.sqrt(cfg.accel_max * cfg.decel_max)
     for i in range(steps):
-        fi = np.minimum(i, t_last)
-        cand_s, cand_v = cand_s_all[rows_all, fi], cand_v_all[rows_all, fi]  # (proposals, M + 1)
+        if i <= t_first_last:  # every proposal reads frame i
+            cand_s, cand_v = cand_s_all[i], cand_v_all[i]  # (proposals, M + 1)
+        else:
+            fi = np.minimum(i, t_last)
+            cand_s, cand_v = cand_s_all[fi, rows_all], cand_v_all[fi, rows_all]
         gap = np.where(cand_s > s[:, None], cand_s - (s[:, None] + veh.front_length), np.inf)
         j = np.argmin(gap, axis=1)
         g_, vl = gap[rows_all, j], cand_v[rows_all, j]
