@@ -7,7 +7,14 @@ import numpy as np
 import pytest
 import shapely
 
-from superad_eval.corridor import HIT, MISS, UNDECIDED, classify_boxes, classify_by_centre_distance
+from superad_eval.corridor import (
+    HIT,
+    MISS,
+    UNDECIDED,
+    beyond_reach,
+    classify_boxes,
+    classify_by_centre_distance,
+)
 from superad_eval.geometry import box_corners
 from superad_eval.polyline import Polyline, project_and_distance_many
 
@@ -99,3 +106,30 @@ def test_centre_distance_verdicts_agree_with_shapely(seed: int, cap: str) -> Non
     assert not np.any((got == MISS) & want)
     assert np.mean(got != UNDECIDED) > 0.5
     assert np.any(got == HIT) and np.any(got == MISS)
+
+
+@pytest.mark.parametrize("square_caps", [False, True])
+def test_objects_beyond_reach_are_missed_in_every_frame(square_caps: bool) -> None:
+    rng = np.random.default_rng(5)
+    lines = _lines(rng)
+    # 400 objects per line on straight tracks of 21 frames, some ending next to the line, some never near.
+    n, t = 400, 21
+    start = rng.uniform(-40.0, 100.0, (n, 2))
+    velocity = rng.uniform(-8.0, 8.0, (n, 2)) * (rng.uniform(size=(n, 1)) < 0.7)  # 30 % at rest
+    centres = start[None] + velocity[None] * np.linspace(0.0, 2.0, t)[:, None, None]  # (T, N, 2)
+    radius = rng.uniform(0.3, 3.5, n)
+    centres[:, 0] = np.nan  # a non-finite object is never dropped
+    flagged = missed = 0
+    for ln in lines:
+        lo, hi = centres.min(axis=0), centres.max(axis=0)
+        far = beyond_reach(ln.min(axis=0), ln.max(axis=0), lo, hi, radius, HALF_WIDTH, square_caps)
+        assert not far[0]
+        ((_, dist),) = project_and_distance_many([Polyline(ln)], [centres[:, far].reshape(-1, 2)])
+        verdict = classify_by_centre_distance(dist, np.tile(radius[far], t), HALF_WIDTH, square_caps)
+        assert np.all(verdict == MISS)
+        # Not vacuous: most objects that miss the corridor in every frame are dropped without a distance.
+        ((_, d_all),) = project_and_distance_many([Polyline(ln)], [centres[:, 1:].reshape(-1, 2)])
+        v_all = classify_by_centre_distance(d_all, np.tile(radius[1:], t), HALF_WIDTH, square_caps)
+        missed += int((v_all.reshape(t, n - 1) == MISS).all(axis=0).sum())
+        flagged += int(far.sum())
+    assert flagged > 0.5 * missed > 0

@@ -59,6 +59,29 @@ def classify_by_centre_distance(
     return out
 
 
+#: Slack (m) of `beyond_reach` over `classify_by_centre_distance`'s MISS bound: far above the rounding of
+#: the distances it bounds (1e-9 m at 1e6 m coordinates), so every object it drops would be MISS there.
+BOUNDS_SLACK = 1e-3
+
+
+def beyond_reach(
+    line_lo: np.ndarray,
+    line_hi: np.ndarray,
+    centre_lo: np.ndarray,
+    centre_hi: np.ndarray,
+    radius: np.ndarray,
+    half_width: float,
+    square_caps: bool,
+) -> np.ndarray:
+    """bool (..., N): objects whose every box is MISS by `classify_by_centre_distance` for certain, against
+    lines whose points lie in the boxes [line_lo, line_hi] (..., 1, 2): their centres lie in the boxes
+    [centre_lo, centre_hi] (N, 2) and their corners within `radius` (N,) of them, and a centre is at
+    least as far from a line as from the line's bounding box. NaN bounds are never beyond reach."""
+    reach = OUTER_FRACTION * half_width * (np.sqrt(2.0) if square_caps else 1.0)
+    gap = np.maximum(np.maximum(centre_lo - line_hi, line_lo - centre_hi), 0.0)  # NaN stays NaN
+    return np.hypot(gap[..., 0], gap[..., 1]) - radius > reach + MARGIN + BOUNDS_SLACK
+
+
 def classify_boxes(
     lines: Sequence[np.ndarray], half_width: float, line_of: np.ndarray, corners: np.ndarray
 ) -> np.ndarray:

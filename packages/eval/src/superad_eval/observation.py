@@ -70,7 +70,7 @@ class ObjectBatch:
         if len(frames) != 1:
             raise ValueError(f"ObjectBatch: observations with different frame counts {sorted(frames)}")
         views = [
-            _stacked([getattr(o, k) for o in observations])
+            stacked_rows([getattr(o, k) for o in observations])
             for k in ("corners", "centers", "radius", "present")
         ]
         if all(v is not None for v in views):
@@ -87,7 +87,7 @@ class ObjectBatch:
         return out
 
 
-def _stacked(arrays: Sequence[np.ndarray]) -> np.ndarray | None:
+def stacked_rows(arrays: Sequence[np.ndarray]) -> np.ndarray | None:
     """(S, ...) with row i equal to arrays[i], as a read-only view of their memory, or None unless the
     arrays are equally spaced views of one buffer (same base, shape, strides and dtype, data pointers
     p0 + i * step): then row i of the strided view is exactly arrays[i]'s memory, so no copy is needed

@@ -22,9 +22,16 @@ import numpy as np
 import shapely
 
 from superad_eval.config import PDMClosedConfig, ScorerConfig
-from superad_eval.corridor import HIT, MISS, UNDECIDED, classify_boxes, classify_by_centre_distance
+from superad_eval.corridor import (
+    HIT,
+    MISS,
+    UNDECIDED,
+    beyond_reach,
+    classify_boxes,
+    classify_by_centre_distance,
+)
 from superad_eval.geos_linear import line_locate_points
-from superad_eval.observation import ScoringObservation
+from superad_eval.observation import ScoringObservation, stacked_rows
 from superad_eval.polyline import Polyline, offset_polylines_batch, project_and_distance_many
 from superad_eval.scene_map import SceneMap
 from superad_eval.types import LANE_LAYERS, ScoringScene
@@ -92,12 +99,25 @@ def _segment_headings(paths: Sequence[Polyline], path_of: np.ndarray, s: np.ndar
 
 def _gather(per_scene: Sequence[np.ndarray], sc: np.ndarray, pt: np.ndarray, pn: np.ndarray) -> np.ndarray:
     """`per_scene[sc[m]][pt[m], pn[m]]` for every m (sc sorted), (M, ...)."""
+    rows = stacked_rows(per_scene)
+    if rows is not None:  # the scenes' arrays are rows of one buffer (`constant_velocity_observations`)
+        return rows[sc, pt, pn]
     out = np.empty((len(sc),) + per_scene[0].shape[2:])
     bounds = np.searchsorted(sc, np.arange(len(per_scene) + 1))
     for i in np.flatnonzero(np.diff(bounds)):
         sel = slice(bounds[i], bounds[i + 1])
         out[sel] = per_scene[i][pt[sel], pn[sel]]
     return out
+
+
+def _centre_bounds(obs: ScoringObservation) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Per object, the lower and upper corners (N, 2) of the box holding its centres in every present
+    frame (NaN where a centre is not finite) and its largest corner radius (N,)."""
+    present = obs.present[..., None]
+    lo = np.where(present, obs.centers, np.inf).min(axis=0)
+    hi = np.where(present, obs.centers, -np.inf).max(axis=0)
+    radius = np.where(obs.present, obs.radius, 0.0).max(axis=0, initial=0.0)
+    return lo, hi, radius
 
 
 def lead_candidates_batch(
@@ -112,33 +132,42 @@ def lead_candidates_batch(
     lines = np.array([shapely.linestrings(pts) for pts in line_points], dtype=object)
     corridors = shapely.buffer(lines, half_width)
     shapely.prepare(corridors)
-    busy = np.array([bool(o.present.shape[1]) and bool(o.present.any()) for o in observations])
-    has = busy[scene_of]
-    present_idx = [np.nonzero(o.present) for o in observations]
-    # Every (path, present box) pair, scene by scene: path g, frame, object.
-    pg, pt, pn = [], [], []
-    for g in np.flatnonzero(has):
-        ti, ni = present_idx[scene_of[g]]
-        pg.append(np.full(len(ti), g))
+    # Every (path, present box) pair, scene by scene: path g, frame, object; objects whose centres stay
+    # in a box too far from the path's bounding box for any of their frames to reach the corridor
+    # (`beyond_reach`: those pairs are MISS for certain) are left out.
+    pg, pt, pn, path_centres, path_radius = [], [], [], [], []
+    path_lo = np.array([p.points.min(axis=0) for p in paths]).reshape(-1, 2)
+    path_hi = np.array([p.points.max(axis=0) for p in paths]).reshape(-1, 2)
+    g0 = 0
+    for obs, ps in zip(observations, scene_paths):
+        gs = np.arange(g0, g0 + len(ps))
+        g0 += len(ps)
+        if not obs.present.any():
+            continue
+        lo, hi, radius = _centre_bounds(obs)
+        far = beyond_reach(path_lo[gs, None], path_hi[gs, None], lo, hi, radius, half_width, False)  # (G, N)
+        gi, ti, ni = np.nonzero(obs.present[None] & ~far[:, None, :])
+        counts = np.bincount(gi, minlength=len(gs))
+        pg.append(gs[gi])
         pt.append(ti)
         pn.append(ni)
+        cuts = np.cumsum(counts)[:-1]
+        path_centres += zip(gs, np.split(obs.centers[ti, ni], cuts))
+        path_radius.append(obs.radius[ti, ni])
     out_start = [np.full(observations[scene_of[g]].present.shape, np.inf) for g in range(len(paths))]
     out_speed = [np.zeros(observations[scene_of[g]].present.shape) for g in range(len(paths))]
-    if pg:
+    n_pairs = sum(len(a) for a in pg)
+    if n_pairs:
         pg, pt, pn = np.concatenate(pg), np.concatenate(pt), np.concatenate(pn)
         sc = scene_of[pg]
         # First pass on the box centres' distances to each path (numpy, every pair at once): most pairs
         # are certain from them (`classify_by_centre_distance`), the rest go to `classify_boxes`, and what
         # that leaves to one shapely polygon per (scene, frame, object), shared by the paths as the
         # per-scene code shared them, and one elementwise corridor test.
-        present_centres = [o.centers[o.present] for o in observations]
-        present_radius = [o.radius[o.present] for o in observations]
-        has_paths = np.flatnonzero(has)
-        dists = project_and_distance_many(
-            [paths[g] for g in has_paths], [present_centres[scene_of[g]] for g in has_paths]
-        )
+        tested = [(g, c) for g, c in path_centres if len(c)]
+        dists = project_and_distance_many([paths[g] for g, _ in tested], [c for _, c in tested])
         dist = np.concatenate([d for _, d in dists])
-        radius = np.concatenate([present_radius[scene_of[g]] for g in has_paths])
+        radius = np.concatenate(path_radius)
         verdict = classify_by_centre_distance(dist, radius, half_width, square_caps=False)
         keep = np.flatnonzero(verdict != MISS)
         verdict = verdict[keep]
