@@ -226,3 +226,25 @@ def test_frames_agent_arrays_match_the_per_vehicle_reference(split: str, index: 
     boxes, vels = _frames_reference(ep.map, sim.vehicles, ep.pedestrians, times.tolist())
     assert _same(frames.boxes, boxes)
     assert _same(frames.velocities, vels)
+
+
+def _lateral_offset_reference(lat0, lat_t0, lat_dur, t):
+    """lateral_offset without drift before its finished-manoeuvre shortcut."""
+    from superad_scenes.traffic import smoothstep5, smoothstep5_rate
+
+    u = (t - lat_t0) / lat_dur
+    return lat0 * (1.0 - smoothstep5(u)), -lat0 * smoothstep5_rate(u) / lat_dur
+
+
+def test_lateral_offset_shortcut_matches_the_formula() -> None:
+    """lateral_offset's shortcut for a finished manoeuvre (no drift) gives the general formula's bits."""
+    import itertools
+
+    from superad_scenes.traffic import lateral_offset
+
+    offsets = [0.0, -0.0, 1.3, -2.7, 1e-300, -5e-324, 3.5]
+    for lat0, lat_t0, lat_dur, t in itertools.product(
+        offsets, [-1e9, -3.0, 0.0, 1.5], [1.0, 3.0, 4.5, 0.7], [-1.5, 0.0, 0.5, 1.5, 3.0, 4.5, 7.0, 2.2]
+    ):
+        ref = _lateral_offset_reference(lat0, lat_t0, lat_dur, t)
+        assert _same(lateral_offset(lat0, lat_t0, lat_dur, None, t), ref)

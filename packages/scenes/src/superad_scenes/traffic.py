@@ -143,6 +143,10 @@ def lateral_offset(
     """Offset (m, left) and rate (m/s) at time t of a lane change that started at lat_t0 with offset lat0
     and decays over lat_dur, plus an optional drift bump (t_peak, rise, fall, peak)."""
     u = (t - lat_t0) / lat_dur
+    if drift is None and u >= 1.0:
+        # The manoeuvre is over (most calls): smoothstep5 is clamped to 1.0 and its rate is 0.0 there, so
+        # these are the values the general formulas below give, without their two calls.
+        return lat0 * 0.0, -lat0 * 0.0 / lat_dur
     d = lat0 * (1.0 - smoothstep5(u))
     rate = -lat0 * smoothstep5_rate(u) / lat_dur
     if drift is not None:
@@ -403,6 +407,8 @@ def idm_accel(v: float, v0: float, gap: float, dv: float, veh: Vehicle) -> float
 
 #: Look-ahead times (s) of the expert's corridor check.
 _EGO_TAUS = (0.0, 1.0, 2.0, 3.0)
+#: The look-ahead times after the first (0 s, whose point is the actor's current position).
+_EGO_TAUS_AHEAD = _EGO_TAUS[1:]
 #: Per look-ahead time, the latest arrival (s) at which an actor counts as entering the corridor, (tau, 1).
 _ENTER_BY = np.array(_EGO_TAUS)[:, None] + 2.5
 
@@ -745,14 +751,23 @@ class Simulation:
         for o in self.vehicles:
             if o is veh:
                 continue
-            ox, oy, h = o.route.path.pose1(o.s)
+            opath = o.route.path
+            s = o.s
+            ox, oy, h = opath.pose1(s)
             if (ox - ex) ** 2 + (oy - ey) ** 2 > reach2:
                 continue
-            path1 = o.route.path.pose1
+            path1 = opath.pose1
             if o.drift is None and (self.t - o.lat_t0) / o.lat_dur >= 1.0:
                 # Lane change finished: lateral_offset would return exactly +-0.0 for every tau >= 0 (its
                 # ramp is clamped at 1 and time only grows), which pose1 ignores, so skip computing it.
-                xy += o.route.path.xy_many([o.s + o.v * tau for tau in taus])
+                v = o.v
+                if s != 0.0:
+                    # At tau 0 the arc length s + v * 0.0 is s itself (v * 0.0 is a zero, and adding a
+                    # zero to a non-zero s returns s), so its point is the (x, y) pose1 just gave.
+                    xy += (ox, oy)
+                    xy += opath.xy_many([s + v * tau for tau in _EGO_TAUS_AHEAD])
+                else:
+                    xy += opath.xy_many([s + v * tau for tau in taus])
             else:
                 for tau in taus:
                     d, _ = o.lateral(self.t + tau)
