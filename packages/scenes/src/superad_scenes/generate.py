@@ -5,7 +5,7 @@ from __future__ import annotations
 import copy
 import hashlib
 from collections import OrderedDict
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -20,7 +20,7 @@ from superad_scenes.geometry import poses_to_local
 from superad_scenes.render import render_cameras
 from superad_scenes.scenarios import Episode, branch, build_episode, run_episode
 from superad_scenes.scoring import build_scoring_scene
-from superad_scenes.traffic import Simulation
+from superad_scenes.traffic import Simulation, Vehicle
 from superad_scenes.visibility import bev_visibility
 
 _SPLIT_IDS = {s: i for i, s in enumerate(SPLITS)}
@@ -124,6 +124,10 @@ class _BaseWorld:
     """The simulation that produced the logs; stage-2 branches restart from its vehicles."""
     rng_state: dict
     """``bit_generator.state`` of the world rng after the run: every branch starts from this state."""
+    branches: dict[int, list[Vehicle]] = field(default_factory=dict)
+    """Stage-2 member -> the vehicles of its branch (read-only once stored): both tokens of a pair
+    (stage2 and stage2_prev) follow the same branch, a pure function of the base world and the member's
+    draws, so the second token reads the first one's instead of simulating it again."""
 
 
 #: Recently simulated navhard base worlds, keyed by (seed, group, config hash). A group's 8 tokens are
@@ -192,19 +196,22 @@ def _simulate_navhard(info: SlotInfo, seed: int, cfg: SceneConfig) -> SimulatedS
     vehicles = base.sim.vehicles
     t0 = -0.5 if info.role == "previous" else 0.0
     if info.role.startswith("stage2"):
-        # Follow-ups start near plausible 4 s endpoints: eased sideways and faster/slower. Both sides of a
-        # pair come from the same branch (same draws), 0.5 s apart.
-        brng = np.random.default_rng(
-            np.random.SeedSequence([int(seed) & 0xFFFFFFFF, 99, info.group, info.member])
-        )
-        amount = float(brng.uniform(0.3, 1.0))
-        side = 1.0 if brng.random() < 0.5 else -1.0
-        speed_scale = float(brng.uniform(0.8, 1.2))
         t0 = STAGE2_START if info.role == "stage2" else STAGE2_START - 0.5
-        horizon = STAGE2_START + num_future * FRAME_DT
-        parent = copy.copy(base.sim)
-        parent.rng = _restored_rng(base.rng_state)
-        vehicles = branch(parent, STAGE2_BRANCH, STAGE2_START, amount, side, speed_scale, horizon).vehicles
+        vehicles = base.branches.get(info.member)
+        if vehicles is None:
+            # Follow-ups start near plausible 4 s endpoints: eased sideways and faster/slower. Both sides
+            # of a pair come from the same branch (same draws), 0.5 s apart.
+            brng = np.random.default_rng(
+                np.random.SeedSequence([int(seed) & 0xFFFFFFFF, 99, info.group, info.member])
+            )
+            amount = float(brng.uniform(0.3, 1.0))
+            side = 1.0 if brng.random() < 0.5 else -1.0
+            speed_scale = float(brng.uniform(0.8, 1.2))
+            horizon = STAGE2_START + num_future * FRAME_DT
+            parent = copy.copy(base.sim)
+            parent.rng = _restored_rng(base.rng_state)
+            follow_up = branch(parent, STAGE2_BRANCH, STAGE2_START, amount, side, speed_scale, horizon)
+            vehicles = base.branches[info.member] = follow_up.vehicles
     times = t0 + FRAME_DT * np.arange(-3, num_future + 1)
     frames = extract_frames(ep.map, vehicles, ep.pedestrians, times)
     return SimulatedScene(ep, frames, info, t0, num_future, render_rng)
