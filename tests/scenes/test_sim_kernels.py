@@ -248,3 +248,23 @@ def test_lateral_offset_shortcut_matches_the_formula() -> None:
     ):
         ref = _lateral_offset_reference(lat0, lat_t0, lat_dur, t)
         assert _same(lateral_offset(lat0, lat_t0, lat_dur, None, t), ref)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_project_many_rows_are_the_per_path_projections(seed: int) -> None:
+    """build_index's batched ring projection: each row is ``paths[l].project`` bit for bit (paths of
+    different lengths, points on vertices, and a point collinear with an axis-aligned path beyond its end,
+    whose offset is a signed zero)."""
+    from superad_scenes.geometry import project_many
+
+    rng = np.random.default_rng(seed)
+    for _ in range(60):
+        paths = [FastPath(_polyline(rng, int(rng.integers(2, 40)))) for _ in range(int(rng.integers(1, 12)))]
+        paths.append(FastPath(np.stack([np.linspace(0.0, 30.0, 7), np.full(7, 2.0)], axis=1)))
+        xy = rng.uniform(-25, 25, (int(rng.integers(2, 9)), 2))
+        xy[0] = paths[0].points[int(rng.integers(len(paths[0].points)))]
+        xy[1] = (40.0, 2.0)
+        s, lat = project_many(paths, xy)
+        for row, path in enumerate(paths):
+            ref_s, ref_lat = path.project(xy)
+            assert _same(s[row], ref_s) and _same(lat[row], ref_lat)

@@ -239,6 +239,42 @@ def project_segments(
     return s, lat
 
 
+def project_many(paths: list[FastPath], xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``paths[l].project(xy)`` for every l at once: arc lengths and signed offsets, each ``(L, m)``.
+
+    The paths' segment tables are padded to the longest and the padded segments' squared distances set
+    to +inf, so each path's argmin (numpy's first minimum, a NaN first) lands on its own segments; every
+    other value is ``project_segments``' elementwise arithmetic on the same operands, so the rows equal
+    the per-path calls bit for bit, in one set of numpy operations instead of one per path."""
+    xy = np.atleast_2d(np.asarray(xy, dtype=np.float64))
+    sizes = np.array([len(p._s) - 1 for p in paths])
+    width = int(sizes.max())
+    # Padding: a unit-length zero segment at the origin, finite everywhere (no warnings); its distance is
+    # replaced by +inf below.
+    table = np.zeros((6, len(paths), width))
+    table[4] = 1.0
+    for row, p in enumerate(paths):
+        n = sizes[row]
+        table[:5, row, :n] = p.segments()
+        table[5, row, :n] = p.s[:-1]
+    ax, ay, dx, dy, seg_len2, s_at = (a[:, None, :] for a in table)  # (L, 1, S)
+    px, py = xy[None, :, 0:1], xy[None, :, 1:2]  # (1, m, 1)
+    rx, ry = px - ax, py - ay
+    t = np.minimum(np.maximum((rx * dx + ry * dy) / seg_len2, 0.0), 1.0)
+    ex, ey = px - (ax + t * dx), py - (ay + t * dy)
+    dist2 = ex * ex + ey * ey
+    dist2[np.broadcast_to((np.arange(width) >= sizes[:, None])[:, None, :], dist2.shape)] = np.inf
+    k = np.argmin(dist2, axis=2)[..., None]  # (L, m, 1)
+
+    def at(a: np.ndarray) -> np.ndarray:
+        return np.take_along_axis(np.broadcast_to(a, dist2.shape), k, axis=2)[..., 0]
+
+    s = at(s_at) + at(t) * np.sqrt(at(seg_len2))
+    cross = at(dx) * at(ry) - at(dy) * at(rx)
+    lat = np.sign(cross) * np.sqrt(at(dist2))
+    return s, lat
+
+
 class FastPath(Path):
     """A Path with a pure-Python scalar lookup (numpy call overhead dominates single-point queries)."""
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from superad_scenes.geometry import FastPath, project_segments
+from superad_scenes.geometry import FastPath, project_many, project_segments
 from superad_scenes.roadmap import GREEN, RED, YELLOW, RoadMap, TrafficLight
 
 DT = 0.5
@@ -319,13 +319,14 @@ def build_index(rmap: RoadMap) -> MapIndex:
         ring = cw.outline
         lo, hi = ring.min(0), ring.max(0)
         apart = np.any(box_hi < lo, axis=1) | np.any(box_lo > hi, axis=1)
-        for lane, skip in zip(lanes, apart.tolist()):
-            if skip:
-                continue
+        near = [lane for lane, skip in zip(lanes, apart.tolist()) if not skip]
+        if not near:
+            continue
+        # The ring projected onto every nearby lane in one batch (each row is that lane's own projection).
+        s_all, lat_all = project_many([lane.path for lane in near], ring)
+        for lane, s, lat in zip(near, s_all.tolist(), lat_all.tolist()):
             # The ring has a handful of points: its projections are tested as Python floats (the same
             # comparisons, minima and maxima as numpy's reductions of these finite values).
-            s_arr, lat_arr = lane.path.project(ring)
-            s, lat = s_arr.tolist(), lat_arr.tolist()
             s_min, s_max, reach = min(s), max(s), lane.width * 3
             if all(abs(v) > reach for v in lat) or s_min >= lane.length - 1e-6 or s_max <= 1e-6:
                 continue
