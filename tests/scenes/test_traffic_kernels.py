@@ -124,3 +124,55 @@ def test_spawn_overlap_rejection_equals_testing_every_pair() -> None:
             assert [v.id for v in sim.vehicles] == want, (scenario, seed)
             dropped += before - len(want)
     assert dropped > 0  # the rejection had something to reject
+
+
+def _build_index_reference(rmap) -> tuple[dict, dict]:
+    """build_index's crosswalk spans and left-turn conflicts, one lane / one connector pair at a time."""
+    from superad_scenes.traffic import _segments_cross
+
+    spans: dict = {}
+    crosswalks = [a for a in rmap.areas if a.kind == "crosswalk"]
+    for ci, cw in enumerate(crosswalks):
+        ring = cw.outline
+        lo, hi = ring.min(0), ring.max(0)
+        for lane in rmap.lanes.values():
+            line = lane.centerline
+            if np.any(line.max(0) + lane.width < lo) or np.any(line.min(0) - lane.width > hi):
+                continue
+            s, lat = lane.path.project(ring)
+            if np.all(np.abs(lat) > lane.width * 3) or s.min() >= lane.length - 1e-6 or s.max() <= 1e-6:
+                continue
+            if lat.min() < 0 < lat.max() and (s.max() - s.min()) < 12.0:
+                spans.setdefault(lane.id, []).append((float(s.min()), float(s.max()), ci))
+    conflicts: dict = {}
+    conns = [ln for ln in rmap.lanes.values() if ln.is_connector and ln.id in rmap.lights]
+    for lt in [ln for ln in conns if ln.turn == "left"]:
+        for other in conns:
+            if other.roadblock_id.split("_")[1] == lt.roadblock_id.split("_")[1] or other.turn == "left":
+                continue
+            a, b = lt.centerline, other.centerline
+            hit, t, u = _segments_cross(a[:-1, None], a[1:, None], b[None, :-1], b[None, 1:])
+            if hit.any():
+                i, j = np.argwhere(hit)[0]
+                sa = lt.path.s[i] + t[i, j] * (lt.path.s[i + 1] - lt.path.s[i])
+                sb = other.path.s[j] + u[i, j] * (other.path.s[j + 1] - other.path.s[j])
+                conflicts.setdefault(lt.id, []).append((other.id, float(sa), float(sb)))
+    return spans, conflicts
+
+
+@pytest.mark.parametrize("split", ["navtest", "navsafe"])
+def test_build_index_equals_the_pairwise_construction(split: str) -> None:
+    """The batched ring projections and connector crossings give the pairwise loop's spans and conflict
+    points, bit for bit, in the same order, on generated junction and road maps."""
+    from superad_scenes.generate import _rngs
+    from superad_scenes.traffic import build_index
+
+    cfg = profile("cpu")
+    found = 0
+    for index in range(12):
+        rmap = build_episode(split, _rngs(split, 0, index)[0], cfg).map
+        got = build_index(rmap)
+        spans, conflicts = _build_index_reference(rmap)
+        assert repr(got.crosswalk_spans) == repr(spans) and repr(got.conflicts) == repr(conflicts)
+        found += sum(len(v) for v in conflicts.values())
+    assert found > 0  # some maps have junctions with left turns, so the conflicts were compared

@@ -338,15 +338,25 @@ def build_index(rmap: RoadMap) -> MapIndex:
     lefts = [ln for ln in conns if ln.turn == "left"]
     for lt in lefts:
         src_arm = lt.roadblock_id.split("_")[1]
-        for other in conns:
-            if other.roadblock_id.split("_")[1] == src_arm or other.turn == "left":
-                continue
-            a, b = lt.centerline, other.centerline
-            hit, t, u = _segments_cross(a[:-1, None], a[1:, None], b[None, :-1], b[None, 1:])
-            if hit.any():
-                i, j = np.argwhere(hit)[0]
-                sa = lt.path.s[i] + t[i, j] * (lt.path.s[i + 1] - lt.path.s[i])
-                sb = other.path.s[j] + u[i, j] * (other.path.s[j + 1] - other.path.s[j])
+        others = [o for o in conns if o.roadblock_id.split("_")[1] != src_arm and o.turn != "left"]
+        if not others:
+            continue
+        # All the connectors it may cross in one batch: their centerlines padded to the longest by
+        # repeating their last point, so a padded segment has zero length, a zero denominator and no hit
+        # (every other value is the pairwise test's own elementwise arithmetic).
+        sizes = [len(o.centerline) for o in others]
+        b = np.empty((len(others), max(sizes), 2))
+        for row, (o, n) in enumerate(zip(others, sizes)):
+            b[row, :n] = o.centerline
+            b[row, n:] = o.centerline[-1]
+        a = lt.centerline
+        hit, t, u = _segments_cross(a[:-1, None, None], a[1:, None, None], b[None, :, :-1], b[None, :, 1:])
+        for row, (other, crossed) in enumerate(zip(others, hit.any(axis=(0, 2)).tolist())):
+            if crossed:
+                # The first hit in the pair's (a segment, b segment) order: padded columns hold none.
+                i, j = np.argwhere(hit[:, row])[0]
+                sa = lt.path.s[i] + t[i, row, j] * (lt.path.s[i + 1] - lt.path.s[i])
+                sb = other.path.s[j] + u[i, row, j] * (other.path.s[j + 1] - other.path.s[j])
                 conflicts.setdefault(lt.id, []).append((other.id, float(sa), float(sb)))
     return MapIndex(spans, [c.outline for c in crosswalks], conflicts)
 
