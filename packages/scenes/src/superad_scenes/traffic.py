@@ -633,10 +633,16 @@ class Simulation:
         vehicles = self.vehicles
         veh = vehicles[i]
         route = veh.route
-        lanes = self._route_lanes(route)
-        k0 = route.lane_at(veh.s)
-        front = veh.s + veh.front
-        ref_centre = veh.s + (EGO_REAR_TO_CENTER if veh.is_ego else 0.0)
+        lanes = self._route_lanes_cache.get(route) or self._route_lanes(route)
+        s = veh.s
+        # route.lane_at(s) and the front / reference-centre offsets, written out (called ~15 times a step).
+        k0 = bisect.bisect_right(route.starts, s) - 1
+        if k0 < 0:
+            k0 = 0
+        if veh.is_ego:
+            front, ref_centre = s + EGO_FRONT, s + EGO_REAR_TO_CENTER
+        else:
+            front, ref_centre = s + veh.length / 2, s + 0.0
         best_gap, best_v = math.inf, 0.0
         for k in range(k0, len(lanes)):
             start, lid, blocks, spans, light, yields = lanes[k]
