@@ -577,9 +577,13 @@ class Simulation:
     def _occupancy(self) -> dict[str, list[tuple[float, int]]]:
         occ: dict[str, list[tuple[float, int]]] = {}
         for i, veh in enumerate(self.vehicles):
-            k = veh.route.lane_at(veh.s)
-            centre = veh.s + (EGO_REAR_TO_CENTER if veh.is_ego else 0.0)
-            occ.setdefault(veh.route.lane_ids[k], []).append((centre - veh.route.starts[k], i))
+            route, s = veh.route, veh.s
+            starts = route.starts
+            k = bisect.bisect_right(starts, s) - 1  # route.lane_at(s), written out
+            if k < 0:
+                k = 0
+            centre = s + (EGO_REAR_TO_CENTER if veh.is_ego else 0.0)
+            occ.setdefault(route.lane_ids[k], []).append((centre - starts[k], i))
         return occ
 
     def _crosswalk_busy(self) -> list[int]:
