@@ -226,3 +226,45 @@ def test_frames_agent_arrays_match_the_per_vehicle_reference(split: str, index: 
     boxes, vels = _frames_reference(ep.map, sim.vehicles, ep.pedestrians, times.tolist())
     assert _same(frames.boxes, boxes)
     assert _same(frames.velocities, vels)
+
+
+def _lateral_offset_reference(lat0, lat_t0, lat_dur, t):
+    """lateral_offset without drift before its finished-manoeuvre shortcut."""
+    from superad_scenes.traffic import smoothstep5, smoothstep5_rate
+
+    u = (t - lat_t0) / lat_dur
+    return lat0 * (1.0 - smoothstep5(u)), -lat0 * smoothstep5_rate(u) / lat_dur
+
+
+def test_lateral_offset_shortcut_matches_the_formula() -> None:
+    """lateral_offset's shortcut for a finished manoeuvre (no drift) gives the general formula's bits."""
+    import itertools
+
+    from superad_scenes.traffic import lateral_offset
+
+    offsets = [0.0, -0.0, 1.3, -2.7, 1e-300, -5e-324, 3.5]
+    for lat0, lat_t0, lat_dur, t in itertools.product(
+        offsets, [-1e9, -3.0, 0.0, 1.5], [1.0, 3.0, 4.5, 0.7], [-1.5, 0.0, 0.5, 1.5, 3.0, 4.5, 7.0, 2.2]
+    ):
+        ref = _lateral_offset_reference(lat0, lat_t0, lat_dur, t)
+        assert _same(lateral_offset(lat0, lat_t0, lat_dur, None, t), ref)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_project_many_rows_are_the_per_path_projections(seed: int) -> None:
+    """build_index's batched ring projection: each row is ``paths[l].project`` bit for bit (paths of
+    different lengths, points on vertices, and a point collinear with an axis-aligned path beyond its end,
+    whose offset is a signed zero)."""
+    from superad_scenes.geometry import project_many
+
+    rng = np.random.default_rng(seed)
+    for _ in range(60):
+        paths = [FastPath(_polyline(rng, int(rng.integers(2, 40)))) for _ in range(int(rng.integers(1, 12)))]
+        paths.append(FastPath(np.stack([np.linspace(0.0, 30.0, 7), np.full(7, 2.0)], axis=1)))
+        xy = rng.uniform(-25, 25, (int(rng.integers(2, 9)), 2))
+        xy[0] = paths[0].points[int(rng.integers(len(paths[0].points)))]
+        xy[1] = (40.0, 2.0)
+        s, lat = project_many(paths, xy)
+        for row, path in enumerate(paths):
+            ref_s, ref_lat = path.project(xy)
+            assert _same(s[row], ref_s) and _same(lat[row], ref_lat)

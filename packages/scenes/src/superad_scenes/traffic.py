@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from superad_scenes.geometry import FastPath, project_segments
+from superad_scenes.geometry import FastPath, project_many, project_segments
 from superad_scenes.roadmap import GREEN, RED, YELLOW, RoadMap, TrafficLight
 
 DT = 0.5
@@ -143,6 +143,10 @@ def lateral_offset(
     """Offset (m, left) and rate (m/s) at time t of a lane change that started at lat_t0 with offset lat0
     and decays over lat_dur, plus an optional drift bump (t_peak, rise, fall, peak)."""
     u = (t - lat_t0) / lat_dur
+    if drift is None and u >= 1.0:
+        # The manoeuvre is over (most calls): smoothstep5 is clamped to 1.0 and its rate is 0.0 there, so
+        # these are the values the general formulas below give, without their two calls.
+        return lat0 * 0.0, -lat0 * 0.0 / lat_dur
     d = lat0 * (1.0 - smoothstep5(u))
     rate = -lat0 * smoothstep5_rate(u) / lat_dur
     if drift is not None:
@@ -315,13 +319,14 @@ def build_index(rmap: RoadMap) -> MapIndex:
         ring = cw.outline
         lo, hi = ring.min(0), ring.max(0)
         apart = np.any(box_hi < lo, axis=1) | np.any(box_lo > hi, axis=1)
-        for lane, skip in zip(lanes, apart.tolist()):
-            if skip:
-                continue
+        near = [lane for lane, skip in zip(lanes, apart.tolist()) if not skip]
+        if not near:
+            continue
+        # The ring projected onto every nearby lane in one batch (each row is that lane's own projection).
+        s_all, lat_all = project_many([lane.path for lane in near], ring)
+        for lane, s, lat in zip(near, s_all.tolist(), lat_all.tolist()):
             # The ring has a handful of points: its projections are tested as Python floats (the same
             # comparisons, minima and maxima as numpy's reductions of these finite values).
-            s_arr, lat_arr = lane.path.project(ring)
-            s, lat = s_arr.tolist(), lat_arr.tolist()
             s_min, s_max, reach = min(s), max(s), lane.width * 3
             if all(abs(v) > reach for v in lat) or s_min >= lane.length - 1e-6 or s_max <= 1e-6:
                 continue
@@ -333,15 +338,25 @@ def build_index(rmap: RoadMap) -> MapIndex:
     lefts = [ln for ln in conns if ln.turn == "left"]
     for lt in lefts:
         src_arm = lt.roadblock_id.split("_")[1]
-        for other in conns:
-            if other.roadblock_id.split("_")[1] == src_arm or other.turn == "left":
-                continue
-            a, b = lt.centerline, other.centerline
-            hit, t, u = _segments_cross(a[:-1, None], a[1:, None], b[None, :-1], b[None, 1:])
-            if hit.any():
-                i, j = np.argwhere(hit)[0]
-                sa = lt.path.s[i] + t[i, j] * (lt.path.s[i + 1] - lt.path.s[i])
-                sb = other.path.s[j] + u[i, j] * (other.path.s[j + 1] - other.path.s[j])
+        others = [o for o in conns if o.roadblock_id.split("_")[1] != src_arm and o.turn != "left"]
+        if not others:
+            continue
+        # All the connectors it may cross in one batch: their centerlines padded to the longest by
+        # repeating their last point, so a padded segment has zero length, a zero denominator and no hit
+        # (every other value is the pairwise test's own elementwise arithmetic).
+        sizes = [len(o.centerline) for o in others]
+        b = np.empty((len(others), max(sizes), 2))
+        for row, (o, n) in enumerate(zip(others, sizes)):
+            b[row, :n] = o.centerline
+            b[row, n:] = o.centerline[-1]
+        a = lt.centerline
+        hit, t, u = _segments_cross(a[:-1, None, None], a[1:, None, None], b[None, :, :-1], b[None, :, 1:])
+        for row, (other, crossed) in enumerate(zip(others, hit.any(axis=(0, 2)).tolist())):
+            if crossed:
+                # The first hit in the pair's (a segment, b segment) order: padded columns hold none.
+                i, j = np.argwhere(hit[:, row])[0]
+                sa = lt.path.s[i] + t[i, row, j] * (lt.path.s[i + 1] - lt.path.s[i])
+                sb = other.path.s[j] + u[i, row, j] * (other.path.s[j + 1] - other.path.s[j])
                 conflicts.setdefault(lt.id, []).append((other.id, float(sa), float(sb)))
     return MapIndex(spans, [c.outline for c in crosswalks], conflicts)
 
@@ -403,6 +418,8 @@ def idm_accel(v: float, v0: float, gap: float, dv: float, veh: Vehicle) -> float
 
 #: Look-ahead times (s) of the expert's corridor check.
 _EGO_TAUS = (0.0, 1.0, 2.0, 3.0)
+#: The look-ahead times after the first (0 s, whose point is the actor's current position).
+_EGO_TAUS_AHEAD = _EGO_TAUS[1:]
 #: Per look-ahead time, the latest arrival (s) at which an actor counts as entering the corridor, (tau, 1).
 _ENTER_BY = np.array(_EGO_TAUS)[:, None] + 2.5
 
@@ -560,9 +577,13 @@ class Simulation:
     def _occupancy(self) -> dict[str, list[tuple[float, int]]]:
         occ: dict[str, list[tuple[float, int]]] = {}
         for i, veh in enumerate(self.vehicles):
-            k = veh.route.lane_at(veh.s)
-            centre = veh.s + (EGO_REAR_TO_CENTER if veh.is_ego else 0.0)
-            occ.setdefault(veh.route.lane_ids[k], []).append((centre - veh.route.starts[k], i))
+            route, s = veh.route, veh.s
+            starts = route.starts
+            k = bisect.bisect_right(starts, s) - 1  # route.lane_at(s), written out
+            if k < 0:
+                k = 0
+            centre = s + (EGO_REAR_TO_CENTER if veh.is_ego else 0.0)
+            occ.setdefault(route.lane_ids[k], []).append((centre - starts[k], i))
         return occ
 
     def _crosswalk_busy(self) -> list[int]:
@@ -616,10 +637,16 @@ class Simulation:
         vehicles = self.vehicles
         veh = vehicles[i]
         route = veh.route
-        lanes = self._route_lanes(route)
-        k0 = route.lane_at(veh.s)
-        front = veh.s + veh.front
-        ref_centre = veh.s + (EGO_REAR_TO_CENTER if veh.is_ego else 0.0)
+        lanes = self._route_lanes_cache.get(route) or self._route_lanes(route)
+        s = veh.s
+        # route.lane_at(s) and the front / reference-centre offsets, written out (called ~15 times a step).
+        k0 = bisect.bisect_right(route.starts, s) - 1
+        if k0 < 0:
+            k0 = 0
+        if veh.is_ego:
+            front, ref_centre = s + EGO_FRONT, s + EGO_REAR_TO_CENTER
+        else:
+            front, ref_centre = s + veh.length / 2, s + 0.0
         best_gap, best_v = math.inf, 0.0
         for k in range(k0, len(lanes)):
             start, lid, blocks, spans, light, yields = lanes[k]
@@ -745,14 +772,23 @@ class Simulation:
         for o in self.vehicles:
             if o is veh:
                 continue
-            ox, oy, h = o.route.path.pose1(o.s)
+            opath = o.route.path
+            s = o.s
+            ox, oy, h = opath.pose1(s)
             if (ox - ex) ** 2 + (oy - ey) ** 2 > reach2:
                 continue
-            path1 = o.route.path.pose1
+            path1 = opath.pose1
             if o.drift is None and (self.t - o.lat_t0) / o.lat_dur >= 1.0:
                 # Lane change finished: lateral_offset would return exactly +-0.0 for every tau >= 0 (its
                 # ramp is clamped at 1 and time only grows), which pose1 ignores, so skip computing it.
-                xy += o.route.path.xy_many([o.s + o.v * tau for tau in taus])
+                v = o.v
+                if s != 0.0:
+                    # At tau 0 the arc length s + v * 0.0 is s itself (v * 0.0 is a zero, and adding a
+                    # zero to a non-zero s returns s), so its point is the (x, y) pose1 just gave.
+                    xy += (ox, oy)
+                    xy += opath.xy_many([s + v * tau for tau in _EGO_TAUS_AHEAD])
+                else:
+                    xy += opath.xy_many([s + v * tau for tau in taus])
             else:
                 for tau in taus:
                     d, _ = o.lateral(self.t + tau)
