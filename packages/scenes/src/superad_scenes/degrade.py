@@ -28,15 +28,35 @@ def _rgb(x: np.ndarray) -> np.ndarray:
 
 def _haze(img: np.ndarray, t: np.ndarray, airlight: np.ndarray) -> np.ndarray:
     """Koschmieder's law: I = J t + A (1 - t) with the transmission ``t`` ``(H, W)`` of ``_transmission``;
-    sky (t = 0) becomes airlight."""
+    sky (t = 0) becomes airlight. A new array; ``img`` is left as it is.
+
+    The float32 products and sum of ``img * t + airlight * (1.0 - t)``, written into two buffers instead
+    of four temporaries (products commute exactly)."""
     t = _rgb(t)
-    return img * t + airlight * (1.0 - t)
+    out = np.multiply(img, t)
+    np.subtract(1.0, t, out=t)
+    np.multiply(t, airlight, out=t)
+    return np.add(out, t, out=out)
 
 
 def _transmission(depth: np.ndarray, beta: float) -> np.ndarray:
     """Koschmieder's t = exp(-beta d) ``(H, W)``: the share of the scene's contrast the haze keeps (float32,
-    as the float32 depth makes it). The haze and the clarity share one evaluation."""
-    return np.exp(-beta * np.minimum(depth, 1e4)).astype(np.float32)
+    as the float32 depth makes it). The haze and the clarity share one evaluation.
+
+    ``np.exp(-beta * np.minimum(depth, 1e4))`` evaluated in one buffer (the same float32 operations on
+    the same contiguous array, so the same SIMD code)."""
+    t = np.minimum(depth, 1e4)
+    np.multiply(t, -beta, out=t)
+    return np.exp(t, out=t)
+
+
+def _sensor_noise(rng: np.random.Generator, sigma: float, shape: tuple[int, ...]) -> np.ndarray:
+    """float32 ``rng.normal(0.0, sigma, shape)``: the same draws (numpy's normal is loc + scale * z over
+    standard normals z, here 0.0 + sigma * z in the same double arithmetic), then rounded to float32."""
+    z = rng.standard_normal(shape)
+    np.multiply(z, sigma, out=z)
+    np.add(z, 0.0, out=z)
+    return z.astype(np.float32)
 
 
 #: Share of the 0..255 range a glare veil may take before the pixel saturates and keeps no detail: the
@@ -144,9 +164,10 @@ def degrade(
             img = img * (1 - mask3) + 25.0 * mask3
             kept *= 1.0 - mask
         sigma = 2.0 + (14.0 * sev if weather == "night" else 6.0 * sev)
-        img = img + rng.normal(0.0, sigma, img.shape).astype(np.float32)
-        out[i] = np.clip(img, 0, 255).astype(np.uint8)
-        clarity[i] = np.clip(kept, 0.0, 1.0)
+        img = img + _sensor_noise(rng, sigma, img.shape)
+        # Clipped in place, then cast on assignment (the float32 -> uint8 conversion astype makes).
+        out[i] = np.clip(img, 0, 255, out=img)
+        np.clip(kept, 0.0, 1.0, out=clarity[i])
     return out, clarity
 
 

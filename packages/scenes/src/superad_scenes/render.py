@@ -20,6 +20,7 @@ from superad_scenes.geometry import arc_lengths, offset_polyline, resample_step,
 from superad_scenes.ragged import local_many as _local_many
 from superad_scenes.ragged import split_like as _split
 from superad_scenes.roadmap import RoadMap
+from superad_scenes.rows import put_rows
 from superad_scenes.softblur import blurred_at
 from superad_scenes.traffic import STOP_LINE_BACK
 
@@ -243,6 +244,7 @@ JOINT, MARKING, YELLOW = 1, 2, 3
 
 #: Surface indices of ``surface_layer``, in the order they are drawn (later covers earlier).
 TERRAIN, WALKWAY, ROAD = 0, 1, 2
+SURFACES = (TERRAIN, WALKWAY, ROAD)
 
 
 def surface_layer(rmap: RoadMap, pose: np.ndarray, grid: TextureGrid) -> np.ndarray:
@@ -374,16 +376,18 @@ def _ground_values(
     """float32 RGB ``(K, 3)``: ``ground_texture`` at the flat indices ``texels`` ``(K,)`` only (soft edges
     are blurred around those texels only, see ``blurred_at``)."""
     labels = surface_layer(rmap, pose, grid)
-    paint = paint_layer(rmap, pose, grid, ambiguity).reshape(-1)
+    painted = np.take(paint_layer(rmap, pose, grid, ambiguity).reshape(-1), texels)
     sigma = ambiguity.edge_softness_m / grid.resolution
     if sigma > 0.0:
         values = blurred_at(labels, _surface_colours(pal), sigma, texels)
-    else:
-        values = _surface_colours(pal)[labels.reshape(-1)[texels]]
-    painted = paint[texels]
-    on = painted > 0
-    values[on] = _paint_colours(pal, ambiguity)[painted[on]]
-    return values
+        on = np.flatnonzero(painted)
+        put_rows(values, on, np.take(_paint_colours(pal, ambiguity), painted[on], axis=0))
+        return values
+    # One gather from the surface colours followed by the paint colours (rows 3 + paint index): a texel
+    # takes its paint's row where painted, its surface's row elsewhere, as the two-step assignment did.
+    colours = np.concatenate([_surface_colours(pal), _paint_colours(pal, ambiguity)])
+    surface = np.take(labels.reshape(-1), texels)
+    return np.take(colours, np.where(painted > 0, painted + len(SURFACES), surface), axis=0)
 
 
 def ground_texture(
@@ -699,7 +703,8 @@ def render_cameras(
     pal = draw_palette(rng) if palette is None else palette
     # Colour only the texels the remap grids read: the rest would never reach an image.
     tex = _scratch_texture(cfg)
-    tex.reshape(-1, 3)[look.texels] = _ground_values(rmap, pose, look.grid, pal, ambiguity, look.texels)
+    values = _ground_values(rmap, pose, look.grid, pal, ambiguity, look.texels)
+    put_rows(tex.reshape(-1, 3), look.texels, values)
     # Texture noise is looked up at the same ground coordinates (a wrapped fixed tile at a random offset),
     # so it stays attached to the ground but costs only the image pixels.
     tile, noise_maps = _noise_lookup(cfg)
@@ -723,8 +728,11 @@ def render_cameras(
         noise = cv2.remap(tile, nx + ox, ny + oy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
         # Only the ground pixels keep the ground (the same float32 product and sum per pixel as adding
         # the noise over the whole image).
-        values = ground.reshape(-1, 3)[comp.ground]
-        values += (noise.reshape(-1)[comp.ground] * pal.noise)[:, None]
+        # (np.take and the noise repeated per channel: the same float32 sums, without numpy's slow
+        # fancy-index row gather and (G, 1) broadcast.)
+        values = np.take(ground.reshape(-1, 3), comp.ground, axis=0)
+        grain = np.take(noise.reshape(-1), comp.ground) * pal.noise
+        values += np.repeat(grain, 3).reshape(-1, 3)
         # Sky: vertical gradient towards the horizon row of this camera.
         sky = (np.array(pal.sky_horizon) * (1 - comp.u) + np.array(pal.sky_top) * comp.u).astype(np.float32)
         np.take(np.concatenate([values, sky, haze[None]]), comp.source, axis=0, out=images[i].reshape(-1, 3))

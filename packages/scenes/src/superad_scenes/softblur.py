@@ -22,6 +22,8 @@ import math
 import cv2
 import numpy as np
 
+from superad_scenes.rows import put_rows
+
 #: Crops that end at the image's right edge start at a multiple of this many pixels: 16 pixels of 3
 #: floats are 48 floats, whole SIMD blocks of 4, 8 and 16 lanes, so the last columns fall in the same
 #: (vector or scalar tail) code as in the full image.
@@ -73,7 +75,8 @@ def blurred_at(labels: np.ndarray, colours: np.ndarray, sigma: float, texels: np
     h, w = labels.shape
     radius = _radius(sigma)
     flat = labels.reshape(-1)
-    out = _uniform_values(colours, sigma, radius)[flat[texels]]
+    # (np.take and put_rows move whole RGB rows, as fancy indexing does, several times faster.)
+    out = np.take(_uniform_values(colours, sigma, radius), np.take(flat, texels), axis=0)
     hard = np.flatnonzero(_edge_near(labels, radius).reshape(-1)[texels])
     if not len(hard):
         return out
@@ -99,5 +102,5 @@ def blurred_at(labels: np.ndarray, colours: np.ndarray, sigma: float, texels: np
             crop = labels[r0:r1, c0:c1]
             img = cv2.LUT(cv2.merge([crop, crop, crop]), lut)
             blurred = cv2.GaussianBlur(img, (0, 0), sigma)
-            out[hard[idx]] = blurred[r - r0, c - c0]
+            put_rows(out, hard[idx], np.take(blurred.reshape(-1, 3), (r - r0) * (c1 - c0) + (c - c0), axis=0))
     return out
