@@ -16,7 +16,8 @@ import numpy as np
 from superad_scenes.ambiguity import CRISP, Ambiguity
 from superad_scenes.camera import CameraModel, camera_rig
 from superad_scenes.config import SceneConfig
-from superad_scenes.geometry import arc_lengths, offset_polyline, resample_step, to_local
+from superad_scenes.geometry import offset_polyline, to_local, vertex_normals
+from superad_scenes.ragged import arc_lengths_many, resample_step_many
 from superad_scenes.ragged import local_many as _local_many
 from superad_scenes.ragged import split_like as _split
 from superad_scenes.roadmap import RoadMap
@@ -148,17 +149,43 @@ def _poly(img: np.ndarray, rings: list[np.ndarray], grid: TextureGrid, color) ->
         cv2.fillPoly(img, pts, color, lineType=cv2.LINE_8, shift=3)
 
 
-def _dashes(line: np.ndarray, dash: float, grid: TextureGrid) -> list[np.ndarray]:
-    """A polyline cut into ``dash``-long pieces with ``dash``-long gaps (dashed lane lines), each piece in
-    cv2 fixed-point texture coordinates (``_fixed_point``; converted once for the whole line, as the
-    conversion is elementwise)."""
-    pts = resample_step(line, 0.5)
-    s = np.arange(len(pts)) * (arc_lengths(pts)[-1] / max(len(pts) - 1, 1))
-    on = (s % (2 * dash)) < dash
-    # Runs of consecutive "on" points form the dashes.
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
+def _dashes(lines: list[np.ndarray], dash: float, grid: TextureGrid) -> list[np.ndarray]:
+    """Polylines cut into ``dash``-long pieces with ``dash``-long gaps (dashed lane lines), each piece in
+    cv2 fixed-point texture coordinates: the pieces of each line in order, line after line.
+
+    All lines at once, with each line's own floats: resampled every 0.5 m (``resample_step_many``), a
+    point is "on" where its arc position ``k * (length / (n - 1))`` (``length``: the resampled line's arc
+    length) lies in the first half of a ``2 dash`` period, and the runs of "on" points within a line are
+    the dashes; the fixed-point conversion is elementwise."""
+    if not lines:
+        return []
+    pts, bounds = resample_step_many(lines, 0.5)
+    counts = np.diff(bounds)
+    length = arc_lengths_many(pts, bounds)[bounds[1:] - 1]
+    line = np.repeat(np.arange(len(lines)), counts)
+    k = np.arange(len(pts)) - bounds[:-1][line]
+    on = (k * (length / np.maximum(counts - 1, 1))[line] % (2 * dash)) < dash
+    # A run starts at an "on" point that begins its line or follows an "off" one, and ends after an "on"
+    # point that ends its line or precedes an "off" one.
+    first, last = np.zeros(len(pts), bool), np.zeros(len(pts), bool)
+    first[bounds[:-1]] = True
+    last[bounds[1:] - 1] = True
+    starts = np.flatnonzero(on & (first | ~np.concatenate([[False], on[:-1]]))).tolist()
+    ends = (np.flatnonzero(on & (last | ~np.concatenate([on[1:], [False]]))) + 1).tolist()
     fixed = np.round(grid.to_cv(pts) * 8).astype(np.int32)
-    return [fixed[a:b] for a, b in zip(edges[::2].tolist(), edges[1::2].tolist()) if b - a >= 2]
+    return [fixed[a:b] for a, b in zip(starts, ends) if b - a >= 2]
+
+
+def _gradient_rows(pts: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+    """``np.gradient(pts[a:b], axis=0)`` of every polyline ``a, b = bounds[i], bounds[i + 1]`` (at least 2
+    points each) of the concatenation ``pts`` ``(N, 2)``, bit for bit: central differences over 2.0
+    inside, one-sided differences over 1.0 (numpy's unit spacing) at each polyline's two ends."""
+    out = np.empty_like(pts)
+    out[1:-1] = (pts[2:] - pts[:-2]) / 2.0
+    a, b = bounds[:-1], bounds[1:] - 1
+    out[a] = (pts[a + 1] - pts[a]) / 1.0
+    out[b] = (pts[b] - pts[b - 1]) / 1.0
+    return out
 
 
 def _lines(img: np.ndarray, lines: list[np.ndarray], grid: TextureGrid, color, width_m: float) -> None:
@@ -288,32 +315,31 @@ def paint_layer(
     near = _near_box(grid)
     paint = np.zeros((grid.rows, grid.cols), np.uint8)
     # Paving joints on walkways: short dark lines across them, so walkways differ in texture, not colour.
-    along, slopes = [], []
     axes = _local_many([a.axis for a in rmap.areas if a.kind == "walkway" and a.axis is not None], pose)
-    for axis, overlaps in zip(axes, _overlapping(axes, near)):
-        if overlaps:
-            along.append(resample_step(axis, 1.5))
-            slopes.append(np.gradient(along[-1], axis=0))
-    if along:
-        # The joints of all walkways at once: row-wise arithmetic (a norm over 2 columns), so each joint
-        # gets the floats it got one walkway at a time.
-        pts, d = np.concatenate(along), np.concatenate(slopes)
+    axes = [axis for axis, overlaps in zip(axes, _overlapping(axes, near)) if overlaps]
+    if axes:
+        # The joints of all walkways at once: each axis resampled and differentiated as on its own
+        # (resample_step_many, _gradient_rows), then row-wise arithmetic (a norm over 2 columns), so each
+        # joint gets the floats it got one walkway at a time.
+        pts, bounds = resample_step_many(axes, 1.5)
+        d = _gradient_rows(pts, bounds)
         n = np.stack([-d[:, 1], d[:, 0]], 1) / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-6)
         keep = _inside_box(pts, near)
         joints = np.stack([pts[keep] - n[keep] * 1.6, pts[keep] + n[keep] * 1.6], axis=1)
         _segment_lines(paint, joints, grid, JOINT, 0.12)
     # Global polylines go to the ego frame in one ``_local_many`` each (elementwise: the same floats);
     # ``solid`` holds local lines and, as ints, the rows of ``solid_global`` in their place.
-    dashed, solid, solid_global, yellow, stops = [], [], [], [], []
+    dashed_lines, solid, solid_global, yellow, stops = [], [], [], [], []
     lanes = [lane for lane in rmap.lanes.values() if not lane.is_connector]
     lefts = _local_many([lane.left_boundary for lane in lanes], pose)
     for lane, left, overlaps in zip(lanes, lefts, _overlapping(lefts, near)):
         if not overlaps:
             continue
         if lane.left_marking == "dashed":
-            dashed += _dashes(left, 3.0, grid)
+            dashed_lines.append(left)
         elif lane.left_marking == "double" and lane.direction == "forward":
-            yellow += [offset_polyline(lane.left_boundary, off) for off in (-0.12, 0.12)]
+            normals = vertex_normals(lane.left_boundary)  # shared by both lines (offset_polyline's own)
+            yellow += [offset_polyline(lane.left_boundary, off, normals) for off in (-0.12, 0.12)]
         elif lane.left_marking == "solid":
             solid.append(left)
         if lane.right_marking == "solid":
@@ -324,6 +350,7 @@ def paint_layer(
             p = lane.path.pose1(lane.length - STOP_LINE_BACK + 0.6)
             n = np.array([-math.sin(p[2]), math.cos(p[2])]) * lane.width / 2
             stops.append(np.stack([np.array(p[:2]) + n, np.array(p[:2]) - n]))
+    dashed = _dashes(dashed_lines, 3.0, grid)
     yellow, stops = _local_many(yellow, pose), _local_many(stops, pose)
     solid_local = _local_many(solid_global, pose)
     solid = [solid_local[k] if isinstance(k, int) else k for k in solid]
@@ -341,11 +368,11 @@ def paint_layer(
     crossings = [a for a in rmap.areas if a.kind == "crosswalk" and a.axis is not None]
     rings = _local_many([a.outline for a in crossings], pose)
     axes = _local_many([a.axis for a in crossings], pose)
-    for ring, axis, overlaps in zip(rings, axes, _overlapping(rings, near)):
+    kept = [i for i, overlaps in enumerate(_overlapping(rings, near)) if overlaps]
+    along, bounds = resample_step_many([axes[i] for i in kept], 0.5)
+    for i, a, b in zip(kept, bounds[:-1].tolist(), bounds[1:].tolist()):
         # Zebra stripes along the crossing line, only where it runs over the crosswalk (the road).
-        if not overlaps:
-            continue
-        pts = resample_step(axis, 0.5)
+        ring, axis, pts = rings[i], axes[i], along[a:b]
         d = axis[-1] - axis[0]
         d = d / max(np.linalg.norm(d), 1e-6)
         across = np.array([-d[1], d[0]]) * 1.8
@@ -624,7 +651,9 @@ def draw_boxes(
             pts = np.round((uv - 0.5) * 8).astype(np.int32)
         # Shade by the face normal in ego coordinates against a fixed sun direction.
         normal = normals[d, f]
-        n_ego = rot @ (normal / max(np.linalg.norm(normal), 1e-9))
+        # math.sqrt of the dot product is np.linalg.norm of a vector (its own formula), without the
+        # Python overhead of that function.
+        n_ego = rot @ (normal / max(math.sqrt(normal.dot(normal)), 1e-9))
         shade = 0.55 + 0.45 * max(0.0, float(n_ego @ light))
         col = tuple(float(c) * shade for c in boxes[drawn[d]][2])
         cv2.fillConvexPoly(img, pts, col, cv2.LINE_8, shift=3)

@@ -161,6 +161,8 @@ class _CellRays:
     """int64 ``(M,)``: image row of each of those cells."""
     cols: np.ndarray
     """int64 ``(M,)``: image column of each of those cells."""
+    pixels: np.ndarray
+    """int64 ``(M,)``: their flat image indices, ``rows * W + cols``."""
     seen: np.ndarray
     """bool ``(M,)``: that pixel sees the ground within the render range."""
     fan: _Fan
@@ -193,7 +195,7 @@ def _cell_rays(grid: BEVGrid, cam: CameraModel, image_shape: tuple[int, int]) ->
     cam_xyz = cam.cam_to_ego[:3, 3].astype(np.float64)
     forward = cam.cam_to_ego[:3, :3].astype(np.float64)[:, 2]  # the optical axis in the ego frame
     fan = _Fan.build(cam_xyz, centres[idx], float(np.arctan2(forward[1], forward[0])))
-    rays = _CellRays(cam, centres, idx, rows, cols, cam.ground[rows, cols], fan)
+    rays = _CellRays(cam, centres, idx, rows, cols, rows * w + cols, cam.ground[rows, cols], fan)
     if len(_CELL_RAYS) >= _CELL_RAYS_MAX:
         _CELL_RAYS.clear()
     _CELL_RAYS[key] = rays
@@ -209,7 +211,8 @@ def camera_visibility(grid: BEVGrid, cam: CameraModel, clarity: np.ndarray, boxe
     out = np.zeros(len(rays.centres), np.float32)
     if not len(rays.idx):
         return out.reshape(grid.shape)
-    value = np.where(rays.seen, clarity[rays.rows, rays.cols], 0.0).astype(np.float32)
+    # (One flat np.take: the pixels rows[i] * W + cols[i] that clarity[rows, cols] reads.)
+    value = np.where(rays.seen, np.take(clarity.reshape(-1), rays.pixels), np.float32(0.0))
     # Only cells that would be seen can be hidden: the slab test is per (box, cell), so testing fewer
     # cells or boxes leaves every other cell's answer bit-identical.
     if len(boxes):
