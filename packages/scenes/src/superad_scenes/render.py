@@ -591,29 +591,43 @@ def draw_boxes(
     """Draw 3D boxes far to near. ``boxes``: (corners ego (8, 3), distance, colour, sun shading gain);
     ``cull``: optional int8 ``(B,)`` pre-test of this camera's row of ``_cull`` (the caller's, if it tests
     the boxes for all its cameras at once)."""
-    h, w = depth.shape
-    light = _SUN
-    half_fov = _half_fov(cam, w)
-    rot = cam.cam_to_ego[:3, :3].astype(np.float64)
     if cull is None:
         corners = np.stack([b[0] for b in boxes]) if boxes else np.zeros((0, 8, 3))
-        cull = _cull(corners, (cam,), [half_fov])[0]
-    cull = cull.tolist()
+        cull = _cull(corners, (cam,), [_half_fov(cam, depth.shape[1])])[0]
+    draw_boxes_rig([img], [depth], (cam,), boxes, cull[None])
+
+
+def draw_boxes_rig(
+    images: list[np.ndarray],
+    depths: list[np.ndarray],
+    cams: tuple[CameraModel, ...],
+    boxes: list[tuple[np.ndarray, float, tuple, float]],
+    culls: np.ndarray,
+) -> None:
+    """``draw_boxes`` into each camera's image and depth ``(H, W)`` (one size for all), with ``culls`` the
+    ``_cull`` rows ``(N, B)`` of the cameras.
+
+    The face geometry of the boxes drawn in all cameras is computed at once: elementwise, and reductions
+    over the same axes of the same lengths as one box at a time, so the values are those of the per-box
+    formulation (each camera's focal length and centre broadcast per face instead of once)."""
+    h, w = depths[0].shape
+    light = _SUN
     order = sorted(range(len(boxes)), key=lambda i: -boxes[i][1])  # stable: same order as sorting boxes
-    drawn, pcs = [], []
-    for idx in order:
-        if cull[idx] == 1:
-            continue
-        pc = boxes[idx][0] @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]
-        if cull[idx] == -1 and _exact_cull(pc, half_fov):
-            continue
-        drawn.append(idx)
-        pcs.append(pc)
+    drawn, pcs, owner = [], [], []
+    for c, (cam, cull) in enumerate(zip(cams, culls.tolist())):
+        half_fov = _half_fov(cam, w)
+        for idx in order:
+            if cull[idx] == 1:
+                continue
+            pc = boxes[idx][0] @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]
+            if cull[idx] == -1 and _exact_cull(pc, half_fov):
+                continue
+            drawn.append(idx)
+            pcs.append(pc)
+            owner.append(c)
     if not drawn:
         return
-    # The face geometry of all drawn boxes at once: elementwise, and reductions over the same axes of the
-    # same lengths as one box at a time, so the values are those of the per-box formulation.
-    pc = np.stack(pcs)  # (D, 8, 3)
+    pc = np.stack(pcs)  # (D, 8, 3), the boxes of camera 0, then of camera 1, ...
     centre = pc.mean(axis=1)
     quads = pc[:, FACES]  # (D, 6, 4, 3)
     e1, e2 = quads[:, :, 1] - quads[:, :, 0], quads[:, :, 2] - quads[:, :, 0]
@@ -624,11 +638,16 @@ def draw_boxes(
     fcs = quads.mean(axis=2)
     normals *= np.sign(((fcs - centre[:, None]) * normals).sum(-1))[..., None]  # point outwards
     visible = (normals * fcs).sum(-1) < 0  # faces pointing away from the camera are hidden
-    focal = np.array([cam.K[0, 0], cam.K[1, 1]])
+    # float32 like the intrinsics they come from (the products are float64 either way).
+    focal = np.array([(cam.K[0, 0], cam.K[1, 1]) for cam in cams], np.float32)
+    centres = np.stack([cam.K[:2, 2] for cam in cams])
     # Faces entirely in front of the near plane (the common case) need no clipping: their projection, image
     # bounds test and fixed-point corners are computed for all of them at once.
     front = visible & np.all(quads[..., 2] >= 0.2, axis=-1)
-    uv_front = (quads[front][..., :2] / quads[front][..., 2:3]) * focal + cam.K[:2, 2]  # (F, 4, 2)
+    face_cam = np.repeat(np.asarray(owner), 6).reshape(-1, 6)[front]
+    uv_front = (quads[front][..., :2] / quads[front][..., 2:3]) * focal[face_cam][:, None] + centres[
+        face_cam
+    ][:, None]
     off_front = (
         np.all(uv_front[..., 0] < 0, axis=-1) | np.all(uv_front[..., 0] > w, axis=-1)
         | np.all(uv_front[..., 1] < 0, axis=-1) | np.all(uv_front[..., 1] > h, axis=-1)
@@ -636,7 +655,9 @@ def draw_boxes(
     pts_front = np.round((uv_front - 0.5) * 8).astype(np.int32)
     slot = (np.cumsum(front.reshape(-1)).reshape(front.shape) - 1).tolist()  # face -> its *_front row
     front_l, off_l = front.tolist(), off_front.tolist()
+    rots = [cam.cam_to_ego[:3, :3].astype(np.float64) for cam in cams]
     for d, f in zip(*(i.tolist() for i in np.nonzero(visible))):
+        c = owner[d]
         if front_l[d][f]:
             if off_l[slot[d][f]]:
                 continue
@@ -645,19 +666,18 @@ def draw_boxes(
             clipped = _clip_near(quads[d, f])
             if len(clipped) < 3:
                 continue
-            uv = (clipped[:, :2] / clipped[:, 2:3]) * focal + cam.K[:2, 2]
+            uv = (clipped[:, :2] / clipped[:, 2:3]) * focal[c] + centres[c]
             if np.all(uv[:, 0] < 0) or np.all(uv[:, 0] > w) or np.all(uv[:, 1] < 0) or np.all(uv[:, 1] > h):
                 continue
             pts = np.round((uv - 0.5) * 8).astype(np.int32)
-        # Shade by the face normal in ego coordinates against a fixed sun direction.
+        # Shade by the face normal in ego coordinates against a fixed sun direction (math.sqrt of the dot
+        # product is np.linalg.norm of a vector, its own formula, without that function's overhead).
         normal = normals[d, f]
-        # math.sqrt of the dot product is np.linalg.norm of a vector (its own formula), without the
-        # Python overhead of that function.
-        n_ego = rot @ (normal / max(math.sqrt(normal.dot(normal)), 1e-9))
+        n_ego = rots[c] @ (normal / max(math.sqrt(normal.dot(normal)), 1e-9))
         shade = 0.55 + 0.45 * max(0.0, float(n_ego @ light))
-        col = tuple(float(c) * shade for c in boxes[drawn[d]][2])
-        cv2.fillConvexPoly(img, pts, col, cv2.LINE_8, shift=3)
-        cv2.fillConvexPoly(depth, pts, float(boxes[drawn[d]][1]), cv2.LINE_8, shift=3)
+        col = tuple(float(v) * shade for v in boxes[drawn[d]][2])
+        cv2.fillConvexPoly(images[c], pts, col, cv2.LINE_8, shift=3)
+        cv2.fillConvexPoly(depths[c], pts, float(boxes[drawn[d]][1]), cv2.LINE_8, shift=3)
 
 
 def _object_corners(
@@ -765,7 +785,6 @@ def render_cameras(
         # Sky: vertical gradient towards the horizon row of this camera.
         sky = (np.array(pal.sky_horizon) * (1 - comp.u) + np.array(pal.sky_top) * comp.u).astype(np.float32)
         np.take(np.concatenate([values, sky, haze[None]]), comp.source, axis=0, out=images[i].reshape(-1, 3))
-        d = depths[i]
-        d[:] = cam.depth
-        draw_boxes(images[i], d, cam, boxes, culls[i])
+        depths[i] = cam.depth
+    draw_boxes_rig(list(images), list(depths), look.cameras, boxes, culls)
     return images, depths, pal
