@@ -49,3 +49,22 @@ def test_degrade_kernels_match_their_expressions(seed: int) -> None:
         got = _sensor_noise(a, sigma, img.shape)
         assert got.tobytes() == b.normal(0.0, sigma, img.shape).astype(np.float32).tobytes()
         assert a.random() == b.random()  # the stream goes on from the same state
+
+
+def test_face_shades_match_the_per_face_formula() -> None:
+    """The stacked np.matmul shading of draw_boxes_rig against the former per-face BLAS products."""
+    from superad_scenes import profile
+    from superad_scenes.render import _SUN, _face_shades, rig_lookup
+
+    cams = rig_lookup(profile("cpu")).cameras
+    rng = np.random.default_rng(2)
+    normals = rng.normal(0, 1, (600, 6, 3)) * rng.uniform(1e-4, 40, (600, 6, 1))
+    normals[0, 0] = 0.0  # a degenerate face: the 1e-9 floor
+    owner = sorted(rng.integers(0, len(cams), 600).tolist())
+    got = _face_shades(normals, owner, cams, _SUN)
+    for d in range(600):
+        rot = cams[owner[d]].cam_to_ego[:3, :3].astype(np.float64)
+        for f in range(6):
+            n = normals[d, f]
+            n_ego = rot @ (n / max(np.linalg.norm(n), 1e-9))
+            assert got[d, f] == 0.55 + 0.45 * max(0.0, float(n_ego @ _SUN))

@@ -655,7 +655,7 @@ def draw_boxes_rig(
     pts_front = np.round((uv_front - 0.5) * 8).astype(np.int32)
     slot = (np.cumsum(front.reshape(-1)).reshape(front.shape) - 1).tolist()  # face -> its *_front row
     front_l, off_l = front.tolist(), off_front.tolist()
-    rots = [cam.cam_to_ego[:3, :3].astype(np.float64) for cam in cams]
+    shades = _face_shades(normals, owner, cams, light).tolist()
     for d, f in zip(*(i.tolist() for i in np.nonzero(visible))):
         c = owner[d]
         if front_l[d][f]:
@@ -670,14 +670,34 @@ def draw_boxes_rig(
             if np.all(uv[:, 0] < 0) or np.all(uv[:, 0] > w) or np.all(uv[:, 1] < 0) or np.all(uv[:, 1] > h):
                 continue
             pts = np.round((uv - 0.5) * 8).astype(np.int32)
-        # Shade by the face normal in ego coordinates against a fixed sun direction (math.sqrt of the dot
-        # product is np.linalg.norm of a vector, its own formula, without that function's overhead).
-        normal = normals[d, f]
-        n_ego = rots[c] @ (normal / max(math.sqrt(normal.dot(normal)), 1e-9))
-        shade = 0.55 + 0.45 * max(0.0, float(n_ego @ light))
-        col = tuple(float(v) * shade for v in boxes[drawn[d]][2])
+        col = tuple(float(v) * shades[d][f] for v in boxes[drawn[d]][2])
         cv2.fillConvexPoly(images[c], pts, col, cv2.LINE_8, shift=3)
         cv2.fillConvexPoly(depths[c], pts, float(boxes[drawn[d]][1]), cv2.LINE_8, shift=3)
+
+
+def _face_shades(
+    normals: np.ndarray, owner: list[int], cams: tuple[CameraModel, ...], light: np.ndarray
+) -> np.ndarray:
+    """float64 ``(D, 6)``: each face's sun shading ``0.55 + 0.45 max(0, n_ego . light)``, with ``n_ego`` the
+    unit face normal ``normals`` ``(D, 6, 3)`` (camera frame of box ``d``'s camera ``owner[d]``, rows grouped
+    by camera) rotated to the ego frame.
+
+    One face at a time this was ``rot @ (n / max(np.linalg.norm(n), 1e-9))`` and ``(...) @ light``: BLAS
+    dot products and a matrix-vector product per face. ``np.matmul`` over a stack of the same (1, 3) @
+    (3, 1) and (3, 3) @ (3, 1) products makes those same BLAS calls item by item (the norm is the square
+    root of the dot product, numpy's own formula), so every face gets the same floats."""
+    flat = np.ascontiguousarray(normals.reshape(-1, 3))
+    norm = np.sqrt(np.matmul(flat[:, None, :], flat[:, :, None])[:, 0, 0])
+    unit = flat / np.maximum(norm, 1e-9)[:, None]
+    n_ego = np.empty_like(unit)
+    faces = np.repeat(np.asarray(owner), normals.shape[1])
+    for c, cam in enumerate(cams):
+        rows = np.flatnonzero(faces == c)
+        if len(rows):
+            rot = cam.cam_to_ego[:3, :3].astype(np.float64)
+            n_ego[rows] = np.matmul(rot, unit[rows][:, :, None])[:, :, 0]
+    lit = np.matmul(n_ego[:, None, :], np.ascontiguousarray(light)[:, None])[:, 0, 0]
+    return (0.55 + 0.45 * np.maximum(0.0, lit)).reshape(normals.shape[:2])
 
 
 def _object_corners(

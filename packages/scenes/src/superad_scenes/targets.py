@@ -83,13 +83,13 @@ def bev_semantic(
     thick = max(1, int(round(centerline_width / grid.resolution)))
     centerlines = local_many([lane.centerline for lane in rmap.lanes.values()], pose)
     cv2.polylines(r, _cv_points(grid, centerlines), False, CENTERLINE, thick, cv2.LINE_8, shift=4)
-    types_arr = np.array(types)
     for cls, kinds in (
         (STATIC, ("traffic_cone", "barrier")),
         (VEHICLE, ("vehicle",)),
         (PEDESTRIAN, ("pedestrian",)),
     ):
-        m = np.isin(types_arr, kinds) if len(types_arr) else np.zeros(0, bool)
+        # The boxes of these kinds in their order (the rows np.isin picked, without its set machinery).
+        m = [i for i, t in enumerate(types) if t in kinds]
         _fill(r, grid, _box_rings(boxes_ego[m]), cls)
     return r.astype(np.int64)
 
