@@ -16,10 +16,12 @@ import numpy as np
 from superad_scenes.ambiguity import CRISP, Ambiguity
 from superad_scenes.camera import CameraModel, camera_rig
 from superad_scenes.config import SceneConfig
-from superad_scenes.geometry import arc_lengths, offset_polyline, resample_step, to_local
+from superad_scenes.geometry import offset_polyline, to_local, vertex_normals
+from superad_scenes.ragged import arc_lengths_many, resample_step_many
 from superad_scenes.ragged import local_many as _local_many
 from superad_scenes.ragged import split_like as _split
 from superad_scenes.roadmap import RoadMap
+from superad_scenes.rows import put_rows
 from superad_scenes.softblur import blurred_at
 from superad_scenes.traffic import STOP_LINE_BACK
 
@@ -147,17 +149,43 @@ def _poly(img: np.ndarray, rings: list[np.ndarray], grid: TextureGrid, color) ->
         cv2.fillPoly(img, pts, color, lineType=cv2.LINE_8, shift=3)
 
 
-def _dashes(line: np.ndarray, dash: float, grid: TextureGrid) -> list[np.ndarray]:
-    """A polyline cut into ``dash``-long pieces with ``dash``-long gaps (dashed lane lines), each piece in
-    cv2 fixed-point texture coordinates (``_fixed_point``; converted once for the whole line, as the
-    conversion is elementwise)."""
-    pts = resample_step(line, 0.5)
-    s = np.arange(len(pts)) * (arc_lengths(pts)[-1] / max(len(pts) - 1, 1))
-    on = (s % (2 * dash)) < dash
-    # Runs of consecutive "on" points form the dashes.
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], on.astype(np.int8), [0]])))
+def _dashes(lines: list[np.ndarray], dash: float, grid: TextureGrid) -> list[np.ndarray]:
+    """Polylines cut into ``dash``-long pieces with ``dash``-long gaps (dashed lane lines), each piece in
+    cv2 fixed-point texture coordinates: the pieces of each line in order, line after line.
+
+    All lines at once, with each line's own floats: resampled every 0.5 m (``resample_step_many``), a
+    point is "on" where its arc position ``k * (length / (n - 1))`` (``length``: the resampled line's arc
+    length) lies in the first half of a ``2 dash`` period, and the runs of "on" points within a line are
+    the dashes; the fixed-point conversion is elementwise."""
+    if not lines:
+        return []
+    pts, bounds = resample_step_many(lines, 0.5)
+    counts = np.diff(bounds)
+    length = arc_lengths_many(pts, bounds)[bounds[1:] - 1]
+    line = np.repeat(np.arange(len(lines)), counts)
+    k = np.arange(len(pts)) - bounds[:-1][line]
+    on = (k * (length / np.maximum(counts - 1, 1))[line] % (2 * dash)) < dash
+    # A run starts at an "on" point that begins its line or follows an "off" one, and ends after an "on"
+    # point that ends its line or precedes an "off" one.
+    first, last = np.zeros(len(pts), bool), np.zeros(len(pts), bool)
+    first[bounds[:-1]] = True
+    last[bounds[1:] - 1] = True
+    starts = np.flatnonzero(on & (first | ~np.concatenate([[False], on[:-1]]))).tolist()
+    ends = (np.flatnonzero(on & (last | ~np.concatenate([on[1:], [False]]))) + 1).tolist()
     fixed = np.round(grid.to_cv(pts) * 8).astype(np.int32)
-    return [fixed[a:b] for a, b in zip(edges[::2].tolist(), edges[1::2].tolist()) if b - a >= 2]
+    return [fixed[a:b] for a, b in zip(starts, ends) if b - a >= 2]
+
+
+def _gradient_rows(pts: np.ndarray, bounds: np.ndarray) -> np.ndarray:
+    """``np.gradient(pts[a:b], axis=0)`` of every polyline ``a, b = bounds[i], bounds[i + 1]`` (at least 2
+    points each) of the concatenation ``pts`` ``(N, 2)``, bit for bit: central differences over 2.0
+    inside, one-sided differences over 1.0 (numpy's unit spacing) at each polyline's two ends."""
+    out = np.empty_like(pts)
+    out[1:-1] = (pts[2:] - pts[:-2]) / 2.0
+    a, b = bounds[:-1], bounds[1:] - 1
+    out[a] = (pts[a + 1] - pts[a]) / 1.0
+    out[b] = (pts[b] - pts[b - 1]) / 1.0
+    return out
 
 
 def _lines(img: np.ndarray, lines: list[np.ndarray], grid: TextureGrid, color, width_m: float) -> None:
@@ -243,6 +271,7 @@ JOINT, MARKING, YELLOW = 1, 2, 3
 
 #: Surface indices of ``surface_layer``, in the order they are drawn (later covers earlier).
 TERRAIN, WALKWAY, ROAD = 0, 1, 2
+SURFACES = (TERRAIN, WALKWAY, ROAD)
 
 
 def surface_layer(rmap: RoadMap, pose: np.ndarray, grid: TextureGrid) -> np.ndarray:
@@ -286,32 +315,31 @@ def paint_layer(
     near = _near_box(grid)
     paint = np.zeros((grid.rows, grid.cols), np.uint8)
     # Paving joints on walkways: short dark lines across them, so walkways differ in texture, not colour.
-    along, slopes = [], []
     axes = _local_many([a.axis for a in rmap.areas if a.kind == "walkway" and a.axis is not None], pose)
-    for axis, overlaps in zip(axes, _overlapping(axes, near)):
-        if overlaps:
-            along.append(resample_step(axis, 1.5))
-            slopes.append(np.gradient(along[-1], axis=0))
-    if along:
-        # The joints of all walkways at once: row-wise arithmetic (a norm over 2 columns), so each joint
-        # gets the floats it got one walkway at a time.
-        pts, d = np.concatenate(along), np.concatenate(slopes)
+    axes = [axis for axis, overlaps in zip(axes, _overlapping(axes, near)) if overlaps]
+    if axes:
+        # The joints of all walkways at once: each axis resampled and differentiated as on its own
+        # (resample_step_many, _gradient_rows), then row-wise arithmetic (a norm over 2 columns), so each
+        # joint gets the floats it got one walkway at a time.
+        pts, bounds = resample_step_many(axes, 1.5)
+        d = _gradient_rows(pts, bounds)
         n = np.stack([-d[:, 1], d[:, 0]], 1) / np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-6)
         keep = _inside_box(pts, near)
         joints = np.stack([pts[keep] - n[keep] * 1.6, pts[keep] + n[keep] * 1.6], axis=1)
         _segment_lines(paint, joints, grid, JOINT, 0.12)
     # Global polylines go to the ego frame in one ``_local_many`` each (elementwise: the same floats);
     # ``solid`` holds local lines and, as ints, the rows of ``solid_global`` in their place.
-    dashed, solid, solid_global, yellow, stops = [], [], [], [], []
+    dashed_lines, solid, solid_global, yellow, stops = [], [], [], [], []
     lanes = [lane for lane in rmap.lanes.values() if not lane.is_connector]
     lefts = _local_many([lane.left_boundary for lane in lanes], pose)
     for lane, left, overlaps in zip(lanes, lefts, _overlapping(lefts, near)):
         if not overlaps:
             continue
         if lane.left_marking == "dashed":
-            dashed += _dashes(left, 3.0, grid)
+            dashed_lines.append(left)
         elif lane.left_marking == "double" and lane.direction == "forward":
-            yellow += [offset_polyline(lane.left_boundary, off) for off in (-0.12, 0.12)]
+            normals = vertex_normals(lane.left_boundary)  # shared by both lines (offset_polyline's own)
+            yellow += [offset_polyline(lane.left_boundary, off, normals) for off in (-0.12, 0.12)]
         elif lane.left_marking == "solid":
             solid.append(left)
         if lane.right_marking == "solid":
@@ -322,6 +350,7 @@ def paint_layer(
             p = lane.path.pose1(lane.length - STOP_LINE_BACK + 0.6)
             n = np.array([-math.sin(p[2]), math.cos(p[2])]) * lane.width / 2
             stops.append(np.stack([np.array(p[:2]) + n, np.array(p[:2]) - n]))
+    dashed = _dashes(dashed_lines, 3.0, grid)
     yellow, stops = _local_many(yellow, pose), _local_many(stops, pose)
     solid_local = _local_many(solid_global, pose)
     solid = [solid_local[k] if isinstance(k, int) else k for k in solid]
@@ -339,11 +368,11 @@ def paint_layer(
     crossings = [a for a in rmap.areas if a.kind == "crosswalk" and a.axis is not None]
     rings = _local_many([a.outline for a in crossings], pose)
     axes = _local_many([a.axis for a in crossings], pose)
-    for ring, axis, overlaps in zip(rings, axes, _overlapping(rings, near)):
+    kept = [i for i, overlaps in enumerate(_overlapping(rings, near)) if overlaps]
+    along, bounds = resample_step_many([axes[i] for i in kept], 0.5)
+    for i, a, b in zip(kept, bounds[:-1].tolist(), bounds[1:].tolist()):
         # Zebra stripes along the crossing line, only where it runs over the crosswalk (the road).
-        if not overlaps:
-            continue
-        pts = resample_step(axis, 0.5)
+        ring, axis, pts = rings[i], axes[i], along[a:b]
         d = axis[-1] - axis[0]
         d = d / max(np.linalg.norm(d), 1e-6)
         across = np.array([-d[1], d[0]]) * 1.8
@@ -374,16 +403,18 @@ def _ground_values(
     """float32 RGB ``(K, 3)``: ``ground_texture`` at the flat indices ``texels`` ``(K,)`` only (soft edges
     are blurred around those texels only, see ``blurred_at``)."""
     labels = surface_layer(rmap, pose, grid)
-    paint = paint_layer(rmap, pose, grid, ambiguity).reshape(-1)
+    painted = np.take(paint_layer(rmap, pose, grid, ambiguity).reshape(-1), texels)
     sigma = ambiguity.edge_softness_m / grid.resolution
     if sigma > 0.0:
         values = blurred_at(labels, _surface_colours(pal), sigma, texels)
-    else:
-        values = _surface_colours(pal)[labels.reshape(-1)[texels]]
-    painted = paint[texels]
-    on = painted > 0
-    values[on] = _paint_colours(pal, ambiguity)[painted[on]]
-    return values
+        on = np.flatnonzero(painted)
+        put_rows(values, on, np.take(_paint_colours(pal, ambiguity), painted[on], axis=0))
+        return values
+    # One gather from the surface colours followed by the paint colours (rows 3 + paint index): a texel
+    # takes its paint's row where painted, its surface's row elsewhere, as the two-step assignment did.
+    colours = np.concatenate([_surface_colours(pal), _paint_colours(pal, ambiguity)])
+    surface = np.take(labels.reshape(-1), texels)
+    return np.take(colours, np.where(painted > 0, painted + len(SURFACES), surface), axis=0)
 
 
 def ground_texture(
@@ -560,29 +591,43 @@ def draw_boxes(
     """Draw 3D boxes far to near. ``boxes``: (corners ego (8, 3), distance, colour, sun shading gain);
     ``cull``: optional int8 ``(B,)`` pre-test of this camera's row of ``_cull`` (the caller's, if it tests
     the boxes for all its cameras at once)."""
-    h, w = depth.shape
-    light = _SUN
-    half_fov = _half_fov(cam, w)
-    rot = cam.cam_to_ego[:3, :3].astype(np.float64)
     if cull is None:
         corners = np.stack([b[0] for b in boxes]) if boxes else np.zeros((0, 8, 3))
-        cull = _cull(corners, (cam,), [half_fov])[0]
-    cull = cull.tolist()
+        cull = _cull(corners, (cam,), [_half_fov(cam, depth.shape[1])])[0]
+    draw_boxes_rig([img], [depth], (cam,), boxes, cull[None])
+
+
+def draw_boxes_rig(
+    images: list[np.ndarray],
+    depths: list[np.ndarray],
+    cams: tuple[CameraModel, ...],
+    boxes: list[tuple[np.ndarray, float, tuple, float]],
+    culls: np.ndarray,
+) -> None:
+    """``draw_boxes`` into each camera's image and depth ``(H, W)`` (one size for all), with ``culls`` the
+    ``_cull`` rows ``(N, B)`` of the cameras.
+
+    The face geometry of the boxes drawn in all cameras is computed at once: elementwise, and reductions
+    over the same axes of the same lengths as one box at a time, so the values are those of the per-box
+    formulation (each camera's focal length and centre broadcast per face instead of once)."""
+    h, w = depths[0].shape
+    light = _SUN
     order = sorted(range(len(boxes)), key=lambda i: -boxes[i][1])  # stable: same order as sorting boxes
-    drawn, pcs = [], []
-    for idx in order:
-        if cull[idx] == 1:
-            continue
-        pc = boxes[idx][0] @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]
-        if cull[idx] == -1 and _exact_cull(pc, half_fov):
-            continue
-        drawn.append(idx)
-        pcs.append(pc)
+    drawn, pcs, owner = [], [], []
+    for c, (cam, cull) in enumerate(zip(cams, culls.tolist())):
+        half_fov = _half_fov(cam, w)
+        for idx in order:
+            if cull[idx] == 1:
+                continue
+            pc = boxes[idx][0] @ cam.ego_to_cam[:3, :3].T + cam.ego_to_cam[:3, 3]
+            if cull[idx] == -1 and _exact_cull(pc, half_fov):
+                continue
+            drawn.append(idx)
+            pcs.append(pc)
+            owner.append(c)
     if not drawn:
         return
-    # The face geometry of all drawn boxes at once: elementwise, and reductions over the same axes of the
-    # same lengths as one box at a time, so the values are those of the per-box formulation.
-    pc = np.stack(pcs)  # (D, 8, 3)
+    pc = np.stack(pcs)  # (D, 8, 3), the boxes of camera 0, then of camera 1, ...
     centre = pc.mean(axis=1)
     quads = pc[:, FACES]  # (D, 6, 4, 3)
     e1, e2 = quads[:, :, 1] - quads[:, :, 0], quads[:, :, 2] - quads[:, :, 0]
@@ -593,11 +638,16 @@ def draw_boxes(
     fcs = quads.mean(axis=2)
     normals *= np.sign(((fcs - centre[:, None]) * normals).sum(-1))[..., None]  # point outwards
     visible = (normals * fcs).sum(-1) < 0  # faces pointing away from the camera are hidden
-    focal = np.array([cam.K[0, 0], cam.K[1, 1]])
+    # float32 like the intrinsics they come from (the products are float64 either way).
+    focal = np.array([(cam.K[0, 0], cam.K[1, 1]) for cam in cams], np.float32)
+    centres = np.stack([cam.K[:2, 2] for cam in cams])
     # Faces entirely in front of the near plane (the common case) need no clipping: their projection, image
     # bounds test and fixed-point corners are computed for all of them at once.
     front = visible & np.all(quads[..., 2] >= 0.2, axis=-1)
-    uv_front = (quads[front][..., :2] / quads[front][..., 2:3]) * focal + cam.K[:2, 2]  # (F, 4, 2)
+    face_cam = np.repeat(np.asarray(owner), 6).reshape(-1, 6)[front]
+    uv_front = (quads[front][..., :2] / quads[front][..., 2:3]) * focal[face_cam][:, None] + centres[
+        face_cam
+    ][:, None]
     off_front = (
         np.all(uv_front[..., 0] < 0, axis=-1) | np.all(uv_front[..., 0] > w, axis=-1)
         | np.all(uv_front[..., 1] < 0, axis=-1) | np.all(uv_front[..., 1] > h, axis=-1)
@@ -605,7 +655,9 @@ def draw_boxes(
     pts_front = np.round((uv_front - 0.5) * 8).astype(np.int32)
     slot = (np.cumsum(front.reshape(-1)).reshape(front.shape) - 1).tolist()  # face -> its *_front row
     front_l, off_l = front.tolist(), off_front.tolist()
+    shades = _face_shades(normals, owner, cams, light).tolist()
     for d, f in zip(*(i.tolist() for i in np.nonzero(visible))):
+        c = owner[d]
         if front_l[d][f]:
             if off_l[slot[d][f]]:
                 continue
@@ -614,17 +666,38 @@ def draw_boxes(
             clipped = _clip_near(quads[d, f])
             if len(clipped) < 3:
                 continue
-            uv = (clipped[:, :2] / clipped[:, 2:3]) * focal + cam.K[:2, 2]
+            uv = (clipped[:, :2] / clipped[:, 2:3]) * focal[c] + centres[c]
             if np.all(uv[:, 0] < 0) or np.all(uv[:, 0] > w) or np.all(uv[:, 1] < 0) or np.all(uv[:, 1] > h):
                 continue
             pts = np.round((uv - 0.5) * 8).astype(np.int32)
-        # Shade by the face normal in ego coordinates against a fixed sun direction.
-        normal = normals[d, f]
-        n_ego = rot @ (normal / max(np.linalg.norm(normal), 1e-9))
-        shade = 0.55 + 0.45 * max(0.0, float(n_ego @ light))
-        col = tuple(float(c) * shade for c in boxes[drawn[d]][2])
-        cv2.fillConvexPoly(img, pts, col, cv2.LINE_8, shift=3)
-        cv2.fillConvexPoly(depth, pts, float(boxes[drawn[d]][1]), cv2.LINE_8, shift=3)
+        col = tuple(float(v) * shades[d][f] for v in boxes[drawn[d]][2])
+        cv2.fillConvexPoly(images[c], pts, col, cv2.LINE_8, shift=3)
+        cv2.fillConvexPoly(depths[c], pts, float(boxes[drawn[d]][1]), cv2.LINE_8, shift=3)
+
+
+def _face_shades(
+    normals: np.ndarray, owner: list[int], cams: tuple[CameraModel, ...], light: np.ndarray
+) -> np.ndarray:
+    """float64 ``(D, 6)``: each face's sun shading ``0.55 + 0.45 max(0, n_ego . light)``, with ``n_ego`` the
+    unit face normal ``normals`` ``(D, 6, 3)`` (camera frame of box ``d``'s camera ``owner[d]``, rows grouped
+    by camera) rotated to the ego frame.
+
+    One face at a time this was ``rot @ (n / max(np.linalg.norm(n), 1e-9))`` and ``(...) @ light``: BLAS
+    dot products and a matrix-vector product per face. ``np.matmul`` over a stack of the same (1, 3) @
+    (3, 1) and (3, 3) @ (3, 1) products makes those same BLAS calls item by item (the norm is the square
+    root of the dot product, numpy's own formula), so every face gets the same floats."""
+    flat = np.ascontiguousarray(normals.reshape(-1, 3))
+    norm = np.sqrt(np.matmul(flat[:, None, :], flat[:, :, None])[:, 0, 0])
+    unit = flat / np.maximum(norm, 1e-9)[:, None]
+    n_ego = np.empty_like(unit)
+    faces = np.repeat(np.asarray(owner), normals.shape[1])
+    for c, cam in enumerate(cams):
+        rows = np.flatnonzero(faces == c)
+        if len(rows):
+            rot = cam.cam_to_ego[:3, :3].astype(np.float64)
+            n_ego[rows] = np.matmul(rot, unit[rows][:, :, None])[:, :, 0]
+    lit = np.matmul(n_ego[:, None, :], np.ascontiguousarray(light)[:, None])[:, 0, 0]
+    return (0.55 + 0.45 * np.maximum(0.0, lit)).reshape(normals.shape[:2])
 
 
 def _object_corners(
@@ -699,7 +772,8 @@ def render_cameras(
     pal = draw_palette(rng) if palette is None else palette
     # Colour only the texels the remap grids read: the rest would never reach an image.
     tex = _scratch_texture(cfg)
-    tex.reshape(-1, 3)[look.texels] = _ground_values(rmap, pose, look.grid, pal, ambiguity, look.texels)
+    values = _ground_values(rmap, pose, look.grid, pal, ambiguity, look.texels)
+    put_rows(tex.reshape(-1, 3), look.texels, values)
     # Texture noise is looked up at the same ground coordinates (a wrapped fixed tile at a random offset),
     # so it stays attached to the ground but costs only the image pixels.
     tile, noise_maps = _noise_lookup(cfg)
@@ -723,12 +797,14 @@ def render_cameras(
         noise = cv2.remap(tile, nx + ox, ny + oy, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
         # Only the ground pixels keep the ground (the same float32 product and sum per pixel as adding
         # the noise over the whole image).
-        values = ground.reshape(-1, 3)[comp.ground]
-        values += (noise.reshape(-1)[comp.ground] * pal.noise)[:, None]
+        # (np.take and the noise repeated per channel: the same float32 sums, without numpy's slow
+        # fancy-index row gather and (G, 1) broadcast.)
+        values = np.take(ground.reshape(-1, 3), comp.ground, axis=0)
+        grain = np.take(noise.reshape(-1), comp.ground) * pal.noise
+        values += np.repeat(grain, 3).reshape(-1, 3)
         # Sky: vertical gradient towards the horizon row of this camera.
         sky = (np.array(pal.sky_horizon) * (1 - comp.u) + np.array(pal.sky_top) * comp.u).astype(np.float32)
         np.take(np.concatenate([values, sky, haze[None]]), comp.source, axis=0, out=images[i].reshape(-1, 3))
-        d = depths[i]
-        d[:] = cam.depth
-        draw_boxes(images[i], d, cam, boxes, culls[i])
+        depths[i] = cam.depth
+    draw_boxes_rig(list(images), list(depths), look.cameras, boxes, culls)
     return images, depths, pal
