@@ -55,7 +55,7 @@ EVAL_BASELINE   ?= bce5058
 
 bench: setup ## Run every benchmark (+ the GPU check on CUDA); figures and commands -> docs/results/bench.md
 	@mkdir -p $(BENCH_OUT)
-	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_scenes.py --out $(BENCH_OUT) --baseline-rev $(SCENES_BASELINE) --rounds 3
+	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_scenes.py --out $(BENCH_OUT) --baseline-rev $(SCENES_BASELINE) --rounds 7
 	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_train.py --out $(BENCH_OUT)
 	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_perception.py --out $(BENCH_OUT)
 	OMP_NUM_THREADS=1 $(PY) benchmarks/bench_planning.py --out $(BENCH_OUT)

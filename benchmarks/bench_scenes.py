@@ -15,7 +15,8 @@ Writes OUT/scenes.json and OUT/scenes.md and prints a table. Target: >= 100 scen
 With ``--baseline-rev`` (a git revision of this repository) the package source of that revision is
 extracted to a temporary folder and both versions are benchmarked in subprocesses, alternating
 (baseline, current) ``--rounds`` times; the report adds the median throughputs and their ratio, which
-is what to quote on a shared, noisy machine.
+is what to quote on a shared, noisy machine, and each revision's best run (the one the machine disturbed
+least) with theirs.
 """
 
 from __future__ import annotations
@@ -178,14 +179,16 @@ def main() -> None:
         lines += [
             "",
             f"Against {comparison[0]['baseline_rev']} (median of {comparison[0]['rounds']} alternating "
-            "subprocess runs each, scenes/s/core):",
+            "subprocess runs each, scenes/s/core; best = the fastest run of each, the one a shared machine "
+            "disturbed least):",
             "",
-            "| profile | baseline | current | speedup |",
-            "|---|---|---|---|",
+            "| profile | baseline | current | speedup | best baseline | best current | best speedup |",
+            "|---|---|---|---|---|---|---|",
         ]
         lines += [
             f"| {c['profile']} | {c['baseline_scenes_per_s']:.1f} | {c['current_scenes_per_s']:.1f} | "
-            f"{c['speedup']:.2f}x |"
+            f"{c['speedup']:.2f}x | {max(c['baseline_runs']):.1f} | {max(c['current_runs']):.1f} | "
+            f"{max(c['current_runs']) / max(c['baseline_runs']):.2f}x |"
             for c in comparison
         ]
     write_report(args.out, "scenes", payload, "\n".join(lines) + "\n")
