@@ -44,6 +44,9 @@ ROWS: dict[str, tuple[str, ...]] = {
     "centerline2": ("scenes.centerline_width=2.0",),
     # Twice the image resolution: at 128 x 64 the ground from 16 to 48 m ahead spans 7 image rows.
     "img256": ("scenes.image_width=256", "scenes.image_height=128"),
+    # Larger peak learning rates (the cpu profile's is 1e-3): is the 150-step budget the limit?
+    "lr3e-3": ("optim.lr=3e-3",),
+    "lr1e-2": ("optim.lr=1e-2",),
 }
 #: IoU columns of the table: per class, and the two groups (`PerceptionMetrics.compute`).
 IOUS_SHOWN = ("road", "road_surface", "drivable", "walkway", "centerline", "vehicle")
