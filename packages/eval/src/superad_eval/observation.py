@@ -302,10 +302,9 @@ def constant_velocity_observations(
     vel0 = np.stack([s.object_velocities[0] for s in scenes])  # (S, N, 2)
     present0 = np.stack([s.object_present[0] for s in scenes])  # (S, N)
     t = np.arange(num_steps + 1) * dt
-    boxes = np.repeat(boxes0[:, None], len(t), axis=1)  # (S, T, N, 5)
-    boxes[..., 0] += vel0[:, None, :, 0] * t[None, :, None]
-    boxes[..., 1] += vel0[:, None, :, 1] * t[None, :, None]
-    b = boxes
+    b = np.repeat(boxes0[:, None], len(t), axis=1)  # (S, T, N, 5)
+    b[..., 0] += vel0[:, None, :, 0] * t[None, :, None]
+    b[..., 1] += vel0[:, None, :, 1] * t[None, :, None]
     c, sn = np.cos(boxes0[:, None, :, 2]), np.sin(boxes0[:, None, :, 2])  # (S, 1, N)
     corners = box_corners_cs(b[..., 0], b[..., 1], c, sn, b[..., 3] / 2, b[..., 4] / 2)
     centers = b[..., :2].copy()
