@@ -42,6 +42,12 @@ _CHUNK = 1 << 13
 HIT, MISS, UNDECIDED = 1, 0, -1
 
 
+def _outer_reach(half_width: float, square_caps: bool) -> float:
+    """How far (m) from its line a corridor point can lie: `OUTER_FRACTION` x half width, x sqrt(2) at
+    square caps' corners (the MISS bound of `classify_by_centre_distance` and `beyond_reach`)."""
+    return OUTER_FRACTION * half_width * (np.sqrt(2.0) if square_caps else 1.0)
+
+
 def classify_by_centre_distance(
     dist: np.ndarray, radius: np.ndarray, half_width: float, square_caps: bool
 ) -> np.ndarray:
@@ -52,7 +58,7 @@ def classify_by_centre_distance(
     within `INNER_FRACTION` x half width of the line, so a box whose centre (a point of the box) is that
     close meets it; every corridor point lies within `OUTER_FRACTION` x half width of the line (x sqrt(2)
     at square caps' corners), so a box farther than that by its radius does not."""
-    reach = OUTER_FRACTION * half_width * (np.sqrt(2.0) if square_caps else 1.0)
+    reach = _outer_reach(half_width, square_caps)
     out = np.full(len(dist), UNDECIDED, dtype=np.int8)
     out[dist < INNER_FRACTION * half_width - MARGIN] = HIT
     out[dist - radius > reach + MARGIN] = MISS
@@ -77,7 +83,7 @@ def beyond_reach(
     lines whose points lie in the boxes [line_lo, line_hi] (..., 1, 2): their centres lie in the boxes
     [centre_lo, centre_hi] (N, 2) and their corners within `radius` (N,) of them, and a centre is at
     least as far from a line as from the line's bounding box. NaN bounds are never beyond reach."""
-    reach = OUTER_FRACTION * half_width * (np.sqrt(2.0) if square_caps else 1.0)
+    reach = _outer_reach(half_width, square_caps)
     gap = np.maximum(np.maximum(centre_lo - line_hi, line_lo - centre_hi), 0.0)  # NaN stays NaN
     return np.hypot(gap[..., 0], gap[..., 1]) - radius > reach + MARGIN + BOUNDS_SLACK
 

@@ -208,20 +208,38 @@ def log_replay_observations(
         velocities = [joint.velocities[:, sl] for sl in sls]
         speeds = [first[sl] for sl in sls]
         agents = [joint.is_agent[sl] for sl in sls]
-    frame_of_step = frames_of_steps(num_steps, dt)
+    return _observations_per_scene(
+        scenes, scene_maps, frames_of_steps(num_steps, dt), *objects, velocities, speeds, agents
+    )
+
+
+def _observations_per_scene(
+    scenes: Sequence[ScoringScene],
+    scene_maps: Sequence[SceneMap],
+    frame_of_step: np.ndarray,
+    corners: Sequence[np.ndarray],
+    centers: Sequence[np.ndarray],
+    radius: Sequence[np.ndarray],
+    present: Sequence[np.ndarray],
+    velocities: Sequence[np.ndarray],
+    first_speed: Sequence[np.ndarray],
+    is_agent: Sequence[np.ndarray],
+) -> list[ScoringObservation]:
+    """One `ScoringObservation` per scene from per-scene arrays (item i of each sequence is scene i's:
+    a row of a scene-major array or a scene's own array) plus the scene's `red_lights` at
+    `frame_of_step`."""
     out = []
     for i, (scene, scene_map) in enumerate(zip(scenes, scene_maps)):
-        corners, centers, radius, present_i = (a[i] for a in objects)
         red = red_lights(scene, scene_map, frame_of_step)
         out.append(
             ScoringObservation(
-                corners=corners,
-                centers=centers,
-                radius=radius,
-                present=present_i,
+                corners=corners[i],
+                centers=centers[i],
+                radius=radius[i],
+                present=present[i],
                 velocities=velocities[i],
-                first_speed=speeds[i],
-                is_agent=agents[i],
+                first_speed=first_speed[i],
+                is_agent=is_agent[i],
                 ids=scene.object_ids,
                 red_geoms=red[0],
                 red_active=red[1],
@@ -312,22 +330,8 @@ def constant_velocity_observations(
     present = np.repeat(present0[:, None], len(t), axis=1)
     velocities = np.repeat(vel0[:, None], len(t), axis=1)
     first_speed = np.hypot(vel0[..., 0], vel0[..., 1])
-    hold = np.zeros(len(t), dtype=np.int64)
-    out = []
-    for i, (scene, scene_map) in enumerate(zip(scenes, scene_maps)):
-        red = red_lights(scene, scene_map, hold)
-        out.append(
-            ScoringObservation(
-                corners=corners[i],
-                centers=centers[i],
-                radius=radius[i],
-                present=present[i],
-                velocities=velocities[i],
-                first_speed=first_speed[i],
-                is_agent=agent_mask(scene.object_types),
-                ids=scene.object_ids,
-                red_geoms=red[0],
-                red_active=red[1],
-            )
-        )
-    return out
+    agents = [agent_mask(s.object_types) for s in scenes]
+    hold = np.zeros(len(t), dtype=np.int64)  # t = 0 lights held for all steps
+    return _observations_per_scene(
+        scenes, scene_maps, hold, corners, centers, radius, present, velocities, first_speed, agents
+    )
