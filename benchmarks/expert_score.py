@@ -9,7 +9,11 @@ does, and a planner can never beat a world whose expert fails). Scored EPDMS wit
 markers, ``--readme`` refreshes that copy, and tests/benchmarks/test_expert_doc.py fails when it differs).
 
     python benchmarks/expert_score.py --out bench-results --doc docs/results/expert.md \
-        --readme packages/scenes/README.md [--profile cpu] [--seed 0]
+        --readme packages/scenes/README.md [--profile cpu] [--seed 0] [--set expert_brake_limit=4.0]
+
+``--set`` overrides SceneConfig fields of the profile: a what-if world, whose ``--doc`` must be another
+file than expert.md (the scenes README quotes docs/results/expert-brake-4.md, written with
+``--splits navhard navsafe --set expert_brake_limit=4.0``); the README copy is named by the doc's file name.
 """
 
 from __future__ import annotations
@@ -26,8 +30,10 @@ import numpy as np
 from collect import replace_readme_copy
 from report import write_report
 
+from superad.config.loading import parse_override
+from superad_contracts.dataclass_tree import from_tree, set_dotted, to_tree
 from superad_eval import score_scenes
-from superad_scenes import profile
+from superad_scenes import SceneConfig, profile
 from superad_scenes.generate import ExpertScene, expert_scene, navhard_group_size
 
 #: Tokens scored per split by default (navhard: 32 two-stage groups of 8 tokens at the default config).
@@ -58,21 +64,30 @@ class SplitScore:
     """Column name -> tokens whose metric is below 1 (per token, before two-stage aggregation)."""
 
 
-def _build(job: tuple[str, int, int, str]) -> ExpertScene:
-    split, index, seed, name = job
-    return expert_scene(split, index, seed, profile(name))
+def scene_config(name: str, overrides: list[str]) -> SceneConfig:
+    """The scene profile ``name`` with dotted ``KEY=VALUE`` overrides of its fields (checked by type)."""
+    tree = to_tree(profile(name))
+    for text in overrides:
+        key, value = parse_override(text)
+        tree = set_dotted(tree, key, value)
+    return from_tree(SceneConfig, tree)
 
 
-def build_split(split: str, count: int, seed: int, name: str, workers: int) -> list[ExpertScene]:
+def _build(job: tuple[str, int, int, SceneConfig]) -> ExpertScene:
+    split, index, seed, cfg = job
+    return expert_scene(split, index, seed, cfg)
+
+
+def build_split(split: str, count: int, seed: int, cfg: SceneConfig, workers: int) -> list[ExpertScene]:
     """The first ``count`` tokens of a split (whole navhard groups), built in ``workers`` processes."""
     if split == "navhard":
-        size = navhard_group_size(profile(name))
+        size = navhard_group_size(cfg)
         count = max(size, count - count % size)
-    jobs = [(split, i, seed, name) for i in range(count)]
+    jobs = [(split, i, seed, cfg) for i in range(count)]
     if workers <= 1:
         return [_build(j) for j in jobs]
     # Consecutive navhard tokens share one simulated base world per process: hand out whole groups.
-    chunk = navhard_group_size(profile(name)) if split == "navhard" else 8
+    chunk = navhard_group_size(cfg) if split == "navhard" else 8
     with ProcessPoolExecutor(workers) as pool:
         return list(pool.map(_build, jobs, chunksize=chunk))
 
@@ -100,10 +115,11 @@ def score_split(split: str, scenes: list[ExpertScene], workers: int) -> SplitSco
     )  # fmt: skip
 
 
-def markdown(rows: list[SplitScore], profile_name: str, seed: int) -> str:
+def markdown(rows: list[SplitScore], profile_name: str, seed: int, overrides: list[str] | None = None) -> str:
     cols = [c for c in METRICS if any(c in r.metrics for r in rows)]
+    what_if = f", what-if world: {' '.join(overrides)}" if overrides else ""
     lines = [
-        f"# The expert's own scores ({profile_name} scene profile, seed {seed})",
+        f"# The expert's own scores ({profile_name} scene profile, seed {seed}{what_if})",
         "",
         "EPDMS and sub-metrics (%) of each split's expert plan (the token's `trajectory`; stage-2 navhard",
         "tokens included), human filter off; navhard aggregates two-stage groups. `M_gt 0` is the share of",
@@ -137,20 +153,30 @@ def main() -> None:
     ap.add_argument("--scale", type=float, default=1.0, help="multiply every split's token count")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument(
+        "--set",
+        nargs="*",
+        default=[],
+        metavar="KEY=VALUE",
+        help="SceneConfig overrides (e.g. expert_brake_limit=4.0)",
+    )
+    ap.add_argument(
         "--doc", type=Path, default=None, help="also write the table here (docs/results/expert.md)"
     )
     ap.add_argument("--readme", type=Path, default=None, help="README whose quoted copy of --doc to refresh")
     args = ap.parse_args()
+    if args.set and args.doc is not None and args.doc.name == README_NAME:
+        ap.error(f"--set builds a what-if world: its table must not replace the shipped {README_NAME}")
+    cfg = scene_config(args.profile, args.set)
     rows, timing = [], {}
     for split in args.splits:
         t = time.perf_counter()
         count = max(1, int(round(DEFAULT_COUNTS[split] * args.scale)))
-        scenes = build_split(split, count, args.seed, args.profile, args.workers)
+        scenes = build_split(split, count, args.seed, cfg, args.workers)
         rows.append(score_split(split, scenes, args.workers))
         timing[split] = round(time.perf_counter() - t, 1)
         print(f"{split}: {rows[-1]} ({timing[split]} s)", flush=True)
-    text = markdown(rows, args.profile, args.seed)
-    payload = {"profile": args.profile, "seed": args.seed, "seconds": timing,
+    text = markdown(rows, args.profile, args.seed, args.set)
+    payload = {"profile": args.profile, "seed": args.seed, "overrides": args.set, "seconds": timing,
                "rows": [r.__dict__ for r in rows]}  # fmt: skip
     write_report(args.out, "expert", json.loads(json.dumps(payload, default=float)), text)
     if args.doc is not None:
@@ -159,7 +185,7 @@ def main() -> None:
         args.doc.write_text(text + "\n" + command + "\n")
         if args.readme is not None:
             doc = args.doc.read_text()
-            args.readme.write_text(replace_readme_copy(args.readme.read_text(), doc, README_NAME))
+            args.readme.write_text(replace_readme_copy(args.readme.read_text(), doc, args.doc.name))
 
 
 if __name__ == "__main__":

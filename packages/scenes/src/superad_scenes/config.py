@@ -143,6 +143,11 @@ class SceneConfig:
     """Weather and severity draws."""
     stage2_per_scene: int = 3
     """navhard: stage-2 follow-ups per stage-1 scene."""
+    expert_brake_limit: float = 6.5
+    """Braking (m/s^2) the expert ego goes beyond only in an emergency, when stopping short of what is
+    ahead needs more (up to its hard limit, 6.5). NAVSIM's comfort band ends at -4.05 m/s^2; 6.5, the
+    default, is the world every trained table was made on (packages/scenes/README.md, "The expert's
+    braking", for what a lower value changes)."""
     degradation_override: DegradationOverride | None = None
     """Robustness copies only: force one degradation type and severity on every scene (None: the
     per-split draws of ``degradation``)."""
@@ -160,6 +165,10 @@ class SceneConfig:
             raise ValueError("SceneConfig needs map_points >= 2, map_elements >= 1, max_agents >= 1")
         if not self.centerline_width > 0:
             raise ValueError(f"SceneConfig.centerline_width must be > 0 metres, got {self.centerline_width}")
+        if not self.expert_brake_limit > 0:
+            raise ValueError(
+                f"SceneConfig.expert_brake_limit must be > 0 m/s^2, got {self.expert_brake_limit}"
+            )
         if self.stage2_per_scene < 1:
             raise ValueError(f"SceneConfig.stage2_per_scene must be >= 1, got {self.stage2_per_scene}")
 

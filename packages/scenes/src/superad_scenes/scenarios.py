@@ -15,6 +15,7 @@ from superad_scenes.network import ALL_RED_S, ROAD_EGO_S, YELLOW_S, NetworkSpec,
 from superad_scenes.roadmap import RoadMap
 from superad_scenes.traffic import (
     EGO_FRONT,
+    EGO_HARD_BRAKE,
     EGO_HEIGHT,
     EGO_LENGTH,
     EGO_WIDTH,
@@ -147,7 +148,7 @@ class _Builder:
         lane = self.map.lanes[lane_id]
         ego = Vehicle(
             "ego", EGO_LENGTH, EGO_WIDTH, EGO_HEIGHT, route, s, v, v0=lane.speed_limit * 0.95,
-            headway=1.4, min_gap=3.0, a_max=1.4, b_comf=2.2, b_max=6.5, jerk_max=3.0, is_ego=True,
+            headway=1.4, min_gap=3.0, a_max=1.4, b_comf=2.2, b_max=EGO_HARD_BRAKE, jerk_max=3.0, is_ego=True,
             turn=turn, **kw,
         )  # fmt: skip
         self.vehicles.insert(0, ego)
@@ -291,6 +292,8 @@ def build_episode(
     if setup is None:
         raise ValueError(f"unknown scenario type {scenario!r}")
     rmap, builder, info = setup(rng, density)
+    # Set after the setup draws: the limit is read only while stepping, so the world rng is untouched.
+    next(v for v in builder.vehicles if v.is_ego).brake_limit = cfg.expert_brake_limit
     info["density"] = round(density, 3)
     ep = Episode(
         rmap, build_index(rmap), builder.vehicles, builder.pedestrians, scenario, weather, severity, info

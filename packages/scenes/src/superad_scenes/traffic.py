@@ -33,6 +33,8 @@ EGO_REAR_TO_CENTER = 1.461
 STOP_LINE_BACK = 5.5
 """Distance (m) before a signalised connector's start where vehicles stop (clear of the crosswalk)."""
 EGO_BLOCK_TIME = 4.0
+#: The expert ego's hardest braking (m/s^2), what it may use in an emergency (Vehicle.b_max).
+EGO_HARD_BRAKE = 6.5
 """Seconds ahead (at its speed, plus 10 m) at which the expert starts to leave a lane closed ahead."""
 EGO_LANE_CHANGE_LENGTH = 35.0
 """Distance (m) the expert covers at least while it changes lanes (the duration grows at low speed)."""
@@ -194,6 +196,10 @@ class Vehicle:
     """IDM comfortable deceleration (m/s^2)."""
     b_max: float = 6.0
     """Hard braking limit (m/s^2)."""
+    brake_limit: float = math.inf
+    """Braking (m/s^2) beyond which the vehicle goes only in an emergency, when the constant deceleration
+    that stops it short of its leader (`emergency_need`) exceeds it; up to ``b_max`` then. inf: ``b_max``
+    always."""
     jerk_max: float = 0.0
     """Acceleration change limit (m/s^3); 0 = unlimited."""
     is_ego: bool = False
@@ -395,6 +401,23 @@ def stopping_distance(v: float, a: float, b: float, jerk: float) -> float:
     if v1 <= 0.0:
         return max(d1, 0.0)  # stops during the ramp: d1 overestimates, which errs on the side of going
     return d1 + v1 * v1 / (2.0 * b)
+
+
+def emergency_need(v: float, gap: float, v_lead: float, min_gap: float) -> float:
+    """Constant deceleration (m/s^2) that brings speed ``v`` down to the leader's ``v_lead`` within the
+    bumper ``gap`` less the jam distance (at least 0.5 m), the same bound `idm_accel` caps its braking
+    with; 0 when not closing in or with nothing ahead."""
+    if gap == math.inf or v <= v_lead:
+        return 0.0
+    return (v * v - v_lead * v_lead) / (2.0 * max(gap - min_gap, 0.5))
+
+
+def braking_floor(veh: Vehicle, gap: float, v_lead: float) -> float:
+    """The hardest deceleration (m/s^2, positive) ``veh`` may use this step: ``brake_limit`` unless
+    stopping short of its leader (bumper ``gap``, speed ``v_lead``) needs more, then ``b_max``."""
+    if veh.brake_limit < veh.b_max and emergency_need(veh.v, gap, v_lead, veh.min_gap) <= veh.brake_limit:
+        return veh.brake_limit
+    return veh.b_max
 
 
 def idm_accel(v: float, v0: float, gap: float, dv: float, veh: Vehicle) -> float:
@@ -942,7 +965,7 @@ class Simulation:
                 forced = veh.script_accel(self.t, veh)
                 if forced is not None:
                     a = forced
-            a = min(max(a, -veh.b_max), veh.a_max)
+            a = min(max(a, -braking_floor(veh, gap, v_lead)), veh.a_max)
             if veh.jerk_max > 0:
                 step = veh.jerk_max * DT
                 a = min(max(a, veh.a - step), veh.a + step)
