@@ -106,3 +106,37 @@ def test_l_center_reaches_every_candidate(smoke_batch: dict) -> None:
     for layer in out.planner.layers:
         reached = layer.trajectories.grad[..., :2].abs().sum(dim=(2, 3)) > 0  # (B, K)
         assert bool(reached[follows].all()), reached
+
+
+@pytest.mark.parametrize("target", ["anchor", "candidate"])
+def test_cls_target_picks_the_positive_cls_trains(target: str, smoke_batch: Batch) -> None:
+    """loss.cls_target: `anchor` trains the anchor nearest the expert as the positive, `candidate` the
+    candidate whose decoded plan is nearest (per layer). The anchors here are the experts at other speeds,
+    which the ego-anchored candidates re-time to the car's own, so the two differ; L_traj keeps the
+    anchor's positive either way."""
+    from superad_losses.planning import cls_loss, positive_candidate_index, traj_loss
+
+    cfg = load_config("smoke", variant="bev", overrides=[f"loss.cls_target={target}"])
+    experts = smoke_batch.trajectory.numpy()
+    scale = np.linspace(0.3, 1.7, cfg.planner.num_anchors)
+    anchors = np.stack([experts[i % 4] * [s, 1.0, 1.0] for i, s in enumerate(scale)]).astype(np.float32)
+    torch.manual_seed(0)
+    model, loss_fn = DrivingModel(cfg, anchors), TrainingLoss(cfg)
+    out = model(smoke_batch)
+    assert model.evidence(out.perception, out.maps).score_fn is None  # bev: no path scores in cls
+    terms = loss_fn(out, smoke_batch, model)
+    expert = smoke_batch.trajectory
+    by_anchor = positive_candidate_index(model.planner.anchors, expert)
+    cls, traj, differ = 0.0, 0.0, False
+    for layer in out.planner.layers:
+        by_plan = positive_candidate_index(layer.trajectories.detach(), expert)
+        differ |= bool((by_plan != by_anchor).any())
+        cls = cls + cls_loss(layer.confidence_logits, by_anchor if target == "anchor" else by_plan)
+        traj = traj + traj_loss(layer.trajectories, expert, by_anchor)
+    assert differ, "the decoded plans' nearest candidate equals the anchors': the test would not tell"
+    assert torch.allclose(terms["cls"], cls) and torch.allclose(terms["traj"], traj)
+
+
+def test_an_unknown_cls_target_is_named() -> None:
+    with pytest.raises(ValueError, match="cls_target"):
+        load_config("smoke", variant="full", overrides=["loss.cls_target=nearest"])

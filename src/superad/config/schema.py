@@ -151,6 +151,10 @@ TERM_NAMES = (
 )
 
 
+#: What the candidate classification trains as its positive (LossConfig.cls_target).
+CLS_TARGETS = ("anchor", "candidate")
+
+
 @dataclass
 class LossConfig:
     """The lambda weights of L_total = L_BEV + L_lane + L_planning (paper Sec. 3.4); 0 skips a term."""
@@ -171,6 +175,11 @@ class LossConfig:
     cls: float = 5.0
     """lambda_cls: candidate classification loss of the planner (planning terms weigh 5x the perception
     terms, as DiffusionDrive's balance; on the cpu profile 1 -> 5 raised navval EPDMS from 0.59 to 0.65)."""
+    cls_target: str = "anchor"
+    """Which candidate ``cls`` trains as the positive: ``anchor``, the one whose anchor is
+    nearest the expert (DiffusionDrive), or ``candidate``, the one whose decoded plan is nearest (per
+    decoder layer, no gradient through the choice): the ego-anchored candidates are re-timed to the car,
+    so the nearest anchor's plan is the nearest plan only about half the time."""
     traj: float = 5.0
     """lambda_traj: regression loss of the selected candidate against the expert."""
     rank: float = 0.5
@@ -199,6 +208,8 @@ class LossConfig:
                 f"{self.seg_class_weights}"
             )
         _positive("traj_all_temperature", self.traj_all_temperature)
+        if self.cls_target not in CLS_TARGETS:
+            raise ValueError(f"loss.cls_target must be one of {CLS_TARGETS}, got {self.cls_target!r}")
 
 
 @dataclass
