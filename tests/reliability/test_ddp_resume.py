@@ -22,8 +22,9 @@ DDP_ARGS = [
     "--config", "smoke", "--variant", "bev", "--devices", "2", "--strategy", "ddp", "trainer.max_epochs=3",
     "trainer.checkpoint_every_n_steps=1", "eval.splits=[navtest]", "eval.num_pictures=0",
 ]  # fmt: skip
-#: The kill comes once ``last.ckpt`` holds this step: epoch 1 after its first batch, so the resumed
-#: epoch starts in its middle (each rank skips the batches it had done).
+#: The kill comes once ``last.ckpt`` holds this step: epoch 1 after its first batch (or, when the run got
+#: ahead of the signal, epoch 2 after its first), so the resumed epoch starts in its middle (each rank
+#: skips the batches it had done).
 KILL_AT_STEP = 3
 
 
@@ -71,8 +72,41 @@ def _wait_for_step(runs: Path, proc: subprocess.Popen, step: int, timeout: float
                 return
         if proc.poll() is not None:
             raise AssertionError(f"training exited ({proc.returncode}) before step {step}'s checkpoint")
-        time.sleep(0.2)
+        time.sleep(0.05)
     raise AssertionError(f"no checkpoint of step {step} within {timeout} s")
+
+
+def _killed_mid_epoch(args: list[str], root: Path, attempts: int = 3) -> Path:
+    """The runs folder of a DDP training killed by SIGKILL right after a mid-epoch checkpoint.
+
+    The kill follows the poll that sees step KILL_AT_STEP's checkpoint, and on a loaded machine the run
+    can write a step or two more before the signal lands. Any checkpoint inside an epoch is what the
+    test needs (odd steps: 2 steps per epoch); one on an epoch boundary or at the end is retried in a
+    fresh folder."""
+    seen = []
+    for attempt in range(attempts):
+        killed = root / f"killed-{attempt}"
+        # Its own session, so that one signal reaches rank 0 and the rank-1 process it launched.
+        proc = subprocess.Popen(
+            train_command(*args), env=store_env(killed), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+            start_new_session=True,
+        )  # fmt: skip
+        try:
+            _wait_for_step(killed, proc, KILL_AT_STEP, timeout=600)
+            os.killpg(proc.pid, signal.SIGKILL)  # as a preempted node: no handler runs on either rank
+            proc.wait(timeout=60)
+        finally:
+            if proc.poll() is None:
+                os.killpg(proc.pid, signal.SIGKILL)
+                proc.wait(timeout=60)
+        (last,) = killed.glob("train/*/checkpoints/last.ckpt")
+        content = torch.load(last, map_location="cpu", weights_only=True)
+        step = content["global_step"]
+        seen.append(step)
+        if step % 2 == 1 and KILL_AT_STEP <= step < 6:
+            assert content["callbacks"]["ResumeCheckpoint"]["batches_done"] == 1  # inside its epoch
+            return killed
+    raise AssertionError(f"no kill landed inside an epoch in {attempts} attempts (checkpoints at {seen})")
 
 
 @pytest.mark.slow
@@ -85,25 +119,7 @@ def test_a_killed_ddp_run_resumes_to_the_uninterrupted_run(tmp_path: Path, smoke
     expected = histories(reference, ref_id)
     assert {step for step, _ in expected["train/loss_step"]} == set(range(6))  # 3 epochs x 2 steps
 
-    killed = tmp_path / "killed"
-    # Its own session, so that one signal reaches rank 0 and the rank-1 process it launched.
-    proc = subprocess.Popen(
-        train_command(*args), env=store_env(killed), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-        start_new_session=True,
-    )  # fmt: skip
-    try:
-        _wait_for_step(killed, proc, KILL_AT_STEP, timeout=600)
-        os.killpg(proc.pid, signal.SIGKILL)  # as a preempted node: no handler runs on either rank
-        proc.wait(timeout=60)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=60)
-    (last,) = killed.glob("train/*/checkpoints/last.ckpt")
-    content = torch.load(last, map_location="cpu", weights_only=True)
-    assert content["global_step"] == KILL_AT_STEP
-    assert content["callbacks"]["ResumeCheckpoint"]["batches_done"] == 1  # inside epoch 1
-
+    killed = _killed_mid_epoch(args, tmp_path)
     resumed = train([*args, "--resume"], killed, timeout=900)
     assert resumed.returncode == 0, resumed.stdout[-2000:] + resumed.stderr[-3000:]
     (run_id,) = runs_by_status(killed)["FINISHED"]
