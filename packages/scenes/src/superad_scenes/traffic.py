@@ -33,9 +33,9 @@ EGO_REAR_TO_CENTER = 1.461
 STOP_LINE_BACK = 5.5
 """Distance (m) before a signalised connector's start where vehicles stop (clear of the crosswalk)."""
 EGO_BLOCK_TIME = 4.0
-#: The expert ego's hardest braking (m/s^2), what it may use in an emergency (Vehicle.b_max).
-EGO_HARD_BRAKE = 6.5
 """Seconds ahead (at its speed, plus 10 m) at which the expert starts to leave a lane closed ahead."""
+EGO_HARD_BRAKE = 6.5
+"""The expert ego's hardest braking (m/s^2), what it may use in an emergency (its Vehicle.b_max)."""
 EGO_LANE_CHANGE_LENGTH = 35.0
 """Distance (m) the expert covers at least while it changes lanes (the duration grows at low speed)."""
 OVERTAKE_GAP = 35.0
@@ -405,8 +405,8 @@ def stopping_distance(v: float, a: float, b: float, jerk: float) -> float:
 
 def emergency_need(v: float, gap: float, v_lead: float, min_gap: float) -> float:
     """Constant deceleration (m/s^2) that brings speed ``v`` down to the leader's ``v_lead`` within the
-    bumper ``gap`` less the jam distance (at least 0.5 m), the same bound `idm_accel` caps its braking
-    with; 0 when not closing in or with nothing ahead."""
+    bumper ``gap`` less the jam distance (at least 0.5 m), the bound `idm_accel` caps its braking with;
+    0 when not closing in or with nothing ahead."""
     if gap == math.inf or v <= v_lead:
         return 0.0
     return (v * v - v_lead * v_lead) / (2.0 * max(gap - min_gap, 0.5))
@@ -433,8 +433,7 @@ def idm_accel(v: float, v0: float, gap: float, dv: float, veh: Vehicle) -> float
         # IDM brakes harder than needed when closing in from far; cap the interaction term at the constant
         # deceleration that cancels the closing speed within the gap (plus margin), so approaches stay
         # comfortable. Free-road braking (over the desired speed, e.g. before a curve) is kept.
-        v_lead = v - dv
-        need = (v * v - v_lead * v_lead) / (2.0 * max(gap - veh.min_gap, 0.5))
+        need = emergency_need(v, gap, v - dv, veh.min_gap)
         brake = min(brake, 1.25 * need + 0.2 + max(accel_free, 0.0))
     return accel_free - brake
 
