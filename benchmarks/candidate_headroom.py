@@ -182,8 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     text = markdown(rows, pdm, tokens, git_commit())
     write_report(args.out, "candidate_headroom", payload, text)
     if args.readme is not None:
-        doc = (args.out / "candidate_headroom.md").read_text()
-        args.readme.write_text(readme_copies.replace_readme_copy(args.readme.read_text(), NAME, doc))
+        readme_copies.refresh_readme_copy(args.readme, NAME, (args.out / "candidate_headroom.md").read_text())
     return 0
 
 

@@ -107,7 +107,7 @@ def main() -> None:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(text)
     if args.readme is not None:
-        args.readme.write_text(replace_readme_copy(args.readme.read_text(), text))
+        readme_copies.refresh_readme_copy(args.readme, NAME, text)
     print(text)
 
 

@@ -27,11 +27,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from collect import replace_readme_copy
 from report import write_report
 
-from superad.config.loading import parse_override
-from superad_contracts.dataclass_tree import from_tree, set_dotted, to_tree
+from superad import readme_copies
+from superad.config.loading import apply_overrides
+from superad_contracts.dataclass_tree import from_tree, to_tree
 from superad_eval import score_scenes
 from superad_scenes import SceneConfig, profile
 from superad_scenes.generate import ExpertScene, expert_scene, navhard_group_size
@@ -66,11 +66,7 @@ class SplitScore:
 
 def scene_config(name: str, overrides: list[str]) -> SceneConfig:
     """The scene profile ``name`` with dotted ``KEY=VALUE`` overrides of its fields (checked by type)."""
-    tree = to_tree(profile(name))
-    for text in overrides:
-        key, value = parse_override(text)
-        tree = set_dotted(tree, key, value)
-    return from_tree(SceneConfig, tree)
+    return from_tree(SceneConfig, apply_overrides(to_tree(profile(name)), overrides))
 
 
 def _build(job: tuple[str, int, int, SceneConfig]) -> ExpertScene:
@@ -184,8 +180,7 @@ def main() -> None:
         args.doc.parent.mkdir(parents=True, exist_ok=True)
         args.doc.write_text(text + "\n" + command + "\n")
         if args.readme is not None:
-            doc = args.doc.read_text()
-            args.readme.write_text(replace_readme_copy(args.readme.read_text(), doc, args.doc.name))
+            readme_copies.refresh_readme_copy(args.readme, args.doc.name, args.doc.read_text())
 
 
 if __name__ == "__main__":

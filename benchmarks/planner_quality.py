@@ -31,13 +31,12 @@ from timing import median_time
 
 from superad import readme_copies
 from superad.checkpoints import read_checkpoint
-from superad.config.loading import parse_override
+from superad.config.loading import apply_overrides
 from superad.evaluation.inference import SplitPredictions, predict_split
 from superad.evaluation.protocol import evaluate_predictions, scorer_config
 from superad.lightning_module import SuperADModule
 from superad.scene_data.batch import collate_samples
 from superad.scene_data.datamodule import SceneDataModule
-from superad_contracts.dataclass_tree import set_dotted
 from superad_eval.comfort import ExtendedComfortThresholds, extended_comfort_rms
 from superad_eval.config import ScorerConfig
 from superad_eval.evaluate import EvaluationResult, run_baseline, two_stage_groups
@@ -194,10 +193,7 @@ def load_with_overrides(checkpoint: Path, overrides: list[str]) -> tuple[SuperAD
     tree = content["hyper_parameters"]["config"]
     # The file's hash names the weights; a config fingerprint would be recomputed under today's defaults.
     trained = hashlib.sha256(checkpoint.read_bytes()).hexdigest()[:12]
-    for text in overrides:
-        key, value = parse_override(text)
-        tree = set_dotted(tree, key, value)
-    module = SuperADModule(tree, content["hyper_parameters"]["anchors"])
+    module = SuperADModule(apply_overrides(tree, overrides), content["hyper_parameters"]["anchors"])
     module.load_state_dict(content["state_dict"])
     return module.eval(), trained
 
@@ -334,8 +330,7 @@ def main(argv: list[str] | None = None) -> int:
     markdown = "\n".join(lines) + "\n"
     write_report(args.out, "planner", payload, markdown)
     if args.readme is not None:
-        text = (args.out / "planner.md").read_text()
-        args.readme.write_text(readme_copies.replace_readme_copy(args.readme.read_text(), NAME, text))
+        readme_copies.refresh_readme_copy(args.readme, NAME, (args.out / "planner.md").read_text())
     return 0
 
 

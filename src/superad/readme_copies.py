@@ -14,6 +14,7 @@ quoted copy with its file (``quoted_names`` + ``readme_copy``).
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 _BEGIN = re.compile(r"^<!-- (?P<name>[^\s:]+): BEGIN\b[^\n]*-->$", flags=re.M)
 
@@ -53,6 +54,11 @@ def readme_copy(readme: str, name: str) -> str:
     """The copy of ``docs/results/<name>`` quoted in the README (between its markers)."""
     start, stop = _span(readme, name)
     return readme[start:stop] if stop >= start else ""
+
+
+def refresh_readme_copy(readme: Path, name: str, text: str) -> None:
+    """Rewrite the README file ``readme`` with its quoted copy of ``name`` replaced by ``text``."""
+    readme.write_text(replace_readme_copy(readme.read_text(), name, text))
 
 
 def replace_readme_copy(readme: str, name: str, text: str) -> str:

@@ -63,3 +63,17 @@ def test_missing_or_repeated_markers_are_named() -> None:
     twice = f"{readme_copies.begin_marker('a.md', 'x')}\n{readme_copies.end_marker('a.md')}\n" * 2
     with pytest.raises(ValueError, match="found 2 and 2"):
         readme_copies.readme_copy(twice, "a.md")
+
+
+def test_refresh_rewrites_only_the_named_copy_in_the_file(tmp_path: Path) -> None:
+    begin, end = readme_copies.begin_marker, readme_copies.end_marker
+    path = tmp_path / "README.md"
+    path.write_text(
+        f"x\n{begin('a.md', 'make a')}\nold a\n{end('a.md')}\n{begin('b.md', 'make b')}\nb\n{end('b.md')}\n"
+    )
+    readme_copies.refresh_readme_copy(path, "a.md", "| new |\n")
+    text = path.read_text()
+    assert (
+        readme_copies.readme_copy(text, "a.md") == "| new |\n"
+        and readme_copies.readme_copy(text, "b.md") == "b\n"
+    )

@@ -79,6 +79,16 @@ def parse_override(text: str) -> tuple[str, Any]:
     return key, value
 
 
+def apply_overrides(tree: Mapping[str, Any], overrides: Sequence[str]) -> dict[str, Any]:
+    """``tree`` (a config tree, not checked here) with each dotted ``KEY=VALUE`` of ``overrides`` set in
+    turn (values parsed by `parse_override`); the caller's ``from_tree`` names a bad key or value."""
+    out = dict(tree)
+    for text in overrides:
+        key, value = parse_override(text)
+        out = set_dotted(out, key, value)
+    return out
+
+
 def _apply_layer(tree: dict[str, Any], layer: Mapping[str, Any], source: str) -> dict[str, Any]:
     merged = deep_merge(tree, layer)
     try:

@@ -127,11 +127,11 @@ class TrainingLoss(nn.Module):
             if score_fn is not None:
                 with torch.no_grad():
                     path = path_min_scores(trajectories.detach(), score_fn, self.cfg.planner.scoring)
-            chosen = positive
+            cls_positive = positive
             if self.cfg.loss.cls_target == "candidate":
-                chosen = positive_candidate_index(trajectories.detach(), expert)
+                cls_positive = positive_candidate_index(trajectories.detach(), expert)
             if "cls" in self.terms:
-                add("cls", cls_loss(logits, chosen, path, weight))
+                add("cls", cls_loss(logits, cls_positive, path, weight))
             if "traj" in self.terms:
                 add("traj", traj_loss(trajectories, expert, positive))
             if "traj_all" in self.terms:
