@@ -14,8 +14,8 @@ from superad_scenes.generate import simulate_scene
 from superad_scenes.traffic import EGO_HARD_BRAKE, Vehicle, braking_floor, emergency_need
 
 CFG = profile("cpu")
-#: Seed-0 navtrain tokens whose expert brakes harder than 4 m/s^2 at the default: 81 for an emergency
-#: (it still needs the full 6.5), 74 between its logged frames only.
+#: A seed-0 navtrain token whose expert, at the default, brakes at the full 6.5 m/s^2 in its logged
+#: frames, first going beyond 4 where a gentler onset would do.
 HARD_BRAKE_TOKEN = 81
 
 
